@@ -1,0 +1,30 @@
+# hybridwalk: the two quick-start commands, each doing its own set-up.
+#   make report   the main job: COMAN derivations (and, as the package grows, certificates/report)
+#   make test     install with the test extra, check the committed derivations, run the tests
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+
+.PHONY: report test bench clean-venv
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+report: $(VENV)/.installed
+	$(BIN)/hybridwalk derive --model coman --out derivations
+
+test: $(VENV)/.installed
+	$(BIN)/hybridwalk derive --check
+	$(BIN)/python -m pytest
+
+bench: $(VENV)/.installed
+	$(BIN)/python benchmarks/bench_derive.py
+	$(BIN)/python benchmarks/bench_codegen.py
+
+clean-venv:
+	rm -rf $(VENV)

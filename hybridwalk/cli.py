@@ -1,0 +1,98 @@
+"""The ``hybridwalk`` command line (DESIGN §8). The only module that prints or exits.
+
+Every input error (bad model, gain file or option) is one line on stderr naming the field, exit
+status 2, no traceback, and nothing half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import ArtifactError, HybridwalkError
+from .model import builtin_models, load_model
+
+__all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with usage errors as one line and exit status 2."""
+
+    def error(self, message: str):  # pragma: no cover - exercised through main()
+        self.exit(2, f"hybridwalk: error: {message}\n")
+
+
+def _model_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="coman", metavar="coman|FILE",
+                   help=f"built-in model ({', '.join(builtin_models())}) or a model TOML file (default: coman)")
+
+
+def cmd_derive(args: argparse.Namespace) -> int:
+    from .codegen import check_artifacts, generate, write_artifacts
+
+    model = load_model(args.model)
+    out = Path(args.out) / model.name
+    t0 = time.perf_counter()
+    artifacts = generate(model)
+    seconds = time.perf_counter() - t0
+    if args.check:
+        problems = check_artifacts(artifacts, out)
+        if problems:
+            raise ArtifactError(
+                f"{out}: {len(problems)} file(s) differ from what the code generates now: "
+                f"{', '.join(problems[:5])}{' ...' if len(problems) > 5 else ''}; run `hybridwalk derive`"
+            )
+        print(f"{out}: {len(artifacts.files)} files up to date (model digest {model.digest[:12]}, {seconds:.2f} s)")
+        return 0
+    write_artifacts(artifacts, out)
+    print(f"{out}: wrote {len(artifacts.files)} files for modes {', '.join(model.mode_names)} in {seconds:.2f} s")
+    return 0
+
+
+def cmd_export_urdf(args: argparse.Namespace) -> int:
+    from .files import write_file
+    from .urdf import mode_urdf
+
+    model = load_model(args.model)
+    text = mode_urdf(model, args.mode)
+    write_file(Path(args.output), text)
+    print(f"{args.output}: URDF of {model.name} mode {args.mode} ({model.mode(args.mode).n_joints} joints)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hybridwalk", description="Symbolic derivation and certificates for switched "
+                     "walking controllers of compliant bipeds.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("derive", help="derive tau_g, its Jacobian, M, C; emit CasADi functions and C code")
+    _model_arg(p)
+    p.add_argument("--out", default="derivations", help="parent folder; files go to OUT/<model>/ (default: derivations)")
+    p.add_argument("--check", action="store_true", help="fail if the files in OUT/<model>/ differ from a fresh derivation")
+    p.set_defaults(func=cmd_derive)
+
+    p = sub.add_parser("export-urdf", help="write a fixed-base planar URDF of one mode's chain")
+    _model_arg(p)
+    p.add_argument("--mode", required=True, help="mode name (coman: ds, lss, rss)")
+    p.add_argument("-o", "--output", required=True, help="URDF file to write")
+    p.set_defaults(func=cmd_export_urdf)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except HybridwalkError as exc:
+        print(f"hybridwalk: error: {exc}", file=sys.stderr)
+        return 2 if not isinstance(exc, ArtifactError) else 1
+    except KeyboardInterrupt:
+        print("hybridwalk: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
