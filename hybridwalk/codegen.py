@@ -153,11 +153,14 @@ def _derivation_md(model: Model, derivations: dict[str, Derivation]) -> str:
     for name, d in derivations.items():
         mode = d.mode
         lines += [f"## Mode `{name}`", "", mode.description, ""]
-        if d.mirrored_from:
-            lines += [f"Mirror of `{d.mirrored_from}`: the same chain with the legs exchanged; the "
-                      "expressions below are those of the source in this mode's own coordinates.", ""]
         coords = ", ".join(f"q_{i + 1} = {link.joint}" for i, link in enumerate(mode.links))
-        lines += [f"Coordinates: {coords}.", "", _latex_block("Gravity potential U_g(q)", sp.Matrix([d.potential])),
+        lines += [f"Coordinates: {coords}.", ""]
+        if d.mirrored_from:
+            lines += [f"Mirror of `{d.mirrored_from}`: the same chain with the legs exchanged, so U_g, tau_g "
+                      f"and d tau_g/dq in this mode's own coordinates are those of `{d.mirrored_from}` above; "
+                      "only the map to the physical joints differs (manifest.json, `embedding`).", ""]
+            continue
+        lines += [_latex_block("Gravity potential U_g(q)", sp.Matrix([d.potential])),
                   _latex_block("tau_g(q)", d.tau_g), _latex_block("d tau_g / dq", d.dtau_g_dq)]
     return "\n".join(lines) + "\n"
 

@@ -41,7 +41,7 @@ import numpy as np
 
 from .errors import ModelError
 
-__all__ = ["Link", "Drive", "Mode", "Model", "load_model", "model_from_dict", "builtin_models"]
+__all__ = ["Link", "Drive", "Mode", "Model", "load_model", "model_from_dict", "builtin_models", "planar_chain"]
 
 FORMAT = "hybridwalk-model"
 FORMAT_VERSION = 1
@@ -179,6 +179,33 @@ class Model:
     def to_dict(self) -> dict[str, Any]:
         """Canonical plain-data form (the model digest is the sha256 of its sorted JSON)."""
         return _canonical(self.name, self.description, self.gravity, self.physical_joints, self.modes)
+
+
+def planar_chain(n_links: int, *, name: str | None = None) -> Model:
+    """A generated n-link planar chain (one mode ``ss``), for scaling studies and benchmarks.
+
+    Links alternate in size so that no two are alike: length 0.3 - 0.1 (i mod 3) / 10 m, mass
+    2 - 0.25 (i mod 4) kg, COM at 45 % of the length, 1 cm across; COMAN-like drives.
+
+    >>> m = planar_chain(3)
+    >>> m.mode("ss").n_joints, m.mode("ss").n_drives
+    (3, 3)
+    """
+    if n_links < 1:
+        raise ModelError(f"planar_chain: n_links must be >= 1, got {n_links}")
+    links, drives = [], []
+    for i in range(n_links):
+        length = 0.3 - 0.01 * (i % 3)
+        links.append({
+            "name": f"link{i + 1}", "joint": f"j{i + 1}", "length": length, "mass": 2.0 - 0.25 * (i % 4),
+            "com_along": 0.45 * length, "com_across": 0.01, "inertia": 0.015 + 0.002 * (i % 3),
+            "limits": [-1.0, 1.0], "N": 0.2,
+        })
+        drives.append({"name": f"m{i + 1}", "joint": f"j{i + 1}", "P": 395.46, "J": 0.1387, "D": 25.52, "V": 6.175})
+    data = {"format": FORMAT, "format_version": FORMAT_VERSION, "name": name or f"chain{n_links}",
+            "description": f"Generated {n_links}-link planar chain.", "gravity": 9.81,
+            "modes": {"ss": {"links": links, "drives": drives}}}
+    return model_from_dict(data, label=f"planar_chain({n_links})")
 
 
 # ----------------------------------------------------------------------------------- loading

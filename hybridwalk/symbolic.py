@@ -93,18 +93,46 @@ def _column(terms: list[_Term], j: int) -> list[_Term]:
     return [(c, m, "c") if k == "a" else (-c, m, "a") for c, m, k in terms if m >= j]
 
 
-def _dot(u: list[_Term], v: list[_Term], phi: list[sp.Expr]) -> sp.Expr:
-    total = sp.Integer(0)
+# A trigonometric polynomial in relative link angles psi_ab = phi_a - phi_b (a >= b):
+# {("cos" | "sin", a, b): coefficient}. Products of along/across vectors land here exactly.
+_Trig = dict[tuple[str, int, int], float]
+
+
+def _dot(u: list[_Term], v: list[_Term], into: _Trig, scale: float) -> None:
+    """Add scale * (u . v) to ``into``, with e_a(a).e_a(b) = e_c(a).e_c(b) = cos(phi_a - phi_b)
+    and e_a(a).e_c(b) = sin(phi_a - phi_b)."""
     for cu, mu, ku in u:
         for cv, mv, kv in v:
-            diff = phi[mu] - phi[mv]
+            c = scale * float(cu) * float(cv)
             if ku == kv:
-                total += cu * cv * sp.cos(diff)
-            elif ku == "a":  # e_a(phi_u) . e_c(phi_v) = sin(phi_u - phi_v)
-                total += cu * cv * sp.sin(diff)
+                key, sign = ("cos", max(mu, mv), min(mu, mv)), 1.0
             else:
-                total -= cu * cv * sp.sin(diff)
-    return total
+                sign = 1.0 if ku == "a" else -1.0  # e_c(a).e_a(b) = sin(phi_b - phi_a)
+                if mu < mv:
+                    sign = -sign
+                key = ("sin", max(mu, mv), min(mu, mv))
+                if mu == mv:
+                    continue  # sin(0)
+            into[key] = into.get(key, 0.0) + sign * c
+
+
+def _trig_expr(poly: _Trig, constant: float, trig) -> sp.Expr:
+    """A trig polynomial as a sympy expression; keys with a == b are cos(0) = 1."""
+    constant += sum(c for (_, a, b), c in poly.items() if a == b)
+    terms = [sp.Float(c) * trig(f, a, b) for (f, a, b), c in poly.items() if a != b and c != 0.0]
+    if constant:
+        terms.append(sp.Float(constant))
+    return sp.Add(*terms)
+
+
+def _trig_derivative(poly: _Trig, k: int) -> _Trig:
+    """d/dq_k of a trig polynomial: psi_ab = axis_a - axis_b + q_(b+1) + ... + q_a."""
+    out: _Trig = {}
+    for (f, a, b), c in poly.items():
+        if b < k <= a:
+            key = ("sin", a, b) if f == "cos" else ("cos", a, b)
+            out[key] = out.get(key, 0.0) + (-c if f == "cos" else c)
+    return out
 
 
 def _derive_chain(model: Model, mode: Mode) -> Derivation:
@@ -134,24 +162,42 @@ def _derive_chain(model: Model, mode: Mode) -> Derivation:
     tau_g = sp.Matrix([-sp.diff(potential, qi) for qi in q])
     dtau = tau_g.jacobian(q)
 
-    M = sp.zeros(n, n)
+    # M_jk = sum_m m_m J_m[:, j] . J_m[:, k] + I_m for j, k <= m (planar: w_m = [1 .. 1 0 .. 0]).
+    M_poly: list[list[_Trig]] = [[{} for _ in range(n)] for _ in range(n)]
+    const = np.zeros((n, n))
     for m, link in enumerate(links):
-        cols = [_column(com_terms[m], j) for j in range(n)]
+        cols = [_column(com_terms[m], j) for j in range(m + 1)]
         for j in range(m + 1):
             for k in range(j, m + 1):
-                M[j, k] += masses[m] * _dot(cols[j], cols[k], phi) + _num(link.inertia)
+                _dot(cols[j], cols[k], M_poly[j][k], link.mass)
+                const[j, k] += link.inertia
     for j in range(n):
         for k in range(j):
-            M[j, k] = M[k, j]
+            M_poly[j][k], const[j, k] = M_poly[k][j], const[k, j]
+    psi: dict[tuple[int, int], sp.Expr] = {}
 
-    dM = [M.diff(qk) for qk in q]
+    def trig(f: str, a: int, b: int) -> sp.Expr:
+        if (a, b) not in psi:
+            psi[(a, b)] = phi[a] - phi[b]
+        return sp.cos(psi[(a, b)]) if f == "cos" else sp.sin(psi[(a, b)])
+
+    M = sp.Matrix(n, n, lambda j, k: _trig_expr(M_poly[j][k], const[j, k], trig))
+
+    # Christoffel symbols: C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k.
+    dM = [[[_trig_derivative(M_poly[i][j], k) for k in range(n)] for j in range(n)] for i in range(n)]
     C = sp.zeros(n, n)
     for i in range(n):
         for j in range(n):
-            C[i, j] = sum(
-                (sp.Rational(1, 2) * (dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) * dq[k] for k in range(n)),
-                sp.Integer(0),
-            )
+            rates: dict[tuple[str, int, int], dict[int, float]] = {}
+            for k in range(n):
+                for poly, w in ((dM[i][j][k], 0.5), (dM[i][k][j], 0.5), (dM[j][k][i], -0.5)):
+                    for key, c in poly.items():
+                        per_k = rates.setdefault(key, {})
+                        per_k[k] = per_k.get(k, 0.0) + w * c
+            C[i, j] = sp.Add(*[
+                trig(f, a, b) * sp.Add(*[sp.Float(c) * dq[k] for k, c in per_k.items() if c != 0.0])
+                for (f, a, b), per_k in rates.items() if any(c != 0.0 for c in per_k.values())
+            ])
 
     total_mass = sum(masses, sp.Integer(0))
     com_x = sum((mm * x for mm, (x, _) in zip(masses, coms)), sp.Integer(0)) / total_mass
