@@ -327,6 +327,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
         top.fail("modes", "must be a non-empty table of modes")
 
     physical = top.get("physical_joints", None)
+    explicit = physical is not None
     if physical is not None:
         physical = tuple(top.array("physical_joints"))
         if not physical or not all(isinstance(p, str) and p for p in physical):
@@ -372,7 +373,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
         if not isinstance(desc, str):
             f.fail(f.at("description"), "must be a string")
         mode = Mode(mode_name, links, drives, link_phys, drive_phys, mirror_of, desc)
-        _check_maps(f, mode, physical)
+        _check_maps(f, mode, physical, explicit)
         modes.append(mode)
 
     canon = _canonical(name, description, gravity, physical, modes)
@@ -448,7 +449,9 @@ def _map_list(f: _Fields, where: str, raw: Any) -> tuple[tuple[str, int], ...]:
     return tuple(_map_one(f, f"{where}[{j}]", r) for j, r in enumerate(raw))
 
 
-def _check_maps(f: _Fields, mode: Mode, physical: tuple[str, ...]) -> None:
+def _check_maps(f: _Fields, mode: Mode, physical: tuple[str, ...], explicit: bool) -> None:
+    """Each physical joint is mapped exactly once; with explicit physical joints, each physical
+    motor is driven once and sits on its drive's joint."""
     where = f.where
     used: dict[str, int] = {}
     for i, pairs in enumerate(mode.link_physical):
@@ -466,6 +469,8 @@ def _check_maps(f: _Fields, mode: Mode, physical: tuple[str, ...]) -> None:
         drive = mode.drives[k]
         if joint not in physical:
             f.fail(f"{where}: drive {drive.name!r}", f"maps to unknown physical motor {joint!r}")
+        if not explicit:
+            continue
         if joint in motors:
             f.fail(f"{where}: physical motor {joint!r}", "is driven twice")
         motors.add(joint)
