@@ -1,5 +1,5 @@
 # hybridwalk: the two quick-start commands, each doing its own set-up.
-#   make report   the main job: COMAN derivations (and, as the package grows, certificates/report)
+#   make report   the main job: COMAN derivations, certificate and report (certificates/coman/)
 #   make test     install with the test extra, check the committed derivations, run the tests
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
@@ -17,6 +17,8 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
+	$(BIN)/hybridwalk certify --model coman --out certificates
+	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check

@@ -62,6 +62,94 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(enabled: bool):
+    """A tqdm progress-bar factory (stderr) for long runs, or None."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    def factory(label: str):
+        bar = tqdm(desc=label, unit="box", leave=False, file=sys.stderr, delay=1.0, mininterval=0.5)
+
+        def update(n: int, lower: float, upper: float) -> None:
+            bar.n = n
+            bar.set_postfix_str(f"[{lower:.6g}, {upper:.6g}]", refresh=False)
+            bar.refresh()
+        return update
+    return factory
+
+
+def _json_bytes(data) -> bytes:
+    import json
+
+    return (json.dumps(data, indent=1, sort_keys=False, allow_nan=False) + "\n").encode()
+
+
+def cmd_certify(args: argparse.Namespace) -> int:
+    from .certify import CertifyOptions, build_certificate
+    from .files import write_file
+    from .gains import load_gains
+
+    model = load_model(args.model)
+    gains = load_gains(args.gains, model)
+    options = CertifyOptions(tol=args.tol)
+    t0 = time.perf_counter()
+    cert = build_certificate(model, gains, options, progress=_progress(sys.stderr.isatty()))
+    path = write_file(Path(args.out) / model.name / "certificate.json", _json_bytes(cert))
+    print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
+    for name, m in cert["modes"].items():
+        for box, r in m["boxes"].items():
+            al = r["alpha"]
+            print(f"  {name:4s} {box:6s} alpha in [{al['lower']:.6g}, {al['upper']:.6g}]  "
+                  f"lambda_min(T) = {m['margins']['lambda_min_T']['value']:.6g}  {r['theorem']['verdict']}")
+            if r["theorem"]["verdict"] != "certified":
+                for why in r["theorem"]["reasons"]:
+                    print(f"       {why}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    import json
+
+    from .files import write_file
+    from .report import render_report
+
+    model = load_model(args.model)
+    folder = Path(args.out) / model.name
+    path = folder / "certificate.json"
+    if not path.is_file():
+        raise ArtifactError(f"{path}: missing; run `hybridwalk certify` first")
+    cert = json.loads(path.read_text())
+    if cert.get("model", {}).get("digest") != model.digest:
+        raise ArtifactError(f"{path}: made for another version of model {model.name!r}; run `hybridwalk certify`")
+    files = render_report(cert)
+    for name, data in files.items():
+        write_file(folder / name, data)
+    print(f"{folder}: wrote {', '.join(sorted(files))}")
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    from .files import write_file
+    from .gains import gains_to_toml
+    from .tuning import TuningOptions, options_dict, synthesize
+
+    model = load_model(args.model)
+    options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
+    gains, results, alphas = synthesize(model, options)
+    header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
+              "do not edit by hand: rerun the synthesis instead (hybridwalk/tuning.py).\n"
+              f"options: {options_dict(options)}\n"
+              + "\n".join(f"{r.mode}: decay rate {r.decay_rate:.6g} 1/s, lambda_min(T) {r.lambda_min_T:.6g} > "
+                          f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
+                          f"lambda_min(sym R) {r.lambda_min_sym_R:.6g}, voltage budget {r.voltage_budget_used:.4g} V"
+                          for r in results.values()))
+    write_file(Path(args.output), gains_to_toml(gains, header=header))
+    print(f"{args.output}: gains for {', '.join(model.mode_names)}")
+    print(header)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hybridwalk", description="Symbolic derivation and certificates for switched "
                      "walking controllers of compliant bipeds.")
@@ -78,7 +166,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", required=True, help="mode name (coman: ds, lss, rss)")
     p.add_argument("-o", "--output", required=True, help="URDF file to write")
     p.set_defaults(func=cmd_export_urdf)
+
+    p = sub.add_parser("certify", help="check Theorems 1 and 2 per mode; write certificates/<model>/certificate.json")
+    _model_arg(p)
+    p.add_argument("--gains", default=None, help="gain file (default: the model's shipped gains)")
+    p.add_argument("--out", default="certificates", help="parent folder (default: certificates)")
+    p.add_argument("--tol", type=_positive_float, default=1e-3, help="relative gap of the alpha bounds (default 1e-3)")
+    p.set_defaults(func=cmd_certify)
+
+    p = sub.add_parser("report", help="render certificates/<model>/certificate.json as report.md, report.html, PNGs")
+    _model_arg(p)
+    p.add_argument("--out", default="certificates", help="parent folder (default: certificates)")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("tune", help="synthesise per-mode gains (maximal decay rate under the theorems' conditions)")
+    _model_arg(p)
+    p.add_argument("-o", "--output", required=True, help="gain file to write")
+    p.add_argument("--alpha-margin", type=_positive_float, default=0.10,
+                   help="require lambda_min(T) >= (1 + margin) alpha_torus (default 0.10)")
+    p.add_argument("--voltage-limit", type=_positive_float, default=24.0, help="motor voltage budget in V (default 24)")
+    p.set_defaults(func=cmd_tune)
     return parser
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,6 +17,9 @@ import numpy as np
 from .gains import ModeGains
 from .model import Mode
 
+#: Error norms are capped here; a run that reaches the cap (or whose integration fails) diverged.
+DIVERGED = 1e6
+
 __all__ = ["ClosedLoop", "closed_loop", "equilibrium", "Regulation", "simulate_regulation"]
 
 
@@ -100,7 +103,7 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
                         rate_spread: float = 0.5, tolerance: float = 1e-3, seed: int = 0) -> Regulation:
     """Integrate the closed loop from ``runs`` random initial states around x_eq.
 
-    Initial link angles are drawn uniformly within ``spread`` rad of q_d and clipped to the
+    Runs that diverge are recorded with their error capped at ``DIVERGED``. Initial link angles are drawn uniformly within ``spread`` rad of q_d and clipped to the
     joint-limit box; motor angles within ``spread`` of theta_d; rates within ``rate_spread``
     rad/s. Converged when every run ends within ``tolerance`` of the equilibrium.
     """
@@ -118,11 +121,12 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
         th0 = x_eq[j:j + n] + rng.uniform(-spread, spread, n)
         rates = rng.uniform(-rate_spread, rate_spread, j + n)
         x0 = np.concatenate([q0, th0, rates])
-        traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
+        try:
+            traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
+        except RuntimeError:  # the integrator gave up: the run diverged (or is too stiff to follow)
+            traj = np.full((samples - 1, x0.size), np.inf)
         traj = np.vstack([x0, traj])
-        e = np.linalg.norm(traj - x_eq, axis=1)
-        if not np.all(np.isfinite(e)):
-            raise ArithmeticError(f"{mode.name}: integration produced non-finite states")
+        e = np.minimum(np.nan_to_num(np.linalg.norm(traj - x_eq, axis=1), nan=DIVERGED), DIVERGED)
         errors.append(e)
         initial.append(e[0])
         final.append(e[-1])

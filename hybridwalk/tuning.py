@@ -144,3 +144,18 @@ def tune(model: Model, loops: dict[str, ClosedLoop], alphas: dict[str, float],
 def options_dict(options: TuningOptions) -> dict:
     """Options as plain data (for the gain file header and certificate.json)."""
     return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(options).items()}
+
+
+def synthesize(model: Model, options: TuningOptions = TuningOptions()):
+    """The full synthesis of ``hybridwalk tune``: certified alpha on the torus per mode, then
+    :func:`tune`. Returns (gains, per-mode results, alphas)."""
+    from .bounds import alpha_bound
+    from .certify import prepare
+
+    derivations, loops = prepare(model)
+    alphas = {}
+    for m in model.modes:
+        if m.mirror_of is None:
+            alphas[m.name] = alpha_bound(derivations[m.name], "torus", max_seconds=1e9)
+    gains, results = tune(model, loops, {k: a.upper for k, a in alphas.items()}, options)
+    return gains, results, alphas

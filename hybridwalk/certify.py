@@ -1,0 +1,247 @@
+"""The per-mode certificate of a model and gain set: every number of DESIGN §4-§5 with its method,
+witness and verdict, as plain data for ``certificates/<model>/certificate.json``.
+
+For each mode and each box (``torus``: the paper's global statement; ``limits``: regional, valid
+on the largest sublevel set of the Lyapunov function (22) inside the joint box):
+
+* alpha: sampled lower bound with witness, certified upper bound (:mod:`hybridwalk.bounds`);
+* (a)  lambda_min(T) > alpha: holds when the certified lambda_min(T) exceeds the certified upper
+  bound, fails when it does not exceed the attained lower bound (then no valid alpha exists),
+  undecided in between;
+* (a') T - blkdiag(d tau_g/dq(q), 0) > 0 on the box, certified or refuted with a witness;
+* (b)  sym(R) > 0 (equivalently gamma_0 > 0; gamma > 0 in single support), certified exactly;
+* the theorem's verdict: "certified" when (b) and (a) or (a') hold, else "not certified" with
+  the reasons.
+
+Plus the equilibrium residual of (17)/(29) at the nominal postures, the numerical confirmation
+by simulation (:mod:`hybridwalk.regulation`), and the reading of the paper's Table II. Wall
+times are not part of the certificate (so regenerating it gives the same file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from . import __version__, bounds
+from .gains import Gains
+from .model import Model
+from .regulation import ClosedLoop, equilibrium, simulate_regulation
+from .stability import (dissipation_matrix, stiffness_matrix, theorem_margins, uniform_K1_for_lambda)
+from .symbolic import Derivation
+from .tuning import nominal_postures
+
+__all__ = ["CertifyOptions", "TABLE_II", "certify_modes", "BOXES"]
+
+BOXES = ("torus", "limits")
+REGION = {"torus": "global (the torus [-pi, pi]^n, the paper's statement)",
+          "limits": "regional (the joint-limit box: valid on the largest sublevel set of V (22) inside it)"}
+
+#: The paper's Table II (DESIGN §4).
+TABLE_II = {
+    "ds": {"alpha": 68.0360, "lambda_min_T": 128.400, "lambda_min_gamma": 1.0540},
+    "ss": {"alpha": 51.2735, "lambda_min_T": 74.6880, "lambda_min_gamma": 0.5931},
+}
+
+
+@dataclass(frozen=True)
+class CertifyOptions:
+    """Tolerances and budgets; all written into certificate.json beside the numbers."""
+
+    tol: float = 1e-3
+    eig_tol: float = 1e-2  # (a') only needs lower >= 0; its margin is bracketed to 1 %
+    max_boxes: int = 200_000
+    max_seconds: float = 1e9  # no wall-clock budget by default: results stay deterministic
+    seed: int = 0
+    regulation_runs: int = 20
+    regulation_duration: float = 6.0
+    regulation_tolerance: float = 1e-3
+
+
+def _arr(x) -> Any:
+    return np.asarray(x, dtype=float).tolist()
+
+
+def _alpha_record(r: bounds.AlphaBound, history: list[list[float]]) -> dict[str, Any]:
+    return {"lower": r.lower, "upper": r.upper, "witness": _arr(r.witness), "method": r.method,
+            "tol": r.tol, "gap": r.gap, "status": r.status, "message": r.message,
+            "boxes_processed": r.boxes_processed, "box_bounds": _arr(r.box_bounds), "history": history}
+
+
+def _eig_record(r: bounds.EigenCertificate) -> dict[str, Any]:
+    return {"c": r.c, "lower": r.lower, "upper": r.upper, "margin": r.margin, "witness": _arr(r.witness),
+            "method": r.method, "status": r.status, "message": r.message, "boxes_processed": r.boxes_processed}
+
+
+def _condition_a(lam_T: float, alpha: bounds.AlphaBound) -> dict[str, Any]:
+    if lam_T > alpha.upper:
+        verdict, why = "holds", f"lambda_min(T) = {lam_T:.6g} > alpha_upper = {alpha.upper:.6g}"
+    elif lam_T <= alpha.lower:
+        verdict, why = "fails", (f"lambda_min(T) = {lam_T:.6g} <= ||d tau_g/dq(witness)|| = {alpha.lower:.6g}: "
+                                 "no valid alpha exists")
+    else:
+        verdict, why = "undecided", f"alpha_lower = {alpha.lower:.6g} < lambda_min(T) = {lam_T:.6g} <= alpha_upper"
+    return {"verdict": verdict, "margin": lam_T - alpha.upper, "relative_margin": lam_T / alpha.upper - 1,
+            "reason": why}
+
+
+def _theorem(a: dict, a_prime: dict, b_holds: bool, lam_R: float) -> dict[str, Any]:
+    reasons = []
+    if not b_holds:
+        reasons.append(f"(b) fails: lambda_min(sym R) = {lam_R:.6g} <= 0")
+    if a["verdict"] != "holds":
+        reasons.append(f"(a) {a['verdict']}: {a['reason']}")
+    if a_prime["status"] != "certified":
+        reasons.append(f"(a') {a_prime['status']}: {a_prime['message']}")
+    if b_holds and (a["verdict"] == "holds" or a_prime["status"] == "certified"):
+        via = "(a) and (b)" if a["verdict"] == "holds" else "(a') and (b); (a) alone does not hold"
+        return {"verdict": "certified", "via": via, "reasons": reasons}
+    return {"verdict": "not certified", "via": None, "reasons": reasons}
+
+
+def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
+                  gains: Gains, options: CertifyOptions = CertifyOptions(),
+                  progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
+                  ) -> dict[str, Any]:
+    """The ``modes`` and ``paper`` sections of certificate.json (see the JSON Schema)."""
+    modes: dict[str, Any] = {}
+    alphas: dict[tuple[str, str], bounds.AlphaBound] = {}
+    for mode in model.modes:
+        d = derivations[mode.name]
+        g = gains.mode(mode.name)
+        T = stiffness_matrix(mode, g.K1)
+        R = dissipation_matrix(mode, g.K2, g.K3)
+        margins = theorem_margins(mode, g.K1, g.K2, g.K3)
+        b_holds = margins.lambda_min_sym_R > 0
+        per_box = {}
+        for box in BOXES:
+            history: list[list[float]] = []
+            user_cb = progress(f"alpha {mode.name} {box}") if progress else None
+
+            def cb(n, lo, up, _h=history, _u=user_cb):
+                _h.append([int(n), float(lo), float(up)])
+                if _u:
+                    _u(n, lo, up)
+
+            alpha = bounds.alpha_bound(d, box, tol=options.tol, max_boxes=options.max_boxes,
+                                       max_seconds=options.max_seconds, seed=options.seed, progress=cb)
+            alphas[(mode.name, box)] = alpha
+            if not history or history[-1] != [alpha.boxes_processed, alpha.lower, alpha.upper]:
+                history.append([int(alpha.boxes_processed), float(alpha.lower), float(alpha.upper)])
+            user_cb = progress(f"(a') {mode.name} {box}") if progress else None
+            a_prime = bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol,
+                                                    max_boxes=options.max_boxes, max_seconds=options.max_seconds,
+                                                    seed=options.seed, progress=user_cb)
+            a = _condition_a(margins.lambda_min_T, alpha)
+            ap = _eig_record(a_prime)
+            per_box[box] = {"region": REGION[box], "alpha": _alpha_record(alpha, history),
+                            "condition_a": a, "condition_a_prime": ap,
+                            "theorem": _theorem(a, ap, b_holds, margins.lambda_min_sym_R)}
+        postures = nominal_postures(model, mode.name)
+        loop = loops[mode.name]
+        residuals = []
+        for q in postures:
+            x = equilibrium(loop, q)
+            xdot = np.asarray(loop.rhs(x, q, g.K1, g.K2, g.K3)).ravel()
+            residuals.append({"q_d": _arr(q), "theta_d": _arr(x[mode.n_joints:mode.n_joints + mode.n_drives]),
+                              "residual": float(np.abs(xdot).max())})
+        reg = simulate_regulation(loop, g, postures[1], runs=options.regulation_runs,
+                                  duration=options.regulation_duration, tolerance=options.regulation_tolerance,
+                                  seed=options.seed)
+        step = max(1, len(reg.t) // 60)
+        modes[mode.name] = {
+            "n_joints": mode.n_joints, "n_drives": mode.n_drives, "joints": list(mode.joint_names),
+            "mirror_of": mode.mirror_of,
+            "gains": {"K1": _arr(g.K1), "K2": _arr(g.K2), "K3": _arr(g.K3)},
+            "matrices": {"S": _arr(mode.S), "T": _arr(T), "R": _arr(R)},
+            "margins": {
+                "lambda_min_T": {"value": margins.lambda_min_T, "method": "exact rational LDL^T of T - c I"},
+                "lambda_min_sym_R": {"value": margins.lambda_min_sym_R, "method": "exact rational LDL^T"},
+                "gamma": None if margins.gamma is None else {
+                    "values": _arr(margins.gamma), "lambda_min": margins.lambda_min_gamma,
+                    "form": "paper (15): N (D + V K2) - (V K3)^2 / 4"},
+                "gamma_0": {"values": _arr(margins.gamma_0), "lambda_min": margins.lambda_min_gamma_0,
+                            "form": "exact Schur complement: N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S"},
+                "condition_b": "holds" if b_holds else "fails",
+            },
+            "boxes": per_box,
+            "equilibrium": residuals,
+            "regulation": {
+                "q_d": _arr(reg.q_d), "runs": int(len(reg.final_error)), "duration": float(reg.t[-1]),
+                "tolerance": reg.tolerance, "converged": reg.converged,
+                "initial_error_max": float(reg.initial_error.max()), "final_error_max": float(reg.final_error.max()),
+                "t": _arr(reg.t[::step]), "error_norm": _arr(reg.error_norm[:, ::step]),
+            },
+        }
+    return {"modes": modes, "paper": _paper_reading(model, gains, alphas, derivations, options)}
+
+
+def _paper_reading(model: Model, gains: Gains, alphas, derivations, options: CertifyOptions) -> dict[str, Any]:
+    """Table II beside ours, and the uniform K1 the paper's lambda_min(T) values imply."""
+    out: dict[str, Any] = {"table_ii": TABLE_II, "recovered": {}}
+    for mode in model.modes:
+        if mode.mirror_of is not None:
+            continue
+        key = "ds" if mode.S.shape[0] != mode.S.shape[1] else "ss"
+        if key in out["recovered"]:
+            continue
+        lam = TABLE_II[key]["lambda_min_T"]
+        K1 = uniform_K1_for_lambda(mode, lam)
+        T = stiffness_matrix(mode, np.full(mode.n_drives, K1))
+        ours = {box: alphas[(mode.name, box)] for box in BOXES}
+        a_prime = bounds.certify_min_eigenvalue(derivations[mode.name], T, c=0.0, box="limits", tol=options.eig_tol,
+                                                max_boxes=options.max_boxes, max_seconds=options.max_seconds,
+                                                seed=options.seed)
+        out["recovered"][key] = {
+            "mode": mode.name, "lambda_min_T_table_ii": lam, "uniform_K1": K1,
+            "method": "brentq on lambda_min(T(K1 * ones)) = Table II value",
+            "condition_a": {box: _condition_a(lam, r) for box, r in ours.items()},
+            "condition_a_prime_limits": _eig_record(a_prime),
+        }
+    return out
+
+
+def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> dict[str, Any]:
+    import casadi
+    import cvxpy
+    import scipy
+    import sympy
+
+    return {
+        "format": "hybridwalk-certificate", "format_version": 1,
+        "model": {"name": model.name, "digest": model.digest, "description": model.description},
+        "gains_source": gains.source,
+        "versions": {"hybridwalk": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+                     "sympy": sympy.__version__, "casadi": casadi.__version__, "cvxpy": cvxpy.__version__},
+        "options": {"tol": options.tol, "eig_tol": options.eig_tol, "max_boxes": options.max_boxes, "seed": options.seed,
+                    "regulation_runs": options.regulation_runs, "regulation_duration": options.regulation_duration,
+                    "regulation_tolerance": options.regulation_tolerance},
+        "assumptions": [
+            "Gains are diagonal; desired gravity compensation q* = q_d (Theorems 1 and 2).",
+            "DS model: both legs move together (left and right joint angles equal), as in the paper.",
+            "lambda_min values are certified lower bounds (exact rational LDL^T); alpha upper bounds are "
+            "rigorous (outward-rounded interval branch and bound).",
+        ],
+    }
+
+
+def prepare(model: Model) -> tuple[dict[str, Derivation], dict[str, ClosedLoop]]:
+    """Derivations and closed loops of every mode, from in-memory generated CasADi functions
+    (the same code that writes derivations/, so any model file works without a derive step)."""
+    from .codegen import mode_functions
+    from .regulation import closed_loop
+    from .symbolic import derive_all
+
+    derivations = derive_all(model)
+    loops = {name: closed_loop(d.mode, mode_functions(d)) for name, d in derivations.items()}
+    return derivations, loops
+
+
+def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
+                      progress=None) -> dict[str, Any]:
+    """The whole certificate.json content (deterministic for a given model, gains and options)."""
+    derivations, loops = prepare(model)
+    return certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
+                                                                      progress)

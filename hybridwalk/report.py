@@ -1,0 +1,278 @@
+"""certificate.json -> report.md, report.html and PNG figures (``hybridwalk report``).
+
+The report is rendered from the certificate file alone (never from live objects), so anyone can
+rebuild it. Both documents come from one list of blocks (headings, paragraphs, tables, figures);
+figures are matplotlib PNGs written with fixed size, dpi and no timestamp, so regenerating gives
+identical files.
+"""
+
+from __future__ import annotations
+
+import html
+import io
+from dataclasses import dataclass
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["render_report"]
+
+_PNG = {"format": "png", "dpi": 110, "metadata": {"Software": None}}
+
+
+@dataclass(frozen=True)
+class _Block:
+    kind: str  # "h1", "h2", "h3", "p", "table", "figure", "code"
+    content: Any
+
+
+def _fmt(x: Any, digits: int = 6) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _a_prime_text(r: dict) -> str:
+    if r["status"] == "refuted":
+        return f"refuted: lambda_min = {_fmt(r['upper'])} < 0 at the witness"
+    return f"{r['status']}: lambda_min >= {_fmt(r['lower'])}"
+
+
+def _save(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, **_PNG)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _figure_alpha(cert: dict) -> bytes:
+    modes = cert["modes"]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=False)
+    for ax, box in zip(axes, ("torus", "limits")):
+        for name, m in modes.items():
+            h = np.array(m["boxes"][box]["alpha"]["history"], dtype=float).reshape(-1, 3)
+            if len(h) == 0:
+                continue
+            line, = ax.plot(np.maximum(h[:, 0], 1), h[:, 2], "-", marker="o", ms=3, label=f"{name} upper")
+            ax.plot(np.maximum(h[:, 0], 1), h[:, 1], "--", marker="x", ms=3, color=line.get_color(), label=f"{name} lower")
+        ax.set_xscale("log")
+        ax.set_xlabel("boxes processed")
+        ax.set_ylabel("alpha bound (Nm/rad)")
+        ax.set_title(f"alpha on the {box} box: branch and bound")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return _save(fig)
+
+
+def _figure_margins(cert: dict) -> bytes:
+    modes = cert["modes"]
+    names = list(modes)
+    x = np.arange(len(names))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax = axes[0]
+    lam = [modes[n]["margins"]["lambda_min_T"]["value"] for n in names]
+    ax.bar(x - 0.25, lam, 0.25, label="lambda_min(T)")
+    ax.bar(x, [modes[n]["boxes"]["torus"]["alpha"]["upper"] for n in names], 0.25, label="alpha (torus)")
+    ax.bar(x + 0.25, [modes[n]["boxes"]["limits"]["alpha"]["upper"] for n in names], 0.25, label="alpha (limits)")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("Nm/rad")
+    ax.set_title("condition (a): lambda_min(T) > alpha")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax = axes[1]
+    ax.bar(x - 0.2, [modes[n]["boxes"]["torus"]["condition_a_prime"]["lower"] for n in names], 0.4,
+           label="min lambda_min(T - blkdiag(H, 0)), torus")
+    ax.bar(x + 0.2, [modes[n]["boxes"]["limits"]["condition_a_prime"]["lower"] for n in names], 0.4,
+           label="same, joint box")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, names)
+    ax.set_ylabel("certified lower bound (Nm/rad)")
+    ax.set_title("condition (a'): T - blkdiag(d tau_g/dq, 0) > 0")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig)
+
+
+def _figure_regulation(cert: dict) -> bytes:
+    modes = cert["modes"]
+    fig, axes = plt.subplots(1, len(modes), figsize=(3.4 * len(modes), 3.2), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, (name, m) in zip(axes, modes.items()):
+        reg = m["regulation"]
+        t = np.array(reg["t"])
+        for e in reg["error_norm"]:
+            ax.semilogy(t, np.maximum(e, 1e-16), lw=0.8)
+        ax.axhline(reg["tolerance"], color="k", ls=":", lw=0.8)
+        ax.set_title(f"{name}: {reg['runs']} runs")
+        ax.set_xlabel("t (s)")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("||x(t) - x_eq||")
+    fig.tight_layout()
+    return _save(fig)
+
+
+def _blocks(cert: dict) -> tuple[list[_Block], dict[str, bytes]]:
+    model = cert["model"]
+    modes = cert["modes"]
+    figs = {"alpha_bounds.png": _figure_alpha(cert), "margins.png": _figure_margins(cert),
+            "regulation.png": _figure_regulation(cert)}
+    b: list[_Block] = [
+        _Block("h1", f"Certificate report: {model['name']}"),
+        _Block("p", f"Model digest `{model['digest']}`; gains from `{cert['gains_source']}`; "
+                    f"hybridwalk {cert['versions']['hybridwalk']}. Rendered from `certificate.json` by "
+                    "`hybridwalk report`; every number below is in that file with its method."),
+        _Block("h2", "Verdicts"),
+        _Block("p", "Theorems 1 and 2 of the paper: the equilibrium (q_d, theta_d, 0, 0) under desired gravity "
+                    "compensation is unique and asymptotically stable if (a) lambda_min(T) > alpha and (b) the "
+                    "symmetric part of the dissipation matrix R is positive definite; (a') T - blkdiag(d tau_g/dq(q), 0) "
+                    "> 0 for all q is weaker than (a) and enough for the same proof. On the torus the result is "
+                    "global (the paper's claim); on the joint box it is regional."),
+    ]
+    rows = [["mode", "box", "alpha lower", "alpha upper", "gap", "lambda_min(T)", "(a)", "(a') min eig",
+             "(b) lambda_min(sym R)", "verdict"]]
+    for name, m in modes.items():
+        for box, r in m["boxes"].items():
+            al = r["alpha"]
+            rows.append([name, box, _fmt(al["lower"]), _fmt(al["upper"]), _fmt(al["gap"], 3),
+                         _fmt(m["margins"]["lambda_min_T"]["value"]), r["condition_a"]["verdict"],
+                         _a_prime_text(r["condition_a_prime"]),
+                         _fmt(m["margins"]["lambda_min_sym_R"]["value"]),
+                         r["theorem"]["verdict"] + (f" via {r['theorem']['via']}" if r["theorem"]["via"] else "")])
+    b.append(_Block("table", rows))
+    for name, m in modes.items():
+        for box, r in m["boxes"].items():
+            for why in r["theorem"]["reasons"]:
+                b.append(_Block("p", f"{name} / {box}: {why}"))
+    b += [_Block("h2", "How to read the figures"),
+          _Block("p", "alpha_bounds.png: the branch-and-bound upper bound (solid) falls onto the sampled lower bound "
+                      "(dashed, attained at the witness configuration) as boxes are split; the run stops at "
+                      "upper/lower <= 1 + tol. margins.png: left, lambda_min(T) against the certified alpha of each "
+                      "box (condition (a) needs the first bar above the others); right, the certified smallest "
+                      "eigenvalue of T - blkdiag(d tau_g/dq(q), 0) over each box (condition (a') needs it above 0). "
+                      "regulation.png: the distance to the equilibrium of closed-loop simulations from random "
+                      "initial states (numerical confirmation, independent of the proofs)."),
+          _Block("figure", ("alpha_bounds.png", "alpha: certified upper and sampled lower bounds")),
+          _Block("figure", ("margins.png", "Eigenvalue margins per mode")),
+          _Block("figure", ("regulation.png", "Convergence to (q_d, theta_d) from random initial states"))]
+
+    b.append(_Block("h2", "Beside the paper's Table II"))
+    paper = cert["paper"]
+    t2 = paper["table_ii"]
+    rows = [["quantity", "paper", "ours", "how ours was computed"]]
+    for name, m in modes.items():
+        if m["mirror_of"]:
+            continue
+        key = "ds" if m["n_joints"] != m["n_drives"] else "ss"
+        ref = t2[key]
+        label = "DS" if key == "ds" else "LSS, RSS"
+        rows.append([f"alpha, {label}", _fmt(ref["alpha"]),
+                     f"{_fmt(m['boxes']['torus']['alpha']['upper'])} (torus), "
+                     f"{_fmt(m['boxes']['limits']['alpha']['upper'])} (joint box)",
+                     "certified upper bound, interval branch and bound"])
+        rows.append([f"lambda_min(T), {label}", _fmt(ref["lambda_min_T"]), _fmt(m["margins"]["lambda_min_T"]["value"]),
+                     "our gains; certified by exact rational LDL^T"])
+        if key == "ss":
+            g = m["margins"]["gamma"]
+            rows.append([f"lambda_min(gamma) (15), {label}", _fmt(ref["lambda_min_gamma"]), _fmt(g["lambda_min"]),
+                         g["form"]])
+        g0 = m["margins"]["gamma_0"]
+        rows.append([f"lambda_min(gamma_0), {label}", _fmt(ref["lambda_min_gamma"]) if key == "ds" else "–",
+                     _fmt(g0["lambda_min"]), g0["form"]])
+    b.append(_Block("table", rows))
+    b.append(_Block("p", "The paper's gamma_0 (16) multiplies the j x j matrix N0 by the n x n matrix D + V K2 and is "
+                         "not defined for double support (j = 3, n = 6). Condition (b) is exactly the positive "
+                         "definiteness of the Schur complement gamma_0 = N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S; in "
+                         "single support the paper's gamma (15) equals gamma_0 (D + V K2) per joint, with the same "
+                         "sign, so both are reported there. The paper gives neither its parameters nor its gains: "
+                         "equality with Table II is not expected."))
+    rows = [["Table II entry", "uniform K1 it implies (V/rad)", "(a) on the torus", "(a) on the joint box",
+             "(a') on the joint box"]]
+    for key, r in paper["recovered"].items():
+        rows.append([f"lambda_min(T) = {_fmt(r['lambda_min_T_table_ii'])} ({r['mode']})", _fmt(r["uniform_K1"]),
+                     r["condition_a"]["torus"]["verdict"], r["condition_a"]["limits"]["verdict"],
+                     _a_prime_text(r["condition_a_prime_limits"])])
+    b.append(_Block("h3", "The gains behind Table II"))
+    b.append(_Block("p", "Assuming uniform gains per mode, the K1 that gives the paper's lambda_min(T) on our model "
+                         "(a check that our T matrices are the paper's: T depends only on P, V and K1), and whether "
+                         "the paper's own conditions then hold with our certified alpha:"))
+    b.append(_Block("table", rows))
+    for key, r in paper["recovered"].items():
+        for box in ("torus", "limits"):
+            b.append(_Block("p", f"{r['mode']} with the Table II gain, {box}: {r['condition_a'][box]['reason']}"))
+
+    b.append(_Block("h2", "Gains and matrices"))
+    for name, m in modes.items():
+        g = m["gains"]
+        b.append(_Block("p", f"{name}: K1 = {_fmt(g['K1'][0])}, K2 = {_fmt(g['K2'][0])}, K3 = {_fmt(g['K3'][0])} "
+                             f"(V/rad, V s/rad; uniform over the {m['n_drives']} drives"
+                             + (f"; mirror of {m['mirror_of']}" if m["mirror_of"] else "") + ")."
+                             f" Equilibrium residual of (17)/(29) at the nominal postures: "
+                             f"max |xdot| = {_fmt(max(e['residual'] for e in m['equilibrium']), 3)}. Regulation: "
+                             f"{m['regulation']['runs']} runs, final error <= {_fmt(m['regulation']['final_error_max'], 3)} "
+                             f"(tolerance {m['regulation']['tolerance']}): "
+                             + ("converged" if m["regulation"]["converged"] else "NOT converged") + "."))
+    b.append(_Block("p", "T, R and S of every mode are in certificate.json (`modes.<mode>.matrices`), so the "
+                         "eigenvalue conditions can be re-checked with numpy alone."))
+    b.append(_Block("h2", "Assumptions"))
+    for a in cert["assumptions"]:
+        b.append(_Block("p", a))
+    return b, figs
+
+
+def _markdown(blocks: list[_Block]) -> str:
+    out = []
+    for blk in blocks:
+        if blk.kind in ("h1", "h2", "h3"):
+            out.append("#" * int(blk.kind[1]) + " " + blk.content)
+        elif blk.kind == "p":
+            out.append(blk.content)
+        elif blk.kind == "table":
+            head, *rows = blk.content
+            out.append("| " + " | ".join(head) + " |")
+            out.append("|" + "---|" * len(head))
+            out += ["| " + " | ".join(r) + " |" for r in rows]
+        elif blk.kind == "figure":
+            path, caption = blk.content
+            out.append(f"![{caption}]({path})")
+        out.append("")
+    return "\n".join(out)
+
+
+def _html(blocks: list[_Block], title: str) -> str:
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">', f"<title>{html.escape(title)}</title>",
+           "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}"
+           "table{border-collapse:collapse;font-size:0.9em}td,th{border:1px solid #bbb;padding:3px 7px}"
+           "th{background:#eee}img{max-width:100%}</style></head><body>"]
+    for blk in blocks:
+        if blk.kind in ("h1", "h2", "h3"):
+            out.append(f"<{blk.kind}>{html.escape(blk.content)}</{blk.kind}>")
+        elif blk.kind == "p":
+            out.append(f"<p>{html.escape(blk.content).replace('`', '')}</p>")
+        elif blk.kind == "table":
+            head, *rows = blk.content
+            out.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>")
+            out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows]
+            out.append("</table>")
+        elif blk.kind == "figure":
+            path, caption = blk.content
+            out.append(f'<figure><img src="{html.escape(path)}" alt="{html.escape(caption)}">'
+                       f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def render_report(cert: dict) -> dict[str, bytes]:
+    """report.md, report.html and the figures, as file name -> bytes."""
+    blocks, figs = _blocks(cert)
+    files = dict(figs)
+    files["report.md"] = _markdown(blocks).encode()
+    files["report.html"] = _html(blocks, f"hybridwalk certificate: {cert['model']['name']}").encode()
+    return files
