@@ -62,6 +62,43 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bound(args: argparse.Namespace) -> int:
+    import json
+
+    from tqdm import tqdm
+
+    from .bounds import alpha_bound
+    from .symbolic import derive, derive_all
+
+    model = load_model(args.model)
+    if args.mode == "all":
+        derivations = derive_all(model)
+    else:
+        model.mode(args.mode)                              # a one-line error for an unknown mode
+        derivations = {args.mode: derive(model, args.mode)}
+    results = []
+    for name, d in derivations.items():
+        with tqdm(desc=f"alpha {name} {args.box}", unit=" boxes", delay=1.0, file=sys.stderr, leave=False) as bar:
+            def progress(boxes: int, lower: float, upper: float, bar=bar) -> None:
+                bar.update(boxes - bar.n)
+                bar.set_postfix_str(f"upper/lower-1 = {upper / lower - 1:.2e}", refresh=False)
+
+            results.append(alpha_bound(d, args.box, tol=args.tol, max_boxes=args.max_boxes,
+                                       max_seconds=args.max_seconds, progress=progress))
+    if args.json:
+        print(json.dumps([r.to_dict() for r in results], indent=2))
+    else:
+        print(f"alpha = sup ||d tau_g/dq||_2 for model {model.name}, box {args.box}, tol {args.tol:g}")
+        print(f"{'mode':<6}{'lower':>14}{'upper':>14}{'upper/lower-1':>15}{'boxes':>9}{'seconds':>9}  status")
+        for r in results:
+            print(f"{r.mode:<6}{r.lower:>14.6f}{r.upper:>14.6f}{r.gap:>15.2e}{r.boxes_processed:>9d}"
+                  f"{r.seconds:>9.2f}  {r.status}")
+        print(f"upper: {results[0].method} (rigorous); lower: attained at the witness (rad):")
+        for r in results:
+            print(f"  {r.mode:<6}[{', '.join(f'{v:.4f}' for v in r.witness)}]")
+    return 0 if all(r.status == "converged" for r in results) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hybridwalk", description="Symbolic derivation and certificates for switched "
                      "walking controllers of compliant bipeds.")
@@ -78,6 +115,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", required=True, help="mode name (coman: ds, lss, rss)")
     p.add_argument("-o", "--output", required=True, help="URDF file to write")
     p.set_defaults(func=cmd_export_urdf)
+
+    from .bounds import DEFAULTS
+    p = sub.add_parser("bound", help="certify alpha >= ||d tau_g/dq||_2 over a box (exit 1 if a budget runs out)")
+    _model_arg(p)
+    p.add_argument("--mode", default="all", help="mode name (coman: ds, lss, rss) or all (default)")
+    p.add_argument("--box", default="limits", choices=["limits", "torus"],
+                   help="joint-limit box or the whole torus [-pi, pi]^n (default: limits)")
+    p.add_argument("--tol", type=float, default=DEFAULTS["tol"], help="target upper/lower - 1 (default: %(default)g)")
+    p.add_argument("--max-boxes", type=int, default=DEFAULTS["max_boxes"], help="branch-and-bound budget (default: %(default)d)")
+    p.add_argument("--max-seconds", type=float, default=DEFAULTS["max_seconds"], help="time budget per mode (default: %(default)g)")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.set_defaults(func=cmd_bound)
     return parser
 
 
