@@ -145,7 +145,8 @@ class Interval:
 
     def __mul__(self, other) -> "Interval":
         o = _as_interval(other)
-        p = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
+        with np.errstate(over="ignore"):
+            p = (self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi)
         lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
         hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
         return Interval(down(lo), up(hi))
@@ -156,7 +157,8 @@ class Interval:
         o = _as_interval(other)
         if np.any((o.lo <= 0.0) & (o.hi >= 0.0)):
             raise ZeroDivisionError("interval division by an interval that contains 0")
-        p = (self.lo / o.lo, self.lo / o.hi, self.hi / o.lo, self.hi / o.hi)
+        with np.errstate(over="ignore"):          # an infinite end still encloses
+            p = (self.lo / o.lo, self.lo / o.hi, self.hi / o.lo, self.hi / o.hi)
         lo = np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
         hi = np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
         return Interval(down(lo), up(hi))
