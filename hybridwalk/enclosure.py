@@ -192,6 +192,11 @@ class ChainHessian:
         r = up(up((3 * (self.n + 1) * _U) * np.abs(w).sum(axis=-1)) * (1.0 + 4 * self.n * _U))
         return S[..., self._idx], r
 
+    def interval_hessians(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
+        """Entrywise enclosure of d tau_g/dq over each box (B, n, n)."""
+        S = _suffix_sums(self.w_box(lo, hi))
+        return Interval(S.lo[..., self._idx], S.hi[..., self._idx])
+
     def norm_upper(self, lo, hi, state=None):
         w = self.w_box(lo, hi)
         n = self.n
