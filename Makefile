@@ -22,7 +22,11 @@ test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check
 	$(BIN)/python -m pytest
 
-bench: $(VENV)/.installed
+$(VENV)/.installed-bench: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	touch $@
+
+bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_derive.py
 	$(BIN)/python benchmarks/bench_codegen.py
 
