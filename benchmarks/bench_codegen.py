@@ -354,26 +354,30 @@ def main(argv: list[str] | None = None) -> int:
     print()
 
     ref_times, ref_name = (cpp_times, "Pinocchio C++") if cpp_times is not None else (py_times, "Pinocchio Python")
-    head = f"{'function':<12} {'generated C':>12} {ref_name:>15} {'ratio':>7}   {'Pinocchio Python':>16}  Pinocchio call"
+    both = cpp_times is not None
+    head = (f"{'function':<12} {'generated C':>12} {ref_name:>16} {'ratio':>7}   "
+            f"{'Pinocchio Python' if both else '':>16}  Pinocchio call")
     print(head)
     print("-" * len(head))
     ratios = {}
     for f in FUNCTIONS:
         ours, theirs = gen_times[f"{args.mode}_{f}"], ref_times[PINOCCHIO[f]]
         ratios[f] = ours / theirs
-        print(f"{f:<12} {ours:>9.1f} ns {theirs:>12.1f} ns {ratios[f]:>6.3f}x   "
-              f"{py_times[PINOCCHIO[f]]:>13.1f} ns  {PINOCCHIO[f]}")
+        python = f"{py_times[PINOCCHIO[f]]:>13.1f} ns" if both else f"{'':>16}"
+        print(f"{f:<12} {ours:>9.1f} ns {theirs:>13.1f} ns {ratios[f]:>6.3f}x   {python}  {PINOCCHIO[f]}")
     print()
     n = mode.n_joints
     print(f"context: {n} libm sincos calls at the link angles q_1 + ... + q_m take "
           f"{gen_times[f'sincos_x{n}']:.1f} ns: the transcendental work of any exact tau_g of {n} links")
     print(f"context: Python call overhead: empty Python call {py_times['empty Python call']:.1f} ns, "
           f"trivial Pinocchio binding call (read model.nq) {py_times['trivial binding call (read model.nq)']:.1f} ns")
-    if cpp_times is None:
-        print("note: the ratios are against Pinocchio's Python API, which includes the call overhead above")
     for f in ("tau_g", "dtau_g_dq"):
-        verdict = "met" if ratios[f] <= TARGET_RATIO else "NOT met"
-        print(f"target {f} <= {TARGET_RATIO:g}x {ref_name}: {ratios[f]:.3f}x, {verdict}")
+        if both:
+            verdict = "met" if ratios[f] <= TARGET_RATIO else "NOT met"
+            print(f"target {f} <= {TARGET_RATIO:g}x Pinocchio C++: {ratios[f]:.3f}x, {verdict}")
+        else:
+            print(f"target {f} <= {TARGET_RATIO:g}x Pinocchio C++: not measured (no C++ harness); against the "
+                  f"Python API, which includes the call overhead above, {ratios[f]:.3f}x")
     return 0
 
 

@@ -7,7 +7,7 @@ Each symbolic derivation runs in a fresh forked process with an empty sympy cach
 numerically against the other at a seeded random (q, dq): M(q) equal, and Kane's forcing
 (tau_g - C dq, no external load) equal to ours, so that equal work is compared.
 
-    python benchmarks/bench_derive.py [--links 12] [--quick | --kane-timeout SECONDS]
+    python benchmarks/bench_derive.py [--links 12] [--repeats 3] [--quick | --kane-timeout SECONDS]
 """
 
 from __future__ import annotations
@@ -107,9 +107,9 @@ def _kane_worker(mode: Mode, gravity: float, q: np.ndarray, dq: np.ndarray, out)
     sp.core.cache.clear_cache()
     t0 = time.perf_counter()
     M, forcing, qs, us = kane_derivation(mode, gravity)
-    seconds = time.perf_counter() - t0
+    out.send(time.perf_counter() - t0)  # first the time, so that a timeout bounds the derivation only
     values = {s: float(v) for s, v in zip(qs, q)} | {s: float(v) for s, v in zip(us, dq)}
-    out.send((seconds, _matrix_value(M, values), _matrix_value(forcing, values).ravel()))
+    out.send((_matrix_value(M, values), _matrix_value(forcing, values).ravel()))
 
 
 def _ours_worker(model: Model, mode_name: str, q: np.ndarray, dq: np.ndarray, out) -> None:
@@ -133,19 +133,23 @@ def _generate_worker(model: Model, out) -> None:
     out.send((time.perf_counter() - t0, len(artifacts.files)))
 
 
-def in_fresh_process(target: Callable, *args, timeout: float | None = None):
-    """Run target(*args, pipe) in a forked child; its result, or None after ``timeout`` seconds."""
+def in_fresh_process(target: Callable, *args, messages: int = 1, timeout: float | None = None):
+    """Run target(*args, pipe) in a forked child and return what it sends (a list if
+    ``messages`` > 1); None if the first message has not come after ``timeout`` seconds."""
     ctx = mp.get_context("fork")
     receive, send = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=target, args=(*args, send))
     proc.start()
     send.close()
     try:
-        if receive.poll(timeout):
-            return receive.recv()
-        return None
+        if not receive.poll(timeout):
+            return None
+        got = [receive.recv() for _ in range(messages)]
+        return got if messages > 1 else got[0]
+    except EOFError:
+        raise SystemExit(f"bench_derive: {target.__name__} died (exit code {proc.exitcode})") from None
     finally:
-        proc.join(0 if timeout is not None else None)
+        proc.join(1 if timeout is not None else None)
         if proc.is_alive():
             proc.kill()
             proc.join()
@@ -181,11 +185,11 @@ def compare_chain(label: str, model: Model, mode_name: str, rng: np.random.Gener
            "kane": None, "status": "skipped (--quick)"}
     if skip_kane:
         return row
-    result = in_fresh_process(_kane_worker, mode, model.gravity, q, dq, timeout=kane_timeout)
+    result = in_fresh_process(_kane_worker, mode, model.gravity, q, dq, messages=2, timeout=kane_timeout)
     if result is None:
         row.update(kane=kane_timeout, status=f"timed out after {kane_timeout:g} s")
         return row
-    kane_s, M_kane, f_kane = result
+    kane_s, (M_kane, f_kane) = result
     err_M = float(np.abs(M_ours - M_kane).max() / max(1.0, np.abs(M_kane).max()))
     err_f = float(np.abs(f_ours - f_kane).max() / max(1.0, np.abs(f_kane).max()))
     if not (err_M <= AGREE and err_f <= AGREE):
