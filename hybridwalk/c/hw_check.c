@@ -1,0 +1,77 @@
+/* hybridwalk: driver of the C controller step, for tests and benchmarks.
+ *
+ *   hw_check            read a configuration (hybridwalk.controller.c_config_text), then lines
+ *                       "t F_L F_R q_d[6] q[6] theta[6] dq[6] dtheta[6]" until EOF; print for each
+ *                       "mode u[6]" (%.17g). Initial mode DS entered at the first sample's t.
+ *   hw_check bench N    read the configuration and one sample line, time N control steps
+ *                       (the FSM held in its mode) and print nanoseconds per step.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "hw_controller.h"
+
+static int read_config(hw_config* c)
+{
+    memset(c, 0, sizeof *c);
+    if (scanf("%lf %lf %lf %lf %lf", &c->F_high, &c->F_low, &c->dwell, &c->filter_tau, &c->u_max) != 5) return 0;
+    for (int m = 0; m < HW_NMODES; ++m) {
+        int nq, nm;
+        if (scanf("%d %d", &nq, &nm) != 2 || nq < 1 || nq > HW_NPHYS || nm < 1 || nm > HW_NPHYS) return 0;
+        c->n_q[m] = nq; c->n_m[m] = nm;
+        for (int i = 0; i < nq * HW_NPHYS; ++i) if (scanf("%lf", &c->Eq_pinv[m][i]) != 1) return 0;
+        for (int i = 0; i < nm * HW_NPHYS; ++i) if (scanf("%lf", &c->Em_pinv[m][i]) != 1) return 0;
+        for (int i = 0; i < HW_NPHYS * nm; ++i) if (scanf("%lf", &c->Em[m][i]) != 1) return 0;
+        for (int i = 0; i < nm * HW_NPHYS; ++i) if (scanf("%lf", &c->R[m][i]) != 1) return 0;
+        for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K1[m][k]) != 1) return 0;
+        for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K2[m][k]) != 1) return 0;
+        for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K3[m][k]) != 1) return 0;
+    }
+    return 1;
+}
+
+static int read_sample(double* t, double* F, double v[5][HW_NPHYS])
+{
+    if (scanf("%lf %lf %lf", t, &F[0], &F[1]) != 3) return 0;
+    for (int a = 0; a < 5; ++a)
+        for (int i = 0; i < HW_NPHYS; ++i) if (scanf("%lf", &v[a][i]) != 1) return 0;
+    return 1;
+}
+
+int main(int argc, char** argv)
+{
+    hw_config c;
+    hw_fsm s;
+    double t, F[2], v[5][HW_NPHYS], u[HW_NPHYS];
+    int first = 1;
+    if (!read_config(&c)) { fprintf(stderr, "hw_check: bad configuration\n"); return 2; }
+    if (argc == 3 && strcmp(argv[1], "bench") == 0) {
+        long n = atol(argv[2]);
+        struct timespec a, b;
+        double sink = 0.0;
+        if (!read_sample(&t, F, v)) { fprintf(stderr, "hw_check: bad sample\n"); return 2; }
+        hw_fsm_init(&s, HW_DS, t);
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        for (long k = 0; k < n; ++k) {
+            v[0][k % HW_NPHYS] += 1e-9;           /* a new reference every step */
+            hw_control_step(&c, &s, t + 1e-3 * (double)k, F[0], F[1], v[0], v[1], v[2], v[3], v[4], u);
+            sink += u[k % HW_NPHYS];
+        }
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        printf("%.3f ns/step (%ld steps, checksum %.6g)\n",
+               ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / (double)n, n, sink);
+        return 0;
+    }
+    while (read_sample(&t, F, v)) {
+        if (first) { hw_fsm_init(&s, HW_DS, t); first = 0; }
+        if (hw_control_step(&c, &s, t, F[0], F[1], v[0], v[1], v[2], v[3], v[4], u) < 0) {
+            fprintf(stderr, "hw_check: evaluation failed\n");
+            return 1;
+        }
+        printf("%d", s.mode);
+        for (int i = 0; i < HW_NPHYS; ++i) printf(" %.17g", u[i]);
+        printf("\n");
+    }
+    return 0;
+}

@@ -1,0 +1,93 @@
+/* hybridwalk: one step of the switched walking controller (see hw_controller.h). */
+#include "hw_controller.h"
+
+#ifndef HW_MODEL_HEADER
+#define HW_MODEL_HEADER "hybridwalk_coman.h"
+#endif
+#include HW_MODEL_HEADER
+
+typedef int (*hw_law)(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+static const hw_law LAWS[HW_NMODES] = { ds_control, lss_control, rss_control };
+
+void hw_fsm_init(hw_fsm* s, int mode, double t0)
+{
+    s->mode = mode;
+    s->since = t0;
+    s->started = 0;
+    s->F_L = s->F_R = s->t = 0.0;
+}
+
+int hw_fsm_step(hw_fsm* s, const hw_config* c, double t, double F_L, double F_R)
+{
+    int next = s->mode;
+    if (c->filter_tau > 0 && s->started) {
+        double a = (t - s->t) / (c->filter_tau + (t - s->t));
+        F_L = s->F_L + a * (F_L - s->F_L);
+        F_R = s->F_R + a * (F_R - s->F_R);
+    }
+    s->F_L = F_L;
+    s->F_R = F_R;
+    s->t = t;
+    s->started = 1;
+    if (t - s->since < c->dwell) return 0;
+    switch (s->mode) {   /* the rows of hybridwalk.hybrid.TRANSITIONS, first match wins */
+    case HW_DS:
+        if (F_L > c->F_high && F_L >= F_R) next = HW_LSS;
+        else if (F_R > c->F_high && F_R > F_L) next = HW_RSS;
+        break;
+    case HW_LSS:
+        if (F_L < c->F_low && F_R > c->F_high) next = HW_RSS;
+        else if (F_L < c->F_low) next = HW_DS;
+        break;
+    case HW_RSS:
+        if (F_R < c->F_low && F_L > c->F_high) next = HW_LSS;
+        else if (F_R < c->F_low) next = HW_DS;
+        break;
+    }
+    if (next == s->mode) return 0;
+    s->mode = next;
+    s->since = t;
+    return 1;
+}
+
+static void hw_map(const double* A, int rows, const double* x, double* y)
+{
+    for (int i = 0; i < rows; ++i) {
+        double acc = 0.0;
+        for (int j = 0; j < HW_NPHYS; ++j) acc += A[i * HW_NPHYS + j] * x[j];
+        y[i] = acc;
+    }
+}
+
+int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double F_R,
+                    const double* q_d, const double* q, const double* theta,
+                    const double* dq, const double* dtheta, double* u)
+{
+    double qd_m[HW_NPHYS], q_m[HW_NPHYS], th_m[HW_NPHYS], dq_m[HW_NPHYS], dth_m[HW_NPHYS], u_m[HW_NPHYS];
+    const casadi_real* arg[8];
+    casadi_real* res[1];
+    int switched = hw_fsm_step(s, c, t, F_L, F_R);
+    int m = s->mode, nq = c->n_q[m], nm = c->n_m[m];
+    hw_map(c->Eq_pinv[m], nq, q_d, qd_m);
+    hw_map(c->Eq_pinv[m], nq, q, q_m);
+    hw_map(c->Eq_pinv[m], nq, dq, dq_m);
+    hw_map(c->Em_pinv[m], nm, theta, th_m);
+    hw_map(c->Em_pinv[m], nm, dtheta, dth_m);
+    arg[0] = qd_m; arg[1] = q_m; arg[2] = th_m; arg[3] = dq_m; arg[4] = dth_m;
+    arg[5] = c->K1[m]; arg[6] = c->K2[m]; arg[7] = c->K3[m];
+    res[0] = u_m;
+    if (LAWS[m](arg, res, 0, 0, 0)) return -1;
+    for (int k = 0; k < nm; ++k) {
+        double r = 0.0;
+        for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * q_d[j];
+        if (r != 0.0) u_m[k] += c->K1[m][k] * r;
+        if (u_m[k] > c->u_max) u_m[k] = c->u_max;
+        else if (u_m[k] < -c->u_max) u_m[k] = -c->u_max;
+    }
+    for (int i = 0; i < HW_NPHYS; ++i) {
+        double acc = 0.0;
+        for (int k = 0; k < nm; ++k) acc += c->Em[m][i * nm + k] * u_m[k];
+        u[i] = acc;
+    }
+    return switched;
+}

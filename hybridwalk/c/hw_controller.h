@@ -1,0 +1,51 @@
+/* hybridwalk: one step of the switched walking controller, in C (paper §III, Fig. 2 and 3).
+ *
+ * The same four steps as hybridwalk.controller.ControllerRuntime:
+ *   1. the foot-force FSM (hybridwalk.hybrid.fsm_step: first-order low-pass of the forces, then the
+ *      rows of TRANSITIONS with hysteresis F_high/F_low and a minimum dwell);
+ *   2. physical -> mode coordinates: q_mode = E^+ q_phys, theta_mode = E_m^+ theta_phys;
+ *   3. the generated <mode>_control function (PDD + desired gravity compensation, eqs. (7)/(8)
+ *      in single support, (11)/(12) in double support), with that mode's gains, plus K1 (R q_d)
+ *      (R = 0 except for the per-leg DS reference, see ControllerRuntime.reference_correction);
+ *   4. saturation at +-u_max and u_phys = E_m u_mode (physical motor order).
+ * Modes: HW_DS = 0, HW_LSS = 1, HW_RSS = 2 (the order of hybridwalk.hybrid.MODES).
+ * No allocation, no I/O; the generated functions need no work memory.
+ */
+#ifndef HW_CONTROLLER_H
+#define HW_CONTROLLER_H
+
+#define HW_NPHYS 6
+#define HW_NMODES 3
+enum { HW_DS = 0, HW_LSS = 1, HW_RSS = 2 };
+
+typedef struct {
+    int n_q[HW_NMODES];                          /* joints of each mode (3 or 6) */
+    int n_m[HW_NMODES];                          /* drives of each mode (6) */
+    double Eq_pinv[HW_NMODES][HW_NPHYS * HW_NPHYS];  /* E^+, n_q x 6, row-major */
+    double Em_pinv[HW_NMODES][HW_NPHYS * HW_NPHYS];  /* E_m^+, n_m x 6 */
+    double Em[HW_NMODES][HW_NPHYS * HW_NPHYS];       /* E_m, 6 x n_m */
+    double R[HW_NMODES][HW_NPHYS * HW_NPHYS];        /* n_m x 6: u += K1 (R q_d) (per-leg DS reference) */
+    double K1[HW_NMODES][HW_NPHYS], K2[HW_NMODES][HW_NPHYS], K3[HW_NMODES][HW_NPHYS];
+    double F_high, F_low, dwell, filter_tau, u_max;
+} hw_config;
+
+typedef struct {
+    int mode;            /* active mode */
+    double since;        /* time it was entered (s) */
+    int started;         /* 0 until the first sample (filter state unset) */
+    double F_L, F_R, t;  /* filtered forces at the last sample t */
+} hw_fsm;
+
+/* The FSM entering `mode` at time t0, no sample seen yet. */
+void hw_fsm_init(hw_fsm* s, int mode, double t0);
+
+/* One FSM sample; returns 1 if the mode changed. */
+int hw_fsm_step(hw_fsm* s, const hw_config* c, double t, double F_L, double F_R);
+
+/* One control step: FSM, then the voltages u[6] (V, physical motor order, saturated).
+ * All vectors are physical (6). Returns 1 if the FSM switched, -1 on an evaluation error. */
+int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double F_R,
+                    const double* q_d, const double* q, const double* theta,
+                    const double* dq, const double* dtheta, double* u);
+
+#endif
