@@ -122,8 +122,12 @@ class SimResult:
         return [(MODES[self.mode[a]], float(self.t[a]), float(self.t[b - 1] + dt)) for a, b in zip(starts, ends)]
 
 
-def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions = SimOptions()) -> SimResult:
-    """Run the switched closed loop along ``walk`` (its full duration, at its sample period)."""
+def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions = SimOptions(), *,
+             perturbation: np.ndarray | None = None) -> SimResult:
+    """Run the switched closed loop along ``walk`` (its full duration, at its sample period).
+
+    The robot starts in DS at the closed loop's equilibrium for q_d(0) (:meth:`Plant.equilibrium`),
+    plus ``perturbation`` (18: the DS model state [q; theta; q'; theta']) if given."""
     t_setup = time.perf_counter()
     model = artifacts.model
     dt = walk.options.dt
@@ -159,6 +163,8 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
     mode = "ds"
     feet = {"left": float(walk.ankle_left[0, 0]), "right": float(walk.ankle_right[0, 0])}  # welded ankles x
     dsbuf[:] = x_eq
+    if perturbation is not None:
+        dsbuf[:] += np.asarray(perturbation, dtype=float).reshape(nds)
     spanbuf[0] = feet["left"] - feet["right"]
     x0, zbuf[:] = plant.ds_physical(dsbuf, plant.legs_difference(walk.q[0]), spanbuf[0])
     xbuf[:] = x0

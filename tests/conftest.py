@@ -40,3 +40,46 @@ def box_sample(mode, rng, count):
     """Uniform samples from a mode's joint-limit box, shape (count, n)."""
     lim = mode.limits
     return rng.uniform(lim[:, 0], lim[:, 1], size=(count, len(lim)))
+
+
+# ------------------------------------------------------------------ closed loop (issue 5)
+
+
+def T_matrix(mode, K1):
+    """T_S / T_D of eqs. (9) and (13): [[S^T P S, -S^T P], [-P S, V K1 + P]] (S = I in SS)."""
+    P, V, S = np.diag(mode.P), np.diag(mode.V), mode.S
+    return np.block([[S.T @ P @ S, -S.T @ P], [-P @ S, V @ np.diag(K1) + P]])
+
+
+def stability_gains(model, lam_ss=150.0, lam_ds=400.0, K2=0.5, k3_fraction=0.5):
+    """Gains computed from the stability conditions, not typed in: K1 (equal over the drives) by
+    bisection so that lambda_min(T) equals the target (SS 150 > alpha_SS ~ 118, DS 400 > alpha_DS
+    ~ 65; the DS target is high so that the whole-body weight shift is tracked), K2 given, K3 a
+    fraction of the largest value condition (b) allows: N_i > 1/4 sum_k (V_k K3)^2 / (D_k + V_k K2)."""
+    from scipy.optimize import brentq
+
+    from hybridwalk.gains import gains_from_dict
+
+    modes = {}
+    for name, target in (("rss", lam_ss), ("ds", lam_ds)):
+        mode = model.mode(name)
+        m = mode.n_drives
+        k1 = brentq(lambda k: np.linalg.eigvalsh(T_matrix(mode, np.full(m, k))).min() - target, 1e-6, 1e4, xtol=1e-12)
+        K2v = np.full(m, K2)
+        per_drive = mode.V ** 2 / (mode.D + mode.V * K2v)
+        k3_limit = np.sqrt(4 * mode.N / (mode.S.T @ per_drive))       # per joint
+        modes[name] = {"K1": [k1] * m, "K2": K2v.tolist(), "K3": (k3_fraction * (mode.S @ k3_limit)).tolist()}
+    modes["lss"] = {"mirror_of": "rss"}
+    return gains_from_dict({"format": "hybridwalk-gains", "format_version": 1, "model": model.name, "modes": modes},
+                           model, label="stability_gains")
+
+
+@pytest.fixture(scope="session")
+def coman_artifacts(coman):
+    from hybridwalk.artifacts import open_artifacts
+    return open_artifacts(coman, ROOT / "derivations" / "coman")
+
+
+@pytest.fixture(scope="session")
+def walk_gains(coman):
+    return stability_gains(coman)
