@@ -202,5 +202,6 @@ def build_c_check(artifacts: Artifacts, out_dir: str | Path, *, cc: str = "gcc",
            str(src / "hw_controller.c"), str(src / "hw_check.c"), str(gen), "-lm", "-o", str(out)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
-        raise ArtifactError(f"compiling the C controller failed: {done.stderr.strip().splitlines()[-1:]}")
+        errors = [line for line in done.stderr.splitlines() if "error" in line] or done.stderr.splitlines()[-1:]
+        raise ArtifactError(f"compiling the C controller failed: {errors[0] if errors else done.returncode}")
     return out

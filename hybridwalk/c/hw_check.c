@@ -6,6 +6,7 @@
  *   hw_check bench N    read the configuration and one sample line, time N control steps
  *                       (the FSM held in its mode) and print nanoseconds per step.
  */
+#define _POSIX_C_SOURCE 199309L   /* clock_gettime under -std=c99 */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
