@@ -164,13 +164,17 @@ def fig_modes(result: SimResult, walk: Walk):
     ax1.legend(loc="upper right", fontsize=8)
     ax1.grid(alpha=0.3)
     ts = [s.t for s in result.switches]
-    ax2.stem(ts, [s.representation_jump for s in result.switches], linefmt="C1-", markerfmt="C1o", basefmt=" ",
-             label="not represented by the target model (rad)")
-    ax2.stem(ts, [s.physical_jump for s in result.switches], linefmt="C0-", markerfmt="C0s", basefmt=" ",
-             label="physical configuration jump (rad)")
+    if ts:
+        ax2.stem(ts, [s.representation_jump for s in result.switches], linefmt="C1-", markerfmt="C1o", basefmt=" ",
+                 label="not represented by the target model (rad)")
+        ax2.stem(ts, [s.physical_jump for s in result.switches], linefmt="C0-", markerfmt="C0s", basefmt=" ",
+                 label="physical configuration jump (rad)")
+        ax2.legend(loc="upper right", fontsize=8)
+    else:
+        ax2.text(0.5, 0.5, "no switch", transform=ax2.transAxes, ha="center")
+    ax2.set_xlim(result.t[0], result.t[-1])
     ax2.set_ylabel("reset jump (rad)")
     ax2.set_xlabel("t (s)")
-    ax2.legend(loc="upper right", fontsize=8)
     ax2.grid(alpha=0.3)
     fig.suptitle("Mode sequence (FSM on the simulated foot forces vs the plan) and reset jumps")
     return fig
