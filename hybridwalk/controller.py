@@ -82,7 +82,10 @@ class ControllerRuntime:
     """
 
     def __init__(self, artifacts: Artifacts, gains: Gains, fsm: FsmOptions, *, u_max: float = 100.0,
-                 initial_mode: str = "ds", t0: float = 0.0, ds_reference: str = "average"):
+                 initial_mode: str = "ds", t0: float = 0.0, ds_reference: str = "average",
+                 state_buffer: np.ndarray | None = None):
+        """``state_buffer``: optionally a contiguous float64 array [q; theta; dq; dtheta] (4 n)
+        that the runtime reads in place (``inputs[1..4]`` become views of it)."""
         model = artifacts.model
         check_walking_model(model)
         if gains.model != model.name:
@@ -97,7 +100,12 @@ class ControllerRuntime:
         self.model, self.gains, self.fsm, self.u_max = model, gains, fsm, float(u_max)
         self.state = FsmState(initial_mode, t0)
         n = len(model.physical_joints)
-        self.inputs = [np.zeros(n) for _ in range(5)]   # q_d, q, theta, dq, dtheta (physical)
+        if state_buffer is None:
+            state_buffer = np.zeros(4 * n)
+        if state_buffer.shape != (4 * n,) or state_buffer.dtype != np.float64 or not state_buffer.flags.c_contiguous:
+            raise OptionError(f"state_buffer must be a contiguous float64 array of {4 * n}")
+        # q_d, q, theta, dq, dtheta (physical)
+        self.inputs = [np.zeros(n)] + [state_buffer[i * n:(i + 1) * n] for i in range(4)]
         self._laws = {}
         for mode in MODES:
             self._laws[mode] = FunctionBuffer(self._physical_law(artifacts, mode), self.inputs)

@@ -29,7 +29,9 @@ configuration exactly.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -135,9 +137,9 @@ class FsmOptions:
         return cls(F_high=high * weight, F_low=low * weight, dwell=dwell, filter_tau=filter_tau)
 
 
-@dataclass(frozen=True)
-class FsmState:
-    """The active mode, the time it was entered, and the filtered forces at the last sample t."""
+class FsmState(NamedTuple):
+    """The active mode, the time it was entered, and the filtered forces at the last sample t.
+    (Immutable like the package's dataclasses; a NamedTuple because one is made every sample.)"""
 
     mode: str
     since: float
@@ -146,7 +148,12 @@ class FsmState:
     t: float = math.nan
 
 
-_ROWS = {m: tuple(r for r in TRANSITIONS if r.source == m) for m in MODES}
+# TRANSITIONS compiled for the runtime's inner loop: per source mode, (target, ((i, op, j), ...))
+# over the values (F_L, F_R, F_high, F_low); the table above stays the single definition.
+_INDEX = {"F_L": 0, "F_R": 1, "F_high": 2, "F_low": 3}
+_OPS = {">": operator.gt, "<": operator.lt, ">=": operator.ge}
+_ROWS = {m: tuple((r.target, tuple((_INDEX[a.force], _OPS[a.op], _INDEX[a.bound]) for a in r.guard))
+                  for r in TRANSITIONS if r.source == m) for m in MODES}
 
 
 def fsm_step(state: FsmState, F_L: float, F_R: float, t: float, options: FsmOptions) -> FsmState:
@@ -167,10 +174,13 @@ def fsm_step(state: FsmState, F_L: float, F_R: float, t: float, options: FsmOpti
         F_R = state.F_R + a * (F_R - state.F_R)
     mode, since = state.mode, state.since
     if t - since >= options.dwell:
-        values = {"F_L": F_L, "F_R": F_R, "F_high": options.F_high, "F_low": options.F_low}
-        for row in _ROWS[mode]:
-            if all(a.holds(values) for a in row.guard):
-                mode, since = row.target, t
+        v = (F_L, F_R, options.F_high, options.F_low)
+        for target, atoms in _ROWS[mode]:
+            for i, op, j in atoms:
+                if not op(v[i], v[j]):
+                    break
+            else:
+                mode, since = target, t
                 break
     return FsmState(mode, since, F_L, F_R, t)
 

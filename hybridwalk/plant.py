@@ -109,10 +109,12 @@ def foot_forces(F_z: float, x_zmp: float, x_left: float, x_right: float) -> tupl
 class Plant:
     """The per-mode step functions (CasADi, from the generated functions) of the simulated robot.
 
-    SS modes: ``step[m]``: (x_phys (24), u_phys (6)) -> (x_phys next, y next); ``sense[m]``: x_phys -> y.
-    DS: ``step["ds"]``: (x_ds (18), u_phys, z (2), span) -> (x_ds next, x_phys next, y next, z next)
-    and ``sense["ds"]``: (x_ds, z, span) -> y, with z the legs' half difference (knee, hip) of
-    :meth:`_ds_legs` and span = x_L - x_R of the welded ankles. The sensor vector y is in world
+    SS modes: ``step[m]``: (x_phys (24), u_phys (6), feet (2)) -> (x_phys next, y, f) and
+    ``sense[m]``: (x_phys, feet) -> (y, f). DS: ``step["ds"]``: (x_ds (18), u_phys, z (2), feet)
+    -> (x_ds next, x_phys next, y, z next, f) and ``sense["ds"]``: (x_ds, z, feet) -> (y, f), with
+    z the legs' half difference (knee, hip) of :meth:`_ds_legs` and feet = [x_L, x_R] the welded
+    ankles' world x (in SS only the support's is used). y and f are at the (new) state:
+    f = [F_L, F_R, F_z, x_zmp, x_G, z_G] (:meth:`_forces`), and the sensor vector y is in world
     axes, relative to the chain's base ankle (the support ankle in SS, the mid-ankle in DS):
 
         y = [a_G (2), G (2), swing ankle (2), swing foot pitch, swing sole height, swing contact f_z]
@@ -221,9 +223,42 @@ class Plant:
         return ca.Function("ds_legs", [q, dq, z0, span], [q_phys, dq_phys, z, c(q, z, span)],
                            ["q_ds", "dq_ds", "z", "span"], ["q_phys", "dq_phys", "z_next", "residual"])
 
+    def _forces(self, mode: str, y: ca.SX, feet: ca.SX) -> ca.SX:
+        """f = [F_L, F_R, F_z, x_zmp, x_G, z_G] from the sensor vector y and the welded ankles'
+        world x, feet = [x_L, x_R] (the module doc's force model; :func:`foot_forces` is the lever
+        rule in numpy)."""
+        g, o = self.model.gravity, self.options
+        a_x, a_z = y[0], y[1]
+        F_z = ca.fmax(self.masses[mode][1] * (g + a_z), 0)
+        support = SUPPORT_SIDE.get(mode)
+        base = 0.5 * (feet[0] + feet[1]) if mode == "ds" else feet[0 if support == "left" else 1]
+        x_G, z_G = base + y[2], self.foot.sole_height + y[3]
+        x_zmp = ca.if_else(g + a_z > 1e-6, x_G - z_G * a_x / (g + a_z), x_G)
+
+        def right_share(x_l, x_r):
+            span = x_r - x_l
+            return ca.if_else(ca.fabs(span) < 1e-6, 0.5, ca.fmin(ca.fmax((x_zmp - x_l) / span, 0), 1))
+
+        if mode == "ds":
+            F_R = right_share(feet[0], feet[1]) * F_z
+            F_L = F_z - F_R
+        else:
+            x_swing = base + y[4]
+            if support == "left":
+                share = right_share(base, x_swing)
+            else:
+                share = 1 - right_share(x_swing, base)
+            F_swing = ca.fmax(y[8], 0)
+            if o.lever_rule_in_ss:
+                w = ca.fmin(ca.fmax(1 - y[7] / o.contact_band, 0), 1)
+                F_swing = ca.fmax(F_swing, w * share * F_z)
+            F_swing = ca.fmin(F_swing, F_z)
+            F_L, F_R = (F_z - F_swing, F_swing) if support == "left" else (F_swing, F_z - F_swing)
+        return ca.vertcat(F_L, F_R, F_z, x_zmp, x_G, z_G)
+
     def _functions(self, mode: str) -> tuple[ca.Function, ca.Function]:
-        """SS: sense(x_phys) -> y, step(x_phys, u_phys) -> (x_phys, y).
-        DS: sense(x_ds) -> y, step(x_ds, u_phys, z, span) -> (x_ds, x_phys, y, z)."""
+        """SS: sense(x_phys, feet) -> (y, f), step(x_phys, u_phys, feet) -> (x_phys, y, f).
+        DS: sense(x_ds, z, feet) -> (y, f), step(x_ds, u_phys, z, feet) -> (x_ds, x_phys, y, z, f)."""
         model, o, n = self.model, self.options, self.n_phys
         E, Em = model.embedding(mode), model.motor_embedding(mode)
         Ep, Emp = np.linalg.pinv(E), np.linalg.pinv(Em)
@@ -232,8 +267,8 @@ class Plant:
         fd = self.artifacts.function(mode, "forward_dynamics")
         sensor = self._sensor(mode)
         contact = self._contact(mode) if mode != "ds" else None
-
         spring_shift = ca.SX.sym("d_drive", nm) if mode == "ds" else None
+        feet = ca.SX.sym("feet", 2)
 
         def f(xb, ub):
             """x' of the mode's model; in SS plus the swing foot's ground contact, in DS with each
@@ -254,7 +289,8 @@ class Plant:
             else:
                 _, F_c, sole, ankle, pitch = contact(qb, dqb)
                 swing = ca.vertcat(ankle, pitch, sole, F_c)
-            return sensor(qb, dqb, ddq, swing)
+            y = sensor(qb, dqb, ddq, swing)
+            return y, self._forces(mode, y, feet)
 
         def rk4(xb, ub):
             h = o.dt / o.substeps
@@ -270,13 +306,14 @@ class Plant:
         u_phys = ca.SX.sym("u_phys", n)
         ub = ca.mtimes(ca.DM(Emp), u_phys)
         if mode == "ds":
-            x_ds, z, span = ca.SX.sym("x_ds", 2 * nq + 2 * nm), ca.SX.sym("z", 2), ca.SX.sym("span")
+            x_ds, z = ca.SX.sym("x_ds", 2 * nq + 2 * nm), ca.SX.sym("z", 2)
+            span = feet[0] - feet[1]
             q_now = self.ds_legs(x_ds[:nq], x_ds[nq + nm:2 * nq + nm], z, span)[0]
             shift = ca.mtimes(ca.DM(Emp), q_now - ca.mtimes(ca.DM(E), x_ds[:nq]))  # E_m^+ d, held over the step
             if o.ds_configuration == "average":
                 shift = ca.DM.zeros(nm)
-            sense = ca.Function("ds_sense", [x_ds, z, span], [ca.substitute(y_of(x_ds), spring_shift, shift)],
-                                ["x_ds", "z", "span"], ["y"])
+            y0, f0 = (ca.substitute(v, spring_shift, shift) for v in y_of(x_ds))
+            sense = ca.Function("ds_sense", [x_ds, z, feet], [y0, f0], ["x_ds", "z", "feet"], ["y", "f"])
             x = ca.substitute(rk4(x_ds, ub), spring_shift, shift)
             thb, dthb = x[nq:nq + nm], x[2 * nq + nm:]
             if o.ds_configuration == "contacts":
@@ -284,20 +321,21 @@ class Plant:
             else:
                 q_phys, dq_phys, z_next = ca.mtimes(ca.DM(E), x[:nq]), ca.mtimes(ca.DM(E), x[nq + nm:2 * nq + nm]), z
             x_phys = ca.vertcat(q_phys, ca.mtimes(ca.DM(Em), thb), dq_phys, ca.mtimes(ca.DM(Em), dthb))
-            y_next = ca.substitute(y_of(x), spring_shift, shift)
-            step = ca.Function("ds_step", [x_ds, u_phys, z, span], [x, x_phys, y_next, z_next],
-                               ["x_ds", "u_phys", "z", "span"], ["x_ds_next", "x_phys", "y", "z_next"])
+            y1, f1 = (ca.substitute(v, spring_shift, shift) for v in y_of(x))
+            step = ca.Function("ds_step", [x_ds, u_phys, z, feet], [x, x_phys, y1, z_next, f1],
+                               ["x_ds", "u_phys", "z", "feet"], ["x_ds_next", "x_phys", "y", "z_next", "f"])
             return sense, step
         x_phys = ca.SX.sym("x_phys", 4 * n)
         q, th, dq, dth = (x_phys[i * n:(i + 1) * n] for i in range(4))
         xb = ca.vertcat(ca.mtimes(ca.DM(Ep), q), ca.mtimes(ca.DM(Emp), th),
                         ca.mtimes(ca.DM(Ep), dq), ca.mtimes(ca.DM(Emp), dth))
-        sense = ca.Function(f"{mode}_sense", [x_phys], [y_of(xb)], ["x_phys"], ["y"])
+        sense = ca.Function(f"{mode}_sense", [x_phys, feet], list(y_of(xb)), ["x_phys", "feet"], ["y", "f"])
         x = rk4(xb, ub)
         qb, thb, dqb, dthb = x[:nq], x[nq:nq + nm], x[nq + nm:2 * nq + nm], x[2 * nq + nm:]
         x_next = ca.vertcat(ca.mtimes(ca.DM(E), qb), ca.mtimes(ca.DM(Em), thb),
                             ca.mtimes(ca.DM(E), dqb), ca.mtimes(ca.DM(Em), dthb))
-        step = ca.Function(f"{mode}_step", [x_phys, u_phys], [x_next, y_of(x)], ["x_phys", "u_phys"], ["x_next", "y"])
+        step = ca.Function(f"{mode}_step", [x_phys, u_phys, feet], [x_next, *y_of(x)], ["x_phys", "u_phys", "feet"],
+                           ["x_next", "y", "f"])
         return sense, step
 
     def ds_physical(self, x_ds: np.ndarray, z: np.ndarray, span: float) -> tuple[np.ndarray, np.ndarray]:
@@ -340,34 +378,3 @@ class Plant:
             d = q_d_phys - E @ q_d
             theta = theta + gamma * (np.linalg.pinv(self.model.motor_embedding(mode)) @ d)
         return np.concatenate([q_d, theta, np.zeros(len(q_d)), np.zeros(len(theta))])
-
-    def forces(self, mode: str, y: np.ndarray, feet: dict[str, float]) -> tuple[float, float, float, float, float, float]:
-        """(F_L, F_R, F_z, x_zmp, x_G, z_G) from the sensor vector y (see the module doc).
-
-        ``feet`` holds the welded feet's ankle x (both in DS, the support's in SS)."""
-        g = self.model.gravity
-        a_x, a_z = float(y[0]), float(y[1])
-        F_z = max(self.masses[mode][1] * (g + a_z), 0.0)
-        if mode == "ds":
-            base = 0.5 * (feet["left"] + feet["right"])
-        else:
-            support = SUPPORT_SIDE[mode]
-            base = feet[support]
-        x_G, z_G = base + float(y[2]), self.foot.sole_height + float(y[3])
-        x_zmp = x_G - z_G * a_x / (g + a_z) if g + a_z > 1e-6 else x_G
-        if mode == "ds":
-            F_L, F_R = foot_forces(F_z, x_zmp, feet["left"], feet["right"])
-            return F_L, F_R, F_z, x_zmp, x_G, z_G
-        F_swing = max(float(y[8]), 0.0)
-        if self.options.lever_rule_in_ss:
-            w = min(max(1.0 - float(y[7]) / self.options.contact_band, 0.0), 1.0)
-            x_swing = base + float(y[4])
-            if support == "left":
-                share = foot_forces(F_z, x_zmp, base, x_swing)[1]
-            else:
-                share = foot_forces(F_z, x_zmp, x_swing, base)[0]
-            F_swing = max(F_swing, w * share)
-        F_swing = min(F_swing, F_z)
-        F_sup = F_z - F_swing
-        F_L, F_R = (F_sup, F_swing) if support == "left" else (F_swing, F_sup)
-        return F_L, F_R, F_z, x_zmp, x_G, z_G

@@ -135,15 +135,16 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
         raise OptionError(f"the plant's dt ({options.plant.dt}) must equal the walk's sample period ({dt})")
     plant = Plant(artifacts, options.plant, walk.options.foot)
     fsm = options.fsm or FsmOptions.from_weight(plant.kin.m_total * model.gravity)
-    runtime = ControllerRuntime(artifacts, gains, fsm, u_max=options.u_max, initial_mode="ds", t0=float(walk.t[0]),
-                                ds_reference=options.ds_reference)
     n = plant.n_phys
+    xbuf, ubuf = np.zeros(4 * n), np.zeros(n)  # the physical state is the runtime's measurement
+    runtime = ControllerRuntime(artifacts, gains, fsm, u_max=options.u_max, initial_mode="ds", t0=float(walk.t[0]),
+                                ds_reference=options.ds_reference, state_buffer=xbuf)
     x_eq = plant.equilibrium("ds", walk.q[0], gains.mode("ds").K1, options.ds_reference)
     nds = len(x_eq)
-    xbuf, ubuf = np.zeros(4 * n), np.zeros(n)
-    dsbuf, zbuf, spanbuf = np.zeros(nds), np.zeros(2), np.zeros(1)
-    steps = {m: FunctionBuffer(plant.step[m], [xbuf, ubuf]) for m in MODES if m != "ds"}
-    ds_step = FunctionBuffer(plant.step["ds"], [dsbuf, ubuf, zbuf, spanbuf])
+    dsbuf, zbuf, feet = np.zeros(nds), np.zeros(2), np.zeros(2)  # feet: welded ankles' x (L, R)
+    steps = {m: FunctionBuffer(plant.step[m], [xbuf, ubuf, feet]) for m in MODES if m != "ds"}
+    ds_step = FunctionBuffer(plant.step["ds"], [dsbuf, ubuf, zbuf, feet])
+    side = {"left": 0, "right": 1}
     resets = {(a, b): reset_map(model, a, b) for a in MODES for b in MODES if a != b}
     Ep = {m: np.linalg.pinv(model.embedding(m)) for m in MODES}
     Emp = {m: np.linalg.pinv(model.motor_embedding(m)) for m in MODES}
@@ -161,15 +162,14 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
 
     h0 = plant.foot.sole_height
     mode = "ds"
-    feet = {"left": float(walk.ankle_left[0, 0]), "right": float(walk.ankle_right[0, 0])}  # welded ankles x
+    feet[:] = walk.ankle_left[0, 0], walk.ankle_right[0, 0]
     dsbuf[:] = x_eq
     if perturbation is not None:
         dsbuf[:] += np.asarray(perturbation, dtype=float).reshape(nds)
-    spanbuf[0] = feet["left"] - feet["right"]
-    x0, zbuf[:] = plant.ds_physical(dsbuf, plant.legs_difference(walk.q[0]), spanbuf[0])
+    x0, zbuf[:] = plant.ds_physical(dsbuf, plant.legs_difference(walk.q[0]), feet[0] - feet[1])
     xbuf[:] = x0
-    y = np.asarray(plant.sense["ds"](dsbuf, zbuf, spanbuf[0])).ravel()
-    ins = runtime.inputs
+    y, f = (np.asarray(v).ravel() for v in plant.sense["ds"](dsbuf, zbuf, feet))
+    q_d_buf = runtime.inputs[0]
     status, message = "completed", f"{K} samples, {walk.t[-1] + dt:.3f} s"
     setup = time.perf_counter() - t_setup
 
@@ -177,20 +177,16 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
     k_end = K
     for k in range(K):
         t = float(walk.t[k])
-        F_L, F_R, F_z, zmp, x_G, z_G = plant.forces(mode, y, feet)
+        F_L, F_R, F_z, zmp, x_G, z_G = f
         if mode == "ds":
-            ankles = (feet["left"], h0, feet["right"], h0)
+            ankles = (feet[0], h0, feet[1], h0)
             sole = 0.0
         else:
             sup = SUPPORT[mode]
-            swing_x, swing_z = feet[sup] + y[4], h0 + y[5]
-            ankles = (feet["left"], h0, swing_x, swing_z) if sup == "left" else (swing_x, swing_z, feet["right"], h0)
+            swing_x, swing_z = feet[side[sup]] + y[4], h0 + y[5]
+            ankles = (feet[0], h0, swing_x, swing_z) if sup == "left" else (swing_x, swing_z, feet[1], h0)
             sole = y[7]
-        ins[0][:] = walk.q[k]
-        ins[1][:] = xbuf[0:n]
-        ins[2][:] = xbuf[n:2 * n]
-        ins[3][:] = xbuf[2 * n:3 * n]
-        ins[4][:] = xbuf[3 * n:]
+        q_d_buf[:] = walk.q[k]
         if runtime.update(t, F_L, F_R):
             new = runtime.mode
             r = resets[(mode, new)]
@@ -199,16 +195,13 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
             landing, phys = math.nan, 0.0
             if mode != "ds":  # the swing foot touches down: weld it where it is
                 swing = "right" if SUPPORT[mode] == "left" else "left"
-                feet[swing] = feet[SUPPORT[mode]] + float(y[4])
+                feet[side[swing]] = feet[side[SUPPORT[mode]]] + float(y[4])
                 landing = float(y[7])
             if new == "ds":  # the reset into DS coordinates, then the legs the ground allows
                 dsbuf[:] = r.apply(mode_state(mode, xbuf))
-                spanbuf[0] = feet["left"] - feet["right"]
-                x_new, zbuf[:] = plant.ds_physical(dsbuf, plant.legs_difference(xbuf[0:n]), spanbuf[0])
+                x_new, zbuf[:] = plant.ds_physical(dsbuf, plant.legs_difference(xbuf[0:n]), feet[0] - feet[1])
                 phys = float(np.linalg.norm(x_new[0:n] - xbuf[0:n]))
-                xbuf[:] = x_new
-                ins[1][:] = xbuf[0:n]
-                ins[3][:] = xbuf[2 * n:3 * n]
+                xbuf[:] = x_new  # u of this sample came from the measurement before the reset
             switches.append(Switch(t, mode, new, rep, phys, rate, landing))
             mode = new
         log_x[k] = xbuf
@@ -223,13 +216,13 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
             ds_step()
             dsbuf[:] = ds_step.res[0]
             xbuf[:] = ds_step.res[1]
-            y = ds_step.res[2]
+            y, f = ds_step.res[2], ds_step.res[4]
             zbuf[:] = ds_step.res[3]
         else:
             step = steps[mode]
             step()
             xbuf[:] = step.res[0]
-            y = step.res[1]
+            y, f = step.res[1], step.res[2]
         if not math.isfinite(xbuf.sum()):
             status, message = "diverged", f"non-finite state after t = {t:.4f} s"
             k_end = k + 1

@@ -18,7 +18,7 @@ from hybridwalk.gains import gains_to_toml
 from hybridwalk.hybrid import MODES, FsmOptions, TRANSITIONS
 from hybridwalk.jit import compile_function
 from hybridwalk.outputs import simulation_files
-from hybridwalk.plant import Plant
+from hybridwalk.plant import Plant, foot_forces
 from hybridwalk.sim import SimOptions, simulate
 from hybridwalk.trajectory import WalkOptions, plan_walk
 
@@ -103,6 +103,26 @@ def test_every_switch_is_a_guard_on_the_filtered_forces(six_steps):
     assert max(offsets) > 0.05
 
 
+def test_foot_forces_follow_newton_and_the_lever_rule(coman, six_steps):
+    """F_L + F_R = F_z; standing, F_z is the weight; in single support F_z = m (g + z_G'') with
+    z_G'' from finite differences of the logged CoM height; in DS the split is the lever rule at
+    the ZMP between the welded ankles."""
+    walk, r = six_steps
+    np.testing.assert_allclose(r.F_L + r.F_R, r.F_z, rtol=1e-12, atol=1e-9)
+    mass = sum(link.mass for link in coman.mode("rss").links) + coman.mode("rss").links[-1].mass
+    np.testing.assert_allclose(r.F_z[r.t < 0.3], mass * 9.81, rtol=1e-4)  # DS chain + feet: 17.650004 kg
+    dt = r.t[1] - r.t[0]
+    acc = (r.com[2:, 1] - 2 * r.com[1:-1, 1] + r.com[:-2, 1]) / dt ** 2
+    for m, a, b in r.segments():
+        if m != "ds":
+            k = np.flatnonzero((r.t > a + 0.4) & (r.t < b - 0.3))  # away from the switches' ringing
+            np.testing.assert_allclose(r.F_z[k], mass * (9.81 + acc[k - 1]), atol=0.02 * mass * 9.81)
+    ds = np.flatnonzero(r.mode == MODES.index("ds"))[::50]
+    for k in ds:
+        expect = foot_forces(r.F_z[k], r.zmp[k], r.ankle_left[k, 0], r.ankle_right[k, 0])
+        np.testing.assert_allclose((r.F_L[k], r.F_R[k]), expect, rtol=1e-9, atol=1e-9)
+
+
 def test_the_clock_does_not_switch(coman_artifacts, walk_gains):
     """With F_high above the robot's weight no foot can exceed it: the plan steps, the FSM and
     the plant stay in double support, and the feet stay on the ground."""
@@ -123,7 +143,7 @@ def test_rk4_step_agrees_with_scipy(coman, coman_artifacts, six_steps):
     step = plant.step["rss"]
     x = x0
     for _ in range(100):
-        x, y = (np.asarray(v).ravel() for v in step(x, u))
+        x, y, _ = (np.asarray(v).ravel() for v in step(x, u, [0.12, 0.0]))
         assert y[7] > 0.005  # sole above the ground: no contact force
     E, Em = coman.embedding("rss"), coman.motor_embedding("rss")
     fd = coman_artifacts.function("rss", "forward_dynamics")

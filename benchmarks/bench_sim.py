@@ -1,0 +1,116 @@
+"""Benchmark of the switched closed loop (issue 5): real-time factor of a walk and the time of
+one control step in C, each beside a baseline measured in the same run.
+
+    python benchmarks/bench_sim.py [--duration 10] [--write-gains FILE]
+
+* walk: plan (ZMP preview + IK), then the closed loop with the plant compiled to C
+  (hybridwalk.jit; the first run compiles, later runs load the cached library) and, as the
+  baseline, in CasADi's virtual machine. Real-time factor = simulated seconds / loop seconds.
+* control step: the C step (FSM + gravity compensation + PDD, hybridwalk/c/hw_controller.c on the
+  generated C, gcc -O2) timed over 10^6 steps by the driver ``hw_check bench``; baselines: the
+  Python runtime's fast path (``ControllerRuntime.update``) and its dataclass API (``step``).
+
+The gains are those of the test suite (tests/conftest.py ``stability_gains``: K1 from
+lambda_min(T_S) = 150, lambda_min(T_D) = 400, K2 = 0.5, K3 = half the condition-(b) limit), since
+the shipped COMAN gains are not there yet; ``--write-gains FILE`` writes them for
+``hybridwalk simulate --gains FILE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from conftest import stability_gains  # noqa: E402
+from hybridwalk.artifacts import open_artifacts  # noqa: E402
+from hybridwalk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text  # noqa: E402
+from hybridwalk.gains import gains_to_toml  # noqa: E402
+from hybridwalk.hybrid import FsmOptions  # noqa: E402
+from hybridwalk.model import load_model  # noqa: E402
+from hybridwalk.plant import PlantOptions  # noqa: E402
+from hybridwalk.sim import SimOptions, simulate, summarize  # noqa: E402
+from hybridwalk.trajectory import WalkOptions, plan_walk  # noqa: E402
+
+
+def python_step_times(runtime: ControllerRuntime, n: int = 20000) -> tuple[float, float]:
+    """Seconds per Python control step: the fast path (update on bound arrays) and step()."""
+    rng = np.random.default_rng(0)
+    for buf in runtime.inputs:
+        buf[:] = rng.uniform(-0.5, 0.5, buf.shape)
+    t0 = time.perf_counter()
+    for k in range(n):
+        runtime.update(k * 1e-3, 90.0, 80.0)
+    fast = (time.perf_counter() - t0) / n
+    m = Measurement(0.0, *(rng.uniform(-0.5, 0.5, 6) for _ in range(4)), 90.0, 80.0)
+    q_d = rng.uniform(-0.5, 0.5, 6)
+    t0 = time.perf_counter()
+    for _ in range(n // 4):
+        runtime.step(m, q_d)
+    full = (time.perf_counter() - t0) / (n // 4)
+    return fast, full
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--write-gains", metavar="FILE", help="write the benchmark's gain file and continue")
+    args = ap.parse_args()
+
+    model = load_model("coman")
+    artifacts = open_artifacts(model, ROOT / "derivations" / "coman")
+    gains = stability_gains(model)
+    if args.write_gains:
+        Path(args.write_gains).write_text(gains_to_toml(gains, header="Gains of benchmarks/bench_sim.py and the "
+                                                        "test suite (tests/conftest.py stability_gains)."))
+        print(f"wrote {args.write_gains}")
+
+    t0 = time.perf_counter()
+    walk = plan_walk(artifacts, WalkOptions.for_duration(args.duration))
+    t_plan = time.perf_counter() - t0
+    print(f"walk: {walk.options.n_steps} steps, {walk.options.duration:.2f} s; planning {t_plan:.2f} s")
+
+    rows = []
+    for label, compiled in (("plant compiled to C (hybridwalk.jit)", True), ("plant in CasADi's VM (baseline)", False)):
+        r = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compiled)))
+        s = summarize(r, walk, model)
+        rows.append((label, s))
+        print(f"  {label:40s} real-time factor {s['real_time_factor']:6.1f}  (loop {s['wall_seconds']:.2f} s, "
+              f"setup {s['setup_seconds']:.2f} s, {s['status']}, {len(s['mode_sequence'])} phases)")
+    s = rows[0][1]
+    print(f"  modes: {' '.join(m.upper() for m in s['mode_sequence'])}")
+    for m, d in s["phase_durations"].items():
+        if d["count"]:
+            print(f"  {m.upper():3s} x{d['count']}: mean {d['mean']:.3f} s, min {d['min']:.3f} s, max {d['max']:.3f} s")
+    te = s["tracking_error_rad"]
+    print(f"  tracking error: active mode max {te['active_mode_max']:.4f} rad; physical max "
+          f"{max(te['physical_max'].values()):.4f} rad, rms {max(te['physical_rms'].values()):.4f} rad; "
+          f"CoM max {s['com_error_m']['max']:.4f} m; max |u| {s['voltage']['max_abs_V']:.1f} V")
+
+    fsm = FsmOptions.from_weight(17.65 * 9.81)
+    runtime = ControllerRuntime(artifacts, gains, fsm)
+    fast, full = python_step_times(runtime)
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_c_check(artifacts, tmp)
+        sample = " ".join(["0.0", "90.0", "80.0"] + ["0.1"] * 30)
+        done = subprocess.run([str(exe), "bench", "1000000"], input=c_config_text(runtime) + sample + "\n",
+                              capture_output=True, text=True, check=True)
+    c_ns = float(done.stdout.split()[0])
+    print("control step (FSM + gravity compensation + PDD, one sample):")
+    print(f"  C, gcc -O2 (hw_check bench, 10^6 steps)   {c_ns:8.1f} ns")
+    print(f"  Python runtime, update() on bound arrays  {fast * 1e9:8.1f} ns  (baseline)")
+    print(f"  Python runtime, step(Measurement)         {full * 1e9:8.1f} ns  (baseline)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
