@@ -110,7 +110,7 @@ def test_foot_forces_follow_newton_and_the_lever_rule(coman, six_steps):
     walk, r = six_steps
     np.testing.assert_allclose(r.F_L + r.F_R, r.F_z, rtol=1e-12, atol=1e-9)
     mass = sum(link.mass for link in coman.mode("rss").links) + coman.mode("rss").links[-1].mass
-    np.testing.assert_allclose(r.F_z[r.t < 0.02], mass * 9.81, rtol=1e-5)  # DS chain + feet: 17.650004 kg
+    np.testing.assert_allclose(r.F_z[:5], mass * 9.81, rtol=1e-6)  # at rest; DS chain + feet: 17.650004 kg
     dt = r.t[1] - r.t[0]
     acc = (r.com[2:, 1] - 2 * r.com[1:-1, 1] + r.com[:-2, 1]) / dt ** 2
     for m, a, b in r.segments():
