@@ -194,7 +194,7 @@ class Plant:
         th, sh = self.kin.thigh, self.kin.shank
         q, dq, z0, span = ca.SX.sym("q_ds", 3), ca.SX.sym("dq_ds", 3), ca.SX.sym("z", 2), ca.SX.sym("span")
         avg = ca.mtimes(ca.DM(E), q)  # both legs' average, physical order
-        la, lk, lh = legs["left"]
+        _, lk, lh = legs["left"]
         phi = ca.sum1(q)
 
         def ankle(h, k):

@@ -89,6 +89,20 @@ def test_six_step_walk(six_steps):
     assert len(landings) == 6 and np.abs(landings).max() < 0.01
 
 
+def test_double_support_keeps_both_feet_flat_on_the_ground(coman, coman_artifacts, six_steps):
+    """In DS the physical legs are re-solved about the DS state: through the generated RSS chain
+    from the right foot, the left foot is flat at its welded position."""
+    walk, r = six_steps
+    k = np.flatnonzero(r.mode == MODES.index("ds"))[::40]
+    q = r.x[k, :6]
+    E = coman.embedding("rss")
+    joints = np.asarray(coman_artifacts.function("rss", "joint_positions").map(len(k))((q @ E).T))
+    joints = joints.reshape(2, 7, -1, order="F")
+    np.testing.assert_allclose(r.ankle_right[k, 0] + joints[0, 5], r.ankle_left[k, 0], atol=1e-8)
+    np.testing.assert_allclose(joints[1, 5], 0.0, atol=1e-8)
+    np.testing.assert_allclose((q @ E).sum(axis=1), 0.0, atol=1e-8)   # left foot flat
+
+
 def test_every_switch_is_a_guard_on_the_filtered_forces(six_steps):
     walk, r = six_steps
     rows = {(t.source, t.target): t for t in TRANSITIONS}
