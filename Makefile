@@ -18,6 +18,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
 	$(BIN)/hybridwalk certify --model coman --out certificates
+	$(BIN)/hybridwalk simulate --model coman --out certificates/walk --no-timeseries
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed

@@ -122,7 +122,9 @@ def cmd_report(args: argparse.Namespace) -> int:
     cert = json.loads(path.read_text())
     if cert.get("model", {}).get("digest") != model.digest:
         raise ArtifactError(f"{path}: made for another version of model {model.name!r}; run `hybridwalk certify`")
-    files = render_report(cert)
+    walk_dir = Path(args.out) / "walk" / model.name
+    walk = json.loads((walk_dir / "summary.json").read_text()) if (walk_dir / "summary.json").is_file() else None
+    files = render_report(cert, walk=walk, walk_dir=f"../walk/{model.name}")
     for name, data in files.items():
         write_file(folder / name, data)
     print(f"{folder}: wrote {', '.join(sorted(files))}")
@@ -207,7 +209,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     options = SimOptions(plant=PlantOptions(compile=not args.no_compile), ds_reference=args.ds_reference)
     result = simulate(artifacts, gains, walk, options)
     out = Path(args.out) / model.name
-    write_directory(out, simulation_files(result, walk, model))
+    write_directory(out, simulation_files(result, walk, model, timeseries=not args.no_timeseries))
     s = summarize(result, walk, model)
     seq = " ".join(m.upper() for m in s["mode_sequence"])
     durations = ", ".join(f"{m.upper()} {d['count']} x {d['mean']:.3f} s" for m, d in s["phase_durations"].items() if d["count"])
@@ -282,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ds-reference", choices=("average", "per_leg"), default="average",
                    help="DS reference of the drives: the legs' average (paper eq. (11), default) or each leg's own")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
+    p.add_argument("--no-timeseries", action="store_true",
+                   help="write only the summary, switches and figures (no timeseries.npz / .csv)")
     p.set_defaults(func=cmd_simulate)
     return parser
 

@@ -186,11 +186,16 @@ def _csv(header: list[str], rows: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def simulation_files(result: SimResult, walk: Walk, model) -> dict[str, bytes]:
-    """Every file of a run (see the module doc)."""
+#: Wall-clock figures of a run: printed, never written (the files must not depend on the machine's load).
+TIMING_KEYS = ("wall_seconds", "setup_seconds", "real_time_factor")
+
+
+def simulation_files(result: SimResult, walk: Walk, model, *, timeseries: bool = True) -> dict[str, bytes]:
+    """Every file of a run (see the module doc); ``timeseries=False`` leaves out the npz and the
+    large CSV (the committed report keeps only the figures, the summary and the switches)."""
     K, n = len(result.t), result.q_d.shape[1]
     names = list(model.physical_joints)
-    summary = summarize(result, walk, model)
+    summary = {k: v for k, v in summarize(result, walk, model).items() if k not in TIMING_KEYS}
     arrays = {
         "t": result.t, "mode": result.mode, "mode_names": np.array(MODES), "x": result.x, "q_d": result.q_d,
         "u": result.u, "u_raw": result.u_raw, "F_L": result.F_L, "F_R": result.F_R, "F_filtered": result.F_filtered,
@@ -208,9 +213,11 @@ def simulation_files(result: SimResult, walk: Walk, model) -> dict[str, bytes]:
         ",".join([repr(s.t), s.source, s.target, repr(s.representation_jump), repr(s.physical_jump),
                   repr(s.rate_jump), "" if math.isnan(s.landing_height) else repr(s.landing_height)])
         for s in result.switches]
-    return {
+    files = {
         "timeseries.npz": npz_bytes(arrays),
         "timeseries.csv": _csv(header, rows),
+    } if timeseries else {}
+    return files | {
         "switches.csv": ("\n".join(sw_lines) + "\n").encode(),
         "summary.json": (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode(),
         "fig5_joint_tracking.png": figure_bytes(fig_joint_tracking(result, model)),

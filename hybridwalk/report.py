@@ -269,9 +269,36 @@ def _html(blocks: list[_Block], title: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def render_report(cert: dict) -> dict[str, bytes]:
-    """report.md, report.html and the figures, as file name -> bytes."""
+def _walk_blocks(walk: dict, walk_dir: str) -> list[_Block]:
+    """The simulated walk (``hybridwalk simulate``): its summary and figures, by reference."""
+    seq = " ".join(m.upper() for m in walk["mode_sequence"])
+    te, com, volt = walk["tracking_error_rad"], walk["com_error_m"], walk["voltage"]
+    rows = [["phase", "count", "mean (s)", "min (s)", "max (s)"]]
+    for m, d in walk["phase_durations"].items():
+        if d["count"]:
+            rows.append([m.upper(), str(d["count"]), _fmt(d["mean"], 4), _fmt(d["min"], 4), _fmt(d["max"], 4)])
+    b = [_Block("h2", "The switched closed loop: a simulated walk"),
+         _Block("p", f"`hybridwalk simulate` with the same gains: {walk['steps_planned']} steps planned, "
+                     f"{walk['status']} ({walk['message']}). Mode sequence driven by the simulated foot forces: {seq}. "
+                     f"Tracking error in the active mode's coordinates: max {_fmt(te['active_mode_max'], 4)} rad; "
+                     f"CoM error max {_fmt(com['max'], 3)} m; largest |u| {_fmt(volt['max_abs_V'], 4)} V."),
+         _Block("table", rows)]
+    for name, caption in (("fig5_joint_tracking.png", "Joint tracking (paper Fig. 5)"),
+                          ("fig6_com_feet.png", "CoM and feet (paper Fig. 6)"),
+                          ("fig7_foot_forces.png", "Foot forces with the FSM phases shaded (paper Fig. 7)"),
+                          ("fig8_voltages.png", "Control voltages (paper Fig. 8)"),
+                          ("fig_modes.png", "Mode sequence, planned and driven by the forces")):
+        b.append(_Block("figure", (f"{walk_dir}/{name}", caption)))
+    return b
+
+
+def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk") -> dict[str, bytes]:
+    """report.md, report.html and the figures, as file name -> bytes (the walk's figures are
+    referenced from ``walk_dir``, relative to the report, when a walk summary is given)."""
     blocks, figs = _blocks(cert)
+    if walk is not None:
+        at = next(i for i, blk in enumerate(blocks) if blk.kind == "h2" and blk.content == "Gains and matrices")
+        blocks[at:at] = _walk_blocks(walk, walk_dir)
     files = dict(figs)
     files["report.md"] = _markdown(blocks).encode()
     files["report.html"] = _html(blocks, f"hybridwalk certificate: {cert['model']['name']}").encode()
