@@ -226,3 +226,20 @@ def test_cli_simulate_errors(tmp_path, capsys, extra, message):
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_walk_with_the_shipped_gains(coman, coman_artifacts):
+    """The default `hybridwalk simulate`: the synthesised gains of hybridwalk/gains/coman.toml walk
+    6 steps with every phase in order (looser bounds than the stiffer fixture gains above)."""
+    from hybridwalk.gains import load_gains
+
+    walk = plan_walk(coman_artifacts, WalkOptions(n_steps=6))
+    r = simulate(coman_artifacts, load_gains(None, coman), walk)
+    assert r.status == "completed" and np.all(np.isfinite(r.x))
+    assert [m for m, _, _ in r.segments()] == ["ds"] + ["lss", "ds", "rss", "ds"] * 3
+    err = np.zeros(len(r.t))
+    for i, m in enumerate(MODES):
+        sel = r.mode == i
+        err[sel] = np.abs((r.x[sel, :6] - r.q_d[sel]) @ np.linalg.pinv(walk.embeddings[m]).T).max(axis=1)
+    assert err.max() < 0.4
+    assert np.abs(r.com - walk.com).max() < 0.06
