@@ -42,12 +42,12 @@ from .symbolic import Derivation
 __all__ = ["AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
            "hessian_norm", "DEFAULTS"]
 
-DEFAULTS: dict[str, Any] = {"tol": 1e-3, "samples": 4096, "starts": 6, "max_boxes": 200_000,
-                            "max_seconds": 120.0, "seed": 0, "batch": 1024}
+DEFAULTS: dict[str, Any] = {"tol": 1e-3, "eig_tol": 1e-2, "samples": 4096, "starts": 6, "max_boxes": 200_000,
+                            "max_seconds": 120.0, "seed": 0, "batch": None}
 """Default tolerance and budgets of :func:`alpha_bound` and :func:`certify_min_eigenvalue`."""
 
 _PI_UP = float(np.nextafter(math.pi, math.inf))
-Progress = Callable[[int, float, float], None]   # (boxes processed, lower, upper) -> None
+Progress = Callable[[int, float, int], None]   # (boxes processed, best value, open boxes) -> None
 
 
 @dataclass(frozen=True)
@@ -149,6 +149,14 @@ def _norms(H: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return val, np.where(top, 1.0, -1.0), x
 
 
+def _batch(batch: int | None, n: int) -> int:
+    if batch is None:
+        return int(min(8192, max(256, 2 ** 18 // (n * n))))
+    if not (isinstance(batch, int) and batch >= 1):
+        raise OptionError(f"batch must be an integer >= 1, got {batch!r}")
+    return batch
+
+
 def _check_options(tol: float, max_boxes: int, max_seconds: float) -> None:
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
@@ -225,61 +233,76 @@ def _structured_seeds(enc: HessianEnclosure, lo: np.ndarray, hi: np.ndarray) -> 
 # --------------------------------------------------------------------- branch and bound (upper)
 
 
-def _branch_and_bound(ub_fn, value_fn, lo, hi, scores, best, best_q, threshold, stop, *,
-                      max_boxes, max_seconds, batch, t0, progress, probes=16):
-    """Best-first branch and bound *maximising* value_fn with rigorous box bounds.
+def _branch_and_bound(bound_fn, below_fn, value_fn, lo, hi, scores, best, best_q, level, stop, *,
+                      tol, max_boxes, max_seconds, batch, t0, progress, rng, probes=16):
+    """Branch and bound *maximising* value_fn over the box [lo, hi].
 
-    ub_fn(lo, hi, state) -> (bounds, state): state (per box, e.g. eigenvector estimates) is
-    handed to the box's children; a box is bisected along the largest of scores(lo, hi, state). A box is closed when its bound is <= threshold(best); the
-    midpoints of the ``probes`` children with the largest bounds are evaluated to raise best.
-    Returns (upper, best, best_q, boxes, exhausted); upper = max bound over closed and open
-    boxes, which together always cover the box.
+    bound_fn(L, U) -> rigorous upper bounds (tight, costly); below_fn(L, U, c) -> True where
+    sup <= c is certified (one cheap test). The root gets bound_fn; after that every box is
+    bisected (breadth first, along the largest of scores(L, U)) and each child is tested against
+    the current level(best): certified children are closed at that level, the others stay open.
+    The midpoints of up to ``probes`` open children per round (seeded draw) are evaluated to
+    raise best. Open and closed boxes always cover the whole box, so
+    upper = max(levels of closed boxes, bounds of open boxes) is rigorous however the run ends;
+    open boxes left by a budget are bounded by tests at rising levels, then by the root bound.
+    Returns (upper, best, best_q, boxes, exhausted).
     """
     L, U = lo[None, :].copy(), hi[None, :].copy()
-    B, X = ub_fn(L, U, None)
+    root = float(bound_fn(L, U)[0])
     boxes, closed_max, exhausted = 1, -math.inf, False
-    while True:
-        done = B <= threshold(best)
-        if done.any():
-            closed_max = max(closed_max, float(B[done].max()))
-            L, U, B, X = L[~done], U[~done], B[~done], X[~done]
-        if len(B) == 0 or stop(best):
+    if root <= level(best):
+        closed_max, L, U = root, L[:0], U[:0]
+    while len(L):
+        if stop(best):
             break
         if boxes >= max_boxes or time.perf_counter() - t0 >= max_seconds:
             exhausted = True
             break
-        k = min(batch, len(B))
-        sel = np.argpartition(-B, k - 1)[:k] if k < len(B) else np.arange(len(B))
-        rest = np.ones(len(B), dtype=bool)
-        rest[sel] = False
-        pl, ph, pb, px = L[sel], U[sel], B[sel], X[sel]
-        L, U, B, X = L[rest], U[rest], B[rest], X[rest]
-        dim = np.argmax(scores(pl, ph, px), axis=1)
+        k = min(batch, len(L))
+        pl, ph, L, U = L[:k], U[:k], L[k:], U[k:]
+        dim = np.argmax(scores(pl, ph), axis=1)
         r = np.arange(k)
         cut = 0.5 * pl[r, dim] + 0.5 * ph[r, dim]
         h1, l2 = ph.copy(), pl.copy()
         h1[r, dim], l2[r, dim] = cut, cut
         cl, ch = np.vstack([pl, l2]), np.vstack([h1, ph])
-        cb, cx = ub_fn(cl, ch, np.vstack([px, px]))
-        cb = np.minimum(cb, np.concatenate([pb, pb]))       # a child lies inside its parent
-        top = np.argsort(-cb)[:probes]
-        mids = 0.5 * cl[top] + 0.5 * ch[top]
-        vals = value_fn(mids)
-        i = int(np.argmax(vals))
-        if vals[i] > best:
-            best, best_q = float(vals[i]), mids[i].copy()
+        c = level(best)
+        ok = below_fn(cl, ch, c)
         boxes += 2 * k
-        L, U, B, X = np.vstack([L, cl]), np.vstack([U, ch]), np.concatenate([B, cb]), np.vstack([X, cx])
+        if ok.any():
+            closed_max = max(closed_max, c)
+        cl, ch = cl[~ok], ch[~ok]
+        if len(cl):
+            pick = rng.choice(len(cl), size=min(probes, len(cl)), replace=False)
+            mids = 0.5 * cl[pick] + 0.5 * ch[pick]
+            vals = value_fn(mids)
+            i = int(np.argmax(vals))
+            if vals[i] > best:
+                best, best_q = float(vals[i]), mids[i].copy()
+        L, U = np.vstack([L, cl]), np.vstack([U, ch])
         if progress is not None:
-            progress(boxes, best, max(closed_max, float(B.max())))
-    upper = max(closed_max, float(B.max()) if len(B) else -math.inf)
+            progress(boxes, best, len(L))
+    upper = closed_max
+    if len(L):                                   # budget or early stop: bound the open boxes too
+        todo = np.ones(len(L), dtype=bool)
+        for step in range(1, 8):
+            c = best + abs(best) * tol * 4.0 ** step
+            ok = np.zeros(len(L), dtype=bool)
+            ok[todo] = below_fn(L[todo], U[todo], c)
+            if ok.any():
+                upper = max(upper, c)
+            todo &= ~ok
+            if not todo.any():
+                break
+        if todo.any():
+            upper = max(upper, root)
     return upper, best, best_q, boxes, exhausted
 
 
 def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float = DEFAULTS["tol"],
                 method: str = "auto", samples: int = DEFAULTS["samples"], starts: int = DEFAULTS["starts"],
                 max_boxes: int = DEFAULTS["max_boxes"], max_seconds: float = DEFAULTS["max_seconds"],
-                seed: int = DEFAULTS["seed"], batch: int = DEFAULTS["batch"],
+                seed: int = DEFAULTS["seed"], batch: int | None = DEFAULTS["batch"],
                 progress: Progress | None = None) -> AlphaBound:
     """Certify alpha = sup_{q in box} ||d tau_g/dq (q)||_2 to ``upper / lower <= 1 + tol``.
 
@@ -287,7 +310,8 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
     method : "auto" (structured for planar chains, else general), "structured" or "general".
     samples, starts : random samples and local ascents for the lower bound (seeded by ``seed``).
     max_boxes, max_seconds : branch-and-bound budget; when exhausted, ``upper`` is still rigorous.
-    progress : called as progress(boxes, lower, upper) after each round of boxes.
+    batch : boxes bisected per round (default: about 2^18 / n^2, between 256 and 8192).
+    progress : called as progress(boxes, lower, open boxes) after each round of boxes.
 
     >>> from hybridwalk.model import load_model
     >>> from hybridwalk.symbolic import derive
@@ -305,9 +329,9 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
     rng = np.random.default_rng(seed)
     q0, v0 = _search(obj, enc, lo, hi, _structured_seeds(enc, lo, hi), samples, starts, rng)
     upper, best, best_q, boxes, exhausted = _branch_and_bound(
-        enc.norm_upper, lambda Q: -obj(Q), lo, hi, enc.split_scores, -v0, q0,
-        lambda v: (1.0 + tol) * v, lambda v: False, max_boxes=max_boxes, max_seconds=max_seconds,
-        batch=batch, t0=t0, progress=progress)
+        lambda L, U: enc.norm_upper(L, U)[0], enc.norm_below, lambda Q: -obj(Q), lo, hi, enc.split_scores,
+        -v0, q0, lambda v: v * (1.0 + tol * (1.0 - 1e-9)), lambda v: False, tol=tol, max_boxes=max_boxes,
+        max_seconds=max_seconds, batch=_batch(batch, d.n), t0=t0, progress=progress, rng=rng)
     if best > -v0:                                   # branch and bound found a better point: polish
         q1, v1 = _search(obj, enc, lo, hi, best_q[None, :], 0, 0, rng)
         best_q = q1 if -v1 > best else best_q
@@ -341,24 +365,25 @@ def _rayleigh_refutes(A, x: np.ndarray, c: float) -> bool:
 
 
 def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.ndarray = "limits",
-                           tol: float = DEFAULTS["tol"], method: str = "auto",
+                           tol: float = DEFAULTS["eig_tol"], method: str = "auto",
                            samples: int = DEFAULTS["samples"], starts: int = DEFAULTS["starts"],
                            max_boxes: int = DEFAULTS["max_boxes"], max_seconds: float = DEFAULTS["max_seconds"],
-                           seed: int = DEFAULTS["seed"], batch: int = DEFAULTS["batch"],
+                           seed: int = DEFAULTS["seed"], batch: int | None = DEFAULTS["batch"],
                            progress: Progress | None = None) -> EigenCertificate:
     """Certify lambda_min(T - blkdiag(d tau_g/dq (q), 0)) >= c for every q in the box.
 
     This is condition (a') of DESIGN §4 with T = T_S or T_D (paper §III.B). T : constant
     symmetric (N, N) matrix, N >= n, its floats taken exactly. The minimum is bracketed,
     ``lower <= min_q lambda_min <= upper``, until lower >= c and upper - lower <= tol * |upper|
-    (lower rigorous, upper attained at ``witness``); other arguments as in :func:`alpha_bound`.
+    (lower rigorous, upper attained at ``witness``; default tol 1e-2: the bracket of a margin);
+    other arguments as in :func:`alpha_bound`.
 
     >>> from hybridwalk.model import load_model
     >>> from hybridwalk.symbolic import derive
     >>> T = np.array([[400.0, -400.0], [-400.0, 700.0]])        # [[P, -P], [-P, V K1 + P]]
     >>> r = certify_min_eigenvalue(derive(load_model("pendulum1"), "ss"), T, c=0.0, box="torus")
     >>> exact = np.linalg.eigvalsh(T - np.diag([4.905, 0.0]))[0]  # d tau_g/dq = 4.905 cos q <= 4.905
-    >>> r.status, bool(r.lower <= exact <= r.upper), bool(r.upper - r.lower <= 1e-3 * r.upper)
+    >>> r.status, bool(r.lower <= exact <= r.upper), bool(r.upper - r.lower <= 1e-2 * r.upper)
     ('certified', True, True)
     """
     _check_options(tol, max_boxes, max_seconds)
@@ -383,17 +408,14 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
     rng = np.random.default_rng(seed)
     q0, v0 = _search(obj, enc, lo, hi, _structured_seeds(enc, lo, hi)[:1], samples, starts, rng)
     scale = max(float(np.abs(T).max()) * 1e-12, 1e-300)
-    def neg_lower(L, U, state):
-        b, x = enc.eig_lower(T, L, U, state)
-        return -b, x
-
-    lower, best, best_q, boxes, exhausted = _branch_and_bound(
-        neg_lower, lambda Q: -obj(Q), lo, hi, enc.split_scores, -v0, q0,
-        lambda v: min(-c, v + tol * max(abs(v), scale)), lambda v: -v < c,
-        max_boxes=max_boxes, max_seconds=max_seconds, batch=batch, t0=t0, progress=progress)
+    neg_lower, best, best_q, boxes, exhausted = _branch_and_bound(
+        lambda L, U: -enc.eig_lower(T, L, U)[0], lambda L, U, v: enc.eig_above(T, L, U, -v),
+        lambda Q: -obj(Q), lo, hi, enc.split_scores, -v0, q0,
+        lambda v: min(-c, v + tol * (1.0 - 1e-9) * max(abs(v), scale)), lambda v: -v < c, tol=tol,
+        max_boxes=max_boxes, max_seconds=max_seconds, batch=_batch(batch, d.n), t0=t0, progress=progress, rng=rng)
     witness = np.clip(best_q, lo, hi)
     upper = float(obj(witness[None, :])[0])
-    lower = -lower
+    lower = -neg_lower
     if upper < c:
         A = enc.interval_hessians(witness[None, :], witness[None, :])
         from .interval import Interval

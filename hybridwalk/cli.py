@@ -79,9 +79,9 @@ def cmd_bound(args: argparse.Namespace) -> int:
     results = []
     for name, d in derivations.items():
         with tqdm(desc=f"alpha {name} {args.box}", unit=" boxes", delay=1.0, file=sys.stderr, leave=False) as bar:
-            def progress(boxes: int, lower: float, upper: float, bar=bar) -> None:
+            def progress(boxes: int, lower: float, open_boxes: int, bar=bar) -> None:
                 bar.update(boxes - bar.n)
-                bar.set_postfix_str(f"upper/lower-1 = {upper / lower - 1:.2e}", refresh=False)
+                bar.set_postfix_str(f"open {open_boxes}, lower {lower:.6g}", refresh=False)
 
             results.append(alpha_bound(d, args.box, tol=args.tol, max_boxes=args.max_boxes,
                                        max_seconds=args.max_seconds, progress=progress))

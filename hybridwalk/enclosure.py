@@ -40,8 +40,8 @@ import numpy as np
 import sympy as sp
 from flint import arb, ctx, fmpq
 
-from .interval import (_U, Interval, down, lambda_max_upper_point, lambda_min_lower, norm2_upper, tree_evaluator,
-                       up)
+from .interval import (_U, Interval, down, lambda_max_below, lambda_max_upper_point, lambda_min_lower, norm2_upper,
+                       top_eigen_estimate, tree_evaluator, up)
 from .symbolic import Derivation
 
 __all__ = ["HessianEnclosure", "ChainHessian", "TreeHessian", "enclosure_for"]
@@ -59,7 +59,7 @@ class HessianEnclosure(Protocol):
     def quad_grad(self, q: np.ndarray, x: np.ndarray) -> np.ndarray:
         """(B, n), (B, n) -> (B, n): gradient in q of x^T d tau_g/dq (q) x."""
 
-    def split_scores(self, lo: np.ndarray, hi: np.ndarray, state: np.ndarray) -> np.ndarray:
+    def split_scores(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """(B, n): how much bisecting each coordinate of each box is expected to tighten it."""
 
     def interval_hessians(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
@@ -74,6 +74,13 @@ class HessianEnclosure(Protocol):
                   ) -> tuple[np.ndarray, np.ndarray]:
         """(B,) rigorous lower bounds of inf lambda_min(T - blkdiag(d tau_g/dq, 0)) on each box,
         and a per-box state as for :meth:`norm_upper`."""
+
+    def norm_below(self, lo: np.ndarray, hi: np.ndarray, c: np.ndarray | float) -> np.ndarray:
+        """(B,) True where sup ||d tau_g/dq||_2 <= c on the box is certified (a cheaper test than
+        :meth:`norm_upper`; False means "not certified")."""
+
+    def eig_above(self, T: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray | float) -> np.ndarray:
+        """(B,) True where inf lambda_min(T - blkdiag(d tau_g/dq, 0)) >= c on the box is certified."""
 
 
 def _arb_to_interval(x: arb) -> tuple[float, float]:
@@ -169,7 +176,7 @@ class ChainHessian:
         t = dw * s * s
         return np.cumsum(t[..., ::-1], axis=-1)[..., ::-1]
 
-    def split_scores(self, lo, hi, state):
+    def split_scores(self, lo, hi):
         """width_i sum_{m >= i} R_m: q_i moves every phi_m with m >= i, and w_m by up to R_m times
         that (tried against sensitivity-weighted scores, which needed more boxes on COMAN)."""
         return (hi - lo) * self._reach
@@ -212,6 +219,140 @@ class ChainHessian:
         b, x = lambda_max_upper_point(-A, state)
         return down(-b - e), x
 
+    def taylor(self, lo: np.ndarray, hi: np.ndarray, upper: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, h): for q = c + delta in each box (c its float centre, |delta_i| <= h_i),
+        w(q) <= a + b o Delta(delta) (upper=True) or w(q) >= a + b o Delta (upper=False), with
+        Delta_m = delta_1 + ... + delta_m. From w_m = R_m cos(theta_m + Delta_m) =
+        R_m cos theta_m - R_m sin theta_m Delta_m - R_m cos(xi) Delta_m^2 / 2: a holds the first
+        and the remainder terms (and the rounding of b) as intervals, b the float slope."""
+        c = 0.5 * lo + 0.5 * hi
+        h = np.maximum(up(hi - c), up(c - lo))
+        n = self.n
+        theta_c, r = [], []
+        acc, rad = Interval.of(np.zeros(lo.shape[:-1])), np.zeros(lo.shape[:-1])
+        for m in range(n):
+            acc = acc + c[:, m]
+            rad = up(rad + h[:, m])
+            theta_c.append(acc + self.offset[m])
+            r.append(rad)
+        th = Interval(np.stack([t.lo for t in theta_c], -1), np.stack([t.hi for t in theta_c], -1))
+        r = np.stack(r, -1)
+        slope = -(self.R * th.sin())
+        b, b_rad = slope.mid_rad()
+        box = th + Interval(-r, r)
+        rem = (self.R * (-box.cos())) * Interval.of(np.zeros_like(r), up(0.5 * up(r * r)))
+        val = self.R * th.cos()
+        spread = up(b_rad * r)
+        if upper:
+            return up(up(val.hi + rem.hi) + spread), b, h
+        return down(down(val.lo + rem.lo) - spread), b, h
+
+    def _centered_below(self, lo, hi, c, upper: bool) -> np.ndarray:
+        """Mean-value test: lambda_max(H(w(q))) <= c (upper=True) or lambda_max(-H(w(q))) <= c
+        (upper=False) on each box, by :func:`_centered_below`."""
+        a, b, h = self.taylor(lo, hi, upper)
+        sign = 1.0 if upper else -1.0
+        M0, r0 = self._vertex(sign * a)
+        x0 = np.ones(M0.shape[:-1])
+        return _centered_below(M0, up(self.n * r0), sign * b, h, top_eigen_estimate(M0, x0, 4)[1], c)
+
+    def norm_below(self, lo, hi, c):
+        w = self.w_box(lo, hi)
+        (Ht, rt), (Hb, rb) = self._vertex(w.hi), self._vertex(w.lo)
+        n = self.n
+        c = np.broadcast_to(np.asarray(c, dtype=float), lo.shape[:-1])
+        ok = []
+        for H, r, upper in ((Ht, rt, True), (-Hb, rb, False)):
+            good = lambda_max_below(H, c, up(n * r))
+            redo = ~good
+            if redo.any():                         # the mean-value form, where the box form fails
+                good[redo] = self._centered_below(lo[redo], hi[redo], c[redo], upper)
+            ok.append(good)
+        return ok[0] & ok[1]
+
+    def eig_above(self, T, lo, hi, c):
+        H, r = self._vertex(self.w_box(lo, hi).hi)
+        A, e = _t_minus_float(T, H, r)
+        c = np.broadcast_to(np.asarray(c, dtype=float), lo.shape[:-1])
+        good = lambda_max_below(-A, -c, e)
+        redo = ~good
+        if redo.any():
+            a, b, h = self.taylor(lo[redo], hi[redo], True)
+            Ha, ra = self._vertex(a)
+            A0, e0 = _t_minus_float(T, Ha, ra)
+            x = top_eigen_estimate(-A0, np.ones(A0.shape[:-1]), 10)[1]
+            good[redo] = _centered_below(-A0, e0, b, h, x, -c[redo])
+        return good
+
+
+def _centered_below(M0: np.ndarray, e0: np.ndarray, b: np.ndarray, h: np.ndarray, x: np.ndarray, c) -> np.ndarray:
+    """Certify lambda_max(M0* + sum_i delta_i G_i) <= c for all |delta_i| <= h_i, where
+    G_i = sum_{m >= i} b_m v_m v_m^T (v_m padded with zeros to M0's size N) and the exact M0* is
+    within e0 (2-norm) of the float M0 (..., N, N); x (..., N) is any nonzero float vector.
+
+    In the orthonormal basis (x/|x|, x-perp), M = [[alpha, beta^T], [beta, D]] <= [[alpha, beta^T],
+    [beta, d I]] with d = lambda_max(D), so lambda_max(M) <= the top eigenvalue of
+    [[alpha, |beta|], [|beta|, d]], which is <= c iff c > alpha and (c - alpha)(c - d) >= |beta|^2.
+    Over the box alpha <= (x^T M0 x + sum h_i |x^T G_i x|) / |x|^2 + e0,
+    |beta| <= (|M0 x - t x| + sum h_i |G_i x|) / |x| + e0 (any t), and
+    d <= lambda_max(M0 - mu x x^T) + sum h_i ||G_i|| + e0 (vectors orthogonal to x do not see the
+    deflation), ||G_i|| <= sum_{m >= i} |b_m| (m + 1). Scalars and vectors are interval
+    arithmetic; the last eigenvalue is one Cholesky test."""
+    N, n = M0.shape[-1], b.shape[-1]
+    c = np.broadcast_to(np.asarray(c, dtype=float), M0.shape[:-2])
+    X = Interval.of(x)
+    Y = Interval.of(np.zeros(x.shape))
+    for j in range(N):                                         # M0 x, one rounded add at a time
+        Y = Y + Interval.of(M0[..., :, j]) * x[..., j:j + 1]
+    nu = _sum_last(X.square()).nonnegative()
+    norm_x = nu.sqrt()
+    xMx = _sum_last(X * Y)
+    s = _cumsum_last(X[..., :n])                               # s_m = v_m . x
+    g = _suffix_sum_last(s.square() * b)                       # x^T G_i x
+    Sx = _suffix_sum_last(s * b)                               # (G_i x)_j = Sx_max(i, j), j < n
+    sq = Sx.square()
+    tail = _suffix_sum_last(sq)
+    k = np.arange(1, n + 1, dtype=float)
+    gx2 = sq * k + Interval(np.concatenate([tail.lo[..., 1:], np.zeros(tail.lo.shape[:-1] + (1,))], -1),
+                            np.concatenate([tail.hi[..., 1:], np.zeros(tail.hi.shape[:-1] + (1,))], -1))
+    gx = gx2.nonnegative().sqrt()                              # |G_i x|
+    t = 0.5 * (xMx.lo + xMx.hi) / (0.5 * (nu.lo + nu.hi))
+    res = _sum_last((Y - X * t[..., None]).square()).nonnegative().sqrt()
+    hg = _sum_last(Interval.of(up(g.mag() * h)))
+    alpha = up(((xMx + hg) / nu).hi + e0)
+    beta = up(up(up(res.hi + _sum_last(Interval.of(up(gx.hi * h))).hi) / norm_x.lo) + e0)
+    gnorm = _suffix_sum_last(Interval.of(up(np.abs(b) * k))).hi
+    dG = up(_sum_last(Interval.of(up(gnorm * h))).hi + e0)
+    gap = down(c - alpha)
+    ok = gap > 0.0
+    dstar = down(c - up(up(beta * beta) / np.where(ok, gap, 1.0)))
+    mu = 2.0 * np.abs(M0).sum(axis=-1).max(axis=-1)
+    xx = x[..., :, None] * x[..., None, :]
+    M1 = M0 - mu[..., None, None] * xx
+    e1 = up(up(4 * _U) * (np.abs(M1) + mu[..., None, None] * np.abs(xx)).sum(axis=-1).max(axis=-1) * (1 + 8 * N * _U))
+    return ok & lambda_max_below(M1, down(dstar - dG), e1)
+
+
+def _sum_last(x: Interval) -> Interval:
+    total = x[..., 0]
+    for j in range(1, x.lo.shape[-1]):
+        total = total + x[..., j]
+    return total
+
+
+def _cumsum_last(x: Interval) -> Interval:
+    out_lo, out_hi = np.empty_like(x.lo), np.empty_like(x.hi)
+    acc = x[..., 0]
+    out_lo[..., 0], out_hi[..., 0] = acc.lo, acc.hi
+    for j in range(1, x.lo.shape[-1]):
+        acc = acc + x[..., j]
+        out_lo[..., j], out_hi[..., j] = acc.lo, acc.hi
+    return Interval(out_lo, out_hi)
+
+
+def _suffix_sum_last(x: Interval) -> Interval:
+    return _suffix_sums(x)
+
 
 def _t_minus_float(T: np.ndarray, H: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(A, e): A = fl(T - blkdiag(H, 0)) and e >= ||A - (T - blkdiag(H_exact, 0))||_2 when
@@ -245,7 +386,7 @@ class TreeHessian:
         exprs = [d.dtau_g_dq[i, j] for i, j in self._pairs]
         self._eval = tree_evaluator(exprs, d.q)
 
-    def split_scores(self, lo, hi, state):
+    def split_scores(self, lo, hi):
         return hi - lo
 
     def _assemble(self, vals, batch: tuple[int, ...], intervals: bool):
@@ -283,6 +424,12 @@ class TreeHessian:
 
     def eig_lower(self, T, lo, hi, state=None):
         return lambda_min_lower(_t_minus(T, self.interval_hessians(lo, hi))), np.empty((len(lo), 0))
+
+    def norm_below(self, lo, hi, c):
+        return self.norm_upper(lo, hi)[0] <= c
+
+    def eig_above(self, T, lo, hi, c):
+        return self.eig_lower(T, lo, hi)[0] >= c
 
 
 def enclosure_for(d: Derivation, method: str = "auto") -> HessianEnclosure:

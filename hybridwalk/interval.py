@@ -72,7 +72,7 @@ import sympy as sp
 
 __all__ = [
     "Interval", "PI", "certify_positive_definite", "cholesky_completes", "lambda_max_upper",
-    "lambda_max_upper_point", "lambda_min_lower", "top_eigen_estimate",
+    "lambda_max_upper_point", "lambda_max_below", "lambda_min_lower", "top_eigen_estimate",
     "perron_upper", "norm2_upper", "gershgorin_upper", "tree_evaluator",
 ]
 
@@ -121,6 +121,11 @@ class Interval:
         m = 0.5 * self.lo + 0.5 * self.hi
         r = np.maximum(up(self.hi - m), up(m - self.lo))
         return m, np.maximum(r, 0.0)
+
+    def nonnegative(self) -> "Interval":
+        """The interval clipped at 0 from below: for quantities known to be >= 0 (sums of squares),
+        whose outward-rounded lower end may dip below 0."""
+        return Interval(np.maximum(self.lo, 0.0), np.maximum(self.hi, 0.0))
 
     def mag(self) -> np.ndarray:
         """max |x| over the interval (exact)."""
@@ -368,6 +373,12 @@ def cholesky_completes(A: np.ndarray) -> np.ndarray:
     S = np.array(A, dtype=float)
     n = S.shape[-1]
     ok = np.ones(S.shape[:-2], dtype=bool)
+    with np.errstate(over="ignore", invalid="ignore"):   # inf / nan entries fail the checks below
+        _cholesky_steps(S, ok, n)
+    return ok
+
+
+def _cholesky_steps(S: np.ndarray, ok: np.ndarray, n: int) -> None:
     for j in range(n):
         p = S[..., 0, 0]
         good = p > 0.0
@@ -379,7 +390,6 @@ def cholesky_completes(A: np.ndarray) -> np.ndarray:
         a = np.abs(col)
         ok &= np.all((a == 0.0) | ((a >= _TINY_R) & (a <= _HUGE_R)), axis=-1)
         S = S[..., 1:, 1:] - col[..., :, None] * col[..., None, :]
-    return ok
 
 
 def _gamma_prime(n: int) -> float:
@@ -407,6 +417,25 @@ def _cholesky_upper(A: np.ndarray, est: np.ndarray, margin: float) -> tuple[np.n
     tr = up(np.abs(diag).sum(axis=-1) * (1.0 + 3 * (n + 1) * _U))
     extra = up(up(_gamma_prime(n) * tr) + up(_U * np.abs(diag).max(axis=-1)))
     return ok, up(c1 + extra)
+
+
+def lambda_max_below(A: np.ndarray, c, err=0.0) -> np.ndarray:
+    """True where lambda_max(A') <= c is certified for every symmetric A' with ||A' - A||_2 <= err
+    (A exact float matrices (..., n, n)): one Cholesky test of :func:`_cholesky_upper` at a
+    candidate just below c - err, leaving room for its backward-error term.
+
+    >>> A = np.array([[2.0, 1.0], [1.0, 2.0]])                    # eigenvalues 1 and 3
+    >>> bool(lambda_max_below(A, 3.0 + 1e-9)), bool(lambda_max_below(A, 3.0 - 1e-9))
+    (True, False)
+    """
+    A = np.asarray(A, dtype=float)
+    n = A.shape[-1]
+    c = np.broadcast_to(np.asarray(c, dtype=float), A.shape[:-2])
+    err = np.broadcast_to(np.asarray(err, dtype=float), A.shape[:-2])
+    d = np.abs(np.diagonal(A, axis1=-2, axis2=-1))
+    room = 2.0 * (_gamma_prime(n) * (n * np.abs(c) + d.sum(axis=-1)) + _U * (np.abs(c) + d.max(axis=-1)))
+    ok, bound = _cholesky_upper(A, down(down(c - err) - room), 0.0)
+    return ok & (up(bound + err) <= c)
 
 
 def top_eigen_estimate(A: np.ndarray, x0: np.ndarray, steps: int = 3) -> tuple[np.ndarray, np.ndarray]:

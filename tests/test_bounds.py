@@ -30,6 +30,12 @@ def _sympy_hessian(d):
     return lambda q: np.asarray(f(np.asarray(q, dtype=float)), dtype=float)
 
 
+def _sympy_hessians(d):
+    """Vectorised: (B, n) -> (B, n, n), from the symbolic Jacobian (every entry depends on q)."""
+    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
+    return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
+
+
 def _norm(H):
     return float(np.abs(np.linalg.eigvalsh(H)).max())
 
@@ -111,7 +117,7 @@ def test_loewner_monotonicity_gives_the_vertex_maximum(rng):
 def test_every_box_bound_is_sound(coman_derivations, rng, mode, method):
     d = coman_derivations[mode]
     enc = enclosure_for(d, method)
-    H = _sympy_hessian(d)
+    Hv = _sympy_hessians(d)
     T = np.diag(np.full(d.n + 2, 300.0))
     T[:d.n, d.n:] = 5.0
     T[d.n:, :d.n] = 5.0
@@ -122,13 +128,69 @@ def test_every_box_bound_is_sound(coman_derivations, rng, mode, method):
         lb, _ = enc.eig_lower(T, lo, hi)
         M = enc.interval_hessians(lo, hi)
         for b in range(8):
-            Q = rng.uniform(lo[b], hi[b], size=(300, d.n))
-            Hs = np.array([H(q) for q in Q])
+            Hs = Hv(rng.uniform(lo[b], hi[b], size=(300, d.n)))
             assert np.abs(np.linalg.eigvalsh(Hs)).max() <= ub[b]
             A = np.broadcast_to(T, (300,) + T.shape).copy()
             A[:, :d.n, :d.n] -= Hs
             assert np.linalg.eigvalsh(A)[:, 0].min() >= lb[b]
             assert np.all(M.lo[b] <= Hs + 1e-12) and np.all(Hs - 1e-12 <= M.hi[b])
+
+
+@pytest.mark.parametrize("mode", COMAN_MODES)
+def test_threshold_tests_are_sound_and_bite(coman_derivations, rng, mode):
+    """norm_below / eig_above (box form, then the mean-value form) certify only true statements:
+    on small boxes, at a level just above the sampled maximum, whatever they certify holds for a
+    denser sample with the box corners; and they do certify a good share of such boxes."""
+    d = coman_derivations[mode]
+    enc = ChainHessian(d)
+    Hv = _sympy_hessians(d)
+    T = np.diag(np.full(d.n, 150.0))
+    lim = d.mode.limits
+    certified = centered = 0
+    for width in (0.2, 0.05, 0.01):
+        lo = rng.uniform(lim[:, 0], lim[:, 1] - width, size=(40, d.n))
+        hi = lo + width
+        Qs = [rng.uniform(lo[b], hi[b], size=(200, d.n)) for b in range(40)]
+        vals = np.array([hessian_norm(d, Q).max() for Q in Qs])
+        lam = np.array([np.linalg.eigvalsh(T - enc.hessians(Q))[:, 0].min() for Q in Qs])
+        c_norm, c_eig = vals * (1 + 2e-3), lam - 2e-3 * np.abs(lam)
+        ok_norm = enc.norm_below(lo, hi, c_norm)
+        ok_eig = enc.eig_above(T, lo, hi, c_eig)
+        box_only = np.array([bool(x) for x in _box_test(enc, lo, hi, c_norm)])
+        certified += ok_norm.sum() + ok_eig.sum()
+        centered += (ok_norm & ~box_only).sum()
+        for b in range(40):
+            corners = lo[b] + width * rng.integers(0, 2, size=(64, d.n))
+            Hs = Hv(np.vstack([corners, rng.uniform(lo[b], hi[b], size=(2000, d.n))]))
+            if ok_norm[b]:
+                assert np.abs(np.linalg.eigvalsh(Hs)).max() <= c_norm[b]
+            if ok_eig[b]:
+                assert np.linalg.eigvalsh(T - Hs)[:, 0].min() >= c_eig[b]
+    assert certified >= 60 and centered >= 5
+
+
+def _box_test(enc, lo, hi, c):
+    """The box form alone (no mean-value form), to count what the latter adds."""
+    from hybridwalk.interval import lambda_max_below, up
+    w = enc.w_box(lo, hi)
+    (Ht, rt), (Hb, rb) = enc._vertex(w.hi), enc._vertex(w.lo)
+    return lambda_max_below(Ht, c, up(enc.n * rt)) & lambda_max_below(-Hb, c, up(enc.n * rb))
+
+
+def test_taylor_enclosure_of_w(coman_derivations, rng):
+    d = coman_derivations["rss"]
+    enc = ChainHessian(d)
+    lo = rng.uniform(-2, 2, size=(50, d.n))
+    hi = lo + rng.uniform(0.0, 0.3, size=(50, d.n))
+    for upper in (True, False):
+        a, b, h = enc.taylor(lo, hi, upper)
+        centre = 0.5 * lo + 0.5 * hi
+        for k in range(50):
+            Q = rng.uniform(lo[k], hi[k], size=(500, d.n))
+            phi = enc.axis + np.cumsum(Q, axis=1)
+            w = G * (enc.A * np.cos(phi) - enc.B * np.sin(phi))
+            model = a[k] + b[k] * np.cumsum(Q - centre[k], axis=1)
+            assert np.all(w <= model + 1e-12) if upper else np.all(w >= model - 1e-12)
 
 
 # --------------------------------------------------------------------------- known answers
@@ -175,8 +237,7 @@ def test_coman_upper_bound_is_sound(coman_derivations, coman_alpha, mode, box):
     _, b = box_bounds(d, box)
     rng = np.random.default_rng(20240601)
     Q = rng.uniform(b[:, 0], b[:, 1], size=(100_000, d.n))
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    Hs = np.moveaxis(np.asarray(f(Q.T), dtype=float), -1, 0)       # every entry depends on q
+    Hs = _sympy_hessians(d)(Q)
     values = np.abs(np.linalg.eigvalsh(Hs)).max(axis=1)
     assert values.max() <= r.upper
     H = _sympy_hessian(d)
@@ -267,22 +328,30 @@ def _T_D(d, K1=60.0):
     return np.block([[S.T @ P @ S, -S.T @ P], [-P @ S, V * K1 + P]])
 
 
-def test_certify_min_eigenvalue_on_coman_ds(coman_derivations, rng):
-    d = coman_derivations["ds"]
+def _lambda_min_samples(d, T, Q):
+    A = np.broadcast_to(T, (len(Q),) + T.shape).copy()
+    A[:, :d.n, :d.n] -= _sympy_hessians(d)(Q)
+    return np.linalg.eigvalsh(A)[:, 0]
+
+
+@pytest.mark.parametrize("mode", ["ds", "rss"])
+def test_certify_min_eigenvalue_on_coman(coman_derivations, rng, mode):
+    """Condition (a'): T - blkdiag(d tau_g/dq, 0) > 0 on the joint box, T = T_D or T_S (S = I)."""
+    d = coman_derivations[mode]
     T = _T_D(d)
     r = certify_min_eigenvalue(d, T, c=0.0, box="limits")
     assert r.status == "certified" and r.lower >= 0.0 and r.margin == r.lower
-    H = _sympy_hessian(d)
-    lam = []
-    for q in rng.uniform(d.mode.limits[:, 0], d.mode.limits[:, 1], size=(3000, d.n)):
-        A = T.copy()
-        A[:d.n, :d.n] -= H(q)
-        lam.append(np.linalg.eigvalsh(A)[0])
-    assert r.lower <= min(lam) and r.upper <= min(lam) + 1e-9 and r.upper - r.lower <= 1e-3 * abs(r.upper)
+    lam = _lambda_min_samples(d, T, rng.uniform(d.mode.limits[:, 0], d.mode.limits[:, 1], size=(50_000, d.n)))
+    assert r.lower <= lam.min() and r.upper <= lam.min() + 1e-9 and r.upper - r.lower <= 1e-2 * abs(r.upper)
+    assert r.upper == pytest.approx(_lambda_min_samples(d, T, r.witness[None])[0], rel=1e-12)
     refuted = certify_min_eigenvalue(d, T, c=r.upper + 1.0, box="limits")
     assert refuted.status == "refuted" and refuted.margin < 0
-    short = certify_min_eigenvalue(d, T, c=r.lower * 0.9999999, box="limits", tol=1e-12, max_boxes=3)
-    assert short.status == "budget_exhausted" and short.lower <= min(lam)
+
+
+def test_certify_min_eigenvalue_budget(coman_derivations):
+    d = coman_derivations["rss"]
+    r = certify_min_eigenvalue(d, _T_D(d), c=0.0, box="limits", tol=1e-6, max_boxes=100)
+    assert r.status == "budget_exhausted" and r.lower <= r.upper and "budget exhausted" in r.message
 
 
 def test_certify_min_eigenvalue_checks_T(small):

@@ -1,0 +1,92 @@
+"""Time to certify alpha = sup ||d tau_g/dq||_2 to upper/lower - 1 <= 1e-3 (DESIGN §5).
+
+    python benchmarks/bench_bound.py [--max-n 24] [--samples 1000000]
+
+1. COMAN ds, lss, rss on the joint-limit box and on the torus (target: < 1 s each).
+2. Plain sampling with 10^6 points on the same boxes, in the same run: its value and time, and
+   the fact that its gap to the true maximum is unknown (it is only a lower bound).
+3. Generated planar chains (``planar_chain(N)``, N = 3, 6, 12, 24) on their own limit box and
+   on the torus (target: N = 12 < 10 s), and on a "zig-zag" box (joints alternately in
+   [0.1, 0.4] and [-0.6, -0.25]) whose constraints couple, the hard case for branch and bound.
+
+Derivation (sympy) times are reported separately; they are not part of certifying alpha.
+Wall-clock seconds (``time.perf_counter``) on whatever else the machine is doing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from hybridwalk.bounds import alpha_bound, box_bounds
+from hybridwalk.enclosure import enclosure_for
+from hybridwalk.model import load_model, planar_chain
+from hybridwalk.symbolic import derive, derive_all
+
+
+def sample_max(d, box, count, seed=1, chunk=100_000):
+    """Plain sampling: the largest ||d tau_g/dq||_2 over ``count`` uniform points (no bound)."""
+    _, b = box_bounds(d, box)
+    enc = enclosure_for(d)
+    rng = np.random.default_rng(seed)
+    best = 0.0
+    t0 = time.perf_counter()
+    for start in range(0, count, chunk):
+        Q = rng.uniform(b[:, 0], b[:, 1], size=(min(chunk, count - start), d.n))
+        best = max(best, float(np.abs(np.linalg.eigvalsh(enc.hessians(Q))).max()))
+    return best, time.perf_counter() - t0
+
+
+def row(label, r):
+    return (f"{label:<22}{r.lower:>14.6f}{r.upper:>14.6f}{r.gap:>11.2e}{r.boxes_processed:>9d}"
+            f"{r.seconds:>9.3f}  {r.status}")
+
+
+HEAD = f"{'case':<22}{'lower':>14}{'upper':>14}{'gap':>11}{'boxes':>9}{'seconds':>9}  status"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-n", type=int, default=24, help="largest generated chain (default 24)")
+    ap.add_argument("--samples", type=int, default=1_000_000, help="points for plain sampling")
+    args = ap.parse_args()
+    print(f"hybridwalk bench_bound  (python {platform.python_version()}, numpy {np.__version__}, "
+          f"{platform.machine()})\n")
+
+    t0 = time.perf_counter()
+    ds = derive_all(load_model("coman"))
+    print(f"COMAN: derive all modes {time.perf_counter() - t0:.2f} s (not counted below)\n")
+    print(HEAD)
+    results = {}
+    for mode in ("ds", "lss", "rss"):
+        for box in ("limits", "torus"):
+            r = alpha_bound(ds[mode], box, tol=1e-3)
+            results[mode, box] = r
+            print(row(f"coman {mode} {box}", r), "" if r.seconds < 1.0 else "  (over the 1 s target)")
+
+    print(f"\nPlain sampling, {args.samples:,} points (a lower bound only; how far below alpha it is, "
+          "sampling cannot tell):")
+    print(f"{'case':<22}{'sampled max':>14}{'seconds':>9}{'certified upper':>17}{'shortfall':>11}")
+    for (mode, box), r in results.items():
+        v, sec = sample_max(ds[mode], box, args.samples)
+        print(f"{f'coman {mode} {box}':<22}{v:>14.6f}{sec:>9.2f}{r.upper:>17.6f}{1 - v / r.lower:>11.2e}")
+
+    print("\nGenerated planar chains (planar_chain(N)):")
+    print(HEAD + "   derive s")
+    for n in (3, 6, 12, 24):
+        if n > args.max_n:
+            continue
+        t0 = time.perf_counter()
+        d = derive(planar_chain(n), "ss")
+        t_derive = time.perf_counter() - t0
+        zigzag = np.array([[0.1, 0.4] if i % 2 == 0 else [-0.6, -0.25] for i in range(n)])
+        for label, box in (("limits", "limits"), ("torus", "torus"), ("zig-zag", zigzag)):
+            r = alpha_bound(d, box, tol=1e-3, max_seconds=30.0)
+            print(row(f"chain{n} {label}", r), f"{t_derive:>8.1f}")
+
+
+if __name__ == "__main__":
+    main()
