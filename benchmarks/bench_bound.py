@@ -10,7 +10,8 @@
    [0.1, 0.4] and [-0.6, -0.25]) whose constraints couple, the hard case for branch and bound.
 
 Derivation (sympy) times are reported separately; they are not part of certifying alpha.
-Wall-clock seconds (``time.perf_counter``) on whatever else the machine is doing.
+Wall-clock seconds (``time.perf_counter``) on whatever else the machine is doing, and the
+process CPU seconds (``time.process_time``, which counts BLAS threads too).
 """
 
 from __future__ import annotations
@@ -40,12 +41,19 @@ def sample_max(d, box, count, seed=1, chunk=100_000):
     return best, time.perf_counter() - t0
 
 
-def row(label, r):
+def timed(d, box, **kw):
+    """alpha_bound and the process CPU time it took (wall time is in the result)."""
+    c0 = time.process_time()
+    r = alpha_bound(d, box, tol=1e-3, **kw)
+    return r, time.process_time() - c0
+
+
+def row(label, r, cpu):
     return (f"{label:<22}{r.lower:>14.6f}{r.upper:>14.6f}{r.gap:>11.2e}{r.boxes_processed:>9d}"
-            f"{r.seconds:>9.3f}  {r.status}")
+            f"{r.seconds:>9.3f}{cpu:>8.3f}  {r.status}")
 
 
-HEAD = f"{'case':<22}{'lower':>14}{'upper':>14}{'gap':>11}{'boxes':>9}{'seconds':>9}  status"
+HEAD = f"{'case':<22}{'lower':>14}{'upper':>14}{'gap':>11}{'boxes':>9}{'wall s':>9}{'cpu s':>8}  status"
 
 
 def main() -> None:
@@ -63,9 +71,9 @@ def main() -> None:
     results = {}
     for mode in ("ds", "lss", "rss"):
         for box in ("limits", "torus"):
-            r = alpha_bound(ds[mode], box, tol=1e-3)
+            r, cpu = timed(ds[mode], box)
             results[mode, box] = r
-            print(row(f"coman {mode} {box}", r), "" if r.seconds < 1.0 else "  (over the 1 s target)")
+            print(row(f"coman {mode} {box}", r, cpu), "" if r.seconds < 1.0 else "  (over the 1 s target)")
 
     print(f"\nPlain sampling, {args.samples:,} points (a lower bound only; how far below alpha it is, "
           "sampling cannot tell):")
@@ -84,8 +92,8 @@ def main() -> None:
         t_derive = time.perf_counter() - t0
         zigzag = np.array([[0.1, 0.4] if i % 2 == 0 else [-0.6, -0.25] for i in range(n)])
         for label, box in (("limits", "limits"), ("torus", "torus"), ("zig-zag", zigzag)):
-            r = alpha_bound(d, box, tol=1e-3, max_seconds=30.0)
-            print(row(f"chain{n} {label}", r), f"{t_derive:>8.1f}")
+            r, cpu = timed(d, box, max_seconds=30.0)
+            print(row(f"chain{n} {label}", r, cpu), f"{t_derive:>8.1f}")
 
 
 if __name__ == "__main__":

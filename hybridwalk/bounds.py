@@ -6,11 +6,14 @@
   analytic gradient d|lambda|/dq = sign(lambda) x^T (dH/dq) x) from the best samples and from the
   structured candidates (every w_m at its largest or smallest value, clipped to the box). The
   best point is the ``witness`` and ``lower == ||d tau_g/dq (witness)||_2`` evaluated in floats.
-* **Upper bound**: best-first branch and bound over q-boxes. Every box gets a rigorous upper
-  bound from :mod:`hybridwalk.enclosure` (outward-rounded interval arithmetic and certified
-  eigenvalue bounds, :mod:`hybridwalk.interval`); a box is closed once its bound is
-  <= (1 + tol) * lower, and ``upper`` is the largest bound of a closed or still open box, so the
-  boxes always cover the whole box and ``upper`` is a bound however the run ends.
+* **Upper bound**: branch and bound over q-boxes. The root box gets a rigorous bound from
+  :mod:`hybridwalk.enclosure`; if that is > (1 + tol) * lower, boxes are bisected (breadth
+  first) and each child is *tested* against the level (1 + tol) * lower by a certified test (the
+  vertex form (*) of :mod:`hybridwalk.enclosure`, then its mean-value form; each a floating-point
+  Cholesky test with a rigorous backward-error bound, :mod:`hybridwalk.interval`). A child that
+  passes is closed at that level; ``upper`` is the largest level (or bound) of a closed box, and
+  open boxes left when a budget runs out are bounded too, so the boxes always cover the whole
+  box and ``upper`` is a bound however the run ends. Converged, upper / lower <= 1 + tol.
 * Boxes: ``"limits"`` (the mode's joint-limit box, its own coordinates), ``"torus"`` (every q; the
   box [-pi, pi]^n with pi rounded up, enough since d tau_g/dq is 2 pi-periodic in each q_i), or
   an explicit (n, 2) array.

@@ -24,6 +24,14 @@ masses and lengths (binary64 numbers taken exactly) and g with arb ball arithmet
 (python-flint, 128 bits) and rounded outward; the axis constants c_m (0, pi, ...) are enclosed by
 the sympy-tree evaluator. The bounded function is thus the exact one the model's numbers define.
 
+(*) is exact for the w-box but the w-box forgets that the phi_m of one q-box move together: its
+error is first order in the box width. Where the test "(*) <= c" fails, a **mean-value form** is
+tried (:meth:`ChainHessian.taylor`, :func:`_centered_below`): with q = centre + delta,
+w(q) <= a + b o (C delta) (Taylor with an interval remainder; C the cumulative-sum matrix), hence
+H(w(q)) <= H(a) + sum_i delta_i G_i with G_i = sum_{m >= i} b_m v_m v_m^T, and lambda_max of that
+affine family over the delta-box is bounded through the 2 x 2 reduction on an approximate top
+eigenvector (first order exact, error second order in the width).
+
 :class:`TreeHessian` (general). Every entry of ``Derivation.dtau_g_dq`` is evaluated over the box
 by :func:`hybridwalk.interval.tree_evaluator`, and the spectral norm of the interval matrix is
 bounded by :func:`hybridwalk.interval.norm2_upper` (the smaller of ||mid|| + rho(rad) and
@@ -40,8 +48,9 @@ import numpy as np
 import sympy as sp
 from flint import arb, ctx, fmpq
 
-from .interval import (_U, Interval, down, lambda_max_below, lambda_max_upper_point, lambda_min_lower, norm2_upper,
-                       top_eigen_estimate, tree_evaluator, up)
+from .interval import Interval, down, tree_evaluator, up
+from .spectral import (_U, lambda_max_below, lambda_max_upper_point, lambda_min_lower, norm2_upper,
+                       top_eigen_estimate)
 from .symbolic import Derivation
 
 __all__ = ["HessianEnclosure", "ChainHessian", "TreeHessian", "enclosure_for"]

@@ -1,6 +1,6 @@
 """Interval primitives enclose the exact values: exact rational arithmetic (fractions) for the
-field operations, arb balls (python-flint) for pi, cos, sin and eigenvalues, and independent
-methods against each other for the matrix bounds."""
+field operations, arb balls (python-flint) for pi, sqrt, cos and sin, sympy at 40 digits for the
+tree evaluator."""
 
 from __future__ import annotations
 
@@ -10,14 +10,11 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import sympy as sp
-from flint import acb_mat, arb, arb_mat, ctx
+from flint import arb, ctx
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridwalk.interval import (
-    PI, Interval, _point_lambda_max_upper, certify_positive_definite, cholesky_completes, gershgorin_upper,
-    lambda_max_upper, lambda_max_upper_point, lambda_min_lower, norm2_upper, perron_upper, tree_evaluator,
-)
+from hybridwalk.interval import PI, Interval, tree_evaluator
 
 ctx.prec = 200
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
@@ -144,85 +141,6 @@ def test_libm_error_is_far_inside_the_widening(rng):
             allowed = 2.0 ** -45 * abs(vi) + 2.0 ** -50 * (1 + abs(xi))
             worst = max(worst, float(err.upper()) / allowed)
     assert worst < 0.01
-
-
-# --------------------------------------------------------------------------- matrix bounds
-
-
-def _arb_eigs(A: np.ndarray):
-    """Rigorous eigenvalue balls of a symmetric float matrix (real parts), from acb_mat.eig."""
-    M = acb_mat(arb_mat([[float(v) for v in row] for row in A]))
-    return sorted((e.real for e in M.eig()), key=lambda z: float(z.mid()))
-
-
-@pytest.mark.parametrize("n", [1, 2, 3, 6, 12])
-def test_lambda_max_upper_is_sound_and_tight(rng, n):
-    for _ in range(20):
-        X = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-3, 3)
-        A = X + X.T
-        if rng.uniform() < 0.3:                                   # clustered top eigenvalues
-            Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
-            A = Q @ np.diag(np.r_[np.ones(min(n, 2)), rng.normal(size=n - min(n, 2))]) @ Q.T
-            A = 0.5 * (A + A.T)
-        top = _arb_eigs(A)[-1]
-        scale = np.abs(A).sum(axis=1).max()
-        for bound in (lambda_max_upper(Interval.of(A)), lambda_max_upper_point(A, rng.normal(size=n))[0],
-                      _point_lambda_max_upper(A), gershgorin_upper(Interval.of(A))):
-            assert arb(float(bound)) >= top
-        assert float(lambda_max_upper(Interval.of(A))) - float(top.mid()) <= 1e-8 * scale
-        assert -float(lambda_min_lower(Interval.of(A))) >= float(-_arb_eigs(A)[0].mid()) - 1e-12 * scale
-
-
-def test_batched_bounds_and_independent_ldl_check(rng):
-    """Batched bounds vs numpy, and the interval LDL^T confirms c I - A > 0 at each bound."""
-    A = rng.normal(size=(500, 6, 6))
-    A = A + np.swapaxes(A, 1, 2)
-    ub = lambda_max_upper(Interval.of(A))
-    lam = np.linalg.eigvalsh(A)[:, -1]
-    assert np.all(ub >= lam) and np.all(ub - lam <= 1e-9 * np.abs(A).sum(-1).max(-1))
-    assert certify_positive_definite(Interval.of(ub[:, None, None] * 1.000001 * np.eye(6) - A + 1e-9 * np.eye(6))).all()
-    assert not certify_positive_definite(Interval.of((lam[:, None, None] - 1e-6) * np.eye(6) - A)).any()
-
-
-def test_interval_matrix_bounds_cover_every_member(rng):
-    mid = rng.normal(size=(5, 5))
-    mid = mid + mid.T
-    rad = np.abs(rng.normal(size=(5, 5))) * 0.05
-    rad = rad + rad.T
-    M = Interval.of(mid - rad, mid + rad)
-    ub, lb, nb = float(lambda_max_upper(M)), float(lambda_min_lower(M)), float(norm2_upper(M))
-    for _ in range(2000):
-        E = rng.uniform(-1, 1, size=(5, 5)) * rad
-        E = np.triu(E) + np.triu(E, 1).T
-        lam = np.linalg.eigvalsh(mid + E)
-        assert lam[-1] <= ub and lam[0] >= lb and np.abs(lam).max() <= nb
-
-
-@pytest.mark.parametrize("n", [2, 5, 9])
-def test_perron_upper(rng, n):
-    for _ in range(20):
-        A = np.abs(rng.normal(size=(n, n)))
-        A[rng.uniform(size=(n, n)) < 0.3] = 0.0
-        rho = float(max(abs(complex(e.mid())) for e in acb_mat(arb_mat(A.tolist())).eig()))
-        assert perron_upper(A) >= rho * (1 - 1e-12)
-    P = np.abs(rng.normal(size=(n, n))) + 0.1
-    rho = np.abs(np.linalg.eigvals(P)).max()
-    assert perron_upper(P + P.T) <= np.abs(np.linalg.eigvalsh(P + P.T)).max() * (1 + 1e-8)
-    assert perron_upper(P) >= rho
-
-
-def test_cholesky_completes():
-    assert cholesky_completes(np.array([[2.0, 1.0], [1.0, 2.0]]))
-    assert not cholesky_completes(np.array([[1.0, 2.0], [2.0, 1.0]]))
-    assert not cholesky_completes(np.array([[1e-320, 0.0], [0.0, 1.0]]))      # underflow range refused
-    assert not cholesky_completes(np.array([[np.nan, 0.0], [0.0, 1.0]]))
-
-
-def test_non_finite_matrices_are_refused():
-    with pytest.raises(ValueError, match="non-finite"):
-        lambda_max_upper(Interval.of(np.array([[np.inf]])))
-    with pytest.raises(ValueError):
-        perron_upper(np.array([[-1.0]]))
 
 
 # ------------------------------------------------------------------------------ tree walker
