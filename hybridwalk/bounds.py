@@ -53,14 +53,17 @@ _PI_UP = float(np.nextafter(math.pi, math.inf))
 Progress = Callable[[int, float, int], None]   # (boxes processed, best value, open boxes) -> None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class AlphaBound:
     """alpha on one box: ``lower <= sup ||d tau_g/dq||_2 <= upper``.
 
-    lower     : attained, ``||d tau_g/dq (witness)||_2`` (float evaluation)
-    upper     : rigorous (interval branch and bound, outward rounding); ``method`` says how
+    model, mode, box : what was bounded; box_bounds the (n, 2) box itself
+    lower     : attained, ``||d tau_g/dq (witness)||_2`` (float evaluation); witness in the box
+    upper     : rigorous (branch and bound, certified tests, outward rounding); ``method`` says how
     gap       : upper / lower - 1, the tolerance reached (``tol`` was asked for)
     status    : "converged" (gap <= tol) or "budget_exhausted" (upper is still a bound)
+    message   : one line, e.g. "upper/lower = 1.001000 <= 1 + 0.001"
+    boxes_processed, seconds : the work done (wall-clock seconds, search included)
     """
 
     model: str
@@ -85,14 +88,16 @@ class AlphaBound:
         return d
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EigenCertificate:
     """min over the box of lambda_min(A(q)), A(q) = T - blkdiag(d tau_g/dq (q), 0), against c.
 
     lower  : rigorous lower bound of that minimum (branch and bound)
     upper  : lambda_min(A(witness)), attained (float evaluation)
+    margin : lower - c
     status : "certified" (lower >= c), "refuted" (x^T (A(witness) - c I) x < 0 for an explicit x,
              checked in interval arithmetic) or "budget_exhausted"
+    other fields as in :class:`AlphaBound`
     """
 
     model: str
@@ -287,19 +292,20 @@ def _branch_and_bound(bound_fn, below_fn, value_fn, lo, hi, scores, best, best_q
             progress(boxes, best, len(L))
     upper = closed_max
     if len(L):                                   # budget or early stop: bound the open boxes too
-        todo = np.ones(len(L), dtype=bool)
-        for step in range(1, 8):
-            c = best + abs(best) * tol * 4.0 ** step
-            ok = np.zeros(len(L), dtype=bool)
-            ok[todo] = below_fn(L[todo], U[todo], c)
-            if ok.any():
-                upper = max(upper, c)
-            todo &= ~ok
-            if not todo.any():
-                break
-        if todo.any():
-            upper = max(upper, root)
+        upper = max(upper, _open_boxes_bound(bound_fn, L, U, root))
     return upper, best, best_q, boxes, exhausted
+
+
+def _open_boxes_bound(bound_fn, L: np.ndarray, U: np.ndarray, root: float, group: int = 16) -> float:
+    """A rigorous bound of the sup over boxes left open: consecutive open boxes (breadth-first
+    order keeps relatives together) are merged into their hull, ``group`` at a time, and each
+    hull gets the tight bound_fn; never worse than the root's bound."""
+    k = -(-len(L) // group)
+    pad = k * group - len(L)
+    Lp = np.vstack([L, np.repeat(L[-1:], pad, axis=0)]).reshape(k, group, -1).min(axis=1)
+    Up = np.vstack([U, np.repeat(U[-1:], pad, axis=0)]).reshape(k, group, -1).max(axis=1)
+    bounds = np.concatenate([bound_fn(Lp[i:i + 4096], Up[i:i + 4096]) for i in range(0, k, 4096)])
+    return min(root, float(bounds.max()))
 
 
 def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float = DEFAULTS["tol"],

@@ -51,6 +51,7 @@ from flint import arb, ctx, fmpq
 from .interval import Interval, down, tree_evaluator, up
 from .spectral import (_U, lambda_max_below, lambda_max_upper_point, lambda_min_lower, norm2_upper,
                        top_eigen_estimate)
+from .errors import OptionError
 from .symbolic import Derivation
 
 __all__ = ["HessianEnclosure", "ChainHessian", "TreeHessian", "enclosure_for"]
@@ -445,6 +446,8 @@ def enclosure_for(d: Derivation, method: str = "auto") -> HessianEnclosure:
     """The enclosure to use: ``structured`` for planar chains (``auto`` checks the identity
     d tau_g/dq = sum_m w_m v_m v_m^T against the symbolic Jacobian at fixed points first),
     ``general`` for the sympy-tree path."""
+    if method not in ("auto", "structured", "general"):
+        raise OptionError(f"method must be 'auto', 'structured' or 'general', got {method!r}")
     if method == "general":
         return TreeHessian(d)
     try:

@@ -223,6 +223,8 @@ def test_options_are_validated(small):
         alpha_bound(d, tol=0.0)
     with pytest.raises(OptionError, match="max_boxes"):
         alpha_bound(d, max_boxes=0)
+    with pytest.raises(OptionError, match="method must be"):
+        alpha_bound(d, method="magic")
 
 
 # ---------------------------------------------------------------------------- the command
