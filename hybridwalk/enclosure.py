@@ -167,7 +167,7 @@ class ChainHessian:
         self.offset = Interval(np.array([c.lo.ravel()[0] for c in consts]),
                                np.array([c.hi.ravel()[0] for c in consts])) + Interval.of(b_lo, b_hi)
         self._idx = np.maximum.outer(np.arange(n), np.arange(n))
-        self._reach = np.cumsum(np.asarray(r_hi)[::-1])[::-1]
+        self._sqrt_reach = np.sqrt(np.cumsum(np.asarray(r_hi)[::-1])[::-1])
 
     # -- float side --------------------------------------------------------------------------
     def _phi(self, q: np.ndarray) -> np.ndarray:
@@ -187,9 +187,11 @@ class ChainHessian:
         return np.cumsum(t[..., ::-1], axis=-1)[..., ::-1]
 
     def split_scores(self, lo, hi):
-        """width_i sum_{m >= i} R_m: q_i moves every phi_m with m >= i, and w_m by up to R_m times
-        that (tried against sensitivity-weighted scores, which needed more boxes on COMAN)."""
-        return (hi - lo) * self._reach
+        """width_i sqrt(sum_{m >= i} R_m): q_i moves every phi_m with m >= i, w_m by up to R_m
+        times that, and the mean-value form's slack is second order, ~ reach_i width_i^2; the
+        square root equalises it (on COMAN rss: 8361 boxes, against 20925 for the plain reach
+        and 40805 for the width alone)."""
+        return (hi - lo) * self._sqrt_reach
 
     # -- rigorous side -----------------------------------------------------------------------
     def w_box(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
