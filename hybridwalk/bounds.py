@@ -165,6 +165,12 @@ def _batch(batch: int | None, n: int) -> int:
     return batch
 
 
+def _check_search(samples: int, starts: int) -> None:
+    for name, v in (("samples", samples), ("starts", starts)):
+        if not (isinstance(v, int) and v >= 0):
+            raise OptionError(f"{name} must be an integer >= 0, got {v!r}")
+
+
 def _check_options(tol: float, max_boxes: int, max_seconds: float) -> None:
     if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
         raise OptionError(f"tol must be a finite number > 0, got {tol!r}")
@@ -330,6 +336,7 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
     (True, True, 'interval-bnb/structured')
     """
     _check_options(tol, max_boxes, max_seconds)
+    _check_search(samples, starts)
     t0 = time.perf_counter()
     name, b = box_bounds(d, box)
     lo, hi = b[:, 0], b[:, 1]
@@ -396,6 +403,7 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
     ('certified', True, True)
     """
     _check_options(tol, max_boxes, max_seconds)
+    _check_search(samples, starts)
     t0 = time.perf_counter()
     T = np.asarray(T, dtype=float)
     if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] < d.n or not np.all(np.isfinite(T)) \
