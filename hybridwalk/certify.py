@@ -65,6 +65,8 @@ def _arr(x) -> Any:
 
 
 def _alpha_record(r: bounds.AlphaBound, history: list[list[float]]) -> dict[str, Any]:
+    """``history``: [boxes processed, best lower bound, boxes still open] after each round of the
+    branch and bound (the last entry: the end of the run, 0 open when converged)."""
     return {"lower": r.lower, "upper": r.upper, "witness": _arr(r.witness), "method": r.method,
             "tol": r.tol, "gap": r.gap, "status": r.status, "message": r.message,
             "boxes_processed": r.boxes_processed, "box_bounds": _arr(r.box_bounds), "history": history}
@@ -120,16 +122,16 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
             history: list[list[float]] = []
             user_cb = progress(f"alpha {mode.name} {box}") if progress else None
 
-            def cb(n, lo, up, _h=history, _u=user_cb):
-                _h.append([int(n), float(lo), float(up)])
+            def cb(n, lo, n_open, _h=history, _u=user_cb):
+                _h.append([int(n), float(lo), int(n_open)])
                 if _u:
-                    _u(n, lo, up)
+                    _u(n, lo, n_open)
 
             alpha = bounds.alpha_bound(d, box, tol=options.tol, max_boxes=options.max_boxes,
                                        max_seconds=options.max_seconds, seed=options.seed, progress=cb)
             alphas[(mode.name, box)] = alpha
-            if not history or history[-1] != [alpha.boxes_processed, alpha.lower, alpha.upper]:
-                history.append([int(alpha.boxes_processed), float(alpha.lower), float(alpha.upper)])
+            if not history or history[-1][0] != alpha.boxes_processed:
+                history.append([int(alpha.boxes_processed), float(alpha.lower), 0])
             user_cb = progress(f"(a') {mode.name} {box}") if progress else None
             a_prime = bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol,
                                                     max_boxes=options.max_boxes, max_seconds=options.max_seconds,

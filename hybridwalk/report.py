@@ -52,21 +52,40 @@ def _save(fig) -> bytes:
 
 
 def _figure_alpha(cert: dict) -> bytes:
+    """Left: boxes still open against boxes processed (the branch and bound has certified the
+    bound when none is open). Right: the certified interval [lower, upper] of alpha per mode/box."""
     modes = cert["modes"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), sharey=False)
-    for ax, box in zip(axes, ("torus", "limits")):
-        for name, m in modes.items():
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax = axes[0]
+    for name, m in modes.items():
+        for box, style in (("limits", "-"), ("torus", "--")):
             h = np.array(m["boxes"][box]["alpha"]["history"], dtype=float).reshape(-1, 3)
-            if len(h) == 0:
-                continue
-            line, = ax.plot(np.maximum(h[:, 0], 1), h[:, 2], "-", marker="o", ms=3, label=f"{name} upper")
-            ax.plot(np.maximum(h[:, 0], 1), h[:, 1], "--", marker="x", ms=3, color=line.get_color(), label=f"{name} lower")
-        ax.set_xscale("log")
-        ax.set_xlabel("boxes processed")
-        ax.set_ylabel("alpha bound (Nm/rad)")
-        ax.set_title(f"alpha on the {box} box: branch and bound")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, ncol=2)
+            if len(h):
+                ax.plot(np.maximum(h[:, 0], 1), np.maximum(h[:, 2], 0.8), style, marker="o", ms=3,
+                        label=f"{name} {box}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("boxes processed")
+    ax.set_ylabel("boxes still open (0 shown as 0.8)")
+    ax.set_title("alpha: branch and bound to upper/lower <= 1 + tol")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax = axes[1]
+    labels, lows, ups = [], [], []
+    for name, m in modes.items():
+        for box in ("torus", "limits"):
+            al = m["boxes"][box]["alpha"]
+            labels.append(f"{name}\n{box}")
+            lows.append(al["lower"])
+            ups.append(al["upper"])
+    x = np.arange(len(labels))
+    ax.bar(x - 0.2, lows, 0.4, label="lower (attained at the witness)")
+    ax.bar(x + 0.2, ups, 0.4, label="upper (rigorous)")
+    ax.set_xticks(x, labels, fontsize=8)
+    ax.set_ylabel("alpha (Nm/rad)")
+    ax.set_title("certified alpha per mode and box")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig)
 
@@ -152,9 +171,10 @@ def _blocks(cert: dict) -> tuple[list[_Block], dict[str, bytes]]:
             for why in r["theorem"]["reasons"]:
                 b.append(_Block("p", f"{name} / {box}: {why}"))
     b += [_Block("h2", "How to read the figures"),
-          _Block("p", "alpha_bounds.png: the branch-and-bound upper bound (solid) falls onto the sampled lower bound "
-                      "(dashed, attained at the witness configuration) as boxes are split; the run stops at "
-                      "upper/lower <= 1 + tol. margins.png: left, lambda_min(T) against the certified alpha of each "
+          _Block("p", "alpha_bounds.png: left, the boxes the branch and bound still has to decide against the boxes "
+                      "processed (a box closes once it is certified below (1 + tol) times the best lower bound; the "
+                      "bound is certified when none is open; a run closed at the root box shows one point); right, "
+                      "the certified interval of alpha per mode and box. margins.png: left, lambda_min(T) against the certified alpha of each "
                       "box (condition (a) needs the first bar above the others); right, the certified smallest "
                       "eigenvalue of T - blkdiag(d tau_g/dq(q), 0) over each box (condition (a') needs it above 0). "
                       "regulation.png: the distance to the equilibrium of closed-loop simulations from random "

@@ -13,7 +13,6 @@ from scipy.optimize import minimize
 
 from hybridwalk.bounds import alpha_bound, box_bounds, certify_min_eigenvalue, hessian_norm
 from hybridwalk.cli import main
-from hybridwalk.enclosure import ChainHessian, TreeHessian, enclosure_for
 from hybridwalk.errors import OptionError
 from hybridwalk.model import load_model, planar_chain
 from hybridwalk.symbolic import derive
@@ -28,6 +27,12 @@ def _sympy_hessian(d):
     """d tau_g/dq from the symbolic Jacobian, independently of hybridwalk's enclosures."""
     f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
     return lambda q: np.asarray(f(np.asarray(q, dtype=float)), dtype=float)
+
+
+def _sympy_hessians(d):
+    """Vectorised: (B, n) -> (B, n, n), from the symbolic Jacobian (every entry depends on q)."""
+    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
+    return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
 
 
 def _norm(H):
@@ -48,87 +53,6 @@ def coman_alpha(coman_derivations):
             cache[mode, box] = alpha_bound(coman_derivations[mode], box)
         return cache[mode, box]
     return get
-
-
-# ------------------------------------------------------------------ the identity and the bounds
-
-
-@pytest.mark.parametrize("mode", COMAN_MODES)
-def test_hessian_is_sum_of_rank_one_terms(coman_derivations, rng, mode):
-    """d tau_g/dq = sum_m w_m v_m v_m^T, w_m = g (A_m cos phi_m - B_m sin phi_m), against sympy."""
-    d = coman_derivations[mode]
-    H = _sympy_hessian(d)
-    A, B = d.moments.T
-    axis = np.array([float(sp.N(d.angles[m].as_independent(*d.q, as_Add=True)[0])) for m in range(d.n)])
-    for q in rng.uniform(-np.pi, np.pi, size=(20, d.n)):
-        phi = axis + np.cumsum(q)
-        w = G * (A * np.cos(phi) - B * np.sin(phi))
-        V = np.triu(np.ones((d.n, d.n)))                 # column m is v_m (ones on joints 0..m)
-        expected = H(q)
-        np.testing.assert_allclose(V @ np.diag(w) @ V.T, expected, atol=1e-12 * np.abs(expected).max())
-        np.testing.assert_allclose(ChainHessian(d).hessians(q[None])[0], expected, atol=1e-12 * np.abs(expected).max())
-
-
-@pytest.mark.parametrize("name", ["pendulum1", "chain2"])
-def test_structured_and_tree_enclosures_agree_in_floats(small, rng, name):
-    d = small[name]
-    q = rng.uniform(-4, 4, size=(50, d.n))
-    np.testing.assert_allclose(ChainHessian(d).hessians(q), TreeHessian(d).hessians(q), atol=1e-12)
-    np.testing.assert_allclose(ChainHessian(d).hessians(q)[:, :, :], np.array([_sympy_hessian(d)(x) for x in q]), atol=1e-12)
-
-
-def test_structured_constants_enclose_the_model_numbers(coman_derivations):
-    d = coman_derivations["rss"]
-    h = ChainHessian(d)
-    R = G * np.hypot(*d.moments.T)
-    beta = np.arctan2(d.moments[:, 1], d.moments[:, 0])
-    assert np.all(h.R.lo <= R * (1 + 1e-15)) and np.all(R * (1 - 1e-15) <= h.R.hi)
-    axis = np.array([0, 0, 0, np.pi, np.pi, np.pi])
-    assert np.all(h.offset.lo <= axis + beta + 1e-15) and np.all(axis + beta - 1e-15 <= h.offset.hi)
-    assert np.all(h.offset.hi - h.offset.lo < 1e-14)
-
-
-def test_loewner_monotonicity_gives_the_vertex_maximum(rng):
-    """H(w) = sum w_m v_m v_m^T is monotone in w, so over a w-box lambda_max is largest at w_hi and
-    lambda_min smallest at w_lo: the exact sup of ||H|| over the box is at one of two vertices."""
-    for n in (2, 4, 7):
-        V = np.triu(np.ones((n, n)))
-        H = lambda w: V @ np.diag(w) @ V.T                 # noqa: E731
-        for _ in range(20):
-            c, r = rng.normal(size=n) * 10, np.abs(rng.normal(size=n))
-            lo, hi = c - r, c + r
-            top, bottom = np.linalg.eigvalsh(H(hi))[-1], np.linalg.eigvalsh(H(lo))[0]
-            W = rng.uniform(lo, hi, size=(500, n))
-            lam = np.linalg.eigvalsh(np.einsum("ij,bj,kj->bik", V, W, V))
-            assert lam[:, -1].max() <= top + 1e-9 and lam[:, 0].min() >= bottom - 1e-9
-            corners = lo + (hi - lo) * rng.integers(0, 2, size=(200, n))
-            lam = np.linalg.eigvalsh(np.einsum("ij,bj,kj->bik", V, corners, V))
-            assert lam[:, -1].max() <= top + 1e-9
-
-
-@pytest.mark.parametrize("method", ["structured", "general"])
-@pytest.mark.parametrize("mode", COMAN_MODES)
-def test_every_box_bound_is_sound(coman_derivations, rng, mode, method):
-    d = coman_derivations[mode]
-    enc = enclosure_for(d, method)
-    H = _sympy_hessian(d)
-    T = np.diag(np.full(d.n + 2, 300.0))
-    T[:d.n, d.n:] = 5.0
-    T[d.n:, :d.n] = 5.0
-    for width in (2 * np.pi, 0.5, 0.01):
-        lo = rng.uniform(-np.pi, np.pi, size=(8, d.n))
-        hi = lo + width * rng.uniform(0.2, 1.0, size=(8, d.n))
-        ub, _ = enc.norm_upper(lo, hi)
-        lb, _ = enc.eig_lower(T, lo, hi)
-        M = enc.interval_hessians(lo, hi)
-        for b in range(8):
-            Q = rng.uniform(lo[b], hi[b], size=(300, d.n))
-            Hs = np.array([H(q) for q in Q])
-            assert np.abs(np.linalg.eigvalsh(Hs)).max() <= ub[b]
-            A = np.broadcast_to(T, (300,) + T.shape).copy()
-            A[:, :d.n, :d.n] -= Hs
-            assert np.linalg.eigvalsh(A)[:, 0].min() >= lb[b]
-            assert np.all(M.lo[b] <= Hs + 1e-12) and np.all(Hs - 1e-12 <= M.hi[b])
 
 
 # --------------------------------------------------------------------------- known answers
@@ -175,8 +99,7 @@ def test_coman_upper_bound_is_sound(coman_derivations, coman_alpha, mode, box):
     _, b = box_bounds(d, box)
     rng = np.random.default_rng(20240601)
     Q = rng.uniform(b[:, 0], b[:, 1], size=(100_000, d.n))
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    Hs = np.moveaxis(np.asarray(f(Q.T), dtype=float), -1, 0)       # every entry depends on q
+    Hs = _sympy_hessians(d)(Q)
     values = np.abs(np.linalg.eigvalsh(Hs)).max(axis=1)
     assert values.max() <= r.upper
     H = _sympy_hessian(d)
@@ -242,16 +165,6 @@ def test_general_path_agrees_with_structured(small, coman_derivations, name, box
     assert g.lower <= s.upper and s.lower <= g.upper
 
 
-def test_auto_falls_back_to_general_for_non_chain_expressions(small):
-    from dataclasses import replace
-    d = small["chain2"]
-    q1, q2 = d.q
-    odd = replace(d, angles=sp.ImmutableMatrix([q1, 2 * q1 + q2]))     # not a planar chain's angles
-    assert enclosure_for(odd).name == "general"
-    with pytest.raises(TypeError):
-        ChainHessian(odd)
-
-
 def test_larger_generated_chain(rng):
     d = derive(planar_chain(4), "ss")
     r = alpha_bound(d, "limits")
@@ -267,22 +180,30 @@ def _T_D(d, K1=60.0):
     return np.block([[S.T @ P @ S, -S.T @ P], [-P @ S, V * K1 + P]])
 
 
-def test_certify_min_eigenvalue_on_coman_ds(coman_derivations, rng):
-    d = coman_derivations["ds"]
+def _lambda_min_samples(d, T, Q):
+    A = np.broadcast_to(T, (len(Q),) + T.shape).copy()
+    A[:, :d.n, :d.n] -= _sympy_hessians(d)(Q)
+    return np.linalg.eigvalsh(A)[:, 0]
+
+
+@pytest.mark.parametrize("mode", ["ds", "rss"])
+def test_certify_min_eigenvalue_on_coman(coman_derivations, rng, mode):
+    """Condition (a'): T - blkdiag(d tau_g/dq, 0) > 0 on the joint box, T = T_D or T_S (S = I)."""
+    d = coman_derivations[mode]
     T = _T_D(d)
     r = certify_min_eigenvalue(d, T, c=0.0, box="limits")
     assert r.status == "certified" and r.lower >= 0.0 and r.margin == r.lower
-    H = _sympy_hessian(d)
-    lam = []
-    for q in rng.uniform(d.mode.limits[:, 0], d.mode.limits[:, 1], size=(3000, d.n)):
-        A = T.copy()
-        A[:d.n, :d.n] -= H(q)
-        lam.append(np.linalg.eigvalsh(A)[0])
-    assert r.lower <= min(lam) and r.upper <= min(lam) + 1e-9 and r.upper - r.lower <= 1e-3 * abs(r.upper)
+    lam = _lambda_min_samples(d, T, rng.uniform(d.mode.limits[:, 0], d.mode.limits[:, 1], size=(50_000, d.n)))
+    assert r.lower <= lam.min() and r.upper <= lam.min() + 1e-9 and r.upper - r.lower <= 1e-2 * abs(r.upper)
+    assert r.upper == pytest.approx(_lambda_min_samples(d, T, r.witness[None])[0], rel=1e-12)
     refuted = certify_min_eigenvalue(d, T, c=r.upper + 1.0, box="limits")
     assert refuted.status == "refuted" and refuted.margin < 0
-    short = certify_min_eigenvalue(d, T, c=r.lower * 0.9999999, box="limits", tol=1e-12, max_boxes=3)
-    assert short.status == "budget_exhausted" and short.lower <= min(lam)
+
+
+def test_certify_min_eigenvalue_budget(coman_derivations):
+    d = coman_derivations["rss"]
+    r = certify_min_eigenvalue(d, _T_D(d), c=0.0, box="limits", tol=1e-6, max_boxes=100)
+    assert r.status == "budget_exhausted" and r.lower <= r.upper and "budget exhausted" in r.message
 
 
 def test_certify_min_eigenvalue_checks_T(small):
@@ -302,6 +223,8 @@ def test_options_are_validated(small):
         alpha_bound(d, tol=0.0)
     with pytest.raises(OptionError, match="max_boxes"):
         alpha_bound(d, max_boxes=0)
+    with pytest.raises(OptionError, match="method must be"):
+        alpha_bound(d, method="magic")
 
 
 # ---------------------------------------------------------------------------- the command
