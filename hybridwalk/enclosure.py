@@ -138,7 +138,7 @@ class ChainHessian:
         q = d.q
         offsets = []
         for m in range(n):
-            const, rest = sp.sympify(d.angles[m]).as_independent(*q, as_Add=True)
+            const, rest = d.angles[m].as_independent(*q, as_Add=True)
             if sp.expand(rest - sum(q[: m + 1])) != 0:
                 raise TypeError(f"angle {m + 1} is not c + q_1 + ... + q_{m + 1}: {d.angles[m]}")
             offsets.append(const)

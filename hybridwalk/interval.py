@@ -278,7 +278,7 @@ def tree_evaluator(exprs, symbols) -> Callable:
         index[e] = len(program) - 1
         return index[e]
 
-    outputs = [visit(sp.sympify(e) if isinstance(e, (int, float)) else e) for e in exprs]
+    outputs = [visit(sp.Float(e) if isinstance(e, (int, float)) else e) for e in exprs]
 
     def evaluate(values):
         intervals = isinstance(values[0], Interval)
