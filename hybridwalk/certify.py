@@ -240,8 +240,20 @@ def prepare(model: Model) -> tuple[dict[str, Derivation], dict[str, ClosedLoop]]
 
 
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
-                      progress=None) -> dict[str, Any]:
-    """The whole certificate.json content (deterministic for a given model, gains and options)."""
+                      progress=None, *, switched=None, switched_progress=None) -> dict[str, Any]:
+    """The whole certificate.json content (deterministic for a given model, gains and options).
+
+    ``switched``: a :class:`hybridwalk.switched.SwitchedOptions` to add the ``switched`` section
+    (DS, LSS, RSS certified together, :mod:`hybridwalk.switched_certificate`); models without
+    transitions between modes have none.
+    """
     derivations, loops = prepare(model)
-    return certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
+    cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
                                                                       progress)
+    if switched is not None:
+        from .switched import transitions
+        from .switched_certificate import certify_switched
+
+        if transitions(model):
+            cert["switched"] = certify_switched(model, derivations, loops, gains, switched, switched_progress)
+    return cert

@@ -93,8 +93,19 @@ def cmd_certify(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     gains = load_gains(args.gains, model)
     options = CertifyOptions(tol=args.tol)
+    switched = None
+    if args.switched:
+        from .switched import SwitchedOptions
+
+        switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
+                                   exact=not args.no_exact)
     t0 = time.perf_counter()
-    cert = build_certificate(model, gains, options, progress=_progress(sys.stderr.isatty()))
+    tty = sys.stderr.isatty()
+
+    def say(msg: str) -> None:
+        if tty:
+            print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+    cert = build_certificate(model, gains, options, progress=_progress(tty), switched=switched, switched_progress=say)
     path = write_file(Path(args.out) / model.name / "certificate.json", _json_bytes(cert))
     print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
     for name, m in cert["modes"].items():
@@ -105,6 +116,18 @@ def cmd_certify(args: argparse.Namespace) -> int:
             if r["theorem"]["verdict"] != "certified":
                 for why in r["theorem"]["reasons"]:
                     print(f"       {why}")
+    if "switched" in cert:
+        sw = cert["switched"]
+        c = sw["common"]["linearisation"]
+        print(f"  switched: common quadratic Lyapunov function: {c['verdict']} ({c['solver']}: {c['solver_status']})")
+        u = sw["dwell_time"]["uniform"]
+        if u["verdict"] == "certified":
+            print(f"  switched: uniform dwell time T* = {max(u['dwell'].values()):.4g} s ({u['message']})")
+        else:
+            print(f"  switched: no uniform dwell time: {u['message']}")
+        print(f"  switched: {sw['gait_comparison']['statement']}")
+    elif args.switched:
+        print("  switched: not applicable (the model has no transitions between modes)")
     return 0
 
 
@@ -209,6 +232,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", default=None, help="gain file (default: the model's shipped gains)")
     p.add_argument("--out", default="certificates", help="parent folder (default: certificates)")
     p.add_argument("--tol", type=_positive_float, default=1e-3, help="relative gap of the alpha bounds (default 1e-3)")
+    p.add_argument("--switched", action="store_true",
+                   help="also certify DS/LSS/RSS together (common Lyapunov function, dwell times, tracking bound)")
+    p.add_argument("--robust-dwell", type=_nonneg_int, default=0, metavar="K",
+                   help="with --switched: check the gravity LDI at the gait's durations with K-segment "
+                        "piecewise-linear Lyapunov functions (one large SDP; default 0: not run)")
+    p.add_argument("--reference-rate", type=_positive_float, default=1.0, metavar="R",
+                   help="with --switched: bound on |dq_d/dt| in rad/s for the tracking bound (default 1)")
+    p.add_argument("--no-exact", action="store_true", help="with --switched: float checks only (no rational / arb)")
     p.set_defaults(func=cmd_certify)
 
     p = sub.add_parser("report", help="render certificates/<model>/certificate.json as report.md, report.html, PNGs")
@@ -237,6 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_bound)
     return parser
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
 
 
 def _positive_float(text: str) -> float:
