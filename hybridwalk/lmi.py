@@ -55,7 +55,9 @@ run on the full system.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -67,12 +69,30 @@ import scipy.linalg
 from .exact import to_fmpq
 
 __all__ = ["SwitchedSystem", "Symmetry", "LmiResult", "common_lyapunov", "mode_lyapunov", "dwell_time", "min_dwell", "dwell_certificate",
-           "robust_dwell", "invariant_ellipsoid", "RateEllipsoid", "rate_ellipsoid", "verify", "lmi_blocks", "SOLVERS"]
+           "robust_dwell", "solver_order", "invariant_ellipsoid", "RateEllipsoid", "rate_ellipsoid", "verify", "lmi_blocks", "SOLVERS"]
 
 _FROM_CVXPY = {"optimal": "solved", "optimal_inaccurate": "inaccurate", "infeasible": "infeasible",
                "infeasible_inaccurate": "infeasible_inaccurate", "unbounded": "solver_error"}
 #: Solver order: Clarabel first, SCS as the fallback when Clarabel fails or its answer fails the check.
 SOLVERS = ("CLARABEL", "SCS")
+_ORDER = [SOLVERS]
+
+
+@contextlib.contextmanager
+def solver_order(*solvers: str):
+    """Use another solver order inside the block (benchmarks: ``with solver_order("SCS"):``)."""
+    unknown = [s for s in solvers if s not in SOLVERS]
+    if unknown or not solvers:
+        raise ValueError(f"solvers must be among {SOLVERS}, got {solvers}")
+    _ORDER.append(tuple(solvers))
+    try:
+        yield
+    finally:
+        _ORDER.pop()
+
+
+def _solvers() -> tuple[str, ...]:
+    return _ORDER[-1]
 #: SCS settings of the fallback (first-order: a cap on iterations keeps it bounded in time).
 SCS_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 20_000}
 #: Ball-arithmetic precision (bits) of the exact checks of exp(A T).
@@ -173,7 +193,12 @@ class SwitchedSystem:
         return self.A[mode][0].shape[0]
 
     def vertices(self, mode: str) -> list[np.ndarray]:
-        """Every vertex of the mode's polytope: A^(v) + B diag(s) C for s in {-1, 1}^k."""
+        """Every vertex of the mode's polytope: A^(v) + B diag(s) C for s in {-1, 1}^k.
+
+        >>> s = SwitchedSystem({"m": (np.array([[-1.0]]),)}, {}, {"m": (np.array([[0.5]]), np.array([[1.0]]))})
+        >>> [float(V[0, 0]) for V in s.vertices("m")]
+        [-1.5, -0.5]
+        """
         out = list(self.A[mode])
         if mode in self.uncertainty:
             B, C = self.uncertainty[mode]
@@ -500,6 +525,9 @@ def verify(system: SwitchedSystem, P: dict[str, np.ndarray], *, decay_rate: floa
     (ok, margins, exact_ok, message).
     """
     mult = multipliers or {}
+    absent = [m for m in system.modes if (P_nodes is None and m not in P) or (P_nodes is not None and m not in P_nodes)]
+    if absent:
+        return False, {}, None, f"no Lyapunov matrix for mode {absent[0]}"
     missing = [f.name for f in _flow_conditions(system, system.modes, P, decay_rate, dwell, P_nodes, mult)
                if f.unc is not None and (f.lam is None or np.any(np.asarray(f.lam) < 0))]
     if missing:
@@ -525,11 +553,16 @@ def verify(system: SwitchedSystem, P: dict[str, np.ndarray], *, decay_rate: floa
 
 
 def _solve(problem: cp.Problem, solver: str) -> str:
+    """Solve; the status in the small vocabulary of ``_FROM_CVXPY`` (unknown -> solver_error).
+    cvxpy's "may be inaccurate" warnings are silenced: the status says it, and nothing is
+    accepted without the independent check anyway."""
     try:
-        if solver == "SCS":
-            problem.solve(solver=cp.SCS, **SCS_OPTIONS)
-        else:
-            problem.solve(solver=cp.CLARABEL)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            if solver == "SCS":
+                problem.solve(solver=cp.SCS, **SCS_OPTIONS)
+            else:
+                problem.solve(solver=cp.CLARABEL)
     except (cp.error.SolverError, ArithmeticError, ValueError):
         return "solver_error"
     return _FROM_CVXPY.get(problem.status, "solver_error")
@@ -654,7 +687,13 @@ def _psd_side(M):
 
 def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bool = False,
                     progress: Progress = None) -> LmiResult:
-    """The common quadratic Lyapunov function with the largest decay rate (module docstring)."""
+    """The common quadratic Lyapunov function with the largest decay rate (module docstring).
+
+    >>> a = np.array([[-1.0, 1.0], [-1.0, -1.0]])          # sym part -I: P = I, decay rate 1
+    >>> r = common_lyapunov(SwitchedSystem({"a": (a,), "b": (a.T,)}, {}), beta_tol=1e-2)
+    >>> r.verdict, round(r.decay_rate, 1)
+    ('certified', 1.0)
+    """
     if system.embeddings is None and len({system.dim(m) for m in system.modes}) != 1:
         raise ValueError("a common Lyapunov function needs all modes in one state space (or embeddings)")
     scales, common = _scales(system)
@@ -677,7 +716,7 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
         return status, ((P, Pc, mult, margins, ex, msg) if ok else None)
 
     history, last_status = [], None
-    for solver in SOLVERS:
+    for solver in _solvers():
         status, found = attempt(0.0, solver)
         last_status = status
         history.append({"decay_rate": 0.0, "solver": solver, "status": status,
@@ -704,7 +743,7 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
         return LmiResult("common", "certified", solver, status, P, beta, None, margins, ex, msg,
                          P_common=Pc, multipliers=mult, history=tuple(history))
     verdict = "not_found" if last_status in ("infeasible", "infeasible_inaccurate") else "check_failed"
-    return _failure("common", verdict, SOLVERS[-1], last_status,
+    return _failure("common", verdict, _solvers()[-1], last_status,
                     f"no verified common Lyapunov function (last solver status {last_status})", history)
 
 
@@ -720,7 +759,7 @@ def mode_lyapunov(system: SwitchedSystem, mode: str, *, exact: bool = False) -> 
     scales, _ = _scales(sub)
     sys_s = _scaled(sub, scales, None)
     status = None
-    for solver in SOLVERS:
+    for solver in _solvers():
         X = _sym_unknown(sub.dim(mode), None)
         cons, mult = _flow_constraints(sys_s, {mode: X}, [mode], 0.0)
         status = _solve(cp.Problem(cp.Minimize(0), cons), solver)
@@ -738,7 +777,7 @@ def mode_lyapunov(system: SwitchedSystem, mode: str, *, exact: bool = False) -> 
             if ok:
                 return LmiResult("mode", "certified", solver, status, P, b, None, margins, ex, msg, multipliers=m_)
     return _failure("mode", "check_failed" if status not in ("infeasible", "infeasible_inaccurate") else "not_found",
-                    SOLVERS[-1], status, f"{mode}: no verified quadratic Lyapunov function (last status {status})")
+                    _solvers()[-1], status, f"{mode}: no verified quadratic Lyapunov function (last status {status})")
 
 
 def _decay_for(sys_s: SwitchedSystem, mode: str, P: np.ndarray, solver: str):
@@ -836,7 +875,7 @@ class _DwellSearch:
 
     def trial(self, dwell: dict[str, float], fallback_on_error: bool = False):
         dwell = _tied(self.system, dwell)
-        for solver in SOLVERS:
+        for solver in _solvers():
             status, Ps = _feasible_dwell(self.sys_s, dwell, solver, self.eps)
             rec = {"dwell": dict(dwell), "solver": solver, "status": status}
             self.history.append(rec)
@@ -953,7 +992,7 @@ def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: i
     dwell = _tied(system, dwell)
     K = {m: (segments if dwell[m] > 0 else 0) for m in system.modes}
     status = None
-    for solver in SOLVERS:
+    for solver in _solvers():
         nodes = {}
         for m in modes:
             reps = [_modewise_unknowns(sys_s, [m]) for _ in range(K[m] + 1)]
@@ -983,7 +1022,7 @@ def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: i
             return LmiResult("robust_dwell", "certified", solver, status, P_end, None, dwell, margins, ex, msg,
                              P_nodes=vals, multipliers=m_vals)
     return _failure("robust_dwell", "check_failed" if status == "solved" or status == "inaccurate" else "not_found",
-                    SOLVERS[-1], status, f"no verified piecewise-linear certificate at dwell {dwell} "
+                    _solvers()[-1], status, f"no verified piecewise-linear certificate at dwell {dwell} "
                     f"(last solver status {status})")
 
 
@@ -1008,7 +1047,7 @@ def invariant_ellipsoid(A: np.ndarray, B: np.ndarray, P: np.ndarray, *, alphas: 
         mu = cp.Variable(B.shape[1], nonneg=True)
         blk = cp.bmat([[(A.T @ P + P @ A + a * P) / scale, P @ B / scale], [B.T @ P / scale, -cp.diag(mu)]])
         prob = cp.Problem(cp.Minimize(cp.sum(mu)), [(blk + blk.T) / 2 << 0])
-        if _solve(prob, "CLARABEL") not in ("solved", "inaccurate") or mu.value is None:
+        if _solve(prob, _solvers()[0]) not in ("solved", "inaccurate") or mu.value is None:
             continue
         m = np.maximum(np.asarray(mu.value, float), 0.0) * scale
         m = m * (1 + 1e-6) + 1e-12 * scale           # a little room for the check
@@ -1078,10 +1117,10 @@ def rate_ellipsoid(A: np.ndarray, B: np.ndarray, coordinates: int, *, alpha: flo
     Q, mu, t = cp.Variable((n, n), symmetric=True), cp.Variable(k, nonneg=True), cp.Variable()
     blk = cp.bmat([[Q @ As.T + As @ Q + a * Q, Bs], [Bs.T, -cp.diag(mu)]])
     cons = [(blk + blk.T) / 2 << 0, cp.sum(mu) <= a] + [Q[i, i] * s[i] ** 2 <= t for i in range(coordinates)]
-    status = _solve(cp.Problem(cp.Minimize(t), cons), "CLARABEL")
+    status = _solve(cp.Problem(cp.Minimize(t), cons), _solvers()[0])
     if Q.value is None or mu.value is None:
         return RateEllipsoid(np.zeros((n, n)), a, np.zeros(k), np.full(coordinates, np.inf), np.inf, False, None,
-                             status, f"no ellipsoid (Clarabel: {status})")
+                             status, f"no ellipsoid ({_solvers()[0]}: {status})")
     Qu = s[:, None] * ((Q.value + Q.value.T) / 2) * s[None, :]
     m = np.maximum(np.asarray(mu.value, float), 0.0)
     m = m * (1 + 1e-6) + 1e-9 * max(m.max(), 1e-300)          # room for the check

@@ -23,10 +23,10 @@ tau_g(q_d) = Hbar (q - q_d) exactly). Two linear descriptions are built:
    (64 in SS, 8 in DS), handled without enumeration by the S-procedure (:mod:`hybridwalk.lmi`).
    The inertia is *frozen* at M(q_d) and the Coriolis term dropped. Why not also the inertia:
    as an arbitrarily time-varying parameter, M(q)^-1 in a lightly damped link-spring-motor
-   chain admits parametric excitation, and norm-bounded inertia uncertainty (S-procedure) was
-   infeasible even for +-0.05 rad around the crouch (M varies by 17 % there in SS) - the
-   paper's energy function handles M(q) through the skew-symmetry of M' - 2C, which no
-   q-independent quadratic form can. So this LDI certifies robustness to the gravity
+   chain admits parametric excitation; in a prototype, norm-bounded inertia uncertainty
+   (S-procedure, with an optimistic sampled bound) gave no certificate even for +-0.05 rad
+   around the crouch, where M varies by about 17 % in SS. The paper's energy function handles
+   M(q) through the skew-symmetry of M' - 2C, which no q-independent quadratic form can. So this LDI certifies robustness to the gravity
    nonlinearity over the whole joint box (which is exactly what differs between the modes and
    moves with the posture), with the inertia of the walking posture; (M(q) - M(q_d)) e'' and
    C q' are of second order in (e, e') and are not covered.
@@ -87,7 +87,12 @@ GAIT_SOURCE = "issue 6 defaults (hybridwalk.trajectory, the ZMP gait, is not mer
 
 def gait_dwell(model: Model) -> dict[str, float]:
     """The shortest stay of the default gait in each mode: DS its shortest double support, the
-    others single support."""
+    others single support.
+
+    >>> from hybridwalk.model import load_model
+    >>> gait_dwell(load_model("coman"))
+    {'rss': 0.5, 'lss': 0.5, 'ds': 0.1}
+    """
     ds = double_support_modes(model)
     return {m: (GAIT_DOUBLE_SUPPORT[0] if m in ds else GAIT_SINGLE_SUPPORT) for m in model.mode_names}
 
@@ -161,7 +166,11 @@ def embedding(model: Model, mode: str) -> np.ndarray:
 
 def pseudo_inverse(Phi: np.ndarray) -> np.ndarray:
     """Phi^+ = (Phi^T Phi)^-1 Phi^T for an embedding whose columns are orthogonal (each physical
-    joint belongs to one coordinate), computed exactly (column norms are 1 or 2)."""
+    joint belongs to one coordinate), computed exactly (column norms are 1 or 2).
+
+    >>> pseudo_inverse(np.array([[1.0], [1.0]]))      # DS: both legs' knees -> the averaged knee
+    array([[0.5, 0.5]])
+    """
     gram = Phi.T @ Phi
     if not np.array_equal(gram, np.diag(np.diag(gram))):
         raise ValueError("embedding columns are not orthogonal")
@@ -174,7 +183,12 @@ def double_support_modes(model: Model) -> tuple[str, ...]:
 
 
 def transitions(model: Model) -> tuple[tuple[str, str], ...]:
-    """The FSM's transitions (DESIGN §6): DS -> each SS mode and back."""
+    """The FSM's transitions (DESIGN §6): DS -> each SS mode and back.
+
+    >>> from hybridwalk.model import load_model
+    >>> transitions(load_model("coman"))
+    (('ds', 'rss'), ('ds', 'lss'), ('rss', 'ds'), ('lss', 'ds'))
+    """
     ds = double_support_modes(model)
     ss = [m.name for m in model.modes if m.name not in ds]
     return tuple((d, s) for d in ds for s in ss) + tuple((s, d) for s in ss for d in ds)

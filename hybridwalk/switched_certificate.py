@@ -125,8 +125,15 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     at_gait = lmi.dwell_certificate(nominal, gait, exact=ex)
     robust = {"verdict": "not_run", "message": "robust dwell check not requested (options.robust_segments = 0)"}
     if options.robust_segments > 0:
-        say(f"switched: robust dwell check at the gait ({options.robust_segments} segments)")
-        robust = lmi_record(lmi.robust_dwell(ldi, gait, segments=options.robust_segments, exact=ex))
+        K = options.robust_segments
+        say(f"switched: robust dwell check at the gait ({K} segments)")
+        r = lmi.robust_dwell(ldi, gait, segments=K, exact=ex)
+        robust = lmi_record(r) | {"at_gait": True}
+        if not r.certified:
+            slow = dict.fromkeys(gait, GAIT_SINGLE_SUPPORT)
+            say(f"switched: robust dwell check, every stay >= {GAIT_SINGLE_SUPPORT} s ({K} segments)")
+            r2 = lmi.robust_dwell(ldi, slow, segments=K, exact=ex)
+            robust["uniform_single_support"] = lmi_record(r2)
 
     say("switched: tracking bound")
     track = _tracking(model, derivations, dyn, nominal, at_gait, gait, options)
@@ -279,6 +286,10 @@ def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> 
     rb = out["robust_dwell"]
     rows.append({"what": "robust certificate at the gait (gravity LDI over the joint box)", "certified": rb["verdict"],
                  "gait": str(gait), "covers": rb["verdict"] == "certified"})
+    if "uniform_single_support" in rb:
+        r2 = rb["uniform_single_support"]
+        rows.append({"what": f"robust certificate, every stay >= {ss_min} s (gravity LDI over the joint box)",
+                     "certified": r2["verdict"], "gait": f"DS {ds_min} s", "covers": False})
     if covered:
         T = max(u["dwell"].values())
         statement = (f"The certified dwell times cover the walk: for the linearisations at the crouch every switching "
@@ -289,9 +300,17 @@ def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> 
     else:
         statement = ("The certified dwell times do NOT cover the walk's phase durations for the linearisations; "
                      "see the rows for how close they get.")
+    lone = all(r["verdict"] == "certified" for r in out["mode_wise"]["gravity_ldi"].values())
     if rb["verdict"] != "certified":
-        statement += (" Over the joint box (gravity LDI) each mode alone is certified, but the switched LDI is not: "
-                      + ("the robust dwell check was not run." if rb["verdict"] == "not_run" else
+        statement += (f" Over the joint box (gravity LDI) each mode alone is {'' if lone else 'not all '}certified; "
+                      "the switched gravity LDI is not certified at the gait: "
+                      + ("the robust dwell check was not run (--robust-dwell)." if rb["verdict"] == "not_run" else
                          f"the robust dwell check at the gait's durations failed ({rb.get('message', '')})."))
+        r2 = rb.get("uniform_single_support")
+        if r2 is not None:
+            statement += (f" With every stay >= {ss_min} s it is {'certified' if r2['verdict'] == 'certified' else 'not certified either'}"
+                          f" ({r2['message']}).")
+    else:
+        statement += " The switched gravity LDI over the joint box is certified at the gait's durations as well."
     return {"covered": covered, "rows": rows, "statement": statement,
             "simulated": "not available: the closed-loop simulation is on a branch not merged yet"}
