@@ -119,6 +119,171 @@ def _figure_regulation(cert: dict) -> bytes:
     return _save(fig)
 
 
+def _figure_switched(cert: dict) -> bytes:
+    """Left: certified dwell times (and every bisection trial) against the gait's phase
+    durations. Right: tracking-error bounds per physical joint."""
+    sw = cert["switched"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    ax = axes[0]
+    gait = sw["gait"]
+    ds_lo, ds_hi = gait["double_support"]
+    ax.axvspan(ds_lo, ds_hi, color="tab:orange", alpha=0.2, label="gait: double support")
+    ax.axvline(gait["single_support"], color="tab:blue", ls="--", label="gait: single support")
+    rows, labels = [], []
+    u = sw["dwell_time"]["uniform"]
+    for h in u["history"]:
+        T = max(h["dwell"].values())
+        ok = h["outcome"] == "verified"
+        ax.plot(T, 0, "o" if ok else "x", color="tab:green" if ok else "tab:red", ms=5)
+    if u["verdict"] == "certified":
+        rows.append(max(u["dwell"].values()))
+        labels.append("uniform T*")
+    for m, r in sw["dwell_time"]["ds_given_single_support"].items():
+        if r["verdict"] == "certified":
+            rows.append(r["dwell"][m])
+            labels.append(f"{m} | SS >= {gait['single_support']:g} s")
+    for k, (T, lab) in enumerate(zip(rows, labels)):
+        ax.barh(k + 1, max(T, 1e-4), color="tab:green", alpha=0.7)
+        ax.text(max(T, 1e-4), k + 1, f" {T:.3g} s", va="center", fontsize=8)
+    ax.set_yticks([0] + [k + 1 for k in range(len(rows))], ["bisection trials"] + labels)
+    ax.set_xlim(0, 1.15 * max([gait["single_support"], ds_hi] + rows))
+    ax.set_xlabel("dwell time (s)")
+    ax.set_title("certified dwell times vs the gait (linearisations)")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax = axes[1]
+    tr = sw["tracking"]
+    names = cert.get("physical_joints") or [n for n in sw["physical_state"][:len(tr["per_mode_physical"])]]
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, tr["per_mode_physical"], 0.4, label=f"within one mode, |q_d'| <= {tr['reference_rate']:g} rad/s")
+    jump = np.zeros(len(names))
+    for t, rec in tr["jumps"].items():
+        nj = len(sw["modes"][t.split("->")[1]]["q_d"])
+        lo, hi = np.array(rec["over_reference_box"]["lo"][:nj]), np.array(rec["over_reference_box"]["hi"][:nj])
+        E = np.abs(np.array(sw["modes"][t.split("->")[1]]["embedding"]))[:len(names), :nj]
+        jump = np.maximum(jump, E @ np.maximum(-lo, hi))
+    ax.bar(x + 0.2, jump, 0.4, label="equilibrium jump at a switch (reference box)")
+    s = tr["switched"]
+    if s["verdict"] == "certified":
+        ax.plot(x, s["physical"]["combined"], "k_", ms=14, label="certified across switches")
+        ax.set_yscale("log")
+    ax.set_xticks(x, names, rotation=20, fontsize=8)
+    ax.set_ylabel("rad")
+    ax.set_title("joint tracking-error bounds")
+    ax.legend(fontsize=7)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig)
+
+
+def _switched_blocks(cert: dict) -> list[_Block]:
+    sw = cert["switched"]
+    b = [_Block("h2", "Switched system: DS, LSS and RSS together"),
+         _Block("p", "Beyond the paper, whose proofs hold one mode at a time. Two systems are certified. "
+                     f"(1) The linearisations: {sw['claims']['linearisation']} (2) The gravity LDI: "
+                     f"{sw['claims']['gravity_ldi']}"
+                     + " Every verdict below comes from the independent re-check of the returned matrices "
+                       "(float margins, and the exact rational / arb check when it ran), never from the solver's "
+                       "status; the matrices are in certificate.json (`switched`).")]
+    rows = [["result", "system", "verdict", "value", "solver (status)", "check"]]
+
+    def row(what, system, r, value):
+        check = "–"
+        if r["verdict"] == "certified":
+            check = "float + exact" if r.get("exact") else "float only"
+        rows.append([what, system, r["verdict"], value, f"{r.get('solver') or '–'} ({r.get('solver_status') or '–'})",
+                     check])
+    c = sw["common"]
+    row("common quadratic Lyapunov function", "linearisations, resets", c["linearisation"],
+        _fmt(c["linearisation"]["decay_rate"]) + " 1/s" if c["linearisation"]["verdict"] == "certified" else "none")
+    row("common quadratic Lyapunov function", "gravity LDI, resets", c["gravity_ldi"],
+        "none" if c["gravity_ldi"]["verdict"] != "certified" else _fmt(c["gravity_ldi"].get("decay_rate")))
+    for m, r in sw["mode_wise"]["gravity_ldi"].items():
+        row(f"{m} alone: quadratic Lyapunov function", "gravity LDI over the joint box", r,
+            f"decay rate {_fmt(r['decay_rate'], 4)} 1/s" if r["verdict"] == "certified" else "–")
+    d = sw["dwell_time"]
+    row("uniform dwell time T*", "linearisations, resets", d["uniform"],
+        f"{_fmt(max(d['uniform']['dwell'].values()), 4)} s" if d["uniform"]["verdict"] == "certified" else "–")
+    for m, r in d["ds_given_single_support"].items():
+        row(f"{m} dwell time, single support >= {sw['gait']['single_support']:g} s", "linearisations, resets", r,
+            f"{_fmt(r['dwell'][m], 4)} s" if r["verdict"] == "certified" else "–")
+    row("dwell-time certificate at the gait's shortest phases", "linearisations, resets", d["at_gait"],
+        ", ".join(f"{m} {v:g} s" for m, v in sw["gait"]["shortest_stay"].items()))
+    rb = sw["robust_dwell"]
+    row("robust dwell-time certificate at the gait", "gravity LDI, resets", rb, "–")
+    if "uniform_single_support" in rb:
+        r2 = rb["uniform_single_support"]
+        row("robust dwell-time certificate, every stay >= single support", "gravity LDI, resets", r2,
+            ", ".join(f"{m} {v:g} s" for m, v in (r2.get("dwell") or {}).items()) or "–")
+    b.append(_Block("table", rows))
+    for label, r in (("common (linearisations)", c["linearisation"]), ("common (gravity LDI)", c["gravity_ldi"]),
+                     ("robust dwell", rb)):
+        if r["verdict"] != "certified":
+            b.append(_Block("p", f"{label}: {r['message']}"))
+    worst = {}
+    for label, r in [("uniform dwell", d["uniform"]), ("at the gait", d["at_gait"])] + \
+            [(f"{m} LDI", r) for m, r in sw["mode_wise"]["gravity_ldi"].items()]:
+        if r["verdict"] == "certified" and r["margins"]:
+            worst[label] = max(r["margins"].items(), key=lambda kv: kv[1])
+    if worst:
+        b.append(_Block("p", "Float margins (the largest eigenvalue, in the certificate's own units, of the least "
+                             "negative LMI block of each certificate; every block must be negative, and the exact "
+                             "check is the rigorous one): " + "; ".join(f"{k}: {v[0]} = {v[1]:.3g}"
+                                                                        for k, v in worst.items()) + "."))
+    g = sw["gait_comparison"]
+    b.append(_Block("h3", "Against the walk"))
+    b.append(_Block("p", g["statement"] + f" Gait phase durations: {sw['gait']['source']}. Durations produced by the "
+                         f"closed-loop simulation: {g['simulated']}."))
+    rows = [["question", "certified", "gait", "covers the gait"]]
+    for r in g["rows"]:
+        val = r["certified"]
+        rows.append([r["what"], f"{val:.4g} s" if isinstance(val, float) else str(val), r["gait"],
+                     "yes" if r["covers"] else "no"])
+    b.append(_Block("table", rows))
+    tr = sw["tracking"]
+    b.append(_Block("h3", "Tracking-error bound"))
+    per = tr["per_mode_max"]
+    s = tr["switched"]
+    text = (f"For a reference moving at |q_d'| <= {tr['reference_rate']:g} rad/s on every joint (linearisations at the "
+            f"crouch): within one mode the joint errors stay below {per:.3g} rad (invariant ellipsoids, all checked"
+            + (" exactly" if all(v.get("exact") for v in tr["per_mode"].values()) else "") + "). The equilibrium "
+            "jumps at a switch, bounded rigorously over the references within "
+            f"{sw['options']['reference_radius']:g} rad of the crouch on each joint: ")
+    def small(x):
+        return "0" if x < 1e-12 else f"{x:.3g}"
+    text += "; ".join(f"{k}: joints {small(v['over_reference_box']['max_joint'])} rad, motors "
+                      f"{small(v['over_reference_box']['max_motor'])} rad (at the crouch itself: joints "
+                      f"{small(v['at_crouch']['max_joint'])}, motors {small(v['at_crouch']['max_motor'])} rad, "
+                      "the gravity split)" for k, v in tr["jumps"].items()) + "."
+    lag = max(max(v["constant_rate_lag"]) for v in tr["per_mode"].values()) * tr["reference_rate"]
+    text += (f" For scale: a constant rate of {tr['reference_rate']:g} rad/s on every joint settles to a lag of at "
+             f"most {lag:.3g} rad; the ellipsoids bound every rate signal within the limit, so they are larger.")
+    if s["verdict"] == "certified":
+        comb = s["max"]["combined"]
+        text += (f" Across switches, with the dwell-time certificate at the gait's durations, the certified bound is "
+                 f"{comb:.4g} rad (rate alone {s['max']['rate']:.4g}, jumps alone {s['max']['jumps']:.4g}).")
+        if comb > 10 * max(per, 1e-12):
+            text += (" That bound is sound but not informative: it is far above the per-mode bounds because the "
+                     "Lyapunov matrices that certify the dwell times are shaped by the fast, stiff modes and amplify "
+                     "the disturbances when measured in radians; the per-mode bounds and the jump sizes are the "
+                     "informative numbers.")
+    else:
+        text += f" Across switches no bound was certified: {s['message']}."
+    b.append(_Block("p", text))
+    rows = [["physical joint", "within one mode (rad)"] + (["across switches (rad)"] if s["verdict"] == "certified" else [])]
+    names = sw["physical_state"][:len(tr["per_mode_physical"])]
+    for k, name in enumerate(names):
+        rows.append([name, _fmt(tr["per_mode_physical"][k], 4)]
+                    + ([_fmt(s["physical"]["combined"][k], 4)] if s["verdict"] == "certified" else []))
+    b.append(_Block("table", rows))
+    b.append(_Block("p", "switched.png: left, the certified dwell times (bars) and every trial of the bisection "
+                         "(green: verified certificate, red: infeasible or undecided) against the gait's single "
+                         "support (dashed) and double support (band); right, the per-mode tracking bound and the "
+                         "equilibrium jump per physical joint."))
+    b.append(_Block("figure", ("switched.png", "Switched system: dwell times vs the gait, tracking bounds")))
+    return b
+
+
 def _blocks(cert: dict) -> tuple[list[_Block], dict[str, bytes]]:
     model = cert["model"]
     modes = cert["modes"]
@@ -207,6 +372,10 @@ def _blocks(cert: dict) -> tuple[list[_Block], dict[str, bytes]]:
     for key, r in paper["recovered"].items():
         for box in ("torus", "limits"):
             b.append(_Block("p", f"{r['mode']} with the Table II gain, {box}: {r['condition_a'][box]['reason']}"))
+
+    if "switched" in cert:
+        figs["switched.png"] = _figure_switched(cert)
+        b += _switched_blocks(cert)
 
     b.append(_Block("h2", "Gains and matrices"))
     for name, m in modes.items():
