@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
-	$(BIN)/hybridwalk certify --model coman --out certificates
+	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed
@@ -27,6 +27,7 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_derive.py
 	$(BIN)/python benchmarks/bench_codegen.py
+	$(BIN)/python benchmarks/bench_switched.py
 
 clean-venv:
 	rm -rf $(VENV)
