@@ -37,9 +37,9 @@ import flint
 import numpy as np
 import scipy.linalg
 
-from .lmi import (ARB_PREC, SwitchedSystem, _arb_mat, _arb_negative_definite, _fmpq_mat, _fmpq_negative,
-                  ellipsoid_exact, ellipsoid_margin, invariant_ellipsoid)
 from .exact import to_fmpq
+from .lmi import ellipsoid_exact, ellipsoid_margin, invariant_ellipsoid
+from .lmi_check import ARB_PREC, SwitchedSystem, _arb_mat, _arb_negative_definite, _fmpq_mat, _fmpq_negative
 
 __all__ = ["TrackingBound", "tracking_bound"]
 
