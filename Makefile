@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
-	$(BIN)/hybridwalk certify --model coman --out certificates
+	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4
 	$(BIN)/hybridwalk simulate --model coman --out certificates/walk --no-timeseries
 	$(BIN)/hybridwalk report --model coman --out certificates
 
@@ -34,6 +34,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_codegen.py
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_bound.py
+	$(BIN)/python benchmarks/bench_switched.py
 
 clean-venv:
 	rm -rf $(VENV)
