@@ -82,7 +82,7 @@ WALKING_POSTURE = 1
 #: (single support about 0.5 s, double support 0.1 to 0.2 s); read them from there once it lands.
 GAIT_SINGLE_SUPPORT = 0.5
 GAIT_DOUBLE_SUPPORT = (0.1, 0.2)
-GAIT_SOURCE = "issue 6 defaults (hybridwalk.trajectory, the ZMP gait, is not merged yet)"
+GAIT_SOURCE = "the durations stated in issue 6 (not yet read from hybridwalk.trajectory)"
 
 
 def gait_dwell(model: Model) -> dict[str, float]:

@@ -145,7 +145,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                                      "reference_radius", "robust_segments", "exact")},
         "gait": {"single_support": GAIT_SINGLE_SUPPORT, "double_support": list(GAIT_DOUBLE_SUPPORT),
                  "shortest_stay": gait, "source": GAIT_SOURCE, "simulated_durations": None,
-                 "simulated_note": "the closed-loop simulation (hybridwalk.sim) is not merged yet"},
+                 "simulated_note": "not yet compared with the durations of hybridwalk.sim"},
         "physical_state": state_names(model),
         "modes": {m: _mode_record(model, e) for m, e in dyn.items()},
         "resets": {_key(t): {"G": _arr(G), "kind": ("leg average (projection: the legs' difference is discarded)"
@@ -313,4 +313,4 @@ def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> 
     else:
         statement += " The switched gravity LDI over the joint box is certified at the gait's durations as well."
     return {"covered": covered, "rows": rows, "statement": statement,
-            "simulated": "not available: the closed-loop simulation is on a branch not merged yet"}
+            "simulated": "not yet compared with the durations of hybridwalk.sim"}
