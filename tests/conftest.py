@@ -42,6 +42,22 @@ def box_sample(mode, rng, count):
     return rng.uniform(lim[:, 0], lim[:, 1], size=(count, len(lim)))
 
 
+def sympy_hessian(d):
+    """d tau_g/dq from the symbolic Jacobian, independently of hybridwalk's enclosures."""
+    import sympy as sp
+
+    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
+    return lambda q: np.asarray(f(np.asarray(q, dtype=float)), dtype=float)
+
+
+def sympy_hessians(d):
+    """Vectorised: (B, n) -> (B, n, n), from the symbolic Jacobian (every entry depends on q)."""
+    import sympy as sp
+
+    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
+    return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
+
+
 # ------------------------------------------------------------------ closed loop (issue 5)
 
 

@@ -17,22 +17,12 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model import load_model, planar_chain
 from hybridwalk.symbolic import derive
 
-from conftest import COMAN_MODES
+from conftest import COMAN_MODES, sympy_hessian as _sympy_hessian, sympy_hessians as _sympy_hessians
 
 BOXES = ("limits", "torus")
 G = 9.81
 
 
-def _sympy_hessian(d):
-    """d tau_g/dq from the symbolic Jacobian, independently of hybridwalk's enclosures."""
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    return lambda q: np.asarray(f(np.asarray(q, dtype=float)), dtype=float)
-
-
-def _sympy_hessians(d):
-    """Vectorised: (B, n) -> (B, n, n), from the symbolic Jacobian (every entry depends on q)."""
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
 
 
 def _norm(H):

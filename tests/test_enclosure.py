@@ -15,20 +15,11 @@ from hybridwalk.model import load_model
 from hybridwalk.spectral import lambda_max_below
 from hybridwalk.symbolic import derive
 
-from conftest import COMAN_MODES
+from conftest import COMAN_MODES, sympy_hessian as _sympy_hessian, sympy_hessians as _sympy_hessians
 
 G = 9.81
 
 
-def _sympy_hessian(d):
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    return lambda q: np.asarray(f(np.asarray(q, dtype=float)), dtype=float)
-
-
-def _sympy_hessians(d):
-    """Vectorised: (B, n) -> (B, n, n), from the symbolic Jacobian (every entry depends on q)."""
-    f = sp.lambdify([d.q], d.dtau_g_dq, "numpy")
-    return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
 
 
 @pytest.fixture(scope="module")
