@@ -18,9 +18,10 @@ x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (DESIGN §7). Searches
   inclusion), with the decay rate certified for the returned P.
 * :func:`dwell_time`: Geromel and Colaneri (2006), with resets: P_i > 0, He(P_i A_i) < 0 and
   exp(A_i^T T_i) G_ij^T P_j G_ij exp(A_i T_i) - P_i < 0 for every transition; then every
-  switching signal that stays at least T_i in mode i is globally asymptotically stable. Uniform
-  T* by bisection, then mode-dependent T_i by bisection mode by mode. One matrix per mode, no
-  uncertainty (exp is not convex in A).
+  switching signal that stays at least T_i in mode i is globally exponentially stable. Uniform
+  T* by bisection, then mode-dependent T_i by bisection mode by mode; :func:`min_dwell` lowers
+  one mode's T_i with the others held at given values; :func:`dwell_certificate` checks given
+  dwell times. One matrix per mode, no uncertainty (exp is not convex in A).
 * :func:`robust_dwell`: the same question for uncertain modes, with P_i(t) piecewise linear on
   [0, T_i] (K segments, then constant; Allerhand and Shaked 2011): P_i(t)' + He(P_i(t) A) < 0 at
   both ends of every segment and for every delta (affine in t and in A, so the end points and the
@@ -29,7 +30,8 @@ x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (DESIGN §7). Searches
   dwell times (one SDP; it is too large to bisect within the time budget).
 * :func:`invariant_ellipsoid`: for x' = A x + B d, |d_k| <= 1 and a given P: alpha and mu >= 0
   with [[He(P A) + alpha P, P B], [B^T P, -diag(mu)]] <= 0, so V' <= -alpha V + sum(mu) and
-  {V <= sum(mu) / alpha} is invariant.
+  {V <= sum(mu) / alpha} is invariant. :func:`rate_ellipsoid` searches the ellipsoid itself
+  (in Q = P^-1, where the joint bounds sqrt(Q_kk) are linear) to bound chosen coordinates.
 
 S-procedure for the uncertainty: with z = C x and p = diag(delta) z, |p_k| <= |z_k|, so for
 multipliers lambda_k >= 0 the block
@@ -40,8 +42,8 @@ implies x^T (He(P (A + B diag(delta) C)) + 2 beta P) x < 0 for every x != 0 and 
 the box, time-varying or not. It is one LMI of size n + k instead of 2^k vertex LMIs.
 
 The solver only proposes: every returned certificate is re-checked by :func:`verify`
-(:mod:`hybridwalk.lmi_check`, which defines the systems and the checks and never imports cvxpy), in floating
-point with explicit margins (largest eigenvalue of each LMI block) and, on request, exactly
+(:mod:`hybridwalk.lmi_check`, which defines the systems and the checks and never imports
+cvxpy), in floating point with explicit margins (largest eigenvalue of each LMI block) and, on request, exactly
 (rational LDL^T of each block with python-flint's fmpq; exp(A T) enclosed by arb_mat.exp in ball
 arithmetic at 128 bits, never taken from scipy). A solver status of "optimal_inaccurate" is
 never a certificate by itself; when the check fails, the search is retried with the fallback
@@ -72,7 +74,7 @@ from .lmi_check import (ARB_PREC, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_neg
 
 __all__ = ["SwitchedSystem", "Symmetry", "LmiResult", "common_lyapunov", "mode_lyapunov", "dwell_time", "min_dwell",
            "dwell_certificate", "robust_dwell", "solver_order", "invariant_ellipsoid", "RateEllipsoid",
-           "rate_ellipsoid", "ellipsoid_margin", "ellipsoid_exact", "verify", "lmi_blocks", "SOLVERS", "ARB_PREC"]
+           "rate_ellipsoid", "rate_ellipsoid_exact", "ellipsoid_margin", "ellipsoid_exact", "verify", "lmi_blocks", "SOLVERS", "ARB_PREC"]
 
 _FROM_CVXPY = {"optimal": "solved", "optimal_inaccurate": "inaccurate", "infeasible": "infeasible",
                "infeasible_inaccurate": "infeasible_inaccurate", "unbounded": "solver_error"}
@@ -96,6 +98,8 @@ def solver_order(*solvers: str):
 
 def _solvers() -> tuple[str, ...]:
     return _ORDER[-1]
+#: Strictness of the dwell-time reset LMIs in balanced coordinates (block <= -DWELL_EPS I).
+DWELL_EPS = 1e-7
 #: SCS settings of the fallback (first-order: a cap on iterations keeps it bounded in time).
 SCS_OPTIONS = {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 20_000}
 
@@ -588,7 +592,7 @@ class _DwellSearch:
                          msg + note, history=tuple(self.history))
 
 
-def dwell_time(system: SwitchedSystem, *, T_max: float = 10.0, tol: float = 1e-2, eps: float = 1e-7,
+def dwell_time(system: SwitchedSystem, *, T_max: float = 10.0, tol: float = 1e-2, eps: float = DWELL_EPS,
                mode_dependent: bool = True, exact: bool = False, progress: Progress = None) -> LmiResult:
     """The smallest certified uniform dwell time T* by bisection, then (``mode_dependent``) each
     mode's dwell time lowered in turn with the others held (one mode per symmetry orbit).
@@ -614,7 +618,7 @@ def dwell_time(system: SwitchedSystem, *, T_max: float = 10.0, tol: float = 1e-2
 
 
 def min_dwell(system: SwitchedSystem, mode: str, fixed: dict[str, float], *, T_max: float = 10.0,
-              tol: float = 1e-2, eps: float = 1e-7, exact: bool = False, progress: Progress = None) -> LmiResult:
+              tol: float = 1e-2, eps: float = DWELL_EPS, exact: bool = False, progress: Progress = None) -> LmiResult:
     """The smallest certified dwell time of ``mode`` (and its mirror image) when every other mode
     dwells at least ``fixed[m]``: T = 0 first, then bisection down from T_max."""
     search = _DwellSearch(system, tol, eps)
@@ -636,7 +640,7 @@ def min_dwell(system: SwitchedSystem, mode: str, fixed: dict[str, float], *, T_m
 # ---------------------------------------------------------------------- robust dwell time
 
 
-def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: int = 4, eps: float = 1e-7,
+def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: int = 4, eps: float = DWELL_EPS,
                  exact: bool = False) -> LmiResult:
     """Piecewise-linear P_i(t) dwell-time conditions at the given dwell times (module docstring),
     for uncertain modes (S-procedure) or vertex lists. One SDP; verified like every result."""
@@ -783,22 +787,26 @@ def rate_ellipsoid(A: np.ndarray, B: np.ndarray, coordinates: int, *, alpha: flo
     rel = lam / max(np.linalg.norm(block, 2), 1e-300)
     pd = bool(np.linalg.eigvalsh(Qu).min() > 0)
     ok = pd and lam <= 0
-    ex = None
-    if exact and ok:
-        Aq, Bq, Qq = _fmpq_mat(A), _fmpq_mat(B), _fmpq_mat(Qu)
-        top = Qq * Aq.transpose() + Aq * Qq + Qq * to_fmpq(a)
-        rows = [[top[i, j] for j in range(n)] + [Bq[i, j] for j in range(k)] for i in range(n)]
-        rows += [[Bq[j, i] for j in range(n)] + [(-to_fmpq(m[i]) if i == j else flint.fmpq(0)) for j in range(k)]
-                 for i in range(k)]
-        ex = _fmpq_negative(-Qq, strict=True) and _fmpq_negative(flint.fmpq_mat(rows), strict=False)
-        ok = ok and ex
+    ex = rate_ellipsoid_exact(A, B, Qu, a, m) if exact and ok else None
+    ok = ok and ex is not False
     bound = np.sqrt(np.diag(Qu)[:coordinates] * m.sum() / a)
     msg = ("float" + (" and exact" if ex else "") + " checks passed") if ok else \
         f"check failed (largest eigenvalue {lam:.3g}, Q > 0: {pd}, exact: {ex})"
     return RateEllipsoid(Qu, a, m, bound, rel, ok, ex, status, msg)
 
 
-def dwell_certificate(system: SwitchedSystem, dwell: dict[str, float], *, eps: float = 1e-7,
+def rate_ellipsoid_exact(A: np.ndarray, B: np.ndarray, Q: np.ndarray, alpha: float, mu: np.ndarray) -> bool:
+    """Exactly: Q > 0 and [[Q A^T + A Q + alpha Q, B], [B^T, -diag(mu)]] <= 0 (rational LDL^T)."""
+    n, k = A.shape[0], B.shape[1]
+    Aq, Bq, Qq = _fmpq_mat(A), _fmpq_mat(B), _fmpq_mat(Q)
+    top = Qq * Aq.transpose() + Aq * Qq + Qq * to_fmpq(alpha)
+    rows = [[top[i, j] for j in range(n)] + [Bq[i, j] for j in range(k)] for i in range(n)]
+    rows += [[Bq[j, i] for j in range(n)] + [(-to_fmpq(mu[i]) if i == j else flint.fmpq(0)) for j in range(k)]
+             for i in range(k)]
+    return _fmpq_negative(-Qq, strict=True) and _fmpq_negative(flint.fmpq_mat(rows), strict=False)
+
+
+def dwell_certificate(system: SwitchedSystem, dwell: dict[str, float], *, eps: float = DWELL_EPS,
                       exact: bool = False) -> LmiResult:
     """The Geromel-Colaneri certificate at given dwell times (one SDP, SCS as the fallback)."""
     search = _DwellSearch(system, 1e-2, eps)

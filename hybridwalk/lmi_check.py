@@ -25,10 +25,12 @@ import scipy.linalg
 
 from .exact import to_fmpq
 
-__all__ = ["SwitchedSystem", "Symmetry", "lmi_blocks", "verify", "ARB_PREC"]
+__all__ = ["SwitchedSystem", "Symmetry", "lmi_blocks", "verify", "ARB_PREC", "FLOAT_MARGIN"]
 
 #: Ball-arithmetic precision (bits) of the exact checks of exp(A T).
 ARB_PREC = 128
+#: Float check: every block's largest eigenvalue must be below -FLOAT_MARGIN * ||block||.
+FLOAT_MARGIN = 1e-11
 
 
 # ------------------------------------------------------------------------------ systems
@@ -339,7 +341,7 @@ def _exact_check(system: SwitchedSystem, P, decay_rate: float, dwell, P_nodes, m
 
 def verify(system: SwitchedSystem, P: dict[str, np.ndarray], *, decay_rate: float = 0.0,
            dwell: dict[str, float] | None = None, P_nodes: dict[str, tuple[np.ndarray, ...]] | None = None,
-           multipliers: dict[str, np.ndarray] | None = None, margin: float = 1e-11, exact: bool = False
+           multipliers: dict[str, np.ndarray] | None = None, margin: float = FLOAT_MARGIN, exact: bool = False
            ) -> tuple[bool, dict[str, float], bool | None, str]:
     """Re-check a certificate independently of the solver.
 

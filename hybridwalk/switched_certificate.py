@@ -32,11 +32,13 @@ so a third party can redo it with numpy (README, "Switched-system certificates")
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Callable
 
 import numpy as np
 
 from . import lmi, tracking
+from .lmi_check import ARB_PREC, FLOAT_MARGIN
 from .gains import Gains
 from .model import Model
 from .regulation import ClosedLoop
@@ -142,7 +144,10 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                        "times, tracking bound (DESIGN §7; hybridwalk.switched_certificate).",
         "claims": _CLAIMS,
         "options": {k: getattr(options, k) for k in ("T_max", "dwell_tol", "beta_tol", "reference_rate",
-                                                     "reference_radius", "robust_segments", "exact")},
+                                                     "reference_radius", "robust_segments", "exact")}
+        | {"float_margin": FLOAT_MARGIN, "dwell_eps": lmi.DWELL_EPS, "arb_prec": ARB_PREC,
+           "solvers": list(lmi._solvers()), "scs_options": dict(lmi.SCS_OPTIONS),
+           "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS)},
         "gait": {"single_support": GAIT_SINGLE_SUPPORT, "double_support": list(GAIT_DOUBLE_SUPPORT),
                  "shortest_stay": gait, "source": GAIT_SOURCE, "simulated_durations": None,
                  "simulated_note": "not yet compared with the durations of hybridwalk.sim"},
@@ -212,8 +217,9 @@ def _tracking(model, derivations, dyn, nominal, at_gait, gait, options) -> dict[
         ok = [t for t in trials if t.verified] or trials
         el = min(ok, key=lambda t: float(t.bound.max()))
         if options.exact and el.verified:
-            el = lmi.rate_ellipsoid(e.A, e.rate_input, len(e.q_d), alpha=el.alpha, blocks=(e.n // 2, e.n // 2),
-                                    exact=True)
+            ok_exact = lmi.rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
+            el = dataclasses.replace(el, exact=ok_exact, verified=ok_exact,
+                                     message=el.message + ("; exact check passed" if ok_exact else "; exact check FAILED"))
         per_mode[m] = {"verified": el.verified, "exact": el.exact, "message": el.message,
                        "solver_status": el.solver_status, "alpha": el.alpha, "mu": _arr(el.mu),
                        "Q": _arr(el.Q), "relative_margin": el.margin,

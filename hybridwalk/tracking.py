@@ -112,7 +112,7 @@ def tracking_bound(system: SwitchedSystem, P: dict[str, np.ndarray], dwell: dict
             c[m], alpha[m], mu[m], margin[m] = c[same[0]], alpha[same[0]], mu[same[0]], margin[same[0]]
             continue
         done.append((m, (A, rate_input[m], P[m])))
-        cm, am, mm = invariant_ellipsoid(A, rate_input[m], P[m], alphas=4)
+        cm, am, mm = invariant_ellipsoid(A, rate_input[m], P[m], alphas=3)
         if not np.isfinite(cm):
             problems.append(f"{m}: no invariant ellipsoid for the reference rate")
         c[m], alpha[m], mu[m] = cm, am, mm
