@@ -7,10 +7,13 @@
    Target: under 30 s with Clarabel.
 2. Scaling with the chain length N = 3, 6, 12 (``planar_chain(N)``, one mode). A planar chain has
    no DS/SS structure, so a two-mode switched system is made from it: the same chain with two
-   gain sets (a: K1 giving lambda_min(T) = 1.5 x a crude bound on ||d tau_g/dq||, K2 = 1,
-   K3 = 0.5; b: twice that K1, K2 = 3, K3 = 0.8; both satisfy Theorem 1's (a) and (b)), identity
-   resets (the state is continuous and in the same coordinates). Timed: the common function, the
-   uniform dwell-time bisection, and one mode's gravity LDI over its joint box.
+   gain sets (a: K1 giving lambda_min(T) = 1.5 ||d tau_g/dq(q_d)|| at the posture, capped at 95 %
+   of what the series springs allow; K2 = 1, K3 = 0.5; b: twice that K1, K2 = 3, K3 = 0.8),
+   identity resets (the state is continuous and in the same coordinates), linearised at
+   q_d = 0.2 rad on every joint. Timed: the common function (with its decay-rate bisection when
+   one exists), one dwell-time SDP at T = 1 s, and one mode's gravity-LDI SDP over the joint box
+   (2^N vertices by the S-procedure, one LMI). Whether each mode is Hurwitz is printed: the
+   upright chain's gravity load grows with N while the springs bound the stiffness.
 
 Run: ``PYTHONPATH=. python benchmarks/bench_switched.py [--skip-scs] [--sizes 3 6 12]``.
 """
@@ -27,9 +30,10 @@ from hybridwalk.certify import prepare
 from hybridwalk.enclosure import ChainHessian
 from hybridwalk.gains import gains_from_dict, load_gains
 from hybridwalk.model import load_model, planar_chain
-from hybridwalk.stability import uniform_K1_for_lambda
+from hybridwalk.stability import stiffness_matrix, uniform_K1_for_lambda
 from hybridwalk.switched import SwitchedOptions, error_dynamics
 from hybridwalk.switched_certificate import certify_switched
+from hybridwalk.tuning import nominal_postures
 
 
 def coman(solvers: tuple[str, ...]) -> tuple[float, dict]:
@@ -50,14 +54,15 @@ def _summary(out: dict) -> str:
             f"{'/'.join(solvers)}), gait covered: {out['gait_comparison']['covered']}")
 
 
-def chain(n: int) -> dict[str, float]:
+def chain(n: int, T: float = 1.0) -> dict:
     model = planar_chain(n)
     mode = model.mode("ss")
     derivations, loops = prepare(model)
     d = derivations["ss"]
-    h = ChainHessian(d)
-    crude = float(sum(np.asarray(h.R.hi) * np.arange(1, n + 1)))      # ||sum w_k v_k v_k^T|| <= sum R_k (k)
-    K1 = uniform_K1_for_lambda(mode, 1.5 * crude)
+    q_d = nominal_postures(model, "ss")[1]
+    H = ChainHessian(d).hessians(q_d[None])[0]
+    limit = float(np.linalg.eigvalsh(stiffness_matrix(mode, np.full(n, 1e6))).min())
+    K1 = uniform_K1_for_lambda(mode, min(1.5 * float(np.abs(np.linalg.eigvalsh(H)).max()), 0.95 * limit))
     sets = {"a": (K1, 1.0, 0.5), "b": (2 * K1, 3.0, 0.8)}
     dyn = {}
     for name, (k1, k2, k3) in sets.items():
@@ -67,20 +72,19 @@ def chain(n: int) -> dict[str, float]:
     eye = np.eye(dyn["a"].n)
     system = lmi.SwitchedSystem({m: (e.A,) for m, e in dyn.items()}, {("a", "b"): eye, ("b", "a"): eye})
     ldi = lmi.SwitchedSystem({"a": (dyn["a"].A_center,)}, {}, {"a": (dyn["a"].B, dyn["a"].C)})
-    times = {}
+    out = {"hurwitz": all(np.linalg.eigvals(e.A).real.max() < 0 for e in dyn.values())}
     t0 = time.perf_counter()
-    c = lmi.common_lyapunov(system, beta_tol=1e-2)
-    times["common"] = time.perf_counter() - t0
+    c = lmi.common_lyapunov(system, beta_tol=0.05)
+    out["common"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    dw = lmi.dwell_time(system, T_max=2.0, tol=0.05, mode_dependent=False)
-    times["dwell"] = time.perf_counter() - t0
+    dw = lmi.dwell_certificate(system, {"a": T, "b": T})
+    out["dwell"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     m = lmi.mode_lyapunov(ldi, "a")
-    times["ldi"] = time.perf_counter() - t0
-    times["result"] = (f"common {c.verdict} (beta {c.decay_rate if c.decay_rate is None else round(c.decay_rate, 3)}), "
-                       f"dwell {dw.verdict} {None if dw.dwell is None else round(max(dw.dwell.values()), 4)} s, "
-                       f"LDI {m.verdict}")
-    return times
+    out["ldi"] = time.perf_counter() - t0
+    out["result"] = (f"Hurwitz {out['hurwitz']}; common {c.verdict} ({len(c.history)} SDPs); dwell {T:g} s "
+                     f"{dw.verdict}; LDI ({2 ** n} vertices) {m.verdict}")
+    return out
 
 
 def main() -> None:
@@ -94,10 +98,11 @@ def main() -> None:
     if not args.skip_scs:
         seconds, out = coman(("SCS",))
         print(f"COMAN switched certificate, SCS only:                {seconds:6.1f} s  [{_summary(out)}]")
-    print(f"{'N':>3} {'states':>6} {'common (s)':>11} {'dwell (s)':>10} {'LDI (s)':>8}  result")
+    print("Chains (two gain sets on planar_chain(N), identity resets); seconds per search:")
+    print(f"{'N':>3} {'states':>6} {'common (s)':>11} {'dwell SDP (s)':>14} {'LDI SDP (s)':>12}  result")
     for n in args.sizes:
         t = chain(n)
-        print(f"{n:>3} {4 * n:>6} {t['common']:>11.2f} {t['dwell']:>10.2f} {t['ldi']:>8.2f}  {t['result']}")
+        print(f"{n:>3} {4 * n:>6} {t['common']:>11.2f} {t['dwell']:>14.2f} {t['ldi']:>12.2f}  {t['result']}", flush=True)
 
 
 if __name__ == "__main__":
