@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import ArtifactError, HybridwalkError
+from .errors import ArtifactError, HybridwalkError, OptionError
 from .model import builtin_models, load_model
 
 __all__ = ["main", "build_parser"]
@@ -93,19 +93,24 @@ def cmd_certify(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     gains = load_gains(args.gains, model)
     options = CertifyOptions(tol=args.tol)
-    switched = None
+    switched = gait = None
+    t0 = time.perf_counter()
     if args.switched:
-        from .switched import SwitchedOptions
+        from .switched import SwitchedOptions, transitions, walk_gait
 
         switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
                                    exact=not args.no_exact)
-    t0 = time.perf_counter()
+        if transitions(model) and not args.no_walk:
+            from .artifacts import open_artifacts
+
+            gait = walk_gait(open_artifacts(model, Path(args.derivations) / model.name), gains)
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:
         if tty:
             print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
-    cert = build_certificate(model, gains, options, progress=_progress(tty), switched=switched, switched_progress=say)
+    cert = build_certificate(model, gains, options, progress=_progress(tty), switched=switched, switched_progress=say,
+                             gait=gait)
     path = write_file(Path(args.out) / model.name / "certificate.json", _json_bytes(cert))
     print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
     for name, m in cert["modes"].items():
@@ -161,6 +166,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     model = load_model(args.model)
     options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
+    if args.switched:
+        return _tune_switched(args, model, options)
+    if args.gains is not None or args.max_evaluations is not None:
+        raise OptionError("--gains and --max-evaluations belong to `tune --switched`")
     gains, results, alphas = synthesize(model, options)
     header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
               "do not edit by hand: rerun the synthesis instead (hybridwalk/tuning.py).\n"
@@ -169,6 +178,42 @@ def cmd_tune(args: argparse.Namespace) -> int:
                           f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
                           f"lambda_min(sym R) {r.lambda_min_sym_R:.6g}, voltage budget {r.voltage_budget_used:.4g} V"
                           for r in results.values()))
+    write_file(Path(args.output), gains_to_toml(gains, header=header))
+    print(f"{args.output}: gains for {', '.join(model.mode_names)}")
+    print(header)
+    return 0
+
+
+def _tune_switched(args: argparse.Namespace, model, options) -> int:
+    from .bounds import alpha_bound
+    from .certify import prepare
+    from .files import write_file
+    from .gains import gains_to_toml, load_gains
+    from .switched import transitions
+    from .switched_tuning import SwitchedTuningOptions, tune_switched
+    from .tuning import options_dict
+
+    if not transitions(model):
+        raise OptionError(f"--switched: model {model.name!r} has no transitions between modes")
+    base = load_gains(args.gains, model)
+    budget = 120 if args.max_evaluations is None else args.max_evaluations
+    sw_options = SwitchedTuningOptions(max_evaluations=budget, conditions=options)
+    derivations, loops = prepare(model)
+    alphas = {m: alpha_bound(derivations[m], "torus", max_seconds=1e9).upper
+              for m in model.mode_names if model.mode(m).mirror_of is None}
+    gains, results = tune_switched(model, derivations, loops, base, alphas, sw_options)
+
+    def rate(x):
+        return "none" if x is None else f"{x:.6g} 1/s"
+    header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune --switched` "
+              f"from {args.gains or 'the shipped gains'};\ndo not edit by hand: rerun the synthesis instead "
+              "(hybridwalk/switched_tuning.py).\n"
+              f"options: {options_dict(options)}, max_evaluations {budget}\n"
+              + "\n".join(f"{r.mode}: certified gravity-LDI decay rate over the joint box {rate(r.decay_before)} -> "
+                          f"{rate(r.decay_after)} ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, "
+                          f"K2 {r.after.K2[0]:.6g}, K3 {r.after.K3[0]:.6g}; condition margins "
+                          + ", ".join(f"{c:.4g}" for c in r.conditions) for r in results.values())
+              + "\njudge them by their dwell times: hybridwalk certify --switched --robust-dwell 4 --gains FILE")
     write_file(Path(args.output), gains_to_toml(gains, header=header))
     print(f"{args.output}: gains for {', '.join(model.mode_names)}")
     print(header)
@@ -270,11 +315,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--switched", action="store_true",
                    help="also certify DS/LSS/RSS together (common Lyapunov function, dwell times, tracking bound)")
     p.add_argument("--robust-dwell", type=_nonneg_int, default=0, metavar="K",
-                   help="with --switched: check the gravity LDI at the gait's durations with K-segment "
-                        "piecewise-linear Lyapunov functions (one large SDP; default 0: not run)")
+                   help="with --switched: check the gravity LDIs (walk envelope, joint box) at the gait's shortest "
+                        "stays with K-segment piecewise-linear Lyapunov functions, and bisect the DS dwell where "
+                        "that fails (large SDPs, minutes; default 0: not run)")
     p.add_argument("--reference-rate", type=_positive_float, default=1.0, metavar="R",
                    help="with --switched: bound on |dq_d/dt| in rad/s for the tracking bound (default 1)")
     p.add_argument("--no-exact", action="store_true", help="with --switched: float checks only (no rational / arb)")
+    p.add_argument("--derivations", default="derivations", metavar="DIR",
+                   help="with --switched: generated functions for simulating the default walk (default: derivations)")
+    p.add_argument("--no-walk", action="store_true",
+                   help="with --switched: do not simulate the default walk (compare with the planned gait only)")
     p.set_defaults(func=cmd_certify)
 
     p = sub.add_parser("report", help="render certificates/<model>/certificate.json as report.md, report.html, PNGs")
@@ -288,6 +338,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha-margin", type=_positive_float, default=0.10,
                    help="require lambda_min(T) >= (1 + margin) alpha_torus (default 0.10)")
     p.add_argument("--voltage-limit", type=_positive_float, default=24.0, help="motor voltage budget in V (default 24)")
+    p.add_argument("--switched", action="store_true",
+                   help="retune the double-support gains for the switched certificate: maximise the certified decay "
+                        "rate of the gravity LDI over the joint box, starting from --gains, within the same conditions")
+    p.add_argument("--gains", default=None, help="with --switched: starting gain file (default: the shipped gains)")
+    p.add_argument("--max-evaluations", type=_positive_int, default=None, metavar="N",
+                   help="with --switched: Nelder-Mead budget per mode (default 120)")
     p.set_defaults(func=cmd_tune)
 
     from .bounds import DEFAULTS
@@ -321,14 +377,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+def _int_at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {v}")
+        return v
+    return parse
+
+
+_nonneg_int, _positive_int = _int_at_least(0), _int_at_least(1)
 
 
 def _positive_float(text: str) -> float:

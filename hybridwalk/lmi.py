@@ -59,6 +59,7 @@ run on the full system.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import warnings
 from dataclasses import dataclass, field
 from typing import Callable
@@ -73,7 +74,7 @@ from .lmi_check import (ARB_PREC, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_neg
                         _dwell_matrix, _lyapunov_block, lmi_blocks, verify)
 
 __all__ = ["SwitchedSystem", "Symmetry", "LmiResult", "common_lyapunov", "mode_lyapunov", "dwell_time", "min_dwell",
-           "dwell_certificate", "robust_dwell", "solver_order", "invariant_ellipsoid", "RateEllipsoid",
+           "dwell_certificate", "robust_dwell", "robust_min_dwell", "solver_order", "invariant_ellipsoid", "RateEllipsoid",
            "rate_ellipsoid", "rate_ellipsoid_exact", "ellipsoid_margin", "ellipsoid_exact", "verify", "lmi_blocks", "SOLVERS", "ARB_PREC"]
 
 _FROM_CVXPY = {"optimal": "solved", "optimal_inaccurate": "inaccurate", "infeasible": "infeasible",
@@ -682,6 +683,49 @@ def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: i
     return _failure("robust_dwell", "check_failed" if status == "solved" or status == "inaccurate" else "not_found",
                     _solvers()[-1], status, f"no verified piecewise-linear certificate at dwell {dwell} "
                     f"(last solver status {status})")
+
+
+def robust_min_dwell(system: SwitchedSystem, mode: str, fixed: dict[str, float], lo: float, hi: float, *,
+                     segments: int = 4, tol: float = 0.1, eps: float = DWELL_EPS, exact: bool = False,
+                     progress: Progress = None) -> LmiResult:
+    """The shortest dwell time of ``mode`` (and its mirror image) in [lo, hi] for which
+    :func:`robust_dwell` finds a verified certificate, the other modes held at ``fixed``: the
+    upper end first, then bisection until the bracket is narrower than ``tol`` * its upper end.
+
+    Every trial is one SDP and is verified like every result; a trial without a verified answer
+    (infeasible, inaccurate or failing the check) counts as "not certified", so the returned
+    dwell time is certified and the true shortest one may be smaller, never larger. ``history``
+    lists the trials. The exact check (``exact``) runs on the returned certificate only."""
+    orbit = _orbit(system, mode)
+
+    def at(T: float) -> LmiResult:
+        return robust_dwell(system, _tied(system, dict(fixed) | dict.fromkeys(orbit, T)), segments=segments,
+                            eps=eps)
+
+    history = []
+    best = at(hi)
+    history.append({"dwell": hi, "solver": best.solver, "status": best.solver_status, "outcome": best.verdict})
+    if not best.certified:
+        return dataclasses.replace(best, message=f"no robust certificate with T[{mode}] <= {hi:g} s: {best.message}",
+                                   history=tuple(history))
+    while hi - lo > tol * hi:
+        mid = (lo + hi) / 2
+        if progress:
+            progress(f"robust dwell time of {mode}: {mid:.4g} s")
+        r = at(mid)
+        history.append({"dwell": mid, "solver": r.solver, "status": r.solver_status, "outcome": r.verdict})
+        if r.certified:
+            best, hi = r, mid
+        else:
+            lo = mid
+    if exact:
+        ok, margins, ex, msg = verify(system, best.P, dwell=best.dwell, P_nodes=best.P_nodes,
+                                      multipliers=best.multipliers, exact=True)
+        best = dataclasses.replace(best, verdict="certified" if ok else "check_failed", margins=margins, exact=ex,
+                                   message=msg)
+    return dataclasses.replace(best, history=tuple(history),
+                               message=best.message + f"; shortest certified T[{mode}] = {hi:.4g} s "
+                                       f"(search bracket down to {lo:.4g} s)")
 
 
 # ------------------------------------------------------------------ invariant ellipsoids

@@ -144,30 +144,35 @@ def _figure_switched(cert: dict) -> bytes:
     sw = cert["switched"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     ax = axes[0]
-    gait = sw["gait"]
-    ds_lo, ds_hi = gait["double_support"]
-    ax.axvspan(ds_lo, ds_hi, color="tab:orange", alpha=0.2, label="gait: double support")
-    ax.axvline(gait["single_support"], color="tab:blue", ls="--", label="gait: single support")
-    rows, labels = [], []
+    stays = sw["gait"]["shortest_stay"]
+    ds = [m for m, r in sw["dwell_time"]["ds_given_single_support"].items()]
+    ss_stay = min(t for m, t in stays.items() if m not in ds)
+    ds_stay = min([stays[m] for m in ds] or [ss_stay])
+    ax.axvline(ds_stay, color="tab:orange", ls="--", label=f"gait: shortest double support {ds_stay:.3g} s")
+    ax.axvline(ss_stay, color="tab:blue", ls="--", label=f"gait: shortest single support {ss_stay:.3g} s")
+    bars = []
     u = sw["dwell_time"]["uniform"]
-    for h in u["history"]:
-        T = max(h["dwell"].values())
-        ok = h["outcome"] == "verified"
-        ax.plot(T, 0, "o" if ok else "x", color="tab:green" if ok else "tab:red", ms=5)
+    trials = [(max(h["dwell"].values()), h["outcome"] == "verified") for h in u["history"]]
     if u["verdict"] == "certified":
-        rows.append(max(u["dwell"].values()))
-        labels.append("uniform T*")
+        bars.append(("uniform T* (linearisations)", max(u["dwell"].values())))
     for m, r in sw["dwell_time"]["ds_given_single_support"].items():
         if r["verdict"] == "certified":
-            rows.append(r["dwell"][m])
-            labels.append(f"{m} | SS >= {gait['single_support']:g} s")
-    for k, (T, lab) in enumerate(zip(rows, labels)):
+            bars.append((f"{m} | SS at gait (linearisations)", r["dwell"][m]))
+    for box, label in (("joint_box", "joint box"), ("walk_envelope", "walk envelope")):
+        r = sw["robust_dwell"].get(box, {}).get("ds_dwell")
+        if r is not None:
+            trials += [(h["dwell"], h["outcome"] == "certified") for h in r["history"]]
+            if r["verdict"] == "certified":
+                bars.append((f"{r['mode']} | SS at gait (LDI, {label})", r["dwell"][r["mode"]]))
+    for T, ok in trials:
+        ax.plot(T, 0, "o" if ok else "x", color="tab:green" if ok else "tab:red", ms=5)
+    for k, (lab, T) in enumerate(bars):
         ax.barh(k + 1, max(T, 1e-4), color="tab:green", alpha=0.7)
         ax.text(max(T, 1e-4), k + 1, f" {T:.3g} s", va="center", fontsize=8)
-    ax.set_yticks([0] + [k + 1 for k in range(len(rows))], ["bisection trials"] + labels)
-    ax.set_xlim(0, 1.15 * max([gait["single_support"], ds_hi] + rows))
+    ax.set_yticks([0] + [k + 1 for k in range(len(bars))], ["bisection trials"] + [lab for lab, _ in bars], fontsize=8)
+    ax.set_xlim(0, 1.15 * max([ss_stay, ds_stay] + [T for _, T in bars] + [T for T, _ in trials]))
     ax.set_xlabel("dwell time (s)")
-    ax.set_title("certified dwell times vs the gait (linearisations)")
+    ax.set_title("certified dwell times vs the walk")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(True, axis="x", alpha=0.3)
     ax = axes[1]
@@ -217,26 +222,35 @@ def _switched_blocks(cert: dict) -> list[_Block]:
         _fmt(c["linearisation"]["decay_rate"]) + " 1/s" if c["linearisation"]["verdict"] == "certified" else "none")
     row("common quadratic Lyapunov function", "gravity LDI, resets", c["gravity_ldi"],
         "none" if c["gravity_ldi"]["verdict"] != "certified" else _fmt(c["gravity_ldi"].get("decay_rate")))
-    for m, r in sw["mode_wise"]["gravity_ldi"].items():
-        row(f"{m} alone: quadratic Lyapunov function", "gravity LDI over the joint box", r,
-            f"decay rate {_fmt(r['decay_rate'], 4)} 1/s" if r["verdict"] == "certified" else "–")
+    for key, where in (("gravity_ldi", "joint box"), ("gravity_ldi_walk_envelope", "walk envelope")):
+        for m, r in (sw["mode_wise"].get(key) or {}).items():
+            row(f"{m} alone: quadratic Lyapunov function", f"gravity LDI over the {where}", r,
+                f"decay rate {_fmt(r['decay_rate'], 4)} 1/s" if r["verdict"] == "certified" else "–")
     d = sw["dwell_time"]
+    stays = sw["gait"]["shortest_stay"]
     row("uniform dwell time T*", "linearisations, resets", d["uniform"],
         f"{_fmt(max(d['uniform']['dwell'].values()), 4)} s" if d["uniform"]["verdict"] == "certified" else "–")
     for m, r in d["ds_given_single_support"].items():
-        row(f"{m} dwell time, single support >= {sw['gait']['single_support']:g} s", "linearisations, resets", r,
+        row(f"{m} dwell time, single support at the gait", "linearisations, resets", r,
             f"{_fmt(r['dwell'][m], 4)} s" if r["verdict"] == "certified" else "–")
-    row("dwell-time certificate at the gait's shortest phases", "linearisations, resets", d["at_gait"],
-        ", ".join(f"{m} {v:g} s" for m, v in sw["gait"]["shortest_stay"].items()))
+    row("dwell-time certificate at the gait's shortest stays", "linearisations, resets", d["at_gait"],
+        ", ".join(f"{m} {v:.4g} s" for m, v in stays.items()))
     rb = sw["robust_dwell"]
-    row("robust dwell-time certificate at the gait", "gravity LDI, resets", rb, "–")
-    if "uniform_single_support" in rb:
-        r2 = rb["uniform_single_support"]
-        row("robust dwell-time certificate, every stay >= single support", "gravity LDI, resets", r2,
-            ", ".join(f"{m} {v:g} s" for m, v in (r2.get("dwell") or {}).items()) or "–")
+    for box, where in (("walk_envelope", "walk envelope"), ("joint_box", "joint box")):
+        if box in rb:
+            row("robust dwell-time certificate at the gait's shortest stays", f"gravity LDI over the {where}, resets",
+                rb[box]["at_gait"], ", ".join(f"{m} {v:.4g} s" for m, v in stays.items()))
+            r2 = rb[box].get("ds_dwell")
+            if r2 is not None:
+                row(f"robust {r2['mode']} dwell time, single support at the gait", f"gravity LDI over the {where}, "
+                    "resets", r2, f"{_fmt(r2['dwell'][r2['mode']], 4)} s" if r2["verdict"] == "certified" else "–")
+    if "verdict" in rb and rb["verdict"] == "not_run":
+        row("robust dwell-time certificate at the gait", "gravity LDI, resets", rb, "–")
     b.append(_Block("table", rows))
-    for label, r in (("common (linearisations)", c["linearisation"]), ("common (gravity LDI)", c["gravity_ldi"]),
-                     ("robust dwell", rb)):
+    notes = [("common (linearisations)", c["linearisation"]), ("common (gravity LDI)", c["gravity_ldi"])]
+    notes += [(f"robust dwell, {box.replace('_', ' ')}, {k.replace('_', ' ')}", rb[box][k])
+              for box in ("walk_envelope", "joint_box") if box in rb for k in ("at_gait", "ds_dwell") if k in rb[box]]
+    for label, r in notes:
         if r["verdict"] != "certified":
             b.append(_Block("p", f"{label}: {r['message']}"))
     worst = {}
@@ -251,13 +265,11 @@ def _switched_blocks(cert: dict) -> list[_Block]:
                                                                         for k, v in worst.items()) + "."))
     g = sw["gait_comparison"]
     b.append(_Block("h3", "Against the walk"))
-    b.append(_Block("p", g["statement"] + f" Gait phase durations: {sw['gait']['source']}. Durations produced by the "
-                         f"closed-loop simulation: {g['simulated']}."))
-    rows = [["question", "certified", "gait", "covers the gait"]]
+    b.append(_Block("p", g["statement"] + f" Phase durations: {sw['gait']['source']}."))
+    rows = [["question", "certified", "against (shortest stay)", "covers the walk"]]
     for r in g["rows"]:
-        val = r["certified"]
-        rows.append([r["what"], f"{val:.4g} s" if isinstance(val, float) else str(val), r["gait"],
-                     "yes" if r["covers"] else "no"])
+        val = r["certified_s"]
+        rows.append([r["what"], "–" if val is None else f"{val:.4g} s", r["against"], "yes" if r["covers"] else "no"])
     b.append(_Block("table", rows))
     tr = sw["tracking"]
     b.append(_Block("h3", "Tracking-error bound"))
@@ -296,8 +308,8 @@ def _switched_blocks(cert: dict) -> list[_Block]:
                     + ([_fmt(s["physical"]["combined"][k], 4)] if s["verdict"] == "certified" else []))
     b.append(_Block("table", rows))
     b.append(_Block("p", "switched.png: left, the certified dwell times (bars) and every trial of the bisection "
-                         "(green: verified certificate, red: infeasible or undecided) against the gait's single "
-                         "support (dashed) and double support (band); right, the per-mode tracking bound and the "
+                         "(green: verified certificate, red: infeasible or undecided) against the shortest single "
+                         "and double support of the walk (dashed; planned and simulated); right, the per-mode tracking bound and the "
                          "equilibrium jump per physical joint."))
     b.append(_Block("figure", ("switched.png", "Switched system: dwell times vs the gait, tracking bounds")))
     return b

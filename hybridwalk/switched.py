@@ -60,6 +60,7 @@ import sympy as sp
 
 from .enclosure import ChainHessian
 from .gains import Gains
+from .hybrid import MODES
 from .interval import Interval, tree_evaluator
 from .laws import gravity_split
 from .lmi import SwitchedSystem, Symmetry
@@ -67,9 +68,10 @@ from .model import Model
 from .regulation import ClosedLoop, equilibrium
 from .stability import dissipation_matrix, stiffness_matrix
 from .symbolic import Derivation
+from .trajectory import WalkOptions
 from .tuning import nominal_postures
 
-__all__ = ["GAIT_SINGLE_SUPPORT", "GAIT_DOUBLE_SUPPORT", "GAIT_SOURCE", "gait_dwell", "SwitchedOptions",
+__all__ = ["GaitTiming", "planned_gait", "completed_stays", "walk_gait", "SwitchedOptions",
            "ModeErrorDynamics", "error_dynamics", "double_support_modes", "transitions", "embedding",
            "pseudo_inverse", "reset_maps", "mirror_symmetry", "nominal_system", "gravity_ldi",
            "JumpEnclosure", "jump_enclosure", "state_names"]
@@ -77,24 +79,88 @@ __all__ = ["GAIT_SINGLE_SUPPORT", "GAIT_DOUBLE_SUPPORT", "GAIT_SOURCE", "gait_dw
 #: Index of the walking posture in :func:`hybridwalk.tuning.nominal_postures` (the crouch).
 WALKING_POSTURE = 1
 
-#: Phase durations of the default gait (s), the one place they are defined. Until the ZMP gait
-#: generator (``hybridwalk.trajectory``, another branch) is merged these are the issue's figures
-#: (single support about 0.5 s, double support 0.1 to 0.2 s); read them from there once it lands.
-GAIT_SINGLE_SUPPORT = 0.5
-GAIT_DOUBLE_SUPPORT = (0.1, 0.2)
-GAIT_SOURCE = "the durations stated in issue 6 (not yet read from hybridwalk.trajectory)"
+@dataclass(frozen=True)
+class GaitTiming:
+    """The phase durations a switched certificate is read against: the shortest stay (s) in each
+    mode of the default walk as the trajectory generator plans it and, when the walk was
+    simulated, as the closed loop's FSM actually switched it.
+
+    planned   : mode -> shortest planned stay (:class:`hybridwalk.trajectory.WalkOptions`: single
+                support t_ss, double support t_ds between steps)
+    simulated : mode -> shortest completed stay of the simulated walk (the last stretch, cut by the
+                end of the run, is not a completed stay), or None when it was not simulated
+    source    : how the figures were obtained (recorded in certificate.json)
+    envelope  : mode -> (j, 2) per-joint range (rad, mode coordinates) of q and q_d over the
+                simulated samples in that mode, with the crouch the error dynamics are built at:
+                the smallest box the walk's gravity LDI must cover
+    """
+
+    planned: dict[str, float]
+    simulated: dict[str, float] | None
+    source: str
+    envelope: dict[str, np.ndarray] | None = None
+
+    def shortest(self) -> dict[str, float]:
+        """Per mode, the shorter of the planned and the simulated stay: what a certificate must cover."""
+        if self.simulated is None:
+            return dict(self.planned)
+        return {m: min(t, self.simulated.get(m, t)) for m, t in self.planned.items()}
 
 
-def gait_dwell(model: Model) -> dict[str, float]:
-    """The shortest stay of the default gait in each mode: DS its shortest double support, the
-    others single support.
+def planned_gait(model: Model, walk: WalkOptions | None = None) -> dict[str, float]:
+    """The shortest planned stay per mode of a walk (default: the trajectory generator's default
+    gait): double support t_ds, single support t_ss (the standing phases at the start and the end
+    are longer).
 
     >>> from hybridwalk.model import load_model
-    >>> gait_dwell(load_model("coman"))
-    {'rss': 0.5, 'lss': 0.5, 'ds': 0.1}
+    >>> planned_gait(load_model("coman"))
+    {'rss': 1.0, 'lss': 1.0, 'ds': 0.25}
     """
+    o = walk if walk is not None else WalkOptions()
     ds = double_support_modes(model)
-    return {m: (GAIT_DOUBLE_SUPPORT[0] if m in ds else GAIT_SINGLE_SUPPORT) for m in model.mode_names}
+    return {m: float(o.t_ds if m in ds else o.t_ss) for m in model.mode_names}
+
+
+def walk_gait(artifacts, gains: Gains, *, duration: float = 10.0) -> GaitTiming:
+    """Plan the default walk of ``duration`` seconds (:meth:`WalkOptions.for_duration`, what
+    ``hybridwalk simulate`` runs), simulate it with ``gains`` and read its timing (the generated
+    functions in ``artifacts``, :func:`hybridwalk.artifacts.open_artifacts`; CasADi's VM, no
+    compiler needed). Deterministic."""
+    from .sim import simulate
+    from .trajectory import plan_walk
+
+    model = artifacts.model
+    options = WalkOptions.for_duration(duration)
+    walk = plan_walk(artifacts, options)
+    result = simulate(artifacts, gains, walk)
+    if result.status != "completed":
+        raise ArithmeticError(f"the default walk does not complete with these gains: {result.message}")
+    n = len(model.physical_joints)
+    envelope = {}
+    for k, m in enumerate(MODES):
+        sel = result.mode == k
+        if m in model.mode_names and sel.any():
+            Ep = pseudo_inverse(model.embedding(m))
+            crouch = nominal_postures(model, m)[WALKING_POSTURE]
+            q = np.vstack([result.x[sel, :n] @ Ep.T, result.q_d[sel] @ Ep.T, crouch[None]])
+            envelope[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
+    return GaitTiming(planned_gait(model, options), completed_stays(result.segments()),
+                      f"planned: hybridwalk.trajectory.WalkOptions() (t_ss {options.t_ss:g} s, t_ds {options.t_ds:g} s); "
+                      f"simulated: hybridwalk.sim, default walk of {duration:g} s ({options.n_steps} steps), "
+                      "shortest completed stay per mode", envelope)
+
+
+def completed_stays(segments: list[tuple[str, float, float]]) -> dict[str, float]:
+    """Shortest completed stay per mode from (mode, start, end) stretches of a run
+    (:meth:`hybridwalk.sim.SimResult.segments`); the last stretch is cut by the end of the run.
+
+    >>> completed_stays([("ds", 0.0, 1.2), ("rss", 1.2, 2.3), ("ds", 2.3, 2.5), ("lss", 2.5, 2.6)])
+    {'ds': 0.2, 'rss': 1.1}
+    """
+    out: dict[str, float] = {}
+    for m, a, b in segments[:-1]:
+        out[m] = min(out.get(m, np.inf), round(b - a, 9))
+    return out
 
 
 @dataclass(frozen=True)
@@ -106,8 +172,11 @@ class SwitchedOptions:
     reference_rate     : r, the bound on |q_d,k'| (rad/s) of the tracking bound
     reference_radius   : half-width (rad) of the box of physical references around the crouch
                          over which the equilibrium jumps are enclosed
-    robust_segments    : segments of the piecewise-linear robust dwell check (0: not run; it is
-                         one large SDP, minutes)
+    robust_segments    : segments of the piecewise-linear robust dwell checks (0: not run; each
+                         trial is one large SDP, 20-60 s for COMAN)
+    robust_tol         : relative tolerance of the robust DS dwell bisection
+    envelope_margin    : margin (rad) around the simulated walk's envelope for the second LDI box
+                         (None: only the joint-limit box)
     exact              : run the exact (rational / arb) checks
     """
 
@@ -117,6 +186,8 @@ class SwitchedOptions:
     reference_rate: float = 1.0
     reference_radius: float = 0.15
     robust_segments: int = 0
+    robust_tol: float = 0.1
+    envelope_margin: float | None = 0.05
     exact: bool = True
 
 
@@ -215,9 +286,10 @@ def _chain_vectors(j: int) -> np.ndarray:
     return np.triu(np.ones((j, j)))
 
 
-def error_dynamics(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, *, q_d: np.ndarray | None = None
-                   ) -> ModeErrorDynamics:
-    """The linearisation and the gravity LDI of one mode (module docstring)."""
+def error_dynamics(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, *, q_d: np.ndarray | None = None,
+                   box: np.ndarray | None = None) -> ModeErrorDynamics:
+    """The linearisation and the gravity LDI of one mode (module docstring) over ``box`` ((j, 2)
+    in the mode's coordinates; default the joint-limit box; it must contain q_d)."""
     mode = d.mode
     name = mode.name
     j, n = mode.n_joints, mode.n_drives
@@ -232,7 +304,9 @@ def error_dynamics(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, 
     R = dissipation_matrix(mode, g.K2, g.K3)
     K = T.copy()
     K[:j, :j] -= H
-    box = mode.limits
+    box = np.asarray(mode.limits if box is None else box, float)
+    if box.shape != (j, 2) or np.any(box[:, 0] > q_d) or np.any(q_d > box[:, 1]):
+        raise ValueError(f"{name}: the LDI box must be ({j}, 2) and contain the posture q_d")
     w = hess.w_box(box[None, :, 0], box[None, :, 1])
     w_iv = Interval(w.lo[0], w.hi[0])
     w_c, rho = w_iv.mid_rad()

@@ -42,8 +42,8 @@ from .lmi_check import ARB_PREC, FLOAT_MARGIN
 from .gains import Gains
 from .model import Model
 from .regulation import ClosedLoop
-from .switched import (GAIT_DOUBLE_SUPPORT, GAIT_SINGLE_SUPPORT, GAIT_SOURCE, SwitchedOptions, double_support_modes,
-                       error_dynamics, gait_dwell, gravity_ldi, jump_enclosure, nominal_system, state_names)
+from .switched import (GaitTiming, SwitchedOptions, double_support_modes, error_dynamics, gravity_ldi, jump_enclosure,
+                       nominal_system, planned_gait, state_names)
 from .symbolic import Derivation
 
 __all__ = ["certify_switched", "lmi_record", "RATE_ALPHAS"]
@@ -91,15 +91,31 @@ def _mode_ldi(system: lmi.SwitchedSystem, mode: str, exact: bool, done: dict[str
                          multipliers=mult)
 
 
+def _envelope_box(model: Model, gait: GaitTiming, mode: str, margin: float) -> np.ndarray:
+    """The walk's envelope of a mode (q, q_d and the crouch) widened by ``margin``, inside the joint limits."""
+    lim, env = model.mode(mode).limits, gait.envelope[mode]
+    return np.column_stack([np.maximum(lim[:, 0], env[:, 0] - margin), np.minimum(lim[:, 1], env[:, 1] + margin)])
+
+
 def certify_switched(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,
-                     options: SwitchedOptions = SwitchedOptions(),
-                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The ``switched`` section of certificate.json (module docstring); deterministic."""
+                     options: SwitchedOptions = SwitchedOptions(), progress: Callable[[str], None] | None = None,
+                     *, gait: GaitTiming | None = None) -> dict[str, Any]:
+    """The ``switched`` section of certificate.json (module docstring); deterministic.
+
+    ``gait``: the phase durations to read the certificates against (:func:`hybridwalk.switched.walk_gait`
+    for the planned and simulated default walk); default the planned gait alone."""
     say = progress or (lambda _msg: None)
     ex = options.exact
+    if gait is None:
+        gait = GaitTiming(planned_gait(model), None, "planned: hybridwalk.trajectory.WalkOptions() (not simulated)")
+    stays = gait.shortest()
     dyn = {m: error_dynamics(model, derivations[m], loops[m], gains) for m in model.mode_names}
     nominal, ldi = nominal_system(model, dyn), gravity_ldi(model, dyn)
-    gait = gait_dwell(model)
+    boxes = {"joint_box": (dyn, ldi)}
+    if gait.envelope is not None and options.envelope_margin is not None:
+        dyn_w = {m: error_dynamics(model, derivations[m], loops[m], gains,
+                                   box=_envelope_box(model, gait, m, options.envelope_margin)) for m in model.mode_names}
+        boxes["walk_envelope"] = (dyn_w, gravity_ldi(model, dyn_w))
 
     say("switched: common quadratic Lyapunov function (linearisations)")
     common_lin = lmi.common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say)
@@ -111,48 +127,44 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         say("switched: common quadratic Lyapunov function (gravity LDI)")
         common_ldi = lmi_record(lmi.common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say))
 
-    mode_ldi: dict[str, lmi.LmiResult] = {}
-    for m in model.mode_names:
-        say(f"switched: {m} alone over the joint box (gravity LDI)")
-        mode_ldi[m] = _mode_ldi(ldi, m, ex, mode_ldi)
+    mode_ldi: dict[str, dict[str, lmi.LmiResult]] = {}
+    for box, (_, system) in boxes.items():
+        mode_ldi[box] = {}
+        for m in model.mode_names:
+            say(f"switched: {m} alone over the {box.replace('_', ' ')} (gravity LDI)")
+            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box])
 
     say("switched: uniform dwell time")
     uniform = lmi.dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
                              progress=say)
     ds = double_support_modes(model)
-    ss_fixed = {m: t for m, t in gait.items() if m not in ds}
+    ss_fixed = {m: t for m, t in stays.items() if m not in ds}
     ds_given = {m: lmi.min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
                                  progress=say) for m in ds}
-    say("switched: dwell-time certificate at the gait's phase durations")
-    at_gait = lmi.dwell_certificate(nominal, gait, exact=ex)
-    robust = {"verdict": "not_run", "message": "robust dwell check not requested (options.robust_segments = 0)"}
+    say("switched: dwell-time certificate at the gait's shortest stays")
+    at_gait = lmi.dwell_certificate(nominal, stays, exact=ex)
+    robust: dict[str, Any] = {"verdict": "not_run",
+                              "message": "robust dwell check not requested (options.robust_segments = 0)"}
     if options.robust_segments > 0:
-        K = options.robust_segments
-        say(f"switched: robust dwell check at the gait ({K} segments)")
-        r = lmi.robust_dwell(ldi, gait, segments=K, exact=ex)
-        robust = lmi_record(r) | {"at_gait": True}
-        if not r.certified:
-            slow = dict.fromkeys(gait, GAIT_SINGLE_SUPPORT)
-            say(f"switched: robust dwell check, every stay >= {GAIT_SINGLE_SUPPORT} s ({K} segments)")
-            r2 = lmi.robust_dwell(ldi, slow, segments=K, exact=ex)
-            robust["uniform_single_support"] = lmi_record(r2)
+        robust = _robust(model, boxes, stays, ds, options, say)
 
     say("switched: tracking bound")
-    track = _tracking(model, derivations, dyn, nominal, at_gait, gait, options)
+    track = _tracking(model, derivations, dyn, nominal, at_gait, stays, options)
     out = {
         "description": "DS, LSS and RSS certified together: common and mode-wise Lyapunov functions, dwell "
                        "times, tracking bound (DESIGN §7; hybridwalk.switched_certificate).",
         "claims": _CLAIMS,
         "options": {k: getattr(options, k) for k in ("T_max", "dwell_tol", "beta_tol", "reference_rate",
-                                                     "reference_radius", "robust_segments", "exact")}
+                                                     "reference_radius", "robust_segments", "robust_tol",
+                                                     "envelope_margin", "exact")}
         | {"float_margin": FLOAT_MARGIN, "dwell_eps": lmi.DWELL_EPS, "arb_prec": ARB_PREC,
            "solvers": list(lmi._solvers()), "scs_options": dict(lmi.SCS_OPTIONS),
            "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS)},
-        "gait": {"single_support": GAIT_SINGLE_SUPPORT, "double_support": list(GAIT_DOUBLE_SUPPORT),
-                 "shortest_stay": gait, "source": GAIT_SOURCE, "simulated_durations": None,
-                 "simulated_note": "not yet compared with the durations of hybridwalk.sim"},
+        "gait": {"planned": gait.planned, "simulated": gait.simulated, "shortest_stay": stays, "source": gait.source,
+                 "envelope": None if gait.envelope is None else {m: _arr(v) for m, v in gait.envelope.items()}},
         "physical_state": state_names(model),
-        "modes": {m: _mode_record(model, e) for m, e in dyn.items()},
+        "modes": {m: _mode_record(model, e, {b: d[m] for b, (d, _) in boxes.items() if b != "joint_box"})
+                  for m, e in dyn.items()},
         "resets": {_key(t): {"G": _arr(G), "kind": ("leg average (projection: the legs' difference is discarded)"
                                                      if t[1] in ds else "exact embedding (equal legs)")}
                    for t, G in nominal.resets.items()},
@@ -166,14 +178,43 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                   "min_abs_eigenvalue": float(np.abs(np.linalg.eigvals(e.A)).min()),
                                   "max_abs_eigenvalue": float(np.abs(np.linalg.eigvals(e.A)).max())}
                               for m, e in dyn.items()},
-            "gravity_ldi": {m: lmi_record(r) for m, r in mode_ldi.items()}},
+            "gravity_ldi": {m: lmi_record(r) for m, r in mode_ldi["joint_box"].items()},
+            "gravity_ldi_walk_envelope": ({m: lmi_record(r) for m, r in mode_ldi["walk_envelope"].items()}
+                                          if "walk_envelope" in mode_ldi else None)},
         "dwell_time": {"uniform": lmi_record(uniform),
                        "ds_given_single_support": {m: lmi_record(r) for m, r in ds_given.items()},
                        "at_gait": lmi_record(at_gait)},
         "robust_dwell": robust,
         "tracking": track,
     }
-    out["gait_comparison"] = _gait_comparison(out, gait, ds)
+    out["gait_comparison"] = _gait_comparison(out, gait, stays, ds)
+    return out
+
+
+def _robust(model: Model, boxes: dict, stays: dict[str, float], ds: tuple[str, ...], options: SwitchedOptions,
+            say: Callable[[str], None]) -> dict[str, Any]:
+    """Piecewise-linear certificates of the gravity LDIs at the gait's shortest stays, per box; on
+    the joint box, when that fails, the shortest certified DS dwell with single support at the gait."""
+    K, ex = options.robust_segments, options.exact
+    out: dict[str, Any] = {"segments": K}
+    for box, (_, system) in boxes.items():
+        say(f"switched: robust dwell check at the gait, {box.replace('_', ' ')} ({K} segments)")
+        r = lmi.robust_dwell(system, stays, segments=K, exact=ex)
+        rec: dict[str, Any] = {"at_gait": lmi_record(r)}
+        if box == "walk_envelope":
+            rec["box"] = {m: _arr(e.box) for m, e in boxes[box][0].items()}
+        if not r.certified and ds:
+            m = ds[0]
+            fixed = {k: t for k, t in stays.items() if k not in ds}
+            hi = max(fixed.values())
+            r2 = lmi.robust_min_dwell(system, m, fixed, stays[m], hi, segments=K, tol=options.robust_tol, exact=ex,
+                                      progress=say)
+            rec["ds_dwell"] = lmi_record(r2) | {"mode": m, "single_support": fixed}
+        out[box] = rec
+    ok = [b for b in boxes if out[b]["at_gait"]["verdict"] == "certified"]
+    out["verdict"] = "certified" if ok else "not_found"
+    out["message"] = (f"certified at the gait's shortest stays over: {', '.join(ok)}" if ok else
+                      "not certified at the gait's shortest stays over any box")
     return out
 
 
@@ -192,16 +233,19 @@ _CLAIMS = {
 }
 
 
-def _mode_record(model: Model, e) -> dict[str, Any]:
+def _ldi_record(e) -> dict[str, Any]:
+    return {"box": _arr(e.box), "w_interval": _arr(e.w_box), "A_center": _arr(e.A_center), "B": _arr(e.B),
+            "C": _arr(e.C), "inertia": "frozen at M(q_d)", "vertices": int(2 ** e.B.shape[1])}
+
+
+def _mode_record(model: Model, e, other_boxes: dict) -> dict[str, Any]:
     return {"coordinates": state_names(model, e.mode), "q_d": _arr(e.q_d), "x_eq": _arr(e.x_eq), "A": _arr(e.A),
             "embedding": _arr(e.embedding), "M": _arr(e.M), "K": _arr(e.K), "R": _arr(e.R),
-            "ldi": {"box": _arr(e.box), "w_interval": _arr(e.w_box), "A_center": _arr(e.A_center), "B": _arr(e.B),
-                    "C": _arr(e.C), "inertia": "frozen at M(q_d)",
-                    "vertices": int(2 ** e.B.shape[1])},
+            "ldi": _ldi_record(e), **{f"ldi_{b}": _ldi_record(o) for b, o in other_boxes.items()},
             "rate_input": _arr(e.rate_input)}
 
 
-def _tracking(model, derivations, dyn, nominal, at_gait, gait, options) -> dict[str, Any]:
+def _tracking(model, derivations, dyn, nominal, at_gait, stays, options) -> dict[str, Any]:
     r = options.reference_rate
     per_mode = {}
     reps, _ = lmi._representatives(nominal)
@@ -269,54 +313,63 @@ def nominal_crouch(model: Model, dyn) -> np.ndarray:
     return qs[0]
 
 
-def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> dict[str, Any]:
+def _fmt(stays: dict[str, float] | None) -> str:
+    return "-" if stays is None else ", ".join(f"{m.upper()} {t:.4g} s" for m, t in stays.items())
+
+
+def _gait_comparison(out: dict, gait: GaitTiming, stays: dict[str, float], ds: tuple[str, ...]) -> dict[str, Any]:
+    """Rows (what is certified, against which stays, does it cover them) and a plain statement."""
     rows = []
+    shortest = min(stays.values())
     u = out["dwell_time"]["uniform"]
-    ss_min, ds_min = GAIT_SINGLE_SUPPORT, GAIT_DOUBLE_SUPPORT[0]
-    covered = False
-    if u["verdict"] == "certified":
-        T = max(u["dwell"].values())
-        covered = T <= min(ss_min, ds_min)
-        rows.append({"what": "uniform dwell time T* (linearisations)", "certified": T,
-                     "gait": f"SS {ss_min} s, DS {GAIT_DOUBLE_SUPPORT[0]}-{GAIT_DOUBLE_SUPPORT[1]} s",
-                     "covers": covered})
-    else:
-        rows.append({"what": "uniform dwell time T* (linearisations)", "certified": None, "gait": "", "covers": False})
+    T_u = max(u["dwell"].values()) if u["verdict"] == "certified" else None
+    rows.append({"what": "uniform dwell time T* (linearisations)", "certified_s": T_u,
+                 "against": f"shortest stay {shortest:.4g} s", "covers": T_u is not None and T_u <= shortest})
     for m, r in out["dwell_time"]["ds_given_single_support"].items():
         T = r["dwell"][m] if r["verdict"] == "certified" else None
-        rows.append({"what": f"{m} dwell time when single support lasts >= {ss_min} s", "certified": T,
-                     "gait": f"DS {ds_min} s", "covers": T is not None and T <= ds_min})
+        rows.append({"what": f"{m.upper()} dwell time with single support >= its gait stay (linearisations)",
+                     "certified_s": T, "against": f"{m.upper()} {stays[m]:.4g} s", "covers": T is not None and T <= stays[m]})
     g = out["dwell_time"]["at_gait"]
-    rows.append({"what": "certificate at the gait's shortest phases (linearisations)",
-                 "certified": g["verdict"] == "certified", "gait": str(gait), "covers": g["verdict"] == "certified"})
+    rows.append({"what": "certificate at the gait's shortest stays (linearisations)", "certified_s": None,
+                 "against": _fmt(stays), "covers": g["verdict"] == "certified"})
     rb = out["robust_dwell"]
-    rows.append({"what": "robust certificate at the gait (gravity LDI over the joint box)", "certified": rb["verdict"],
-                 "gait": str(gait), "covers": rb["verdict"] == "certified"})
-    if "uniform_single_support" in rb:
-        r2 = rb["uniform_single_support"]
-        rows.append({"what": f"robust certificate, every stay >= {ss_min} s (gravity LDI over the joint box)",
-                     "certified": r2["verdict"], "gait": f"DS {ds_min} s", "covers": False})
-    if covered:
-        T = max(u["dwell"].values())
-        statement = (f"The certified dwell times cover the walk: for the linearisations at the crouch every switching "
-                     f"signal that stays at least T* = {T:.3g} s in each mode is exponentially stable, and the gait "
-                     f"stays {ss_min} s in single support and {ds_min}-{GAIT_DOUBLE_SUPPORT[1]} s in double "
-                     "support. No common quadratic Lyapunov function exists, so this dwell time is needed: switching "
-                     "faster than the modes settle is not covered.")
-    else:
-        statement = ("The certified dwell times do NOT cover the walk's phase durations for the linearisations; "
-                     "see the rows for how close they get.")
-    lone = all(r["verdict"] == "certified" for r in out["mode_wise"]["gravity_ldi"].values())
-    if rb["verdict"] != "certified":
-        statement += (f" Over the joint box (gravity LDI) each mode alone is {'' if lone else 'not all '}certified; "
-                      "the switched gravity LDI is not certified at the gait: "
-                      + ("the robust dwell check was not run (--robust-dwell)." if rb["verdict"] == "not_run" else
-                         f"the robust dwell check at the gait's durations failed ({rb.get('message', '')})."))
-        r2 = rb.get("uniform_single_support")
-        if r2 is not None:
-            statement += (f" With every stay >= {ss_min} s it is {'certified' if r2['verdict'] == 'certified' else 'not certified either'}"
-                          f" ({r2['message']}).")
-    else:
-        statement += " The switched gravity LDI over the joint box is certified at the gait's durations as well."
-    return {"covered": covered, "rows": rows, "statement": statement,
-            "simulated": "not yet compared with the durations of hybridwalk.sim"}
+    labels = {"walk_envelope": "the walk's envelope", "joint_box": "the joint-limit box"}
+    for box in ("walk_envelope", "joint_box"):
+        if box not in rb:
+            continue
+        r = rb[box]
+        rows.append({"what": f"robust certificate at the gait (gravity LDI over {labels[box]})", "certified_s": None,
+                     "against": _fmt(stays), "covers": r["at_gait"]["verdict"] == "certified"})
+        if "ds_dwell" in r:
+            d = r["ds_dwell"]
+            m = d["mode"]
+            T = d["dwell"][m] if d["verdict"] == "certified" else None
+            rows.append({"what": f"robust {m.upper()} dwell time with single support at the gait (gravity LDI over "
+                                 f"{labels[box]})", "certified_s": T, "against": f"{m.upper()} {stays[m]:.4g} s",
+                         "covers": T is not None and T <= stays[m]})
+    covered = g["verdict"] == "certified"
+    walk = (f"The default walk stays at least {_fmt(gait.planned)} as planned"
+            + (f" and {_fmt(gait.simulated)} as simulated" if gait.simulated else "") + ".")
+    common = out["common"]["linearisation"]
+    parts = [walk, "No common quadratic Lyapunov function exists for the linearisations at the crouch"
+             f" ({common['solver']}: {common['solver_status']})." if common["verdict"] != "certified" else
+             "A common quadratic Lyapunov function exists: stable under arbitrary switching."]
+    if T_u is not None:
+        parts.append(f"Every switching signal that stays at least T* = {T_u:.3g} s in each mode is exponentially "
+                     f"stable for the linearisations: {'this covers' if T_u <= shortest else 'this does NOT cover'} "
+                     "the walk.")
+    for box in ("walk_envelope", "joint_box"):
+        if box not in rb:
+            continue
+        r = rb[box]
+        ok = r["at_gait"]["verdict"] == "certified"
+        text = (f"Over {labels[box]} (gravity LDI, inertia frozen) the switched system is "
+                f"{'certified' if ok else 'NOT certified'} at the gait's shortest stays")
+        if "ds_dwell" in r:
+            d = r["ds_dwell"]
+            m = d["mode"]
+            text += (f"; the shortest certified {m.upper()} dwell there is {d['dwell'][m]:.3g} s against the gait's "
+                     f"{stays[m]:.3g} s" if d["verdict"] == "certified" else
+                     f"; no {m.upper()} dwell up to single support's is certified there ({d['message']})")
+        parts.append(text + ".")
+    return {"covered": bool(covered), "rows": rows, "statement": " ".join(parts)}

@@ -30,7 +30,8 @@ from .model import Model
 from .regulation import ClosedLoop, equilibrium
 from .stability import dissipation_matrix, stiffness_matrix
 
-__all__ = ["TuningOptions", "ModeTuning", "nominal_postures", "tune_mode", "tune"]
+__all__ = ["TuningOptions", "ModeTuning", "nominal_postures", "uniform_gains", "holding_voltage", "gain_conditions",
+           "tune_mode", "tune"]
 
 
 @dataclass(frozen=True)
@@ -84,30 +85,49 @@ def nominal_postures(model: Model, mode: str) -> list[np.ndarray]:
     return out
 
 
-def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
-              options: TuningOptions = TuningOptions()) -> ModeTuning:
-    """Synthesise uniform gains for one mode (see the module docstring)."""
-    mode = loop.mode
-    n = mode.n_drives
-    equilibria = [(q, equilibrium(loop, q)) for q in postures]
+def uniform_gains(n: int, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K1, K2, K3) with every drive at the values z = (k1, k2, k3)."""
+    return np.full(n, z[0]), np.full(n, z[1]), np.full(n, z[2])
+
+
+def holding_voltage(loop: ClosedLoop, postures: list[np.ndarray]) -> float:
+    """max |u_hold| over the postures: the voltage that holds them at equilibrium (gain-free)."""
+    n = loop.mode.n_drives
     zero = np.zeros(n)
-    hold = max(float(np.abs(np.asarray(loop.voltage(x, q, np.ones(n), zero, zero))).max()) for q, x in equilibria)
+    return max(float(np.abs(np.asarray(loop.voltage(equilibrium(loop, q), q, np.ones(n), zero, zero))).max())
+               for q in postures)
 
-    def split(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return np.full(n, z[0]), np.full(n, z[1]), np.full(n, z[2])
 
-    def decay(z: np.ndarray) -> float:
-        K = split(z)
-        return min(-float(np.linalg.eigvals(np.asarray(loop.jacobian(x, q, *K))).real.max()) for q, x in equilibria)
-
+def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = TuningOptions()):
+    """z = (k1, k2, k3) -> the margins of (a), (b) and the voltage budget (module docstring); all
+    must be >= 0. Shared by every synthesis, so each searches within the same conditions."""
     def conditions(z: np.ndarray) -> np.ndarray:
-        K1, K2, K3 = split(z)
+        K1, K2, K3 = uniform_gains(mode.n_drives, z)
         lam_T = np.linalg.eigvalsh(stiffness_matrix(mode, K1)).min()
         R = dissipation_matrix(mode, K2, K3)
         lam_R = np.linalg.eigvalsh((R + R.T) / 2).min()
         budget = hold + z[0] * options.design_error + (z[1] + z[2]) * options.design_rate
         return np.array([lam_T - (1 + options.alpha_margin) * alpha, lam_R - options.min_dissipation,
                          options.voltage_limit - budget])
+    return conditions
+
+
+def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
+              options: TuningOptions = TuningOptions()) -> ModeTuning:
+    """Synthesise uniform gains for one mode (see the module docstring)."""
+    mode = loop.mode
+    n = mode.n_drives
+    equilibria = [(q, equilibrium(loop, q)) for q in postures]
+    hold = holding_voltage(loop, postures)
+
+    def split(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return uniform_gains(n, z)
+
+    def decay(z: np.ndarray) -> float:
+        K = split(z)
+        return min(-float(np.linalg.eigvals(np.asarray(loop.jacobian(x, q, *K))).real.max()) for q, x in equilibria)
+
+    conditions = gain_conditions(mode, alpha, hold, options)
 
     bounds = [options.K1_range, options.K2_range, options.K3_range]
     result = differential_evolution(

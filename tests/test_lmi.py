@@ -178,6 +178,32 @@ def test_robust_dwell_with_piecewise_linear_functions():
     assert robust_dwell(sys_u, {"a": 0.1 * T, "b": 0.1 * T}, segments=8).verdict != "certified"
 
 
+def test_robust_min_dwell_brackets_the_shortest_certified_dwell():
+    """The bisection returns a verified certificate (re-checked exactly) at a dwell time no shorter
+    than what the nominal system needs (periodic switching between the nominal modes at a
+    divergent period is a member of the LDI, so no sound certificate may go below it), and every
+    rejected trial lies below the returned dwell time."""
+    from hybridwalk.lmi import robust_min_dwell
+
+    T = dwell_time(UNSTABLE_PAIR, mode_dependent=False).dwell["a"]
+    unc = {m: (0.05 * np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])) for m in ("a", "b")}
+    sys_u = SwitchedSystem(UNSTABLE_PAIR.A, UNSTABLE_PAIR.resets, unc)
+    r = robust_min_dwell(sys_u, "b", {"a": 3 * T}, 0.0, 3 * T, segments=8, tol=0.05, exact=True)
+    assert r.verdict == "certified" and r.exact is True and r.dwell["a"] == 3 * T
+    Tb = r.dwell["b"]
+    assert 0 < Tb <= 3 * T
+    ok, *_ = verify(sys_u, r.P, dwell=r.dwell, P_nodes=r.P_nodes, multipliers=r.multipliers, exact=True)
+    assert ok
+    assert all(h["dwell"] < Tb for h in r.history if h["outcome"] != "certified")
+    assert any(h["outcome"] != "certified" for h in r.history) and len(r.history) >= 3
+    # stays of 3T in a and Tb in b: the nominal periodic switching contracts, as certified
+    mono = scipy.linalg.expm(A2 * Tb) @ scipy.linalg.expm(A1 * 3 * T)
+    assert max(abs(np.linalg.eigvals(mono))) < 1
+    # an infeasible upper end comes back as not found, never as a certificate
+    bad = robust_min_dwell(sys_u, "b", {"a": 0.02 * T}, 0.0, 0.02 * T, segments=8)
+    assert bad.verdict != "certified" and not bad.P
+
+
 def test_rate_ellipsoid_bounds_a_first_order_lag():
     """x' = -2 x + d, |d| <= 1: sup |x| = 1/2 exactly (d = sign); the bound is sound and close."""
     r = rate_ellipsoid(np.array([[-2.0]]), np.array([[1.0]]), 1, exact=True)

@@ -18,8 +18,8 @@ from hybridwalk.cli import main
 from hybridwalk.enclosure import ChainHessian
 from hybridwalk.gains import load_gains
 from hybridwalk.regulation import closed_loop, equilibrium
-from hybridwalk.switched import (error_dynamics, gait_dwell, gravity_ldi, jump_enclosure, mirror_symmetry,
-                                 nominal_system, pseudo_inverse, reset_maps, transitions)
+from hybridwalk.switched import (completed_stays, error_dynamics, gravity_ldi, jump_enclosure, mirror_symmetry,
+                                 nominal_system, planned_gait, pseudo_inverse, reset_maps, transitions, walk_gait)
 
 ROOT = Path(__file__).resolve().parents[1]
 CERT = ROOT / "certificates" / "coman" / "certificate.json"
@@ -112,10 +112,48 @@ def test_mode_wise_results_agree_with_the_per_mode_theorems(coman, dyn):
         assert r.verdict == "certified" and r.decay_rate > 0, r.message
 
 
+def test_planned_gait_is_the_trajectory_generators(coman, coman_artifacts):
+    """The planned stays equal the phases hybridwalk.trajectory plans for the default walk (its
+    shortest DS and SS stretches, read off the planned phase list)."""
+    from hybridwalk.trajectory import WalkOptions, plan_walk
+
+    walk = plan_walk(coman_artifacts, WalkOptions.for_duration(10.0))
+    shortest = {}
+    for m, a, b in walk.phases:
+        shortest[m] = min(shortest.get(m, np.inf), b - a)
+    assert planned_gait(coman) == pytest.approx(shortest, abs=1e-9)
+    assert planned_gait(coman) == {"rss": 1.0, "lss": 1.0, "ds": 0.25}
+
+
+def test_walk_gait_reads_the_simulated_switches(coman, coman_artifacts):
+    """Shortest completed stays from the switch times of an independent run of the same walk;
+    the envelope holds every sample of q and q_d (mode coordinates) and the crouch."""
+    from hybridwalk.sim import simulate
+    from hybridwalk.trajectory import WalkOptions, plan_walk
+
+    gains = load_gains(None, coman)
+    g = walk_gait(coman_artifacts, gains)
+    result = simulate(coman_artifacts, gains, plan_walk(coman_artifacts, WalkOptions.for_duration(10.0)))
+    times = [0.0] + [s.t for s in result.switches]
+    modes = ["ds"] + [s.target for s in result.switches]
+    stays = {}
+    for m, a, b in zip(modes, times, times[1:]):
+        stays[m] = min(stays.get(m, np.inf), b - a)
+    assert g.simulated == pytest.approx(stays, abs=2e-3)
+    assert g.shortest() == {m: min(g.planned[m], g.simulated[m]) for m in g.planned}
+    n = len(coman.physical_joints)
+    for k, m in enumerate(("ds", "lss", "rss")):
+        sel = result.mode == k
+        q = result.x[sel, :n] @ pseudo_inverse(coman.embedding(m)).T
+        env = g.envelope[m]
+        assert np.all(q >= env[:, 0] - 1e-12) and np.all(q <= env[:, 1] + 1e-12)
+        assert np.all(coman.mode(m).limits[:, 0] <= env[:, 0]) and np.all(env[:, 1] <= coman.mode(m).limits[:, 1])
+    assert completed_stays([("ds", 0.0, 1.0), ("rss", 1.0, 2.0), ("ds", 2.0, 2.1)]) == {"ds": 1.0, "rss": 1.0}
+
+
 def test_dwell_certificate_at_the_gait(coman, dyn):
     nominal = nominal_system(coman, dyn)
-    gait = gait_dwell(coman)
-    assert gait == {"rss": 0.5, "lss": 0.5, "ds": 0.1}
+    gait = planned_gait(coman)
     r = lmi.dwell_certificate(nominal, gait, exact=True)
     assert r.verdict == "certified" and r.exact is True
     np.testing.assert_allclose(r.P["lss"], r.P["rss"])
