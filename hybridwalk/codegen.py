@@ -4,7 +4,10 @@ The sympy expressions are first reduced by common-subexpression elimination (``s
 then translated to CasADi SX by walking the expression tree (:func:`to_casadi`); no printed code
 is ever evaluated. For every mode the functions of DESIGN §8 are built (names
 ``<mode>_<name>``) and saved as ``derivations/<model>/<mode>_<name>.casadi``, and CasADi's code
-generator writes one C file and header for all of them. Everything written is a deterministic
+generator writes one C file and header for all of them. A mirror mode (``mirror_of``: the same
+chain re-labelled, so the same functions) is not generated twice in C: each of its C symbols is a
+one-line wrapper of the source mode's (:func:`_mirror_aliases`), declared in the header with the
+same signature. Everything written is a deterministic
 function of the model and of the pinned sympy/casadi versions; :func:`check_artifacts` compares a
 fresh generation with the files on disk.
 """
@@ -14,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,6 +169,40 @@ def _derivation_md(model: Model, derivations: dict[str, Derivation]) -> str:
     return "\n".join(lines) + "\n"
 
 
+_DECLARATION = re.compile(r"^(?P<ret>.*?[\s*])(?P<name>\w+)\((?P<params>[^()]*)\);$")
+_TRAILER = '#ifdef __cplusplus\n} /* extern "C" */\n#endif\n'
+
+
+def _mirror_aliases(c_source: str, header: str, mirrors: dict[str, str]) -> tuple[str, str]:
+    """The C file and header with every symbol ``<source>_*`` of the header (functions and their
+    ``_SZ_*`` macros) repeated as ``<mirror>_*`` for each ``mirror -> source`` of ``mirrors``: in the
+    header the same declaration, in the C file a wrapper calling the source's symbol."""
+    decls, defs = [], []
+    for mirror, source in mirrors.items():
+        prefix = f"{source}_"
+        defs.append(f"/* {mirror}: the mirror image of {source}, the same chain re-labelled, so the same "
+                    f"functions; each {mirror}_* calls {source}_* */\n")
+        for line in header.splitlines():
+            if line.startswith(f"#define {prefix}"):
+                decls.append(line.replace(f"#define {prefix}", f"#define {mirror}_", 1))
+                continue
+            m = _DECLARATION.match(line)
+            if m is None or not m["name"].startswith(prefix):
+                continue
+            alias = mirror + "_" + m["name"][len(prefix):]
+            decls.append(f"{m['ret']}{alias}({m['params']});")
+            params = m["params"].strip()
+            call_args = "" if params == "void" else ", ".join(re.findall(r"\w+", p)[-1] for p in params.split(","))
+            ret = "" if m["ret"].strip() == "void" else "return "
+            defs.append(f"CASADI_SYMBOL_EXPORT {m['ret']}{alias}({m['params']}) {{ {ret}{m['name']}({call_args}); }}\n")
+        defs.append("\n")
+    if not (c_source.endswith(_TRAILER) and header.endswith(_TRAILER)):
+        raise ArtifactError("unexpected end of CasADi's generated C; cannot add the mirror aliases")
+    c_source = c_source[:-len(_TRAILER)] + "".join(defs) + _TRAILER
+    header = header[:-len(_TRAILER)] + "".join(d + "\n" for d in decls) + _TRAILER
+    return c_source, header
+
+
 def generate(model: Model) -> Artifacts:
     """Build every artifact of a model in memory (deterministic)."""
     derivations = derive_all(model)
@@ -172,15 +210,22 @@ def generate(model: Model) -> Artifacts:
     functions: list[ca.Function] = []
     manifest_functions = []
     translated: dict[str, tuple[ca.SX, ...]] = {}
+    mirrors: dict[str, str] = {}
     for mode_name, d in derivations.items():
         chain = d.mirrored_from or mode_name
         if chain not in translated:
             translated[chain] = _mechanics_sx(d)
+        if d.mirrored_from:
+            source = derivations[d.mirrored_from].mode
+            if (d.mode.links, d.mode.drives) != (source.links, source.drives):
+                raise ArtifactError(f"mode {mode_name}: not the chain of {d.mirrored_from}, cannot alias its C")
+            mirrors[mode_name] = d.mirrored_from
         for short, f in mode_functions(d, translated[chain]).items():
             fname = f"{mode_name}_{short}.casadi"
             data = f.serialize().encode()
             files[fname] = data
-            functions.append(f)
+            if not d.mirrored_from:
+                functions.append(f)
             manifest_functions.append({
                 "name": f.name(), "mode": mode_name, "function": short, "file": fname,
                 "inputs": [{"name": f.name_in(i), "shape": list(f.size_in(i))} for i in range(f.n_in())],
@@ -193,8 +238,9 @@ def generate(model: Model) -> Artifacts:
         for f in functions:
             gen.add(f)
         gen.generate(tmp + os.sep)
-        for suffix in (".c", ".h"):
-            files[cname + suffix] = Path(tmp, cname + suffix).read_bytes()
+        c_source, header = (Path(tmp, cname + suffix).read_bytes().decode() for suffix in (".c", ".h"))
+    c_source, header = _mirror_aliases(c_source, header, mirrors)
+    files[cname + ".c"], files[cname + ".h"] = c_source.encode(), header.encode()
     modes = {}
     for mode_name, d in derivations.items():
         mode = d.mode

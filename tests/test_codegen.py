@@ -205,6 +205,42 @@ def test_sympy_casadi_and_compiled_c_agree(coman, coman_functions, lambdified, c
         _close(c_out, ca_out, f"compiled C {f.name()} vs CasADi")
 
 
+@pytest.mark.parametrize("short", FUNCTION_NAMES)
+@pytest.mark.parametrize("mode", COMAN_MODES)
+def test_compiled_c_equals_casadi_for_every_function(coman, coman_functions, clib, rng, mode, short):
+    """All functions of all modes, those without a sympy reference (com, joints) included; the
+    mirror's C symbols are wrappers of its source's, so they also agree with them bit for bit."""
+    f = coman_functions[mode][short]
+    source = coman.mode(mode).mirror_of
+    for _ in range(3):
+        x = _inputs(f, coman.mode(mode), rng)
+        c_out, ca_out = clib(f.name(), *x.values()), f.call(list(x.values()))
+        assert len(c_out) == len(ca_out) == f.n_out()
+        for i, (c, expected) in enumerate(zip(c_out, ca_out)):
+            assert c.shape == expected.shape, f.name()
+            _close(c, expected.full(), f"compiled C {f.name()} output {i} vs CasADi")
+        if source:
+            for a, b in zip(c_out, clib(f"{source}_{short}", *x.values())):
+                np.testing.assert_array_equal(a, b, err_msg=f"{f.name()} vs {source}_{short} in C")
+
+
+def test_mirror_mode_is_aliased_in_c(coman, coman_artifacts):
+    """The mirror's C symbols are declared like its source's (same signatures) and defined as
+    one-line calls of them, so the mirror's generated code is not in the C file twice."""
+    c_file = coman_artifacts.files[f"{C_NAME}.c"].decode()
+    header = coman_artifacts.files[f"{C_NAME}.h"].decode().splitlines()
+    for mode in coman.modes:
+        if not mode.mirror_of:
+            continue
+        src = mode.mirror_of
+        own = [ln for ln in header if f" {mode.name}_" in ln or f"*{mode.name}_" in ln]
+        theirs = [ln.replace(f"{src}_", f"{mode.name}_") for ln in header if f" {src}_" in ln or f"*{src}_" in ln]
+        assert own and sorted(own) == sorted(theirs)
+        for short in FUNCTION_NAMES:
+            assert f"/* {mode.name}_{short}:" not in c_file  # CasADi's comment above a generated body
+            assert f"{{ return {src}_{short}(arg, res, iw, w, mem); }}" in c_file
+
+
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_committed_functions_load_and_equal_in_memory(coman_functions, coman, rng, mode):
     for short in FUNCTION_NAMES:

@@ -227,216 +227,6 @@ int rss_joint_positions_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define rss_joint_positions_SZ_RES 1
 #define rss_joint_positions_SZ_IW 0
 #define rss_joint_positions_SZ_W 0
-int lss_tau_g(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_tau_g_alloc_mem(void);
-int lss_tau_g_init_mem(int mem);
-void lss_tau_g_free_mem(int mem);
-int lss_tau_g_checkout(void);
-void lss_tau_g_release(int mem);
-void lss_tau_g_incref(void);
-void lss_tau_g_decref(void);
-casadi_int lss_tau_g_n_in(void);
-casadi_int lss_tau_g_n_out(void);
-casadi_real lss_tau_g_default_in(casadi_int i);
-const char* lss_tau_g_name_in(casadi_int i);
-const char* lss_tau_g_name_out(casadi_int i);
-const casadi_int* lss_tau_g_sparsity_in(casadi_int i);
-const casadi_int* lss_tau_g_sparsity_out(casadi_int i);
-int lss_tau_g_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_tau_g_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_tau_g_SZ_ARG 1
-#define lss_tau_g_SZ_RES 1
-#define lss_tau_g_SZ_IW 0
-#define lss_tau_g_SZ_W 0
-int lss_dtau_g_dq(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_dtau_g_dq_alloc_mem(void);
-int lss_dtau_g_dq_init_mem(int mem);
-void lss_dtau_g_dq_free_mem(int mem);
-int lss_dtau_g_dq_checkout(void);
-void lss_dtau_g_dq_release(int mem);
-void lss_dtau_g_dq_incref(void);
-void lss_dtau_g_dq_decref(void);
-casadi_int lss_dtau_g_dq_n_in(void);
-casadi_int lss_dtau_g_dq_n_out(void);
-casadi_real lss_dtau_g_dq_default_in(casadi_int i);
-const char* lss_dtau_g_dq_name_in(casadi_int i);
-const char* lss_dtau_g_dq_name_out(casadi_int i);
-const casadi_int* lss_dtau_g_dq_sparsity_in(casadi_int i);
-const casadi_int* lss_dtau_g_dq_sparsity_out(casadi_int i);
-int lss_dtau_g_dq_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_dtau_g_dq_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_dtau_g_dq_SZ_ARG 1
-#define lss_dtau_g_dq_SZ_RES 1
-#define lss_dtau_g_dq_SZ_IW 0
-#define lss_dtau_g_dq_SZ_W 0
-int lss_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_mass_matrix_alloc_mem(void);
-int lss_mass_matrix_init_mem(int mem);
-void lss_mass_matrix_free_mem(int mem);
-int lss_mass_matrix_checkout(void);
-void lss_mass_matrix_release(int mem);
-void lss_mass_matrix_incref(void);
-void lss_mass_matrix_decref(void);
-casadi_int lss_mass_matrix_n_in(void);
-casadi_int lss_mass_matrix_n_out(void);
-casadi_real lss_mass_matrix_default_in(casadi_int i);
-const char* lss_mass_matrix_name_in(casadi_int i);
-const char* lss_mass_matrix_name_out(casadi_int i);
-const casadi_int* lss_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* lss_mass_matrix_sparsity_out(casadi_int i);
-int lss_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_mass_matrix_SZ_ARG 1
-#define lss_mass_matrix_SZ_RES 1
-#define lss_mass_matrix_SZ_IW 0
-#define lss_mass_matrix_SZ_W 0
-int lss_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_coriolis_alloc_mem(void);
-int lss_coriolis_init_mem(int mem);
-void lss_coriolis_free_mem(int mem);
-int lss_coriolis_checkout(void);
-void lss_coriolis_release(int mem);
-void lss_coriolis_incref(void);
-void lss_coriolis_decref(void);
-casadi_int lss_coriolis_n_in(void);
-casadi_int lss_coriolis_n_out(void);
-casadi_real lss_coriolis_default_in(casadi_int i);
-const char* lss_coriolis_name_in(casadi_int i);
-const char* lss_coriolis_name_out(casadi_int i);
-const casadi_int* lss_coriolis_sparsity_in(casadi_int i);
-const casadi_int* lss_coriolis_sparsity_out(casadi_int i);
-int lss_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_coriolis_SZ_ARG 2
-#define lss_coriolis_SZ_RES 1
-#define lss_coriolis_SZ_IW 0
-#define lss_coriolis_SZ_W 0
-int lss_u_gc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_u_gc_alloc_mem(void);
-int lss_u_gc_init_mem(int mem);
-void lss_u_gc_free_mem(int mem);
-int lss_u_gc_checkout(void);
-void lss_u_gc_release(int mem);
-void lss_u_gc_incref(void);
-void lss_u_gc_decref(void);
-casadi_int lss_u_gc_n_in(void);
-casadi_int lss_u_gc_n_out(void);
-casadi_real lss_u_gc_default_in(casadi_int i);
-const char* lss_u_gc_name_in(casadi_int i);
-const char* lss_u_gc_name_out(casadi_int i);
-const casadi_int* lss_u_gc_sparsity_in(casadi_int i);
-const casadi_int* lss_u_gc_sparsity_out(casadi_int i);
-int lss_u_gc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_u_gc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_u_gc_SZ_ARG 2
-#define lss_u_gc_SZ_RES 1
-#define lss_u_gc_SZ_IW 0
-#define lss_u_gc_SZ_W 0
-int lss_theta_d(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_theta_d_alloc_mem(void);
-int lss_theta_d_init_mem(int mem);
-void lss_theta_d_free_mem(int mem);
-int lss_theta_d_checkout(void);
-void lss_theta_d_release(int mem);
-void lss_theta_d_incref(void);
-void lss_theta_d_decref(void);
-casadi_int lss_theta_d_n_in(void);
-casadi_int lss_theta_d_n_out(void);
-casadi_real lss_theta_d_default_in(casadi_int i);
-const char* lss_theta_d_name_in(casadi_int i);
-const char* lss_theta_d_name_out(casadi_int i);
-const casadi_int* lss_theta_d_sparsity_in(casadi_int i);
-const casadi_int* lss_theta_d_sparsity_out(casadi_int i);
-int lss_theta_d_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_theta_d_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_theta_d_SZ_ARG 1
-#define lss_theta_d_SZ_RES 1
-#define lss_theta_d_SZ_IW 0
-#define lss_theta_d_SZ_W 0
-int lss_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_control_alloc_mem(void);
-int lss_control_init_mem(int mem);
-void lss_control_free_mem(int mem);
-int lss_control_checkout(void);
-void lss_control_release(int mem);
-void lss_control_incref(void);
-void lss_control_decref(void);
-casadi_int lss_control_n_in(void);
-casadi_int lss_control_n_out(void);
-casadi_real lss_control_default_in(casadi_int i);
-const char* lss_control_name_in(casadi_int i);
-const char* lss_control_name_out(casadi_int i);
-const casadi_int* lss_control_sparsity_in(casadi_int i);
-const casadi_int* lss_control_sparsity_out(casadi_int i);
-int lss_control_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_control_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_control_SZ_ARG 8
-#define lss_control_SZ_RES 1
-#define lss_control_SZ_IW 0
-#define lss_control_SZ_W 0
-int lss_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_forward_dynamics_alloc_mem(void);
-int lss_forward_dynamics_init_mem(int mem);
-void lss_forward_dynamics_free_mem(int mem);
-int lss_forward_dynamics_checkout(void);
-void lss_forward_dynamics_release(int mem);
-void lss_forward_dynamics_incref(void);
-void lss_forward_dynamics_decref(void);
-casadi_int lss_forward_dynamics_n_in(void);
-casadi_int lss_forward_dynamics_n_out(void);
-casadi_real lss_forward_dynamics_default_in(casadi_int i);
-const char* lss_forward_dynamics_name_in(casadi_int i);
-const char* lss_forward_dynamics_name_out(casadi_int i);
-const casadi_int* lss_forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* lss_forward_dynamics_sparsity_out(casadi_int i);
-int lss_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_forward_dynamics_SZ_ARG 2
-#define lss_forward_dynamics_SZ_RES 1
-#define lss_forward_dynamics_SZ_IW 0
-#define lss_forward_dynamics_SZ_W 0
-int lss_com_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_com_position_alloc_mem(void);
-int lss_com_position_init_mem(int mem);
-void lss_com_position_free_mem(int mem);
-int lss_com_position_checkout(void);
-void lss_com_position_release(int mem);
-void lss_com_position_incref(void);
-void lss_com_position_decref(void);
-casadi_int lss_com_position_n_in(void);
-casadi_int lss_com_position_n_out(void);
-casadi_real lss_com_position_default_in(casadi_int i);
-const char* lss_com_position_name_in(casadi_int i);
-const char* lss_com_position_name_out(casadi_int i);
-const casadi_int* lss_com_position_sparsity_in(casadi_int i);
-const casadi_int* lss_com_position_sparsity_out(casadi_int i);
-int lss_com_position_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_com_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_com_position_SZ_ARG 1
-#define lss_com_position_SZ_RES 1
-#define lss_com_position_SZ_IW 0
-#define lss_com_position_SZ_W 0
-int lss_joint_positions(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int lss_joint_positions_alloc_mem(void);
-int lss_joint_positions_init_mem(int mem);
-void lss_joint_positions_free_mem(int mem);
-int lss_joint_positions_checkout(void);
-void lss_joint_positions_release(int mem);
-void lss_joint_positions_incref(void);
-void lss_joint_positions_decref(void);
-casadi_int lss_joint_positions_n_in(void);
-casadi_int lss_joint_positions_n_out(void);
-casadi_real lss_joint_positions_default_in(casadi_int i);
-const char* lss_joint_positions_name_in(casadi_int i);
-const char* lss_joint_positions_name_out(casadi_int i);
-const casadi_int* lss_joint_positions_sparsity_in(casadi_int i);
-const casadi_int* lss_joint_positions_sparsity_out(casadi_int i);
-int lss_joint_positions_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int lss_joint_positions_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define lss_joint_positions_SZ_ARG 1
-#define lss_joint_positions_SZ_RES 1
-#define lss_joint_positions_SZ_IW 0
-#define lss_joint_positions_SZ_W 0
 int ds_tau_g(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ds_tau_g_alloc_mem(void);
 int ds_tau_g_init_mem(int mem);
@@ -647,6 +437,216 @@ int ds_joint_positions_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define ds_joint_positions_SZ_RES 1
 #define ds_joint_positions_SZ_IW 0
 #define ds_joint_positions_SZ_W 0
+int lss_tau_g(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_tau_g_alloc_mem(void);
+int lss_tau_g_init_mem(int mem);
+void lss_tau_g_free_mem(int mem);
+int lss_tau_g_checkout(void);
+void lss_tau_g_release(int mem);
+void lss_tau_g_incref(void);
+void lss_tau_g_decref(void);
+casadi_int lss_tau_g_n_in(void);
+casadi_int lss_tau_g_n_out(void);
+casadi_real lss_tau_g_default_in(casadi_int i);
+const char* lss_tau_g_name_in(casadi_int i);
+const char* lss_tau_g_name_out(casadi_int i);
+const casadi_int* lss_tau_g_sparsity_in(casadi_int i);
+const casadi_int* lss_tau_g_sparsity_out(casadi_int i);
+int lss_tau_g_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_tau_g_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_tau_g_SZ_ARG 1
+#define lss_tau_g_SZ_RES 1
+#define lss_tau_g_SZ_IW 0
+#define lss_tau_g_SZ_W 0
+int lss_dtau_g_dq(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_dtau_g_dq_alloc_mem(void);
+int lss_dtau_g_dq_init_mem(int mem);
+void lss_dtau_g_dq_free_mem(int mem);
+int lss_dtau_g_dq_checkout(void);
+void lss_dtau_g_dq_release(int mem);
+void lss_dtau_g_dq_incref(void);
+void lss_dtau_g_dq_decref(void);
+casadi_int lss_dtau_g_dq_n_in(void);
+casadi_int lss_dtau_g_dq_n_out(void);
+casadi_real lss_dtau_g_dq_default_in(casadi_int i);
+const char* lss_dtau_g_dq_name_in(casadi_int i);
+const char* lss_dtau_g_dq_name_out(casadi_int i);
+const casadi_int* lss_dtau_g_dq_sparsity_in(casadi_int i);
+const casadi_int* lss_dtau_g_dq_sparsity_out(casadi_int i);
+int lss_dtau_g_dq_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_dtau_g_dq_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_dtau_g_dq_SZ_ARG 1
+#define lss_dtau_g_dq_SZ_RES 1
+#define lss_dtau_g_dq_SZ_IW 0
+#define lss_dtau_g_dq_SZ_W 0
+int lss_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_mass_matrix_alloc_mem(void);
+int lss_mass_matrix_init_mem(int mem);
+void lss_mass_matrix_free_mem(int mem);
+int lss_mass_matrix_checkout(void);
+void lss_mass_matrix_release(int mem);
+void lss_mass_matrix_incref(void);
+void lss_mass_matrix_decref(void);
+casadi_int lss_mass_matrix_n_in(void);
+casadi_int lss_mass_matrix_n_out(void);
+casadi_real lss_mass_matrix_default_in(casadi_int i);
+const char* lss_mass_matrix_name_in(casadi_int i);
+const char* lss_mass_matrix_name_out(casadi_int i);
+const casadi_int* lss_mass_matrix_sparsity_in(casadi_int i);
+const casadi_int* lss_mass_matrix_sparsity_out(casadi_int i);
+int lss_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_mass_matrix_SZ_ARG 1
+#define lss_mass_matrix_SZ_RES 1
+#define lss_mass_matrix_SZ_IW 0
+#define lss_mass_matrix_SZ_W 0
+int lss_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_coriolis_alloc_mem(void);
+int lss_coriolis_init_mem(int mem);
+void lss_coriolis_free_mem(int mem);
+int lss_coriolis_checkout(void);
+void lss_coriolis_release(int mem);
+void lss_coriolis_incref(void);
+void lss_coriolis_decref(void);
+casadi_int lss_coriolis_n_in(void);
+casadi_int lss_coriolis_n_out(void);
+casadi_real lss_coriolis_default_in(casadi_int i);
+const char* lss_coriolis_name_in(casadi_int i);
+const char* lss_coriolis_name_out(casadi_int i);
+const casadi_int* lss_coriolis_sparsity_in(casadi_int i);
+const casadi_int* lss_coriolis_sparsity_out(casadi_int i);
+int lss_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_coriolis_SZ_ARG 2
+#define lss_coriolis_SZ_RES 1
+#define lss_coriolis_SZ_IW 0
+#define lss_coriolis_SZ_W 0
+int lss_u_gc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_u_gc_alloc_mem(void);
+int lss_u_gc_init_mem(int mem);
+void lss_u_gc_free_mem(int mem);
+int lss_u_gc_checkout(void);
+void lss_u_gc_release(int mem);
+void lss_u_gc_incref(void);
+void lss_u_gc_decref(void);
+casadi_int lss_u_gc_n_in(void);
+casadi_int lss_u_gc_n_out(void);
+casadi_real lss_u_gc_default_in(casadi_int i);
+const char* lss_u_gc_name_in(casadi_int i);
+const char* lss_u_gc_name_out(casadi_int i);
+const casadi_int* lss_u_gc_sparsity_in(casadi_int i);
+const casadi_int* lss_u_gc_sparsity_out(casadi_int i);
+int lss_u_gc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_u_gc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_u_gc_SZ_ARG 2
+#define lss_u_gc_SZ_RES 1
+#define lss_u_gc_SZ_IW 0
+#define lss_u_gc_SZ_W 0
+int lss_theta_d(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_theta_d_alloc_mem(void);
+int lss_theta_d_init_mem(int mem);
+void lss_theta_d_free_mem(int mem);
+int lss_theta_d_checkout(void);
+void lss_theta_d_release(int mem);
+void lss_theta_d_incref(void);
+void lss_theta_d_decref(void);
+casadi_int lss_theta_d_n_in(void);
+casadi_int lss_theta_d_n_out(void);
+casadi_real lss_theta_d_default_in(casadi_int i);
+const char* lss_theta_d_name_in(casadi_int i);
+const char* lss_theta_d_name_out(casadi_int i);
+const casadi_int* lss_theta_d_sparsity_in(casadi_int i);
+const casadi_int* lss_theta_d_sparsity_out(casadi_int i);
+int lss_theta_d_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_theta_d_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_theta_d_SZ_ARG 1
+#define lss_theta_d_SZ_RES 1
+#define lss_theta_d_SZ_IW 0
+#define lss_theta_d_SZ_W 0
+int lss_control(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_control_alloc_mem(void);
+int lss_control_init_mem(int mem);
+void lss_control_free_mem(int mem);
+int lss_control_checkout(void);
+void lss_control_release(int mem);
+void lss_control_incref(void);
+void lss_control_decref(void);
+casadi_int lss_control_n_in(void);
+casadi_int lss_control_n_out(void);
+casadi_real lss_control_default_in(casadi_int i);
+const char* lss_control_name_in(casadi_int i);
+const char* lss_control_name_out(casadi_int i);
+const casadi_int* lss_control_sparsity_in(casadi_int i);
+const casadi_int* lss_control_sparsity_out(casadi_int i);
+int lss_control_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_control_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_control_SZ_ARG 8
+#define lss_control_SZ_RES 1
+#define lss_control_SZ_IW 0
+#define lss_control_SZ_W 0
+int lss_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_forward_dynamics_alloc_mem(void);
+int lss_forward_dynamics_init_mem(int mem);
+void lss_forward_dynamics_free_mem(int mem);
+int lss_forward_dynamics_checkout(void);
+void lss_forward_dynamics_release(int mem);
+void lss_forward_dynamics_incref(void);
+void lss_forward_dynamics_decref(void);
+casadi_int lss_forward_dynamics_n_in(void);
+casadi_int lss_forward_dynamics_n_out(void);
+casadi_real lss_forward_dynamics_default_in(casadi_int i);
+const char* lss_forward_dynamics_name_in(casadi_int i);
+const char* lss_forward_dynamics_name_out(casadi_int i);
+const casadi_int* lss_forward_dynamics_sparsity_in(casadi_int i);
+const casadi_int* lss_forward_dynamics_sparsity_out(casadi_int i);
+int lss_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_forward_dynamics_SZ_ARG 2
+#define lss_forward_dynamics_SZ_RES 1
+#define lss_forward_dynamics_SZ_IW 0
+#define lss_forward_dynamics_SZ_W 0
+int lss_com_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_com_position_alloc_mem(void);
+int lss_com_position_init_mem(int mem);
+void lss_com_position_free_mem(int mem);
+int lss_com_position_checkout(void);
+void lss_com_position_release(int mem);
+void lss_com_position_incref(void);
+void lss_com_position_decref(void);
+casadi_int lss_com_position_n_in(void);
+casadi_int lss_com_position_n_out(void);
+casadi_real lss_com_position_default_in(casadi_int i);
+const char* lss_com_position_name_in(casadi_int i);
+const char* lss_com_position_name_out(casadi_int i);
+const casadi_int* lss_com_position_sparsity_in(casadi_int i);
+const casadi_int* lss_com_position_sparsity_out(casadi_int i);
+int lss_com_position_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_com_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_com_position_SZ_ARG 1
+#define lss_com_position_SZ_RES 1
+#define lss_com_position_SZ_IW 0
+#define lss_com_position_SZ_W 0
+int lss_joint_positions(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lss_joint_positions_alloc_mem(void);
+int lss_joint_positions_init_mem(int mem);
+void lss_joint_positions_free_mem(int mem);
+int lss_joint_positions_checkout(void);
+void lss_joint_positions_release(int mem);
+void lss_joint_positions_incref(void);
+void lss_joint_positions_decref(void);
+casadi_int lss_joint_positions_n_in(void);
+casadi_int lss_joint_positions_n_out(void);
+casadi_real lss_joint_positions_default_in(casadi_int i);
+const char* lss_joint_positions_name_in(casadi_int i);
+const char* lss_joint_positions_name_out(casadi_int i);
+const casadi_int* lss_joint_positions_sparsity_in(casadi_int i);
+const casadi_int* lss_joint_positions_sparsity_out(casadi_int i);
+int lss_joint_positions_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lss_joint_positions_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lss_joint_positions_SZ_ARG 1
+#define lss_joint_positions_SZ_RES 1
+#define lss_joint_positions_SZ_IW 0
+#define lss_joint_positions_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif
