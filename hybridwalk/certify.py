@@ -16,10 +16,15 @@ on the largest sublevel set of the Lyapunov function (22) inside the joint box):
 Plus the equilibrium residual of (17)/(29) at the nominal postures, the numerical confirmation
 by simulation (:mod:`hybridwalk.regulation`), and the reading of the paper's Table II. Wall
 times are not part of the certificate (so regenerating it gives the same file).
+
+A mirror mode (LSS, ``mirror_of = "rss"``) is the same chain in its own coordinates: its alpha
+bounds, (a') and regulation runs are those of its source and are taken over, not recomputed
+(listed in its record's ``reused_from_source``; see :func:`certify_modes`).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -103,45 +108,94 @@ def _theorem(a: dict, a_prime: dict, b_holds: bool, lam_R: float) -> dict[str, A
     return {"verdict": "not certified", "via": None, "reasons": reasons}
 
 
+def _alpha(d: Derivation, box: str, options: CertifyOptions, progress) -> tuple[bounds.AlphaBound, list]:
+    """alpha on one box with its branch-and-bound history (see :func:`_alpha_record`)."""
+    history: list[list[float]] = []
+    user_cb = progress(f"alpha {d.mode.name} {box}") if progress else None
+
+    def cb(n, lo, n_open):
+        history.append([int(n), float(lo), int(n_open)])
+        if user_cb:
+            user_cb(n, lo, n_open)
+
+    alpha = bounds.alpha_bound(d, box, tol=options.tol, max_boxes=options.max_boxes,
+                               max_seconds=options.max_seconds, seed=options.seed, progress=cb)
+    if not history or history[-1][0] != alpha.boxes_processed:
+        history.append([int(alpha.boxes_processed), float(alpha.lower), 0])
+    return alpha, history
+
+
+def _a_prime(d: Derivation, T: np.ndarray, box: str, options: CertifyOptions, progress) -> dict[str, Any]:
+    """Condition (a') on one box, as its certificate record."""
+    user_cb = progress(f"(a') {d.mode.name} {box}") if progress else None
+    return _eig_record(bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol,
+                                                     max_boxes=options.max_boxes, max_seconds=options.max_seconds,
+                                                     seed=options.seed, progress=user_cb))
+
+
+def _regulation(loop: ClosedLoop, g, q_d: np.ndarray, options: CertifyOptions) -> dict[str, Any]:
+    """The simulated regulation runs to ``q_d``, as their certificate record."""
+    reg = simulate_regulation(loop, g, q_d, runs=options.regulation_runs, duration=options.regulation_duration,
+                              tolerance=options.regulation_tolerance, seed=options.seed)
+    step = max(1, len(reg.t) // 60)
+    return {
+        "q_d": _arr(reg.q_d), "runs": int(len(reg.final_error)), "duration": float(reg.t[-1]),
+        "tolerance": reg.tolerance, "converged": reg.converged,
+        "initial_error_max": float(reg.initial_error.max()), "final_error_max": float(reg.final_error.max()),
+        "t": _arr(reg.t[::step]), "error_norm": _arr(reg.error_norm[:, ::step]),
+    }
+
+
+#: What a mirror mode takes over from its source's computation (``reused_from_source``).
+REUSABLE = ("alpha", "condition_a_prime", "regulation")
+
+
 def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
                   gains: Gains, options: CertifyOptions = CertifyOptions(),
                   progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
-                  ) -> dict[str, Any]:
-    """The ``modes`` and ``paper`` sections of certificate.json (see the JSON Schema)."""
+                  *, reuse_mirrors: bool = True) -> dict[str, Any]:
+    """The ``modes`` and ``paper`` sections of certificate.json (see the JSON Schema).
+
+    A mirror mode (``mirror_of``) is its source's chain re-labelled, in its own coordinates the same
+    equations: its alpha bounds are the source's, and so are condition (a') and the regulation runs
+    when its gains (and its regulation target in its own coordinates) are the source's. Those are
+    taken over instead of computed again, listed in the record's ``reused_from_source``; everything
+    else (T, R, margins, equilibria, verdicts) is computed for the mode itself. ``reuse_mirrors=False``
+    computes every mode from scratch (the same numbers).
+    """
     modes: dict[str, Any] = {}
     alphas: dict[tuple[str, str], bounds.AlphaBound] = {}
-    for mode in model.modes:
+    parts: dict[str, dict[str, Any]] = {}  # per computed mode: what a mirror of it may take over
+    for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
         d = derivations[mode.name]
         g = gains.mode(mode.name)
         T = stiffness_matrix(mode, g.K1)
         R = dissipation_matrix(mode, g.K2, g.K3)
         margins = theorem_margins(mode, g.K1, g.K2, g.K3)
         b_holds = margins.lambda_min_sym_R > 0
-        per_box = {}
-        for box in BOXES:
-            history: list[list[float]] = []
-            user_cb = progress(f"alpha {mode.name} {box}") if progress else None
-
-            def cb(n, lo, n_open, _h=history, _u=user_cb):
-                _h.append([int(n), float(lo), int(n_open)])
-                if _u:
-                    _u(n, lo, n_open)
-
-            alpha = bounds.alpha_bound(d, box, tol=options.tol, max_boxes=options.max_boxes,
-                                       max_seconds=options.max_seconds, seed=options.seed, progress=cb)
-            alphas[(mode.name, box)] = alpha
-            if not history or history[-1][0] != alpha.boxes_processed:
-                history.append([int(alpha.boxes_processed), float(alpha.lower), 0])
-            user_cb = progress(f"(a') {mode.name} {box}") if progress else None
-            a_prime = bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol,
-                                                    max_boxes=options.max_boxes, max_seconds=options.max_seconds,
-                                                    seed=options.seed, progress=user_cb)
-            a = _condition_a(margins.lambda_min_T, alpha)
-            ap = _eig_record(a_prime)
-            per_box[box] = {"region": REGION[box], "alpha": _alpha_record(alpha, history),
-                            "condition_a": a, "condition_a_prime": ap,
-                            "theorem": _theorem(a, ap, b_holds, margins.lambda_min_sym_R)}
         postures = nominal_postures(model, mode.name)
+        src = parts.get(mode.mirror_of) if reuse_mirrors and mode.mirror_of else None
+        same_gains = src is not None and all(np.array_equal(getattr(g, k), getattr(src["gains"], k))
+                                             for k in ("K1", "K2", "K3"))
+        reused = set()
+        per_box, own = {}, {"gains": g, "q_reg": postures[1], "alpha": {}, "a_prime": {}}
+        for box in BOXES:
+            if src is not None:
+                alpha, history = src["alpha"][box]
+                reused.add("alpha")
+            else:
+                alpha, history = _alpha(d, box, options, progress)
+            if same_gains:
+                ap = src["a_prime"][box]
+                reused.add("condition_a_prime")
+            else:
+                ap = _a_prime(d, T, box, options, progress)
+            alphas[(mode.name, box)] = alpha
+            own["alpha"][box], own["a_prime"][box] = (alpha, history), ap
+            a = _condition_a(margins.lambda_min_T, alpha)
+            per_box[box] = {"region": REGION[box], "alpha": _alpha_record(alpha, copy.deepcopy(history)),
+                            "condition_a": a, "condition_a_prime": copy.deepcopy(ap),
+                            "theorem": _theorem(a, ap, b_holds, margins.lambda_min_sym_R)}
         loop = loops[mode.name]
         residuals = []
         for q in postures:
@@ -149,13 +203,18 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
             xdot = np.asarray(loop.rhs(x, q, g.K1, g.K2, g.K3)).ravel()
             residuals.append({"q_d": _arr(q), "theta_d": _arr(x[mode.n_joints:mode.n_joints + mode.n_drives]),
                               "residual": float(np.abs(xdot).max())})
-        reg = simulate_regulation(loop, g, postures[1], runs=options.regulation_runs,
-                                  duration=options.regulation_duration, tolerance=options.regulation_tolerance,
-                                  seed=options.seed)
-        step = max(1, len(reg.t) // 60)
+        if same_gains and np.array_equal(postures[1], src["q_reg"]):
+            regulation = src["regulation"]
+            reused.add("regulation")
+        else:
+            regulation = _regulation(loop, g, postures[1], options)
+        own["regulation"] = regulation
+        parts[mode.name] = own
         modes[mode.name] = {
             "n_joints": mode.n_joints, "n_drives": mode.n_drives, "joints": list(mode.joint_names),
             "mirror_of": mode.mirror_of,
+            **({"reused_from_source": [k for k in REUSABLE if k in reused]} if mode.mirror_of and reuse_mirrors
+               else {}),
             "gains": {"K1": _arr(g.K1), "K2": _arr(g.K2), "K3": _arr(g.K3)},
             "matrices": {"S": _arr(mode.S), "T": _arr(T), "R": _arr(R)},
             "margins": {
@@ -170,13 +229,9 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
             },
             "boxes": per_box,
             "equilibrium": residuals,
-            "regulation": {
-                "q_d": _arr(reg.q_d), "runs": int(len(reg.final_error)), "duration": float(reg.t[-1]),
-                "tolerance": reg.tolerance, "converged": reg.converged,
-                "initial_error_max": float(reg.initial_error.max()), "final_error_max": float(reg.final_error.max()),
-                "t": _arr(reg.t[::step]), "error_norm": _arr(reg.error_norm[:, ::step]),
-            },
+            "regulation": copy.deepcopy(regulation),
         }
+    modes = {m.name: modes[m.name] for m in model.modes}  # the model's order
     return {"modes": modes, "paper": _paper_reading(model, gains, alphas, derivations, options)}
 
 

@@ -143,3 +143,30 @@ def test_committed_coman_certificate_rechecks_with_numpy_alone():
                     assert lam_T > r["alpha"]["upper"]
             al = r["alpha"]
             assert al["lower"] <= al["upper"] <= al["lower"] * (1 + al["tol"]) * (1 + 1e-12)
+
+
+def test_mirror_mode_reuses_its_source_and_equals_a_recomputation():
+    """LSS is RSS re-labelled: certify takes its alpha, (a') and regulation from RSS; the record
+    equals LSS computed on its own (here: the joint-limit box, (a') with LSS's T, the regulation
+    runs with LSS's loop and gains, all in LSS's coordinates)."""
+    from hybridwalk.certify import _a_prime, _alpha, _alpha_record, _regulation, certificate_header
+    from hybridwalk.stability import stiffness_matrix
+    from hybridwalk.tuning import nominal_postures
+
+    model = load_model("coman")
+    gains = load_gains(None, model)
+    derivations, loops = prepare(model)
+    out = certify_modes(model, derivations, loops, gains, FAST)
+    jsonschema.validate(certificate_header(model, gains, FAST) | out, SCHEMA)
+    lss = out["modes"]["lss"]
+    assert list(out["modes"]) == list(model.mode_names)
+    assert lss["mirror_of"] == "rss" and lss["reused_from_source"] == ["alpha", "condition_a_prime", "regulation"]
+    assert "reused_from_source" not in out["modes"]["rss"]
+
+    d, g = derivations["lss"], gains.mode("lss")
+    alpha, history = _alpha(d, "limits", FAST, None)
+    rec = lss["boxes"]["limits"]
+    assert rec["alpha"] == _alpha_record(alpha, history)
+    assert rec["condition_a_prime"] == _a_prime(d, stiffness_matrix(d.mode, g.K1), "limits", FAST, None)
+    assert lss["regulation"] == _regulation(loops["lss"], g, nominal_postures(model, "lss")[1], FAST)
+    assert rec["theorem"]["verdict"] == "certified"
