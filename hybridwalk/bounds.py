@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Literal
 
 import numpy as np
@@ -42,7 +42,7 @@ from .enclosure import HessianEnclosure, enclosure_for
 from .errors import OptionError
 from .symbolic import Derivation
 
-__all__ = ["AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
+__all__ = ["BoxSearch", "AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
            "hessian_norm", "DEFAULTS"]
 
 DEFAULTS: dict[str, Any] = {"tol": 1e-3, "eig_tol": 1e-2, "samples": 4096, "starts": 6, "max_boxes": 200_000,
@@ -53,17 +53,20 @@ _PI_UP = float(np.nextafter(math.pi, math.inf))
 Progress = Callable[[int, float, int], None]   # (boxes processed, best value, open boxes) -> None
 
 
-@dataclass(frozen=True, eq=False)
-class AlphaBound:
-    """alpha on one box: ``lower <= sup ||d tau_g/dq||_2 <= upper``.
+@dataclass(frozen=True, eq=False, kw_only=True)
+class BoxSearch:
+    """The fields common to :class:`AlphaBound` and :class:`EigenCertificate`: one branch and bound
+    over a box.
 
-    model, mode, box : what was bounded; box_bounds the (n, 2) box itself
-    lower     : attained, ``||d tau_g/dq (witness)||_2`` (float evaluation); witness in the box
-    upper     : rigorous (branch and bound, certified tests, outward rounding); ``method`` says how
-    gap       : upper / lower - 1, the tolerance reached (``tol`` was asked for)
-    status    : "converged" (gap <= tol) or "budget_exhausted" (upper is still a bound)
-    message   : one line, e.g. "upper/lower = 1.001000 <= 1 + 0.001"
+    model, mode, box : what was searched; box_bounds the (n, 2) box itself
+    lower, upper     : the bracket of the searched quantity (which one is rigorous, which attained
+                       at ``witness``, a point of the box, is said by each subclass)
+    method           : how the rigorous side was obtained; ``tol`` the tolerance asked for
+    status, message  : how the run ended, in one word and in one line
     boxes_processed, seconds : the work done (wall-clock seconds, search included)
+
+    A subclass's own fields name, in their ``after`` metadata, the field they follow in
+    :meth:`to_dict` (so its keys keep their documented order).
     """
 
     model: str
@@ -75,21 +78,41 @@ class AlphaBound:
     witness: np.ndarray
     method: str
     tol: float
-    gap: float
-    status: Literal["converged", "budget_exhausted"]
+    status: str
     message: str
     boxes_processed: int
     seconds: float
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (JSON-ready)."""
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        extra = [f for f in fields(self) if "after" in f.metadata]
+        order = []
+        for f in fields(self):
+            if "after" not in f.metadata:
+                order += [f.name] + [e.name for e in extra if e.metadata["after"] == f.name]
+        d = {k: getattr(self, k) for k in order}
         d["box_bounds"], d["witness"] = self.box_bounds.tolist(), self.witness.tolist()
         return d
 
 
-@dataclass(frozen=True, eq=False)
-class EigenCertificate:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class AlphaBound(BoxSearch):
+    """alpha on one box: ``lower <= sup ||d tau_g/dq||_2 <= upper``.
+
+    lower     : attained, ``||d tau_g/dq (witness)||_2`` (float evaluation); witness in the box
+    upper     : rigorous (branch and bound, certified tests, outward rounding); ``method`` says how
+    gap       : upper / lower - 1, the tolerance reached (``tol`` was asked for)
+    status    : "converged" (gap <= tol) or "budget_exhausted" (upper is still a bound)
+    message   : one line, e.g. "upper/lower = 1.001000 <= 1 + 0.001"
+    other fields as in :class:`BoxSearch`
+    """
+
+    gap: float = field(metadata={"after": "tol"})
+    status: Literal["converged", "budget_exhausted"]
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class EigenCertificate(BoxSearch):
     """min over the box of lambda_min(A(q)), A(q) = T - blkdiag(d tau_g/dq (q), 0), against c.
 
     lower  : rigorous lower bound of that minimum (branch and bound)
@@ -97,29 +120,12 @@ class EigenCertificate:
     margin : lower - c
     status : "certified" (lower >= c), "refuted" (x^T (A(witness) - c I) x < 0 for an explicit x,
              checked in interval arithmetic) or "budget_exhausted"
-    other fields as in :class:`AlphaBound`
+    other fields as in :class:`BoxSearch`
     """
 
-    model: str
-    mode: str
-    box: str
-    box_bounds: np.ndarray = field(repr=False)
-    c: float
-    lower: float
-    upper: float
-    margin: float
-    witness: np.ndarray
-    method: str
-    tol: float
+    c: float = field(metadata={"after": "box_bounds"})
+    margin: float = field(metadata={"after": "upper"})
     status: Literal["certified", "refuted", "budget_exhausted"]
-    message: str
-    boxes_processed: int
-    seconds: float
-
-    def to_dict(self) -> dict[str, Any]:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        d["box_bounds"], d["witness"] = self.box_bounds.tolist(), self.witness.tolist()
-        return d
 
 
 def box_bounds(d: Derivation, box: str | np.ndarray = "limits") -> tuple[str, np.ndarray]:

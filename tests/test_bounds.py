@@ -217,6 +217,18 @@ def test_options_are_validated(small):
         alpha_bound(d, method="magic")
 
 
+def test_to_dict_keys_keep_their_order(small):
+    """The JSON of `bound --json` and of the certificate: keys in the documented order."""
+    d = small["pendulum1"]
+    a = alpha_bound(d, "torus").to_dict()
+    assert list(a) == ["model", "mode", "box", "box_bounds", "lower", "upper", "witness", "method", "tol", "gap",
+                       "status", "message", "boxes_processed", "seconds"]
+    e = certify_min_eigenvalue(d, np.diag([50.0, 50.0]), box="torus").to_dict()
+    assert list(e) == ["model", "mode", "box", "box_bounds", "c", "lower", "upper", "margin", "witness", "method",
+                       "tol", "status", "message", "boxes_processed", "seconds"]
+    assert e["margin"] == e["lower"] - e["c"] and json.dumps([a, e])
+
+
 # ---------------------------------------------------------------------------- the command
 
 
