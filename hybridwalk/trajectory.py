@@ -316,9 +316,9 @@ def plan_walk(artifacts: Artifacts, options: WalkOptions = WalkOptions(), *, ik_
     # CoM height of the standing posture: feet together under the hips, knees bent by knee_bend.
     leg = math.sqrt(kin.thigh ** 2 + kin.shank ** 2 + 2 * kin.thigh * kin.shank * math.cos(o.knee_bend))
     hip0 = np.array([[0.0, h0 + leg]])
-    stand = kin.evaluate(joints(hip0, np.array([[0.0, h0]]), np.array([[0.0, h0]])), "right", [0.0, h0])
-    z_c = o.com_height if o.com_height is not None else float(stand["com"][0, 1])
-    offset = hip0[0] - stand["com"][0]  # hip minus CoM, the first guess of the iteration
+    stand = _standing_com(kin, joints, hip0, h0)
+    z_c = o.com_height if o.com_height is not None else float(stand[0, 1])
+    offset = hip0[0] - stand[0]  # hip minus CoM, the first guess of the iteration
 
     phases, knots, swings, footsteps = _schedule(o)
     K = int(round(o.duration / o.dt)) + 1
@@ -371,15 +371,19 @@ def plan_walk(artifacts: Artifacts, options: WalkOptions = WalkOptions(), *, ik_
                 ankles["left"], ankles["right"], q, pg, embeddings)
 
 
+def _standing_com(kin: WorldKinematics, joints, hip: np.ndarray, h0: float) -> np.ndarray:
+    """The model's CoM (1, 2) with the hip at ``hip`` (1, 2) and both ankles at (0, h0)."""
+    feet = np.array([[0.0, h0]])
+    return kin.evaluate(joints(hip, feet, feet), "right", feet[0])["com"]
+
+
 def _com_gain(kin: WorldKinematics, joints, hip0: np.ndarray, h0: float) -> np.ndarray:
     """d CoM / d hip (x and z separately) at the standing posture, by central differences."""
-    feet = np.array([[0.0, h0]])
     gain = np.empty(2)
     for i in range(2):
         e = np.zeros((1, 2))
         e[0, i] = 1e-5
-        hi = kin.evaluate(joints(hip0 + e, feet, feet), "right", feet[0])["com"][0, i]
-        lo = kin.evaluate(joints(hip0 - e, feet, feet), "right", feet[0])["com"][0, i]
+        hi, lo = (_standing_com(kin, joints, hip0 + s * e, h0)[0, i] for s in (1, -1))
         gain[i] = (hi - lo) / 2e-5
     return gain
 
