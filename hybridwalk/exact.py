@@ -14,10 +14,12 @@ True
 
 from __future__ import annotations
 
+from typing import Callable
+
 import flint
 import numpy as np
 
-__all__ = ["to_fmpq", "ldl_pivots", "is_positive_definite", "certified_min_eigenvalue"]
+__all__ = ["to_fmpq", "ldl_pivots", "is_positive_definite", "certified_lower_bound", "certified_min_eigenvalue"]
 
 
 def to_fmpq(x: float) -> flint.fmpq:
@@ -57,6 +59,17 @@ def is_positive_definite(A: np.ndarray, shift: float = 0.0) -> bool:
     return ldl_pivots(A, shift) is not None
 
 
+def certified_lower_bound(estimate: float, holds: Callable[[float], bool], step: float, tries: int = 60) -> float:
+    """The first c = estimate - step 4^k (k = 0, 1, ...) for which the exact test ``holds(c)``
+    passes (e.g. "sym A - c I is positive definite": then lambda_min > c is proven)."""
+    for _ in range(tries):
+        c = estimate - step
+        if holds(c):
+            return c
+        step *= 4.0
+    raise ArithmeticError("could not certify a lower bound")
+
+
 def certified_min_eigenvalue(A: np.ndarray, *, rel: float = 1e-9) -> float:
     """A float c with lambda_min(sym A) > c proven exactly (sym A - c I is positive definite).
 
@@ -64,10 +77,7 @@ def certified_min_eigenvalue(A: np.ndarray, *, rel: float = 1e-9) -> float:
     """
     A = np.asarray(A, dtype=float)
     lam = float(np.linalg.eigvalsh((A + A.T) / 2).min())
-    step = rel * max(abs(lam), 1.0)
-    for _ in range(60):
-        c = lam - step
-        if is_positive_definite(A, c):
-            return c
-        step *= 4.0
-    raise ArithmeticError("could not certify a lower bound of the smallest eigenvalue")
+    try:
+        return certified_lower_bound(lam, lambda c: is_positive_definite(A, c), rel * max(abs(lam), 1.0))
+    except ArithmeticError:
+        raise ArithmeticError("could not certify a lower bound of the smallest eigenvalue") from None

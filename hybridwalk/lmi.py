@@ -14,6 +14,20 @@ x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (DESIGN §7). Searches
   P_i = Phi_i^T P Phi_i when the modes live in a common space through embeddings Phi_i
   (``embeddings``), else P_i = P. Stability under arbitrary switching, with the largest decay rate
   beta found by bisection.
+* :func:`common_infeasibility`: the converse, a certificate that *no* common quadratic function
+  exists (theorem of alternatives; :mod:`hybridwalk.lmi_check` states the two forms it proves).
+  The dual SDP, in balanced coordinates,
+
+      maximise t - w sum_ij tr W_ij  over Z_iv >= 0, W_ij >= 0, t <= 1
+      subject to  M(Z, W) >= t I,  sum_iv tr Z_iv = 1,
+
+  (M the adjoint matrix of :func:`hybridwalk.lmi_check.adjoint`, one Z per mode and vertex, one W
+  per reset; the small weight w keeps the reset multipliers bounded where they do not matter).
+  Its optimum t* equals the smallest s with a P >= 0, tr P = 1, He(P_i A_i) <= s I and
+  G^T P_j G <= P_i, so t* > 0 is exactly the robust infeasibility that a rounded dual can prove.
+  The solver's Z, W are made PSD (eigenvalues clipped at 0, plus 1e-9 lambda_max I, so rounding
+  cannot spoil it), mapped back to the original coordinates (Z = D_i Z~ D_i, exact with powers
+  of 2) and re-checked there by :func:`hybridwalk.lmi_check.verify_infeasibility`, exactly.
 * :func:`mode_lyapunov`: one mode alone, the same inequality (quadratic stability of the mode's
   inclusion), with the decay rate certified for the returned P.
 * :func:`dwell_time`: Geromel and Colaneri (2006), with resets: P_i > 0, He(P_i A_i) < 0 and
@@ -69,10 +83,12 @@ import numpy as np
 import scipy.linalg
 
 from .exact import to_fmpq
-from .lmi_check import (ARB_PREC, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_negative, _flow_conditions,
-                        _dwell_matrix, _lyapunov_block, lmi_blocks, verify)
+from .lmi_check import (ARB_PREC, DualCheck, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_negative, _flow_conditions,
+                        _dwell_matrix, _lyapunov_block, adjoint, flow_vertices, lmi_blocks, verify,
+                        verify_infeasibility)
 
-__all__ = ["SwitchedSystem", "Symmetry", "LmiResult", "common_lyapunov", "mode_lyapunov", "dwell_time", "min_dwell",
+__all__ = ["SwitchedSystem", "Symmetry", "LmiResult", "common_lyapunov", "DualResult", "common_infeasibility",
+           "verify_infeasibility", "mode_lyapunov", "dwell_time", "min_dwell",
            "dwell_certificate", "robust_dwell", "solver_order", "invariant_ellipsoid", "RateEllipsoid",
            "rate_ellipsoid", "rate_ellipsoid_exact", "ellipsoid_margin", "ellipsoid_exact", "verify", "lmi_blocks", "SOLVERS", "ARB_PREC"]
 
@@ -403,6 +419,120 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
     verdict = "not_found" if last_status in ("infeasible", "infeasible_inaccurate") else "check_failed"
     return _failure("common", verdict, _solvers()[-1], last_status,
                     f"no verified common Lyapunov function (last solver status {last_status})", history)
+
+
+# ------------------------------------------------------- no common function (the dual)
+
+#: Weight w of sum tr W in the dual objective (module docstring).
+DUAL_W_WEIGHT = 1e-6
+#: The solver's dual matrices get DUAL_SHIFT lambda_max I added after clipping their eigenvalues at 0.
+DUAL_SHIFT = 1e-9
+
+
+@dataclass(frozen=True)
+class DualResult:
+    """A verified certificate that no common quadratic Lyapunov function exists, or why not.
+
+    verdict        : "certified_infeasible" (the dual passed :func:`verify_infeasibility`) or
+                     "not_found" (the reason in ``message``)
+    Z, W           : the dual matrices in the original coordinates, by flow name
+                     (:func:`hybridwalk.lmi_check.flow_vertices`) and by transition
+    dual_value     : the solver's optimum t (balanced coordinates), None without an answer
+    strong, min_eigenvalue, trace, margins, exact : from the check (:class:`DualCheck`)
+    statement      : the primal problem proved infeasible ("" when not certified)
+    history        : one dict per solver tried: solver, status, dual value, outcome
+    """
+
+    verdict: str
+    solver: str | None
+    solver_status: str | None
+    Z: dict[str, np.ndarray] = field(repr=False)
+    W: dict[tuple[str, str], np.ndarray] = field(repr=False)
+    dual_value: float | None
+    strong: bool
+    min_eigenvalue: float | None
+    trace: float | None
+    margins: dict[str, float]
+    exact: bool | None
+    statement: str
+    message: str
+    history: tuple[dict, ...] = ()
+
+    @property
+    def certified(self) -> bool:
+        return self.verdict == "certified_infeasible"
+
+
+def _psd_part(X: np.ndarray) -> np.ndarray:
+    """sym(X) with its eigenvalues clipped at 0, plus DUAL_SHIFT lambda_max I (positive definite
+    after rounding unless X has no positive eigenvalue: then 0); exactly symmetric."""
+    lam, V = np.linalg.eigh((X + X.T) / 2)
+    top = max(float(lam.max()), 0.0)
+    Y = (V * np.maximum(lam, 0.0)) @ V.T + DUAL_SHIFT * top * np.eye(len(X))
+    return (Y + Y.T) / 2
+
+
+def _dual_sdp(sys_s: SwitchedSystem, solver: str):
+    """The dual SDP of the module docstring; (status, t, Z, W) with Z, W made PSD, or Nones."""
+    Z = {name: cp.Variable((sys_s.dim(m),) * 2, PSD=True) for name, m, _ in flow_vertices(sys_s)}
+    W = {k: cp.Variable((sys_s.dim(k[0]),) * 2, PSD=True) for k in sys_s.resets}
+    t = cp.Variable()
+    M = adjoint(sys_s, Z, W)
+    cons = [_psd_side(M) >> t * np.eye(M.shape[0]), sum(cp.trace(X) for X in Z.values()) == 1, t <= 1]
+    penalty = DUAL_W_WEIGHT * sum(cp.trace(X) for X in W.values()) if W else 0
+    status = _solve(cp.Problem(cp.Maximize(t - penalty), cons), solver)
+    if t.value is None or any(X.value is None for X in [*Z.values(), *W.values()]):
+        return status, None, None, None
+    return (status, float(t.value), {k: _psd_part(X.value) for k, X in Z.items()},
+            {k: _psd_part(X.value) for k, X in W.items()})
+
+
+def _common_space(system: SwitchedSystem) -> SwitchedSystem:
+    """The system with identity embeddings when it has none (one scaling for every mode)."""
+    if system.embeddings is not None:
+        return system
+    return SwitchedSystem(system.A, system.resets, system.uncertainty,
+                          {m: np.eye(system.dim(m)) for m in system.modes}, None)
+
+
+def common_infeasibility(system: SwitchedSystem, *, exact: bool = True) -> DualResult:
+    """A certificate that no common quadratic Lyapunov function exists (module docstring): the
+    dual SDP in balanced coordinates, its answer re-checked in the original coordinates by
+    :func:`verify_infeasibility` (exactly unless ``exact`` is False); "certified_infeasible" only
+    when the check passes. Uncertain modes are taken by their vertices (a P for the S-procedure
+    LMIs would satisfy every vertex LMI, so it is ruled out as well).
+
+    >>> a, b = np.array([[-0.1, -1.0], [2.0, -0.1]]), np.array([[-0.1, -2.0], [1.0, -0.1]])
+    >>> r = common_infeasibility(SwitchedSystem({"a": (a,), "b": (b,)}, {}))
+    >>> r.verdict, r.exact, r.strong
+    ('certified_infeasible', True, True)
+    """
+    if system.embeddings is None and len({system.dim(m) for m in system.modes}) != 1:
+        raise ValueError("a common Lyapunov function needs all modes in one state space (or embeddings)")
+    space = _common_space(system)
+    scales, common = _scales(space)
+    sys_s = _scaled(space, scales, common)
+    mode_of = {name: m for name, m, _ in flow_vertices(system)}
+    history, status, reason = [], None, "no solver answer"
+    for solver in _solvers():
+        status, t, Zs, Ws = _dual_sdp(sys_s, solver)
+        rec = {"solver": solver, "status": status, "dual_value": t}
+        history.append(rec)
+        if t is None:
+            rec["outcome"] = reason = f"no answer ({status})"
+            continue
+        Z = {k: _unscale(X, 1 / scales[mode_of[k]]) for k, X in Zs.items()}     # D Z~ D
+        W = {k: _unscale(X, 1 / scales[k[0]]) for k, X in Ws.items()}
+        check = verify_infeasibility(system, Z, W, exact=exact)
+        rec["outcome"] = "verified" if check.ok else f"check failed ({check.message})"
+        if check.ok:
+            return DualResult("certified_infeasible", solver, status, Z, W, t, check.strong, check.min_eigenvalue,
+                              check.trace, check.margins, check.exact, check.statement,
+                              f"no common quadratic Lyapunov function: dual certificate verified "
+                              f"({check.message})", tuple(history))
+        reason = f"dual optimum t = {t:.3g} ({solver} {status}); {check.message}"
+    return DualResult("not_found", _solvers()[-1], status, {}, {}, None, False, None, None, {}, None, "",
+                      f"no verified certificate of infeasibility: {reason}", tuple(history))
 
 
 # -------------------------------------------------------------------------- one mode alone
