@@ -359,6 +359,15 @@ def _psd_side(M):
     return (M + M.T) / 2
 
 
+def _common_space(system: SwitchedSystem) -> SwitchedSystem:
+    """The system with identity embeddings (and no symmetry) when it has no embeddings, so that
+    :func:`_scales` gives every mode the same scaling; else the system itself."""
+    if system.embeddings is not None:
+        return system
+    return SwitchedSystem(system.A, system.resets, system.uncertainty,
+                          {m: np.eye(system.dim(m)) for m in system.modes}, None)
+
+
 def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bool = False,
                     progress: Progress = None) -> LmiResult:
     """The common quadratic Lyapunov function with the largest decay rate (module docstring).
@@ -370,7 +379,9 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
     """
     if system.embeddings is None and len({system.dim(m) for m in system.modes}) != 1:
         raise ValueError("a common Lyapunov function needs all modes in one state space (or embeddings)")
-    scales, common = _scales(system)
+    # one scaling for every mode: the common X of the balanced system is then one P (a symmetric
+    # system without embeddings keeps its per-mode scalings, which the symmetry ties together)
+    scales, common = _scales(system if system.symmetry is not None else _common_space(system))
     sys_s = _scaled(system, scales, common)
 
     def unscaled(X):
@@ -485,14 +496,6 @@ def _dual_sdp(sys_s: SwitchedSystem, solver: str):
         return status, None, None, None
     return (status, float(t.value), {k: _psd_part(X.value) for k, X in Z.items()},
             {k: _psd_part(X.value) for k, X in W.items()})
-
-
-def _common_space(system: SwitchedSystem) -> SwitchedSystem:
-    """The system with identity embeddings when it has none (one scaling for every mode)."""
-    if system.embeddings is not None:
-        return system
-    return SwitchedSystem(system.A, system.resets, system.uncertainty,
-                          {m: np.eye(system.dim(m)) for m in system.modes}, None)
 
 
 def common_infeasibility(system: SwitchedSystem, *, exact: bool = True) -> DualResult:
