@@ -5,8 +5,13 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched` build
 * ``common.linearisation``: a common quadratic Lyapunov function of the linearisations at the
   walking posture, in the physical 24-dimensional state (DS embedded, V_DS = x^T Phi^T P Phi x),
   resets included (G^T P_j G <= P_i): exponential stability under *arbitrary* switching. When the
-  solver proves the LMIs infeasible, none exists (up to the solver's accuracy; nothing is
-  claimed from it). ``common.gravity_ldi``: the same for the gravity LDI over the joint box; the
+  solver reports the LMIs infeasible, that is only the solver's word; ``common.linearisation_dual``
+  then carries a certificate of infeasibility (dual matrices Z_i >= 0 per mode, W_ij >= 0 per
+  reset with M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_ij (Phi_j G W G^T Phi_j^T -
+  Phi_i W Phi_i^T) positive definite, :func:`hybridwalk.lmi.common_infeasibility`), re-checked in
+  floating point and exactly: it proves that no P >= 0, P != 0, satisfies He(P_i A_i) <= 0 in
+  every mode and the reset inequalities, and the messages say "proved infeasible" only when it
+  passed. ``common.gravity_ldi``: the same for the gravity LDI over the joint box; the
   linearisations belong to the LDI, so if they have no common function the LDI has none.
 * ``mode_wise.gravity_ldi``: for each mode alone, one quadratic function for the whole gravity
   LDI over the joint box (S-procedure): the mode's error dynamics with the gravity stiffness any
@@ -46,7 +51,7 @@ from .switched import (GAIT_DOUBLE_SUPPORT, GAIT_SINGLE_SUPPORT, GAIT_SOURCE, Sw
                        error_dynamics, gait_dwell, gravity_ldi, jump_enclosure, nominal_system, state_names)
 from .symbolic import Derivation
 
-__all__ = ["certify_switched", "lmi_record", "RATE_ALPHAS"]
+__all__ = ["certify_switched", "lmi_record", "dual_record", "infeasibility_note", "RATE_ALPHAS"]
 
 #: Decay rates tried for the per-mode rate ellipsoids, as multiples of the spectral abscissa.
 RATE_ALPHAS = (1.0, 1.5)
@@ -72,6 +77,60 @@ def lmi_record(r: lmi.LmiResult) -> dict[str, Any]:
         "multipliers": {k: _arr(v) for k, v in r.multipliers.items()},
         "history": [dict(h) for h in r.history],
     }
+
+
+#: How a third party recomputes the adjoint matrix of ``common.linearisation_dual`` (A_i and Phi_i
+#: from ``modes``, G_ij from ``resets``; Z keys ``lyapunov[i][0]``: mode i, its matrix A).
+ADJOINT_FORMULA = ("M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_(i->j) (Phi_j G_ij W_ij G_ij^T Phi_j^T "
+                   "- Phi_i W_ij Phi_i^T); Z_i, W_ij and M must be positive semidefinite, M positive definite for "
+                   "the strong form")
+
+
+def dual_record(r: lmi.DualResult) -> dict[str, Any]:
+    """A :class:`hybridwalk.lmi.DualResult` as plain data (every matrix the re-check needs)."""
+    return {
+        "kind": "common_dual", "verdict": r.verdict, "solver": r.solver, "solver_status": r.solver_status,
+        "message": r.message, "proves": r.statement, "exact": r.exact, "strong": r.strong,
+        "dual_value": r.dual_value, "min_eigenvalue_M": r.min_eigenvalue, "trace_Z": r.trace,
+        "margins": r.margins, "adjoint": ADJOINT_FORMULA,
+        "Z": {k: _arr(Z) for k, Z in r.Z.items()},
+        "W": {_key(k): _arr(W) for k, W in r.W.items()},
+        "history": [dict(h) for h in r.history],
+    }
+
+
+def infeasibility_note(dual: lmi.DualResult | None) -> str:
+    """How firmly "no common quadratic Lyapunov function" is established: proved only by a dual
+    certificate that passed its check (exactly, or in floating point only)."""
+    if dual is not None and dual.certified:
+        return ("proved infeasible (dual certificate verified, exact)" if dual.exact else
+                "proved infeasible (dual certificate verified in floating point; exact check not run)")
+    why = "" if dual is None else f"; {dual.message}"
+    return f"reported infeasible by the solver, not independently proved{why}"
+
+
+def _common(nominal: lmi.SwitchedSystem, ldi: lmi.SwitchedSystem, options: SwitchedOptions,
+            say: Callable[[str], None]) -> tuple[dict[str, Any], lmi.DualResult | None]:
+    """The ``common`` section: CQLF of the linearisations, its dual certificate when the solver
+    reports the LMIs infeasible, and the gravity LDI's (implied, or searched)."""
+    ex = options.exact
+    say("switched: common quadratic Lyapunov function (linearisations)")
+    lin = lmi.common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say)
+    out: dict[str, Any] = {"linearisation": lmi_record(lin)}
+    dual = None
+    if lin.verdict == "not_found" and lin.solver_status == "infeasible":
+        say("switched: certificate of infeasibility of the common function (dual, linearisations)")
+        dual = lmi.common_infeasibility(nominal, exact=ex)
+        note = infeasibility_note(dual)
+        out["linearisation"]["message"] += f"; {note}"
+        out["linearisation_dual"] = dual_record(dual)
+        out["gravity_ldi"] = {"verdict": "not_found", "solver": lin.solver, "solver_status": lin.solver_status,
+                              "message": "implied: the linearisations at the posture belong to the gravity LDI, "
+                                         f"and they admit no common quadratic function ({note})"}
+    else:
+        say("switched: common quadratic Lyapunov function (gravity LDI)")
+        out["gravity_ldi"] = lmi_record(lmi.common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say))
+    return out, dual
 
 
 def _mode_ldi(system: lmi.SwitchedSystem, mode: str, exact: bool, done: dict[str, lmi.LmiResult]) -> lmi.LmiResult:
@@ -101,15 +160,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     nominal, ldi = nominal_system(model, dyn), gravity_ldi(model, dyn)
     gait = gait_dwell(model)
 
-    say("switched: common quadratic Lyapunov function (linearisations)")
-    common_lin = lmi.common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say)
-    if common_lin.verdict == "not_found" and common_lin.solver_status == "infeasible":
-        common_ldi = {"verdict": "not_found", "solver": common_lin.solver, "solver_status": common_lin.solver_status,
-                      "message": "implied: the linearisations at the posture belong to the gravity LDI, and "
-                                 f"they admit no common quadratic function ({common_lin.message})"}
-    else:
-        say("switched: common quadratic Lyapunov function (gravity LDI)")
-        common_ldi = lmi_record(lmi.common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say))
+    common, dual = _common(nominal, ldi, options, say)
 
     mode_ldi: dict[str, lmi.LmiResult] = {}
     for m in model.mode_names:
@@ -159,7 +210,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         "symmetry": None if nominal.symmetry is None else {
             "modes": nominal.symmetry.modes, "maps": {m: _arr(S) for m, S in nominal.symmetry.maps.items()},
             "common": _arr(nominal.symmetry.common)},
-        "common": {"linearisation": lmi_record(common_lin), "gravity_ldi": common_ldi},
+        "common": common,
         "mode_wise": {
             "linearisation": {m: {"hurwitz": bool(np.linalg.eigvals(e.A).real.max() < 0),
                                   "spectral_abscissa": float(np.linalg.eigvals(e.A).real.max()),
@@ -173,7 +224,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         "robust_dwell": robust,
         "tracking": track,
     }
-    out["gait_comparison"] = _gait_comparison(out, gait, ds)
+    out["gait_comparison"] = _gait_comparison(out, gait, ds, dual)
     return out
 
 
@@ -186,6 +237,9 @@ _CLAIMS = {
                    "at M(q_d), the Coriolis term (quadratic in the rates) dropped.",
     "common": "V = X^T P X (physical state) decreases in every mode and does not increase at resets: stable under "
               "arbitrary switching.",
+    "common_dual": "dual matrices Z_i, W_ij >= 0 with the adjoint matrix M positive definite: no P >= 0, P != 0, has "
+                   "He(P_i A_i) <= 0 in every mode and G^T P_j G <= P_i at every reset, so no common quadratic "
+                   "Lyapunov function exists for the linearisations.",
     "dwell_time": "V_i = x^T P_i x (Geromel and Colaneri 2006 with resets): stable for every switching signal with "
                   "stays >= T_i in mode i.",
     "tracking": "first order at the crouch: bounds on the joint errors for |q_d'| <= r and the equilibrium jumps.",
@@ -269,7 +323,19 @@ def nominal_crouch(model: Model, dyn) -> np.ndarray:
     return qs[0]
 
 
-def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> dict[str, Any]:
+def _why_dwell(common_verdict: str, dual: lmi.DualResult | None) -> str:
+    """Whether the dwell time is needed: only a verified dual certificate says so."""
+    if common_verdict == "certified":
+        return "A common quadratic Lyapunov function exists too: any switching is stable for the linearisations."
+    if dual is not None and dual.certified:
+        return (f"No common quadratic Lyapunov function exists ({infeasibility_note(dual)}), so this dwell time is "
+                "needed: switching faster than the modes settle is not covered.")
+    why = infeasibility_note(dual) if dual is not None else "no verified one, see common.linearisation"
+    return f"No common quadratic Lyapunov function was found ({why}): switching faster than the modes settle is not covered."
+
+
+def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...],
+                     dual: lmi.DualResult | None) -> dict[str, Any]:
     rows = []
     u = out["dwell_time"]["uniform"]
     ss_min, ds_min = GAIT_SINGLE_SUPPORT, GAIT_DOUBLE_SUPPORT[0]
@@ -301,8 +367,7 @@ def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...]) -> 
         statement = (f"The certified dwell times cover the walk: for the linearisations at the crouch every switching "
                      f"signal that stays at least T* = {T:.3g} s in each mode is exponentially stable, and the gait "
                      f"stays {ss_min} s in single support and {ds_min}-{GAIT_DOUBLE_SUPPORT[1]} s in double "
-                     "support. No common quadratic Lyapunov function exists, so this dwell time is needed: switching "
-                     "faster than the modes settle is not covered.")
+                     "support. " + _why_dwell(out["common"]["linearisation"]["verdict"], dual))
     else:
         statement = ("The certified dwell times do NOT cover the walk's phase durations for the linearisations; "
                      "see the rows for how close they get.")
