@@ -36,6 +36,28 @@ def coman_functions(coman_derivations):
     return {name: mode_functions(d) for name, d in coman_derivations.items()}
 
 
+# ------------------------------------------------- a switched pair (test_lmi, test_lmi_dual)
+
+# Both Hurwitz (eigenvalues -0.1 +- i sqrt(2)), but switching between them can diverge.
+A1 = np.array([[-0.1, -1.0], [2.0, -0.1]])
+A2 = np.array([[-0.1, -2.0], [1.0, -0.1]])
+
+
+def monodromy_radius(period: float) -> float:
+    """Spectral radius of exp(A2 p) exp(A1 p): periodic switching with stays p diverges when > 1."""
+    import scipy.linalg
+    return max(abs(np.linalg.eigvals(scipy.linalg.expm(A2 * period) @ scipy.linalg.expm(A1 * period))))
+
+
+def growth_under_switching(period: float, cycles: int = 200) -> float:
+    """|x| after ``cycles`` periods of switching A1 -> A2 with stays ``period``, from x = (1, 0)."""
+    import scipy.linalg
+    x = np.array([1.0, 0.0])
+    for _ in range(cycles):
+        x = scipy.linalg.expm(A2 * period) @ scipy.linalg.expm(A1 * period) @ x
+    return float(np.linalg.norm(x))
+
+
 def box_sample(mode, rng, count):
     """Uniform samples from a mode's joint-limit box, shape (count, n)."""
     lim = mode.limits

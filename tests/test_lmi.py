@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.linalg
-
+from conftest import A1, A2, growth_under_switching, monodromy_radius as _monodromy_radius
 from hybridwalk.lmi import SwitchedSystem, common_lyapunov, dwell_time, verify
 
 # Both have symmetric part -I: P = I is a common quadratic Lyapunov function (decay rate 1).
 SHARED = SwitchedSystem({"a": (np.array([[-1.0, 1.0], [-1.0, -1.0]]),), "b": (np.array([[-1.0, -2.0], [2.0, -1.0]]),)},
                         {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
 
-# Both Hurwitz (eigenvalues -0.1 +- i sqrt(2)), but switching between them can diverge.
-A1 = np.array([[-0.1, -1.0], [2.0, -0.1]])
-A2 = np.array([[-0.1, -2.0], [1.0, -0.1]])
 UNSTABLE_PAIR = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
 
 
@@ -33,10 +29,6 @@ def test_no_common_function_for_a_destabilising_pair():
     assert "infeasible" in r.message
 
 
-def _monodromy_radius(period: float) -> float:
-    return max(abs(np.linalg.eigvals(scipy.linalg.expm(A2 * period) @ scipy.linalg.expm(A1 * period))))
-
-
 def test_dwell_time_of_a_destabilising_pair_separates_fast_and_slow_switching():
     r = dwell_time(UNSTABLE_PAIR, exact=True, mode_dependent=False)
     assert r.verdict == "certified" and r.exact is True
@@ -47,11 +39,7 @@ def test_dwell_time_of_a_destabilising_pair_separates_fast_and_slow_switching():
     # ... and some faster periodic switching diverges, so no certificate could go much lower
     fast = [p for p in np.linspace(0.05, T, 200) if _monodromy_radius(p) > 1]
     assert fast, "expected a divergent switching faster than the certified dwell time"
-    x = np.array([1.0, 0.0])
-    p = max(fast, key=_monodromy_radius)
-    for _ in range(200):
-        x = scipy.linalg.expm(A2 * p) @ scipy.linalg.expm(A1 * p) @ x
-    assert np.linalg.norm(x) > 1e3
+    assert growth_under_switching(max(fast, key=_monodromy_radius)) > 1e3
 
 
 def test_mode_dependent_dwell_times_are_no_larger():

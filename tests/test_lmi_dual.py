@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from conftest import A1, A2, growth_under_switching, monodromy_radius
 from hybridwalk.gains import load_gains
 from hybridwalk.lmi import SwitchedSystem, common_infeasibility, common_lyapunov, verify_infeasibility
 from hybridwalk.regulation import closed_loop
@@ -22,9 +23,6 @@ from hybridwalk.switched_certificate import _common
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
 
-# Both Hurwitz (eigenvalues -0.1 +- i sqrt(2)), but switching between them can diverge.
-A1 = np.array([[-0.1, -1.0], [2.0, -0.1]])
-A2 = np.array([[-0.1, -2.0], [1.0, -0.1]])
 PAIR = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
 # Both have symmetric part -I: P = I is a common quadratic Lyapunov function.
 SHARED = SwitchedSystem({"a": (np.array([[-1.0, 1.0], [-1.0, -1.0]]),), "b": (np.array([[-1.0, -2.0], [2.0, -1.0]]),)},
@@ -53,22 +51,13 @@ def assert_dual_holds(system: SwitchedSystem, r) -> None:
     assert "no P >= 0, P != 0" in r.statement
 
 
-def _monodromy_radius(period: float) -> float:
-    return max(abs(np.linalg.eigvals(scipy.linalg.expm(A2 * period) @ scipy.linalg.expm(A1 * period))))
-
-
 def test_dual_certificate_for_a_pair_that_diverges_under_fast_switching():
     r = common_infeasibility(PAIR)
     assert_dual_holds(PAIR, r)
     assert r.min_eigenvalue > 0 and r.trace == pytest.approx(1.0, rel=1e-6)
     # the independent fact: some periodic switching of these two stable modes diverges
-    fast = [p for p in np.linspace(0.05, 3.0, 120) if _monodromy_radius(p) > 1]
-    assert fast
-    x = np.array([1.0, 0.0])
-    p = max(fast, key=_monodromy_radius)
-    for _ in range(200):
-        x = scipy.linalg.expm(A2 * p) @ scipy.linalg.expm(A1 * p) @ x
-    assert np.linalg.norm(x) > 1e3
+    fast = [p for p in np.linspace(0.05, 3.0, 120) if monodromy_radius(p) > 1]
+    assert fast and growth_under_switching(max(fast, key=monodromy_radius)) > 1e3
 
 
 def test_no_dual_certificate_when_a_common_function_exists():
