@@ -23,8 +23,9 @@ x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (DESIGN §7). Searches
 
   (M the adjoint matrix of :func:`hybridwalk.lmi_check.adjoint`, one Z per mode and vertex, one W
   per reset; the small weight w keeps the reset multipliers bounded where they do not matter).
-  Its optimum t* equals the smallest s with a P >= 0, tr P = 1, He(P_i A_i) <= s I and
-  G^T P_j G <= P_i, so t* > 0 is exactly the robust infeasibility that a rounded dual can prove.
+  Without the weight and the cap, its optimum t* is (by SDP duality) the smallest s for which some
+  P >= 0, tr P = 1, has He(P_i A_i) <= s I and G^T P_j G <= P_i: t* > 0 is exactly the robust
+  infeasibility that a rounded dual can prove (t* <= 0: "not_found", a CQLF may exist).
   The solver's Z, W are made PSD (eigenvalues clipped at 0, plus 1e-9 lambda_max I, so rounding
   cannot spoil it), mapped back to the original coordinates (Z = D_i Z~ D_i, exact with powers
   of 2) and re-checked there by :func:`hybridwalk.lmi_check.verify_infeasibility`, exactly.
@@ -83,7 +84,7 @@ import numpy as np
 import scipy.linalg
 
 from .exact import to_fmpq
-from .lmi_check import (ARB_PREC, DualCheck, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_negative, _flow_conditions,
+from .lmi_check import (ARB_PREC, SwitchedSystem, Symmetry, _fmpq_mat, _fmpq_negative, _flow_conditions,
                         _dwell_matrix, _lyapunov_block, adjoint, flow_vertices, lmi_blocks, verify,
                         verify_infeasibility)
 

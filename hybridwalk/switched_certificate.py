@@ -331,7 +331,8 @@ def _why_dwell(common_verdict: str, dual: lmi.DualResult | None) -> str:
         return (f"No common quadratic Lyapunov function exists ({infeasibility_note(dual)}), so this dwell time is "
                 "needed: switching faster than the modes settle is not covered.")
     why = infeasibility_note(dual) if dual is not None else "no verified one, see common.linearisation"
-    return f"No common quadratic Lyapunov function was found ({why}): switching faster than the modes settle is not covered."
+    return (f"No common quadratic Lyapunov function was found ({why}): switching faster than the modes settle is "
+            "not covered.")
 
 
 def _gait_comparison(out: dict, gait: dict[str, float], ds: tuple[str, ...],

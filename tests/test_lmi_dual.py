@@ -18,7 +18,7 @@ from hybridwalk.gains import load_gains
 from hybridwalk.lmi import SwitchedSystem, common_infeasibility, common_lyapunov, verify_infeasibility
 from hybridwalk.regulation import closed_loop
 from hybridwalk.switched import SwitchedOptions, error_dynamics, gravity_ldi, nominal_system
-from hybridwalk.switched_certificate import _common
+from hybridwalk.switched_certificate import _common, dual_record
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
@@ -55,6 +55,7 @@ def test_dual_certificate_for_a_pair_that_diverges_under_fast_switching():
     r = common_infeasibility(PAIR)
     assert_dual_holds(PAIR, r)
     assert r.min_eigenvalue > 0 and r.trace == pytest.approx(1.0, rel=1e-6)
+    assert json.dumps(dual_record(common_infeasibility(PAIR))) == json.dumps(dual_record(r))   # deterministic
     # the independent fact: some periodic switching of these two stable modes diverges
     fast = [p for p in np.linspace(0.05, 3.0, 120) if monodromy_radius(p) > 1]
     assert fast and growth_under_switching(max(fast, key=monodromy_radius)) > 1e3
@@ -181,4 +182,3 @@ def test_coman_linearisations_have_no_common_function_proved_by_the_dual(coman_s
     Z = {k: np.array(v) for k, v in rec["Z"].items()}
     W = {tuple(k.split("->")): np.array(v) for k, v in rec["W"].items()}
     np.testing.assert_array_equal(numpy_adjoint(nominal, Z, W), numpy_adjoint(nominal, dual.Z, dual.W))
-    assert json.dumps(rec, sort_keys=True) == json.dumps(json.loads(json.dumps(rec)), sort_keys=True)
