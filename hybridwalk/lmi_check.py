@@ -472,16 +472,15 @@ def adjoint(system: SwitchedSystem, Z: dict, W: dict, arith: _Arith = FLOAT):
 
 def _scaled_min_eigenvalue(X: np.ndarray) -> float:
     """lambda_min(D^-1/2 X D^-1/2), D = diag(X), over the rows with a positive diagonal (invariant
-    under diagonal scalings of the state); -inf when X cannot be PSD (a negative diagonal entry,
-    or a zero diagonal entry with a nonzero row), 0 for X = 0."""
+    under diagonal scalings of the state), and at most 0 when a row is zero (an eigenvalue 0);
+    -inf when X cannot be PSD (a negative diagonal entry, or a zero one with a nonzero row)."""
     d = np.diag(X)
     keep = d > 0
     if np.any(d < 0) or np.any(X[~keep] != 0):
         return -np.inf
-    if not keep.any():
-        return 0.0
     s = 1 / np.sqrt(d[keep])
-    return float(np.linalg.eigvalsh(X[np.ix_(keep, keep)] * s[:, None] * s[None, :]).min())
+    lam = float(np.linalg.eigvalsh(X[np.ix_(keep, keep)] * s[:, None] * s[None, :]).min()) if keep.any() else 0.0
+    return lam if keep.all() else min(lam, 0.0)
 
 
 @dataclass(frozen=True)

@@ -156,6 +156,23 @@ def test_infeasibility_from_a_reset_through_embeddings():
     assert np.linalg.norm(x) > 1e4
 
 
+def test_a_semidefinite_dual_proves_the_weak_form_only():
+    """Flows -I: P = e2 e2^T (singular) satisfies every inequality non-strictly, so no strong
+    certificate exists and the search says not_found; the hand-made dual Z_small = 1, W = e1 e1^T
+    gives M = diag(1, 0): it proves that no P > 0 works (fast switching doubles x_1, as above)."""
+    system = SwitchedSystem({"big": (-np.eye(2),), "small": (A_SMALL,)}, RESETS, embeddings=EMBED)
+    assert common_infeasibility(system).verdict == "not_found"
+    Z = {"lyapunov[big][0]": np.zeros((2, 2)), "lyapunov[small][0]": np.ones((1, 1))}
+    W = {("big", "small"): np.diag([1.0, 0.0]), ("small", "big"): np.zeros((1, 1))}
+    np.testing.assert_array_equal(numpy_adjoint(system, Z, W), np.diag([1.0, 0.0]))
+    for exact in (False, True):
+        c = verify_infeasibility(system, Z, W, exact=exact)
+        assert c.ok and not c.strong and c.statement.startswith("no P > 0"), c.message
+        assert c.margins["adjoint"] == 0.0
+    W[("big", "small")] = np.diag([0.5, 0.0])                      # M = diag(-1, 0): not PSD
+    assert not verify_infeasibility(system, Z, W).ok
+
+
 # ------------------------------------------------------------------------------------- COMAN
 
 
