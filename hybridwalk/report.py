@@ -220,6 +220,13 @@ def _switched_blocks(cert: dict) -> list[_Block]:
     c = sw["common"]
     row("common quadratic Lyapunov function", "linearisations, resets", c["linearisation"],
         _fmt(c["linearisation"]["decay_rate"]) + " 1/s" if c["linearisation"]["verdict"] == "certified" else "none")
+    dual = c.get("linearisation_dual")
+    if dual is not None:
+        rows.append(["no common quadratic Lyapunov function (dual certificate)", "linearisations, resets",
+                     dual["verdict"], f"lambda_min(M) > {dual['min_eigenvalue_M']:.3g}"
+                     if dual.get("min_eigenvalue_M") is not None else "–",
+                     f"{dual.get('solver') or '–'} ({dual.get('solver_status') or '–'})",
+                     ("exact" if dual.get("exact") else "float only") if dual["verdict"] == "certified_infeasible" else "–"])
     row("common quadratic Lyapunov function", "gravity LDI, resets", c["gravity_ldi"],
         "none" if c["gravity_ldi"]["verdict"] != "certified" else _fmt(c["gravity_ldi"].get("decay_rate")))
     for key, where in (("gravity_ldi", "joint box"), ("gravity_ldi_walk_envelope", "walk envelope")):
@@ -253,6 +260,8 @@ def _switched_blocks(cert: dict) -> list[_Block]:
     for label, r in notes:
         if r["verdict"] != "certified":
             b.append(_Block("p", f"{label}: {r['message']}"))
+    if dual is not None:
+        b.append(_Block("p", f"Dual certificate: {dual['proves']} (M = {dual['adjoint']})."))
     worst = {}
     for label, r in [("uniform dwell", d["uniform"]), ("at the gait", d["at_gait"])] + \
             [(f"{m} LDI", r) for m, r in sw["mode_wise"]["gravity_ldi"].items()]:

@@ -16,19 +16,26 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched` build
 * ``mode_wise.gravity_ldi``: for each mode alone, one quadratic function for the whole gravity
   LDI over the joint box (S-procedure): the mode's error dynamics with the gravity stiffness any
   time-varying element of its hull over the box (inertia frozen at the posture, Coriolis term
-  dropped) decay exponentially at the certified rate. ``mode_wise.linearisation``: eigenvalues.
+  dropped) decay exponentially at the certified rate; ``mode_wise.gravity_ldi_walk_envelope``: the
+  same over the envelope of the simulated default walk (q and q_d, widened by
+  ``options.envelope_margin``). ``mode_wise.linearisation``: eigenvalues.
 * ``dwell_time``: Geromel-Colaneri certificates for the linearisations with the resets: every
   switching signal that stays at least T_i in mode i is exponentially stable. ``uniform``: the
   smallest T* found by bisection (the same for every mode); ``ds_given_single_support``: the
   smallest DS dwell when single support lasts at least the gait's single support;
-  ``at_gait``: the certificate at the gait's shortest phases.
-* ``robust_dwell`` (optional): piecewise-linear Lyapunov functions for the gravity LDIs at the
-  gait's durations (robust version of ``at_gait``).
+  ``at_gait``: the certificate at the gait's shortest stays. The stays are those of the default
+  walk (:class:`hybridwalk.switched.GaitTiming`: planned by the trajectory generator and simulated
+  by the closed loop, the shorter of the two per mode).
+* ``robust_dwell`` (optional, ``options.robust_segments``): piecewise-linear Lyapunov functions
+  for the gravity LDIs (``walk_envelope`` and ``joint_box``) at the gait's shortest stays (robust
+  version of ``at_gait``); where that fails, ``ds_dwell``: the shortest certified DS dwell with
+  single support at the gait (bisection, :func:`hybridwalk.lmi.robust_min_dwell`): how close it gets.
 * ``tracking``: per mode, an invariant ellipsoid for a reference moving at |q_d'| <= r (bound on
   each joint's error while the mode lasts); the equilibrium jumps at the switches (rigorous
   enclosure over a box of references); and their combination across switches with the
   ``at_gait`` certificate (:mod:`hybridwalk.tracking`), for the linearisations.
-* ``gait_comparison``: the certified dwell times against the gait's phase durations.
+* ``gait_comparison``: the certified dwell times against the walk's shortest stays, row by row,
+  and a plain statement; ``covered`` says whether the linearisations' certificate holds there.
 
 Every result carries its verdict from the independent re-check (float margins; exact rational /
 arb checks when ``options.exact``), the solver and its status, and every matrix the check needs,
@@ -273,9 +280,11 @@ _CLAIMS = {
     "linearisation": "x' = A_i x: the closed loop linearised at the equilibrium (q_d, theta_d, 0, 0) of each mode at "
                      "the walking crouch, shipped gains, desired gravity compensation; resets x_j = G_ij x_i.",
     "gravity_ldi": "x' = (A_center + B diag(delta) C) x, |delta_k| <= 1 time-varying: the error dynamics with the "
-                   "gravity stiffness anywhere in its (rigorous) hull over the joint-limit box, exact for the "
+                   "gravity stiffness anywhere in its (rigorous) hull over a box of joint angles, exact for the "
                    "gravity nonlinearity by the mean-value theorem while q and q_d stay in the box; inertia frozen "
-                   "at M(q_d), the Coriolis term (quadratic in the rates) dropped.",
+                   "at M(q_d), the Coriolis term (quadratic in the rates) dropped. Two boxes: the joint-limit box "
+                   "(modes.<m>.ldi) and the simulated default walk's envelope of q and q_d widened by "
+                   "options.envelope_margin (modes.<m>.ldi_walk_envelope; valid while the walk stays inside it).",
     "common": "V = X^T P X (physical state) decreases in every mode and does not increase at resets: stable under "
               "arbitrary switching.",
     "common_dual": "dual matrices Z_i, W_ij >= 0 with the adjoint matrix M positive definite: no P >= 0, P != 0, has "
