@@ -16,6 +16,7 @@ ball strictly positive. The searches of :mod:`hybridwalk.lmi` only propose; this
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 from dataclasses import dataclass, field
 
@@ -25,7 +26,8 @@ import scipy.linalg
 
 from .exact import to_fmpq
 
-__all__ = ["SwitchedSystem", "Symmetry", "lmi_blocks", "verify", "ARB_PREC", "FLOAT_MARGIN"]
+__all__ = ["SwitchedSystem", "Symmetry", "lmi_blocks", "verify", "arb_matrix", "arb_precision", "ARB_PREC",
+           "FLOAT_MARGIN"]
 
 #: Ball-arithmetic precision (bits) of the exact checks of exp(A T).
 ARB_PREC = 128
@@ -235,8 +237,20 @@ def _fmpq_mat(A: np.ndarray) -> flint.fmpq_mat:
     return flint.fmpq_mat([[to_fmpq(x) for x in row] for row in A])
 
 
-def _arb_mat(A: np.ndarray) -> flint.arb_mat:
-    return flint.arb_mat([[flint.arb(float(x)) for x in row] for row in np.atleast_2d(np.asarray(A, float))])
+def arb_matrix(A: np.ndarray) -> flint.arb_mat:
+    """A float matrix as an arb_mat of exact balls (every binary64 number is a dyadic rational)."""
+    return flint.arb_mat(np.atleast_2d(np.asarray(A, float)).tolist())
+
+
+@contextlib.contextmanager
+def arb_precision(bits: int = ARB_PREC):
+    """Run a block with python-flint's working precision at ``bits`` (restored afterwards)."""
+    old = flint.ctx.prec
+    flint.ctx.prec = bits
+    try:
+        yield
+    finally:
+        flint.ctx.prec = old
 
 
 def _fmpq_negative(B: flint.fmpq_mat, strict: bool) -> bool:
@@ -317,9 +331,7 @@ def _exact_check(system: SwitchedSystem, P, decay_rate: float, dwell, P_nodes, m
             Pdot_q = (node_q[f.mode][k + 1] - node_q[f.mode][k]) * (to_fmpq(K) / to_fmpq(dwell[f.mode]))
         if not _fmpq_negative(_exact_block(f.A, f.P, f.unc, f.lam, f.beta, Pdot_q), strict=True):
             return False, f.name
-    old = flint.ctx.prec
-    flint.ctx.prec = ARB_PREC
-    try:
+    with arb_precision(ARB_PREC):
         for (i, j), G in system.resets.items():
             if P_nodes is not None or dwell is None:
                 Pj = P_nodes[j][0] if P_nodes is not None else P[j]
@@ -329,13 +341,11 @@ def _exact_check(system: SwitchedSystem, P, decay_rate: float, dwell, P_nodes, m
                 if not _fmpq_negative(B, strict=P_nodes is not None):
                     return False, f"reset {i}->{j}"
             else:
-                E = (_arb_mat(system.A[i][0]) * flint.arb(dwell[i])).exp()
-                GE = _arb_mat(G) * E
-                B = GE.transpose() * _arb_mat(P[j]) * GE - _arb_mat(P[i])
+                E = (arb_matrix(system.A[i][0]) * flint.arb(dwell[i])).exp()
+                GE = arb_matrix(G) * E
+                B = GE.transpose() * arb_matrix(P[j]) * GE - arb_matrix(P[i])
                 if not _arb_negative_definite(B):
                     return False, f"dwell {i}->{j}"
-    finally:
-        flint.ctx.prec = old
     return True, ""
 
 

@@ -39,7 +39,8 @@ import scipy.linalg
 
 from .exact import to_fmpq
 from .lmi import ellipsoid_exact, ellipsoid_margin, invariant_ellipsoid
-from .lmi_check import ARB_PREC, SwitchedSystem, _arb_mat, _arb_negative_definite, _fmpq_mat, _fmpq_negative
+from .lmi_check import (ARB_PREC, SwitchedSystem, _arb_negative_definite, _fmpq_mat, _fmpq_negative, arb_matrix,
+                        arb_precision)
 
 __all__ = ["TrackingBound", "tracking_bound"]
 
@@ -166,18 +167,14 @@ def _exact(system, P, dwell, rate_input, alpha, mu, kappa, gamma) -> bool:
     for m in system.modes:
         if not ellipsoid_exact(system.A[m][0], rate_input[m], P[m], alpha[m], mu[m]):
             return False
-    old = flint.ctx.prec
-    flint.ctx.prec = ARB_PREC
-    try:
+    with arb_precision(ARB_PREC):
         for (i, j), G in system.resets.items():
             Gq, Pj, Pi = _fmpq_mat(G), _fmpq_mat(P[j]), _fmpq_mat(P[i])
             if not _fmpq_negative(Gq.transpose() * Pj * Gq - Pi * (to_fmpq(gamma[(i, j)]) * to_fmpq(gamma[(i, j)])), strict=False):
                 return False
-            E = (_arb_mat(system.A[i][0]) * flint.arb(dwell[i])).exp()
-            GE = _arb_mat(G) * E
-            B = GE.transpose() * _arb_mat(P[j]) * GE - _arb_mat(P[i]) * flint.arb(kappa[(i, j)]) ** 2
+            E = (arb_matrix(system.A[i][0]) * flint.arb(dwell[i])).exp()
+            GE = arb_matrix(G) * E
+            B = GE.transpose() * arb_matrix(P[j]) * GE - arb_matrix(P[i]) * flint.arb(kappa[(i, j)]) ** 2
             if not _arb_negative_definite(B):
                 return False
-    finally:
-        flint.ctx.prec = old
     return True
