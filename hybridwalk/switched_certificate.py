@@ -19,8 +19,12 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched` build
   ``at_gait``: the certificate at the gait's shortest phases.
 * ``robust_dwell`` (optional): piecewise-linear Lyapunov functions for the gravity LDIs at the
   gait's durations (robust version of ``at_gait``).
-* ``tracking``: per mode, an invariant ellipsoid for a reference moving at |q_d'| <= r (bound on
-  each joint's error while the mode lasts); the equilibrium jumps at the switches (rigorous
+* ``tracking``: per mode, two bounds on each joint's error while the mode lasts, for a reference
+  moving at |q_d'| <= r from zero error: an invariant ellipsoid (``ellipsoid``) and the exact
+  worst case, the peak-to-peak gain r sum_l int |h_kl| rigorously enclosed (``l1``,
+  :mod:`hybridwalk.peak`; ``l1_lower_bound`` is a rigorous lower bound on it, so the worst case
+  lies between); ``bound`` is joint by joint the smaller verified one (``bound_source``). Then
+  the equilibrium jumps at the switches (rigorous
   enclosure over a box of references); and their combination across switches with the
   ``at_gait`` certificate (:mod:`hybridwalk.tracking`), for the linearisations.
 * ``gait_comparison``: the certified dwell times against the gait's phase durations.
@@ -37,7 +41,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import lmi, tracking
+from . import lmi, peak, tracking
 from .lmi_check import ARB_PREC, FLOAT_MARGIN
 from .gains import Gains
 from .model import Model
@@ -46,10 +50,12 @@ from .switched import (GAIT_DOUBLE_SUPPORT, GAIT_SINGLE_SUPPORT, GAIT_SOURCE, Sw
                        error_dynamics, gait_dwell, gravity_ldi, jump_enclosure, nominal_system, state_names)
 from .symbolic import Derivation
 
-__all__ = ["certify_switched", "lmi_record", "RATE_ALPHAS"]
+__all__ = ["certify_switched", "lmi_record", "RATE_ALPHAS", "L1_OPTIONS"]
 
 #: Decay rates tried for the per-mode rate ellipsoids, as multiples of the spectral abscissa.
 RATE_ALPHAS = (1.0, 1.5)
+#: Settings of the per-mode peak-to-peak gains (:func:`hybridwalk.peak.l1_gain`).
+L1_OPTIONS = {"step": 2.0 ** -9, "refine": 2, "tail_tol": 1e-6}
 
 
 def _arr(x) -> Any:
@@ -147,7 +153,8 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                                      "reference_radius", "robust_segments", "exact")}
         | {"float_margin": FLOAT_MARGIN, "dwell_eps": lmi.DWELL_EPS, "arb_prec": ARB_PREC,
            "solvers": list(lmi._solvers()), "scs_options": dict(lmi.SCS_OPTIONS),
-           "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS)},
+           "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS),
+           "l1": dict(L1_OPTIONS, decay_fractions=list(peak.DECAY_FRACTIONS))},
         "gait": {"single_support": GAIT_SINGLE_SUPPORT, "double_support": list(GAIT_DOUBLE_SUPPORT),
                  "shortest_stay": gait, "source": GAIT_SOURCE, "simulated_durations": None,
                  "simulated_note": "not yet compared with the durations of hybridwalk.sim"},
@@ -220,12 +227,9 @@ def _tracking(model, derivations, dyn, nominal, at_gait, gait, options) -> dict[
             ok_exact = lmi.rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
             el = dataclasses.replace(el, exact=ok_exact, verified=ok_exact,
                                      message=el.message + ("; exact check passed" if ok_exact else "; exact check FAILED"))
-        per_mode[m] = {"verified": el.verified, "exact": el.exact, "message": el.message,
-                       "solver_status": el.solver_status, "alpha": el.alpha, "mu": _arr(el.mu),
-                       "Q": _arr(el.Q), "relative_margin": el.margin,
-                       "bound_per_rate": _arr(el.bound), "bound": _arr(el.bound * r),
-                       "constant_rate_lag": _arr(np.abs(np.linalg.solve(e.A, e.rate_input @ np.ones(len(e.q_d)))
-                                                        [:len(e.q_d)]))}
+        l1 = peak.l1_gain(e.A, e.rate_input, np.eye(e.n)[:len(e.q_d)], **L1_OPTIONS)
+        per_mode[m] = _per_mode_bound(el, l1, r) | {
+            "constant_rate_lag": _arr(np.abs(np.linalg.solve(e.A, e.rate_input @ np.ones(len(e.q_d)))[:len(e.q_d)]))}
     crouch = np.array(nominal_crouch(model, dyn))
     box = np.column_stack([crouch - options.reference_radius, crouch + options.reference_radius])
     point = np.column_stack([crouch, crouch])
@@ -259,6 +263,32 @@ def _tracking(model, derivations, dyn, nominal, at_gait, gait, options) -> dict[
     return {"reference_rate": r, "reference_box": _arr(box), "per_mode": per_mode,
             "per_mode_physical": _arr(physical), "per_mode_max": float(physical.max()),
             "jumps": jump_rec, "switched": switched}
+
+
+def _per_mode_bound(el: lmi.RateEllipsoid, l1: peak.PeakGain, r: float) -> dict[str, Any]:
+    """One mode's joint-error bounds for |q_d'| <= r: the invariant ellipsoid's and the exact
+    worst case (peak-to-peak gain, rigorously enclosed); ``bound`` is, joint by joint, the
+    smaller of the verified ones (``bound_source`` says which)."""
+    valid = {name: np.asarray(b, float) for name, b, ok in (("l1", l1.upper, l1.verified),
+                                                              ("ellipsoid", el.bound, el.verified)) if ok}
+    if valid:
+        names = list(valid)
+        stack = np.array([valid[k] for k in names])
+        best, source = stack.min(axis=0), [names[i] for i in stack.argmin(axis=0)]
+    else:
+        best, source = np.full(len(el.bound), np.inf), ["none"] * len(el.bound)
+    return {"verified": bool(valid), "exact": bool(valid) and all(l1.verified if k == "l1" else bool(el.exact)
+                                                                  for k in set(source)),
+            "bound_per_rate": _arr(best), "bound": _arr(best * r), "bound_source": source,
+            "l1_bound_per_rate": _arr(l1.upper), "l1_bound": _arr(l1.upper * r),
+            "l1_lower_bound": _arr(l1.lower * r),
+            "l1": {"verified": l1.verified, "message": l1.message, "lyapunov": l1.lyapunov, "decay_rate": l1.decay_rate,
+                   "P": _arr(l1.P), "horizon": l1.horizon, "step": l1.step, "refine": l1.refine,
+                   "undecided": l1.undecided, "lower_per_rate": _arr(l1.lower), "tail_per_rate": _arr(l1.tail),
+                   "entry_upper_per_rate": _arr(l1.entry_upper)},
+            "ellipsoid": {"verified": el.verified, "exact": el.exact, "message": el.message,
+                          "solver_status": el.solver_status, "alpha": el.alpha, "mu": _arr(el.mu), "Q": _arr(el.Q),
+                          "relative_margin": el.margin, "bound_per_rate": _arr(el.bound), "bound": _arr(el.bound * r)}}
 
 
 def nominal_crouch(model: Model, dyn) -> np.ndarray:

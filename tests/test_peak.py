@@ -4,6 +4,7 @@ ellipsoids, which can only be larger."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -120,3 +121,18 @@ def test_ellipsoid_bounds_are_not_below_the_exact_worst_case(mode, modes):
     el = lmi.rate_ellipsoid(A, B, C.shape[0], alpha=abscissa, blocks=(len(A) // 2, len(A) // 2))
     assert el.verified
     assert np.all(el.bound >= g.lower)
+
+
+def test_per_mode_record_reports_the_tighter_verified_bound(modes):
+    """switched_certificate's per-mode record keeps both bounds and reports, joint by joint, the
+    smaller verified one (the exact worst case here), in plain JSON."""
+    from hybridwalk.switched_certificate import _per_mode_bound
+    A, B, C, g, _ = modes["ds"]
+    el = lmi.rate_ellipsoid(A, B, C.shape[0], alpha=-float(np.linalg.eigvals(A).real.max()), blocks=(9, 9))
+    rec = json.loads(json.dumps(_per_mode_bound(el, g, 2.0)))
+    assert rec["verified"] and rec["exact"] and rec["bound_source"] == ["l1"] * 3
+    np.testing.assert_array_equal(rec["bound"], 2.0 * g.upper)
+    np.testing.assert_array_equal(rec["ellipsoid"]["bound"], 2.0 * el.bound)
+    assert np.all(np.array(rec["l1_lower_bound"]) <= np.array(rec["l1_bound"]))
+    unverified = _per_mode_bound(el, dataclasses.replace(g, verified=False), 1.0)
+    assert unverified["bound_source"] == ["ellipsoid"] * 3 and unverified["bound"] == list(el.bound)
