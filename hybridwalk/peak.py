@@ -105,7 +105,7 @@ def _modal_gram(A: np.ndarray) -> np.ndarray | None:
     if len(cols) != len(A):
         return None
     T = np.column_stack(cols)
-    if not np.isfinite(np.linalg.cond(T)) or np.linalg.cond(T) > 1e12:
+    if not np.linalg.cond(T) < 1e12:          # also catches inf / nan
         return None
     Ti = np.linalg.inv(T)
     P = Ti.T @ Ti
@@ -130,12 +130,8 @@ def decay_certificate(A: np.ndarray) -> tuple[np.ndarray, float, str] | None:
     modal = _modal_gram(A)
     for frac in DECAY_FRACTIONS:
         beta = frac * abscissa
-        for how, P in (("modal", modal), ("lyapunov equation", None)):
-            if P is None:
-                if how == "modal":
-                    continue
-                P = _lyapunov_gram(A, beta)
-            if verify(system, {"m": P}, decay_rate=beta, exact=True)[0]:
+        for how, P in (("modal", modal), ("lyapunov equation", _lyapunov_gram(A, beta))):
+            if P is not None and verify(system, {"m": P}, decay_rate=beta, exact=True)[0]:
                 return P, beta, how
     return None
 
