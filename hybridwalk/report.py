@@ -284,9 +284,16 @@ def _switched_blocks(cert: dict) -> list[_Block]:
     b.append(_Block("h3", "Tracking-error bound"))
     per = tr["per_mode_max"]
     s = tr["switched"]
+    l1_used = all(src == "l1" for v in tr["per_mode"].values() for src in v.get("bound_source", []))
+    l1_low = max((max(v["l1_lower_bound"]) for v in tr["per_mode"].values() if "l1_lower_bound" in v), default=0.0)
+    ells = [max(v["ellipsoid"]["bound"]) for v in tr["per_mode"].values() if v.get("ellipsoid", {}).get("verified")]
+    ell_max = max(ells) if ells else None
     text = (f"For a reference moving at |q_d'| <= {tr['reference_rate']:g} rad/s on every joint (linearisations at the "
-            f"crouch): within one mode the joint errors stay below {per:.3g} rad (invariant ellipsoids, all checked"
-            + (" exactly" if all(v.get("exact") for v in tr["per_mode"].values()) else "") + "). The equilibrium "
+            f"crouch, from zero error): within one mode the joint errors stay below {per:.3g} rad, "
+            + ("the exact worst case (the peak-to-peak gain, enclosed rigorously: lower bound "
+               f"{l1_low:.4g} rad)" if l1_used else "from the invariant ellipsoids")
+            + (", all checked exactly" if all(v.get("exact") for v in tr["per_mode"].values()) else "")
+            + (f"; the invariant ellipsoids give {ell_max:.3g} rad" if ell_max is not None else "") + ". The equilibrium "
             "jumps at a switch, bounded rigorously over the references within "
             f"{sw['options']['reference_radius']:g} rad of the crouch on each joint: ")
     def small(x):
@@ -297,7 +304,8 @@ def _switched_blocks(cert: dict) -> list[_Block]:
                       "the gravity split)" for k, v in tr["jumps"].items()) + "."
     lag = max(max(v["constant_rate_lag"]) for v in tr["per_mode"].values()) * tr["reference_rate"]
     text += (f" For scale: a constant rate of {tr['reference_rate']:g} rad/s on every joint settles to a lag of at "
-             f"most {lag:.3g} rad; the ellipsoids bound every rate signal within the limit, so they are larger.")
+             f"most {lag:.3g} rad; the worst case over all rate signals within the limit is larger (the L1 gain), "
+             "and the ellipsoids larger still.")
     if s["verdict"] == "certified":
         comb = s["max"]["combined"]
         text += (f" Across switches, with the dwell-time certificate at the gait's durations, the certified bound is "
