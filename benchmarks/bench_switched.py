@@ -15,13 +15,18 @@
    (2^N vertices by the S-procedure, one LMI). Whether each mode is Hurwitz is printed: the
    upright chain's gravity load grows with N while the springs bound the stiffness.
 
-Run: ``PYTHONPATH=. python benchmarks/bench_switched.py [--skip-scs] [--sizes 3 6 12]``.
+3. The certificate as ``make report`` runs it (``--robust-dwell 4``: the default walk simulated,
+   the robust dwell checks over the walk's envelope and the joint box, the DS dwell bisection);
+   minutes, skipped with ``--skip-robust``.
+
+Run: ``PYTHONPATH=. python benchmarks/bench_switched.py [--skip-scs] [--skip-robust] [--sizes 3 6 12]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,18 +36,25 @@ from hybridwalk.enclosure import ChainHessian
 from hybridwalk.gains import gains_from_dict, load_gains
 from hybridwalk.model import load_model, planar_chain
 from hybridwalk.stability import stiffness_matrix, uniform_K1_for_lambda
-from hybridwalk.switched import SwitchedOptions, error_dynamics
+from hybridwalk.artifacts import open_artifacts
+from hybridwalk.switched import SwitchedOptions, error_dynamics, walk_gait
 from hybridwalk.switched_certificate import certify_switched
 from hybridwalk.tuning import nominal_postures
 
+ROOT = Path(__file__).resolve().parents[1]
 
-def coman(solvers: tuple[str, ...]) -> tuple[float, dict]:
+
+def coman(solvers: tuple[str, ...], robust: int = 0) -> tuple[float, dict]:
+    """The COMAN switched certificate with the shipped gains; ``robust`` > 0 adds what
+    ``make report`` adds: the simulated default walk (its stays and envelope, timed too) and the
+    robust dwell checks with that many segments."""
     model = load_model("coman")
     gains = load_gains(None, model)
     derivations, loops = prepare(model)
     t0 = time.perf_counter()
+    gait = walk_gait(open_artifacts(model, ROOT / "derivations" / model.name), gains) if robust else None
     with lmi.solver_order(*solvers):
-        out = certify_switched(model, derivations, loops, gains, SwitchedOptions())
+        out = certify_switched(model, derivations, loops, gains, SwitchedOptions(robust_segments=robust), gait=gait)
     return time.perf_counter() - t0, out
 
 
@@ -50,8 +62,15 @@ def _summary(out: dict) -> str:
     u = out["dwell_time"]["uniform"]
     T = f"{max(u['dwell'].values()):.4g} s" if u["verdict"] == "certified" else u["verdict"]
     solvers = sorted({h["solver"] for h in u["history"]})
-    return (f"common {out['common']['linearisation']['verdict']}, T* {T} ({len(u['history'])} trials, "
+    text = (f"common {out['common']['linearisation']['verdict']}, T* {T} ({len(u['history'])} trials, "
             f"{'/'.join(solvers)}), gait covered: {out['gait_comparison']['covered']}")
+    rb = out["robust_dwell"]
+    for box in ("walk_envelope", "joint_box"):
+        if box in rb:
+            d = rb[box].get("ds_dwell")
+            text += (f"; robust {box}: {rb[box]['at_gait']['verdict']}"
+                     + (f", DS dwell {d['dwell'][d['mode']]:.4g} s ({len(d['history'])} SDPs)" if d and d["dwell"] else ""))
+    return text
 
 
 def chain(n: int, T: float = 1.0) -> dict:
@@ -91,6 +110,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--skip-scs", action="store_true")
     p.add_argument("--sizes", type=int, nargs="*", default=[3, 6, 12])
+    p.add_argument("--skip-robust", action="store_true", help="skip the make-report variant with --robust-dwell 4")
     args = p.parse_args()
     seconds, out = coman(("CLARABEL", "SCS"))
     print(f"COMAN switched certificate, Clarabel (SCS fallback): {seconds:6.1f} s  [{_summary(out)}]"
@@ -98,6 +118,10 @@ def main() -> None:
     if not args.skip_scs:
         seconds, out = coman(("SCS",))
         print(f"COMAN switched certificate, SCS only:                {seconds:6.1f} s  [{_summary(out)}]")
+    if not args.skip_robust:
+        seconds, out = coman(("CLARABEL", "SCS"), robust=4)
+        print(f"COMAN, as `make report` runs it (walk simulated, robust dwell, 4 segments): {seconds:6.1f} s  "
+              f"[{_summary(out)}]")
     print("Chains (two gain sets on planar_chain(N), identity resets); seconds per search:")
     print(f"{'N':>3} {'states':>6} {'common (s)':>11} {'dwell SDP (s)':>14} {'LDI SDP (s)':>12}  result")
     for n in args.sizes:

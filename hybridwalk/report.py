@@ -173,7 +173,7 @@ def _figure_switched(cert: dict) -> bytes:
     ax.set_xlim(0, 1.15 * max([ss_stay, ds_stay] + [T for _, T in bars] + [T for T, _ in trials]))
     ax.set_xlabel("dwell time (s)")
     ax.set_title("certified dwell times vs the walk")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="center right")
     ax.grid(True, axis="x", alpha=0.3)
     ax = axes[1]
     tr = sw["tracking"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 from conftest import A1, A2, growth_under_switching, monodromy_radius as _monodromy_radius
 from hybridwalk.lmi import SwitchedSystem, common_lyapunov, dwell_time, verify
 
