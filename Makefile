@@ -17,7 +17,9 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
-	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4
+	$(BIN)/hybridwalk tune --model coman --switched -o certificates/coman/gains-switched.toml
+	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4 \
+		--compare-gains certificates/coman/gains-switched.toml
 	$(BIN)/hybridwalk simulate --model coman --out certificates/walk --no-timeseries
 	$(BIN)/hybridwalk report --model coman --out certificates
 

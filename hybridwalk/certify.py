@@ -297,13 +297,15 @@ def prepare(model: Model) -> tuple[dict[str, Derivation], dict[str, ClosedLoop]]
 
 
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
-                      progress=None, *, switched=None, switched_progress=None, gait=None) -> dict[str, Any]:
+                      progress=None, *, switched=None, switched_progress=None, gait=None,
+                      compare=None) -> dict[str, Any]:
     """The whole certificate.json content (deterministic for a given model, gains and options).
 
     ``switched``: a :class:`hybridwalk.switched.SwitchedOptions` to add the ``switched`` section
     (DS, LSS, RSS certified together, :mod:`hybridwalk.switched_certificate`); models without
     transitions between modes have none. ``gait``: the :class:`hybridwalk.switched.GaitTiming` to
-    read it against (default: the planned gait only).
+    read it against (default: the planned gait only); ``compare``: (gains, their GaitTiming,
+    source) judged the same way (``switched.retune``).
     """
     derivations, loops = prepare(model)
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
@@ -314,5 +316,5 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
 
         if transitions(model):
             cert["switched"] = certify_switched(model, derivations, loops, gains, switched, switched_progress,
-                                                  gait=gait)
+                                                  gait=gait, compare=compare)
     return cert

@@ -90,10 +90,13 @@ def cmd_certify(args: argparse.Namespace) -> int:
     from .files import write_file
     from .gains import load_gains
 
+    if args.compare_gains is not None and (args.no_walk or not args.switched):
+        raise OptionError("--compare-gains needs --switched and the simulated walk (not --no-walk)")
     model = load_model(args.model)
     gains = load_gains(args.gains, model)
+    other = load_gains(args.compare_gains, model) if args.compare_gains is not None else None
     options = CertifyOptions(tol=args.tol)
-    switched = gait = None
+    switched = gait = compare = None
     t0 = time.perf_counter()
     if args.switched:
         from .switched import SwitchedOptions, transitions, walk_gait
@@ -103,14 +106,17 @@ def cmd_certify(args: argparse.Namespace) -> int:
         if transitions(model) and not args.no_walk:
             from .artifacts import open_artifacts
 
-            gait = walk_gait(open_artifacts(model, Path(args.derivations) / model.name), gains)
+            artifacts = open_artifacts(model, Path(args.derivations) / model.name)
+            gait = walk_gait(artifacts, gains)
+            if other is not None:
+                compare = (other, walk_gait(artifacts, other), f"{args.compare_gains} ({other.source})")
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:
         if tty:
             print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
     cert = build_certificate(model, gains, options, progress=_progress(tty), switched=switched, switched_progress=say,
-                             gait=gait)
+                             gait=gait, compare=compare)
     path = write_file(Path(args.out) / model.name / "certificate.json", _json_bytes(cert))
     print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
     for name, m in cert["modes"].items():
@@ -131,6 +137,8 @@ def cmd_certify(args: argparse.Namespace) -> int:
         else:
             print(f"  switched: no uniform dwell time: {u['message']}")
         print(f"  switched: {sw['gait_comparison']['statement']}")
+        if "retune" in sw:
+            print(f"  switched, compared: {sw['retune']['statement']}")
     elif args.switched:
         print("  switched: not applicable (the model has no transitions between modes)")
     return 0
@@ -213,7 +221,8 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
                           f"{rate(r.decay_after)} ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, "
                           f"K2 {r.after.K2[0]:.6g}, K3 {r.after.K3[0]:.6g}; condition margins "
                           + ", ".join(f"{c:.4g}" for c in r.conditions) for r in results.values())
-              + "\njudge them by their dwell times: hybridwalk certify --switched --robust-dwell 4 --gains FILE")
+              + "\njudged by their dwell times: hybridwalk certify --switched --robust-dwell 4 --compare-gains FILE "
+                "(or --gains FILE)")
     write_file(Path(args.output), gains_to_toml(gains, header=header))
     print(f"{args.output}: gains for {', '.join(model.mode_names)}")
     print(header)
@@ -323,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-exact", action="store_true", help="with --switched: float checks only (no rational / arb)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
                    help="with --switched: generated functions for simulating the default walk (default: derivations)")
+    p.add_argument("--compare-gains", default=None, metavar="FILE",
+                   help="with --switched: judge another gain file the same way over the joint box, with its own "
+                        "simulated walk (e.g. from `hybridwalk tune --switched`); written to switched.retune")
     p.add_argument("--no-walk", action="store_true",
                    help="with --switched: do not simulate the default walk (compare with the planned gait only)")
     p.set_defaults(func=cmd_certify)

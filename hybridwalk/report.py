@@ -51,6 +51,20 @@ def _save(fig) -> bytes:
     return buf.getvalue()
 
 
+def _grouped_bars(ax, labels: list[str], series: list[tuple[list[float], str]], ylabel: str, title: str,
+                  *, fontsize: int = 8) -> None:
+    """One group of bars per label, one bar per series (values, legend label), side by side."""
+    x = np.arange(len(labels))
+    width = 0.8 / len(series)
+    for k, (values, label) in enumerate(series):
+        ax.bar(x + (k - (len(series) - 1) / 2) * width, values, width, label=label)
+    ax.set_xticks(x, labels, fontsize=fontsize)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+
+
 def _figure_alpha(cert: dict) -> bytes:
     """Left: boxes still open against boxes processed (the branch and bound has certified the
     bound when none is open). Right: the certified interval [lower, upper] of alpha per mode/box."""
@@ -78,14 +92,8 @@ def _figure_alpha(cert: dict) -> bytes:
             labels.append(f"{name}\n{box}")
             lows.append(al["lower"])
             ups.append(al["upper"])
-    x = np.arange(len(labels))
-    ax.bar(x - 0.2, lows, 0.4, label="lower (attained at the witness)")
-    ax.bar(x + 0.2, ups, 0.4, label="upper (rigorous)")
-    ax.set_xticks(x, labels, fontsize=8)
-    ax.set_ylabel("alpha (Nm/rad)")
-    ax.set_title("certified alpha per mode and box")
-    ax.legend(fontsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
+    _grouped_bars(ax, labels, [(lows, "lower (attained at the witness)"), (ups, "upper (rigorous)")],
+                  "alpha (Nm/rad)", "certified alpha per mode and box")
     fig.tight_layout()
     return _save(fig)
 
@@ -93,29 +101,20 @@ def _figure_alpha(cert: dict) -> bytes:
 def _figure_margins(cert: dict) -> bytes:
     modes = cert["modes"]
     names = list(modes)
-    x = np.arange(len(names))
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    ax = axes[0]
-    lam = [modes[n]["margins"]["lambda_min_T"]["value"] for n in names]
-    ax.bar(x - 0.25, lam, 0.25, label="lambda_min(T)")
-    ax.bar(x, [modes[n]["boxes"]["torus"]["alpha"]["upper"] for n in names], 0.25, label="alpha (torus)")
-    ax.bar(x + 0.25, [modes[n]["boxes"]["limits"]["alpha"]["upper"] for n in names], 0.25, label="alpha (limits)")
-    ax.set_xticks(x, names)
-    ax.set_ylabel("Nm/rad")
-    ax.set_title("condition (a): lambda_min(T) > alpha")
-    ax.legend(fontsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
-    ax = axes[1]
-    ax.bar(x - 0.2, [modes[n]["boxes"]["torus"]["condition_a_prime"]["lower"] for n in names], 0.4,
-           label="min lambda_min(T - blkdiag(H, 0)), torus")
-    ax.bar(x + 0.2, [modes[n]["boxes"]["limits"]["condition_a_prime"]["lower"] for n in names], 0.4,
-           label="same, joint box")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xticks(x, names)
-    ax.set_ylabel("certified lower bound (Nm/rad)")
-    ax.set_title("condition (a'): T - blkdiag(d tau_g/dq, 0) > 0")
-    ax.legend(fontsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
+
+    def per_mode(f):
+        return [f(modes[n]) for n in names]
+    _grouped_bars(axes[0], names, [(per_mode(lambda m: m["margins"]["lambda_min_T"]["value"]), "lambda_min(T)"),
+                                   (per_mode(lambda m: m["boxes"]["torus"]["alpha"]["upper"]), "alpha (torus)"),
+                                   (per_mode(lambda m: m["boxes"]["limits"]["alpha"]["upper"]), "alpha (limits)")],
+                  "Nm/rad", "condition (a): lambda_min(T) > alpha", fontsize=10)
+    _grouped_bars(axes[1], names,
+                  [(per_mode(lambda m: m["boxes"]["torus"]["condition_a_prime"]["lower"]),
+                    "min lambda_min(T - blkdiag(H, 0)), torus"),
+                   (per_mode(lambda m: m["boxes"]["limits"]["condition_a_prime"]["lower"]), "same, joint box")],
+                  "certified lower bound (Nm/rad)", "condition (a'): T - blkdiag(d tau_g/dq, 0) > 0", fontsize=10)
+    axes[1].axhline(0.0, color="k", lw=0.8)
     fig.tight_layout()
     return _save(fig)
 
@@ -280,6 +279,8 @@ def _switched_blocks(cert: dict) -> list[_Block]:
         val = r["certified_s"]
         rows.append([r["what"], "–" if val is None else f"{val:.4g} s", r["against"], "yes" if r["covers"] else "no"])
     b.append(_Block("table", rows))
+    if "retune" in sw:
+        b.extend(_retune_blocks(sw))
     tr = sw["tracking"]
     b.append(_Block("h3", "Tracking-error bound"))
     per = tr["per_mode_max"]
@@ -330,6 +331,35 @@ def _switched_blocks(cert: dict) -> list[_Block]:
                          "equilibrium jump per physical joint."))
     b.append(_Block("figure", ("switched.png", "Switched system: dwell times vs the gait, tracking bounds")))
     return b
+
+
+def _retune_blocks(sw: dict) -> list[_Block]:
+    """The gains of ``hybridwalk tune --switched`` judged like the certified ones (``switched.retune``)."""
+    rt = sw["retune"]
+    rows = [["", "certified gains", "retuned gains"]]
+    for m, r in rt["mode_wise"].items():
+        base = sw["mode_wise"]["gravity_ldi"].get(m, {})
+        rows.append([f"{m} LDI decay rate over the joint box (1/s)", _fmt(base.get("decay_rate"), 4),
+                     _fmt(r["decay_rate"], 4)])
+    rows.append(["shortest stays of their walk", ", ".join(f"{m} {v:.4g} s" for m, v in sw["gait"]["shortest_stay"].items()),
+                 ", ".join(f"{m} {v:.4g} s" for m, v in rt["gait"]["shortest_stay"].items())])
+    mine, theirs = sw["robust_dwell"].get("joint_box", {}), rt["robust_dwell"].get("joint_box", {})
+    for key, label in (("at_gait", "robust certificate at those stays (joint box)"),
+                       ("ds_dwell", "shortest certified DS dwell (joint box)")):
+        cells = []
+        for rec in (mine, theirs):
+            r = rec.get(key)
+            if r is None:
+                cells.append("–")
+            elif key == "ds_dwell" and r["verdict"] == "certified":
+                cells.append(f"{r['dwell'][r['mode']]:.4g} s")
+            else:
+                cells.append(r["verdict"])
+        rows.append([label] + cells)
+    gains = "; ".join(f"{m}: K1 {g['K1'][0]:.4g}, K2 {g['K2'][0]:.4g}, K3 {g['K3'][0]:.4g}" for m, g in rt["gains"].items())
+    return [_Block("h3", "Retuned gains (hybridwalk tune --switched)"),
+            _Block("p", rt["statement"] + f" Retuned gains: {gains}."),
+            _Block("table", rows)]
 
 
 def _blocks(cert: dict) -> tuple[list[_Block], dict[str, bytes]]:

@@ -62,10 +62,12 @@ from .switched import (GaitTiming, SwitchedOptions, double_support_modes, error_
                        nominal_system, planned_gait, state_names)
 from .symbolic import Derivation
 
-__all__ = ["certify_switched", "lmi_record", "dual_record", "infeasibility_note", "RATE_ALPHAS", "L1_OPTIONS"]
+__all__ = ["certify_switched", "gains_comparison", "lmi_record", "dual_record", "infeasibility_note", "RATE_ALPHAS", "L1_OPTIONS"]
 
-#: Decay rates tried for the per-mode rate ellipsoids, as multiples of the spectral abscissa.
-RATE_ALPHAS = (1.0, 1.5)
+#: Decay rates tried for the per-mode rate ellipsoids, as multiples of the spectral abscissa. One
+#: trial: the ellipsoids are the cross-check of the exact worst case (:mod:`hybridwalk.peak`),
+#: which is the reported bound, so a second SDP per mode would only refine a figure not used.
+RATE_ALPHAS = (1.5,)
 #: Settings of the per-mode peak-to-peak gains (:func:`hybridwalk.peak.l1_gain`).
 L1_OPTIONS = {"step": 2.0 ** -9, "refine": 2, "tail_tol": 1e-6}
 
@@ -171,11 +173,14 @@ def _envelope_box(model: Model, gait: GaitTiming, mode: str, margin: float) -> n
 
 def certify_switched(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,
                      options: SwitchedOptions = SwitchedOptions(), progress: Callable[[str], None] | None = None,
-                     *, gait: GaitTiming | None = None) -> dict[str, Any]:
+                     *, gait: GaitTiming | None = None,
+                     compare: tuple[Gains, GaitTiming, str] | None = None) -> dict[str, Any]:
     """The ``switched`` section of certificate.json (module docstring); deterministic.
 
     ``gait``: the phase durations to read the certificates against (:func:`hybridwalk.switched.walk_gait`
-    for the planned and simulated default walk); default the planned gait alone."""
+    for the planned and simulated default walk); default the planned gait alone. ``compare``:
+    other gains (e.g. from ``hybridwalk tune --switched``), their own walk's timing and where they
+    come from, judged the same way over the joint box (:func:`gains_comparison`), in ``retune``."""
     say = progress or (lambda _msg: None)
     ex = options.exact
     if gait is None:
@@ -253,7 +258,65 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         "tracking": track,
     }
     out["gait_comparison"] = _gait_comparison(out, gait, stays, ds, dual)
+    if compare is not None:
+        out["retune"] = gains_comparison(model, derivations, loops, *compare, options, say,
+                                         baseline=(mode_ldi["joint_box"], robust.get("joint_box")))
     return out
+
+
+def gains_comparison(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,
+                     gait: GaitTiming, source: str, options: SwitchedOptions = SwitchedOptions(),
+                     progress: Callable[[str], None] | None = None, *, baseline=None) -> dict[str, Any]:
+    """Other gains judged like the certified ones over the joint box: each mode's certified LDI
+    decay rate and, with ``options.robust_segments``, the robust certificate at their own walk's
+    shortest stays and the shortest certified DS dwell (how close they get to covering it).
+    ``baseline``: the certified gains' (mode-wise LDI results, joint-box robust record), for the
+    statement."""
+    say = progress or (lambda _msg: None)
+    dyn = {m: error_dynamics(model, derivations[m], loops[m], gains) for m in model.mode_names}
+    ldi = gravity_ldi(model, dyn)
+    done: dict[str, lmi.LmiResult] = {}
+    for m in model.mode_names:
+        say(f"switched, compared gains: {m} alone over the joint box (gravity LDI)")
+        done[m] = _mode_ldi(ldi, m, options.exact, done)
+    stays = gait.shortest()
+    ds = double_support_modes(model)
+    out: dict[str, Any] = {
+        "source": source,
+        "gains": {m: {"K1": _arr(g.K1), "K2": _arr(g.K2), "K3": _arr(g.K3)} for m, g in gains.modes.items()},
+        "gait": {"planned": gait.planned, "simulated": gait.simulated, "shortest_stay": stays, "source": gait.source},
+        "mode_wise": {m: {"verdict": r.verdict, "decay_rate": r.decay_rate, "exact": r.exact} for m, r in done.items()},
+        "robust_dwell": {"verdict": "not_run", "message": "options.robust_segments = 0"}}
+    if options.robust_segments > 0:
+        out["robust_dwell"] = _robust(model, {"joint_box": (dyn, ldi)}, stays, ds, options, say)
+    out["statement"] = _comparison_statement(out, ds, baseline)
+    return out
+
+
+def _comparison_statement(out: dict, ds: tuple[str, ...], baseline) -> str:
+    parts = [f"Gains from {out['source']}:"]
+    base_ldi, base_robust = baseline if baseline is not None else ({}, None)
+    for m, r in out["mode_wise"].items():
+        if m in ds or not any(k for k in out["mode_wise"] if k != m and k in ds):
+            b = base_ldi.get(m)
+            was = f" (certified gains: {b.decay_rate:.4g} 1/s)" if b is not None and b.certified else ""
+            parts.append(f"{m.upper()} LDI decay rate over the joint box "
+                         + (f"{r['decay_rate']:.4g} 1/s{was};" if r["verdict"] == "certified" else "not certified;"))
+    stays = out["gait"]["shortest_stay"]
+    parts.append(f"their walk's shortest stays {_fmt(stays)}.")
+    rb = out["robust_dwell"].get("joint_box")
+    if rb is not None:
+        ok = rb["at_gait"]["verdict"] == "certified"
+        text = f"Over the joint box the switched gravity LDI is {'certified' if ok else 'NOT certified'} at those stays"
+        d = rb.get("ds_dwell")
+        if d is not None and d["verdict"] == "certified":
+            m = d["mode"]
+            text += f"; the shortest certified {m.upper()} dwell is {d['dwell'][m]:.3g} s against their walk's {stays[m]:.3g} s"
+            bd = (base_robust or {}).get("ds_dwell")
+            if bd is not None and bd["verdict"] == "certified":
+                text += f" (certified gains: {bd['dwell'][m]:.3g} s)"
+        parts.append(text + ".")
+    return " ".join(parts)
 
 
 def _robust(model: Model, boxes: dict, stays: dict[str, float], ds: tuple[str, ...], options: SwitchedOptions,

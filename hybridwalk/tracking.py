@@ -136,7 +136,8 @@ def tracking_bound(system: SwitchedSystem, P: dict[str, np.ndarray], dwell: dict
     variants = {"combined": (rate, 1.0), "rate": (rate, 0.0), "jumps": (0.0, 1.0)}
     s, joint_bound, physical = {}, {}, {}
     for name, (r, jump) in variants.items():
-        b = {(i, j): gamma[(i, j)] * r * np.sqrt(c[i]) + jump * delta[(i, j)] for (i, j) in system.resets}
+        b = {(i, j): (gamma[(i, j)] * r * np.sqrt(c[i]) if r else 0.0) + jump * delta[(i, j)]
+             for (i, j) in system.resets}
         fp = _fixed_point(kappa, b, modes) if not problems else None
         if fp is None:
             problems.append(f"{name}: the switching recursion has no finite fixed point")

@@ -66,3 +66,27 @@ def test_tune_switched_refuses_a_model_without_transitions(tmp_path, capsys):
     assert not (tmp_path / "g.toml").exists()
     assert main(["tune", "--max-evaluations", "3", "-o", str(tmp_path / "g.toml")]) == 2
     assert "--switched" in capsys.readouterr().err
+
+
+def test_compared_gains_are_judged_like_the_certified_ones(coman, coman_derivations, retuned):
+    """switched.retune: the compared gains' mode-wise LDI decay rates are the certified ones of an
+    independent search on their own error dynamics; the statement names both figures."""
+    from hybridwalk.switched import GaitTiming, planned_gait
+    from hybridwalk.switched_certificate import gains_comparison
+
+    base, loops, alpha, gains, results = retuned
+    gait = GaitTiming(planned_gait(coman), None, "planned")
+    out = gains_comparison(coman, coman_derivations, loops, gains, gait, "test")
+    assert out["robust_dwell"]["verdict"] == "not_run"
+    assert out["mode_wise"]["ds"]["verdict"] == "certified"
+    assert out["mode_wise"]["ds"]["decay_rate"] == pytest.approx(results["ds"].decay_after, rel=0.02)
+    assert out["gains"]["ds"]["K1"] == list(gains.mode("ds").K1)
+    assert "DS LDI decay rate" in out["statement"]
+
+
+def test_compare_gains_needs_the_switched_walk(tmp_path, capsys):
+    for extra in ([], ["--switched", "--no-walk"]):
+        code = main(["certify", "--out", str(tmp_path), "--compare-gains", "x.toml", *extra])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "--compare-gains" in err
+    assert not any(tmp_path.iterdir())
