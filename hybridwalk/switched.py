@@ -48,7 +48,13 @@ disturbance by :mod:`hybridwalk.tracking`.
 Symmetry: LSS is RSS with the legs exchanged; in mode coordinates A_LSS = A_RSS, and the leg
 swap acts on DS by a permutation of its motors. :func:`mirror_symmetry` builds it (checked by
 :class:`hybridwalk.lmi.SwitchedSystem`), so the LMIs look for mirror-invariant certificates only
-(no loss) and are half the size.
+(no loss) and are half the size (when the LDI boxes differ between the legs, as the walk's
+envelope does, the symmetry does not hold exactly and is not used).
+
+The walk (:class:`GaitTiming`): the certificates are read against the stays of the default walk,
+planned by :mod:`hybridwalk.trajectory` (:func:`planned_gait`) and simulated by :mod:`hybridwalk.sim`
+(:func:`walk_gait`, which also records the envelope of q and q_d per mode for a second, tighter
+LDI box).
 """
 
 from __future__ import annotations
