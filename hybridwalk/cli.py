@@ -99,7 +99,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
     switched = gait = compare = None
     t0 = time.perf_counter()
     if args.switched:
-        from .switched import SwitchedOptions, transitions, walk_gait
+        from .switched import SwitchedOptions, default_walk, transitions, walk_gait
 
         switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
                                    exact=not args.no_exact)
@@ -107,9 +107,10 @@ def cmd_certify(args: argparse.Namespace) -> int:
             from .artifacts import open_artifacts
 
             artifacts = open_artifacts(model, Path(args.derivations) / model.name)
-            gait = walk_gait(artifacts, gains)
+            walk = default_walk(artifacts)
+            gait = walk_gait(artifacts, gains, walk=walk)
             if other is not None:
-                compare = (other, walk_gait(artifacts, other), f"{args.compare_gains} ({other.source})")
+                compare = (other, walk_gait(artifacts, other, walk=walk), f"{args.compare_gains} ({other.source})")
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:
@@ -193,12 +194,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _tune_switched(args: argparse.Namespace, model, options) -> int:
-    from .bounds import alpha_bound
-    from .certify import prepare
     from .files import write_file
     from .gains import gains_to_toml, load_gains
     from .switched import transitions
-    from .switched_tuning import SwitchedTuningOptions, tune_switched
+    from .switched_tuning import SwitchedTuningOptions, synthesize_switched
     from .tuning import options_dict
 
     if not transitions(model):
@@ -206,10 +205,7 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
     base = load_gains(args.gains, model)
     budget = 120 if args.max_evaluations is None else args.max_evaluations
     sw_options = SwitchedTuningOptions(max_evaluations=budget, conditions=options)
-    derivations, loops = prepare(model)
-    alphas = {m: alpha_bound(derivations[m], "torus", max_seconds=1e9).upper
-              for m in model.mode_names if model.mode(m).mirror_of is None}
-    gains, results = tune_switched(model, derivations, loops, base, alphas, sw_options)
+    gains, results = synthesize_switched(model, base, sw_options)
 
     def rate(x):
         return "none" if x is None else f"{x:.6g} 1/s"

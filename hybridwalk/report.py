@@ -144,7 +144,7 @@ def _figure_switched(cert: dict) -> bytes:
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     ax = axes[0]
     stays = sw["gait"]["shortest_stay"]
-    ds = [m for m, r in sw["dwell_time"]["ds_given_single_support"].items()]
+    ds = list(sw["dwell_time"]["ds_given_single_support"])
     ss_stay = min(t for m, t in stays.items() if m not in ds)
     ds_stay = min([stays[m] for m in ds] or [ss_stay])
     ax.axvline(ds_stay, color="tab:orange", ls="--", label=f"gait: shortest double support {ds_stay:.3g} s")

@@ -77,7 +77,7 @@ from .symbolic import Derivation
 from .trajectory import WalkOptions
 from .tuning import nominal_postures
 
-__all__ = ["GaitTiming", "planned_gait", "completed_stays", "walk_gait", "SwitchedOptions",
+__all__ = ["GaitTiming", "planned_gait", "completed_stays", "default_walk", "walk_gait", "SwitchedOptions",
            "ModeErrorDynamics", "error_dynamics", "double_support_modes", "transitions", "embedding",
            "pseudo_inverse", "reset_maps", "mirror_symmetry", "nominal_system", "gravity_ldi",
            "JumpEnclosure", "jump_enclosure", "state_names"]
@@ -127,17 +127,23 @@ def planned_gait(model: Model, walk: WalkOptions | None = None) -> dict[str, flo
     return {m: float(o.t_ds if m in ds else o.t_ss) for m in model.mode_names}
 
 
-def walk_gait(artifacts, gains: Gains, *, duration: float = 10.0) -> GaitTiming:
-    """Plan the default walk of ``duration`` seconds (:meth:`WalkOptions.for_duration`, what
-    ``hybridwalk simulate`` runs), simulate it with ``gains`` and read its timing (the generated
-    functions in ``artifacts``, :func:`hybridwalk.artifacts.open_artifacts`; CasADi's VM, no
-    compiler needed). Deterministic."""
-    from .sim import simulate
+def default_walk(artifacts, duration: float = 10.0):
+    """The default walk of ``duration`` seconds (:meth:`WalkOptions.for_duration`, what
+    ``hybridwalk simulate`` runs), planned on the generated functions in ``artifacts``."""
     from .trajectory import plan_walk
 
+    return plan_walk(artifacts, WalkOptions.for_duration(duration))
+
+
+def walk_gait(artifacts, gains: Gains, *, walk=None) -> GaitTiming:
+    """Simulate ``walk`` (default: :func:`default_walk`) with ``gains`` and read its timing (the
+    generated functions in ``artifacts``, :func:`hybridwalk.artifacts.open_artifacts`; CasADi's VM,
+    no compiler needed). Pass the same planned walk to judge several gain sets. Deterministic."""
+    from .sim import simulate
+
     model = artifacts.model
-    options = WalkOptions.for_duration(duration)
-    walk = plan_walk(artifacts, options)
+    walk = default_walk(artifacts) if walk is None else walk
+    options = walk.options
     result = simulate(artifacts, gains, walk)
     if result.status != "completed":
         raise ArithmeticError(f"the default walk does not complete with these gains: {result.message}")
@@ -152,7 +158,7 @@ def walk_gait(artifacts, gains: Gains, *, duration: float = 10.0) -> GaitTiming:
             envelope[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
     return GaitTiming(planned_gait(model, options), completed_stays(result.segments()),
                       f"planned: hybridwalk.trajectory.WalkOptions() (t_ss {options.t_ss:g} s, t_ds {options.t_ds:g} s); "
-                      f"simulated: hybridwalk.sim, default walk of {duration:g} s ({options.n_steps} steps), "
+                      f"simulated: hybridwalk.sim, default walk of {options.duration:g} s ({options.n_steps} steps), "
                       "shortest completed stay per mode", envelope)
 
 

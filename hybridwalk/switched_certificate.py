@@ -215,7 +215,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     robust: dict[str, Any] = {"verdict": "not_run",
                               "message": "robust dwell check not requested (options.robust_segments = 0)"}
     if options.robust_segments > 0:
-        robust = _robust(model, boxes, stays, ds, options, say)
+        robust = _robust(boxes, stays, ds, options, say)
 
     say("switched: tracking bound")
     track = _tracking(model, derivations, dyn, nominal, at_gait, stays, options)
@@ -257,7 +257,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         "robust_dwell": robust,
         "tracking": track,
     }
-    out["gait_comparison"] = _gait_comparison(out, gait, stays, ds, dual)
+    out["gait_comparison"] = _gait_comparison(out, gait, stays, dual)
     if compare is not None:
         out["retune"] = gains_comparison(model, derivations, loops, *compare, options, say,
                                          baseline=(mode_ldi["joint_box"], robust.get("joint_box")))
@@ -288,7 +288,7 @@ def gains_comparison(model: Model, derivations: dict[str, Derivation], loops: di
         "mode_wise": {m: {"verdict": r.verdict, "decay_rate": r.decay_rate, "exact": r.exact} for m, r in done.items()},
         "robust_dwell": {"verdict": "not_run", "message": "options.robust_segments = 0"}}
     if options.robust_segments > 0:
-        out["robust_dwell"] = _robust(model, {"joint_box": (dyn, ldi)}, stays, ds, options, say)
+        out["robust_dwell"] = _robust({"joint_box": (dyn, ldi)}, stays, ds, options, say)
     out["statement"] = _comparison_statement(out, ds, baseline)
     return out
 
@@ -319,7 +319,7 @@ def _comparison_statement(out: dict, ds: tuple[str, ...], baseline) -> str:
     return " ".join(parts)
 
 
-def _robust(model: Model, boxes: dict, stays: dict[str, float], ds: tuple[str, ...], options: SwitchedOptions,
+def _robust(boxes: dict, stays: dict[str, float], ds: tuple[str, ...], options: SwitchedOptions,
             say: Callable[[str], None]) -> dict[str, Any]:
     """Piecewise-linear certificates of the gravity LDIs at the gait's shortest stays, per box; on
     the joint box, when that fails, the shortest certified DS dwell with single support at the gait."""
@@ -329,8 +329,6 @@ def _robust(model: Model, boxes: dict, stays: dict[str, float], ds: tuple[str, .
         say(f"switched: robust dwell check at the gait, {box.replace('_', ' ')} ({K} segments)")
         r = lmi.robust_dwell(system, stays, segments=K, exact=ex)
         rec: dict[str, Any] = {"at_gait": lmi_record(r)}
-        if box == "walk_envelope":
-            rec["box"] = {m: _arr(e.box) for m, e in boxes[box][0].items()}
         if not r.certified and ds:
             m = ds[0]
             fixed = {k: t for k, t in stays.items() if k not in ds}
@@ -485,7 +483,7 @@ def _fmt(stays: dict[str, float] | None) -> str:
     return "-" if stays is None else ", ".join(f"{m.upper()} {t:.4g} s" for m, t in stays.items())
 
 
-def _gait_comparison(out: dict, gait: GaitTiming, stays: dict[str, float], ds: tuple[str, ...],
+def _gait_comparison(out: dict, gait: GaitTiming, stays: dict[str, float],
                      dual: lmi.DualResult | None) -> dict[str, Any]:
     """Rows (what is certified, against which stays, does it cover them) and a plain statement."""
     rows = []

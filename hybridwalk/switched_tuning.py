@@ -35,7 +35,8 @@ from .switched import double_support_modes, error_dynamics
 from .symbolic import Derivation
 from .tuning import TuningOptions, gain_conditions, holding_voltage, nominal_postures, uniform_gains
 
-__all__ = ["SwitchedTuningOptions", "ModeRetune", "ldi_decay_rate", "retune_mode", "tune_switched"]
+__all__ = ["SwitchedTuningOptions", "ModeRetune", "ldi_decay_rate", "retune_mode", "tune_switched",
+           "synthesize_switched"]
 
 
 @dataclass(frozen=True)
@@ -133,3 +134,17 @@ def tune_switched(model: Model, derivations: dict[str, Derivation], loops: dict[
             raise ValueError(f"{m} is the mirror of {model.mode(m).mirror_of}: retune the source")
         gains, results[m] = retune_mode(model, derivations[m], loops[m], gains, alphas[m], options)
     return gains, results
+
+
+def synthesize_switched(model: Model, gains: Gains, options: SwitchedTuningOptions = SwitchedTuningOptions()
+                        ) -> tuple[Gains, dict[str, ModeRetune]]:
+    """The full synthesis of ``hybridwalk tune --switched`` (as :func:`hybridwalk.tuning.synthesize`
+    for the per-mode one): derivations, the certified alpha on the torus of each mode to retune,
+    then :func:`tune_switched` from ``gains``."""
+    from .bounds import alpha_bound
+    from .certify import prepare
+
+    derivations, loops = prepare(model)
+    modes = options.modes if options.modes is not None else double_support_modes(model)
+    alphas = {m: alpha_bound(derivations[m], "torus", max_seconds=1e9).upper for m in modes}
+    return tune_switched(model, derivations, loops, gains, alphas, dataclasses.replace(options, modes=tuple(modes)))

@@ -120,7 +120,7 @@ def tracking_bound(system: SwitchedSystem, P: dict[str, np.ndarray], dwell: dict
         margin[m] = ellipsoid_margin(A, rate_input[m], P[m], am, mm) if np.isfinite(cm) else float("nan")
         if np.isfinite(cm) and not margin[m] <= 0:
             problems.append(f"{m}: ellipsoid LMI margin {margin[m]:.3g} > 0")
-    kappa, gamma, delta, blocks = {}, {}, {}, {}
+    kappa, gamma, delta = {}, {}, {}
     for (i, j), G in system.resets.items():
         E = scipy.linalg.expm(system.A[i][0] * dwell[i])
         GE = G @ E

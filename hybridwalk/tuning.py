@@ -120,11 +120,8 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
     equilibria = [(q, equilibrium(loop, q)) for q in postures]
     hold = holding_voltage(loop, postures)
 
-    def split(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return uniform_gains(n, z)
-
     def decay(z: np.ndarray) -> float:
-        K = split(z)
+        K = uniform_gains(n, z)
         return min(-float(np.linalg.eigvals(np.asarray(loop.jacobian(x, q, *K))).real.max()) for q, x in equilibria)
 
     conditions = gain_conditions(mode, alpha, hold, options)
@@ -139,7 +136,7 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
     if np.any(c < 0):
         raise ArithmeticError(f"{mode.name}: no gains satisfy the conditions within the ranges "
                               f"(worst constraint {c.min():.4g}); widen the ranges or lower the margins")
-    K1, K2, K3 = split(z)
+    K1, K2, K3 = uniform_gains(n, z)
     R = dissipation_matrix(mode, K2, K3)
     return ModeTuning(
         mode=mode.name, gains=ModeGains(K1, K2, K3), decay_rate=decay(z),

@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 import pytest
-import sympy as sp
 from scipy.optimize import minimize
 
 from hybridwalk.bounds import alpha_bound, box_bounds, certify_min_eigenvalue, hessian_norm

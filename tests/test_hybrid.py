@@ -36,7 +36,7 @@ def segments(modes):
 def walking_profile(n_steps, dt=1e-3, t_ss=0.6, t_ds=0.2, noise=0.0, rng=None):
     """Load moving L -> R -> L ... : DS ramps of the weight between the feet, SS holds, then
     back to standing evenly (0.5 W on each foot)."""
-    F_L, t = [], 0.0
+    F_L = []
     share = [0.5] * int(0.3 / dt)                              # standing
     share += list(np.linspace(0.5, 1.0, int(t_ds / 2 / dt)))  # shift onto the left foot
     for k in range(n_steps):
