@@ -20,7 +20,7 @@ report: $(VENV)/.installed
 	$(BIN)/hybridwalk tune --model coman --switched -o certificates/coman/gains-switched.toml
 	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4 \
 		--compare-gains certificates/coman/gains-switched.toml
-	$(BIN)/hybridwalk simulate --model coman --out certificates/walk --no-timeseries
+	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed

@@ -22,10 +22,10 @@ import time
 
 import numpy as np
 
-from hybridwalk.bounds import alpha_bound, box_bounds
-from hybridwalk.enclosure import enclosure_for
+from hybridwalk.bounds.alpha import alpha_bound, box_bounds
+from hybridwalk.bounds.enclosure import enclosure_for
 from hybridwalk.model import load_model, planar_chain
-from hybridwalk.symbolic import derive, derive_all
+from hybridwalk.derivation.symbolic import derive, derive_all
 
 
 def sample_max(d, box, count, seed=1, chunk=100_000):

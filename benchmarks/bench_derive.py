@@ -113,7 +113,7 @@ def _kane_worker(mode: Mode, gravity: float, q: np.ndarray, dq: np.ndarray, out)
 
 
 def _ours_worker(model: Model, mode_name: str, q: np.ndarray, dq: np.ndarray, out) -> None:
-    from hybridwalk.symbolic import derive_all
+    from hybridwalk.derivation.symbolic import derive_all
 
     sp.core.cache.clear_cache()
     t0 = time.perf_counter()
@@ -125,7 +125,7 @@ def _ours_worker(model: Model, mode_name: str, q: np.ndarray, dq: np.ndarray, ou
 
 
 def _generate_worker(model: Model, out) -> None:
-    from hybridwalk.codegen import generate
+    from hybridwalk.derivation.codegen import generate
 
     sp.core.cache.clear_cache()
     t0 = time.perf_counter()

@@ -4,7 +4,7 @@ one control step in C, each beside a baseline measured in the same run.
     python benchmarks/bench_sim.py [--duration 10] [--write-gains FILE]
 
 * walk: plan (ZMP preview + IK), then the closed loop with the plant compiled to C
-  (hybridwalk.jit; the first run compiles, later runs load the cached library) and, as the
+  (hybridwalk.walk.jit; the first run compiles, later runs load the cached library) and, as the
   baseline, in CasADi's virtual machine. Real-time factor = simulated seconds / loop seconds.
 * control step: the C step (FSM + gravity compensation + PDD, hybridwalk/c/hw_controller.c on the
   generated C, gcc -O2) timed over 10^6 steps by the driver ``hw_check bench``; baselines: the
@@ -32,14 +32,14 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from conftest import stability_gains  # noqa: E402
-from hybridwalk.artifacts import open_artifacts  # noqa: E402
-from hybridwalk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text  # noqa: E402
-from hybridwalk.gains import gains_to_toml  # noqa: E402
-from hybridwalk.hybrid import FsmOptions  # noqa: E402
+from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
+from hybridwalk.walk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text  # noqa: E402
+from hybridwalk.model.gains import gains_to_toml  # noqa: E402
+from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.model import load_model  # noqa: E402
-from hybridwalk.plant import PlantOptions  # noqa: E402
-from hybridwalk.sim import SimOptions, simulate, summarize  # noqa: E402
-from hybridwalk.trajectory import WalkOptions, plan_walk  # noqa: E402
+from hybridwalk.walk.plant import PlantOptions  # noqa: E402
+from hybridwalk.walk.sim import SimOptions, simulate, summarize  # noqa: E402
+from hybridwalk.walk.trajectory import WalkOptions, plan_walk  # noqa: E402
 
 
 def python_step_times(runtime: ControllerRuntime, n: int = 20000) -> tuple[float, float]:
@@ -80,7 +80,7 @@ def main() -> int:
     print(f"walk: {walk.options.n_steps} steps, {walk.options.duration:.2f} s; planning {t_plan:.2f} s")
 
     rows = []
-    for label, compiled in (("plant compiled to C (hybridwalk.jit)", True), ("plant in CasADi's VM (baseline)", False)):
+    for label, compiled in (("plant compiled to C (hybridwalk.walk.jit)", True), ("plant in CasADi's VM (baseline)", False)):
         r = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compiled)))
         s = summarize(r, walk, model)
         rows.append((label, s))

@@ -1,6 +1,6 @@
 """Wall-clock timings of the switched-system certificates (not a test; ``make bench``).
 
-1. The whole COMAN switched certificate (``hybridwalk.switched_certificate.certify_switched``:
+1. The whole COMAN switched certificate (``hybridwalk.switched.certificate.certify_switched``:
    common function, the three joint-box LDIs, the uniform dwell-time bisection, the DS dwell,
    the certificate at the gait, tracking bound, every check including the exact ones), once with
    Clarabel first (the default, SCS as fallback) and once with SCS alone, in the same run.
@@ -30,16 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridwalk import lmi
-from hybridwalk.certify import prepare
-from hybridwalk.enclosure import ChainHessian
-from hybridwalk.gains import gains_from_dict, load_gains
+from hybridwalk.switched import lmi
+from hybridwalk.per_mode.regulation import derive_closed_loops
+from hybridwalk.bounds.enclosure import ChainHessian
+from hybridwalk.model.gains import gains_from_dict, load_gains
 from hybridwalk.model import load_model, planar_chain
-from hybridwalk.stability import stiffness_matrix, uniform_K1_for_lambda
-from hybridwalk.artifacts import open_artifacts
-from hybridwalk.switched import SwitchedOptions, error_dynamics, walk_gait
-from hybridwalk.switched_certificate import certify_switched
-from hybridwalk.tuning import nominal_postures
+from hybridwalk.per_mode.theorems import stiffness_matrix, uniform_K1_for_lambda
+from hybridwalk.walk.artifacts import open_artifacts
+from hybridwalk.switched.error_dynamics import SwitchedOptions, error_dynamics
+from hybridwalk.walk.gait import walk_gait
+from hybridwalk.switched.certificate import certify_switched
+from hybridwalk.model.postures import nominal_postures
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -50,7 +51,7 @@ def coman(solvers: tuple[str, ...], robust: int = 0) -> tuple[float, dict]:
     robust dwell checks with that many segments."""
     model = load_model("coman")
     gains = load_gains(None, model)
-    derivations, loops = prepare(model)
+    derivations, loops = derive_closed_loops(model)
     t0 = time.perf_counter()
     gait = walk_gait(open_artifacts(model, ROOT / "derivations" / model.name), gains) if robust else None
     with lmi.solver_order(*solvers):
@@ -76,7 +77,7 @@ def _summary(out: dict) -> str:
 def chain(n: int, T: float = 1.0) -> dict:
     model = planar_chain(n)
     mode = model.mode("ss")
-    derivations, loops = prepare(model)
+    derivations, loops = derive_closed_loops(model)
     d = derivations["ss"]
     q_d = nominal_postures(model, "ss")[1]
     H = ChainHessian(d).hessians(q_d[None])[0]

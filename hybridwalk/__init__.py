@@ -1,26 +1,58 @@
 """hybridwalk: symbolic derivation and formal analysis of switched walking controllers for
 compliant (series-elastic) bipeds.
 
-Data flows one way: model (TOML) -> :mod:`symbolic` (sympy) -> :mod:`codegen` (CasADi, C) ->
-analyses -> reports. See DESIGN.md of the project for the mathematics.
+The package is organised by the stages of its pipeline; data flows one way::
+
+    model -> derivation -> walk (generated functions at run time) -> bounds -> per_mode -> switched
+          -> synthesis -> report;   pipeline joins them, cli delegates to pipeline
+
+The main entry point of each stage is importable from here (loaded on first use, so
+``import hybridwalk`` stays cheap and the walk runtime never loads sympy):
+
+>>> import hybridwalk as hw
+>>> model = hw.load_model("pendulum1")
+>>> d = hw.derive(model, "ss")
+>>> hw.gravity_torque(d, [0.5]).round(6)        # m g l sin(q), m = 1 kg, l = 0.5 m
+array([2.351582])
 """
 
-from .errors import ArtifactError, GainsError, HybridwalkError, ModelError, OptionError, SolverFailure
-from .model import Drive, Link, Mode, Model, builtin_models, load_model
+from hybridwalk.errors import ArtifactError, GainsError, HybridwalkError, ModelError, OptionError, SolverFailure
+from hybridwalk.model.chain import Drive, Link, Mode, Model, builtin_models, load_model
+from hybridwalk.version import __version__
+
+#: Public name -> the module that defines it (imported on first use).
+_LAZY = {
+    "Gains": "model.gains", "load_gains": "model.gains",
+    "derive": "derivation.symbolic", "derive_all": "derivation.symbolic", "gravity_torque": "derivation.symbolic",
+    "Derivation": "derivation.symbolic", "generate": "derivation.codegen",
+    "alpha_bound": "bounds.alpha", "AlphaBound": "bounds.alpha",
+    "theorem_margins": "per_mode.theorems", "CertifyOptions": "per_mode.modes", "certify_modes": "per_mode.modes",
+    "derive_closed_loops": "per_mode.regulation",
+    "SwitchedSystem": "switched.lmi", "common_lyapunov": "switched.lmi",
+    "SwitchedOptions": "switched.error_dynamics", "error_dynamics": "switched.error_dynamics",
+    "certify_switched": "switched.certificate",
+    "synthesize": "synthesis.tuning", "synthesize_switched": "synthesis.switched",
+    "open_artifacts": "walk.artifacts", "plan_walk": "walk.trajectory", "WalkOptions": "walk.trajectory",
+    "FsmOptions": "walk.fsm", "ControllerRuntime": "walk.controller", "simulate": "walk.sim",
+    "SimOptions": "walk.sim",
+    "build_certificate": "pipeline", "certify": "pipeline",
+    "render_report": "report.render",
+}
 
 
-def __getattr__(name):  # the closed loop (issue 5), imported on first use: it needs casadi and matplotlib
-    lazy = {"plan_walk": "trajectory", "WalkOptions": "trajectory", "ControllerRuntime": "controller",
-            "FsmOptions": "hybrid", "simulate": "sim", "SimOptions": "sim", "open_artifacts": "artifacts"}
-    if name in lazy:
+def __getattr__(name: str):
+    if name in _LAZY:
         from importlib import import_module
-        return getattr(import_module(f".{lazy[name]}", __name__), name)
+
+        return getattr(import_module(f"hybridwalk.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'hybridwalk' has no attribute {name!r}")
 
-__version__ = "0.1.0"
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "ArtifactError", "GainsError", "HybridwalkError", "ModelError", "OptionError", "SolverFailure",
-    "Drive", "Link", "Mode", "Model", "builtin_models", "load_model", "__version__",
-    "open_artifacts", "plan_walk", "WalkOptions", "FsmOptions", "ControllerRuntime", "simulate", "SimOptions",
+    "Drive", "Link", "Mode", "Model", "builtin_models", "load_model", "__version__", *_LAZY,
 ]

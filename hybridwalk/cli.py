@@ -11,8 +11,8 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import ArtifactError, HybridwalkError, OptionError
-from .model import builtin_models, load_model
+from hybridwalk.errors import ArtifactError, HybridwalkError, OptionError
+from hybridwalk.model.chain import builtin_models, load_model
 
 __all__ = ["main", "build_parser"]
 
@@ -30,7 +30,7 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
-    from .codegen import check_artifacts, generate, write_artifacts
+    from hybridwalk.derivation.codegen import check_artifacts, generate, write_artifacts
 
     model = load_model(args.model)
     out = Path(args.out) / model.name
@@ -52,8 +52,8 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
 
 def cmd_export_urdf(args: argparse.Namespace) -> int:
-    from .files import write_file
-    from .urdf import mode_urdf
+    from hybridwalk.files import write_file
+    from hybridwalk.model.urdf import mode_urdf
 
     model = load_model(args.model)
     text = mode_urdf(model, args.mode)
@@ -79,47 +79,39 @@ def _progress(enabled: bool):
     return factory
 
 
-def _json_bytes(data) -> bytes:
-    import json
-
-    return (json.dumps(data, indent=1, sort_keys=False, allow_nan=False) + "\n").encode()
-
-
 def cmd_certify(args: argparse.Namespace) -> int:
-    from .certify import CertifyOptions, build_certificate
-    from .files import write_file
-    from .gains import load_gains
+    from hybridwalk.per_mode.modes import CertifyOptions
+    from hybridwalk.files import write_file
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.pipeline import CertifyRun, certificate_bytes, certify
 
     if args.compare_gains is not None and (args.no_walk or not args.switched):
         raise OptionError("--compare-gains needs --switched and the simulated walk (not --no-walk)")
     model = load_model(args.model)
     gains = load_gains(args.gains, model)
     other = load_gains(args.compare_gains, model) if args.compare_gains is not None else None
-    options = CertifyOptions(tol=args.tol)
-    switched = gait = compare = None
-    t0 = time.perf_counter()
+    switched = None
     if args.switched:
-        from .switched import SwitchedOptions, default_walk, transitions, walk_gait
+        from hybridwalk.switched.error_dynamics import SwitchedOptions
 
         switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
                                    exact=not args.no_exact)
-        if transitions(model) and not args.no_walk:
-            from .artifacts import open_artifacts
-
-            artifacts = open_artifacts(model, Path(args.derivations) / model.name)
-            walk = default_walk(artifacts)
-            gait = walk_gait(artifacts, gains, walk=walk)
-            if other is not None:
-                compare = (other, walk_gait(artifacts, other, walk=walk), f"{args.compare_gains} ({other.source})")
+    run = CertifyRun(switched=switched, derivations=Path(args.derivations) / model.name, walk=not args.no_walk,
+                     compare_gains=other, compare_label=f"{args.compare_gains} ({other.source})" if other else "")
+    t0 = time.perf_counter()
     tty = sys.stderr.isatty()
 
     def say(msg: str) -> None:
         if tty:
             print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
-    cert = build_certificate(model, gains, options, progress=_progress(tty), switched=switched, switched_progress=say,
-                             gait=gait, compare=compare)
-    path = write_file(Path(args.out) / model.name / "certificate.json", _json_bytes(cert))
+    cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress(tty), say=say)
+    path = write_file(Path(args.out) / model.name / "certificate.json", certificate_bytes(cert))
     print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
+    _print_certificate(cert, switched_asked=args.switched)
+    return 0
+
+
+def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
     for name, m in cert["modes"].items():
         for box, r in m["boxes"].items():
             al = r["alpha"]
@@ -140,26 +132,21 @@ def cmd_certify(args: argparse.Namespace) -> int:
         print(f"  switched: {sw['gait_comparison']['statement']}")
         if "retune" in sw:
             print(f"  switched, compared: {sw['retune']['statement']}")
-    elif args.switched:
+    elif switched_asked:
         print("  switched: not applicable (the model has no transitions between modes)")
-    return 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     import json
 
-    from .files import write_file
-    from .report import render_report
+    from hybridwalk.files import write_file
+    from hybridwalk.pipeline import read_certificate, walk_directory
+    from hybridwalk.report.render import render_report
 
     model = load_model(args.model)
     folder = Path(args.out) / model.name
-    path = folder / "certificate.json"
-    if not path.is_file():
-        raise ArtifactError(f"{path}: missing; run `hybridwalk certify` first")
-    cert = json.loads(path.read_text())
-    if cert.get("model", {}).get("digest") != model.digest:
-        raise ArtifactError(f"{path}: made for another version of model {model.name!r}; run `hybridwalk certify`")
-    walk_dir = Path(args.out) / "walk" / model.name
+    cert = read_certificate(folder, model)
+    walk_dir = walk_directory(args.out, model)
     walk = json.loads((walk_dir / "summary.json").read_text()) if (walk_dir / "summary.json").is_file() else None
     files = render_report(cert, walk=walk, walk_dir=f"../walk/{model.name}")
     for name, data in files.items():
@@ -169,9 +156,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from .files import write_file
-    from .gains import gains_to_toml
-    from .tuning import TuningOptions, options_dict, synthesize
+    from hybridwalk.files import write_file
+    from hybridwalk.model.gains import gains_to_toml
+    from hybridwalk.synthesis.tuning import TuningOptions, options_dict, synthesize
 
     model = load_model(args.model)
     options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
@@ -181,7 +168,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise OptionError("--gains and --max-evaluations belong to `tune --switched`")
     gains, results, alphas = synthesize(model, options)
     header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
-              "do not edit by hand: rerun the synthesis instead (hybridwalk/tuning.py).\n"
+              "do not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/tuning.py).\n"
               f"options: {options_dict(options)}\n"
               + "\n".join(f"{r.mode}: decay rate {r.decay_rate:.6g} 1/s, lambda_min(T) {r.lambda_min_T:.6g} > "
                           f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
@@ -194,11 +181,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _tune_switched(args: argparse.Namespace, model, options) -> int:
-    from .files import write_file
-    from .gains import gains_to_toml, load_gains
-    from .switched import transitions
-    from .switched_tuning import SwitchedTuningOptions, synthesize_switched
-    from .tuning import options_dict
+    from hybridwalk.files import write_file
+    from hybridwalk.model.gains import gains_to_toml, load_gains
+    from hybridwalk.model.modes import transitions
+    from hybridwalk.synthesis.switched import SwitchedTuningOptions, synthesize_switched
+    from hybridwalk.synthesis.tuning import options_dict
 
     if not transitions(model):
         raise OptionError(f"--switched: model {model.name!r} has no transitions between modes")
@@ -211,7 +198,7 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
         return "none" if x is None else f"{x:.6g} 1/s"
     header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune --switched` "
               f"from {args.gains or 'the shipped gains'};\ndo not edit by hand: rerun the synthesis instead "
-              "(hybridwalk/switched_tuning.py).\n"
+              "(hybridwalk/synthesis/switched.py).\n"
               f"options: {options_dict(options)}, max_evaluations {budget}\n"
               + "\n".join(f"{r.mode}: certified gravity-LDI decay rate over the joint box {rate(r.decay_before)} -> "
                           f"{rate(r.decay_after)} ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, "
@@ -230,8 +217,8 @@ def cmd_bound(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from .bounds import alpha_bound
-    from .symbolic import derive, derive_all
+    from hybridwalk.bounds.alpha import alpha_bound
+    from hybridwalk.derivation.symbolic import derive, derive_all
 
     model = load_model(args.model)
     if args.mode == "all":
@@ -264,14 +251,15 @@ def cmd_bound(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     import math
 
-    from .artifacts import open_artifacts
-    from .errors import OptionError
-    from .files import write_directory
-    from .gains import load_gains
-    from .outputs import simulation_files
-    from .plant import PlantOptions
-    from .sim import SimOptions, simulate, summarize
-    from .trajectory import WalkOptions, plan_walk
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.errors import OptionError
+    from hybridwalk.files import write_directory
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.pipeline import walk_directory
+    from hybridwalk.walk.outputs import simulation_files
+    from hybridwalk.walk.plant import PlantOptions
+    from hybridwalk.walk.sim import SimOptions, simulate, summarize
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise OptionError(f"--duration must be a finite number of seconds > 0, got {args.duration!r}")
@@ -281,7 +269,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     walk = plan_walk(artifacts, WalkOptions.for_duration(args.duration))
     options = SimOptions(plant=PlantOptions(compile=not args.no_compile), ds_reference=args.ds_reference)
     result = simulate(artifacts, gains, walk, options)
-    out = Path(args.out) / model.name
+    out = walk_directory(args.out, model)
     write_directory(out, simulation_files(result, walk, model, timeseries=not args.no_timeseries))
     s = summarize(result, walk, model)
     seq = " ".join(m.upper() for m in s["mode_sequence"])
@@ -354,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --switched: Nelder-Mead budget per mode (default 120)")
     p.set_defaults(func=cmd_tune)
 
-    from .bounds import DEFAULTS
+    from hybridwalk.bounds.alpha import DEFAULTS
 
     p = sub.add_parser("bound", help="certify alpha >= ||d tau_g/dq||_2 over a box (exit 1 if a budget runs out)")
     _model_arg(p)
@@ -372,7 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
     _model_arg(p)
     p.add_argument("--duration", type=float, default=10.0, metavar="S",
                    help="seconds to simulate; the walk takes as many steps as fit (default: 10)")
-    p.add_argument("--out", default="simulation", help="parent folder; files go to OUT/<model>/ (default: simulation)")
+    p.add_argument("--out", default="certificates",
+                   help="parent folder; files go to OUT/walk/<model>/, where `report --out OUT` finds them "
+                        "(default: certificates)")
     p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
                    help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")

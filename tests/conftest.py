@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hybridwalk.codegen import mode_functions
+from hybridwalk.derivation.codegen import mode_functions
 from hybridwalk.model import load_model
-from hybridwalk.symbolic import derive_all
+from hybridwalk.derivation.symbolic import derive_all
 
 ROOT = Path(__file__).resolve().parents[1]
 COMAN_MODES = ("rss", "lss", "ds")
@@ -88,8 +88,8 @@ def stability_gains(model, lam_ss=150.0, lam_ds=400.0, K2=0.5, k3_fraction=0.5):
     bisection so that lambda_min(T) equals the target (SS 150 > alpha_SS ~ 118, DS 400 > alpha_DS
     ~ 65; the DS target is high so that the whole-body weight shift is tracked), K2 given, K3 a
     fraction of the largest value condition (b) allows: N_i > 1/4 sum_k (V_k K3)^2 / (D_k + V_k K2)."""
-    from hybridwalk.gains import gains_from_dict
-    from hybridwalk.stability import uniform_K1_for_lambda
+    from hybridwalk.model.gains import gains_from_dict
+    from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
 
     modes = {}
     for name, target in (("rss", lam_ss), ("ds", lam_ds)):
@@ -107,7 +107,7 @@ def stability_gains(model, lam_ss=150.0, lam_ds=400.0, K2=0.5, k3_fraction=0.5):
 
 @pytest.fixture(scope="session")
 def coman_artifacts(coman):
-    from hybridwalk.artifacts import open_artifacts
+    from hybridwalk.walk.artifacts import open_artifacts
     return open_artifacts(coman, ROOT / "derivations" / "coman")
 
 

@@ -1,0 +1,39 @@
+"""certificate.json -> report.md, report.html and PNG figures (``hybridwalk report``).
+
+The report is rendered from the certificate file alone (never from live objects), so anyone can
+rebuild it. Both documents come from one list of blocks (headings, paragraphs, tables, figures);
+figures are matplotlib PNGs written with fixed size, dpi and no timestamp, so regenerating gives
+identical files.
+"""
+
+from __future__ import annotations
+
+from hybridwalk.report.markup import Block, html_page, markdown
+from hybridwalk.report.modes import gains_blocks, mode_blocks
+from hybridwalk.report.switched import figure_switched, switched_blocks
+from hybridwalk.report.walk import walk_blocks
+
+__all__ = ["render_report"]
+
+
+def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk") -> tuple[list[Block], dict[str, bytes]]:
+    """The report as blocks and figures: per mode, switched (when the certificate has it), the
+    walk (when its summary is given), gains and assumptions."""
+    b, figs = mode_blocks(cert)
+    if "switched" in cert:
+        figs["switched.png"] = figure_switched(cert)
+        b += switched_blocks(cert)
+    if walk is not None:
+        b += walk_blocks(walk, walk_dir)
+    b += gains_blocks(cert)
+    return b, figs
+
+
+def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk") -> dict[str, bytes]:
+    """report.md, report.html and the figures, as file name -> bytes (the walk's figures are
+    referenced from ``walk_dir``, relative to the report, when a walk summary is given)."""
+    blocks, figs = report_blocks(cert, walk, walk_dir)
+    files = dict(figs)
+    files["report.md"] = markdown(blocks).encode()
+    files["report.html"] = html_page(blocks, f"hybridwalk certificate: {cert['model']['name']}").encode()
+    return files

@@ -1,0 +1,239 @@
+"""The switched part of the report: the ``switched`` section of certificate.json in words,
+tables and one figure."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hybridwalk.report.markup import Block, fmt, save_png
+
+__all__ = ["figure_switched", "switched_blocks", "retune_blocks"]
+
+
+def figure_switched(cert: dict) -> bytes:
+    """Left: certified dwell times (and every bisection trial) against the gait's phase
+    durations. Right: tracking-error bounds per physical joint."""
+    sw = cert["switched"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    ax = axes[0]
+    stays = sw["gait"]["shortest_stay"]
+    ds = list(sw["dwell_time"]["ds_given_single_support"])
+    ss_stay = min(t for m, t in stays.items() if m not in ds)
+    ds_stay = min([stays[m] for m in ds] or [ss_stay])
+    ax.axvline(ds_stay, color="tab:orange", ls="--", label=f"gait: shortest double support {ds_stay:.3g} s")
+    ax.axvline(ss_stay, color="tab:blue", ls="--", label=f"gait: shortest single support {ss_stay:.3g} s")
+    bars = []
+    u = sw["dwell_time"]["uniform"]
+    trials = [(max(h["dwell"].values()), h["outcome"] == "verified") for h in u["history"]]
+    if u["verdict"] == "certified":
+        bars.append(("uniform T* (linearisations)", max(u["dwell"].values())))
+    for m, r in sw["dwell_time"]["ds_given_single_support"].items():
+        if r["verdict"] == "certified":
+            bars.append((f"{m} | SS at gait (linearisations)", r["dwell"][m]))
+    for box, label in (("joint_box", "joint box"), ("walk_envelope", "walk envelope")):
+        r = sw["robust_dwell"].get(box, {}).get("ds_dwell")
+        if r is not None:
+            trials += [(h["dwell"], h["outcome"] == "certified") for h in r["history"]]
+            if r["verdict"] == "certified":
+                bars.append((f"{r['mode']} | SS at gait (LDI, {label})", r["dwell"][r["mode"]]))
+    for T, ok in trials:
+        ax.plot(T, 0, "o" if ok else "x", color="tab:green" if ok else "tab:red", ms=5)
+    for k, (lab, T) in enumerate(bars):
+        ax.barh(k + 1, max(T, 1e-4), color="tab:green", alpha=0.7)
+        ax.text(max(T, 1e-4), k + 1, f" {T:.3g} s", va="center", fontsize=8)
+    ax.set_yticks([0] + [k + 1 for k in range(len(bars))], ["bisection trials"] + [lab for lab, _ in bars], fontsize=8)
+    ax.set_xlim(0, 1.15 * max([ss_stay, ds_stay] + [T for _, T in bars] + [T for T, _ in trials]))
+    ax.set_xlabel("dwell time (s)")
+    ax.set_title("certified dwell times vs the walk")
+    ax.legend(fontsize=7, loc="center right")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax = axes[1]
+    tr = sw["tracking"]
+    names = cert.get("physical_joints") or [n for n in sw["physical_state"][:len(tr["per_mode_physical"])]]
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, tr["per_mode_physical"], 0.4, label=f"within one mode, |q_d'| <= {tr['reference_rate']:g} rad/s")
+    jump = np.zeros(len(names))
+    for t, rec in tr["jumps"].items():
+        nj = len(sw["modes"][t.split("->")[1]]["q_d"])
+        lo, hi = np.array(rec["over_reference_box"]["lo"][:nj]), np.array(rec["over_reference_box"]["hi"][:nj])
+        E = np.abs(np.array(sw["modes"][t.split("->")[1]]["embedding"]))[:len(names), :nj]
+        jump = np.maximum(jump, E @ np.maximum(-lo, hi))
+    ax.bar(x + 0.2, jump, 0.4, label="equilibrium jump at a switch (reference box)")
+    s = tr["switched"]
+    if s["verdict"] == "certified":
+        ax.plot(x, s["physical"]["combined"], "k_", ms=14, label="certified across switches")
+        ax.set_yscale("log")
+    ax.set_xticks(x, names, rotation=20, fontsize=8)
+    ax.set_ylabel("rad")
+    ax.set_title("joint tracking-error bounds")
+    ax.legend(fontsize=7)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    return save_png(fig)
+
+
+def switched_blocks(cert: dict) -> list[Block]:
+    sw = cert["switched"]
+    b = [Block("h2", "Switched system: DS, LSS and RSS together"),
+         Block("p", "Beyond the paper, whose proofs hold one mode at a time. Two systems are certified. "
+                     f"(1) The linearisations: {sw['claims']['linearisation']} (2) The gravity LDI: "
+                     f"{sw['claims']['gravity_ldi']}"
+                     + " Every verdict below comes from the independent re-check of the returned matrices "
+                       "(float margins, and the exact rational / arb check when it ran), never from the solver's "
+                       "status; the matrices are in certificate.json (`switched`).")]
+    rows = [["result", "system", "verdict", "value", "solver (status)", "check"]]
+
+    def row(what, system, r, value):
+        check = "–"
+        if r["verdict"] == "certified":
+            check = "float + exact" if r.get("exact") else "float only"
+        rows.append([what, system, r["verdict"], value, f"{r.get('solver') or '–'} ({r.get('solver_status') or '–'})",
+                     check])
+    c = sw["common"]
+    row("common quadratic Lyapunov function", "linearisations, resets", c["linearisation"],
+        fmt(c["linearisation"]["decay_rate"]) + " 1/s" if c["linearisation"]["verdict"] == "certified" else "none")
+    dual = c.get("linearisation_dual")
+    if dual is not None:
+        rows.append(["no common quadratic Lyapunov function (dual certificate)", "linearisations, resets",
+                     dual["verdict"], f"lambda_min(M) > {dual['min_eigenvalue_M']:.3g}"
+                     if dual.get("min_eigenvalue_M") is not None else "–",
+                     f"{dual.get('solver') or '–'} ({dual.get('solver_status') or '–'})",
+                     ("exact" if dual.get("exact") else "float only") if dual["verdict"] == "certified_infeasible" else "–"])
+    row("common quadratic Lyapunov function", "gravity LDI, resets", c["gravity_ldi"],
+        "none" if c["gravity_ldi"]["verdict"] != "certified" else fmt(c["gravity_ldi"].get("decay_rate")))
+    for key, where in (("gravity_ldi", "joint box"), ("gravity_ldi_walk_envelope", "walk envelope")):
+        for m, r in (sw["mode_wise"].get(key) or {}).items():
+            row(f"{m} alone: quadratic Lyapunov function", f"gravity LDI over the {where}", r,
+                f"decay rate {fmt(r['decay_rate'], 4)} 1/s" if r["verdict"] == "certified" else "–")
+    d = sw["dwell_time"]
+    stays = sw["gait"]["shortest_stay"]
+    row("uniform dwell time T*", "linearisations, resets", d["uniform"],
+        f"{fmt(max(d['uniform']['dwell'].values()), 4)} s" if d["uniform"]["verdict"] == "certified" else "–")
+    for m, r in d["ds_given_single_support"].items():
+        row(f"{m} dwell time, single support at the gait", "linearisations, resets", r,
+            f"{fmt(r['dwell'][m], 4)} s" if r["verdict"] == "certified" else "–")
+    row("dwell-time certificate at the gait's shortest stays", "linearisations, resets", d["at_gait"],
+        ", ".join(f"{m} {v:.4g} s" for m, v in stays.items()))
+    rb = sw["robust_dwell"]
+    for box, where in (("walk_envelope", "walk envelope"), ("joint_box", "joint box")):
+        if box in rb:
+            row("robust dwell-time certificate at the gait's shortest stays", f"gravity LDI over the {where}, resets",
+                rb[box]["at_gait"], ", ".join(f"{m} {v:.4g} s" for m, v in stays.items()))
+            r2 = rb[box].get("ds_dwell")
+            if r2 is not None:
+                row(f"robust {r2['mode']} dwell time, single support at the gait", f"gravity LDI over the {where}, "
+                    "resets", r2, f"{fmt(r2['dwell'][r2['mode']], 4)} s" if r2["verdict"] == "certified" else "–")
+    if "verdict" in rb and rb["verdict"] == "not_run":
+        row("robust dwell-time certificate at the gait", "gravity LDI, resets", rb, "–")
+    b.append(Block("table", rows))
+    notes = [("common (linearisations)", c["linearisation"]), ("common (gravity LDI)", c["gravity_ldi"])]
+    notes += [(f"robust dwell, {box.replace('_', ' ')}, {k.replace('_', ' ')}", rb[box][k])
+              for box in ("walk_envelope", "joint_box") if box in rb for k in ("at_gait", "ds_dwell") if k in rb[box]]
+    for label, r in notes:
+        if r["verdict"] != "certified":
+            b.append(Block("p", f"{label}: {r['message']}"))
+    if dual is not None:
+        b.append(Block("p", f"Dual certificate: {dual['proves']} (M = {dual['adjoint']})."))
+    worst = {}
+    for label, r in [("uniform dwell", d["uniform"]), ("at the gait", d["at_gait"])] + \
+            [(f"{m} LDI", r) for m, r in sw["mode_wise"]["gravity_ldi"].items()]:
+        if r["verdict"] == "certified" and r["margins"]:
+            worst[label] = max(r["margins"].items(), key=lambda kv: kv[1])
+    if worst:
+        b.append(Block("p", "Float margins (the largest eigenvalue, in the certificate's own units, of the least "
+                             "negative LMI block of each certificate; every block must be negative, and the exact "
+                             "check is the rigorous one): " + "; ".join(f"{k}: {v[0]} = {v[1]:.3g}"
+                                                                        for k, v in worst.items()) + "."))
+    g = sw["gait_comparison"]
+    b.append(Block("h3", "Against the walk"))
+    b.append(Block("p", g["statement"] + f" Phase durations: {sw['gait']['source']}."))
+    rows = [["question", "certified", "against (shortest stay)", "covers the walk"]]
+    for r in g["rows"]:
+        val = r["certified_s"]
+        rows.append([r["what"], "–" if val is None else f"{val:.4g} s", r["against"], "yes" if r["covers"] else "no"])
+    b.append(Block("table", rows))
+    if "retune" in sw:
+        b.extend(retune_blocks(sw))
+    tr = sw["tracking"]
+    b.append(Block("h3", "Tracking-error bound"))
+    per = tr["per_mode_max"]
+    s = tr["switched"]
+    l1_used = all(src == "l1" for v in tr["per_mode"].values() for src in v.get("bound_source", []))
+    l1_low = max((max(v["l1_lower_bound"]) for v in tr["per_mode"].values() if "l1_lower_bound" in v), default=0.0)
+    ells = [max(v["ellipsoid"]["bound"]) for v in tr["per_mode"].values() if v.get("ellipsoid", {}).get("verified")]
+    ell_max = max(ells) if ells else None
+    text = (f"For a reference moving at |q_d'| <= {tr['reference_rate']:g} rad/s on every joint (linearisations at the "
+            f"crouch, from zero error): within one mode the joint errors stay below {per:.3g} rad, "
+            + ("the exact worst case (the peak-to-peak gain, enclosed rigorously: lower bound "
+               f"{l1_low:.4g} rad)" if l1_used else "from the invariant ellipsoids")
+            + (", all checked exactly" if all(v.get("exact") for v in tr["per_mode"].values()) else "")
+            + (f"; the invariant ellipsoids give {ell_max:.3g} rad" if ell_max is not None else "") + ". The equilibrium "
+            "jumps at a switch, bounded rigorously over the references within "
+            f"{sw['options']['reference_radius']:g} rad of the crouch on each joint: ")
+    def small(x):
+        return "0" if x < 1e-12 else f"{x:.3g}"
+    text += "; ".join(f"{k}: joints {small(v['over_reference_box']['max_joint'])} rad, motors "
+                      f"{small(v['over_reference_box']['max_motor'])} rad (at the crouch itself: joints "
+                      f"{small(v['at_crouch']['max_joint'])}, motors {small(v['at_crouch']['max_motor'])} rad, "
+                      "the gravity split)" for k, v in tr["jumps"].items()) + "."
+    lag = max(max(v["constant_rate_lag"]) for v in tr["per_mode"].values()) * tr["reference_rate"]
+    text += (f" For scale: a constant rate of {tr['reference_rate']:g} rad/s on every joint settles to a lag of at "
+             f"most {lag:.3g} rad; the worst case over all rate signals within the limit is larger (the L1 gain), "
+             "and the ellipsoids larger still.")
+    if s["verdict"] == "certified":
+        comb = s["max"]["combined"]
+        text += (f" Across switches, with the dwell-time certificate at the gait's durations, the certified bound is "
+                 f"{comb:.4g} rad (rate alone {s['max']['rate']:.4g}, jumps alone {s['max']['jumps']:.4g}).")
+        if comb > 10 * max(per, 1e-12):
+            text += (" That bound is sound but not informative: it is far above the per-mode bounds because the "
+                     "Lyapunov matrices that certify the dwell times are shaped by the fast, stiff modes and amplify "
+                     "the disturbances when measured in radians; the per-mode bounds and the jump sizes are the "
+                     "informative numbers.")
+    else:
+        text += f" Across switches no bound was certified: {s['message']}."
+    b.append(Block("p", text))
+    rows = [["physical joint", "within one mode (rad)"] + (["across switches (rad)"] if s["verdict"] == "certified" else [])]
+    names = sw["physical_state"][:len(tr["per_mode_physical"])]
+    for k, name in enumerate(names):
+        rows.append([name, fmt(tr["per_mode_physical"][k], 4)]
+                    + ([fmt(s["physical"]["combined"][k], 4)] if s["verdict"] == "certified" else []))
+    b.append(Block("table", rows))
+    b.append(Block("p", "switched.png: left, the certified dwell times (bars) and every trial of the bisection "
+                         "(green: verified certificate, red: infeasible or undecided) against the shortest single "
+                         "and double support of the walk (dashed; planned and simulated); right, the per-mode tracking bound and the "
+                         "equilibrium jump per physical joint."))
+    b.append(Block("figure", ("switched.png", "Switched system: dwell times vs the gait, tracking bounds")))
+    return b
+
+
+def retune_blocks(sw: dict) -> list[Block]:
+    """The gains of ``hybridwalk tune --switched`` judged like the certified ones (``switched.retune``)."""
+    rt = sw["retune"]
+    rows = [["", "certified gains", "retuned gains"]]
+    for m, r in rt["mode_wise"].items():
+        base = sw["mode_wise"]["gravity_ldi"].get(m, {})
+        rows.append([f"{m} LDI decay rate over the joint box (1/s)", fmt(base.get("decay_rate"), 4),
+                     fmt(r["decay_rate"], 4)])
+    rows.append(["shortest stays of their walk", ", ".join(f"{m} {v:.4g} s" for m, v in sw["gait"]["shortest_stay"].items()),
+                 ", ".join(f"{m} {v:.4g} s" for m, v in rt["gait"]["shortest_stay"].items())])
+    mine, theirs = sw["robust_dwell"].get("joint_box", {}), rt["robust_dwell"].get("joint_box", {})
+    for key, label in (("at_gait", "robust certificate at those stays (joint box)"),
+                       ("ds_dwell", "shortest certified DS dwell (joint box)")):
+        cells = []
+        for rec in (mine, theirs):
+            r = rec.get(key)
+            if r is None:
+                cells.append("–")
+            elif key == "ds_dwell" and r["verdict"] == "certified":
+                cells.append(f"{r['dwell'][r['mode']]:.4g} s")
+            else:
+                cells.append(r["verdict"])
+        rows.append([label] + cells)
+    gains = "; ".join(f"{m}: K1 {g['K1'][0]:.4g}, K2 {g['K2'][0]:.4g}, K3 {g['K3'][0]:.4g}" for m, g in rt["gains"].items())
+    return [Block("h3", "Retuned gains (hybridwalk tune --switched)"),
+            Block("p", rt["statement"] + f" Retuned gains: {gains}."),
+            Block("table", rows)]

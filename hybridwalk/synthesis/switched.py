@@ -1,0 +1,152 @@
+"""Gain synthesis for the switched system (``hybridwalk tune --switched``, DESIGN §7).
+
+The per-mode synthesis (:mod:`hybridwalk.synthesis.tuning`) maximises each mode's linearised decay rate.
+Across switches what limits the certified dwell time of the gravity LDI over the joint box
+(:mod:`hybridwalk.switched.error_dynamics`) is how fast each mode's *robust* Lyapunov function decreases over the
+whole box: the certified decay rate beta_i of the mode's gravity LDI,
+
+    He(P_i (A_i,c + B_i diag(delta) C_i)) + 2 beta_i P_i < 0   for every |delta_k| <= 1   (S-procedure),
+
+and a stay of length T_i shrinks V_i by at least exp(-2 beta_i T_i). So this synthesis, for the
+modes it is asked to retune (default: double support, whose stays are the short ones), starts
+from the given gains and maximises beta_i (:func:`hybridwalk.switched.lmi.mode_lyapunov`, every value
+re-checked) over uniform gains (K1, K2, K3), within the same conditions as the per-mode synthesis
+(Theorems 1/2 with margins, voltage budget: :func:`hybridwalk.synthesis.tuning.gain_conditions`; the
+gain ranges of :class:`hybridwalk.synthesis.tuning.TuningOptions`).
+The search is Nelder-Mead in log-gains from the given gains with a fixed budget (deterministic:
+the same gains and options give the same file). The decay rate is a proxy: the result is
+judged by the certified dwell times of ``hybridwalk certify --switched --robust-dwell K`` with the
+new gains (:func:`robust_dwell_comparison` runs that comparison for a report).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from hybridwalk.switched import lmi
+from hybridwalk.model.gains import Gains, ModeGains
+from hybridwalk.model.chain import Model
+from hybridwalk.per_mode.regulation import ClosedLoop
+from hybridwalk.switched.error_dynamics import error_dynamics
+from hybridwalk.model.modes import double_support_modes
+from hybridwalk.derivation.symbolic import Derivation
+from hybridwalk.synthesis.tuning import TuningOptions, gain_conditions, holding_voltage, uniform_gains
+from hybridwalk.model.postures import nominal_postures
+
+__all__ = ["SwitchedTuningOptions", "ModeRetune", "ldi_decay_rate", "retune_mode", "tune_switched",
+           "synthesize_switched"]
+
+
+@dataclass(frozen=True)
+class SwitchedTuningOptions:
+    """modes: modes to retune (None: the double-support modes); max_evaluations: Nelder-Mead
+    budget per mode (each evaluation is one small SDP); the conditions are ``conditions``'s."""
+
+    modes: tuple[str, ...] | None = None
+    max_evaluations: int = 120
+    conditions: TuningOptions = TuningOptions()
+
+
+@dataclass(frozen=True)
+class ModeRetune:
+    """One retuned mode: gains and certified LDI decay rates before and after (1/s)."""
+
+    mode: str
+    before: ModeGains
+    after: ModeGains
+    decay_before: float | None
+    decay_after: float | None
+    conditions: tuple[float, ...]
+    evaluations: int
+
+
+def _with_mode(gains: Gains, model: Model, mode: str, g: ModeGains) -> Gains:
+    modes = dict(gains.modes)
+    modes[mode] = g
+    for m in model.modes:                       # a mirror follows its source
+        if m.mirror_of == mode:
+            modes[m.name] = g
+    return dataclasses.replace(gains, modes=modes, source="hybridwalk tune --switched")
+
+
+def ldi_decay_rate(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains) -> float | None:
+    """beta of the mode's gravity LDI over the joint box, certified (None when none is found)."""
+    e = error_dynamics(model, d, loop, gains)
+    system = lmi.SwitchedSystem({e.mode: (e.A_center,)}, {}, {e.mode: (e.B, e.C)})
+    r = lmi.mode_lyapunov(system, e.mode)
+    return r.decay_rate if r.certified else None
+
+
+def retune_mode(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, alpha: float,
+                options: SwitchedTuningOptions = SwitchedTuningOptions()) -> tuple[Gains, ModeRetune]:
+    """Maximise the certified LDI decay rate of one mode over uniform gains (module docstring)."""
+    mode = d.mode
+    g0 = gains.mode(mode.name)
+    z0 = np.array([float(np.mean(g0.K1)), float(np.mean(g0.K2)), float(np.mean(g0.K3))])
+    if not all(np.allclose(k, k[0]) for k in (g0.K1, g0.K2, g0.K3)):
+        raise ValueError(f"{mode.name}: the starting gains must be uniform over the drives")
+    conditions = gain_conditions(mode, alpha, holding_voltage(loop, nominal_postures(model, mode.name)),
+                                 options.conditions)
+    o = options.conditions
+    lo, hi = np.array([o.K1_range[0], o.K2_range[0], o.K3_range[0]]), np.array([o.K1_range[1], o.K2_range[1], o.K3_range[1]])
+    floor = 1e-6                                   # K2, K3 may be 0: search log(K + floor)
+    cache: dict[tuple, float] = {}
+
+    def gains_of(y: np.ndarray) -> np.ndarray:
+        return np.exp(y) - np.array([0.0, floor, floor])
+
+    def cost(y: np.ndarray) -> float:
+        z = gains_of(y)
+        key = tuple(np.round(z, 12))
+        if key not in cache:
+            if np.any(z < lo) or np.any(z > hi) or np.any(conditions(z) < 0):
+                cache[key] = 1.0 + float(np.clip(-conditions(np.clip(z, lo, hi)).min(), 0, 1e6)
+                                         + np.abs(z - np.clip(z, lo, hi)).sum())
+            else:
+                beta = ldi_decay_rate(model, d, loop, _with_mode(gains, model, mode.name,
+                                                                   ModeGains(*uniform_gains(mode.n_drives, z))))
+                cache[key] = 1.0 if beta is None else -beta
+        return cache[key]
+
+    y0 = np.log(z0 + np.array([0.0, floor, floor]))
+    simplex = np.vstack([y0] + [y0 + 0.3 * np.eye(3)[k] for k in range(3)])
+    res = minimize(cost, y0, method="Nelder-Mead",
+                   options={"maxfev": options.max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
+    best = min([y0, res.x], key=cost)
+    z = gains_of(best)
+    after = ModeGains(*uniform_gains(mode.n_drives, z))
+    new = _with_mode(gains, model, mode.name, after)
+    decay0 = -cost(y0) if cost(y0) < 0 else None
+    decay1 = -cost(best) if cost(best) < 0 else None
+    return new, ModeRetune(mode.name, g0, after, decay0, decay1, tuple(float(c) for c in conditions(z)), len(cache))
+
+
+def tune_switched(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,
+                  alphas: dict[str, float], options: SwitchedTuningOptions = SwitchedTuningOptions()
+                  ) -> tuple[Gains, dict[str, ModeRetune]]:
+    """Retune the chosen modes in turn (mirrors follow their source); other modes keep their gains."""
+    modes = options.modes if options.modes is not None else double_support_modes(model)
+    results = {}
+    for m in modes:
+        if model.mode(m).mirror_of is not None:
+            raise ValueError(f"{m} is the mirror of {model.mode(m).mirror_of}: retune the source")
+        gains, results[m] = retune_mode(model, derivations[m], loops[m], gains, alphas[m], options)
+    return gains, results
+
+
+def synthesize_switched(model: Model, gains: Gains, options: SwitchedTuningOptions = SwitchedTuningOptions()
+                        ) -> tuple[Gains, dict[str, ModeRetune]]:
+    """The full synthesis of ``hybridwalk tune --switched`` (as :func:`hybridwalk.synthesis.tuning.synthesize`
+    for the per-mode one): derivations, the certified alpha on the torus of each mode to retune,
+    then :func:`tune_switched` from ``gains``."""
+    from hybridwalk.bounds.alpha import alpha_bound
+    from hybridwalk.per_mode.regulation import derive_closed_loops
+
+    derivations, loops = derive_closed_loops(model)
+    modes = options.modes if options.modes is not None else double_support_modes(model)
+    alphas = {m: alpha_bound(derivations[m], "torus", max_seconds=1e9).upper for m in modes}
+    return tune_switched(model, derivations, loops, gains, alphas, dataclasses.replace(options, modes=tuple(modes)))

@@ -1,0 +1,158 @@
+"""Gain synthesis for the per-mode controllers (``hybridwalk tune``).
+
+For each mode that is not a mirror, uniform diagonal gains (K1, K2, K3) are chosen to maximise
+the slowest closed-loop decay rate at the mode's nominal postures,
+
+    maximise   sigma(K) = min over postures q_d of  -max Re lambda(A(q_d, K))
+
+where A is the linearisation of the closed loop at (q_d, theta_d, 0, 0) (:mod:`regulation`),
+subject to the conditions of Theorems 1/2 with margins and to a voltage budget:
+
+    lambda_min(T(K1))   >= (1 + alpha_margin) * alpha        (a), alpha the certified bound
+    lambda_min(sym R)   >= min_dissipation                   (b)
+    max |u_hold| + K1 e_design + (K2 + K3) w_design <= voltage_limit
+
+u_hold = -V^-1 (S^T)^+ tau_g(q_d) is the voltage that holds a posture at equilibrium (it does
+not depend on the gains); e_design and w_design are the motor-angle error and rate the budget
+must leave room for. The search is scipy's differential evolution with a fixed seed, so the
+result is deterministic; its output is the shipped gain file, never gains typed in by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import NonlinearConstraint, differential_evolution
+
+from hybridwalk.model.gains import Gains, ModeGains
+from hybridwalk.model.chain import Model
+from hybridwalk.per_mode.regulation import ClosedLoop, equilibrium
+from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
+from hybridwalk.model.postures import nominal_postures
+
+__all__ = ["TuningOptions", "ModeTuning", "uniform_gains", "holding_voltage", "gain_conditions",
+           "tune_mode", "tune"]
+
+
+@dataclass(frozen=True)
+class TuningOptions:
+    """Design options of the synthesis (defaults are written into the gain file)."""
+
+    alpha_margin: float = 0.10
+    min_dissipation: float = 0.05
+    voltage_limit: float = 24.0
+    design_error: float = 0.1
+    design_rate: float = 1.0
+    K1_range: tuple[float, float] = (1.0, 400.0)
+    K2_range: tuple[float, float] = (0.0, 10.0)
+    K3_range: tuple[float, float] = (0.0, 10.0)
+    seed: int = 0
+    maxiter: int = 60
+
+
+@dataclass(frozen=True)
+class ModeTuning:
+    """The synthesis result of one mode."""
+
+    mode: str
+    gains: ModeGains
+    decay_rate: float
+    lambda_min_T: float
+    lambda_min_sym_R: float
+    alpha: float
+    holding_voltage: float
+    voltage_budget_used: float
+
+
+def uniform_gains(n: int, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K1, K2, K3) with every drive at the values z = (k1, k2, k3)."""
+    return np.full(n, z[0]), np.full(n, z[1]), np.full(n, z[2])
+
+
+def holding_voltage(loop: ClosedLoop, postures: list[np.ndarray]) -> float:
+    """max |u_hold| over the postures: the voltage that holds them at equilibrium (gain-free)."""
+    n = loop.mode.n_drives
+    zero = np.zeros(n)
+    return max(float(np.abs(np.asarray(loop.voltage(equilibrium(loop, q), q, np.ones(n), zero, zero))).max())
+               for q in postures)
+
+
+def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = TuningOptions()):
+    """z = (k1, k2, k3) -> the margins of (a), (b) and the voltage budget (module docstring); all
+    must be >= 0. Shared by every synthesis, so each searches within the same conditions."""
+    def conditions(z: np.ndarray) -> np.ndarray:
+        K1, K2, K3 = uniform_gains(mode.n_drives, z)
+        lam_T = np.linalg.eigvalsh(stiffness_matrix(mode, K1)).min()
+        R = dissipation_matrix(mode, K2, K3)
+        lam_R = np.linalg.eigvalsh((R + R.T) / 2).min()
+        budget = hold + z[0] * options.design_error + (z[1] + z[2]) * options.design_rate
+        return np.array([lam_T - (1 + options.alpha_margin) * alpha, lam_R - options.min_dissipation,
+                         options.voltage_limit - budget])
+    return conditions
+
+
+def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
+              options: TuningOptions = TuningOptions()) -> ModeTuning:
+    """Synthesise uniform gains for one mode (see the module docstring)."""
+    mode = loop.mode
+    n = mode.n_drives
+    equilibria = [(q, equilibrium(loop, q)) for q in postures]
+    hold = holding_voltage(loop, postures)
+
+    def decay(z: np.ndarray) -> float:
+        K = uniform_gains(n, z)
+        return min(-float(np.linalg.eigvals(np.asarray(loop.jacobian(x, q, *K))).real.max()) for q, x in equilibria)
+
+    conditions = gain_conditions(mode, alpha, hold, options)
+
+    bounds = [options.K1_range, options.K2_range, options.K3_range]
+    result = differential_evolution(
+        lambda z: -decay(z), bounds, constraints=[NonlinearConstraint(conditions, 0.0, np.inf)],
+        seed=options.seed, maxiter=options.maxiter, popsize=12, tol=1e-8, polish=False, updating="deferred",
+    )
+    z = result.x
+    c = conditions(z)
+    if np.any(c < 0):
+        raise ArithmeticError(f"{mode.name}: no gains satisfy the conditions within the ranges "
+                              f"(worst constraint {c.min():.4g}); widen the ranges or lower the margins")
+    K1, K2, K3 = uniform_gains(n, z)
+    R = dissipation_matrix(mode, K2, K3)
+    return ModeTuning(
+        mode=mode.name, gains=ModeGains(K1, K2, K3), decay_rate=decay(z),
+        lambda_min_T=float(np.linalg.eigvalsh(stiffness_matrix(mode, K1)).min()),
+        lambda_min_sym_R=float(np.linalg.eigvalsh((R + R.T) / 2).min()), alpha=alpha, holding_voltage=hold,
+        voltage_budget_used=float(options.voltage_limit - c[2]),
+    )
+
+
+def tune(model: Model, loops: dict[str, ClosedLoop], alphas: dict[str, float],
+         options: TuningOptions = TuningOptions()) -> tuple[Gains, dict[str, ModeTuning]]:
+    """Gains for every mode; a mirror mode takes its source's gains (same chain, DESIGN §2)."""
+    results: dict[str, ModeTuning] = {}
+    for m in model.modes:
+        if m.mirror_of is None:
+            results[m.name] = tune_mode(loops[m.name], alphas[m.name], nominal_postures(model, m.name), options)
+    modes = {m.name: results[m.mirror_of or m.name].gains for m in model.modes}
+    mirrors = {m.name: m.mirror_of for m in model.modes if m.mirror_of}
+    return Gains(model.name, modes, mirrors, "hybridwalk tune"), results
+
+
+def options_dict(options: TuningOptions) -> dict:
+    """Options as plain data (for the gain file header and certificate.json)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(options).items()}
+
+
+def synthesize(model: Model, options: TuningOptions = TuningOptions()):
+    """The full synthesis of ``hybridwalk tune``: certified alpha on the torus per mode, then
+    :func:`tune`. Returns (gains, per-mode results, alphas)."""
+    from hybridwalk.bounds.alpha import alpha_bound
+    from hybridwalk.per_mode.regulation import derive_closed_loops
+
+    derivations, loops = derive_closed_loops(model)
+    alphas = {}
+    for m in model.modes:
+        if m.mirror_of is None:
+            alphas[m.name] = alpha_bound(derivations[m.name], "torus", max_seconds=1e9)
+    gains, results = tune(model, loops, {k: a.upper for k, a in alphas.items()}, options)
+    return gains, results, alphas

@@ -1,0 +1,14 @@
+"""The walk: the generated functions at run time (CasADi only, never sympy) and what runs on them.
+
+* :mod:`hybridwalk.walk.artifacts`: ``derivations/<model>/`` opened and checked against the model;
+* :mod:`hybridwalk.walk.kinematics`, :mod:`hybridwalk.walk.trajectory`: world kinematics, the
+  reference gait (ZMP preview, inverse kinematics);
+* :mod:`hybridwalk.walk.fsm`: the foot-force finite state machine;
+* :mod:`hybridwalk.walk.controller`: the controller runtime (Python and C);
+* :mod:`hybridwalk.walk.plant`, :mod:`hybridwalk.walk.sim`: the simulated robot and the switched
+  closed loop; :mod:`hybridwalk.walk.gait`: the walk's phase timing, what the switched
+  certificates are read against; :mod:`hybridwalk.walk.outputs`: files and figures of a walk.
+
+This stage depends on the model and on the generated files only; the analyses may read its
+results, never the other way round.
+"""

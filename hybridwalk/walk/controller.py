@@ -1,0 +1,216 @@
+"""The controller runtime: what the robot runs at every control sample (paper Fig. 3).
+
+One step takes a measurement in *physical* coordinates (link angles q, motor angles theta, their
+rates, the normal foot forces F_L, F_R, the time t) and the reference q_d(t), and
+
+1. runs the foot-force FSM (:func:`hybridwalk.walk.fsm.fsm_step`: hysteresis, minimum dwell);
+2. maps everything into the active mode's coordinates, q_mode = E^+ q_phys, theta_mode = E_m^+
+   theta_phys (for DS the average of the two legs; DESIGN §2);
+3. evaluates that mode's generated ``control`` function, the PDD law with desired gravity
+   compensation (q* = q_d, re-evaluated at every sample as the reference moves; paper §III.C):
+       SS (7), (8):  u = K1 (q_d - theta) - K2 theta' - K3 q' - V^-1 (V K1 P^-1 + I) tau_g(q_d)
+       DS (11), (12): u = K1 (S q_d - theta) - K2 theta' - K3 S q' - V^-1 (V K1 P^-1 + I) (S^T)^+ tau_g0(q_d)
+   with the gains of that mode, so on a switch the model, the gains and the gravity vector change;
+4. saturates the voltages at +-u_max and returns them in physical motor order, u_phys = E_m u_mode.
+
+In DS, law (11) gives both drives of a joint the same reference S q_d,ds: the average of the two
+legs (``ds_reference="average"``, the paper). With the feet a step apart the legs differ, and the
+motors are then pulled toward the average while the ground holds the legs apart; at the next
+switch into SS the swing leg's springs release that difference. ``ds_reference="per_leg"``
+(beyond the paper) adds K1 (E_m^+ - S E^+) q_d,phys so that each drive tracks its own leg. The
+added term moves both drives of a joint in opposite directions, so it does not act on the DS
+model's joint (S^T P times it is zero): the DS equilibrium q_d and Theorem 2 are unchanged.
+
+Only generated functions are called (``derivations/<model>/``, CasADi, no sympy). Steps 2-4 are one
+CasADi function per mode, bound to fixed arrays (:class:`~hybridwalk.walk.artifacts.FunctionBuffer`), so
+a Python step costs a few microseconds. The simulator calls this same object.
+
+The C version (``hybridwalk/c/hw_controller.c``) does the same four steps on the generated C code;
+:func:`build_c_check` compiles it with a small driver that reads a configuration and measurements
+and prints the voltages, which the tests compare with this runtime.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
+from hybridwalk.errors import ArtifactError, OptionError
+from hybridwalk.model.gains import Gains
+from hybridwalk.model.modes import MODES, check_walking_model
+from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
+
+__all__ = ["Measurement", "Command", "ControllerRuntime", "build_c_check", "c_config_text", "c_sources"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One sample of the robot's sensors, physical coordinates (order of ``model.physical_joints``)."""
+
+    t: float
+    q: np.ndarray
+    theta: np.ndarray
+    dq: np.ndarray
+    dtheta: np.ndarray
+    F_L: float
+    F_R: float
+
+
+@dataclass(frozen=True)
+class Command:
+    """The runtime's answer: saturated motor voltages (V, physical motor order) and the mode."""
+
+    u: np.ndarray
+    mode: str
+    switched: bool
+    saturated: int   # number of channels at +-u_max
+
+
+class ControllerRuntime:
+    """The switched PDD + gravity compensation controller of one robot (see the module doc).
+
+    Fast interface (used by the simulator): write q_d, q, theta, dq, dtheta (physical) into
+    ``self.inputs[0..4]`` in place, call :meth:`update`, read ``self.u`` (saturated) and
+    ``self.u_raw``. :meth:`step` wraps the same call with dataclasses.
+    """
+
+    def __init__(self, artifacts: Artifacts, gains: Gains, fsm: FsmOptions, *, u_max: float = 100.0,
+                 initial_mode: str = "ds", t0: float = 0.0, ds_reference: str = "average",
+                 state_buffer: np.ndarray | None = None):
+        """``state_buffer``: optionally a contiguous float64 array [q; theta; dq; dtheta] (4 n)
+        that the runtime reads in place (``inputs[1..4]`` become views of it)."""
+        model = artifacts.model
+        check_walking_model(model)
+        if gains.model != model.name:
+            raise OptionError(f"gains are for model {gains.model!r}, not {model.name!r}")
+        if not (math.isfinite(u_max) and u_max > 0):
+            raise OptionError(f"u_max must be a finite number > 0 (V), got {u_max!r}")
+        if ds_reference not in ("average", "per_leg"):
+            raise OptionError(f"ds_reference must be 'average' or 'per_leg', got {ds_reference!r}")
+        self.ds_reference = ds_reference
+        if initial_mode not in MODES:
+            raise OptionError(f"initial_mode must be one of {', '.join(MODES)}, got {initial_mode!r}")
+        self.model, self.gains, self.fsm, self.u_max = model, gains, fsm, float(u_max)
+        self.state = FsmState(initial_mode, t0)
+        n = len(model.physical_joints)
+        if state_buffer is None:
+            state_buffer = np.zeros(4 * n)
+        if state_buffer.shape != (4 * n,) or state_buffer.dtype != np.float64 or not state_buffer.flags.c_contiguous:
+            raise OptionError(f"state_buffer must be a contiguous float64 array of {4 * n}")
+        # q_d, q, theta, dq, dtheta (physical)
+        self.inputs = [np.zeros(n)] + [state_buffer[i * n:(i + 1) * n] for i in range(4)]
+        self._laws = {}
+        for mode in MODES:
+            self._laws[mode] = FunctionBuffer(self._physical_law(artifacts, mode), self.inputs)
+        self.u = self._laws[initial_mode].res[0]
+        self.u_raw = self._laws[initial_mode].res[1]
+
+    def reference_correction(self, mode: str) -> np.ndarray:
+        """R (n_m x 6) with u += K1 (R q_d,phys): zero except in DS with ``ds_reference="per_leg"``,
+        where R = E_m^+ - S E^+ gives each drive its own leg's reference instead of S q_d,ds."""
+        E, Em = self.model.embedding(mode), self.model.motor_embedding(mode)
+        if mode != "ds" or self.ds_reference == "average":
+            return np.zeros((Em.shape[1], E.shape[0]))
+        return np.linalg.pinv(Em) - self.model.mode(mode).S @ np.linalg.pinv(E)
+
+    def _physical_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
+        """u_phys = E_m sat(control_mode(E^+ q_d, E^+ q, E_m^+ theta, E^+ dq, E_m^+ dtheta, K1, K2, K3)
+        + K1 R q_d) with R of :meth:`reference_correction`."""
+        E, Em = self.model.embedding(mode), self.model.motor_embedding(mode)
+        Ep, Emp = ca.DM(np.linalg.pinv(E)), ca.DM(np.linalg.pinv(Em))
+        g = self.gains.mode(mode)
+        n = E.shape[0]
+        q_d, q, th, dq, dth = (ca.SX.sym(s, n) for s in ("q_d", "q", "theta", "dq", "dtheta"))
+        law = artifacts.function(mode, "control")
+        u = law(ca.mtimes(Ep, q_d), ca.mtimes(Ep, q), ca.mtimes(Emp, th), ca.mtimes(Ep, dq), ca.mtimes(Emp, dth),
+                ca.DM(g.K1), ca.DM(g.K2), ca.DM(g.K3))
+        R = self.reference_correction(mode)
+        if np.any(R):
+            u = u + ca.DM(g.K1) * ca.mtimes(ca.DM(R), q_d)
+        u_sat = ca.fmin(ca.fmax(u, -self.u_max), self.u_max)
+        Emd = ca.DM(Em)
+        return ca.Function(f"{mode}_runtime", [q_d, q, th, dq, dth], [ca.mtimes(Emd, u_sat), ca.mtimes(Emd, u)],
+                           ["q_d", "q", "theta", "dq", "dtheta"], ["u", "u_raw"])
+
+    @property
+    def mode(self) -> str:
+        return self.state.mode
+
+    def reset(self, mode: str = "ds", t0: float = 0.0) -> None:
+        self.state = FsmState(mode, t0)
+
+    def update(self, t: float, F_L: float, F_R: float) -> bool:
+        """One control step on the bound input arrays; returns True if the FSM switched."""
+        before = self.state.mode
+        self.state = fsm_step(self.state, F_L, F_R, t, self.fsm)
+        law = self._laws[self.state.mode]
+        law()
+        self.u, self.u_raw = law.res[0], law.res[1]
+        return self.state.mode != before
+
+    def step(self, m: Measurement, q_d: np.ndarray) -> Command:
+        """One control step from a :class:`Measurement` and the physical reference q_d(t)."""
+        n = len(self.inputs[0])
+        for buf, (name, v) in zip(self.inputs, (("q_d", q_d), ("q", m.q), ("theta", m.theta), ("dq", m.dq),
+                                                ("dtheta", m.dtheta))):
+            v = np.asarray(v, dtype=float)
+            if v.shape != (n,) or not np.all(np.isfinite(v)):
+                raise OptionError(f"measurement {name} must be {n} finite numbers, got shape {v.shape}")
+            buf[:] = v
+        if not (math.isfinite(m.F_L) and math.isfinite(m.F_R) and math.isfinite(m.t)):
+            raise OptionError("measurement t, F_L, F_R must be finite")
+        switched = self.update(m.t, m.F_L, m.F_R)
+        return Command(self.u.copy(), self.state.mode, switched, int(np.sum(self.u_raw != self.u)))
+
+
+# ------------------------------------------------------------------------------ the C version
+
+
+def c_sources() -> Path:
+    """The folder holding ``hw_controller.c``, ``hw_controller.h`` and the driver ``hw_check.c``."""
+    return Path(str(resources.files("hybridwalk.walk").joinpath("c")))
+
+
+def c_config_text(runtime: ControllerRuntime) -> str:
+    """The runtime's configuration in the order ``hw_check`` reads it (see ``hw_controller.h``):
+    F_high F_low dwell filter_tau u_max, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6), E_m^+ (n_m x 6),
+    E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`), K1, K2, K3 (n_m
+    each); all row-major, ``repr`` floats (exact round trip)."""
+    f = runtime.fsm
+    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau, runtime.u_max))]
+    for mode in MODES:
+        E, Em = runtime.model.embedding(mode), runtime.model.motor_embedding(mode)
+        g = runtime.gains.mode(mode)
+        rows.append(f"{E.shape[1]} {Em.shape[1]}")
+        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode), g.K1, g.K2, g.K3):
+            rows.append(" ".join(repr(float(v)) for v in np.ravel(mat)))
+    return "\n".join(rows) + "\n"
+
+
+def build_c_check(artifacts: Artifacts, out_dir: str | Path, *, cc: str = "gcc", flags: tuple[str, ...] = ("-O2",)) -> Path:
+    """Compile the C controller step with the generated C of the model and the ``hw_check``
+    driver into ``out_dir/hw_check``; returns the executable's path."""
+    compiler = shutil.which(cc)
+    if compiler is None:
+        raise ArtifactError(f"C compiler {cc!r} not found")
+    src = c_sources()
+    gen = artifacts.directory / f"hybridwalk_{artifacts.model.name}.c"
+    if not gen.is_file():
+        raise ArtifactError(f"{gen}: missing; run `hybridwalk derive`")
+    out = Path(out_dir) / "hw_check"
+    cmd = [compiler, *flags, "-std=c99", f"-I{artifacts.directory}", f"-I{src}",
+           f'-DHW_MODEL_HEADER="hybridwalk_{artifacts.model.name}.h"',
+           str(src / "hw_controller.c"), str(src / "hw_check.c"), str(gen), "-lm", "-o", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        errors = [line for line in done.stderr.splitlines() if "error" in line] or done.stderr.splitlines()[-1:]
+        raise ArtifactError(f"compiling the C controller failed: {errors[0] if errors else done.returncode}")
+    return out

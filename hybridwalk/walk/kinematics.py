@@ -1,0 +1,118 @@
+"""Whole-robot kinematics in the world frame, from the generated single-support chains.
+
+The world frame has x forward, z up and the ground at z = 0. A foot is a flat plate: its sole is
+``sole_height`` below the ankle axis, its toe ``toe`` ahead of and its heel ``heel`` behind the
+ankle (COMAN URDF, PARAMETERS §4: 0.09, 0.13, 0.07 m). Given the physical joint angles and the
+world position of one ankle whose foot is flat on the ground (the *base* foot), the SS chain
+standing on that foot (RSS for the right foot, LSS for the left) gives every other point with
+its generated ``joint_positions`` and ``com_position`` functions:
+
+* the other ankle, the hip and the other foot's pitch phi_6 - pi (0 when flat);
+* the whole robot's centre of mass: the chain's COM (everything but the base foot) and the base
+  foot's own COM, m G = m_chain G_chain + m_foot G_foot.
+
+The base foot's inertial data are those of the chain's last link (the swing foot of the same
+chain): a foot is the same body whichever leg it belongs to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hybridwalk.walk.artifacts import Artifacts
+from hybridwalk.errors import ModelError, OptionError
+from hybridwalk.model.modes import check_walking_model, leg_indices
+
+__all__ = ["FootGeometry", "WorldKinematics", "SS_MODE", "OTHER"]
+
+SS_MODE = {"left": "lss", "right": "rss"}
+OTHER = {"left": "right", "right": "left"}
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """A flat foot (m): sole below the ankle, toe ahead of it, heel behind it."""
+
+    sole_height: float = 0.09
+    toe: float = 0.13
+    heel: float = 0.07
+
+    def __post_init__(self):
+        for name in ("sole_height", "toe", "heel"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise OptionError(f"FootGeometry.{name} must be a finite number >= 0, got {v!r}")
+
+    def sole_points(self, ankle: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+        """World (x, z) of the heel and toe, shape (..., 2, 2), for ankle (..., 2) and the foot's
+        pitch (...) (positive: toe down, the IIT ankle sign)."""
+        ankle = np.asarray(ankle, dtype=float)
+        c, s = np.cos(pitch), np.sin(pitch)
+        out = []
+        for ahead in (-self.heel, self.toe):  # rotate (ahead, -sole_height) by the pitch
+            out.append(np.stack([ankle[..., 0] + c * ahead - s * self.sole_height,
+                                 ankle[..., 1] - s * ahead - c * self.sole_height], axis=-1))
+        return np.stack(out, axis=-2)
+
+
+class WorldKinematics:
+    """World positions of the walking robot from its physical joint angles (see module doc).
+
+    :meth:`relative` is a CasADi function per base side, q_phys (6) -> [other ankle (2), hip (2),
+    other foot pitch (1), robot COM (2)], all relative to the base ankle.
+    """
+
+    def __init__(self, artifacts: Artifacts, foot: FootGeometry = FootGeometry()):
+        model = artifacts.model
+        check_walking_model(model)
+        self.model, self.foot = model, foot
+        self.legs = leg_indices(model)
+        rss = model.mode("rss")
+        if rss.n_joints != 6 or rss.links[2].length != 0.0:
+            raise ModelError(f"model {model.name!r}: walking needs a 6-link SS chain with coincident hip axes")
+        self.shank, self.thigh = rss.links[0].length, rss.links[1].length
+        self.m_chain = float(sum(link.mass for link in rss.links))
+        foot_link = rss.links[-1]
+        self.m_foot = foot_link.mass
+        self.m_total = self.m_chain + self.m_foot
+        # the base foot's COM relative to its ankle when flat (the hanging foot link at phi = pi)
+        self.foot_com = np.array([-foot_link.com_across, -foot_link.com_along])
+        self.functions = {side: self._relative(artifacts, side) for side in SS_MODE}
+        self._maps: dict[tuple[str, int], ca.Function] = {}
+
+    def _relative(self, artifacts: Artifacts, side: str) -> ca.Function:
+        mode = SS_MODE[side]
+        E = self.model.embedding(mode)
+        q_phys = ca.SX.sym("q_phys", E.shape[0])
+        q = ca.mtimes(ca.DM(E.T), q_phys)  # E is a signed permutation: E^+ = E^T
+        joints = artifacts.function(mode, "joint_positions")(q)
+        com = artifacts.function(mode, "com_position")(q)
+        axis = self.model.mode(mode).links[-1].axis
+        pitch = axis + ca.sum1(q) - np.pi
+        robot_com = (self.m_chain * com + self.m_foot * ca.DM(self.foot_com)) / self.m_total
+        out = ca.vertcat(joints[:, 5], joints[:, 2], pitch, robot_com)
+        return ca.Function(f"{side}_world", [q_phys], [out], ["q_phys"], ["ankle_hip_pitch_com"])
+
+    def evaluate(self, q_phys: np.ndarray, base_side: str, base_ankle: np.ndarray) -> dict[str, np.ndarray]:
+        """Vectorised world kinematics: q_phys (K, 6), base ankle (K, 2) or (2,).
+
+        Returns ``ankle_left``, ``ankle_right``, ``hip``, ``com`` (K, 2), ``pitch_left``,
+        ``pitch_right`` (K,) and ``soles_left``, ``soles_right`` (K, 2, 2) (heel, toe).
+        """
+        q_phys = np.atleast_2d(np.asarray(q_phys, dtype=float))
+        K = q_phys.shape[0]
+        key = (base_side, K)
+        if key not in self._maps:
+            self._maps[key] = self.functions[base_side].map(K)
+        rel = np.asarray(self._maps[key](q_phys.T)).T  # (K, 7)
+        base = np.broadcast_to(np.asarray(base_ankle, dtype=float), (K, 2))
+        other = OTHER[base_side]
+        out = {f"ankle_{base_side}": base.copy(), f"ankle_{other}": base + rel[:, 0:2],
+               "hip": base + rel[:, 2:4], f"pitch_{base_side}": np.zeros(K), f"pitch_{other}": rel[:, 4],
+               "com": base + rel[:, 5:7]}
+        for s in SS_MODE:
+            out[f"soles_{s}"] = self.foot.sole_points(out[f"ankle_{s}"], out[f"pitch_{s}"])
+        return out
