@@ -34,7 +34,7 @@ from hybridwalk.derivation.codegen import generate  # noqa: E402
 from hybridwalk.model import load_model  # noqa: E402
 from hybridwalk.model.urdf import mode_urdf  # noqa: E402
 
-TARGET_RATIO = 0.1  # issue 2: generated tau_g and dtau_g_dq at or below 0.1x Pinocchio C++
+TARGET_RATIO = 0.1  # target: generated tau_g and dtau_g_dq at or below 0.1x Pinocchio C++
 AGREE = 1e-9        # the two harnesses must agree to this (absolute, N m and kg m^2)
 FUNCTIONS = ("tau_g", "dtau_g_dq", "mass_matrix")
 PINOCCHIO = {"tau_g": "computeGeneralizedGravity", "dtau_g_dq": "computeGeneralizedGravityDerivatives",

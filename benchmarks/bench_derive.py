@@ -31,8 +31,8 @@ sys.path.insert(0, str(ROOT))
 
 from hybridwalk.model import Mode, Model, load_model, planar_chain  # noqa: E402
 
-COMAN_TARGET_S = 3.0   # issue 2: the whole COMAN derive under 3 s
-SPEEDUP_TARGET = 10.0  # issue 2: the 12-link chain at least 10x faster than KanesMethod
+COMAN_TARGET_S = 3.0   # target: the whole COMAN derive under 3 s
+SPEEDUP_TARGET = 10.0  # target: the 12-link chain at least 10x faster than KanesMethod
 AGREE = 1e-9           # relative agreement of the two derivations at the check point
 
 

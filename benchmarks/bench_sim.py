@@ -1,4 +1,4 @@
-"""Benchmark of the switched closed loop (issue 5): real-time factor of a walk and the time of
+"""Benchmark of the switched closed loop: real-time factor of a walk and the time of
 one control step in C, each beside a baseline measured in the same run.
 
     python benchmarks/bench_sim.py [--duration 10] [--write-gains FILE]

@@ -80,7 +80,7 @@ def sympy_hessians(d):
     return lambda Q: np.moveaxis(np.asarray(f(np.asarray(Q, dtype=float).T), dtype=float), -1, 0)
 
 
-# ------------------------------------------------------------------ closed loop (issue 5)
+# ------------------------------------------------------------------ closed loop
 
 
 def stability_gains(model, lam_ss=150.0, lam_ds=400.0, K2=0.5, k3_fraction=0.5):
