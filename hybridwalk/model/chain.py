@@ -23,15 +23,27 @@ double support):
   ``link_physical`` / ``drive_physical`` maps (DESIGN §2). It is never derived a second time.
 
 Loading validates every field once (``load_model``); the returned :class:`Model` is frozen.
-Nothing in a file is ever evaluated as code.
+Nothing in a file is ever evaluated as code. What a file may hold:
+
+* every name (model, mode, link, joint, drive, physical joint or motor) matches NAME_PATTERN
+  ``[A-Za-z_][A-Za-z0-9_]{0,63}`` (:mod:`hybridwalk.model.names`); link, joint and drive names
+  are unique within a mode;
+* every number is finite and inside its documented physical range RANGES (below; e.g. a mass in
+  [1e-6, 1e4] kg, a length in [0, 100] m, an angle within 2 pi rad), so that no later product of
+  the model's numbers (bounds, gains) overflows;
+* at most MAX_LINKS_PER_MODE = 24 links per mode (``load_model(..., max_links=N)`` raises it),
+  twice as many drives and physical joints, MAX_MODES = 16 modes, descriptions of at most
+  MAX_DESCRIPTION_CHARS = 2000 characters;
+* the file itself: at most 1 MiB, UTF-8 TOML, nested at most 10 levels
+  (:mod:`hybridwalk.model.loading`).
+
+The numbers are named constants in :mod:`hybridwalk.model.limits`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -40,11 +52,15 @@ from typing import Any
 import numpy as np
 
 from hybridwalk.errors import ModelError
+from hybridwalk.model.limits import MAX_DESCRIPTION_CHARS, MAX_LINKS_PER_MODE, MAX_MODES, RANGES
+from hybridwalk.model.loading import Fields, parse_toml, read_toml
+from hybridwalk.model.names import shown
 
 __all__ = ["Link", "Drive", "Mode", "Model", "load_model", "model_from_dict", "builtin_models", "planar_chain"]
 
 FORMAT = "hybridwalk-model"
 FORMAT_VERSION = 1
+
 
 
 @dataclass(frozen=True)
@@ -157,7 +173,7 @@ class Model:
         for m in self.modes:
             if m.name == name:
                 return m
-        raise ModelError(f"model {self.name!r} has no mode {name!r} (modes: {', '.join(self.mode_names)})")
+        raise ModelError(f"model {self.name!r} has no mode {shown(name)} (modes: {', '.join(self.mode_names)})")
 
     def embedding(self, mode: str) -> np.ndarray:
         """E (n_physical x n_joints) with q_phys = E q_mode (DESIGN §2)."""
@@ -205,7 +221,7 @@ def planar_chain(n_links: int, *, name: str | None = None) -> Model:
     data = {"format": FORMAT, "format_version": FORMAT_VERSION, "name": name or f"chain{n_links}",
             "description": f"Generated {n_links}-link planar chain.", "gravity": 9.81,
             "modes": {"ss": {"links": links, "drives": drives}}}
-    return model_from_dict(data, label=f"planar_chain({n_links})")
+    return model_from_dict(data, label=f"planar_chain({n_links})", max_links=max(n_links, MAX_LINKS_PER_MODE))
 
 
 # ----------------------------------------------------------------------------------- loading
@@ -217,89 +233,29 @@ def builtin_models() -> tuple[str, ...]:
     return tuple(sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml")))
 
 
-def load_model(name_or_path: str | Path = "coman") -> Model:
+def load_model(name_or_path: str | Path = "coman", *, max_links: int = MAX_LINKS_PER_MODE) -> Model:
     """Load and validate a model: a built-in name (``coman``, ``pendulum1``, ...) or a TOML path.
+
+    The file is read within the limits of :mod:`hybridwalk.model.loading` (size, nesting);
+    ``max_links`` raises or lowers the per-mode link limit (see the module docstring).
 
     >>> m = load_model("pendulum1")
     >>> m.mode_names, m.mode("ss").links[0].mass
     (('ss',), 1.0)
     """
-    text, label = _read(name_or_path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelError(f"{label}: not valid TOML ({exc})") from None
-    return model_from_dict(data, label=label)
-
-
-def _read(name_or_path: str | Path) -> tuple[str, str]:
     s = str(name_or_path)
     if s in builtin_models():
         res = resources.files("hybridwalk").joinpath("data", "models").joinpath(f"{s}.toml")
-        return res.read_text(encoding="utf-8"), f"{s}.toml"
-    path = Path(s)
-    if not path.is_file():
-        raise ModelError(
-            f"{s}: no such model file, and not a built-in model ({', '.join(builtin_models())})"
-        )
-    try:
-        return path.read_text(encoding="utf-8"), path.name
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{s}: cannot read ({exc})") from None
-
-
-class _Fields:
-    """Reads one TOML table, naming every field in its errors and refusing unknown keys."""
-
-    def __init__(self, label: str, where: str, table: Any, allowed: set[str]):
-        self.label, self.where = label, where
-        if not isinstance(table, dict):
-            self.fail(where, f"must be a table, got {type(table).__name__}")
-        unknown = sorted(set(table) - allowed)
-        if unknown:
-            self.fail(f"{self.at(unknown[0])}", f"is not a known field (known: {', '.join(sorted(allowed))})")
-        self.table = table
-
-    def at(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def fail(self, where: str, why: str) -> None:
-        raise ModelError(f"{self.label}: {where} {why}")
-
-    def get(self, key: str, default: Any = ...) -> Any:
-        if key not in self.table:
-            if default is ...:
-                self.fail(self.at(key), "is missing")
-            return default
-        return self.table[key]
-
-    def string(self, key: str, default: Any = ...) -> str:
-        v = self.get(key, default)
-        if not isinstance(v, str) or not v:
-            self.fail(self.at(key), f"must be a non-empty string, got {v!r}")
-        return v
-
-    def number(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False) -> float:
-        v = self.get(key, default)
-        return self.check_number(self.at(key), v, positive=positive, nonneg=nonneg)
-
-    def check_number(self, where: str, v: Any, *, positive: bool = False, nonneg: bool = False) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(where, f"must be a number, got {v!r}")
-        v = float(v)
-        if not math.isfinite(v):
-            self.fail(where, f"must be finite, got {v!r}")
-        if positive and not v > 0:
-            self.fail(where, f"must be > 0, got {v!r}")
-        if nonneg and not v >= 0:
-            self.fail(where, f"must be >= 0, got {v!r}")
-        return v
-
-    def array(self, key: str, default: Any = ...) -> list:
-        v = self.get(key, default)
-        if not isinstance(v, list):
-            self.fail(self.at(key), f"must be an array, got {type(v).__name__}")
-        return v
+        label = f"{s}.toml"
+        data = parse_toml(res.read_bytes(), label, ModelError)
+    else:
+        path = Path(s)
+        if not path.is_file():
+            raise ModelError(f"{shown(s, 200)}: no such model file, and not a built-in model "
+                             f"({', '.join(builtin_models())})")
+        label = path.name
+        data = read_toml(path, ModelError, what="model file")
+    return model_from_dict(data, label=label, max_links=max_links)
 
 
 _TOP = {"format", "format_version", "name", "description", "gravity", "physical_joints", "modes"}
@@ -309,29 +265,40 @@ _DRIVE = {"name", "joint", "P", "J", "D", "V", "physical"}
 _MAP = {"joint", "sign"}
 
 
-def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
-    """Validate plain data (as parsed from TOML) into a :class:`Model`."""
-    top = _Fields(label, "", data, _TOP)
+def _fields(label: str, where: str, table: Any, allowed: set[str]) -> Fields:
+    return Fields(label, where, table, allowed, ModelError)
+
+
+def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: int = MAX_LINKS_PER_MODE) -> Model:
+    """Validate plain data (as parsed from TOML) into a :class:`Model` (names, ranges, limits as
+    in the module docstring; ``max_links`` is the per-mode link limit)."""
+    top = _fields(label, "", data, _TOP)
     if top.string("format") != FORMAT:
-        top.fail("format", f"must be {FORMAT!r}, got {data['format']!r}")
+        top.fail("format", f"must be {FORMAT!r}, got {shown(data['format'])}")
     version = top.get("format_version")
     if version != FORMAT_VERSION or isinstance(version, bool):
-        top.fail("format_version", f"must be {FORMAT_VERSION}, got {version!r}")
-    name = top.string("name")
-    description = top.get("description", "")
-    if not isinstance(description, str):
-        top.fail("description", "must be a string")
-    gravity = top.number("gravity", positive=True)
+        top.fail("format_version", f"must be {FORMAT_VERSION}, got {shown(version)}")
+    name = top.name("name")
+    description = top.text("description", "", max_chars=MAX_DESCRIPTION_CHARS)
+    gravity = top.number("gravity", positive=True, within=RANGES["gravity"])
     modes_table = top.get("modes")
     if not isinstance(modes_table, dict) or not modes_table:
         top.fail("modes", "must be a non-empty table of modes")
+    if len(modes_table) > MAX_MODES:
+        top.fail("modes", f"has {len(modes_table)} modes, more than the limit of {MAX_MODES} (MAX_MODES)")
+    for mode_name in modes_table:
+        top.check_name("modes: mode name", mode_name)
+    raise_it = f" (raise it with load_model(..., max_links=N); now {max_links})"
 
     physical = top.get("physical_joints", None)
     explicit = physical is not None
     if physical is not None:
-        physical = tuple(top.array("physical_joints"))
-        if not physical or not all(isinstance(p, str) and p for p in physical):
+        physical = tuple(top.array("physical_joints", at_most=2 * max_links,
+                                   limit=f", twice the per-mode link limit{raise_it}"))
+        if not physical:
             top.fail("physical_joints", "must be a non-empty array of names")
+        for i, p in enumerate(physical):
+            top.check_name(f"physical_joints[{i}]", p)
         if len(set(physical)) != len(physical):
             top.fail("physical_joints", "has a repeated name")
     elif len(modes_table) != 1:
@@ -339,12 +306,12 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
 
     raw_modes = {}
     for mode_name, table in modes_table.items():
-        raw_modes[mode_name] = _Fields(label, f"modes.{mode_name}", table, _MODE)
+        raw_modes[mode_name] = _fields(label, f"modes.{mode_name}", table, _MODE)
 
     chains = {}
     for mode_name, f in raw_modes.items():
         if "mirror_of" not in f.table:
-            chains[mode_name] = _chain(f, physical)
+            chains[mode_name] = _chain(f, physical, max_links, raise_it)
     if not chains:
         top.fail("modes", "needs at least one mode that is not a mirror")
     if physical is None:  # a single plain chain: its own joints are the physical ones
@@ -357,7 +324,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
             links, drives, link_phys, drive_phys = chains[mode_name]
             mirror_of = None
         else:
-            mirror_of = f.string("mirror_of")
+            mirror_of = f.name("mirror_of")
             if mirror_of not in chains:
                 f.fail(f.at("mirror_of"), f"must name a mode that is not itself a mirror, got {mirror_of!r}")
             links, drives, _, _ = chains[mirror_of]
@@ -369,9 +336,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
             if len(dp) != len(drives):
                 f.fail(f.at("drive_physical"), f"must have {len(drives)} entries (one per drive), got {len(dp)}")
             drive_phys = tuple(_map_one(f, f"{f.at('drive_physical')}[{k}]", v) for k, v in enumerate(dp))
-        desc = f.get("description", "")
-        if not isinstance(desc, str):
-            f.fail(f.at("description"), "must be a string")
+        desc = f.text("description", "", max_chars=MAX_DESCRIPTION_CHARS)
         mode = Mode(mode_name, links, drives, link_phys, drive_phys, mirror_of, desc)
         _check_maps(f, mode, physical, explicit)
         modes.append(mode)
@@ -381,26 +346,37 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>") -> Model:
     return Model(name, description, gravity, physical, tuple(modes), digest, label)
 
 
-def _chain(f: _Fields, physical: tuple[str, ...] | None):
-    raw_links = f.array("links")
+def _unique(f: Fields, key: str, kind: str, names: list[str]) -> None:
+    seen = set()
+    for n in names:
+        if n in seen:
+            f.fail(f.at(key), f"has the {kind} {n!r} twice ({kind}s are unique within a mode)")
+        seen.add(n)
+
+
+def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it: str):
+    raw_links = f.array("links", at_most=max_links, limit=f" per mode (MAX_LINKS_PER_MODE){raise_it}")
     if not raw_links:
         f.fail(f.at("links"), "must have at least one link")
     links, link_phys = [], []
     for i, raw in enumerate(raw_links):
-        lf = _Fields(f.label, f"{f.at('links')}[{i}]", raw, _LINK)
+        lf = _fields(f.label, f"{f.at('links')}[{i}]", raw, _LINK)
         lim = lf.array("limits")
         if len(lim) != 2:
             lf.fail(lf.at("limits"), f"must be [lower, upper], got {len(lim)} values")
-        lo = lf.check_number(lf.at("limits") + "[0]", lim[0])
-        hi = lf.check_number(lf.at("limits") + "[1]", lim[1])
+        lo = lf.check_number(lf.at("limits") + "[0]", lim[0], within=RANGES["limits"])
+        hi = lf.check_number(lf.at("limits") + "[1]", lim[1], within=RANGES["limits"])
         if not lo < hi:
             lf.fail(lf.at("limits"), f"must have lower < upper, got [{lo}, {hi}]")
         links.append(Link(
-            name=lf.string("name"), joint=lf.string("joint"),
-            length=lf.number("length", nonneg=True), mass=lf.number("mass", positive=True),
-            com_along=lf.number("com_along"), com_across=lf.number("com_across", 0.0),
-            inertia=lf.number("inertia", nonneg=True), axis=lf.number("axis", 0.0),
-            limits=(lo, hi), N=lf.number("N", positive=True),
+            name=lf.name("name"), joint=lf.name("joint"),
+            length=lf.number("length", nonneg=True, within=RANGES["length"]),
+            mass=lf.number("mass", positive=True, within=RANGES["mass"]),
+            com_along=lf.number("com_along", within=RANGES["com_along"]),
+            com_across=lf.number("com_across", 0.0, within=RANGES["com_across"]),
+            inertia=lf.number("inertia", nonneg=True, within=RANGES["inertia"]),
+            axis=lf.number("axis", 0.0, within=RANGES["axis"]),
+            limits=(lo, hi), N=lf.number("N", positive=True, within=RANGES["N"]),
         ))
         if physical is None:
             if "physical" in lf.table:
@@ -408,48 +384,50 @@ def _chain(f: _Fields, physical: tuple[str, ...] | None):
             link_phys.append(((links[-1].joint, 1),))
         else:
             link_phys.append(_map_list(lf, lf.at("physical"), lf.get("physical")))
+    _unique(f, "links", "link name", [link.name for link in links])
     joints = [link.joint for link in links]
-    if len(set(joints)) != len(joints):
-        f.fail(f.at("links"), "has a repeated joint name")
+    _unique(f, "links", "joint name", joints)
 
-    raw_drives = f.array("drives")
+    raw_drives = f.array("drives", at_most=2 * max_links,
+                         limit=f" per mode, twice the per-mode link limit{raise_it}")
     drives, drive_phys = [], []
     for k, raw in enumerate(raw_drives):
-        df = _Fields(f.label, f"{f.at('drives')}[{k}]", raw, _DRIVE)
-        joint = df.string("joint")
+        df = _fields(f.label, f"{f.at('drives')}[{k}]", raw, _DRIVE)
+        joint = df.name("joint")
         if joint not in joints:
             df.fail(df.at("joint"), f"must name a joint of this mode ({', '.join(joints)}), got {joint!r}")
         drives.append(Drive(
-            name=df.string("name"), joint=joints.index(joint),
-            P=df.number("P", positive=True), J=df.number("J", positive=True),
-            D=df.number("D", positive=True), V=df.number("V", positive=True),
+            name=df.name("name"), joint=joints.index(joint),
+            P=df.number("P", positive=True, within=RANGES["P"]), J=df.number("J", positive=True, within=RANGES["J"]),
+            D=df.number("D", positive=True, within=RANGES["D"]), V=df.number("V", positive=True, within=RANGES["V"]),
         ))
         if physical is None:
             drive_phys.append((joint, 1))
         else:
             drive_phys.append(_map_one(df, df.at("physical"), df.get("physical")))
+    _unique(f, "drives", "drive name", [d.name for d in drives])
     undriven = sorted(set(range(len(joints))) - {d.joint for d in drives})
     if undriven:
         f.fail(f.at("drives"), f"leave joint {joints[undriven[0]]!r} without a drive")
     return tuple(links), tuple(drives), tuple(link_phys), tuple(drive_phys)
 
 
-def _map_one(f: _Fields, where: str, raw: Any) -> tuple[str, int]:
-    mf = _Fields(f.label, where, raw, _MAP)
-    joint = mf.string("joint")
+def _map_one(f: Fields, where: str, raw: Any) -> tuple[str, int]:
+    mf = _fields(f.label, where, raw, _MAP)
+    joint = mf.name("joint")
     sign = mf.get("sign")
     if sign not in (1, -1) or isinstance(sign, bool):
-        mf.fail(mf.at("sign"), f"must be 1 or -1, got {sign!r}")
+        mf.fail(mf.at("sign"), f"must be 1 or -1, got {shown(sign)}")
     return joint, int(sign)
 
 
-def _map_list(f: _Fields, where: str, raw: Any) -> tuple[tuple[str, int], ...]:
+def _map_list(f: Fields, where: str, raw: Any) -> tuple[tuple[str, int], ...]:
     if not isinstance(raw, list) or not raw:
         f.fail(where, "must be a non-empty array of {joint, sign} tables")
     return tuple(_map_one(f, f"{where}[{j}]", r) for j, r in enumerate(raw))
 
 
-def _check_maps(f: _Fields, mode: Mode, physical: tuple[str, ...], explicit: bool) -> None:
+def _check_maps(f: Fields, mode: Mode, physical: tuple[str, ...], explicit: bool) -> None:
     """Each physical joint is mapped exactly once; with explicit physical joints, each physical
     motor is driven once and sits on its drive's joint."""
     where = f.where
