@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from hybridwalk.errors import ModelError
+from hybridwalk.errors import ModelError, OptionError
 from hybridwalk.model.limits import MAX_DESCRIPTION_CHARS, MAX_LINKS_PER_MODE, MAX_MODES, RANGES
 from hybridwalk.model.loading import Fields, parse_toml, read_toml
 from hybridwalk.model.names import shown
@@ -272,6 +272,8 @@ def _fields(label: str, where: str, table: Any, allowed: set[str]) -> Fields:
 def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: int = MAX_LINKS_PER_MODE) -> Model:
     """Validate plain data (as parsed from TOML) into a :class:`Model` (names, ranges, limits as
     in the module docstring; ``max_links`` is the per-mode link limit)."""
+    if isinstance(max_links, bool) or not isinstance(max_links, int) or max_links < 1:
+        raise OptionError(f"max_links must be an integer >= 1, got {shown(max_links)}")
     top = _fields(label, "", data, _TOP)
     if top.string("format") != FORMAT:
         top.fail("format", f"must be {FORMAT!r}, got {shown(data['format'])}")
@@ -288,13 +290,13 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: 
         top.fail("modes", f"has {len(modes_table)} modes, more than the limit of {MAX_MODES} (MAX_MODES)")
     for mode_name in modes_table:
         top.check_name("modes: mode name", mode_name)
-    raise_it = f" (raise it with load_model(..., max_links=N); now {max_links})"
+    raise_it = "; load_model(..., max_links=N) raises it"
 
     physical = top.get("physical_joints", None)
     explicit = physical is not None
     if physical is not None:
         physical = tuple(top.array("physical_joints", at_most=2 * max_links,
-                                   limit=f", twice the per-mode link limit{raise_it}"))
+                                   limit=f" physical joints (twice the link limit){raise_it}"))
         if not physical:
             top.fail("physical_joints", "must be a non-empty array of names")
         for i, p in enumerate(physical):
@@ -355,7 +357,7 @@ def _unique(f: Fields, key: str, kind: str, names: list[str]) -> None:
 
 
 def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it: str):
-    raw_links = f.array("links", at_most=max_links, limit=f" per mode (MAX_LINKS_PER_MODE){raise_it}")
+    raw_links = f.array("links", at_most=max_links, limit=f" links per mode (MAX_LINKS_PER_MODE; 20 links take ~36 s to derive){raise_it}")
     if not raw_links:
         f.fail(f.at("links"), "must have at least one link")
     links, link_phys = [], []
@@ -389,7 +391,7 @@ def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it
     _unique(f, "links", "joint name", joints)
 
     raw_drives = f.array("drives", at_most=2 * max_links,
-                         limit=f" per mode, twice the per-mode link limit{raise_it}")
+                         limit=f" drives per mode (twice the link limit){raise_it}")
     drives, drive_phys = [], []
     for k, raw in enumerate(raw_drives):
         df = _fields(f.label, f"{f.at('drives')}[{k}]", raw, _DRIVE)

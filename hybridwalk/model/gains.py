@@ -19,7 +19,6 @@ refuses unknown keys; nothing in the file is evaluated.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,6 +28,7 @@ import numpy as np
 
 from hybridwalk.errors import GainsError
 from hybridwalk.model.chain import Model
+from hybridwalk.model.loading import read_toml
 
 __all__ = ["ModeGains", "Gains", "load_gains", "gains_from_dict", "gains_to_toml", "default_gains_path"]
 
@@ -72,14 +72,7 @@ def load_gains(path: str | Path | None, model: Model) -> Gains:
         if path is None:
             raise GainsError(f"model {model.name!r} ships no gains; pass --gains FILE")
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise GainsError(f"{path}: no such gain file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise GainsError(f"{path}: cannot read ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise GainsError(f"{path.name}: not valid TOML ({exc})") from None
+    data = read_toml(path, GainsError, what="gain file")  # size and nesting limits: model/loading.py
     return gains_from_dict(data, model, label=path.name)
 
 
