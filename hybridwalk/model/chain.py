@@ -251,7 +251,7 @@ def load_model(name_or_path: str | Path = "coman", *, max_links: int = MAX_LINKS
     else:
         path = Path(s)
         if not path.is_file():
-            raise ModelError(f"{shown(s, 200)}: no such model file, and not a built-in model "
+            raise ModelError(f"{s if s.isprintable() and len(s) <= 200 else shown(s, 200)}: no such model file, and not a built-in model "
                              f"({', '.join(builtin_models())})")
         label = path.name
         data = read_toml(path, ModelError, what="model file")
