@@ -6,7 +6,10 @@
 * :mod:`hybridwalk.model.modes`: the walk's mode graph (DS, LSS, RSS), the FSM's transition
   table, the reset maps between mode coordinates;
 * :mod:`hybridwalk.model.postures`: the nominal postures each analysis is read at;
-* :mod:`hybridwalk.model.urdf`: URDF export of one mode's chain.
+* :mod:`hybridwalk.model.urdf`: URDF export of one mode's chain;
+* :mod:`hybridwalk.model.names` (the one name pattern), :mod:`hybridwalk.model.limits` (the
+  documented caps and physical ranges), :mod:`hybridwalk.model.loading` (reading model and gain
+  files within those limits).
 
 Nothing here imports sympy, CasADi or a solver.
 """
