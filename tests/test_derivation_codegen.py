@@ -1,6 +1,7 @@
 """Generated code against its source: lambdified sympy (with the paper's laws written out again in
 numpy), the in-memory CasADi functions, and the generated C compiled with the system C compiler
-and called through CasADi's C API; the committed files; determinism; ``derive --check``."""
+and called through CasADi's C API; the committed files, loaded with ``casadi.Function.load`` in
+Python and ``casadi::Function::load`` in C++; determinism; ``derive --check``."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
@@ -254,11 +256,113 @@ def test_committed_functions_load_and_equal_in_memory(coman_functions, coman, rn
         np.testing.assert_array_equal(disk(*x.values()).full(), mem(*x.values()).full(), err_msg=mem.name())
 
 
+def _committed_function_files() -> list[Path]:
+    files = sorted(COMMITTED.glob("*.casadi"))
+    assert len(files) == 3 * len(FUNCTION_NAMES), files  # every function of every mode, nothing else
+    return files
+
+
+def _mode_of(path: Path) -> str:
+    mode = path.stem.split("_", 1)[0]
+    assert mode in COMAN_MODES and path.stem[len(mode) + 1:] in FUNCTION_NAMES, path.name
+    return mode
+
+
+def test_committed_files_load_with_casadi_and_equal_the_compiled_c(coman, clib, rng):
+    """Every ``.casadi`` file is in CasADi's own file format: plain ``casadi.Function.load`` reads
+    it (no hybridwalk), and at seeded inputs it computes what the compiled generated C computes."""
+    for path in _committed_function_files():
+        f = ca.Function.load(str(path))
+        assert f.name() == path.stem
+        for _ in range(3):
+            x = _inputs(f, coman.mode(_mode_of(path)), rng)
+            c_out, ca_out = clib(f.name(), *x.values()), f.call(list(x.values()))
+            assert len(c_out) == len(ca_out) == f.n_out() >= 1
+            for i, (c, expected) in enumerate(zip(c_out, ca_out)):
+                _close(c, expected.full(), f"{path.name} (Function.load) output {i} vs compiled C")
+
+
+def test_a_text_serialization_is_refused_in_one_line(tmp_path, coman_functions):
+    """The old format (``Function.serialize`` text) is not a function file: a clear ArtifactError."""
+    from hybridwalk.errors import ArtifactError
+
+    (tmp_path / "rss_tau_g.casadi").write_text(coman_functions["rss"]["tau_g"].serialize())
+    with pytest.raises(ArtifactError, match="not a CasADi function file"):
+        load_function(tmp_path, "rss", "tau_g")
+
+
+#: Loads a function file with ``casadi::Function::load``, reads every input's nonzeros
+#: (column-major) from stdin, prints the function's name and every output's nonzeros.
+CPP_LOADER = r"""
+#include <casadi/casadi.hpp>
+#include <cstdio>
+#include <iostream>
+int main(int argc, char** argv) {
+  if (argc != 2) { std::fprintf(stderr, "usage: %s FILE.casadi\n", argv[0]); return 2; }
+  casadi::Function f = casadi::Function::load(argv[1]);
+  std::vector<casadi::DM> args;
+  for (casadi_int i = 0; i < f.n_in(); ++i) {
+    std::vector<double> v(f.nnz_in(i));
+    for (double& x : v) if (!(std::cin >> x)) { std::fprintf(stderr, "too few inputs\n"); return 2; }
+    args.push_back(casadi::DM(f.sparsity_in(i), v));
+  }
+  std::vector<casadi::DM> res = f(args);
+  std::printf("%s\n", f.name().c_str());
+  for (const casadi::DM& r : res)
+    for (double x : r.nonzeros()) std::printf("%.17g\n", x);
+  return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def cpp_loader(tmp_path_factory) -> Path:
+    """CPP_LOADER compiled against the C++ headers and ``libcasadi`` that the casadi wheel ships
+    (built with the pre-C++11 string ABI, as its ``cmake/casadi-config.cmake`` declares)."""
+    cxx = shutil.which("c++") or shutil.which("g++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (`c++` / `g++`) on PATH")
+    package = Path(ca.__file__).parent
+    if not (package / "include" / "casadi" / "casadi.hpp").is_file() or not (package / "libcasadi.so").exists():
+        pytest.skip(f"the casadi wheel in {package} ships no C++ headers or libcasadi.so")
+    tmp = tmp_path_factory.mktemp("cpp_loader")
+    (tmp / "load.cpp").write_text(CPP_LOADER)
+    exe = tmp / "load"
+    proc = subprocess.run([cxx, "-std=c++17", "-D_GLIBCXX_USE_CXX11_ABI=0", "-O0", f"-I{package / 'include'}",
+                           str(tmp / "load.cpp"), "-o", str(exe), f"-L{package}", "-lcasadi",
+                           f"-Wl,-rpath,{package}"], capture_output=True, text=True)
+    assert proc.returncode == 0, f"compiling the C++ loader failed:\n{proc.stderr}"
+    return exe
+
+
+@pytest.mark.slow
+def test_committed_files_load_in_cpp(coman, clib, cpp_loader, rng):
+    """``casadi::Function::load`` in C++ reads every committed file; its outputs are those of
+    ``casadi.Function.load`` in Python bit for bit (17 digits printed) and of the compiled C."""
+    for path in _committed_function_files():
+        f = ca.Function.load(str(path))
+        x = _inputs(f, coman.mode(_mode_of(path)), rng)
+        stdin = "\n".join(repr(float(v)) for a in x.values() for v in np.asarray(a, float).reshape(-1, order="F"))
+        proc = subprocess.run([str(cpp_loader), str(path)], input=stdin, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        name, *values = proc.stdout.split()
+        assert name == path.stem
+        python = f.call(list(x.values()))
+        values = np.array(values, dtype=float)
+        np.testing.assert_array_equal(values, np.concatenate([np.asarray(r.nonzeros(), float) for r in python]),
+                                      err_msg=f"{path.name}: C++ vs Python Function.load")
+        at = np.cumsum([0] + [f.nnz_out(i) for i in range(f.n_out())])
+        for i, c in enumerate(clib(f.name(), *x.values())):
+            cpp = ca.DM(f.sparsity_out(i), values[at[i]:at[i + 1]]).full()
+            _close(cpp, c, f"{path.name}: C++ Function::load output {i} vs compiled C")
+
+
 def test_committed_c_sources_are_current(coman_artifacts):
     for suffix in (".c", ".h"):
         assert (COMMITTED / f"{C_NAME}{suffix}").read_bytes() == coman_artifacts.files[f"{C_NAME}{suffix}"]
 
 
+@pytest.mark.slow
 def test_generate_is_deterministic(coman, coman_artifacts):
     again = generate(coman)
     assert sorted(again.files) == sorted(coman_artifacts.files)
@@ -266,6 +370,7 @@ def test_generate_is_deterministic(coman, coman_artifacts):
         assert again.files[name] == data, f"{name} differs between two generations"
 
 
+@pytest.mark.slow
 def test_cli_derive_writes_the_in_memory_artifacts(coman_artifacts, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "hybridwalk.cli", "derive", "--model", "coman", "--out",
                            str(tmp_path)], capture_output=True, text=True, env=_env(), timeout=120)
@@ -276,6 +381,7 @@ def test_cli_derive_writes_the_in_memory_artifacts(coman_artifacts, tmp_path):
         assert (out / name).read_bytes() == data, f"{name}: CLI output differs from in-memory generation"
 
 
+@pytest.mark.slow
 def test_derive_check_fails_on_an_altered_file(tmp_path):
     copy = tmp_path / "coman"
     shutil.copytree(COMMITTED, copy)

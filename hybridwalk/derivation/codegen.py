@@ -3,7 +3,8 @@
 The sympy expressions are first reduced by common-subexpression elimination (``sympy.cse``),
 then translated to CasADi SX by walking the expression tree (:func:`to_casadi`); no printed code
 is ever evaluated. For every mode the functions of DESIGN §8 are built (names
-``<mode>_<name>``) and saved as ``derivations/<model>/<mode>_<name>.casadi``, and CasADi's code
+``<mode>_<name>``) and saved with ``Function.save`` as ``derivations/<model>/<mode>_<name>.casadi``
+(CasADi's own file format, read by ``casadi.Function.load``), and CasADi's code
 generator writes one C file and header for all of them. A mirror mode (``mirror_of``: the same
 chain re-labelled, so the same functions) is not generated twice in C: each of its C symbols is a
 one-line wrapper of the source mode's (:func:`_mirror_aliases`), declared in the header with the
@@ -30,10 +31,11 @@ from hybridwalk.version import __version__
 from hybridwalk.errors import ArtifactError
 from hybridwalk.files import write_directory
 from hybridwalk.model.chain import Model
-from hybridwalk.derivation.layout import FUNCTION_NAMES
+from hybridwalk.derivation.layout import FUNCTION_FILE, FUNCTION_NAMES
 from hybridwalk.derivation.symbolic import Derivation, derive_all
 
-__all__ = ["FUNCTION_NAMES", "to_casadi", "mode_functions", "generate", "check_artifacts", "write_artifacts"]
+__all__ = ["FUNCTION_NAMES", "to_casadi", "mode_functions", "function_file_bytes", "generate", "check_artifacts",
+           "write_artifacts"]
 
 _UNARY = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.exp: ca.exp, sp.log: ca.log,
           sp.Abs: ca.fabs, sp.sqrt: ca.sqrt}
@@ -134,9 +136,19 @@ def mode_functions(d: Derivation, mechanics: tuple[ca.SX, ...] | None = None) ->
     return {k: out[k] for k in FUNCTION_NAMES}
 
 
+def function_file_bytes(f: ca.Function) -> bytes:
+    """The bytes of ``f`` in CasADi's own file format, as ``Function.save`` writes them (what
+    ``casadi.Function.load`` reads, in Python or C++). Deterministic: the format holds the
+    function's name, ports, sparsities and instruction list only (no time stamp, path or pointer)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp, FUNCTION_FILE.format(mode="f", name="f"))
+        f.save(str(path))
+        return path.read_bytes()
+
+
 @dataclass(frozen=True)
 class Artifacts:
-    """What :func:`generate` produced: file name -> bytes (all text or CasADi serializations)."""
+    """What :func:`generate` produced: file name -> bytes (text, or CasADi function files)."""
 
     files: dict[str, bytes]
 
@@ -217,8 +229,8 @@ def generate(model: Model) -> Artifacts:
                 raise ArtifactError(f"mode {mode_name}: not the chain of {d.mirrored_from}, cannot alias its C")
             mirrors[mode_name] = d.mirrored_from
         for short, f in mode_functions(d, translated[chain]).items():
-            fname = f"{mode_name}_{short}.casadi"
-            data = f.serialize().encode()
+            fname = FUNCTION_FILE.format(mode=mode_name, name=short)
+            data = function_file_bytes(f)
             files[fname] = data
             if not d.mirrored_from:
                 functions.append(f)
