@@ -30,24 +30,9 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
-    from hybridwalk.derivation.codegen import check_artifacts, generate, write_artifacts
+    from hybridwalk.pipeline import derive_model
 
-    model = load_model(args.model)
-    out = Path(args.out) / model.name
-    t0 = time.perf_counter()
-    artifacts = generate(model)
-    seconds = time.perf_counter() - t0
-    if args.check:
-        problems = check_artifacts(artifacts, out)
-        if problems:
-            raise ArtifactError(
-                f"{out}: {len(problems)} file(s) differ from what the code generates now: "
-                f"{', '.join(problems[:5])}{' ...' if len(problems) > 5 else ''}; run `hybridwalk derive`"
-            )
-        print(f"{out}: {len(artifacts.files)} files up to date (model digest {model.digest[:12]}, {seconds:.2f} s)")
-        return 0
-    write_artifacts(artifacts, out)
-    print(f"{out}: wrote {len(artifacts.files)} files for modes {', '.join(model.mode_names)} in {seconds:.2f} s")
+    print(derive_model(load_model(args.model), args.out, check=args.check).summary())
     return 0
 
 
@@ -62,50 +47,58 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
-def _progress(enabled: bool):
-    """A tqdm progress-bar factory (stderr) for long runs, or None."""
-    if not enabled:
+def _progress_bars():
+    """The one progress-bar factory: label -> callback(boxes processed, best value, open boxes),
+    the branch and bounds' progress (:mod:`hybridwalk.bounds.alpha`), drawn with tqdm on stderr
+    when stderr is a terminal (else None: no bars in logs). A new label closes the previous bar."""
+    if not sys.stderr.isatty():
         return None
     from tqdm import tqdm
 
-    def factory(label: str):
-        bar = tqdm(desc=label, unit="box", leave=False, file=sys.stderr, delay=1.0, mininterval=0.5)
+    bars: list = []
 
-        def update(n: int, lower: float, upper: float) -> None:
-            bar.n = n
-            bar.set_postfix_str(f"[{lower:.6g}, {upper:.6g}]", refresh=False)
-            bar.refresh()
+    def factory(label: str):
+        while bars:
+            bars.pop().close()
+        bars.append(bar := tqdm(desc=label, unit=" boxes", leave=False, file=sys.stderr, delay=1.0, mininterval=0.5))
+
+        def update(boxes: int, best: float, open_boxes: int) -> None:
+            bar.update(boxes - bar.n)
+            bar.set_postfix_str(f"open {open_boxes}, best {best:.6g}", refresh=False)
         return update
     return factory
 
 
+def _timed_log(t0: float):
+    """Progress lines of long steps on stderr, with the seconds since ``t0``, when it is a terminal."""
+    tty = sys.stderr.isatty()
+
+    def say(msg: str) -> None:
+        if tty:
+            print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+    return say
+
+
 def cmd_certify(args: argparse.Namespace) -> int:
-    from hybridwalk.per_mode.modes import CertifyOptions
-    from hybridwalk.files import write_file
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.pipeline import CertifyRun, certificate_bytes, certify
+    from hybridwalk.per_mode.modes import CertifyOptions
+    from hybridwalk.pipeline import CertifyRun, certify, write_certificate
 
     if args.compare_gains is not None and (args.no_walk or not args.switched):
         raise OptionError("--compare-gains needs --switched and the simulated walk (not --no-walk)")
-    model = load_model(args.model)
+    t0, model = time.perf_counter(), load_model(args.model)
     gains = load_gains(args.gains, model)
     other = load_gains(args.compare_gains, model) if args.compare_gains is not None else None
     switched = None
-    if args.switched:
+    if args.switched:  # the SDP layer is imported only when asked for
         from hybridwalk.switched.error_dynamics import SwitchedOptions
 
         switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
                                    exact=not args.no_exact)
     run = CertifyRun(switched=switched, derivations=Path(args.derivations) / model.name, walk=not args.no_walk,
                      compare_gains=other, compare_label=f"{args.compare_gains} ({other.source})" if other else "")
-    t0 = time.perf_counter()
-    tty = sys.stderr.isatty()
-
-    def say(msg: str) -> None:
-        if tty:
-            print(f"  [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
-    cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress(tty), say=say)
-    path = write_file(Path(args.out) / model.name / "certificate.json", certificate_bytes(cert))
+    cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress_bars(), say=_timed_log(t0))
+    path = write_certificate(args.out, model, cert)
     print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
     _print_certificate(cert, switched_asked=args.switched)
     return 0
@@ -137,21 +130,10 @@ def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    import json
+    from hybridwalk.pipeline import write_report
 
-    from hybridwalk.files import write_file
-    from hybridwalk.pipeline import read_certificate, walk_directory
-    from hybridwalk.report.render import render_report
-
-    model = load_model(args.model)
-    folder = Path(args.out) / model.name
-    cert = read_certificate(folder, model)
-    walk_dir = walk_directory(args.out, model)
-    walk = json.loads((walk_dir / "summary.json").read_text()) if (walk_dir / "summary.json").is_file() else None
-    files = render_report(cert, walk=walk, walk_dir=f"../walk/{model.name}")
-    for name, data in files.items():
-        write_file(folder / name, data)
-    print(f"{folder}: wrote {', '.join(sorted(files))}")
+    written = write_report(load_model(args.model), args.out)
+    print(f"{written.directory}: wrote {', '.join(written.files)}")
     return 0
 
 
@@ -215,72 +197,33 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
 def cmd_bound(args: argparse.Namespace) -> int:
     import json
 
-    from tqdm import tqdm
-
-    from hybridwalk.bounds.alpha import alpha_bound
-    from hybridwalk.derivation.symbolic import derive, derive_all
+    from hybridwalk.pipeline import alpha_table, bound_alphas
 
     model = load_model(args.model)
-    if args.mode == "all":
-        derivations = derive_all(model)
-    else:
-        model.mode(args.mode)                              # a one-line error for an unknown mode
-        derivations = {args.mode: derive(model, args.mode)}
-    results = []
-    for name, d in derivations.items():
-        with tqdm(desc=f"alpha {name} {args.box}", unit=" boxes", delay=1.0, file=sys.stderr, leave=False) as bar:
-            def progress(boxes: int, lower: float, open_boxes: int, bar=bar) -> None:
-                bar.update(boxes - bar.n)
-                bar.set_postfix_str(f"open {open_boxes}, lower {lower:.6g}", refresh=False)
-
-            results.append(alpha_bound(d, args.box, tol=args.tol, max_boxes=args.max_boxes,
-                                       max_seconds=args.max_seconds, progress=progress))
+    results = bound_alphas(model, args.mode, args.box, tol=args.tol, max_boxes=args.max_boxes,
+                           max_seconds=args.max_seconds, progress=_progress_bars())
     if args.json:
         print(json.dumps([r.to_dict() for r in results], indent=2))
     else:
-        print(f"alpha = sup ||d tau_g/dq||_2 for model {model.name}, box {args.box}, tol {args.tol:g}")
-        print(f"{'mode':<6}{'lower':>14}{'upper':>14}{'upper/lower-1':>15}{'boxes':>9}{'seconds':>9}  status")
-        for r in results:
-            print(f"{r.mode:<6}{r.lower:>14.6f}{r.upper:>14.6f}{r.gap:>15.2e}{r.boxes_processed:>9d}"
-                  f"{r.seconds:>9.2f}  {r.status}")
-        print(f"upper: {results[0].method} (rigorous); lower: attained at the witness (rad):")
-        for r in results:
-            print(f"  {r.mode:<6}[{', '.join(f'{v:.4f}' for v in r.witness)}]")
+        print(alpha_table(model, args.box, args.tol, results))
     return 0 if all(r.status == "converged" for r in results) else 1
+
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     import math
 
-    from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.errors import OptionError
-    from hybridwalk.files import write_directory
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.pipeline import walk_directory
-    from hybridwalk.walk.outputs import simulation_files
-    from hybridwalk.walk.plant import PlantOptions
-    from hybridwalk.walk.sim import SimOptions, simulate, summarize
-    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+    from hybridwalk.pipeline import simulate_walk
+    from hybridwalk.walk.sim import summary_text
 
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise OptionError(f"--duration must be a finite number of seconds > 0, got {args.duration!r}")
     model = load_model(args.model)
-    gains = load_gains(args.gains, model)
-    artifacts = open_artifacts(model, Path(args.derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(args.duration))
-    options = SimOptions(plant=PlantOptions(compile=not args.no_compile), ds_reference=args.ds_reference)
-    result = simulate(artifacts, gains, walk, options)
-    out = walk_directory(args.out, model)
-    write_directory(out, simulation_files(result, walk, model, timeseries=not args.no_timeseries))
-    s = summarize(result, walk, model)
-    seq = " ".join(m.upper() for m in s["mode_sequence"])
-    durations = ", ".join(f"{m.upper()} {d['count']} x {d['mean']:.3f} s" for m, d in s["phase_durations"].items() if d["count"])
-    print(f"{out}: {s['status']} ({s['message']}), {walk.options.n_steps} steps planned")
-    print(f"  modes: {seq}")
-    print(f"  phases (mean): {durations}")
-    print(f"  tracking error, active mode: max {s['tracking_error_rad']['active_mode_max']:.4f} rad; "
-          f"CoM max {s['com_error_m']['max']:.4f} m; max |u| {s['voltage']['max_abs_V']:.1f} V")
-    print(f"  real-time factor {s['real_time_factor']:.1f} (loop {s['wall_seconds']:.2f} s, setup {s['setup_seconds']:.2f} s)")
-    return 0 if result.status == "completed" else 1
+    run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
+                        derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
+                        timeseries=not args.no_timeseries)
+    print(summary_text(run.summary, str(run.directory)))
+    return 0 if run.completed else 1
 
 
 def build_parser() -> argparse.ArgumentParser:

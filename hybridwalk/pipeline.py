@@ -4,15 +4,24 @@
           -> certificate.json -> report
 
 Each function here calls the stages' own functions and passes plain values between them; no
-stage imports this module. The CLI (:mod:`hybridwalk.cli`) delegates to it.
+stage imports this module. The CLI (:mod:`hybridwalk.cli`) delegates to it, one function per
+command: :func:`derive_model`, :func:`certify` and :func:`write_certificate`, :func:`write_report`,
+:func:`bound_alphas`, :func:`simulate_walk`.
+
+Where the files meet (``OUT`` a parent folder, ``certificates`` by default):
+
+    OUT/<model>/certificate.json     certify writes, report reads (report.md, report.html, PNGs beside it)
+    OUT/walk/<model>/summary.json    simulate writes (with its figures), report reads and links
 """
 
 from __future__ import annotations
 
 import json
+import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -24,8 +33,15 @@ from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import transitions
 from hybridwalk.version import __version__
 
+if TYPE_CHECKING:  # the stages' result types, imported where they are used (the CLI stays quick to start)
+    from hybridwalk.bounds.alpha import AlphaBound
+    from hybridwalk.walk.sim import SimResult
+    from hybridwalk.walk.trajectory import Walk
+
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
-           "WALK_FOLDER", "walk_directory", "CertifyRun"]
+           "write_certificate", "certificate_directory", "WALK_FOLDER", "walk_directory", "CertifyRun",
+           "DeriveResult", "derive_model", "ReportResult", "write_report", "bound_alphas", "alpha_table",
+           "WalkRun", "simulate_walk"]
 
 #: Where a walk's files live below an output folder: ``OUT/walk/<model>`` (``simulate`` writes
 #: there, ``report`` reads from there).
@@ -35,6 +51,61 @@ WALK_FOLDER = "walk"
 def walk_directory(out: str | Path, model: Model) -> Path:
     """The folder of a model's simulated walk below ``out``: ``out/walk/<model>``."""
     return Path(out) / WALK_FOLDER / model.name
+
+
+def certificate_directory(out: str | Path, model: Model) -> Path:
+    """The folder of a model's certificate and report below ``out``: ``out/<model>``."""
+    return Path(out) / model.name
+
+
+@dataclass(frozen=True)
+class DeriveResult:
+    """What :func:`derive_model` did.
+
+    directory : the model's folder of generated files, ``OUT/<model>``
+    files     : the names of the generated files
+    modes     : the model's modes
+    digest    : the model digest the files were generated for
+    seconds   : how long the generation took
+    checked   : True when the files on disk were only compared (``check``), False when written
+    """
+
+    directory: Path
+    files: tuple[str, ...]
+    modes: tuple[str, ...]
+    digest: str
+    seconds: float
+    checked: bool
+
+    def summary(self) -> str:
+        """One line: what was written or found up to date."""
+        if self.checked:
+            return (f"{self.directory}: {len(self.files)} files up to date (model digest {self.digest[:12]}, "
+                    f"{self.seconds:.2f} s)")
+        return f"{self.directory}: wrote {len(self.files)} files for modes {', '.join(self.modes)} in {self.seconds:.2f} s"
+
+
+def derive_model(model: Model, out: str | Path = "derivations", *, check: bool = False) -> DeriveResult:
+    """Generate the model's CasADi functions, C sources, manifest and derivation
+    (:func:`hybridwalk.derivation.codegen.generate`) and write them to ``out/<model>`` at once;
+    with ``check``, write nothing and raise :class:`ArtifactError` naming the files that differ."""
+    from hybridwalk.derivation.codegen import check_artifacts, generate, write_artifacts
+
+    directory = Path(out) / model.name
+    t0 = time.perf_counter()
+    artifacts = generate(model)
+    seconds = time.perf_counter() - t0
+    if check:
+        problems = check_artifacts(artifacts, directory)
+        if problems:
+            raise ArtifactError(
+                f"{directory}: {len(problems)} file(s) differ from what the code generates now: "
+                f"{', '.join(problems[:5])}{' ...' if len(problems) > 5 else ''}; run `hybridwalk derive`"
+            )
+    else:
+        write_artifacts(artifacts, directory)
+    return DeriveResult(directory, tuple(sorted(artifacts.files)), tuple(model.mode_names), model.digest, seconds,
+                        check)
 
 
 def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> dict[str, Any]:
@@ -89,6 +160,13 @@ def certificate_bytes(cert: dict[str, Any]) -> bytes:
     return (json.dumps(cert, indent=1, sort_keys=False, allow_nan=False) + "\n").encode()
 
 
+def write_certificate(out: str | Path, model: Model, cert: dict[str, Any]) -> Path:
+    """Write ``out/<model>/certificate.json`` (atomically) and return its path."""
+    from hybridwalk.files import write_file
+
+    return write_file(certificate_directory(out, model) / "certificate.json", certificate_bytes(cert))
+
+
 def read_certificate(folder: Path, model: Model) -> dict[str, Any]:
     """``folder/certificate.json``, refused when missing or made for another model version."""
     path = Path(folder) / "certificate.json"
@@ -135,3 +213,96 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
             compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
     return build_certificate(model, gains, options, progress=progress, switched=run.switched, switched_progress=say,
                              gait=gait, compare=compare)
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """What :func:`write_report` wrote: the folder, the file names, and whether the walk was in it."""
+
+    directory: Path
+    files: tuple[str, ...]
+    walk_included: bool
+
+
+def write_report(model: Model, out: str | Path = "certificates") -> ReportResult:
+    """Render ``out/<model>/certificate.json`` as report.md, report.html and PNGs beside it, with
+    the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there."""
+    from hybridwalk.files import write_file
+    from hybridwalk.report.render import render_report
+
+    folder = certificate_directory(out, model)
+    cert = read_certificate(folder, model)
+    walk_dir = walk_directory(out, model)
+    summary = walk_dir / "summary.json"
+    walk = json.loads(summary.read_text()) if summary.is_file() else None
+    files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix())
+    for name, data in files.items():
+        write_file(folder / name, data)
+    return ReportResult(folder, tuple(sorted(files)), walk is not None)
+
+
+def bound_alphas(model: Model, mode: str = "all", box: str = "limits", *, tol: float, max_boxes: int,
+                 max_seconds: float, progress=None) -> list[AlphaBound]:
+    """alpha = sup ||d tau_g/dq||_2 (eq. (6)) over ``box`` for one mode or every mode (``"all"``),
+    :func:`hybridwalk.bounds.alpha.alpha_bound` on the derivation. ``progress``: a factory
+    label -> callback(boxes, lower, open boxes), or None."""
+    from hybridwalk.bounds.alpha import alpha_bound
+    from hybridwalk.derivation.symbolic import derive, derive_all
+
+    if mode == "all":
+        derivations = derive_all(model)
+    else:
+        model.mode(mode)                              # a one-line error for an unknown mode
+        derivations = {mode: derive(model, mode)}
+    return [alpha_bound(d, box, tol=tol, max_boxes=max_boxes, max_seconds=max_seconds,
+                        progress=progress(f"alpha {name} {box}") if progress else None)
+            for name, d in derivations.items()]
+
+
+def alpha_table(model: Model, box: str, tol: float, results: list[AlphaBound]) -> str:
+    """The results of :func:`bound_alphas` as a table: bounds, gap, effort, status, witnesses."""
+    lines = [f"alpha = sup ||d tau_g/dq||_2 for model {model.name}, box {box}, tol {tol:g}",
+             f"{'mode':<6}{'lower':>14}{'upper':>14}{'upper/lower-1':>15}{'boxes':>9}{'seconds':>9}  status"]
+    lines += [f"{r.mode:<6}{r.lower:>14.6f}{r.upper:>14.6f}{r.gap:>15.2e}{r.boxes_processed:>9d}"
+              f"{r.seconds:>9.2f}  {r.status}" for r in results]
+    lines.append(f"upper: {results[0].method} (rigorous); lower: attained at the witness (rad):")
+    lines += [f"  {r.mode:<6}[{', '.join(f'{v:.4f}' for v in r.witness)}]" for r in results]
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class WalkRun:
+    """What :func:`simulate_walk` did: the folder written, the run, its plan and its summary
+    (:func:`hybridwalk.walk.sim.summarize`, wall-clock figures included)."""
+
+    directory: Path
+    result: SimResult
+    walk: Walk
+    summary: dict[str, Any]
+
+    @property
+    def completed(self) -> bool:
+        """The run reached the end of the plan (no fall, no numerical failure)."""
+        return self.result.status == "completed"
+
+
+def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
+                  derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
+                  timeseries: bool = True) -> WalkRun:
+    """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
+    simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
+    (:func:`walk_directory`, where :func:`write_report` finds them), all at once."""
+    from hybridwalk.files import write_directory
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.outputs import simulation_files
+    from hybridwalk.walk.plant import PlantOptions
+    from hybridwalk.walk.sim import SimOptions, simulate, summarize
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    artifacts = open_artifacts(model, Path(derivations) / model.name)
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
+    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference))
+    summary = summarize(result, walk, model)
+    directory = walk_directory(out, model)
+    write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary))
+    return WalkRun(directory, result, walk, summary)

@@ -37,7 +37,7 @@ class Artifacts:
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def function(self, mode: str, name: str) -> ca.Function:
-        """``<mode>_<name>`` (e.g. ``rss_forward_dynamics``), deserialized once."""
+        """``<mode>_<name>`` (e.g. ``rss_forward_dynamics``), loaded once."""
         key = (mode, name)
         if key not in self._cache:
             self.model.mode(mode)  # a clear ModelError for an unknown mode

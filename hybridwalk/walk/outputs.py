@@ -190,12 +190,15 @@ def _csv(header: list[str], rows: np.ndarray) -> bytes:
 TIMING_KEYS = ("wall_seconds", "setup_seconds", "real_time_factor")
 
 
-def simulation_files(result: SimResult, walk: Walk, model, *, timeseries: bool = True) -> dict[str, bytes]:
+def simulation_files(result: SimResult, walk: Walk, model, *, timeseries: bool = True,
+                     summary: dict | None = None) -> dict[str, bytes]:
     """Every file of a run (see the module doc); ``timeseries=False`` leaves out the npz and the
-    large CSV (the committed report keeps only the figures, the summary and the switches)."""
+    large CSV (the committed report keeps only the figures, the summary and the switches).
+    ``summary``: the run's :func:`hybridwalk.walk.sim.summarize`, when already computed."""
     K, n = len(result.t), result.q_d.shape[1]
     names = list(model.physical_joints)
-    summary = {k: v for k, v in summarize(result, walk, model).items() if k not in TIMING_KEYS}
+    summary = summarize(result, walk, model) if summary is None else summary
+    summary = {k: v for k, v in summary.items() if k not in TIMING_KEYS}
     arrays = {
         "t": result.t, "mode": result.mode, "mode_names": np.array(MODES), "x": result.x, "q_d": result.q_d,
         "u": result.u, "u_raw": result.u_raw, "F_L": result.F_L, "F_R": result.F_R, "F_filtered": result.F_filtered,

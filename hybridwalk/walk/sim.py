@@ -41,7 +41,7 @@ from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.plant import Plant, PlantOptions
 from hybridwalk.walk.trajectory import Walk
 
-__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize"]
+__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize", "summary_text"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 
@@ -294,3 +294,20 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
                   "lever_rule_in_ss": result.options.plant.lever_rule_in_ss},
         "ds_reference": result.options.ds_reference,
     }
+
+
+def summary_text(summary: dict, where: str) -> str:
+    """A run's :func:`summarize` in five lines, the first naming ``where`` its files are: status,
+    mode sequence, mean phase durations, tracking errors and voltage, real-time factor."""
+    seq = " ".join(m.upper() for m in summary["mode_sequence"])
+    durations = ", ".join(f"{m.upper()} {d['count']} x {d['mean']:.3f} s"
+                          for m, d in summary["phase_durations"].items() if d["count"])
+    return "\n".join([
+        f"{where}: {summary['status']} ({summary['message']}), {summary['steps_planned']} steps planned",
+        f"  modes: {seq}",
+        f"  phases (mean): {durations}",
+        f"  tracking error, active mode: max {summary['tracking_error_rad']['active_mode_max']:.4f} rad; "
+        f"CoM max {summary['com_error_m']['max']:.4f} m; max |u| {summary['voltage']['max_abs_V']:.1f} V",
+        f"  real-time factor {summary['real_time_factor']:.1f} (loop {summary['wall_seconds']:.2f} s, "
+        f"setup {summary['setup_seconds']:.2f} s)",
+    ])

@@ -1,0 +1,124 @@
+"""The command line as a user meets it: every subcommand's --help; usage errors are one line,
+exit status 2; the bad-input corpus gives one line, exit status 2 and writes nothing, whatever
+the command; and the files meet: `simulate` then `report` (with --out, and with the defaults)
+puts the walk into the report."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+from hybridwalk.cli import build_parser, main
+
+BAD = Path(__file__).parent / "bad_inputs"
+SUBCOMMANDS = ("derive", "export-urdf", "certify", "report", "tune", "bound", "simulate")
+
+
+def test_the_subcommands_are_the_documented_ones():
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert tuple(sub.choices) == SUBCOMMANDS
+
+
+@pytest.mark.parametrize("command", [None, *SUBCOMMANDS])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"] if command else ["--help"])
+    out = capsys.readouterr().out
+    assert info.value.code == 0
+    assert out.startswith(f"usage: hybridwalk {command}" if command else "usage: hybridwalk ") and "options:" in out
+    assert ("--model" in out) == (command is not None)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    ([], "the following arguments are required: command"),
+    (["fly"], "invalid choice: 'fly'"),
+    (["derive", "--colour", "red"], "unrecognized arguments: --colour red"),
+    (["export-urdf", "-o", "x.urdf"], "the following arguments are required: --mode"),
+    (["tune"], "the following arguments are required: -o/--output"),
+    (["certify", "--tol", "0"], "argument --tol: must be a finite number > 0, got '0'"),
+    (["certify", "--tol", "inf"], "argument --tol: must be a finite number > 0"),
+    (["certify", "--robust-dwell", "-1"], "argument --robust-dwell: must be >= 0, got -1"),
+    (["certify", "--robust-dwell", "two"], "argument --robust-dwell: must be an integer, got 'two'"),
+    (["tune", "-o", "g.toml", "--max-evaluations", "0"], "argument --max-evaluations: must be >= 1, got 0"),
+    (["bound", "--box", "cube"], "argument --box: invalid choice: 'cube'"),
+    (["simulate", "--ds-reference", "left"], "argument --ds-reference: invalid choice: 'left'"),
+    (["simulate", "--duration", "soon"], "argument --duration: invalid float value: 'soon'"),
+])
+def test_usage_errors_are_one_line_exit_2(argv, fragment, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    captured = capsys.readouterr()
+    assert info.value.code == 2
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hybridwalk: error: ") and fragment in lines[0], captured.err
+    assert captured.out == "" and list(tmp_path.iterdir()) == []
+
+
+def _argv(command: str, out: Path) -> list[str]:
+    """Each command that reads a model, writing (if it wrote anything) below ``out``."""
+    return {
+        "derive": ["derive", "--out", str(out)],
+        "export-urdf": ["export-urdf", "--mode", "ss", "-o", str(out / "x.urdf")],
+        "certify": ["certify", "--out", str(out)],
+        "report": ["report", "--out", str(out)],
+        "tune": ["tune", "-o", str(out / "gains.toml")],
+        "bound": ["bound", "--max-seconds", "1"],
+        "simulate": ["simulate", "--out", str(out), "--derivations", str(out / "derivations")],
+    }[command]
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in BAD.glob("*.toml")))
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_bad_model_is_one_line_exit_2_nothing_written(name, command, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    code = main(_argv(command, out) + ["--model", str(BAD / f"{name}.toml")])
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("hybridwalk: error: "), captured.err
+    assert f"{name}.toml" in lines[0] and "Traceback" not in captured.err
+    assert captured.out == "" and list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------- files that meet
+
+WALK_HEADING = "## The switched closed loop: a simulated walk"
+
+
+def _report_with_a_walk(root: Path, out_args: list[str], capsys, *, report_before: bool = False) -> str:
+    """The committed COMAN certificate copied below ``root``, a two-second walk simulated and the
+    report rendered with ``out_args``; report.md, after checking that its figure links resolve."""
+    certificates = root / (out_args[1] if out_args else "certificates")
+    (certificates / "coman").mkdir(parents=True)
+    shutil.copy(ROOT / "certificates" / "coman" / "certificate.json", certificates / "coman" / "certificate.json")
+    if report_before:  # the control: without a walk, no walk section
+        assert main(["report", *out_args]) == 0
+        assert WALK_HEADING not in (certificates / "coman" / "report.md").read_text()
+    assert main(["simulate", "--duration", "2", "--no-compile", "--no-timeseries",
+                 "--derivations", str(ROOT / "derivations"), *out_args]) in (0, 1)
+    assert (certificates / "walk" / "coman" / "summary.json").is_file()
+    assert main(["report", *out_args]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith(f"{Path(out_args[1] if out_args else 'certificates') / 'coman'}: wrote ") and "report.md" in last
+    md = (certificates / "coman" / "report.md").read_text()
+    links = [line.split("](", 1)[1].split(")", 1)[0] for line in md.splitlines() if "](../walk/" in line]
+    assert len(links) == 5 and all((certificates / "coman" / link).is_file() for link in links), links
+    return md
+
+
+@pytest.mark.slow
+def test_simulate_then_report_with_out(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    md = _report_with_a_walk(tmp_path, ["--out", "X"], capsys, report_before=True)
+    assert WALK_HEADING in md
+
+
+@pytest.mark.slow
+def test_simulate_then_report_with_the_defaults(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    md = _report_with_a_walk(tmp_path, [], capsys)
+    assert WALK_HEADING in md
