@@ -1,6 +1,6 @@
 """The command line as a user meets it: every subcommand's --help; usage errors are one line,
-exit status 2; the bad-input corpus gives one line, exit status 2 and writes nothing, whatever
-the command; and the files meet: `simulate` then `report` (with --out, and with the defaults)
+exit status 2; the bad-input corpus gives ``report`` one line, exit status 2 and nothing written
+(the other commands: tests/test_model_chain.py); and the files meet: `simulate` then `report` (with --out, and with the defaults)
 puts the walk into the report."""
 
 from __future__ import annotations
@@ -58,25 +58,12 @@ def test_usage_errors_are_one_line_exit_2(argv, fragment, capsys, tmp_path, monk
     assert captured.out == "" and list(tmp_path.iterdir()) == []
 
 
-def _argv(command: str, out: Path) -> list[str]:
-    """Each command that reads a model, writing (if it wrote anything) below ``out``."""
-    return {
-        "derive": ["derive", "--out", str(out)],
-        "export-urdf": ["export-urdf", "--mode", "ss", "-o", str(out / "x.urdf")],
-        "certify": ["certify", "--out", str(out)],
-        "report": ["report", "--out", str(out)],
-        "tune": ["tune", "-o", str(out / "gains.toml")],
-        "bound": ["bound", "--max-seconds", "1"],
-        "simulate": ["simulate", "--out", str(out), "--derivations", str(out / "derivations")],
-    }[command]
-
-
 @pytest.mark.parametrize("name", sorted(p.stem for p in BAD.glob("*.toml")))
-@pytest.mark.parametrize("command", SUBCOMMANDS)
-def test_bad_model_is_one_line_exit_2_nothing_written(name, command, tmp_path, monkeypatch, capsys):
+def test_bad_model_in_report_is_one_line_exit_2_nothing_written(name, tmp_path, monkeypatch, capsys):
+    """``report`` on the bad-input corpus (the other commands that read a model are run on it by
+    tests/test_model_chain.py): one line naming the file, exit 2, nothing written."""
     monkeypatch.chdir(tmp_path)
-    out = tmp_path / "out"
-    code = main(_argv(command, out) + ["--model", str(BAD / f"{name}.toml")])
+    code = main(["report", "--out", str(tmp_path / "out"), "--model", str(BAD / f"{name}.toml")])
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and lines[0].startswith("hybridwalk: error: "), captured.err
