@@ -112,13 +112,16 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
 
 def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
+    from hybridwalk.report.modes import theorem_reasons, theorem_verdict
+
     for name, m in cert["modes"].items():
         for box, r in m["boxes"].items():
             al = r["alpha"]
             print(f"  {name:4s} {box:6s} alpha in [{al['lower']:.6g}, {al['upper']:.6g}]  "
-                  f"lambda_min(T) = {m['margins']['lambda_min_T']['value']:.6g}  {r['theorem']['verdict']}")
+                  f"lambda_min(T) = {m['margins']['lambda_min_T']['value']:.6g}  "
+                  f"{theorem_verdict(r['theorem'], with_via=False)}")
             if r["theorem"]["verdict"] != "certified":
-                for why in r["theorem"]["reasons"]:
+                for why in theorem_reasons(m, box):
                     print(f"       {why}")
     if "switched" in cert:
         sw = cert["switched"]

@@ -50,9 +50,7 @@ def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> d
         "gains_source": gains.source,
         "versions": {"hybridwalk": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
                      "sympy": sympy.__version__, "casadi": casadi.__version__, "cvxpy": cvxpy.__version__},
-        "options": {"tol": options.tol, "eig_tol": options.eig_tol, "max_boxes": options.max_boxes, "seed": options.seed,
-                    "regulation_runs": options.regulation_runs, "regulation_duration": options.regulation_duration,
-                    "regulation_tolerance": options.regulation_tolerance},
+        "options": options.to_record(),
         "assumptions": [
             "Gains are diagonal; desired gravity compensation q* = q_d (Theorems 1 and 2).",
             "DS model: both legs move together (left and right joint angles equal), as in the paper.",
@@ -75,7 +73,7 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     """
     derivations, loops = derive_closed_loops(model)
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
-                                                                      progress)
+                                                                      progress).to_record()
     if switched is not None and transitions(model):
         from hybridwalk.switched.certificate import certify_switched
 

@@ -26,6 +26,9 @@ condition (a') of DESIGN §4, by the same machinery.
 >>> r = alpha_bound(derive(load_model("pendulum1"), "ss"), box="torus")    # m g l_c = 4.905
 >>> r.status, r.lower, bool(4.905 <= r.upper <= 4.905 * (1 + 1e-11))
 ('converged', 4.905, True)
+
+Each result has :meth:`BoxSearch.to_record`, its record in certificate.json (no wall time, so a
+regenerated certificate is the same file), beside :meth:`BoxSearch.to_dict` (``bound --json``).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Literal
+from typing import Any, Callable, ClassVar, Literal
 
 import numpy as np
 from scipy.optimize import minimize
@@ -41,6 +44,7 @@ from scipy.optimize import minimize
 from hybridwalk.bounds.enclosure import HessianEnclosure, enclosure_for
 from hybridwalk.errors import OptionError
 from hybridwalk.derivation.symbolic import Derivation
+from hybridwalk.verdicts import Verdict
 
 __all__ = ["BoxSearch", "AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
            "hessian_norm", "DEFAULTS"]
@@ -66,8 +70,11 @@ class BoxSearch:
     boxes_processed, seconds : the work done (wall-clock seconds, search included)
 
     A subclass's own fields name, in their ``after`` metadata, the field they follow in
-    :meth:`to_dict` (so its keys keep their documented order).
+    :meth:`to_dict` (so its keys keep their documented order); its ``RECORD_KEYS`` are the keys of
+    :meth:`to_record`, in their order.
     """
+
+    RECORD_KEYS: ClassVar[tuple[str, ...]] = ()
 
     model: str
     mode: str
@@ -94,6 +101,12 @@ class BoxSearch:
         d["box_bounds"], d["witness"] = self.box_bounds.tolist(), self.witness.tolist()
         return d
 
+    def to_record(self) -> dict[str, Any]:
+        """The certificate.json record: the keys ``RECORD_KEYS`` as plain data (no wall time, no
+        model or mode name: the record sits under its mode and box)."""
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in ((k, getattr(self, k)) for k in self.RECORD_KEYS)}
+
 
 @dataclass(frozen=True, eq=False, kw_only=True)
 class AlphaBound(BoxSearch):
@@ -105,8 +118,13 @@ class AlphaBound(BoxSearch):
     status    : "converged" (gap <= tol) or "budget_exhausted" (upper is still a bound)
     message   : one line, e.g. "upper/lower = 1.001000 <= 1 + 0.001"
     other fields as in :class:`BoxSearch`
+
+    No ``verdict``: ``upper`` is a rigorous bound however the run ends, and the claims that use
+    it (condition (a), :mod:`hybridwalk.per_mode.modes`) carry their own.
     """
 
+    RECORD_KEYS: ClassVar[tuple[str, ...]] = ("lower", "upper", "witness", "method", "tol", "gap", "status",
+                                              "message", "boxes_processed", "box_bounds")
     gap: float = field(metadata={"after": "tol"})
     status: Literal["converged", "budget_exhausted"]
 
@@ -118,14 +136,21 @@ class EigenCertificate(BoxSearch):
     lower  : rigorous lower bound of that minimum (branch and bound)
     upper  : lambda_min(A(witness)), attained (float evaluation)
     margin : lower - c
-    status : "certified" (lower >= c), "refuted" (x^T (A(witness) - c I) x < 0 for an explicit x,
-             checked in interval arithmetic) or "budget_exhausted"
+    verdict: of the claim min lambda_min >= c (:mod:`hybridwalk.verdicts`): "certified" (lower >= c),
+             "refuted" (x^T (A(witness) - c I) x < 0 for an explicit x, checked in interval
+             arithmetic), "not_found" (lambda_min(A(witness)) < c in floating point only, not
+             confirmed in interval arithmetic) or "budget_exhausted" (the budget ran out first)
+    status : how the search ended: "converged" (it decided, or stopped at its witness) or
+             "budget_exhausted"
     other fields as in :class:`BoxSearch`
     """
 
+    RECORD_KEYS: ClassVar[tuple[str, ...]] = ("c", "lower", "upper", "margin", "witness", "method", "verdict",
+                                              "status", "message", "boxes_processed")
     c: float = field(metadata={"after": "box_bounds"})
     margin: float = field(metadata={"after": "upper"})
-    status: Literal["certified", "refuted", "budget_exhausted"]
+    verdict: Verdict = field(metadata={"after": "tol"})
+    status: Literal["converged", "budget_exhausted"]
 
 
 def box_bounds(d: Derivation, box: str | np.ndarray = "limits") -> tuple[str, np.ndarray]:
@@ -405,8 +430,8 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
     >>> T = np.array([[400.0, -400.0], [-400.0, 700.0]])        # [[P, -P], [-P, V K1 + P]]
     >>> r = certify_min_eigenvalue(derive(load_model("pendulum1"), "ss"), T, c=0.0, box="torus")
     >>> exact = np.linalg.eigvalsh(T - np.diag([4.905, 0.0]))[0]  # d tau_g/dq = 4.905 cos q <= 4.905
-    >>> r.status, bool(r.lower <= exact <= r.upper), bool(r.upper - r.lower <= 1e-2 * r.upper)
-    ('certified', True, True)
+    >>> r.verdict, r.status, bool(r.lower <= exact <= r.upper), bool(r.upper - r.lower <= 1e-2 * r.upper)
+    ('certified', 'converged', True, True)
     """
     _check_options(tol, max_boxes, max_seconds)
     _check_search(samples, starts)
@@ -448,15 +473,16 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
         Aq.lo[:n, :n], Aq.hi[:n, :n] = D.lo, D.hi
         x = np.linalg.eigh((Aq.lo + Aq.hi) / 2)[1][:, 0]
         refuted = _rayleigh_refutes(Aq, x, c)
-        status = "refuted" if refuted else "budget_exhausted"
+        verdict: Verdict = "refuted" if refuted else "not_found"
         message = (f"lambda_min = {upper:.6g} < c = {c:g} at the witness" + ("" if refuted else
                    " in floating point, but not confirmed in interval arithmetic"))
     elif exhausted:
-        status, message = "budget_exhausted", (f"budget exhausted after {boxes} boxes: "
-                                               f"{lower:.6g} <= min lambda_min <= {upper:.6g}, c = {c:g}")
+        verdict, message = "budget_exhausted", (f"budget exhausted after {boxes} boxes: "
+                                                f"{lower:.6g} <= min lambda_min <= {upper:.6g}, c = {c:g}")
     else:
-        status, message = "certified", f"min lambda_min in [{lower:.6g}, {upper:.6g}] >= c = {c:g}"
+        verdict, message = "certified", f"min lambda_min in [{lower:.6g}, {upper:.6g}] >= c = {c:g}"
     return EigenCertificate(model=d.model_name, mode=d.mode.name, box=name, box_bounds=b, c=float(c),
                             lower=float(lower), upper=upper, margin=float(lower - c), witness=witness,
-                            method=f"interval-bnb/{enc.name}", tol=float(tol), status=status, message=message,
+                            method=f"interval-bnb/{enc.name}", tol=float(tol), verdict=verdict,
+                            status="budget_exhausted" if exhausted else "converged", message=message,
                             boxes_processed=boxes, seconds=time.perf_counter() - t0)

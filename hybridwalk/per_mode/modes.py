@@ -1,21 +1,26 @@
 """The per-mode certificate of a model and gain set: every number of DESIGN §4-§5 with its method,
-witness and verdict, as plain data for ``certificates/<model>/certificate.json``.
+witness and verdict (:mod:`hybridwalk.verdicts`), as typed results whose ``to_record()`` is the
+plain data of ``certificates/<model>/certificate.json``.
 
 For each mode and each box (``torus``: the paper's global statement; ``limits``: regional, valid
 on the largest sublevel set of the Lyapunov function (22) inside the joint box):
 
 * alpha: sampled lower bound with witness, certified upper bound (:mod:`hybridwalk.bounds.alpha`);
-* (a)  lambda_min(T) > alpha: holds when the certified lambda_min(T) exceeds the certified upper
-  bound, fails when it does not exceed the attained lower bound (then no valid alpha exists),
-  undecided in between;
-* (a') T - blkdiag(d tau_g/dq(q), 0) > 0 on the box, certified or refuted with a witness;
-* (b)  sym(R) > 0 (equivalently gamma_0 > 0; gamma > 0 in single support), certified exactly;
-* the theorem's verdict: "certified" when (b) and (a) or (a') hold, else "not certified" with
-  the reasons.
+* (a)  lambda_min(T) > alpha (:class:`ConditionA`): certified when the certified lambda_min(T)
+  exceeds the certified upper bound, refuted when it does not exceed the attained lower bound
+  (then no valid alpha exists), not_found in between;
+* (a') T - blkdiag(d tau_g/dq(q), 0) > 0 on the box, certified or refuted with a witness
+  (:class:`hybridwalk.bounds.alpha.EigenCertificate`);
+* (b)  sym(R) > 0 (equivalently gamma_0 > 0; gamma > 0 in single support), certified exactly
+  (:class:`hybridwalk.per_mode.theorems.Margins`);
+* the theorem (:class:`Theorem`): certified when (b) and (a) or (a') hold, else not_found with the
+  conditions that did not hold.
 
 Plus the equilibrium residual of (17)/(29) at the nominal postures, the numerical confirmation
-by simulation (:mod:`hybridwalk.per_mode.regulation`), and the reading of the paper's Table II. Wall
-times are not part of the certificate (so regenerating it gives the same file).
+by simulation (:mod:`hybridwalk.per_mode.regulation`), and the reading of the paper's Table II
+(:class:`PaperReading`). Wall times are not part of the certificate (so regenerating it gives the
+same file). The sentences a reader sees are composed from these records in
+:mod:`hybridwalk.report.modes`.
 
 A mirror mode (LSS, ``mirror_of = "rss"``) is the same chain in its own coordinates: its alpha
 bounds, (a') and regulation runs are those of its source and are taken over, not recomputed
@@ -26,19 +31,24 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 import numpy as np
 
 from hybridwalk.bounds import alpha as bounds
-from hybridwalk.model.gains import Gains
-from hybridwalk.model.chain import Model
-from hybridwalk.per_mode.regulation import ClosedLoop, equilibrium, simulate_regulation
-from hybridwalk.per_mode.theorems import (dissipation_matrix, stiffness_matrix, theorem_margins, uniform_K1_for_lambda)
 from hybridwalk.derivation.symbolic import Derivation
+from hybridwalk.model.chain import Mode, Model
+from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.postures import nominal_postures
+from hybridwalk.per_mode.regulation import (ClosedLoop, EquilibriumResidual, Regulation, equilibrium_residual,
+                                            simulate_regulation)
+from hybridwalk.per_mode.theorems import (Margins, dissipation_matrix, stiffness_matrix, theorem_margins,
+                                          uniform_K1_for_lambda)
+from hybridwalk.verdicts import Verdict
 
-__all__ = ["CertifyOptions", "TABLE_II", "certify_modes", "BOXES"]
+__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem",
+           "BoxCertificate", "ModeCertificate", "RecoveredGain", "PaperReading", "PerModeCertificate",
+           "alpha_run", "condition_a_prime", "regulation_run", "certify_modes"]
 
 BOXES = ("torus", "limits")
 REGION = {"torus": "global (the torus [-pi, pi]^n, the paper's statement)",
@@ -49,6 +59,9 @@ TABLE_II = {
     "ds": {"alpha": 68.0360, "lambda_min_T": 128.400, "lambda_min_gamma": 1.0540},
     "ss": {"alpha": 51.2735, "lambda_min_T": 74.6880, "lambda_min_gamma": 0.5931},
 }
+
+#: The conditions of Theorems 1/2, as named in the records ((a), (a'), (b)).
+Condition = Literal["a", "a_prime", "b"]
 
 
 @dataclass(frozen=True)
@@ -64,86 +77,207 @@ class CertifyOptions:
     regulation_duration: float = 6.0
     regulation_tolerance: float = 1e-3
 
+    def to_record(self) -> dict[str, Any]:
+        """The ``options`` record of certificate.json (max_seconds is left out: it is a wall-clock
+        budget, and a run it stopped says so in its own record)."""
+        return {"tol": self.tol, "eig_tol": self.eig_tol, "max_boxes": self.max_boxes, "seed": self.seed,
+                "regulation_runs": self.regulation_runs, "regulation_duration": self.regulation_duration,
+                "regulation_tolerance": self.regulation_tolerance}
 
-def _arr(x) -> Any:
+
+@dataclass(frozen=True, eq=False)
+class AlphaRun:
+    """alpha on one box with its branch-and-bound history: [boxes processed, best lower bound,
+    boxes still open] after each round (the last entry: the end of the run, 0 open when
+    converged). No verdict of its own (:class:`hybridwalk.bounds.alpha.AlphaBound`)."""
+
+    bound: bounds.AlphaBound
+    history: tuple[tuple[int, float, int], ...]
+
+    def to_record(self) -> dict[str, Any]:
+        return self.bound.to_record() | {"history": [list(h) for h in self.history]}
+
+
+@dataclass(frozen=True)
+class ConditionA:
+    """Condition (a) of Theorems 1/2 on one box, lambda_min(T) > alpha >= ||d tau_g/dq||:
+
+    verdict         : "certified" when lambda_min(T) (certified lower bound) > alpha_upper;
+                      "refuted" when lambda_min(T) <= alpha_lower = ||d tau_g/dq(witness)||
+                      (no valid alpha exists); "not_found" in between (the gap of the bounds)
+    margin          : lambda_min(T) - alpha_upper
+    relative_margin : lambda_min(T) / alpha_upper - 1
+    """
+
+    verdict: Verdict
+    margin: float
+    relative_margin: float
+
+    def to_record(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "margin": self.margin, "relative_margin": self.relative_margin}
+
+
+def condition_a(lam_T: float, alpha: bounds.AlphaBound) -> ConditionA:
+    """(a) for lambda_min(T) = ``lam_T`` against the bracket [alpha.lower, alpha.upper]."""
+    verdict: Verdict = "certified" if lam_T > alpha.upper else "refuted" if lam_T <= alpha.lower else "not_found"
+    return ConditionA(verdict, lam_T - alpha.upper, lam_T / alpha.upper - 1)
+
+
+@dataclass(frozen=True)
+class Theorem:
+    """Theorem 1 (single support) or 2 (double support) on one box.
+
+    verdict : "certified" when (b) holds and (a) or (a') holds; else "not_found". The theorems'
+              conditions are sufficient, not necessary: a condition that fails (even one refuted)
+              means the theorem does not apply, not that the equilibrium is unstable, so the
+              theorem's verdict is never "refuted".
+    via     : the conditions the proof uses, ("a", "b") or ("a_prime", "b") (the latter only when
+              (a) does not hold); None when not certified
+    unmet   : the conditions that did not hold, in the order (b), (a), (a') (their own records
+              say why)
+    """
+
+    verdict: Verdict
+    via: tuple[Condition, ...] | None
+    unmet: tuple[Condition, ...]
+
+    def to_record(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "via": None if self.via is None else list(self.via),
+                "unmet": list(self.unmet)}
+
+
+def theorem(a: ConditionA, a_prime: bounds.EigenCertificate, b: Verdict) -> Theorem:
+    """The theorem's verdict from its conditions' verdicts (see :class:`Theorem`)."""
+    held = {"b": b == "certified", "a": a.verdict == "certified", "a_prime": a_prime.verdict == "certified"}
+    unmet = tuple(c for c in ("b", "a", "a_prime") if not held[c])
+    if held["b"] and (held["a"] or held["a_prime"]):
+        return Theorem("certified", ("a", "b") if held["a"] else ("a_prime", "b"), unmet)
+    return Theorem("not_found", None, unmet)
+
+
+@dataclass(frozen=True, eq=False)
+class BoxCertificate:
+    """One mode on one box: alpha, (a), (a') and the theorem."""
+
+    box: str
+    alpha: AlphaRun
+    condition_a: ConditionA
+    condition_a_prime: bounds.EigenCertificate
+    theorem: Theorem
+
+    def to_record(self) -> dict[str, Any]:
+        return {"region": REGION[self.box], "alpha": self.alpha.to_record(),
+                "condition_a": self.condition_a.to_record(), "condition_a_prime": self.condition_a_prime.to_record(),
+                "theorem": self.theorem.to_record()}
+
+
+def _plain(x) -> Any:
     return np.asarray(x, dtype=float).tolist()
 
 
-def _alpha_record(r: bounds.AlphaBound, history: list[list[float]]) -> dict[str, Any]:
-    """``history``: [boxes processed, best lower bound, boxes still open] after each round of the
-    branch and bound (the last entry: the end of the run, 0 open when converged)."""
-    return {"lower": r.lower, "upper": r.upper, "witness": _arr(r.witness), "method": r.method,
-            "tol": r.tol, "gap": r.gap, "status": r.status, "message": r.message,
-            "boxes_processed": r.boxes_processed, "box_bounds": _arr(r.box_bounds), "history": history}
+@dataclass(frozen=True, eq=False)
+class ModeCertificate:
+    """Everything certified about one mode with its gains (one entry of ``modes``).
+
+    reused_from_source : for a mirror mode (when reuse is on), what was taken over from its
+                         source's computation (a subset of ``REUSABLE``, in that order); else None
+    """
+
+    mode: Mode
+    gains: ModeGains
+    T: np.ndarray
+    R: np.ndarray
+    margins: Margins
+    boxes: dict[str, BoxCertificate]
+    equilibrium: tuple[EquilibriumResidual, ...]
+    regulation: Regulation
+    reused_from_source: tuple[str, ...] | None = None
+
+    def to_record(self) -> dict[str, Any]:
+        mode, g = self.mode, self.gains
+        return {
+            "n_joints": mode.n_joints, "n_drives": mode.n_drives, "joints": list(mode.joint_names),
+            "mirror_of": mode.mirror_of,
+            **({} if self.reused_from_source is None else {"reused_from_source": list(self.reused_from_source)}),
+            "gains": {"K1": _plain(g.K1), "K2": _plain(g.K2), "K3": _plain(g.K3)},
+            "matrices": {"S": _plain(mode.S), "T": _plain(self.T), "R": _plain(self.R)},
+            "margins": self.margins.to_record(),
+            "boxes": {box: r.to_record() for box, r in self.boxes.items()},
+            "equilibrium": [e.to_record() for e in self.equilibrium],
+            "regulation": self.regulation.to_record(),
+        }
 
 
-def _eig_record(r: bounds.EigenCertificate) -> dict[str, Any]:
-    return {"c": r.c, "lower": r.lower, "upper": r.upper, "margin": r.margin, "witness": _arr(r.witness),
-            "method": r.method, "status": r.status, "message": r.message, "boxes_processed": r.boxes_processed}
+@dataclass(frozen=True, eq=False)
+class RecoveredGain:
+    """The uniform K1 that gives Table II's lambda_min(T) on our model, and the paper's
+    conditions with it: (a) against our alpha on each box, (a') on the joint box."""
+
+    mode: str
+    lambda_min_T_table_ii: float
+    uniform_K1: float
+    condition_a: dict[str, ConditionA]
+    condition_a_prime_limits: bounds.EigenCertificate
+
+    def to_record(self) -> dict[str, Any]:
+        return {"mode": self.mode, "lambda_min_T_table_ii": self.lambda_min_T_table_ii,
+                "uniform_K1": self.uniform_K1, "method": "brentq on lambda_min(T(K1 * ones)) = Table II value",
+                "condition_a": {box: a.to_record() for box, a in self.condition_a.items()},
+                "condition_a_prime_limits": self.condition_a_prime_limits.to_record()}
 
 
-def _condition_a(lam_T: float, alpha: bounds.AlphaBound) -> dict[str, Any]:
-    if lam_T > alpha.upper:
-        verdict, why = "holds", f"lambda_min(T) = {lam_T:.6g} > alpha_upper = {alpha.upper:.6g}"
-    elif lam_T <= alpha.lower:
-        verdict, why = "fails", (f"lambda_min(T) = {lam_T:.6g} <= ||d tau_g/dq(witness)|| = {alpha.lower:.6g}: "
-                                 "no valid alpha exists")
-    else:
-        verdict, why = "undecided", f"alpha_lower = {alpha.lower:.6g} < lambda_min(T) = {lam_T:.6g} <= alpha_upper"
-    return {"verdict": verdict, "margin": lam_T - alpha.upper, "relative_margin": lam_T / alpha.upper - 1,
-            "reason": why}
+@dataclass(frozen=True, eq=False)
+class PaperReading:
+    """Table II beside ours: ``recovered`` per Table II column ("ds", "ss"). A comparison, not a
+    claim: no verdict of its own (its conditions carry theirs)."""
+
+    recovered: dict[str, RecoveredGain]
+
+    def to_record(self) -> dict[str, Any]:
+        return {"table_ii": copy.deepcopy(TABLE_II), "recovered": {k: r.to_record() for k, r in self.recovered.items()}}
 
 
-def _theorem(a: dict, a_prime: dict, b_holds: bool, lam_R: float) -> dict[str, Any]:
-    reasons = []
-    if not b_holds:
-        reasons.append(f"(b) fails: lambda_min(sym R) = {lam_R:.6g} <= 0")
-    if a["verdict"] != "holds":
-        reasons.append(f"(a) {a['verdict']}: {a['reason']}")
-    if a_prime["status"] != "certified":
-        reasons.append(f"(a') {a_prime['status']}: {a_prime['message']}")
-    if b_holds and (a["verdict"] == "holds" or a_prime["status"] == "certified"):
-        via = "(a) and (b)" if a["verdict"] == "holds" else "(a') and (b); (a) alone does not hold"
-        return {"verdict": "certified", "via": via, "reasons": reasons}
-    return {"verdict": "not certified", "via": None, "reasons": reasons}
+@dataclass(frozen=True, eq=False)
+class PerModeCertificate:
+    """The per-mode certificate: ``modes`` (in the model's order) and ``paper``; its
+    :meth:`to_record` is the ``modes`` and ``paper`` sections of certificate.json."""
+
+    modes: dict[str, ModeCertificate]
+    paper: PaperReading
+
+    def to_record(self) -> dict[str, Any]:
+        return {"modes": {name: m.to_record() for name, m in self.modes.items()}, "paper": self.paper.to_record()}
 
 
-def _alpha(d: Derivation, box: str, options: CertifyOptions, progress) -> tuple[bounds.AlphaBound, list]:
-    """alpha on one box with its branch-and-bound history (see :func:`_alpha_record`)."""
-    history: list[list[float]] = []
+def alpha_run(d: Derivation, box: str, options: CertifyOptions, progress=None) -> AlphaRun:
+    """alpha on one box, recording the branch-and-bound history (see :class:`AlphaRun`)."""
+    history: list[tuple[int, float, int]] = []
     user_cb = progress(f"alpha {d.mode.name} {box}") if progress else None
 
     def cb(n, lo, n_open):
-        history.append([int(n), float(lo), int(n_open)])
+        history.append((int(n), float(lo), int(n_open)))
         if user_cb:
             user_cb(n, lo, n_open)
 
     alpha = bounds.alpha_bound(d, box, tol=options.tol, max_boxes=options.max_boxes,
                                max_seconds=options.max_seconds, seed=options.seed, progress=cb)
     if not history or history[-1][0] != alpha.boxes_processed:
-        history.append([int(alpha.boxes_processed), float(alpha.lower), 0])
-    return alpha, history
+        history.append((int(alpha.boxes_processed), float(alpha.lower), 0))
+    return AlphaRun(alpha, tuple(history))
 
 
-def _a_prime(d: Derivation, T: np.ndarray, box: str, options: CertifyOptions, progress) -> dict[str, Any]:
-    """Condition (a') on one box, as its certificate record."""
+def condition_a_prime(d: Derivation, T: np.ndarray, box: str, options: CertifyOptions,
+                      progress=None) -> bounds.EigenCertificate:
+    """Condition (a') on one box: T - blkdiag(d tau_g/dq(q), 0) >= 0 for every q in it."""
     user_cb = progress(f"(a') {d.mode.name} {box}") if progress else None
-    return _eig_record(bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol,
-                                                     max_boxes=options.max_boxes, max_seconds=options.max_seconds,
-                                                     seed=options.seed, progress=user_cb))
+    return bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol, max_boxes=options.max_boxes,
+                                         max_seconds=options.max_seconds, seed=options.seed, progress=user_cb)
 
 
-def _regulation(loop: ClosedLoop, g, q_d: np.ndarray, options: CertifyOptions) -> dict[str, Any]:
-    """The simulated regulation runs to ``q_d``, as their certificate record."""
-    reg = simulate_regulation(loop, g, q_d, runs=options.regulation_runs, duration=options.regulation_duration,
-                              tolerance=options.regulation_tolerance, seed=options.seed)
-    step = max(1, len(reg.t) // 60)
-    return {
-        "q_d": _arr(reg.q_d), "runs": int(len(reg.final_error)), "duration": float(reg.t[-1]),
-        "tolerance": reg.tolerance, "converged": reg.converged,
-        "initial_error_max": float(reg.initial_error.max()), "final_error_max": float(reg.final_error.max()),
-        "t": _arr(reg.t[::step]), "error_norm": _arr(reg.error_norm[:, ::step]),
-    }
+def regulation_run(loop: ClosedLoop, g: ModeGains, q_d: np.ndarray, options: CertifyOptions) -> Regulation:
+    """The simulated regulation runs to ``q_d`` with the options' runs, duration and tolerance."""
+    return simulate_regulation(loop, g, q_d, runs=options.regulation_runs, duration=options.regulation_duration,
+                               tolerance=options.regulation_tolerance, seed=options.seed)
 
 
 #: What a mirror mode takes over from its source's computation (``reused_from_source``).
@@ -153,8 +287,9 @@ REUSABLE = ("alpha", "condition_a_prime", "regulation")
 def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
                   gains: Gains, options: CertifyOptions = CertifyOptions(),
                   progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
-                  *, reuse_mirrors: bool = True) -> dict[str, Any]:
-    """The ``modes`` and ``paper`` sections of certificate.json (see the JSON Schema).
+                  *, reuse_mirrors: bool = True) -> PerModeCertificate:
+    """The per-mode certificate (``to_record()``: the ``modes`` and ``paper`` sections of
+    certificate.json, see the JSON Schema).
 
     A mirror mode (``mirror_of``) is its source's chain re-labelled, in its own coordinates the same
     equations: its alpha bounds are the source's, and so are condition (a') and the regulation runs
@@ -163,98 +298,59 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
     else (T, R, margins, equilibria, verdicts) is computed for the mode itself. ``reuse_mirrors=False``
     computes every mode from scratch (the same numbers).
     """
-    modes: dict[str, Any] = {}
-    alphas: dict[tuple[str, str], bounds.AlphaBound] = {}
-    parts: dict[str, dict[str, Any]] = {}  # per computed mode: what a mirror of it may take over
+    modes: dict[str, ModeCertificate] = {}
     for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
         d = derivations[mode.name]
         g = gains.mode(mode.name)
         T = stiffness_matrix(mode, g.K1)
-        R = dissipation_matrix(mode, g.K2, g.K3)
         margins = theorem_margins(mode, g.K1, g.K2, g.K3)
-        b_holds = margins.lambda_min_sym_R > 0
         postures = nominal_postures(model, mode.name)
-        src = parts.get(mode.mirror_of) if reuse_mirrors and mode.mirror_of else None
-        same_gains = src is not None and all(np.array_equal(getattr(g, k), getattr(src["gains"], k))
+        src = modes.get(mode.mirror_of) if reuse_mirrors and mode.mirror_of else None
+        same_gains = src is not None and all(np.array_equal(getattr(g, k), getattr(src.gains, k))
                                              for k in ("K1", "K2", "K3"))
         reused = set()
-        per_box, own = {}, {"gains": g, "q_reg": postures[1], "alpha": {}, "a_prime": {}}
+        per_box = {}
         for box in BOXES:
             if src is not None:
-                alpha, history = src["alpha"][box]
+                alpha = src.boxes[box].alpha
                 reused.add("alpha")
             else:
-                alpha, history = _alpha(d, box, options, progress)
+                alpha = alpha_run(d, box, options, progress)
             if same_gains:
-                ap = src["a_prime"][box]
+                ap = src.boxes[box].condition_a_prime
                 reused.add("condition_a_prime")
             else:
-                ap = _a_prime(d, T, box, options, progress)
-            alphas[(mode.name, box)] = alpha
-            own["alpha"][box], own["a_prime"][box] = (alpha, history), ap
-            a = _condition_a(margins.lambda_min_T, alpha)
-            per_box[box] = {"region": REGION[box], "alpha": _alpha_record(alpha, copy.deepcopy(history)),
-                            "condition_a": a, "condition_a_prime": copy.deepcopy(ap),
-                            "theorem": _theorem(a, ap, b_holds, margins.lambda_min_sym_R)}
+                ap = condition_a_prime(d, T, box, options, progress)
+            a = condition_a(margins.lambda_min_T, alpha.bound)
+            per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b))
         loop = loops[mode.name]
-        residuals = []
-        for q in postures:
-            x = equilibrium(loop, q)
-            xdot = np.asarray(loop.rhs(x, q, g.K1, g.K2, g.K3)).ravel()
-            residuals.append({"q_d": _arr(q), "theta_d": _arr(x[mode.n_joints:mode.n_joints + mode.n_drives]),
-                              "residual": float(np.abs(xdot).max())})
-        if same_gains and np.array_equal(postures[1], src["q_reg"]):
-            regulation = src["regulation"]
+        if same_gains and np.array_equal(postures[1], src.regulation.q_d):
+            regulation = src.regulation
             reused.add("regulation")
         else:
-            regulation = _regulation(loop, g, postures[1], options)
-        own["regulation"] = regulation
-        parts[mode.name] = own
-        modes[mode.name] = {
-            "n_joints": mode.n_joints, "n_drives": mode.n_drives, "joints": list(mode.joint_names),
-            "mirror_of": mode.mirror_of,
-            **({"reused_from_source": [k for k in REUSABLE if k in reused]} if mode.mirror_of and reuse_mirrors
-               else {}),
-            "gains": {"K1": _arr(g.K1), "K2": _arr(g.K2), "K3": _arr(g.K3)},
-            "matrices": {"S": _arr(mode.S), "T": _arr(T), "R": _arr(R)},
-            "margins": {
-                "lambda_min_T": {"value": margins.lambda_min_T, "method": "exact rational LDL^T of T - c I"},
-                "lambda_min_sym_R": {"value": margins.lambda_min_sym_R, "method": "exact rational LDL^T"},
-                "gamma": None if margins.gamma is None else {
-                    "values": _arr(margins.gamma), "lambda_min": margins.lambda_min_gamma,
-                    "form": "paper (15): N (D + V K2) - (V K3)^2 / 4"},
-                "gamma_0": {"values": _arr(margins.gamma_0), "lambda_min": margins.lambda_min_gamma_0,
-                            "form": "exact Schur complement: N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S"},
-                "condition_b": "holds" if b_holds else "fails",
-            },
-            "boxes": per_box,
-            "equilibrium": residuals,
-            "regulation": copy.deepcopy(regulation),
-        }
+            regulation = regulation_run(loop, g, postures[1], options)
+        modes[mode.name] = ModeCertificate(
+            mode, g, T, dissipation_matrix(mode, g.K2, g.K3), margins, per_box,
+            tuple(equilibrium_residual(loop, g, q) for q in postures), regulation,
+            tuple(k for k in REUSABLE if k in reused) if mode.mirror_of and reuse_mirrors else None)
     modes = {m.name: modes[m.name] for m in model.modes}  # the model's order
-    return {"modes": modes, "paper": _paper_reading(model, gains, alphas, derivations, options)}
+    return PerModeCertificate(modes, _paper_reading(model, modes, derivations, options))
 
 
-def _paper_reading(model: Model, gains: Gains, alphas, derivations, options: CertifyOptions) -> dict[str, Any]:
+def _paper_reading(model: Model, modes: dict[str, ModeCertificate], derivations: dict[str, Derivation],
+                   options: CertifyOptions) -> PaperReading:
     """Table II beside ours, and the uniform K1 the paper's lambda_min(T) values imply."""
-    out: dict[str, Any] = {"table_ii": TABLE_II, "recovered": {}}
+    recovered: dict[str, RecoveredGain] = {}
     for mode in model.modes:
         if mode.mirror_of is not None:
             continue
         key = "ds" if mode.S.shape[0] != mode.S.shape[1] else "ss"
-        if key in out["recovered"]:
+        if key in recovered:
             continue
         lam = TABLE_II[key]["lambda_min_T"]
         K1 = uniform_K1_for_lambda(mode, lam)
         T = stiffness_matrix(mode, np.full(mode.n_drives, K1))
-        ours = {box: alphas[(mode.name, box)] for box in BOXES}
-        a_prime = bounds.certify_min_eigenvalue(derivations[mode.name], T, c=0.0, box="limits", tol=options.eig_tol,
-                                                max_boxes=options.max_boxes, max_seconds=options.max_seconds,
-                                                seed=options.seed)
-        out["recovered"][key] = {
-            "mode": mode.name, "lambda_min_T_table_ii": lam, "uniform_K1": K1,
-            "method": "brentq on lambda_min(T(K1 * ones)) = Table II value",
-            "condition_a": {box: _condition_a(lam, r) for box, r in ours.items()},
-            "condition_a_prime_limits": _eig_record(a_prime),
-        }
-    return out
+        recovered[key] = RecoveredGain(
+            mode.name, lam, K1, {box: condition_a(lam, modes[mode.name].boxes[box].alpha.bound) for box in BOXES},
+            condition_a_prime(derivations[mode.name], T, "limits", options))
+    return PaperReading(recovered)

@@ -10,6 +10,7 @@ closed loop by integration, independently of the Lyapunov argument.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -18,11 +19,13 @@ from hybridwalk.derivation.codegen import mode_functions
 from hybridwalk.derivation.symbolic import Derivation, derive_all
 from hybridwalk.model.chain import Mode, Model
 from hybridwalk.model.gains import ModeGains
+from hybridwalk.verdicts import Verdict
 
 #: Error norms are capped here; a run that reaches the cap (or whose integration fails) diverged.
 DIVERGED = 1e6
 
-__all__ = ["ClosedLoop", "closed_loop", "derive_closed_loops", "equilibrium", "Regulation", "simulate_regulation"]
+__all__ = ["ClosedLoop", "closed_loop", "derive_closed_loops", "equilibrium", "EquilibriumResidual",
+           "equilibrium_residual", "Regulation", "simulate_regulation"]
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,33 @@ def equilibrium(loop: ClosedLoop, q_d: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(q_d, float), th, np.zeros(j + n)])
 
 
-@dataclass(frozen=True)
+def _plain(x) -> Any:
+    return np.asarray(x, dtype=float).tolist()
+
+
+@dataclass(frozen=True, eq=False)
+class EquilibriumResidual:
+    """The closed loop (17)/(29) evaluated at its equilibrium x_eq = (q_d, theta_d(q_d), 0, 0):
+    ``residual`` = max |xdot(x_eq)| (float evaluation; zero up to rounding when theta_d solves
+    the static equations (10)/(14)). A number, not a claim: no verdict."""
+
+    q_d: np.ndarray
+    theta_d: np.ndarray
+    residual: float
+
+    def to_record(self) -> dict[str, Any]:
+        return {"q_d": _plain(self.q_d), "theta_d": _plain(self.theta_d), "residual": self.residual}
+
+
+def equilibrium_residual(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray) -> EquilibriumResidual:
+    """max |xdot| of the closed loop with ``gains`` at (q_d, theta_d(q_d), 0, 0)."""
+    j, n = loop.mode.n_joints, loop.mode.n_drives
+    x = equilibrium(loop, q_d)
+    xdot = np.asarray(loop.rhs(x, q_d, gains.K1, gains.K2, gains.K3)).ravel()
+    return EquilibriumResidual(np.asarray(q_d, float), x[j:j + n], float(np.abs(xdot).max()))
+
+
+@dataclass(frozen=True, eq=False)
 class Regulation:
     """Simulations of one mode regulating to q_d from perturbed initial states.
 
@@ -76,6 +105,9 @@ class Regulation:
     error_norm   : (runs, k) ||x(t) - x_eq|| (link, motor angles and rates together)
     final_error  : (runs,) ||x(T) - x_eq||
     initial_error: (runs,)
+    verdict      : "numerical" when every run ends within ``tolerance`` of x_eq (evidence from
+                   integration, not a proof), else "not_found" (some run did not converge: the
+                   simulation gives no evidence of stability)
     """
 
     mode: str
@@ -84,8 +116,22 @@ class Regulation:
     error_norm: np.ndarray
     initial_error: np.ndarray
     final_error: np.ndarray
-    converged: bool
+    verdict: Verdict
     tolerance: float
+
+    #: Time samples kept in the record (about; every k-th sample).
+    RECORD_SAMPLES = 60
+
+    def to_record(self) -> dict[str, Any]:
+        """The certificate.json record: maxima of the errors and every run's error norm on about
+        ``RECORD_SAMPLES`` of the time samples."""
+        step = max(1, len(self.t) // self.RECORD_SAMPLES)
+        return {
+            "q_d": _plain(self.q_d), "runs": int(len(self.final_error)), "duration": float(self.t[-1]),
+            "tolerance": self.tolerance, "verdict": self.verdict,
+            "initial_error_max": float(self.initial_error.max()), "final_error_max": float(self.final_error.max()),
+            "t": _plain(self.t[::step]), "error_norm": _plain(self.error_norm[:, ::step]),
+        }
 
 
 def _integrator(loop: ClosedLoop, t_eval: np.ndarray) -> ca.Function:
@@ -107,7 +153,8 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
 
     Runs that diverge are recorded with their error capped at ``DIVERGED``. Initial link angles are drawn uniformly within ``spread`` rad of q_d and clipped to the
     joint-limit box; motor angles within ``spread`` of theta_d; rates within ``rate_spread``
-    rad/s. Converged when every run ends within ``tolerance`` of the equilibrium.
+    rad/s. Converged (verdict "numerical") when every run ends within ``tolerance`` of the
+    equilibrium, else verdict "not_found".
     """
     mode = loop.mode
     rng = np.random.default_rng(seed)
@@ -134,7 +181,7 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
         final.append(e[-1])
     final = np.array(final)
     return Regulation(mode.name, np.asarray(q_d, float), t_eval, np.array(errors), np.array(initial), final,
-                      bool(np.all(final < tolerance)), tolerance)
+                      "numerical" if np.all(final < tolerance) else "not_found", tolerance)
 
 
 def derive_closed_loops(model: Model) -> tuple[dict[str, Derivation], dict[str, ClosedLoop]]:

@@ -23,12 +23,14 @@ Every lambda_min reported here is a *certified* lower bound (exact rational LDL^
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
 from hybridwalk.bounds.exact import certified_min_eigenvalue
 from hybridwalk.model.chain import Mode
+from hybridwalk.verdicts import Verdict
 
 __all__ = [
     "stiffness_matrix", "dissipation_matrix", "gamma_paper", "gamma_exact", "uniform_K1_for_lambda",
@@ -90,7 +92,7 @@ def uniform_K1_for_lambda(mode: Mode, lam: float, *, K1_max: float = 1e6) -> flo
     return float(brentq(f, 0.0, K1_max, xtol=1e-12, rtol=1e-14))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Margins:
     """Certified quantities of Theorems 1/2 for one mode and gain set (alpha not included).
 
@@ -99,6 +101,8 @@ class Margins:
     gamma             : the paper's gamma (15) per joint, or None (DS)
     gamma_0           : the exact Schur form per joint (certified lower bound of its minimum in
                         ``lambda_min_gamma_0``)
+    condition_b       : the verdict of (b), sym(R) > 0: "certified" when lambda_min_sym_R > 0;
+                        else "not_found" (a lower bound <= 0 does not prove sym(R) indefinite)
     """
 
     lambda_min_T: float
@@ -107,6 +111,20 @@ class Margins:
     lambda_min_gamma: float | None
     gamma_0: np.ndarray
     lambda_min_gamma_0: float
+    condition_b: Verdict
+
+    def to_record(self) -> dict[str, Any]:
+        """The ``margins`` record of certificate.json: each value with its method or form."""
+        return {
+            "lambda_min_T": {"value": self.lambda_min_T, "method": "exact rational LDL^T of T - c I"},
+            "lambda_min_sym_R": {"value": self.lambda_min_sym_R, "method": "exact rational LDL^T"},
+            "gamma": None if self.gamma is None else {
+                "values": np.asarray(self.gamma, float).tolist(), "lambda_min": self.lambda_min_gamma,
+                "form": "paper (15): N (D + V K2) - (V K3)^2 / 4"},
+            "gamma_0": {"values": np.asarray(self.gamma_0, float).tolist(), "lambda_min": self.lambda_min_gamma_0,
+                        "form": "exact Schur complement: N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S"},
+            "condition_b": self.condition_b,
+        }
 
 
 def theorem_margins(mode: Mode, K1: np.ndarray, K2: np.ndarray, K3: np.ndarray) -> Margins:
@@ -115,11 +133,13 @@ def theorem_margins(mode: Mode, K1: np.ndarray, K2: np.ndarray, K3: np.ndarray) 
     R = dissipation_matrix(mode, K2, K3)
     g = gamma_paper(mode, K2, K3)
     g0 = gamma_exact(mode, K2, K3)
+    lam_R = certified_min_eigenvalue(R)
     return Margins(
         lambda_min_T=certified_min_eigenvalue(T),
-        lambda_min_sym_R=certified_min_eigenvalue(R),
+        lambda_min_sym_R=lam_R,
         gamma=g,
         lambda_min_gamma=None if g is None else certified_min_eigenvalue(np.diag(g)),
         gamma_0=np.diag(g0).copy(),
         lambda_min_gamma_0=certified_min_eigenvalue(g0),
+        condition_b="certified" if lam_R > 0 else "not_found",
     )

@@ -1,5 +1,9 @@
 """The per-mode part of the report: Theorems 1 and 2 per mode and box, the figures of alpha,
-the margins and regulation, the reading of the paper's Table II, the gains."""
+the margins and regulation, the reading of the paper's Table II, the gains.
+
+The certificate's per-mode records hold verdicts (:mod:`hybridwalk.verdicts`) and numbers; the
+sentences are composed here, from those records only (:func:`theorem_reasons` is also what
+``hybridwalk certify`` prints)."""
 
 from __future__ import annotations
 
@@ -11,13 +15,64 @@ import numpy as np  # noqa: E402
 
 from hybridwalk.report.markup import Block, fmt, grouped_bars, save_png
 
-__all__ = ["a_prime_text", "figure_alpha", "figure_margins", "figure_regulation", "mode_blocks", "gains_blocks"]
+__all__ = ["a_prime_text", "condition_a_text", "condition_a_reason", "theorem_verdict", "theorem_reasons",
+           "figure_alpha", "figure_margins", "figure_regulation", "mode_blocks", "gains_blocks"]
+
+#: How condition (a)'s verdict reads: it holds, fails (no valid alpha exists) or is undecided.
+CONDITION_A_TEXT = {"certified": "holds", "refuted": "fails", "not_found": "undecided"}
+#: How the theorem's verdict reads (its conditions are sufficient only: never "refuted").
+THEOREM_TEXT = {"certified": "certified", "not_found": "not certified"}
+CONDITION_LABEL = {"a": "(a)", "a_prime": "(a')", "b": "(b)"}
 
 
 def a_prime_text(r: dict) -> str:
-    if r["status"] == "refuted":
+    """Condition (a') in a table cell, from its record."""
+    if r["verdict"] == "refuted":
         return f"refuted: lambda_min = {fmt(r['upper'])} < 0 at the witness"
-    return f"{r['status']}: lambda_min >= {fmt(r['lower'])}"
+    return f"{r['verdict']}: lambda_min >= {fmt(r['lower'])}"
+
+
+def condition_a_text(verdict: str) -> str:
+    """Condition (a)'s verdict as a word: holds, fails, undecided."""
+    return CONDITION_A_TEXT.get(verdict, verdict)
+
+
+def condition_a_reason(a: dict, lambda_min_T: float, alpha: dict) -> str:
+    """Why condition (a) has its verdict: lambda_min(T) against the alpha record's bracket."""
+    if a["verdict"] == "certified":
+        return f"lambda_min(T) = {lambda_min_T:.6g} > alpha_upper = {alpha['upper']:.6g}"
+    if a["verdict"] == "refuted":
+        return (f"lambda_min(T) = {lambda_min_T:.6g} <= ||d tau_g/dq(witness)|| = {alpha['lower']:.6g}: "
+                "no valid alpha exists")
+    return f"alpha_lower = {alpha['lower']:.6g} < lambda_min(T) = {lambda_min_T:.6g} <= alpha_upper"
+
+
+def theorem_verdict(theorem: dict, *, with_via: bool = True) -> str:
+    """The theorem's verdict as read: "certified via (a) and (b)", "not certified", ..."""
+    text = THEOREM_TEXT.get(theorem["verdict"], theorem["verdict"])
+    if with_via and theorem["via"]:
+        text += " via " + " and ".join(CONDITION_LABEL[c] for c in theorem["via"])
+        if "a" not in theorem["via"] and "a" in theorem["unmet"]:
+            text += "; (a) alone does not hold"
+    return text
+
+
+def theorem_reasons(m: dict, box: str) -> list[str]:
+    """One line per condition of the theorem that did not hold on ``box``, from the mode's record
+    ``m`` (an entry of the certificate's ``modes``)."""
+    r = m["boxes"][box]
+    lines = []
+    for c in r["theorem"]["unmet"]:
+        if c == "b":
+            lines.append(f"(b) fails: lambda_min(sym R) = {m['margins']['lambda_min_sym_R']['value']:.6g} <= 0")
+        elif c == "a":
+            a = r["condition_a"]
+            lines.append(f"(a) {condition_a_text(a['verdict'])}: "
+                         + condition_a_reason(a, m["margins"]["lambda_min_T"]["value"], r["alpha"]))
+        else:
+            ap = r["condition_a_prime"]
+            lines.append(f"(a') {ap['verdict']}: {ap['message']}")
+    return lines
 
 
 def figure_alpha(cert: dict) -> bytes:
@@ -115,14 +170,13 @@ def mode_blocks(cert: dict) -> tuple[list[Block], dict[str, bytes]]:
         for box, r in m["boxes"].items():
             al = r["alpha"]
             rows.append([name, box, fmt(al["lower"]), fmt(al["upper"]), fmt(al["gap"], 3),
-                         fmt(m["margins"]["lambda_min_T"]["value"]), r["condition_a"]["verdict"],
+                         fmt(m["margins"]["lambda_min_T"]["value"]), condition_a_text(r["condition_a"]["verdict"]),
                          a_prime_text(r["condition_a_prime"]),
-                         fmt(m["margins"]["lambda_min_sym_R"]["value"]),
-                         r["theorem"]["verdict"] + (f" via {r['theorem']['via']}" if r["theorem"]["via"] else "")])
+                         fmt(m["margins"]["lambda_min_sym_R"]["value"]), theorem_verdict(r["theorem"])])
     b.append(Block("table", rows))
     for name, m in modes.items():
-        for box, r in m["boxes"].items():
-            for why in r["theorem"]["reasons"]:
+        for box in m["boxes"]:
+            for why in theorem_reasons(m, box):
                 b.append(Block("p", f"{name} / {box}: {why}"))
     b += [Block("h2", "How to read the figures"),
           Block("p", "alpha_bounds.png: left, the boxes the branch and bound still has to decide against the boxes "
@@ -171,7 +225,8 @@ def mode_blocks(cert: dict) -> tuple[list[Block], dict[str, bytes]]:
              "(a') on the joint box"]]
     for key, r in paper["recovered"].items():
         rows.append([f"lambda_min(T) = {fmt(r['lambda_min_T_table_ii'])} ({r['mode']})", fmt(r["uniform_K1"]),
-                     r["condition_a"]["torus"]["verdict"], r["condition_a"]["limits"]["verdict"],
+                     condition_a_text(r["condition_a"]["torus"]["verdict"]),
+                     condition_a_text(r["condition_a"]["limits"]["verdict"]),
                      a_prime_text(r["condition_a_prime_limits"])])
     b.append(Block("h3", "The gains behind Table II"))
     b.append(Block("p", "Assuming uniform gains per mode, the K1 that gives the paper's lambda_min(T) on our model "
@@ -180,7 +235,9 @@ def mode_blocks(cert: dict) -> tuple[list[Block], dict[str, bytes]]:
     b.append(Block("table", rows))
     for key, r in paper["recovered"].items():
         for box in ("torus", "limits"):
-            b.append(Block("p", f"{r['mode']} with the Table II gain, {box}: {r['condition_a'][box]['reason']}"))
+            why = condition_a_reason(r["condition_a"][box], r["lambda_min_T_table_ii"],
+                                     modes[r["mode"]]["boxes"][box]["alpha"])
+            b.append(Block("p", f"{r['mode']} with the Table II gain, {box}: {why}"))
     return b, figs
 
 
@@ -198,7 +255,7 @@ def gains_blocks(cert: dict) -> list[Block]:
                              f"max |xdot| = {fmt(max(e['residual'] for e in m['equilibrium']), 3)}. Regulation: "
                              f"{m['regulation']['runs']} runs, final error <= {fmt(m['regulation']['final_error_max'], 3)} "
                              f"(tolerance {m['regulation']['tolerance']}): "
-                             + ("converged" if m["regulation"]["converged"] else "NOT converged") + "."))
+                             + ("converged" if m["regulation"]["verdict"] == "numerical" else "NOT converged") + "."))
     b.append(Block("p", "T, R and S of every mode are in certificate.json (`modes.<mode>.matrices`), so the "
                          "eigenvalue conditions can be re-checked with numpy alone."))
     b.append(Block("h2", "Assumptions"))
