@@ -160,8 +160,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_tune(args: argparse.Namespace) -> int:
     from hybridwalk.files import write_file
-    from hybridwalk.model.gains import gains_to_toml
-    from hybridwalk.synthesis.tuning import TuningOptions, options_dict, synthesize
+    from hybridwalk.synthesis.tuning import TuningOptions, synthesize
 
     model = load_model(args.model)
     options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
@@ -169,17 +168,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
         return _tune_switched(args, model, options)
     if args.gains is not None or args.max_evaluations is not None:
         raise OptionError("--gains and --max-evaluations belong to `tune --switched`")
-    gains, results, alphas = synthesize(model, options)
-    header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
-              "do not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/tuning.py).\n"
-              f"options: {options_dict(options)}\n"
-              + "\n".join(f"{r.mode}: decay rate {r.decay_rate:.6g} 1/s, lambda_min(T) {r.lambda_min_T:.6g} > "
-                          f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
-                          f"lambda_min(sym R) {r.lambda_min_sym_R:.6g}, voltage budget {r.voltage_budget_used:.4g} V"
-                          for r in results.values()))
-    write_file(Path(args.output), gains_to_toml(gains, header=header))
+    synthesis = synthesize(model, options)
+    write_file(Path(args.output), synthesis.gain_file())
     print(f"{args.output}: gains for {', '.join(model.mode_names)}")
-    print(header)
+    print(synthesis.header)
     return 0
 
 
@@ -187,8 +179,7 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
     from hybridwalk.files import write_file
     from hybridwalk.model.gains import gains_to_toml, load_gains
     from hybridwalk.model.modes import transitions
-    from hybridwalk.synthesis.switched import SwitchedTuningOptions, synthesize_switched
-    from hybridwalk.synthesis.tuning import options_dict
+    from hybridwalk.synthesis.switched import SwitchedTuningOptions, switched_gain_file_header, synthesize_switched
 
     if not transitions(model):
         raise OptionError(f"--switched: model {model.name!r} has no transitions between modes")
@@ -196,19 +187,7 @@ def _tune_switched(args: argparse.Namespace, model, options) -> int:
     budget = 120 if args.max_evaluations is None else args.max_evaluations
     sw_options = SwitchedTuningOptions(max_evaluations=budget, conditions=options)
     gains, results = synthesize_switched(model, base, sw_options)
-
-    def rate(x):
-        return "none" if x is None else f"{x:.6g} 1/s"
-    header = (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune --switched` "
-              f"from {args.gains or 'the shipped gains'};\ndo not edit by hand: rerun the synthesis instead "
-              "(hybridwalk/synthesis/switched.py).\n"
-              f"options: {options_dict(options)}, max_evaluations {budget}\n"
-              + "\n".join(f"{r.mode}: certified gravity-LDI decay rate over the joint box {rate(r.decay_before)} -> "
-                          f"{rate(r.decay_after)} ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, "
-                          f"K2 {r.after.K2[0]:.6g}, K3 {r.after.K3[0]:.6g}; condition margins "
-                          + ", ".join(f"{c:.4g}" for c in r.conditions) for r in results.values())
-              + "\njudged by their dwell times: hybridwalk certify --switched --robust-dwell 4 --compare-gains FILE "
-                "(or --gains FILE)")
+    header = switched_gain_file_header(model, args.gains or "the shipped gains", sw_options, results)
     write_file(Path(args.output), gains_to_toml(gains, header=header))
     print(f"{args.output}: gains for {', '.join(model.mode_names)}")
     print(header)

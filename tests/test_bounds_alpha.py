@@ -78,6 +78,7 @@ def test_chain2_on_a_box_without_the_upright_pose(small):
 # ------------------------------------------------------------------------------------ COMAN
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("box", BOXES)
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_coman_upper_bound_is_sound(coman_derivations, coman_alpha, mode, box):
@@ -175,24 +176,26 @@ def _lambda_min_samples(d, T, Q):
     return np.linalg.eigvalsh(A)[:, 0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["ds", "rss"])
 def test_certify_min_eigenvalue_on_coman(coman_derivations, rng, mode):
     """Condition (a'): T - blkdiag(d tau_g/dq, 0) > 0 on the joint box, T = T_D or T_S (S = I)."""
     d = coman_derivations[mode]
     T = _T_D(d)
     r = certify_min_eigenvalue(d, T, c=0.0, box="limits")
-    assert r.status == "certified" and r.lower >= 0.0 and r.margin == r.lower
+    assert (r.verdict, r.status) == ("certified", "converged") and r.lower >= 0.0 and r.margin == r.lower
     lam = _lambda_min_samples(d, T, rng.uniform(d.mode.limits[:, 0], d.mode.limits[:, 1], size=(50_000, d.n)))
     assert r.lower <= lam.min() and r.upper <= lam.min() + 1e-9 and r.upper - r.lower <= 1e-2 * abs(r.upper)
     assert r.upper == pytest.approx(_lambda_min_samples(d, T, r.witness[None])[0], rel=1e-12)
     refuted = certify_min_eigenvalue(d, T, c=r.upper + 1.0, box="limits")
-    assert refuted.status == "refuted" and refuted.margin < 0
+    assert (refuted.verdict, refuted.status) == ("refuted", "converged") and refuted.margin < 0
 
 
 def test_certify_min_eigenvalue_budget(coman_derivations):
     d = coman_derivations["rss"]
     r = certify_min_eigenvalue(d, _T_D(d), c=0.0, box="limits", tol=1e-6, max_boxes=100)
-    assert r.status == "budget_exhausted" and r.lower <= r.upper and "budget exhausted" in r.message
+    assert (r.verdict, r.status) == ("budget_exhausted", "budget_exhausted") and r.lower <= r.upper
+    assert "budget exhausted" in r.message
 
 
 def test_certify_min_eigenvalue_checks_T(small):
@@ -224,8 +227,24 @@ def test_to_dict_keys_keep_their_order(small):
                        "status", "message", "boxes_processed", "seconds"]
     e = certify_min_eigenvalue(d, np.diag([50.0, 50.0]), box="torus").to_dict()
     assert list(e) == ["model", "mode", "box", "box_bounds", "c", "lower", "upper", "margin", "witness", "method",
-                       "tol", "status", "message", "boxes_processed", "seconds"]
+                       "tol", "verdict", "status", "message", "boxes_processed", "seconds"]
     assert e["margin"] == e["lower"] - e["c"] and json.dumps([a, e])
+
+
+def test_to_record_is_the_certificate_record(small):
+    """The certificate.json records: documented keys in order, plain data, no wall time, and the
+    values of the result (the same as to_dict's)."""
+    d = small["pendulum1"]
+    r = alpha_bound(d, "torus")
+    a = r.to_record()
+    assert list(a) == ["lower", "upper", "witness", "method", "tol", "gap", "status", "message", "boxes_processed",
+                       "box_bounds"]
+    assert all(a[k] == v for k, v in r.to_dict().items() if k in a) and a["witness"] == r.witness.tolist()
+    e = certify_min_eigenvalue(d, np.diag([50.0, 50.0]), box="torus").to_record()
+    assert list(e) == ["c", "lower", "upper", "margin", "witness", "method", "verdict", "status", "message",
+                       "boxes_processed"]
+    assert (e["verdict"], e["status"]) == ("certified", "converged")
+    assert json.loads(json.dumps([a, e])) == [a, e]
 
 
 # ---------------------------------------------------------------------------- the command

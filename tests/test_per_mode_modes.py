@@ -1,8 +1,11 @@
-"""Certificates: schema, determinism, verdicts that flip with bad gains, bad gain files, the
-report, the shipped gains, and an independent numpy re-check of the committed COMAN certificate."""
+"""The per-mode certificate: schema, determinism, the verdicts of (a), (a'), (b) and the theorem
+with violating gains, the mirror mode's reuse, and an independent numpy re-check of the committed
+COMAN certificate. (Bad gain files: test_model_gains.py; the report: test_report_modes.py; the
+shipped gains: test_synthesis_tuning.py.)"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,15 +14,14 @@ import numpy as np
 import pytest
 
 from hybridwalk.bounds import alpha as bounds
-from hybridwalk.per_mode.modes import CertifyOptions, certify_modes
-from hybridwalk.pipeline import build_certificate
-from hybridwalk.per_mode.regulation import derive_closed_loops
-from hybridwalk.cli import main
-from hybridwalk.pipeline import certificate_bytes
-from hybridwalk.model.gains import gains_from_dict, load_gains
 from hybridwalk.model import load_model
-from hybridwalk.report.render import render_report
-from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
+from hybridwalk.model.gains import gains_from_dict, load_gains
+from hybridwalk.model.postures import nominal_postures
+from hybridwalk.per_mode.modes import (CertifyOptions, alpha_run, certify_modes, condition_a, condition_a_prime,
+                                       regulation_run)
+from hybridwalk.per_mode.regulation import derive_closed_loops
+from hybridwalk.per_mode.theorems import stiffness_matrix, uniform_K1_for_lambda
+from hybridwalk.pipeline import build_certificate, certificate_bytes, certificate_header
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
@@ -53,7 +55,7 @@ def test_certificate_matches_schema_and_is_deterministic(chain2_certificate):
     m = cert["modes"]["ss"]
     for box in ("torus", "limits"):
         assert m["boxes"][box]["theorem"]["verdict"] == "certified"
-    assert m["regulation"]["converged"]
+    assert m["regulation"]["verdict"] == "numerical"
 
 
 def test_chain2_alpha_closed_form(chain2_certificate):
@@ -64,73 +66,56 @@ def test_chain2_alpha_closed_form(chain2_certificate):
     assert al["lower"] <= exact * (1 + 1e-12) and exact <= al["upper"]
 
 
-@pytest.mark.parametrize("change,condition", [("small_K1", "(a)"), ("large_K3", "(b)")])
-def test_verdict_flips_with_violating_gains(change, condition):
+def test_small_K1_refutes_a_and_a_prime_and_the_theorem_is_not_found():
+    """lambda_min(T) = alpha / 2: (a) and (a') are refuted on both boxes (for pendulum1 both boxes
+    contain q = 0, where ||d tau_g/dq|| = m g l_c), (b) holds, and the theorem is not_found (its
+    conditions are sufficient only: never refuted)."""
     model = load_model("pendulum1")
-    gains = _gains(model, factor=0.5) if change == "small_K1" else _gains(model, K3=10.0)
     derivations, loops = derive_closed_loops(model)
-    out = certify_modes(model, derivations, loops, gains, FAST)
+    out = certify_modes(model, derivations, loops, _gains(model, factor=0.5), FAST)
+    m = out.modes["ss"]
+    assert m.margins.condition_b == "certified"
     for box in ("torus", "limits"):
-        r = out["modes"]["ss"]["boxes"][box]
-        assert r["theorem"]["verdict"] == "not certified"
-        assert any(why.startswith(condition) for why in r["theorem"]["reasons"]), r["theorem"]["reasons"]
-    if change == "small_K1":
-        assert out["modes"]["ss"]["boxes"]["torus"]["condition_a"]["verdict"] == "fails"
-        assert out["modes"]["ss"]["boxes"]["torus"]["condition_a_prime"]["status"] == "refuted"
-    else:
-        assert out["modes"]["ss"]["margins"]["condition_b"] == "fails"
+        r = m.boxes[box]
+        assert r.condition_a.verdict == "refuted" and r.condition_a.margin < 0
+        assert r.condition_a_prime.verdict == "refuted" and r.condition_a_prime.upper < 0
+        assert (r.theorem.verdict, r.theorem.via, r.theorem.unmet) == ("not_found", None, ("a", "a_prime"))
+        rec = out.to_record()["modes"]["ss"]["boxes"][box]["theorem"]
+        assert rec == {"verdict": "not_found", "via": None, "unmet": ["a", "a_prime"]}
 
 
-BAD_GAINS = {
-    "negative gain": ('K1 = [55.86552229604129,', 'K1 = [-55.8,', "modes.rss.K1[0] must be > 0"),
-    "wrong size": ('K2 = [0.005150999014082558, ', 'K2 = [', "modes.ds.K2 must have 6 entries"),
-    "NaN": ('K3 = [0.9104747781310829,', 'K3 = [nan,', "modes.rss.K3[0] must be finite"),
-    "missing mode": ('[modes.lss]\nmirror_of = "rss"\n', '', "modes.lss is missing"),
-    "unknown key": ('[modes.lss]\n', '[modes.lss]\nK4 = [1.0]\n', "modes.lss.K4 is not allowed"),
-}
+def test_large_K3_fails_b_only():
+    """K3 = 10 breaks (b) (gamma_0 < 0) while (a) and (a') still hold: (b) is the only unmet condition."""
+    model = load_model("pendulum1")
+    derivations, loops = derive_closed_loops(model)
+    out = certify_modes(model, derivations, loops, _gains(model, K3=10.0), FAST)
+    m = out.modes["ss"]
+    assert m.margins.condition_b == "not_found" and m.margins.lambda_min_sym_R <= 0
+    assert m.margins.lambda_min_gamma_0 < 0
+    for box in ("torus", "limits"):
+        r = m.boxes[box]
+        assert r.condition_a.verdict == "certified" and r.condition_a_prime.verdict == "certified"
+        assert (r.theorem.verdict, r.theorem.via, r.theorem.unmet) == ("not_found", None, ("b",))
 
 
-@pytest.mark.parametrize("case", sorted(BAD_GAINS))
-def test_bad_gain_file_one_line_exit_2(case, tmp_path, capsys):
-    old, new, message = BAD_GAINS[case]
-    text = (ROOT / "hybridwalk" / "data" / "gains" / "coman.toml").read_text()
-    assert old in text
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace(old, new, 1))
-    out = tmp_path / "out"
-    code = main(["certify", "--gains", str(bad), "--out", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and message in err[0], err
-    assert not out.exists()
-
-
-def test_report_renders_deterministically(chain2_certificate):
-    _, cert = chain2_certificate
-    files = render_report(cert)
-    assert set(files) == {"report.md", "report.html", "alpha_bounds.png", "margins.png", "regulation.png"}
-    for name, data in files.items():
-        if name.endswith(".png"):
-            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
-    assert render_report(cert) == files
-    md = files["report.md"].decode()
-    assert "| ss | torus |" in md and "certified" in md
-
-
-def test_shipped_gains_come_from_the_synthesis():
-    from hybridwalk.synthesis.tuning import synthesize
-
-    model = load_model("coman")
-    shipped = load_gains(None, model)
-    gains, results, _ = synthesize(model)
-    for name in model.mode_names:
-        for k in ("K1", "K2", "K3"):
-            np.testing.assert_array_equal(getattr(gains.mode(name), k), getattr(shipped.mode(name), k))
-    for r in results.values():  # the synthesis' own constraints, re-checked
-        assert r.lambda_min_T >= 1.1 * r.alpha and r.lambda_min_sym_R >= 0.05 and r.voltage_budget_used <= 24.0
+def test_condition_a_verdicts_at_the_bracket():
+    """(a) against an alpha bracket [lower, upper]: above upper certified, at or below lower
+    refuted, in between not_found; the margins are against upper."""
+    d = derive_closed_loops(load_model("pendulum1"))[0]["ss"]
+    alpha = dataclasses.replace(bounds.alpha_bound(d, "torus"), lower=4.0, upper=5.0)   # a wide bracket
+    assert condition_a(5.0 * (1 + 1e-12), alpha).verdict == "certified"
+    assert condition_a(5.0, alpha).verdict == "not_found"
+    assert condition_a(4.5, alpha).verdict == "not_found"
+    assert condition_a(4.0, alpha).verdict == "refuted"
+    assert condition_a(1.0, alpha).verdict == "refuted"
+    a = condition_a(10.0, alpha)
+    assert a.to_record() == {"verdict": "certified", "margin": 5.0, "relative_margin": 1.0}
 
 
 def test_committed_coman_certificate_rechecks_with_numpy_alone():
-    """What a third party would do: read certificate.json and re-verify its verdicts with numpy."""
+    """What a third party would do: read certificate.json and re-verify its verdicts with numpy.
+    Every COMAN mode is certified on both boxes through (a) and (b): re-checked here from T, R
+    and the alpha bracket alone."""
     cert = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
     jsonschema.validate(cert, SCHEMA)
     assert cert["model"]["digest"] == load_model("coman").digest
@@ -139,38 +124,36 @@ def test_committed_coman_certificate_rechecks_with_numpy_alone():
         lam_T = np.linalg.eigvalsh(T).min()
         lam_R = np.linalg.eigvalsh((R + R.T) / 2).min()
         assert m["margins"]["lambda_min_T"]["value"] <= lam_T <= m["margins"]["lambda_min_T"]["value"] * (1 + 1e-6)
+        assert m["margins"]["condition_b"] == "certified" and lam_R > 0
         for box, r in m["boxes"].items():
-            if r["theorem"]["verdict"] == "certified":
-                assert lam_R > 0
-                if r["condition_a"]["verdict"] == "holds":
-                    assert lam_T > r["alpha"]["upper"]
             al = r["alpha"]
             assert al["lower"] <= al["upper"] <= al["lower"] * (1 + al["tol"]) * (1 + 1e-12)
+            assert r["theorem"] == {"verdict": "certified", "via": ["a", "b"], "unmet": []}, (name, box)
+            assert r["condition_a"]["verdict"] == "certified" and lam_T > al["upper"]
+            assert r["condition_a"]["margin"] == pytest.approx(lam_T - al["upper"], rel=1e-6)
+        assert m["regulation"]["verdict"] == "numerical"
+        assert m["regulation"]["final_error_max"] < m["regulation"]["tolerance"]
 
 
+@pytest.mark.slow
 def test_mirror_mode_reuses_its_source_and_equals_a_recomputation():
     """LSS is RSS re-labelled: certify takes its alpha, (a') and regulation from RSS; the record
     equals LSS computed on its own (here: the joint-limit box, (a') with LSS's T, the regulation
     runs with LSS's loop and gains, all in LSS's coordinates)."""
-    from hybridwalk.per_mode.modes import _a_prime, _alpha, _alpha_record, _regulation
-    from hybridwalk.pipeline import certificate_header
-    from hybridwalk.per_mode.theorems import stiffness_matrix
-    from hybridwalk.model.postures import nominal_postures
-
     model = load_model("coman")
     gains = load_gains(None, model)
     derivations, loops = derive_closed_loops(model)
     out = certify_modes(model, derivations, loops, gains, FAST)
-    jsonschema.validate(certificate_header(model, gains, FAST) | out, SCHEMA)
-    lss = out["modes"]["lss"]
-    assert list(out["modes"]) == list(model.mode_names)
+    record = out.to_record()
+    jsonschema.validate(certificate_header(model, gains, FAST) | record, SCHEMA)
+    lss = record["modes"]["lss"]
+    assert list(record["modes"]) == list(model.mode_names)
     assert lss["mirror_of"] == "rss" and lss["reused_from_source"] == ["alpha", "condition_a_prime", "regulation"]
-    assert "reused_from_source" not in out["modes"]["rss"]
+    assert "reused_from_source" not in record["modes"]["rss"]
 
     d, g = derivations["lss"], gains.mode("lss")
-    alpha, history = _alpha(d, "limits", FAST, None)
     rec = lss["boxes"]["limits"]
-    assert rec["alpha"] == _alpha_record(alpha, history)
-    assert rec["condition_a_prime"] == _a_prime(d, stiffness_matrix(d.mode, g.K1), "limits", FAST, None)
-    assert lss["regulation"] == _regulation(loops["lss"], g, nominal_postures(model, "lss")[1], FAST)
+    assert rec["alpha"] == alpha_run(d, "limits", FAST).to_record()
+    assert rec["condition_a_prime"] == condition_a_prime(d, stiffness_matrix(d.mode, g.K1), "limits", FAST).to_record()
+    assert lss["regulation"] == regulation_run(loops["lss"], g, nominal_postures(model, "lss")[1], FAST).to_record()
     assert rec["theorem"]["verdict"] == "certified"

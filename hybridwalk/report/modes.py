@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 from hybridwalk.report.markup import Block, fmt, grouped_bars, save_png
 
 __all__ = ["a_prime_text", "condition_a_text", "condition_a_reason", "theorem_verdict", "theorem_reasons",
-           "figure_alpha", "figure_margins", "figure_regulation", "mode_blocks", "gains_blocks"]
+           "figure_alpha", "figure_margins", "figure_regulation", "mode_blocks", "mode_text_blocks", "gains_blocks"]
 
 #: How condition (a)'s verdict reads: it holds, fails (no valid alpha exists) or is undecided.
 CONDITION_A_TEXT = {"certified": "holds", "refuted": "fails", "not_found": "undecided"}
@@ -148,10 +148,16 @@ def figure_regulation(cert: dict) -> bytes:
 
 
 def mode_blocks(cert: dict) -> tuple[list[Block], dict[str, bytes]]:
-    model = cert["model"]
-    modes = cert["modes"]
+    """The per-mode part of the report (:func:`mode_text_blocks`) and its figures."""
     figs = {"alpha_bounds.png": figure_alpha(cert), "margins.png": figure_margins(cert),
             "regulation.png": figure_regulation(cert)}
+    return mode_text_blocks(cert), figs
+
+
+def mode_text_blocks(cert: dict) -> list[Block]:
+    """Verdicts per mode and box with the reasons, the figures' captions, Table II beside ours."""
+    model = cert["model"]
+    modes = cert["modes"]
     b: list[Block] = [
         Block("h1", f"Certificate report: {model['name']}"),
         Block("p", f"Model digest `{model['digest']}`; gains from `{cert['gains_source']}`; "
@@ -238,7 +244,7 @@ def mode_blocks(cert: dict) -> tuple[list[Block], dict[str, bytes]]:
             why = condition_a_reason(r["condition_a"][box], r["lambda_min_T_table_ii"],
                                      modes[r["mode"]]["boxes"][box]["alpha"])
             b.append(Block("p", f"{r['mode']} with the Table II gain, {box}: {why}"))
-    return b, figs
+    return b
 
 
 def gains_blocks(cert: dict) -> list[Block]:

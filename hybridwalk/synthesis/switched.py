@@ -34,11 +34,11 @@ from hybridwalk.per_mode.regulation import ClosedLoop
 from hybridwalk.switched.error_dynamics import error_dynamics
 from hybridwalk.model.modes import double_support_modes
 from hybridwalk.derivation.symbolic import Derivation
-from hybridwalk.synthesis.tuning import TuningOptions, gain_conditions, holding_voltage, uniform_gains
+from hybridwalk.synthesis.tuning import TuningOptions, gain_conditions, holding_voltage, options_dict, uniform_gains
 from hybridwalk.model.postures import nominal_postures
 
 __all__ = ["SwitchedTuningOptions", "ModeRetune", "ldi_decay_rate", "retune_mode", "tune_switched",
-           "synthesize_switched"]
+           "synthesize_switched", "switched_gain_file_header"]
 
 
 @dataclass(frozen=True)
@@ -150,3 +150,21 @@ def synthesize_switched(model: Model, gains: Gains, options: SwitchedTuningOptio
     modes = options.modes if options.modes is not None else double_support_modes(model)
     alphas = {m: alpha_bound(derivations[m], "torus", max_seconds=1e9).upper for m in modes}
     return tune_switched(model, derivations, loops, gains, alphas, dataclasses.replace(options, modes=tuple(modes)))
+
+
+def switched_gain_file_header(model: Model, start: str, options: SwitchedTuningOptions,
+                              results: dict[str, ModeRetune]) -> str:
+    """The header of the gain file ``hybridwalk tune --switched`` writes: provenance (``start``
+    names the starting gains), the options, and per retuned mode its certified LDI decay rate
+    before and after, the new gains and the margins of the per-mode conditions."""
+    def rate(x):
+        return "none" if x is None else f"{x:.6g} 1/s"
+    return (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune --switched` "
+            f"from {start};\ndo not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/switched.py).\n"
+            f"options: {options_dict(options.conditions)}, max_evaluations {options.max_evaluations}\n"
+            + "\n".join(f"{r.mode}: certified gravity-LDI decay rate over the joint box {rate(r.decay_before)} -> "
+                        f"{rate(r.decay_after)} ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, "
+                        f"K2 {r.after.K2[0]:.6g}, K3 {r.after.K3[0]:.6g}; condition margins "
+                        + ", ".join(f"{c:.4g}" for c in r.conditions) for r in results.values())
+            + "\njudged by their dwell times: hybridwalk certify --switched --robust-dwell 4 --compare-gains FILE "
+              "(or --gains FILE)")

@@ -15,7 +15,8 @@ subject to the conditions of Theorems 1/2 with margins and to a voltage budget:
 u_hold = -V^-1 (S^T)^+ tau_g(q_d) is the voltage that holds a posture at equilibrium (it does
 not depend on the gains); e_design and w_design are the motor-angle error and rate the budget
 must leave room for. The search is scipy's differential evolution with a fixed seed, so the
-result is deterministic; its output is the shipped gain file, never gains typed in by hand.
+result is deterministic; its output is the shipped gain file, never gains typed in by hand
+(:meth:`Synthesis.gain_file`, whose header records the options and each mode's margins).
 """
 
 from __future__ import annotations
@@ -25,14 +26,16 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
-from hybridwalk.model.gains import Gains, ModeGains
+from hybridwalk.bounds.alpha import AlphaBound, alpha_bound
+from hybridwalk.errors import OptionError
 from hybridwalk.model.chain import Model
-from hybridwalk.per_mode.regulation import ClosedLoop, equilibrium
+from hybridwalk.model.gains import Gains, ModeGains, gains_to_toml
+from hybridwalk.per_mode.regulation import ClosedLoop, derive_closed_loops, equilibrium
 from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
 from hybridwalk.model.postures import nominal_postures
 
-__all__ = ["TuningOptions", "ModeTuning", "uniform_gains", "holding_voltage", "gain_conditions",
-           "tune_mode", "tune"]
+__all__ = ["TuningOptions", "ModeTuning", "Synthesis", "uniform_gains", "holding_voltage", "gain_conditions",
+           "tune_mode", "tune", "options_dict", "gain_file_header", "synthesize"]
 
 
 @dataclass(frozen=True)
@@ -51,9 +54,12 @@ class TuningOptions:
     maxiter: int = 60
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ModeTuning:
-    """The synthesis result of one mode."""
+    """The synthesis result of one mode: its gains, the decay rate sigma they reach (1/s), the
+    margins of the conditions (a), (b) (lambda_min(T), lambda_min(sym R), floats) against the
+    torus alpha used, the holding voltage and the voltage budget used (V). No verdict: a result
+    is only returned when every condition holds (else :func:`tune_mode` raises)."""
 
     mode: str
     gains: ModeGains
@@ -114,8 +120,10 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
     z = result.x
     c = conditions(z)
     if np.any(c < 0):
-        raise ArithmeticError(f"{mode.name}: no gains satisfy the conditions within the ranges "
-                              f"(worst constraint {c.min():.4g}); widen the ranges or lower the margins")
+        worst = ("(a) lambda_min(T) >= (1 + alpha_margin) alpha", "(b) lambda_min(sym R) >= min_dissipation",
+                 "the voltage budget")[int(np.argmin(c))]
+        raise OptionError(f"{mode.name}: no gains satisfy the conditions within the ranges (worst: {worst}, "
+                          f"short by {-c.min():.4g}); widen the ranges, raise the voltage limit or lower the margins")
     K1, K2, K3 = uniform_gains(n, z)
     R = dissipation_matrix(mode, K2, K3)
     return ModeTuning(
@@ -143,16 +151,46 @@ def options_dict(options: TuningOptions) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(options).items()}
 
 
-def synthesize(model: Model, options: TuningOptions = TuningOptions()):
-    """The full synthesis of ``hybridwalk tune``: certified alpha on the torus per mode, then
-    :func:`tune`. Returns (gains, per-mode results, alphas)."""
-    from hybridwalk.bounds.alpha import alpha_bound
-    from hybridwalk.per_mode.regulation import derive_closed_loops
+def gain_file_header(model: Model, options: TuningOptions, results: dict[str, ModeTuning]) -> str:
+    """The header of the gain file ``hybridwalk tune`` writes: provenance, the options, and per
+    tuned mode its decay rate and the margins of (a), (b) and the voltage budget."""
+    return (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
+            "do not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/tuning.py).\n"
+            f"options: {options_dict(options)}\n"
+            + "\n".join(f"{r.mode}: decay rate {r.decay_rate:.6g} 1/s, lambda_min(T) {r.lambda_min_T:.6g} > "
+                        f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
+                        f"lambda_min(sym R) {r.lambda_min_sym_R:.6g}, voltage budget {r.voltage_budget_used:.4g} V"
+                        for r in results.values()))
 
+
+@dataclass(frozen=True, eq=False)
+class Synthesis:
+    """What ``hybridwalk tune`` computes: the gains of every mode, the per-mode results of the
+    tuned (non-mirror) modes, and the certified torus alpha each was tuned against."""
+
+    model: Model
+    options: TuningOptions
+    gains: Gains
+    modes: dict[str, ModeTuning]
+    alphas: dict[str, AlphaBound]
+
+    @property
+    def header(self) -> str:
+        """The gain file's header (:func:`gain_file_header`)."""
+        return gain_file_header(self.model, self.options, self.modes)
+
+    def gain_file(self) -> str:
+        """The gain file's text (deterministic: the shipped ``data/gains/<model>.toml``)."""
+        return gains_to_toml(self.gains, header=self.header)
+
+
+def synthesize(model: Model, options: TuningOptions = TuningOptions()) -> Synthesis:
+    """The full synthesis of ``hybridwalk tune``: certified alpha on the torus per mode, then
+    :func:`tune`."""
     derivations, loops = derive_closed_loops(model)
     alphas = {}
     for m in model.modes:
         if m.mirror_of is None:
             alphas[m.name] = alpha_bound(derivations[m.name], "torus", max_seconds=1e9)
     gains, results = tune(model, loops, {k: a.upper for k, a in alphas.items()}, options)
-    return gains, results, alphas
+    return Synthesis(model, options, gains, results, alphas)
