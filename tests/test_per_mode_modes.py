@@ -47,6 +47,7 @@ def chain2_certificate():
     return model, build_certificate(model, _gains(model), FAST)
 
 
+@pytest.mark.slow
 def test_certificate_matches_schema_and_is_deterministic(chain2_certificate):
     model, cert = chain2_certificate
     jsonschema.validate(cert, SCHEMA)
@@ -58,6 +59,7 @@ def test_certificate_matches_schema_and_is_deterministic(chain2_certificate):
     assert m["regulation"]["verdict"] == "numerical"
 
 
+@pytest.mark.slow
 def test_chain2_alpha_closed_form(chain2_certificate):
     _, cert = chain2_certificate
     g, A1, A2 = 9.81, 3.0, 1.0

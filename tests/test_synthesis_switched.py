@@ -14,7 +14,7 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.per_mode.regulation import closed_loop
 from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
 from hybridwalk.switched.error_dynamics import error_dynamics
-from hybridwalk.synthesis.switched import SwitchedTuningOptions, tune_switched
+from hybridwalk.synthesis.switched import SwitchedTuningOptions, switched_gain_file_header, tune_switched
 from hybridwalk.synthesis.tuning import TuningOptions, holding_voltage
 from hybridwalk.model.postures import nominal_postures
 
@@ -91,3 +91,15 @@ def test_compare_gains_needs_the_switched_walk(tmp_path, capsys):
         err = capsys.readouterr().err
         assert code == 2 and err.count("\n") == 1 and "--compare-gains" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_switched_gain_file_header(coman, retuned):
+    base, loops, alpha, gains, results = retuned
+    lines = switched_gain_file_header(coman, "start.toml", SwitchedTuningOptions(max_evaluations=10), results).splitlines()
+    assert lines[0].endswith("produced by `hybridwalk tune --switched` from start.toml;")
+    assert lines[1] == "do not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/switched.py)."
+    assert lines[2].startswith("options: {'alpha_margin': 0.1, ") and lines[2].endswith(", max_evaluations 10")
+    r = results["ds"]
+    assert lines[3].startswith(f"ds: certified gravity-LDI decay rate over the joint box {r.decay_before:.6g} 1/s -> "
+                               f"{r.decay_after:.6g} 1/s ({r.evaluations} evaluations); K1 {r.after.K1[0]:.6g}, ")
+    assert lines[4].startswith("judged by their dwell times: ") and len(lines) == 5
