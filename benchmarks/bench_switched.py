@@ -55,7 +55,8 @@ def coman(solvers: tuple[str, ...], robust: int = 0) -> tuple[float, dict]:
     t0 = time.perf_counter()
     gait = walk_gait(open_artifacts(model, ROOT / "derivations" / model.name), gains) if robust else None
     with lmi.solver_order(*solvers):
-        out = certify_switched(model, derivations, loops, gains, SwitchedOptions(robust_segments=robust), gait=gait)
+        out = certify_switched(model, derivations, loops, gains, SwitchedOptions(robust_segments=robust),
+                               gait=gait).to_record()
     return time.perf_counter() - t0, out
 
 

@@ -125,13 +125,14 @@ def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
         c = sw["common"]["linearisation"]
         print(f"  switched: common quadratic Lyapunov function: {c['verdict']} ({c['solver']}: {c['solver_status']})")
         u = sw["dwell_time"]["uniform"]
-        if u["verdict"] == "certified":
+        if u["verdict"] in ("certified", "numerical"):
             print(f"  switched: uniform dwell time T* = {max(u['dwell'].values()):.4g} s ({u['message']})")
         else:
             print(f"  switched: no uniform dwell time: {u['message']}")
-        print(f"  switched: {sw['gait_comparison']['statement']}")
-        if "retune" in sw:
-            print(f"  switched, compared: {sw['retune']['statement']}")
+        from hybridwalk.report.switched import summary_lines
+
+        for line in summary_lines(sw):
+            print(f"  {line}")
     elif switched_asked:
         print("  switched: not applicable (the model has no transitions between modes)")
 
@@ -183,11 +184,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
 def _tune_switched(args: argparse.Namespace, model, options) -> int:
     from hybridwalk.files import write_file
     from hybridwalk.model.gains import gains_to_toml, load_gains
-    from hybridwalk.model.modes import transitions
+    from hybridwalk.model.modes import switching_graph
     from hybridwalk.synthesis.switched import SwitchedTuningOptions, synthesize_switched
     from hybridwalk.synthesis.tuning import options_dict
 
-    if not transitions(model):
+    if not switching_graph(model):
         raise OptionError(f"--switched: model {model.name!r} has no transitions between modes")
     base = load_gains(args.gains, model)
     budget = 120 if args.max_evaluations is None else args.max_evaluations

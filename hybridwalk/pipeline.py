@@ -21,7 +21,7 @@ from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.errors import ArtifactError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
-from hybridwalk.model.modes import transitions
+from hybridwalk.model.modes import switching_graph
 from hybridwalk.version import __version__
 
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
@@ -76,11 +76,11 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     derivations, loops = derive_closed_loops(model)
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
                                                                       progress)
-    if switched is not None and transitions(model):
+    if switched is not None and switching_graph(model):
         from hybridwalk.switched.certificate import certify_switched
 
         cert["switched"] = certify_switched(model, derivations, loops, gains, switched, switched_progress,
-                                            gait=gait, compare=compare)
+                                            gait=gait, compare=compare).to_record()
     return cert
 
 
@@ -124,7 +124,7 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
     """The certificate of ``model`` with ``gains``: per mode and, with ``run.switched``, switched,
     read against the default walk simulated on the generated functions in ``run.derivations``."""
     gait = compare = None
-    if run.switched is not None and transitions(model) and run.walk:
+    if run.switched is not None and switching_graph(model) and run.walk:
         from hybridwalk.walk.artifacts import open_artifacts
         from hybridwalk.walk.gait import default_walk, walk_gait
 

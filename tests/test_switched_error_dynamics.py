@@ -20,7 +20,7 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.per_mode.regulation import closed_loop, equilibrium
 from hybridwalk.switched.error_dynamics import error_dynamics, gravity_ldi, jump_enclosure, mirror_symmetry, nominal_system
 from hybridwalk.walk.gait import completed_stays, planned_gait, walk_gait
-from hybridwalk.model.modes import pseudo_inverse, reset_maps, transitions
+from hybridwalk.model.modes import pseudo_inverse, reset_maps, switching_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 CERT = ROOT / "certificates" / "coman" / "certificate.json"
@@ -69,7 +69,7 @@ def test_rate_input_is_the_derivative_of_the_equilibrium(coman, dyn, coman_deriv
 def test_resets_keep_the_physical_state(coman, dyn, rng):
     """DS -> SS is exact; SS -> DS is the orthogonal projection onto equal legs."""
     G = reset_maps(coman)
-    assert set(G) == set(transitions(coman)) == {("ds", "rss"), ("ds", "lss"), ("rss", "ds"), ("lss", "ds")}
+    assert set(G) == set(switching_graph(coman)) == {("ds", "rss"), ("ds", "lss"), ("rss", "ds"), ("lss", "ds")}
     for (i, j), Gij in G.items():
         Phi_i, Phi_j = dyn[i].embedding, dyn[j].embedding
         x = rng.normal(size=Phi_i.shape[1])

@@ -124,15 +124,20 @@ def test_ellipsoid_bounds_are_not_below_the_exact_worst_case(mode, modes):
 
 
 def test_per_mode_record_reports_the_tighter_verified_bound(modes):
-    """switched_certificate's per-mode record keeps both bounds and reports, joint by joint, the
-    smaller verified one (the exact worst case here), in plain JSON."""
-    from hybridwalk.switched.certificate import _per_mode_bound
+    """The certificate's per-mode record keeps both bounds and reports, joint by joint, the
+    smaller verified one (the exact worst case here), in plain JSON; a bound from the ellipsoid
+    checked in floating point only is "numerical", never "certified"."""
+    from hybridwalk.switched.error_bounds import ModeTracking
     A, B, C, g, _ = modes["ds"]
     el = lmi.rate_ellipsoid(A, B, C.shape[0], alpha=-float(np.linalg.eigvals(A).real.max()), blocks=(9, 9))
-    rec = json.loads(json.dumps(_per_mode_bound(el, g, 2.0)))
-    assert rec["verified"] and rec["exact"] and rec["bound_source"] == ["l1"] * 3
+    rec = json.loads(json.dumps(ModeTracking(el, g, 2.0, np.zeros(3)).to_record()))
+    assert rec["verdict"] == "certified" and rec["exact"] and rec["bound_source"] == ["l1"] * 3
     np.testing.assert_array_equal(rec["bound"], 2.0 * g.upper)
     np.testing.assert_array_equal(rec["ellipsoid"]["bound"], 2.0 * el.bound)
     assert np.all(np.array(rec["l1_lower_bound"]) <= np.array(rec["l1_bound"]))
-    unverified = _per_mode_bound(el, dataclasses.replace(g, verified=False), 1.0)
+    unverified = ModeTracking(el, dataclasses.replace(g, verified=False), 1.0, np.zeros(3)).to_record()
     assert unverified["bound_source"] == ["ellipsoid"] * 3 and unverified["bound"] == list(el.bound)
+    assert el.exact is None and unverified["verdict"] == "numerical" and unverified["exact"] is False
+    neither = ModeTracking(dataclasses.replace(el, verified=False), dataclasses.replace(g, verified=False), 1.0,
+                           np.zeros(3))
+    assert neither.verdict == "not_found" and neither.bound_source == ("none",) * 3

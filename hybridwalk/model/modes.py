@@ -38,7 +38,7 @@ from hybridwalk.model.chain import Model
 __all__ = [
     "MODES", "SUPPORT", "Atom", "Transition", "TRANSITIONS", "transition_table", "ResetMap", "reset_map",
     "reset_jump", "leg_indices", "check_walking_model", "embedding", "pseudo_inverse", "double_support_modes",
-    "transitions", "reset_maps", "state_names",
+    "SWITCH_KINDS", "switching_graph", "reset_maps", "state_names",
 ]
 
 #: The modes of the walk (model mode names) and the foot (feet) each one stands on.
@@ -201,22 +201,45 @@ def double_support_modes(model: Model) -> tuple[str, ...]:
     return tuple(m.name for m in model.modes if m.n_drives > m.n_joints)
 
 
-def transitions(model: Model) -> tuple[tuple[str, str], ...]:
-    """The FSM's transitions (DESIGN §6): DS -> each SS mode and back.
+def _support_kind(mode: str) -> str:
+    """``double`` or ``single``: the kind of support of an FSM mode (:data:`SUPPORT`)."""
+    return "double" if SUPPORT[mode] == "both" else "single"
+
+
+#: The kinds of switch the FSM has, (source kind, target kind), from :data:`TRANSITIONS`:
+#: double -> single and single -> double (Fig. 2), single -> single (the direct rows).
+SWITCH_KINDS: tuple[tuple[str, str], ...] = tuple(dict.fromkeys(
+    (_support_kind(t.source), _support_kind(t.target)) for t in TRANSITIONS))
+
+
+def switching_graph(model: Model, *, include_direct: bool = False) -> tuple[tuple[str, str], ...]:
+    """The FSM's transitions (:data:`TRANSITIONS`) mapped onto the model's modes: every pair
+    (a, b), a != b, whose kinds of support (double: :func:`double_support_modes`, single: the
+    others) are those of an FSM row. ``include_direct`` False leaves out the direct single ->
+    single rows (LSS <-> RSS), which the switched certificates do not cover. Order: double ->
+    single, single -> double, single -> single, each in the model's mode order (the order of the
+    certificates' SDPs).
 
     >>> from hybridwalk.model.chain import load_model
-    >>> transitions(load_model("coman"))
+    >>> switching_graph(load_model("coman"))
     (('ds', 'rss'), ('ds', 'lss'), ('rss', 'ds'), ('lss', 'ds'))
+    >>> switching_graph(load_model("coman"), include_direct=True)[4:]
+    (('rss', 'lss'), ('lss', 'rss'))
     """
     ds = double_support_modes(model)
-    ss = [m.name for m in model.modes if m.name not in ds]
-    return tuple((d, s) for d in ds for s in ss) + tuple((s, d) for s in ss for d in ds)
+    if not ds:
+        return ()
+    kind = {m: "double" if m in ds else "single" for m in model.mode_names}
+    order = [("double", "single"), ("single", "double")] + ([("single", "single")] if include_direct else [])
+    return tuple((a, b) for k in order if k in SWITCH_KINDS
+                 for a in model.mode_names for b in model.mode_names if a != b and (kind[a], kind[b]) == k)
 
 
-def reset_maps(model: Model) -> dict[tuple[str, str], np.ndarray]:
-    """G_ij = Phi_j^+ Phi_i for every transition (physical state continuous)."""
+def reset_maps(model: Model, graph: tuple[tuple[str, str], ...] | None = None) -> dict[tuple[str, str], np.ndarray]:
+    """G_ij = Phi_j^+ Phi_i for every transition of ``graph`` (default :func:`switching_graph`;
+    physical state continuous)."""
     Phi = {m: embedding(model, m) for m in model.mode_names}
-    return {(i, j): pseudo_inverse(Phi[j]) @ Phi[i] for i, j in transitions(model)}
+    return {(i, j): pseudo_inverse(Phi[j]) @ Phi[i] for i, j in (switching_graph(model) if graph is None else graph)}
 
 
 def state_names(model: Model, mode: str | None = None) -> list[str]:

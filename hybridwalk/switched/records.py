@@ -1,0 +1,114 @@
+"""Plain data of the switched section's matrices and solver results, as certificate.json holds
+them: Lyapunov and dwell-time results (:class:`hybridwalk.switched.lmi.LmiResult`), dual
+certificates (:class:`hybridwalk.switched.lmi.DualResult`) and each mode's error dynamics
+(:class:`hybridwalk.switched.error_dynamics.ModeErrorDynamics`), with their verdicts mapped onto
+the one vocabulary of :mod:`hybridwalk.verdicts`:
+
+* a result whose check passed is ``certified`` when the exact (rational / arb) check ran and
+  passed, ``numerical`` when only the float check ran (``options.exact`` False, ``--no-exact``);
+* a dual certificate that passed its check proves that no common quadratic Lyapunov function
+  exists: the dual is ``certified`` (or ``numerical``), and the common function's entry
+  ``refuted`` (:class:`hybridwalk.switched.results.CommonLyapunov`) when it passed exactly.
+
+Every other verdict (``not_found``, ``check_failed``, ``solver_error``) is the solver layer's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybridwalk.model.chain import Model
+from hybridwalk.model.modes import state_names
+from hybridwalk.switched import lmi
+from hybridwalk.switched.error_dynamics import ModeErrorDynamics
+from hybridwalk.verdicts import Verdict, check_verdict
+
+__all__ = ["HOLDS", "arr", "transition_key", "checked_verdict", "lmi_verdict", "lmi_record", "dual_verdict",
+           "dual_record", "ADJOINT_FORMULA", "ldi_record", "mode_record"]
+
+#: The verdicts under which a claim holds (proved, or float evidence only).
+HOLDS: frozenset[str] = frozenset({"certified", "numerical"})
+
+
+def arr(x) -> Any:
+    """A float array as nested lists (JSON)."""
+    return np.asarray(x, dtype=float).tolist()
+
+
+def transition_key(t: tuple[str, str]) -> str:
+    """``"i->j"``: the key of a transition in certificate.json."""
+    return f"{t[0]}->{t[1]}"
+
+
+def checked_verdict(passed: bool, exact: bool | None, failed: Verdict = "check_failed") -> Verdict:
+    """The verdict of an independent re-check: ``certified`` when it passed including the exact
+    check, ``numerical`` when it passed in floating point with the exact check not run, else
+    ``failed``."""
+    if not passed:
+        return failed
+    return "certified" if exact is True else "numerical"
+
+
+def lmi_verdict(r: lmi.LmiResult) -> Verdict:
+    """An LmiResult's verdict in the vocabulary: its check passed -> ``certified`` / ``numerical``
+    (:func:`checked_verdict`); otherwise the solver layer's (``not_found``, ``check_failed``, ...)."""
+    if r.certified or r.verdict in HOLDS:
+        return checked_verdict(True, r.exact)
+    return check_verdict(r.verdict)
+
+
+def lmi_record(r: lmi.LmiResult) -> dict[str, Any]:
+    """An :class:`hybridwalk.switched.lmi.LmiResult` as plain data (every matrix of the certificate)."""
+    return {
+        "kind": r.kind, "verdict": lmi_verdict(r), "solver": r.solver, "solver_status": r.solver_status,
+        "message": r.message, "decay_rate": r.decay_rate, "dwell": r.dwell, "exact": r.exact,
+        "margins": r.margins,
+        "P": {m: arr(P) for m, P in r.P.items()},
+        "P_common": None if r.P_common is None else arr(r.P_common),
+        "P_nodes": None if r.P_nodes is None else {m: [arr(X) for X in v] for m, v in r.P_nodes.items()},
+        "multipliers": {k: arr(v) for k, v in r.multipliers.items()},
+        "history": [dict(h) for h in r.history],
+    }
+
+
+#: How a third party recomputes the adjoint matrix of ``common.linearisation_dual`` (A_i and Phi_i
+#: from ``modes``, G_ij from ``resets``; Z keys ``lyapunov[i][0]``: mode i, its matrix A).
+ADJOINT_FORMULA = ("M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_(i->j) (Phi_j G_ij W_ij G_ij^T Phi_j^T "
+                   "- Phi_i W_ij Phi_i^T); Z_i, W_ij and M must be positive semidefinite, M positive definite for "
+                   "the strong form")
+
+
+def dual_verdict(r: lmi.DualResult) -> Verdict:
+    """A dual certificate's verdict (the claim: no common quadratic Lyapunov function exists):
+    passed its check -> ``certified`` / ``numerical``, else ``not_found``."""
+    return checked_verdict(True, r.exact) if r.certified else check_verdict(r.verdict)
+
+
+def dual_record(r: lmi.DualResult) -> dict[str, Any]:
+    """A :class:`hybridwalk.switched.lmi.DualResult` as plain data (every matrix the re-check needs)."""
+    return {
+        "kind": "common_dual", "verdict": dual_verdict(r), "solver": r.solver, "solver_status": r.solver_status,
+        "message": r.message, "proves": r.statement, "exact": r.exact, "strong": r.strong,
+        "dual_value": r.dual_value, "min_eigenvalue_M": r.min_eigenvalue, "trace_Z": r.trace,
+        "margins": r.margins, "adjoint": ADJOINT_FORMULA,
+        "Z": {k: arr(Z) for k, Z in r.Z.items()},
+        "W": {transition_key(k): arr(W) for k, W in r.W.items()},
+        "history": [dict(h) for h in r.history],
+    }
+
+
+def ldi_record(e: ModeErrorDynamics) -> dict[str, Any]:
+    """A mode's gravity LDI over its box: x' = (A_center + B diag(delta) C) x, |delta_k| <= 1."""
+    return {"box": arr(e.box), "w_interval": arr(e.w_box), "A_center": arr(e.A_center), "B": arr(e.B),
+            "C": arr(e.C), "inertia": "frozen at M(q_d)", "vertices": int(2 ** e.B.shape[1])}
+
+
+def mode_record(model: Model, e: ModeErrorDynamics, other_boxes: dict[str, ModeErrorDynamics]) -> dict[str, Any]:
+    """A mode's error dynamics: the linearisation, the LDI over the joint box (``ldi``) and over
+    every other box (``ldi_<box>``), the rate input."""
+    return {"coordinates": state_names(model, e.mode), "q_d": arr(e.q_d), "x_eq": arr(e.x_eq), "A": arr(e.A),
+            "embedding": arr(e.embedding), "M": arr(e.M), "K": arr(e.K), "R": arr(e.R),
+            "ldi": ldi_record(e), **{f"ldi_{b}": ldi_record(o) for b, o in other_boxes.items()},
+            "rate_input": arr(e.rate_input)}
