@@ -114,3 +114,25 @@ def coman_artifacts(coman):
 @pytest.fixture(scope="session")
 def walk_gains(coman):
     return stability_gains(coman)
+
+
+# ------------------------------------ the COMAN switched certificate, cheap (test_switched_certificate, test_report_switched)
+
+
+@pytest.fixture(scope="session")
+def coman_switched(coman, coman_derivations, coman_functions):
+    """certify_switched on COMAN with cheap options (float checks only, coarse bisections, no
+    robust dwell, the planned gait), the shipped gains compared with the committed retuned ones:
+    (typed result, its record)."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.per_mode.regulation import closed_loop
+    from hybridwalk.switched.certificate import certify_switched
+    from hybridwalk.switched.error_dynamics import SwitchedOptions
+    from hybridwalk.walk.gait import GaitTiming, planned_gait
+
+    loops = {m: closed_loop(coman_derivations[m].mode, coman_functions[m]) for m in coman.mode_names}
+    other = load_gains(ROOT / "certificates" / "coman" / "gains-switched.toml", coman)
+    options = SwitchedOptions(exact=False, dwell_tol=0.2, beta_tol=0.2)
+    compare = (other, GaitTiming(planned_gait(coman), None, "planned"), "gains-switched.toml")
+    result = certify_switched(coman, coman_derivations, loops, load_gains(None, coman), options, compare=compare)
+    return result, result.to_record()

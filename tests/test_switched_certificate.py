@@ -1,0 +1,179 @@
+"""The switched section as typed results and as certificate.json holds it: verdicts in the one
+vocabulary (float-only checks are "numerical", never "certified"; an exact dual refutes the
+common function), no prose in the record, the switching graph and what it leaves out, the
+comparison with the walk read from the typed results, and the committed COMAN matrices
+reproduced."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+
+from conftest import A1, A2
+from hybridwalk.switched import lmi
+from hybridwalk.switched.records import lmi_record, lmi_verdict
+from hybridwalk.switched.results import CommonLyapunov, RobustBox, RobustDwell, gait_comparison
+from hybridwalk.verdicts import VERDICTS
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
+COMMITTED = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
+PAIR = lmi.SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
+
+
+def _verdicts(rec, path="switched"):
+    """Every (path, verdict) of a record, recursively."""
+    if isinstance(rec, dict):
+        for k, v in rec.items():
+            if k in ("verdict", "at_gait_verdict"):
+                yield f"{path}.{k}", v
+            else:
+                yield from _verdicts(v, f"{path}.{k}")
+    elif isinstance(rec, list):
+        for i, v in enumerate(rec):
+            yield from _verdicts(v, f"{path}[{i}]")
+
+
+def _result(verdict: str, exact, dwell=None) -> lmi.LmiResult:
+    return lmi.LmiResult("dwell_time", verdict, "CLARABEL", "solved", {"a": np.eye(2)}, None, dwell,
+                         {"block": -1.0}, exact, "float check passed")
+
+
+def test_lmi_verdicts_map_onto_the_vocabulary():
+    assert lmi_verdict(_result("certified", True)) == "certified"
+    assert lmi_verdict(_result("certified", None)) == "numerical"          # --no-exact: float check only
+    assert lmi_verdict(_result("not_found", None)) == "not_found"
+    assert lmi_record(_result("certified", None))["verdict"] == "numerical"
+    with pytest.raises(ValueError, match="not a verdict"):
+        lmi_verdict(_result("not certified", None))
+
+
+def test_an_exact_dual_refutes_the_common_function_a_float_one_does_not():
+    lin = lmi.common_lyapunov(PAIR)
+    assert lin.verdict == "not_found" and lin.solver_status == "infeasible"
+    exact = CommonLyapunov(lin, lmi.common_infeasibility(PAIR, exact=True), None)
+    assert exact.verdict == "refuted" and exact.gravity_verdict == "refuted"
+    rec = exact.to_record()
+    assert rec["linearisation"]["verdict"] == "refuted" and rec["linearisation_dual"]["verdict"] == "certified"
+    assert rec["gravity_ldi"] == {"verdict": "refuted", "implied_by": "linearisation", "solver": lin.solver,
+                                  "solver_status": "infeasible"}
+    floating = CommonLyapunov(lin, lmi.common_infeasibility(PAIR, exact=False), None).to_record()
+    assert floating["linearisation"]["verdict"] == "not_found"
+    assert floating["linearisation_dual"]["verdict"] == "numerical"
+    assert floating["gravity_ldi"]["verdict"] == "not_found"
+
+
+def test_robust_dwell_verdict_is_the_strongest_box():
+    stays = {"a": 1.0, "b": 0.2}
+    assert RobustDwell(0, {}).verdict == "not_run" and RobustDwell(0, {}).to_record() == {
+        "segments": 0, "verdict": "not_run", "holds_over": []}
+    failed = lmi.LmiResult("robust_dwell", "not_found", "CLARABEL", "infeasible", {}, None, None, {}, None, "x")
+    ds = _result("certified", True, {"a": 1.0, "b": 0.3})
+    boxes = {"walk_envelope": RobustBox("walk_envelope", _result("certified", None, stays)),
+             "joint_box": RobustBox("joint_box", failed, ds, "b", {"a": 1.0})}
+    rb = RobustDwell(4, boxes)
+    assert rb.verdict == "numerical" and rb.holds_over == ("walk_envelope",)
+    rec = rb.to_record()
+    assert list(rec) == ["segments", "walk_envelope", "joint_box", "verdict", "holds_over"]
+    assert rec["joint_box"]["ds_dwell"]["mode"] == "b" and rec["joint_box"]["ds_dwell"]["verdict"] == "certified"
+    # the comparison with the walk is read from these typed results
+    g = gait_comparison(_result("certified", True, {"a": 0.1, "b": 0.1}), {"b": ds}, _result("certified", True, stays),
+                        rb, stays)
+    rows = {(r.question, r.box): r for r in g.rows}
+    assert rows[("uniform_dwell", None)].covers and rows[("uniform_dwell", None)].against_s == {"b": 0.2}
+    assert not rows[("ds_dwell", None)].covers and rows[("ds_dwell", None)].certified_s == 0.3
+    assert rows[("robust_at_gait", "walk_envelope")].covers and rows[("robust_at_gait", "walk_envelope")].verdict == "numerical"
+    assert not rows[("robust_at_gait", "joint_box")].covers
+    assert rows[("robust_ds_dwell", "joint_box")].certified_s == 0.3 and not rows[("robust_ds_dwell", "joint_box")].covers
+    assert g.covered and g.verdict == "certified"
+
+
+# ------------------------------------------------------------------------------------- COMAN
+
+
+def test_coman_section_is_schema_valid_and_has_no_prose(coman_switched):
+    _, rec = coman_switched
+    cert = dict(COMMITTED, switched=rec)
+    jsonschema.validate(cert, SCHEMA)
+    assert json.loads(json.dumps(rec, allow_nan=False)) == rec
+    text = json.dumps(rec)
+    for key in ('"statement"', '"claims"', '"description"', '"what"', '"against"'):
+        assert key not in text
+    assert "mirror image of" not in text and "implied:" not in text and "not requested" not in text
+
+
+def test_float_only_verdicts_are_numerical_never_certified(coman_switched):
+    """exact=False (--no-exact): every result that passed its float check says "numerical"; the
+    only "certified" ones are the per-mode tracking bounds from the peak-to-peak gains, whose
+    enclosure is rigorous (arb) whatever the option."""
+    result, rec = coman_switched
+    found = dict(_verdicts(rec))
+    assert found and set(found.values()) <= set(VERDICTS)
+    certified = {p for p, v in found.items() if v == "certified"}
+    assert certified == {"switched.tracking.verdict"} | {f"switched.tracking.per_mode.{m}.verdict" for m in
+                                                         ("rss", "lss", "ds")}
+    for t in rec["tracking"]["per_mode"].values():
+        assert set(t["bound_source"]) == {"l1"} and t["l1"]["verified"] and t["ellipsoid"]["exact"] is None
+    assert rec["dwell_time"]["uniform"]["verdict"] == "numerical" and rec["dwell_time"]["uniform"]["exact"] is None
+    assert rec["common"]["linearisation_dual"]["verdict"] == "numerical"
+    assert rec["common"]["linearisation"]["verdict"] == "not_found"     # a float-only dual refutes nothing
+    assert rec["common"]["gravity_ldi"]["verdict"] == "not_found"
+    assert {m: r["verdict"] for m, r in rec["mode_wise"]["gravity_ldi"].items()} == dict.fromkeys(
+        ("rss", "lss", "ds"), "numerical")
+    assert rec["mode_wise"]["gravity_ldi"]["lss"]["mirror_of"] == "rss"
+    assert rec["gait_comparison"]["verdict"] == "numerical" and rec["gait_comparison"]["covered"] is True
+    assert rec["robust_dwell"] == {"segments": 0, "verdict": "not_run", "holds_over": []}
+    assert rec["tracking"]["switched"]["verdict"] == "numerical"
+    assert result.comparison.covered and result.common.verdict == "not_found"
+
+
+def test_switching_graph_is_the_fsm_without_the_direct_rows(coman_switched):
+    _, rec = coman_switched
+    g = rec["switching_graph"]
+    assert g["transitions"] == list(rec["resets"]) == ["ds->rss", "ds->lss", "rss->ds", "lss->ds"]
+    assert g["excluded_fsm_transitions"] == ["rss->lss", "lss->rss"]
+    assert {k: r["kind"] for k, r in rec["resets"].items()} == {
+        "ds->rss": "exact_embedding", "ds->lss": "exact_embedding", "rss->ds": "leg_average", "lss->ds": "leg_average"}
+    assert set(rec["tracking"]["jumps"]) == set(g["transitions"])
+
+
+def test_comparison_rows_come_from_the_typed_results(coman_switched):
+    result, rec = coman_switched
+    rows = rec["gait_comparison"]["rows"]
+    assert [r["question"] for r in rows] == ["uniform_dwell", "ds_dwell", "at_gait"]
+    assert rows[0]["certified_s"] == max(result.uniform.dwell.values()) == max(rec["dwell_time"]["uniform"]["dwell"].values())
+    assert rows[0]["against_s"] == {"ds": 0.25} and rows[0]["covers"] == (rows[0]["certified_s"] <= 0.25)
+    assert rows[1]["certified_s"] == result.ds_given["ds"].dwell["ds"]
+    assert rows[2]["against_s"] == rec["gait"]["shortest_stay"] == {"rss": 1.0, "lss": 1.0, "ds": 0.25}
+
+
+def test_retune_record(coman_switched):
+    result, rec = coman_switched
+    rt = rec["retune"]
+    assert list(rt) == ["source", "gains", "gait", "mode_wise", "robust_dwell"]
+    assert rt["mode_wise"]["ds"]["verdict"] == "numerical" and rt["mode_wise"]["ds"]["decay_rate"] > 0
+    assert rt["mode_wise"]["ds"]["decay_rate"] == result.retune.mode_wise["ds"].result.decay_rate
+    assert rt["gait"] == {"planned": {"rss": 1.0, "lss": 1.0, "ds": 0.25}, "simulated": None,
+                          "shortest_stay": {"rss": 1.0, "lss": 1.0, "ds": 0.25}, "source": "planned"}
+
+
+def test_coman_matrices_are_the_committed_ones(coman_switched):
+    """What does not depend on a solver or the walk (the linearisations, embeddings, resets, the
+    joint-box LDIs, the symmetry) equals the committed certificate's."""
+    _, rec = coman_switched
+    old = COMMITTED["switched"]
+    assert rec["physical_state"] == old["physical_state"]
+    assert {k: r["G"] for k, r in rec["resets"].items()} == {k: r["G"] for k, r in old["resets"].items()}
+    assert rec["symmetry"] == old["symmetry"]
+    for m, new in rec["modes"].items():
+        assert new["coordinates"] == old["modes"][m]["coordinates"] and new["embedding"] == old["modes"][m]["embedding"]
+        for key in ("q_d", "x_eq", "A", "M", "K", "R", "rate_input"):
+            np.testing.assert_allclose(new[key], old["modes"][m][key], rtol=1e-9, atol=1e-9, err_msg=f"{m} {key}")
+        for key in ("box", "w_interval", "A_center", "B", "C"):
+            np.testing.assert_allclose(new["ldi"][key], old["modes"][m]["ldi"][key], rtol=1e-9, atol=1e-9,
+                                       err_msg=f"{m} ldi {key}")
+    assert rec["options"] | {"robust_segments": 4, "exact": True, "dwell_tol": 0.03, "beta_tol": 0.01} == old["options"]
