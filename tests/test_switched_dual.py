@@ -18,7 +18,9 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.switched.lmi import SwitchedSystem, common_infeasibility, common_lyapunov, verify_infeasibility
 from hybridwalk.per_mode.regulation import closed_loop
 from hybridwalk.switched.error_dynamics import SwitchedOptions, error_dynamics, gravity_ldi, nominal_system
-from hybridwalk.switched.certificate import _common, dual_record
+from hybridwalk.report.switched import infeasibility_note
+from hybridwalk.switched.certificate import _common
+from hybridwalk.switched.records import dual_record
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
@@ -186,16 +188,21 @@ def coman_systems(coman, coman_derivations, coman_functions):
 
 def test_coman_linearisations_have_no_common_function_proved_by_the_dual(coman_systems):
     """The solver reports the CQLF LMIs infeasible; the dual certificate proves it, re-checked with
-    numpy here, and the ``common`` section says so (schema-valid, implied for the gravity LDI)."""
+    numpy here, and the ``common`` section says so: the common function (and the gravity LDI's,
+    implied) refuted, schema-valid, worded by the report."""
     nominal, ldi = coman_systems
-    common, dual = _common(nominal, ldi, SwitchedOptions(), lambda _m: None)
-    assert common["linearisation"]["verdict"] == "not_found"
+    common = _common(nominal, ldi, SwitchedOptions(), lambda _m: None)
+    assert common.linearisation.verdict == "not_found" and common.linearisation.solver_status == "infeasible"
+    assert common.gravity_ldi is None and (common.verdict, common.gravity_verdict) == ("refuted", "refuted")
+    dual = common.dual
     assert_dual_holds(nominal, dual)
-    rec = common["linearisation_dual"]
-    assert rec["verdict"] == "certified_infeasible" and rec["exact"] is True and rec["strong"] is True
-    assert "proved infeasible (dual certificate verified, exact)" in common["linearisation"]["message"]
-    assert "proved infeasible (dual certificate verified, exact)" in common["gravity_ldi"]["message"]
+    out = common.to_record()
+    rec = out["linearisation_dual"]
+    assert out["linearisation"]["verdict"] == "refuted" and out["gravity_ldi"]["verdict"] == "refuted"
+    assert rec["verdict"] == "certified" and rec["exact"] is True and rec["strong"] is True
+    assert infeasibility_note(out) == "proved infeasible (dual certificate verified, exact)"
     jsonschema.validate(rec, {"$defs": SCHEMA["$defs"], "$ref": "#/$defs/dual_result"})
+    jsonschema.validate(out["gravity_ldi"], {"$defs": SCHEMA["$defs"], "$ref": "#/$defs/implied_result"})
     Z = {k: np.array(v) for k, v in rec["Z"].items()}
     W = {tuple(k.split("->")): np.array(v) for k, v in rec["W"].items()}
     np.testing.assert_array_equal(numpy_adjoint(nominal, Z, W), numpy_adjoint(nominal, dual.Z, dual.W))

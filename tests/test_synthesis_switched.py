@@ -71,18 +71,24 @@ def test_tune_switched_refuses_a_model_without_transitions(tmp_path, capsys):
 
 def test_compared_gains_are_judged_like_the_certified_ones(coman, coman_derivations, retuned):
     """switched.retune: the compared gains' mode-wise LDI decay rates are the certified ones of an
-    independent search on their own error dynamics; the statement names both figures."""
-    from hybridwalk.walk.gait import GaitTiming, planned_gait
+    independent search on their own error dynamics; the report's statement names the figure."""
+    from hybridwalk.report.switched import retune_statement
     from hybridwalk.switched.certificate import gains_comparison
+    from hybridwalk.walk.gait import GaitTiming, planned_gait
 
     base, loops, alpha, gains, results = retuned
     gait = GaitTiming(planned_gait(coman), None, "planned")
-    out = gains_comparison(coman, coman_derivations, loops, gains, gait, "test")
-    assert out["robust_dwell"]["verdict"] == "not_run"
-    assert out["mode_wise"]["ds"]["verdict"] == "certified"
+    retune = gains_comparison(coman, coman_derivations, loops, gains, gait, "test")
+    out = retune.to_record()
+    assert out["robust_dwell"] == {"segments": 0, "verdict": "not_run", "holds_over": []}
+    assert retune.mode_wise["ds"].verdict == out["mode_wise"]["ds"]["verdict"] == "certified"
+    assert out["mode_wise"]["ds"]["exact"] is True
     assert out["mode_wise"]["ds"]["decay_rate"] == pytest.approx(results["ds"].decay_after, rel=0.02)
     assert out["gains"]["ds"]["K1"] == list(gains.mode("ds").K1)
-    assert "DS LDI decay rate" in out["statement"]
+    sw = {"retune": out, "dwell_time": {"ds_given_single_support": {"ds": {}}}, "mode_wise": {"gravity_ldi": {}},
+          "robust_dwell": {"segments": 0, "verdict": "not_run", "holds_over": []}}
+    assert (f"DS LDI decay rate over the joint box {out['mode_wise']['ds']['decay_rate']:.4g} 1/s;"
+            in retune_statement(sw))
 
 
 def test_compare_gains_needs_the_switched_walk(tmp_path, capsys):
