@@ -6,5 +6,11 @@
   certificate of infeasibility, invariant ellipsoids (cvxpy + Clarabel);
 * :mod:`hybridwalk.switched.check`: the independent re-check of every returned matrix (float, arb, fmpq);
 * :mod:`hybridwalk.switched.peak`, :mod:`hybridwalk.switched.tracking`: tracking bounds;
-* :mod:`hybridwalk.switched.certificate`: the ``switched`` section of certificate.json.
+* :mod:`hybridwalk.switched.error_bounds`: the tracking part of the certificate (per-mode bounds,
+  equilibrium jumps, across switches);
+* :mod:`hybridwalk.switched.results`: the typed pieces of the certificate (common functions, each
+  mode's LDI, robust dwell, the comparison with the walk, compared gains), verdicts and records;
+* :mod:`hybridwalk.switched.records`: solver results and error dynamics as plain data;
+* :mod:`hybridwalk.switched.certificate`: the orchestration, :func:`certify_switched`, whose
+  ``to_record()`` is the ``switched`` section of certificate.json.
 """
