@@ -12,7 +12,9 @@ other threshold, so noise around one threshold cannot chatter) and a *minimum dw
 switch earlier than T_dwell after the previous one). With F_low = F_high and T_dwell = 0 the
 guards are the paper's (up to the case of a force exactly at the threshold). Two rows go beyond
 Fig. 2: SS -> SS directly, when the load has moved from one foot to the other completely while the
-dwell held the FSM (they never fire in a nominal walk, and are reported when they do).
+dwell held the FSM (they never fire in a nominal walk, and are reported when they do). The
+switched certificates' graph (:func:`switching_graph`) is this table mapped onto the model's
+double- and single-support modes, without those direct rows: they are not certified.
 
 Guards are strict: a force exactly at F_high does not enter single support, a force exactly at
 F_low does not leave it. Rows are tried in table order; the first whose guard holds fires.
