@@ -41,7 +41,7 @@ def test_reset_matrices_are_the_reset_maps(coman, direct):
         r = reset_map(coman, i, j)
         nq, nm = r.Rq.shape[1], r.Rm.shape[1]
         x = rng.normal(size=2 * (nq + nm))
-        np.testing.assert_allclose(Gij @ x, r.apply(x), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(Gij @ x, r.apply(x), rtol=0, atol=0)  # one computation: G is the blocks of the reset map
         assert Gij.shape == (2 * (r.Rq.shape[0] + r.Rm.shape[0]), 2 * (nq + nm))
     if direct:   # SS -> SS keeps the physical configuration: a signed permutation
         Gd = G[("rss", "lss")]

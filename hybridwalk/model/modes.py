@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from hybridwalk.errors import ModelError
 from hybridwalk.model.chain import Model
@@ -159,8 +160,8 @@ def reset_map(model: Model, source: str, target: str) -> ResetMap:
     """
     Ea, Eb = model.embedding(source), model.embedding(target)
     Ema, Emb = model.motor_embedding(source), model.motor_embedding(target)
-    Eb_pinv = np.linalg.pinv(Eb)
-    return ResetMap(source, target, Eb_pinv @ Ea, np.linalg.pinv(Emb) @ Ema,
+    Eb_pinv = pseudo_inverse(Eb)
+    return ResetMap(source, target, Eb_pinv @ Ea, pseudo_inverse(Emb) @ Ema,
                     np.eye(Eb.shape[0]) - Eb @ Eb_pinv)
 
 
@@ -238,10 +239,13 @@ def switching_graph(model: Model, *, include_direct: bool = False) -> tuple[tupl
 
 
 def reset_maps(model: Model, graph: tuple[tuple[str, str], ...] | None = None) -> dict[tuple[str, str], np.ndarray]:
-    """G_ij = Phi_j^+ Phi_i for every transition of ``graph`` (default :func:`switching_graph`;
-    physical state continuous)."""
-    Phi = {m: embedding(model, m) for m in model.mode_names}
-    return {(i, j): pseudo_inverse(Phi[j]) @ Phi[i] for i, j in (switching_graph(model) if graph is None else graph)}
+    """G_ij = Phi_j^+ Phi_i = blkdiag(Rq, Rm, Rq, Rm) of :func:`reset_map` for every transition of
+    ``graph`` (default :func:`switching_graph`; physical state continuous)."""
+    out = {}
+    for i, j in (switching_graph(model) if graph is None else graph):
+        r = reset_map(model, i, j)
+        out[(i, j)] = block_diag(r.Rq, r.Rm, r.Rq, r.Rm)
+    return out
 
 
 def state_names(model: Model, mode: str | None = None) -> list[str]:
