@@ -1,0 +1,74 @@
+"""Sphinx configuration of the hybridwalk documentation (``make docs``: HTML into docs/_build/html).
+
+The pages are Markdown (MyST); the API reference is generated from the docstrings (autodoc).
+The build runs with warnings as errors (``sphinx-build -W``).
+"""
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # document this checkout, not another installed copy
+
+from hybridwalk.version import __version__  # noqa: E402
+
+project = "hybridwalk"
+author = "hybridwalk contributors"
+copyright = "hybridwalk contributors"
+release = version = __version__
+
+extensions = ["myst_parser", "sphinx.ext.autodoc"]
+source_suffix = {".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "_generated"]
+
+# MyST: anchors for headings down to level 3 (links such as design.md#4-per-mode-stability-paper-iiib).
+myst_heading_anchors = 3
+myst_enable_extensions = ["colon_fence"]
+
+# autodoc: members in source order, signatures with their type hints, no private names.
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
+# The docstrings are plain text with ``literal`` fragments; a bare `x` is read as literal text too.
+default_role = "literal"
+
+html_theme = "alabaster"
+html_title = f"hybridwalk {__version__}"
+html_static_path: list[str] = []
+
+
+# ---------------------------------------------------------------- generated includes
+# Pages include these instead of copies typed by hand (docs/_generated/, rebuilt on every build).
+GENERATED = Path(__file__).resolve().parent / "_generated"
+
+
+def _commands_page() -> str:
+    """Every command's ``--help``, from the argument parser itself (fixed width)."""
+    import os
+
+    os.environ["COLUMNS"] = "100"
+    from hybridwalk.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    out = ["```text", parser.format_help().rstrip(), "```", ""]
+    for name, p in sub.choices.items():
+        out += [f"### `hybridwalk {name}`", "", "```text", p.format_help().rstrip(), "```", ""]
+    return "\n".join(out)
+
+
+def _benchmarks_page() -> str:
+    """The benchmark tables `make bench` is to write (benchmarks/results.md); a placeholder until then."""
+    results = ROOT / "benchmarks" / "results.md"
+    if results.is_file():
+        return results.read_text()
+    return ("*Placeholder: `benchmarks/results.md` does not exist yet. Run the scripts above "
+            "(`make bench`) to measure on your machine.*\n")
+
+
+GENERATED.mkdir(exist_ok=True)
+for _name, _text in {"commands.md": _commands_page(), "benchmarks.md": _benchmarks_page()}.items():
+    _path = GENERATED / _name
+    if not _path.is_file() or _path.read_text() != _text:
+        _path.write_text(_text)
