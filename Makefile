@@ -1,11 +1,12 @@
 # hybridwalk: the two quick-start commands, each doing its own set-up.
 #   make report   the main job: COMAN derivations, certificate and report (certificates/coman/)
 #   make test     install with the test extra, check the committed derivations, run the tests
+#   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: report test bench clean-venv
+.PHONY: report test docs bench clean-venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +27,14 @@ report: $(VENV)/.installed
 test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check
 	$(BIN)/python -m pytest
+
+$(VENV)/.installed-docs: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[test,docs]'
+	touch $@
+
+# Warnings are errors (-W); --keep-going lists them all before failing.
+docs: $(VENV)/.installed-docs
+	$(BIN)/python -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
 $(VENV)/.installed-bench: $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
