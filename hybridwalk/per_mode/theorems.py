@@ -110,7 +110,15 @@ class Margins:
 
 
 def theorem_margins(mode: Mode, K1: np.ndarray, K2: np.ndarray, K3: np.ndarray) -> Margins:
-    """lambda_min(T), lambda_min(sym R), gamma (15) and gamma_0, each certified exactly."""
+    """lambda_min(T), lambda_min(sym R), gamma (15) and gamma_0, each certified exactly.
+
+    >>> from hybridwalk.model.chain import load_model
+    >>> mode = load_model("pendulum1").mode("ss")                   # P = 400, V = 6, N = 0.2
+    >>> m = theorem_margins(mode, [10.0], [1.0], [0.0])
+    >>> exact = (2 * 400 + 60 - (4 * 400 ** 2 + 60 ** 2) ** 0.5) / 2  # lambda_min [[P, -P], [-P, V K1 + P]]
+    >>> bool(exact - 1e-6 <= m.lambda_min_T <= exact), round(m.lambda_min_sym_R, 6), m.gamma   # K3 = 0: N
+    (True, 0.2, array([6.2]))
+    """
     T = stiffness_matrix(mode, K1)
     R = dissipation_matrix(mode, K2, K3)
     g = gamma_paper(mode, K2, K3)

@@ -378,6 +378,9 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
     >>> r = common_lyapunov(SwitchedSystem({"a": (a,), "b": (a.T,)}, {}), beta_tol=1e-2)
     >>> r.verdict, round(r.decay_rate, 1)
     ('certified', 1.0)
+    >>> a1, a2 = np.array([[-0.1, 1.0], [-2.0, -0.1]]), np.array([[-0.1, 2.0], [-1.0, -0.1]])
+    >>> common_lyapunov(SwitchedSystem({"a1": (a1,), "a2": (a2,)}, {})).verdict  # each stable; switching diverges
+    'not_found'
     """
     if system.embeddings is None and len({system.dim(m) for m in system.modes}) != 1:
         raise ValueError("a common Lyapunov function needs all modes in one state space (or embeddings)")
