@@ -20,23 +20,34 @@ from hybridwalk.errors import ArtifactError, GainsError, HybridwalkError, ModelE
 from hybridwalk.model.chain import Drive, Link, Mode, Model, builtin_models, load_model
 from hybridwalk.version import __version__
 
-#: Public name -> the module that defines it (imported on first use).
+#: Public name -> the module that defines it (imported on first use), stage by stage.
 _LAZY = {
+    # stage 1, model: gains (the model types are imported eagerly above, they need no sympy)
     "Gains": "model.gains", "load_gains": "model.gains",
+    # stage 2, derivation (sympy, CasADi)
     "derive": "derivation.symbolic", "derive_all": "derivation.symbolic", "gravity_torque": "derivation.symbolic",
     "Derivation": "derivation.symbolic", "generate": "derivation.codegen",
-    "alpha_bound": "bounds.alpha", "AlphaBound": "bounds.alpha",
-    "theorem_margins": "per_mode.theorems", "CertifyOptions": "per_mode.modes", "certify_modes": "per_mode.modes",
-    "derive_closed_loops": "per_mode.regulation",
-    "SwitchedSystem": "switched.lmi", "common_lyapunov": "switched.lmi",
-    "SwitchedOptions": "switched.error_dynamics", "error_dynamics": "switched.error_dynamics",
-    "certify_switched": "switched.certificate",
-    "synthesize": "synthesis.tuning", "synthesize_switched": "synthesis.switched",
+    # stage 3, walk: the generated functions at run time (never sympy)
     "open_artifacts": "walk.artifacts", "plan_walk": "walk.trajectory", "WalkOptions": "walk.trajectory",
     "FsmOptions": "walk.fsm", "ControllerRuntime": "walk.controller", "simulate": "walk.sim",
     "SimOptions": "walk.sim",
-    "build_certificate": "pipeline", "certify": "pipeline",
+    # stage 4, bounds
+    "alpha_bound": "bounds.alpha", "AlphaBound": "bounds.alpha", "certify_min_eigenvalue": "bounds.alpha",
+    # stage 5, per-mode certificates
+    "theorem_margins": "per_mode.theorems", "Margins": "per_mode.theorems",
+    "CertifyOptions": "per_mode.modes", "certify_modes": "per_mode.modes",
+    "derive_closed_loops": "per_mode.regulation",
+    # stage 6, switched certificates
+    "SwitchedSystem": "switched.lmi", "common_lyapunov": "switched.lmi", "dwell_time": "switched.lmi",
+    "SwitchedOptions": "switched.error_dynamics", "error_dynamics": "switched.error_dynamics",
+    "certify_switched": "switched.certificate",
+    # stage 7, synthesis
+    "synthesize": "synthesis.tuning", "synthesize_switched": "synthesis.switched",
+    # stage 8, report
     "render_report": "report.render",
+    # stage 9, pipeline
+    "build_certificate": "pipeline", "certify": "pipeline", "certificate_header": "pipeline",
+    "certificate_bytes": "pipeline",
 }
 
 
