@@ -4,6 +4,7 @@ The pages are Markdown (MyST); the API reference is generated from the docstring
 The build runs with warnings as errors (``sphinx-build -W``).
 """
 
+import re
 import sys
 from pathlib import Path
 
@@ -29,9 +30,8 @@ myst_enable_extensions = ["colon_fence"]
 # autodoc: members in source order, signatures with their type hints, no private names.
 autodoc_member_order = "bysource"
 autodoc_typehints = "signature"
-autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
-# The docstrings are plain text with ``literal`` fragments; a bare `x` is read as literal text too.
-default_role = "literal"
+autodoc_default_options = {"members": True}
+default_role = "literal"   # a bare `x` in a page is literal text
 
 html_theme = "alabaster"
 html_title = f"hybridwalk {__version__}"
@@ -72,3 +72,24 @@ for _name, _text in {"commands.md": _commands_page(), "benchmarks.md": _benchmar
     _path = GENERATED / _name
     if not _path.is_file() or _path.read_text() != _text:
         _path.write_text(_text)
+
+
+# ---------------------------------------------------------------- docstrings, verbatim
+# The docstrings are plain text in the paper's notation (|x|, ||M||_2, aligned "field : meaning"
+# lists, equations indented under their sentence), not reStructuredText: parsed as reST they read
+# as substitutions, block quotes and definition lists. The API pages show each docstring as written
+# (a literal block under the generated signature), with Sphinx role markup reduced to the name.
+_ROLE = re.compile(r":(?:py:)?(?:mod|class|func|meth|data|attr|exc|obj):`~?([^`]+)`")
+
+
+def _docstring_verbatim(app, what, name, obj, options, lines: list[str]) -> None:
+    if not any(line.strip() for line in lines):
+        return
+    text = [_ROLE.sub(r"\1", line).replace("``", "") for line in lines]
+    while text and not text[-1].strip():
+        text.pop()
+    lines[:] = ["::", ""] + [f"    {line}" if line.strip() else "" for line in text] + [""]
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _docstring_verbatim)
