@@ -88,7 +88,7 @@ def _docstring_verbatim(app, what, name, obj, options, lines: list[str]) -> None
     text = [_ROLE.sub(r"\1", line).replace("``", "") for line in lines]
     while text and not text[-1].strip():
         text.pop()
-    lines[:] = ["::", ""] + [f"    {line}" if line.strip() else "" for line in text] + [""]
+    lines[:] = [".. code-block:: text", ""] + [f"    {line}" if line.strip() else "" for line in text] + [""]
 
 
 def setup(app):
