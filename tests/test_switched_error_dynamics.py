@@ -1,6 +1,6 @@
 """Switched COMAN: the error dynamics against the mechanics, the resets against the embeddings,
 the jump enclosure against samples, mode-wise results against the per-mode theorems, the
-committed certificate against a numpy-only re-check (the README's), and its tampered copy."""
+committed certificate against a numpy-only re-check (docs/switched.md's), and its tampered copy."""
 
 from __future__ import annotations
 
@@ -169,8 +169,8 @@ def test_no_common_lyapunov_function_for_the_linearisations(coman, dyn):
 
 
 def _readme_check() -> str:
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Switched-system certificates"):]
+    text = (ROOT / "docs" / "switched.md").read_text()
+    section = text[text.index("## Re-checking it with numpy alone"):]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
@@ -178,7 +178,7 @@ def _run_readme(folder: Path, capsys) -> str:
     cwd = os.getcwd()
     os.chdir(folder)
     try:
-        exec(compile(_readme_check(), "README.md", "exec"), {})
+        exec(compile(_readme_check(), "docs/switched.md", "exec"), {})
     finally:
         os.chdir(cwd)
     return capsys.readouterr().out

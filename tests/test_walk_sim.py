@@ -23,7 +23,7 @@ from hybridwalk.walk.plant import Plant, foot_forces
 from hybridwalk.walk.sim import SimOptions, simulate
 from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
-#: The bounds this suite holds the 6-step walk to (README "Simulation" states them).
+#: The bounds this suite holds the 6-step walk to (docs/simulation.md refers to them).
 TRACKING_BOUND_RAD = 0.3     # max |E^+ (q - q_d)| in the active mode's coordinates
 COM_BOUND_M = 0.05
 

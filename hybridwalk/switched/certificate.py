@@ -43,7 +43,7 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched.error_
 
 Every result carries its verdict from the independent re-check (float margins; exact rational /
 arb checks when ``options.exact``), the solver and its status, and every matrix the check needs,
-so a third party can redo it with numpy (README, "Switched-system certificates"). No wall times.
+so a third party can redo it with numpy (docs/switched.md, "Re-checking it with numpy alone"). No wall times.
 """
 
 from __future__ import annotations
