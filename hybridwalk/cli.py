@@ -1,4 +1,4 @@
-"""The ``hybridwalk`` command line (DESIGN §8). The only module that prints or exits.
+"""The ``hybridwalk`` command line (docs/design.md §8). The only module that prints or exits.
 
 Every input error (bad model, gain file or option) is one line on stderr naming the field, exit
 status 2, no traceback, and nothing half-written.

@@ -1,4 +1,4 @@
-"""The Hessian bound alpha of Theorems 1 and 2 (DESIGN §4, §5), certified.
+"""The Hessian bound alpha of Theorems 1 and 2 (docs/design.md §4, §5), certified.
 
     alpha(box) = sup_{q in box} ||d tau_g/dq (q)||_2          (paper eq. (6); symmetric matrix)
 
@@ -19,7 +19,7 @@
   an explicit (n, 2) array.
 
 :func:`certify_min_eigenvalue` certifies lambda_min(T - blkdiag(d tau_g/dq (q), 0)) >= c on a box,
-condition (a') of DESIGN §4, by the same machinery.
+condition (a') of docs/design.md §4, by the same machinery.
 
 >>> from hybridwalk.model.chain import load_model
 >>> from hybridwalk.derivation.symbolic import derive
@@ -394,7 +394,7 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
                            progress: Progress | None = None) -> EigenCertificate:
     """Certify lambda_min(T - blkdiag(d tau_g/dq (q), 0)) >= c for every q in the box.
 
-    This is condition (a') of DESIGN §4 with T = T_S or T_D (paper §III.B). T : constant
+    This is condition (a') of docs/design.md §4 with T = T_S or T_D (paper §III.B). T : constant
     symmetric (N, N) matrix, N >= n, its floats taken exactly. The minimum is bracketed,
     ``lower <= min_q lambda_min <= upper``, until lower >= c and upper - lower <= tol * |upper|
     (lower rigorous, upper attained at ``witness``; default tol 1e-2: the bracket of a margin);

@@ -2,7 +2,7 @@
 
 The sympy expressions are first reduced by common-subexpression elimination (``sympy.cse``),
 then translated to CasADi SX by walking the expression tree (:func:`to_casadi`); no printed code
-is ever evaluated. For every mode the functions of DESIGN §8 are built (names
+is ever evaluated. For every mode the functions of docs/design.md §8 are built (names
 ``<mode>_<name>``) and saved as ``derivations/<model>/<mode>_<name>.casadi``, and CasADi's code
 generator writes one C file and header for all of them. A mirror mode (``mirror_of``: the same
 chain re-labelled, so the same functions) is not generated twice in C: each of its C symbols is a

@@ -35,7 +35,7 @@ def motor_equilibrium(q_d: ca.SX, tau_g_d: ca.SX, P: np.ndarray, S: np.ndarray) 
 def pdd_control(q_d, q, theta, dq, dtheta, K1, K2, K3, u_gc, S: np.ndarray):
     """u = K1 (S q_d - theta) - K2 theta' - K3 S q' + u_gc, eqs. (7) and (11).
 
-    In double support each drive feeds back the rate of its own link (K3 S q'; DESIGN §3).
+    In double support each drive feeds back the rate of its own link (K3 S q'; docs/design.md §3).
     The argument ``q`` is unused by the law itself (it enters through u_gc when q* = q).
     """
     Sd = ca.DM(S)

@@ -14,7 +14,7 @@ from hybridwalk.errors import ArtifactError
 
 __all__ = ["FUNCTION_NAMES", "load_function"]
 
-#: The generated functions of each mode, in manifest order (DESIGN §8).
+#: The generated functions of each mode, in manifest order (docs/design.md §8).
 FUNCTION_NAMES = (
     "tau_g", "dtau_g_dq", "mass_matrix", "coriolis", "u_gc", "theta_d", "control",
     "forward_dynamics", "com_position", "joint_positions",

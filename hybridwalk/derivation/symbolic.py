@@ -16,7 +16,7 @@ and every point of the chain is a sum of such vectors with constant coefficients
   C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k  (so dM/dt - 2C is skew).
 
 LSS is not derived: :func:`mirror` re-labels the RSS derivation with the LSS map to the physical
-joints (DESIGN §2). No string is ever sympified; model numbers enter as ``sympy.Float``.
+joints (docs/design.md §2). No string is ever sympified; model numbers enter as ``sympy.Float``.
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def _derive_chain(model: Model, mode: Mode) -> Derivation:
 def mirror(source: Derivation, mode: Mode) -> Derivation:
     """The derivation of a mirrored mode (LSS from RSS), without deriving it again.
 
-    A mirror mode is the same chain with the legs exchanged (DESIGN §2). In physical coordinates
+    A mirror mode is the same chain with the legs exchanged (docs/design.md §2). In physical coordinates
     the two are related by the signed permutation W = E_src E_mirror^T of the physical joints,
     tau_phys_mirror(q) = W^T tau_phys_src(W q); in the mirror's own chain coordinates the
     expressions are therefore those of the source, and only the map to the physical joints

@@ -20,7 +20,7 @@ double support):
 * ``physical``: how the mode's coordinates map to the robot's own joints ``physical_joints``
   (q_phys = E q_mode, each entry a joint name and a sign). A mode may instead say
   ``mirror_of = "rss"``: it is that chain with the legs exchanged, and gives only its own
-  ``link_physical`` / ``drive_physical`` maps (DESIGN §2). It is never derived a second time.
+  ``link_physical`` / ``drive_physical`` maps (docs/design.md §2). It is never derived a second time.
 
 Loading validates every field once (``load_model``); the returned :class:`Model` is frozen.
 Nothing in a file is ever evaluated as code.
@@ -160,7 +160,7 @@ class Model:
         raise ModelError(f"model {self.name!r} has no mode {name!r} (modes: {', '.join(self.mode_names)})")
 
     def embedding(self, mode: str) -> np.ndarray:
-        """E (n_physical x n_joints) with q_phys = E q_mode (DESIGN §2)."""
+        """E (n_physical x n_joints) with q_phys = E q_mode (docs/design.md §2)."""
         m = self.mode(mode)
         E = np.zeros((len(self.physical_joints), m.n_joints))
         for i, pairs in enumerate(m.link_physical):

@@ -1,6 +1,6 @@
 """The hybrid automaton of the walk: modes DS, LSS, RSS, the foot-force FSM and the reset maps.
 
-Paper §III.C and Fig. 2; DESIGN §6. The finite state machine switches the controller (gains,
+Paper §III.C and Fig. 2; docs/design.md §6. The finite state machine switches the controller (gains,
 gravity vector, model) on the normal ground reaction forces F_L, F_R measured at the feet:
 
 * DS -> LSS when F_L > F_high, DS -> RSS when F_R > F_high (a foot carries the robot);
@@ -17,7 +17,7 @@ dwell held the FSM (they never fire in a nominal walk, and are reported when the
 Guards are strict: a force exactly at F_high does not enter single support, a force exactly at
 F_low does not leave it. Rows are tried in table order; the first whose guard holds fires.
 
-Reset maps (DESIGN §2): every mode's coordinates are a fixed linear map of the physical joints,
+Reset maps (docs/design.md §2): every mode's coordinates are a fixed linear map of the physical joints,
 q_phys = E q_mode (LSS, RSS: signed permutations; DS: E = -[I; I] per leg, both legs equal).
 Switching from mode a to mode b maps q_b = E_b^+ E_a q_a, and likewise for the motors
 (theta_b = E_mb^+ E_ma theta_a) and the rates. Into DS this averages the two legs: the part
@@ -80,7 +80,7 @@ def _g(*atoms: str) -> tuple[Atom, ...]:
     return tuple(Atom(*a.split()) for a in atoms)
 
 
-#: The FSM, first matching row wins (paper Fig. 2 plus hysteresis; DESIGN §6).
+#: The FSM, first matching row wins (paper Fig. 2 plus hysteresis; docs/design.md §6).
 TRANSITIONS: tuple[Transition, ...] = (
     Transition("ds", "lss", _g("F_L > F_high", "F_L >= F_R"), True),
     Transition("ds", "rss", _g("F_R > F_high", "F_R > F_L"), True),
@@ -148,7 +148,7 @@ class ResetMap:
 
 
 def reset_map(model: Model, source: str, target: str) -> ResetMap:
-    """The reset of a switch, from the embeddings of the two modes (DESIGN §2).
+    """The reset of a switch, from the embeddings of the two modes (docs/design.md §2).
 
     >>> from hybridwalk.model.chain import load_model
     >>> r = reset_map(load_model("coman"), "rss", "ds")
@@ -202,7 +202,7 @@ def double_support_modes(model: Model) -> tuple[str, ...]:
 
 
 def transitions(model: Model) -> tuple[tuple[str, str], ...]:
-    """The FSM's transitions (DESIGN §6): DS -> each SS mode and back.
+    """The FSM's transitions (docs/design.md §6): DS -> each SS mode and back.
 
     >>> from hybridwalk.model.chain import load_model
     >>> transitions(load_model("coman"))

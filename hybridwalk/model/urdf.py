@@ -1,5 +1,5 @@
 """Export one mode's chain as a fixed-base planar URDF, so any rigid-body library can recompute
-tau_g(q) and M(q) from it (DESIGN §8, ``hybridwalk export-urdf``).
+tau_g(q) and M(q) from it (docs/design.md §8, ``hybridwalk export-urdf``).
 
 Every link frame is aligned with the world at q = 0 (x forward, y left, z up), as in IIT's COMAN
 URDF; joint i turns about +y, and its origin in the parent frame is the previous link's tip

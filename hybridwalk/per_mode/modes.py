@@ -1,4 +1,4 @@
-"""The per-mode certificate of a model and gain set: every number of DESIGN §4-§5 with its method,
+"""The per-mode certificate of a model and gain set: every number of docs/design.md §4-§5 with its method,
 witness and verdict, as plain data for ``certificates/<model>/certificate.json``.
 
 For each mode and each box (``torus``: the paper's global statement; ``limits``: regional, valid
@@ -44,7 +44,7 @@ BOXES = ("torus", "limits")
 REGION = {"torus": "global (the torus [-pi, pi]^n, the paper's statement)",
           "limits": "regional (the joint-limit box: valid on the largest sublevel set of V (22) inside it)"}
 
-#: The paper's Table II (DESIGN §4).
+#: The paper's Table II (docs/design.md §4).
 TABLE_II = {
     "ds": {"alpha": 68.0360, "lambda_min_T": 128.400, "lambda_min_gamma": 1.0540},
     "ss": {"alpha": 51.2735, "lambda_min_T": 74.6880, "lambda_min_gamma": 0.5931},

@@ -1,12 +1,12 @@
 """Per-mode stability of the PDD + desired gravity compensation controllers (paper §III.B).
 
-Matrices (DESIGN §4; diagonal P, J, D, V, N and gains K1, K2, K3 are vectors over the drives,
+Matrices (docs/design.md §4; diagonal P, J, D, V, N and gains K1, K2, K3 are vectors over the drives,
 S the selection matrix of eq. (5), the identity in single support):
 
     T   = [[S^T P S, -S^T P], [-P S, V K1 + P]]              T_S (9), T_D (13)
     R   = [[N, 0], [V K3 S, D + V K2]]                        dissipation matrix of (23)
     gamma   = N (D + V K2) - (V K3)^2 / 4                     (15), single support only
-    gamma_0 = N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S           exact DS condition (DESIGN §4)
+    gamma_0 = N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S           exact DS condition (docs/design.md §4)
 
 Theorems 1 and 2: the equilibrium (q_d, theta_d, 0, 0) is unique and globally asymptotically
 stable if (a) lambda_min(T) > alpha >= ||d tau_g/dq|| and (b) sym(R) > 0. Weaker than (a) and

@@ -1,4 +1,4 @@
-"""The ``switched`` section of certificate.json: DS / LSS / RSS certified together (DESIGN §7).
+"""The ``switched`` section of certificate.json: DS / LSS / RSS certified together (docs/design.md §7).
 
 What each entry proves, and about which system (:mod:`hybridwalk.switched.error_dynamics` builds them):
 
@@ -222,7 +222,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     track = _tracking(model, derivations, dyn, nominal, at_gait, stays, options)
     out = {
         "description": "DS, LSS and RSS certified together: common and mode-wise Lyapunov functions, dwell "
-                       "times, tracking bound (DESIGN §7; hybridwalk.switched.certificate).",
+                       "times, tracking bound (docs/design.md §7; hybridwalk.switched.certificate).",
         "claims": _CLAIMS,
         "options": {k: getattr(options, k) for k in ("T_max", "dwell_tol", "beta_tol", "reference_rate",
                                                      "reference_radius", "robust_segments", "robust_tol",

@@ -1,4 +1,4 @@
-"""Error dynamics of the switched closed loop DS / LSS / RSS as linear systems (DESIGN §2, §6, §7).
+"""Error dynamics of the switched closed loop DS / LSS / RSS as linear systems (docs/design.md §2, §6, §7).
 
 Per mode m (coordinates x_m = [q; theta; q'; theta'], SS 24, DS 18), around the equilibrium
 x_eq = (q_d, theta_d(q_d), 0, 0) of Theorems 1/2 at the nominal walking posture q_d (the crouch of
@@ -7,14 +7,14 @@ compensation (q* = q_d), the error e = x - x_eq obeys
 
     blkdiag(M(q), J) e'' + R e' + (T - blkdiag(Hbar, 0)) e = -[C(q, q') q'; 0]          (*)
 
-T, R as in DESIGN §4, Hbar = int_0^1 d tau_g/dq (q_d + s (q - q_d)) ds (mean value: tau_g(q) -
+T, R as in docs/design.md §4, Hbar = int_0^1 d tau_g/dq (q_d + s (q - q_d)) ds (mean value: tau_g(q) -
 tau_g(q_d) = Hbar (q - q_d) exactly). Two linear descriptions are built:
 
 1. **Linearisation at the posture** (``A``): the closed-loop Jacobian of
    :func:`hybridwalk.per_mode.regulation.closed_loop` at x_eq (CasADi, exact derivatives); (*) with
    M(q) -> M(q_d), Hbar -> H(q_d), C q' -> 0 (it is quadratic in the rates).
 2. **Gravity LDI over the joint box** (``A_center``, ``B``, ``C``): for a planar chain
-   d tau_g/dq = sum_k w_k(q) v_k v_k^T (DESIGN §5, :class:`hybridwalk.bounds.enclosure.ChainHessian`), so
+   d tau_g/dq = sum_k w_k(q) v_k v_k^T (docs/design.md §5, :class:`hybridwalk.bounds.enclosure.ChainHessian`), so
    Hbar = sum_k wbar_k v_k v_k^T with wbar_k in the rigorous (outward-rounded) enclosure
    [w_lo, w_hi] of w_k over the joint box whenever q and q_d lie in the box (the box is convex and
    wbar_k is an average of w_k along the segment). Writing wbar = w_c + diag(rho) delta,
@@ -35,7 +35,7 @@ The matrices are computed in binary64 from the model (the enclosure of w is rigo
 carries rounding errors of order 1e-15 relative, far inside the verified margins); every claim
 of a certificate is about these stored matrices, which certificate.json carries.
 
-Resets (DESIGN §2): the physical 24-dimensional state X = [q_phys; theta_phys; q'_phys;
+Resets (docs/design.md §2): the physical 24-dimensional state X = [q_phys; theta_phys; q'_phys;
 theta'_phys] is continuous across a switch, and each mode's coordinates are X = Phi_m x_m with
 Phi_m = blkdiag(E, E_m, E, E_m) (``Model.embedding``, ``Model.motor_embedding``). Hence
 G_ij = Phi_j^+ Phi_i: DS -> SS is exact (a DS state is an SS state with equal legs); SS -> DS

@@ -7,7 +7,7 @@ vertex matrices A_i^(v) and optionally a structured uncertainty,
 
 (a linear differential inclusion: for every fixed delta the matrix is affine in delta, so its
 range over the box is the polytope spanned by the 2^k sign patterns), and resets
-x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (DESIGN §7). Searches:
+x_j(t+) = G_ij x_i(t-) for the allowed transitions i -> j (docs/design.md §7). Searches:
 
 * :func:`common_lyapunov`: one P > 0 with He(P_i A_i) + 2 beta P_i < 0 for every vertex (and
   every delta, by the S-procedure below) and G^T P_j G <= P_i for every reset, where

@@ -1,4 +1,4 @@
-"""A bound on the tracking error of the switched closed loop for a moving reference (DESIGN §7.3).
+"""A bound on the tracking error of the switched closed loop for a moving reference (docs/design.md §7.3).
 
 For a reference q_d(t) with |q_d,k'| <= r (rad/s, every joint) the error e = x - x_eq(q_d(t)) of
 mode i obeys, to first order at the walking posture (:mod:`hybridwalk.switched.error_dynamics`),

@@ -1,4 +1,4 @@
-"""Gain synthesis for the switched system (``hybridwalk tune --switched``, DESIGN §7).
+"""Gain synthesis for the switched system (``hybridwalk tune --switched``, docs/design.md §7).
 
 The per-mode synthesis (:mod:`hybridwalk.synthesis.tuning`) maximises each mode's linearised decay rate.
 Across switches what limits the certified dwell time of the gravity LDI over the joint box

@@ -128,7 +128,7 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
 
 def tune(model: Model, loops: dict[str, ClosedLoop], alphas: dict[str, float],
          options: TuningOptions = TuningOptions()) -> tuple[Gains, dict[str, ModeTuning]]:
-    """Gains for every mode; a mirror mode takes its source's gains (same chain, DESIGN §2)."""
+    """Gains for every mode; a mirror mode takes its source's gains (same chain, docs/design.md §2)."""
     results: dict[str, ModeTuning] = {}
     for m in model.modes:
         if m.mirror_of is None:

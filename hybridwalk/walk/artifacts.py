@@ -1,7 +1,7 @@
 """Generated functions at run time: ``derivations/<model>/`` loaded with CasADi only (no sympy).
 
 The trajectory generator, the controller runtime and the simulator call the functions that
-``hybridwalk derive`` wrote (DESIGN §8), never the symbolic derivation. Before anything is loaded,
+``hybridwalk derive`` wrote (docs/design.md §8), never the symbolic derivation. Before anything is loaded,
 the folder's ``manifest.json`` must name the same model digest as the model in use, so a stale
 folder is refused instead of silently simulating another robot.
 """

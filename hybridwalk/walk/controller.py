@@ -5,7 +5,7 @@ rates, the normal foot forces F_L, F_R, the time t) and the reference q_d(t), an
 
 1. runs the foot-force FSM (:func:`hybridwalk.walk.fsm.fsm_step`: hysteresis, minimum dwell);
 2. maps everything into the active mode's coordinates, q_mode = E^+ q_phys, theta_mode = E_m^+
-   theta_phys (for DS the average of the two legs; DESIGN §2);
+   theta_phys (for DS the average of the two legs; docs/design.md §2);
 3. evaluates that mode's generated ``control`` function, the PDD law with desired gravity
    compensation (q* = q_d, re-evaluated at every sample as the reference moves; paper §III.C):
        SS (7), (8):  u = K1 (q_d - theta) - K2 theta' - K3 q' - V^-1 (V K1 P^-1 + I) tau_g(q_d)
