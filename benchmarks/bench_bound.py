@@ -1,4 +1,4 @@
-"""Time to certify alpha = sup ||d tau_g/dq||_2 to upper/lower - 1 <= 1e-3 (DESIGN §5).
+"""Time to certify alpha = sup ||d tau_g/dq||_2 to upper/lower - 1 <= 1e-3 (docs/design.md §5).
 
     python benchmarks/bench_bound.py [--max-n 24] [--samples 1000000]
 

@@ -1,4 +1,4 @@
-"""The certified Hessian bound alpha (DESIGN §5): the identity it rests on, soundness of every box
+"""The certified Hessian bound alpha (docs/design.md §5): the identity it rests on, soundness of every box
 bound, known answers on the small models, soundness and tightness on COMAN, the general sympy
 path against the structured one, condition (a') and the ``bound`` command."""
 

@@ -22,7 +22,7 @@ from hybridwalk.derivation.layout import FUNCTION_NAMES, load_function
 
 from conftest import COMAN_MODES, ROOT, box_sample
 
-#: The functions whose three implementations are compared (DESIGN §8).
+#: The functions whose three implementations are compared (docs/design.md §8).
 CHECKED = ("tau_g", "dtau_g_dq", "mass_matrix", "coriolis", "u_gc", "theta_d", "control", "forward_dynamics")
 TOL = 1e-12  # relative to max(1, largest |entry|) of the reference value
 COMMITTED = ROOT / "derivations" / "coman"

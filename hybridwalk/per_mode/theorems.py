@@ -1,12 +1,12 @@
 """Per-mode stability of the PDD + desired gravity compensation controllers (paper §III.B).
 
-Matrices (DESIGN §4; diagonal P, J, D, V, N and gains K1, K2, K3 are vectors over the drives,
+Matrices (docs/design.md §4; diagonal P, J, D, V, N and gains K1, K2, K3 are vectors over the drives,
 S the selection matrix of eq. (5), the identity in single support):
 
     T   = [[S^T P S, -S^T P], [-P S, V K1 + P]]              T_S (9), T_D (13)
     R   = [[N, 0], [V K3 S, D + V K2]]                        dissipation matrix of (23)
     gamma   = N (D + V K2) - (V K3)^2 / 4                     (15), single support only
-    gamma_0 = N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S           exact DS condition (DESIGN §4)
+    gamma_0 = N0 - 1/4 S^T (V K3)^2 (D + V K2)^-1 S           exact DS condition (docs/design.md §4)
 
 Theorems 1 and 2: the equilibrium (q_d, theta_d, 0, 0) is unique and globally asymptotically
 stable if (a) lambda_min(T) > alpha >= ||d tau_g/dq|| and (b) sym(R) > 0. Weaker than (a) and
@@ -128,7 +128,15 @@ class Margins:
 
 
 def theorem_margins(mode: Mode, K1: np.ndarray, K2: np.ndarray, K3: np.ndarray) -> Margins:
-    """lambda_min(T), lambda_min(sym R), gamma (15) and gamma_0, each certified exactly."""
+    """lambda_min(T), lambda_min(sym R), gamma (15) and gamma_0, each certified exactly.
+
+    >>> from hybridwalk.model.chain import load_model
+    >>> mode = load_model("pendulum1").mode("ss")                   # P = 400, V = 6, N = 0.2
+    >>> m = theorem_margins(mode, [10.0], [1.0], [0.0])
+    >>> exact = (2 * 400 + 60 - (4 * 400 ** 2 + 60 ** 2) ** 0.5) / 2  # lambda_min [[P, -P], [-P, V K1 + P]]
+    >>> bool(exact - 1e-6 <= m.lambda_min_T <= exact), round(m.lambda_min_sym_R, 6), m.gamma   # K3 = 0: N
+    (True, 0.2, array([6.2]))
+    """
     T = stiffness_matrix(mode, K1)
     R = dissipation_matrix(mode, K2, K3)
     g = gamma_paper(mode, K2, K3)

@@ -1,4 +1,4 @@
-"""The ``switched`` section of certificate.json: DS / LSS / RSS certified together (DESIGN §7).
+"""The ``switched`` section of certificate.json: DS / LSS / RSS certified together (docs/design.md §7).
 
 What each entry proves, and about which system (:mod:`hybridwalk.switched.error_dynamics` builds them):
 
