@@ -1,4 +1,4 @@
-"""The ``tracking`` part of the switched certificate (DESIGN §7.3): per mode, two bounds on each
+"""The ``tracking`` part of the switched certificate (docs/design.md §7.3): per mode, two bounds on each
 joint's error while the mode lasts, for a reference moving at |q_d'| <= r from zero error (an
 invariant ellipsoid, and the exact worst case r sum_l int |h_kl| rigorously enclosed,
 :mod:`hybridwalk.switched.peak`, whose ``l1_lower_bound`` is a rigorous lower bound, so the worst

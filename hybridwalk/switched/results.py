@@ -1,4 +1,4 @@
-"""Typed pieces of the switched certificate (DESIGN §7): the common Lyapunov functions, each
+"""Typed pieces of the switched certificate (docs/design.md §7): the common Lyapunov functions, each
 mode's LDI certificate, the robust dwell checks, the comparison with the walk and the compared
 gains. Each is a frozen dataclass with a ``verdict`` (:data:`hybridwalk.verdicts.Verdict`,
 derived from its parts, never passed in) where it makes a claim, and ``to_record()``: the plain
