@@ -16,7 +16,8 @@ The main entry point of each stage is importable from here (loaded on first use,
 array([2.351582])
 """
 
-from hybridwalk.errors import ArtifactError, GainsError, HybridwalkError, ModelError, OptionError, SolverFailure
+from hybridwalk.errors import (ArtifactError, GainsError, HybridwalkError, InfeasibleError, ModelError, OptionError,
+                               OutputError, SolverFailure)
 from hybridwalk.model.chain import Drive, Link, Mode, Model, builtin_models, load_model
 from hybridwalk.version import __version__
 
@@ -53,6 +54,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
-    "ArtifactError", "GainsError", "HybridwalkError", "ModelError", "OptionError", "SolverFailure",
+    "ArtifactError", "GainsError", "HybridwalkError", "InfeasibleError", "ModelError", "OptionError",
+    "OutputError", "SolverFailure",
     "Drive", "Link", "Mode", "Model", "builtin_models", "load_model", "__version__", *_LAZY,
 ]

@@ -31,7 +31,8 @@ from hybridwalk.version import __version__
 from hybridwalk.errors import ArtifactError
 from hybridwalk.files import write_directory
 from hybridwalk.model.chain import Model
-from hybridwalk.derivation.layout import FUNCTION_FILE, FUNCTION_NAMES
+from hybridwalk.derivation.layout import (DERIVATION_TEXT, FUNCTION_FILE, FUNCTION_NAMES, MANIFEST, c_source_names,
+                                         is_generated_name)
 from hybridwalk.derivation.symbolic import Derivation, derive_all
 
 __all__ = ["FUNCTION_NAMES", "to_casadi", "mode_functions", "function_file_bytes", "generate", "check_artifacts",
@@ -240,7 +241,8 @@ def generate(model: Model) -> Artifacts:
                 "outputs": [{"name": f.name_out(i), "shape": list(f.size_out(i))} for i in range(f.n_out())],
                 "sha256": hashlib.sha256(data).hexdigest(),
             })
-    cname = f"hybridwalk_{model.name}"
+    c_file, h_file = c_source_names(model.name)
+    cname = c_file[:-2]
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{cname}.c", {"with_header": True})
         for f in functions:
@@ -248,7 +250,8 @@ def generate(model: Model) -> Artifacts:
         gen.generate(tmp + os.sep)
         c_source, header = (Path(tmp, cname + suffix).read_bytes().decode() for suffix in (".c", ".h"))
     c_source, header = _mirror_aliases(c_source, header, mirrors)
-    files[cname + ".c"], files[cname + ".h"] = c_source.encode(), header.encode()
+    files[c_file], files[h_file] = c_source.encode(), header.encode()
+    files[DERIVATION_TEXT] = _derivation_md(model, derivations).encode()
     modes = {}
     for mode_name, d in derivations.items():
         mode = d.mode
@@ -264,17 +267,19 @@ def generate(model: Model) -> Artifacts:
         "model": model.name, "model_digest": model.digest,
         "physical_joints": list(model.physical_joints),
         "versions": {"hybridwalk": __version__, "sympy": sp.__version__, "casadi": ca.__version__},
-        "c_sources": [cname + ".c", cname + ".h"],
+        "c_sources": [c_file, h_file],
         "modes": modes, "functions": manifest_functions,
+        "files": {name: hashlib.sha256(files[name]).hexdigest() for name in (c_file, h_file, DERIVATION_TEXT)},
     }
-    files["manifest.json"] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
-    files["derivation.md"] = _derivation_md(model, derivations).encode()
+    files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     return Artifacts(files)
 
 
 def write_artifacts(artifacts: Artifacts, out_dir: Path) -> list[Path]:
-    """Write all files into ``out_dir`` at once (staged in a sibling folder, then swapped in)."""
-    return write_directory(out_dir, artifacts.files)
+    """Write all files into ``out_dir`` at once (staged in a sibling folder, then swapped in); an
+    existing ``out_dir`` is replaced only when it holds derive's own files (:func:`is_generated_name`)."""
+    model_name = json.loads(artifacts.files[MANIFEST])["model"]
+    return write_directory(out_dir, artifacts.files, lambda name: is_generated_name(model_name, name))
 
 
 def check_artifacts(artifacts: Artifacts, out_dir: Path) -> list[str]:

@@ -2,24 +2,34 @@
 
 The trajectory generator, the controller runtime and the simulator call the functions that
 ``hybridwalk derive`` wrote (DESIGN §8), never the symbolic derivation. Before anything is loaded,
-the folder's ``manifest.json`` must name the same model digest as the model in use, so a stale
-folder is refused instead of silently simulating another robot.
+:func:`open_artifacts` checks the folder against its ``manifest.json``:
+
+* the manifest names the same model digest as the model in use (a stale folder is refused
+  instead of silently simulating another robot) and one function file per mode of the model and
+  function of :data:`hybridwalk.derivation.layout.FUNCTION_NAMES`;
+* every file the manifest lists (the ``.casadi`` functions, the C sources, the derivation) is
+  there and has the sha256 the manifest records, and the folder holds no other file.
+
+Any mismatch is an :class:`hybridwalk.errors.ArtifactError` naming the file. The check reads each
+file once per open (about 1 MB for COMAN, a few milliseconds).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from hybridwalk.derivation.layout import load_function
+from hybridwalk.derivation.layout import FUNCTION_FILE, FUNCTION_NAMES, MANIFEST, load_function
 from hybridwalk.errors import ArtifactError
 from hybridwalk.model.chain import Model
 
-__all__ = ["Artifacts", "open_artifacts", "default_directory", "FunctionBuffer"]
+__all__ = ["Artifacts", "open_artifacts", "manifest_hashes", "default_directory", "FunctionBuffer"]
 
 
 def default_directory(model: Model) -> Path:
@@ -46,22 +56,62 @@ class Artifacts:
 
 
 def open_artifacts(model: Model, directory: str | Path | None = None) -> Artifacts:
-    """Open ``directory`` (default ``derivations/<model>``) after checking its manifest."""
+    """Open ``directory`` (default ``derivations/<model>``) after checking it against its manifest
+    (the model digest, then every file's sha256; see the module docstring)."""
     directory = Path(directory) if directory is not None else default_directory(model)
-    path = directory / "manifest.json"
+    path = directory / MANIFEST
+    rerun = f"run `hybridwalk derive --model {model.name}`"
     if not path.is_file():
-        raise ArtifactError(f"{path}: missing; run `hybridwalk derive --model {model.name}`")
+        raise ArtifactError(f"{path}: missing; {rerun}")
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise ArtifactError(f"{path}: unreadable ({exc})") from None
+        raise ArtifactError(f"{path}: unreadable ({str(exc).splitlines()[0][:80]}); {rerun}") from None
+    if not isinstance(manifest, dict):
+        raise ArtifactError(f"{path}: not a hybridwalk manifest; {rerun}")
     if manifest.get("model_digest") != model.digest:
         raise ArtifactError(
-            f"{path}: generated for another version of model {manifest.get('model')!r} "
-            f"(digest {str(manifest.get('model_digest'))[:12]}, model in use {model.digest[:12]}); "
-            "run `hybridwalk derive`"
+            f"{path}: generated for another version of model {str(manifest.get('model'))[:40]!r} "
+            f"(digest {str(manifest.get('model_digest'))[:12]}, model in use {model.digest[:12]}); {rerun}"
         )
+    hashes = manifest_hashes(manifest, model, path)
+    for name, digest in sorted(hashes.items()):
+        file = directory / name
+        if file.is_symlink() or (file.exists() and not file.is_file()):
+            raise ArtifactError(f"{file}: not a regular file; {rerun}")
+        if not file.is_file():
+            raise ArtifactError(f"{file}: missing (listed in {MANIFEST}); {rerun}")
+        if hashlib.sha256(file.read_bytes()).hexdigest() != digest:
+            raise ArtifactError(f"{file}: sha256 differs from {MANIFEST} (changed, truncated or swapped since "
+                                f"`hybridwalk derive` wrote it); {rerun}")
+    extra = sorted(set(os.listdir(directory)) - set(hashes) - {MANIFEST})
+    if extra:
+        raise ArtifactError(f"{directory / extra[0]}: not a file `hybridwalk derive` wrote (not in {MANIFEST}); "
+                            f"remove it or {rerun}")
     return Artifacts(model, directory, manifest)
+
+
+def manifest_hashes(manifest: dict, model: Model, path: Path) -> dict[str, str]:
+    """File name -> sha256 of every file ``manifest`` lists: one function file per mode of
+    ``model`` and function of FUNCTION_NAMES, and the ``files`` section (C sources, derivation);
+    :class:`ArtifactError` when the manifest (read from ``path``) is not of that shape."""
+    def malformed(what: str) -> ArtifactError:
+        return ArtifactError(f"{path}: {what}; run `hybridwalk derive --model {model.name}`")
+    functions, files = manifest.get("functions"), manifest.get("files")
+    if not isinstance(functions, list) or not all(isinstance(f, dict) for f in functions):
+        raise malformed("no list of functions")
+    if not isinstance(files, dict):
+        raise malformed("no sha256 of the C sources and the derivation (written by an older hybridwalk)")
+    expected = {FUNCTION_FILE.format(mode=m, name=n) for m in model.mode_names for n in FUNCTION_NAMES}
+    hashes = {f.get("file"): f.get("sha256") for f in functions}
+    if set(hashes) != expected or len(functions) != len(expected):
+        raise malformed(f"does not list the {len(expected)} function files of model {model.name!r}")
+    hashes |= files
+    for name, digest in hashes.items():
+        if not (isinstance(name, str) and name == os.path.basename(name) and name not in ("", ".", "..", MANIFEST)
+                and isinstance(digest, str) and len(digest) == 64):
+            raise malformed(f"entry {str(name)[:40]!r} is not a plain file name with a sha256")
+    return hashes
 
 
 class FunctionBuffer:
