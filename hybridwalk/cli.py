@@ -1,18 +1,26 @@
 """The ``hybridwalk`` command line (DESIGN §8). The only module that prints or exits.
 
 Every input error (bad model, gain file or option) is one line on stderr naming the field, exit
-status 2, no traceback, and nothing half-written.
+status 2, no traceback, and nothing half-written. Options are checked before any work: numbers
+against the documented ranges in their help (finite, NaN and infinity refused), ``--out`` must be
+a folder (or not exist yet) and ``-o`` a file, and the output paths below ``--out``
+(:func:`hybridwalk.files.output_path`) before anything is computed. Generated files that do not
+match their manifest are exit status 1 (:class:`hybridwalk.errors.ArtifactError`).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 
 from hybridwalk.errors import ArtifactError, HybridwalkError, OptionError
+from hybridwalk.files import check_file_option, check_folder_option
 from hybridwalk.model.chain import builtin_models, load_model
+from hybridwalk.model.limits import MAX_LINKS_PER_MODE
+from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
 
 __all__ = ["main", "build_parser"]
 
@@ -27,12 +35,21 @@ class _Parser(argparse.ArgumentParser):
 def _model_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="coman", metavar="coman|FILE",
                    help=f"built-in model ({', '.join(builtin_models())}) or a model TOML file (default: coman)")
+    p.add_argument("--max-links", type=_integer(1, MAX_LINKS_RAISED), default=MAX_LINKS_PER_MODE, metavar="N",
+                   help=f"links per mode a model file may give (default {MAX_LINKS_PER_MODE}, at most "
+                        f"{MAX_LINKS_RAISED}); the derivation grows steeply with the chain (20 links take ~36 s)")
+
+
+def _load(args: argparse.Namespace):
+    """The model of ``--model``, with the link limit of ``--max-links``."""
+    return load_model(args.model, max_links=args.max_links)
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
     from hybridwalk.pipeline import derive_model
 
-    print(derive_model(load_model(args.model), args.out, check=args.check).summary())
+    check_folder_option(args.out, "--out")
+    print(derive_model(_load(args), args.out, check=args.check).summary())
     return 0
 
 
@@ -40,7 +57,8 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     from hybridwalk.files import write_file
     from hybridwalk.model.urdf import mode_urdf
 
-    model = load_model(args.model)
+    check_file_option(args.output, "-o/--output")
+    model = _load(args)
     text = mode_urdf(model, args.mode)
     write_file(Path(args.output), text)
     print(f"{args.output}: URDF of {model.name} mode {args.mode} ({model.mode(args.mode).n_joints} joints)")
@@ -82,11 +100,13 @@ def _timed_log(t0: float):
 def cmd_certify(args: argparse.Namespace) -> int:
     from hybridwalk.model.gains import load_gains
     from hybridwalk.per_mode.modes import CertifyOptions
-    from hybridwalk.pipeline import CertifyRun, certify, write_certificate
+    from hybridwalk.pipeline import CertifyRun, certificate_path, certify, write_certificate
 
     if args.compare_gains is not None and (args.no_walk or not args.switched):
         raise OptionError("--compare-gains needs --switched and the simulated walk (not --no-walk)")
-    t0, model = time.perf_counter(), load_model(args.model)
+    check_folder_option(args.out, "--out")
+    t0, model = time.perf_counter(), _load(args)
+    certificate_path(args.out, model)  # refused now, not after the computation
     gains = load_gains(args.gains, model)
     other = load_gains(args.compare_gains, model) if args.compare_gains is not None else None
     switched = None
@@ -132,7 +152,8 @@ def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
 def cmd_report(args: argparse.Namespace) -> int:
     from hybridwalk.pipeline import write_report
 
-    written = write_report(load_model(args.model), args.out)
+    check_folder_option(args.out, "--out")
+    written = write_report(_load(args), args.out)
     print(f"{written.directory}: wrote {', '.join(written.files)}")
     return 0
 
@@ -142,7 +163,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     from hybridwalk.model.gains import gains_to_toml
     from hybridwalk.synthesis.tuning import TuningOptions, options_dict, synthesize
 
-    model = load_model(args.model)
+    check_file_option(args.output, "-o/--output")
+    model = _load(args)
     options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
     if args.switched:
         return _tune_switched(args, model, options)
@@ -199,7 +221,7 @@ def cmd_bound(args: argparse.Namespace) -> int:
 
     from hybridwalk.pipeline import alpha_table, bound_alphas
 
-    model = load_model(args.model)
+    model = _load(args)
     results = bound_alphas(model, args.mode, args.box, tol=args.tol, max_boxes=args.max_boxes,
                            max_seconds=args.max_seconds, progress=_progress_bars())
     if args.json:
@@ -210,15 +232,12 @@ def cmd_bound(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    import math
-
     from hybridwalk.model.gains import load_gains
     from hybridwalk.pipeline import simulate_walk
     from hybridwalk.walk.sim import summary_text
 
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise OptionError(f"--duration must be a finite number of seconds > 0, got {args.duration!r}")
-    model = load_model(args.model)
+    check_folder_option(args.out, "--out")
+    model = _load(args)
     run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
                         derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
                         timeseries=not args.no_timeseries)
@@ -247,15 +266,17 @@ def build_parser() -> argparse.ArgumentParser:
     _model_arg(p)
     p.add_argument("--gains", default=None, help="gain file (default: the model's shipped gains)")
     p.add_argument("--out", default="certificates", help="parent folder (default: certificates)")
-    p.add_argument("--tol", type=_positive_float, default=1e-3, help="relative gap of the alpha bounds (default 1e-3)")
+    p.add_argument("--tol", type=_TOL, default=1e-3, help=f"relative gap of the alpha bounds, in {_TOL.range} "
+                   "(default 1e-3)")
     p.add_argument("--switched", action="store_true",
                    help="also certify DS/LSS/RSS together (common Lyapunov function, dwell times, tracking bound)")
-    p.add_argument("--robust-dwell", type=_nonneg_int, default=0, metavar="K",
+    p.add_argument("--robust-dwell", type=_integer(0, 16), default=0, metavar="K",
                    help="with --switched: check the gravity LDIs (walk envelope, joint box) at the gait's shortest "
                         "stays with K-segment piecewise-linear Lyapunov functions, and bisect the DS dwell where "
-                        "that fails (large SDPs, minutes; default 0: not run)")
-    p.add_argument("--reference-rate", type=_positive_float, default=1.0, metavar="R",
-                   help="with --switched: bound on |dq_d/dt| in rad/s for the tracking bound (default 1)")
+                        "that fails (large SDPs, minutes; K in [0, 16], default 0: not run)")
+    p.add_argument("--reference-rate", type=_number(0, 100, "rad/s"), default=1.0, metavar="R",
+                   help="with --switched: bound on |dq_d/dt| in rad/s for the tracking bound, in (0, 100] "
+                        "(default 1)")
     p.add_argument("--no-exact", action="store_true", help="with --switched: float checks only (no rational / arb)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
                    help="with --switched: generated functions for simulating the default walk (default: derivations)")
@@ -274,15 +295,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tune", help="synthesise per-mode gains (maximal decay rate under the theorems' conditions)")
     _model_arg(p)
     p.add_argument("-o", "--output", required=True, help="gain file to write")
-    p.add_argument("--alpha-margin", type=_positive_float, default=0.10,
-                   help="require lambda_min(T) >= (1 + margin) alpha_torus (default 0.10)")
-    p.add_argument("--voltage-limit", type=_positive_float, default=24.0, help="motor voltage budget in V (default 24)")
+    p.add_argument("--alpha-margin", type=_number(0, 10), default=0.10,
+                   help="require lambda_min(T) >= (1 + margin) alpha_torus, margin in (0, 10] (default 0.10)")
+    p.add_argument("--voltage-limit", type=_number(0, 1000, "V"), default=24.0,
+                   help="motor voltage budget in V, in (0, 1000] (default 24)")
     p.add_argument("--switched", action="store_true",
                    help="retune the double-support gains for the switched certificate: maximise the certified decay "
                         "rate of the gravity LDI over the joint box, starting from --gains, within the same conditions")
     p.add_argument("--gains", default=None, help="with --switched: starting gain file (default: the shipped gains)")
-    p.add_argument("--max-evaluations", type=_positive_int, default=None, metavar="N",
-                   help="with --switched: Nelder-Mead budget per mode (default 120)")
+    p.add_argument("--max-evaluations", type=_integer(1, 10_000), default=None, metavar="N",
+                   help="with --switched: Nelder-Mead budget per mode, in [1, 10000] (default 120)")
     p.set_defaults(func=cmd_tune)
 
     from hybridwalk.bounds.alpha import DEFAULTS
@@ -292,17 +314,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", default="all", help="mode name (coman: ds, lss, rss) or all (default)")
     p.add_argument("--box", default="limits", choices=["limits", "torus"],
                    help="joint-limit box or the whole torus [-pi, pi]^n (default: limits)")
-    p.add_argument("--tol", type=float, default=DEFAULTS["tol"], help="target upper/lower - 1 (default: %(default)g)")
-    p.add_argument("--max-boxes", type=int, default=DEFAULTS["max_boxes"], help="branch-and-bound budget (default: %(default)d)")
-    p.add_argument("--max-seconds", type=float, default=DEFAULTS["max_seconds"], help="time budget per mode (default: %(default)g)")
+    p.add_argument("--tol", type=_TOL, default=DEFAULTS["tol"],
+                   help=f"target upper/lower - 1, in {_TOL.range} (default: %(default)g)")
+    p.add_argument("--max-boxes", type=_integer(1, 10_000_000), default=DEFAULTS["max_boxes"],
+                   help="branch-and-bound budget, in [1, 10000000] (default: %(default)d)")
+    p.add_argument("--max-seconds", type=_number(0, 86_400, "s"), default=DEFAULTS["max_seconds"],
+                   help="time budget per mode in seconds, in (0, 86400] (default: %(default)g)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_bound)
 
     p = sub.add_parser("simulate", help="walk the model: ZMP-preview trajectory, force-driven FSM, switched closed "
                        "loop; time series, summary and figures")
     _model_arg(p)
-    p.add_argument("--duration", type=float, default=10.0, metavar="S",
-                   help="seconds to simulate; the walk takes as many steps as fit (default: 10)")
+    p.add_argument("--duration", type=_number(0, MAX_DURATION_S, "s"), default=10.0, metavar="S",
+                   help=f"seconds to simulate, in (0, {MAX_DURATION_S:g}]: the run keeps its time series in memory, "
+                        f"about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second; the walk takes as "
+                        "many steps as fit (default: 10)")
     p.add_argument("--out", default="certificates",
                    help="parent folder; files go to OUT/walk/<model>/, where `report --out OUT` finds them "
                         "(default: certificates)")
@@ -318,29 +345,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _int_at_least(low: int):
+#: The most links per mode ``--max-links`` may allow (the derivation of 200 links does not finish).
+MAX_LINKS_RAISED = 100
+
+
+def _integer(low: int, high: int):
+    """An argparse type: an integer in [low, high] (the range is part of the option's help)."""
     def parse(text: str) -> int:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-        if v < low:
-            raise argparse.ArgumentTypeError(f"must be >= {low}, got {v}")
+            v = None
+        if v is None or not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer in [{low}, {high}], got {text!r}")
         return v
     return parse
 
 
-_nonneg_int, _positive_int = _int_at_least(0), _int_at_least(1)
+def _number(low: float, high: float, unit: str = ""):
+    """An argparse type: a finite number in (low, high] (NaN and infinity refused); ``.range``
+    is the interval as the help and the messages show it."""
+    shown = f"({low:g}, {high:g}]" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not low < v <= high:  # False for NaN
+            raise argparse.ArgumentTypeError(f"must be a finite number in {shown}, got {text!r}")
+        return v
+    parse.range = shown
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return v
+_TOL = _number(0, 1)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,6 +12,11 @@ Where the files meet (``OUT`` a parent folder, ``certificates`` by default):
 
     OUT/<model>/certificate.json     certify writes, report reads (report.md, report.html, PNGs beside it)
     OUT/walk/<model>/summary.json    simulate writes (with its figures), report reads and links
+    OUT/<model>/manifest.json        derive writes (OUT = derivations), with the generated files
+
+Every one of these paths is built by :func:`hybridwalk.files.output_path` (plain names, no link,
+under OUT) and checked before any computation; a folder is replaced only when it holds the
+writer's own files (:func:`hybridwalk.files.write_directory`).
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ import numpy as np
 
 from hybridwalk.per_mode.modes import CertifyOptions, certify_modes
 from hybridwalk.per_mode.regulation import derive_closed_loops
-from hybridwalk.errors import ArtifactError
+from hybridwalk.errors import ArtifactError, OptionError, OutputError
+from hybridwalk.files import check_replaceable, output_path
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import transitions
@@ -39,7 +45,7 @@ if TYPE_CHECKING:  # the stages' result types, imported where they are used (the
     from hybridwalk.walk.trajectory import Walk
 
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
-           "write_certificate", "certificate_directory", "WALK_FOLDER", "walk_directory", "CertifyRun",
+           "write_certificate", "certificate_directory", "certificate_path", "WALK_FOLDER", "walk_directory", "CertifyRun",
            "DeriveResult", "derive_model", "ReportResult", "write_report", "bound_alphas", "alpha_table",
            "WalkRun", "simulate_walk"]
 
@@ -49,13 +55,24 @@ WALK_FOLDER = "walk"
 
 
 def walk_directory(out: str | Path, model: Model) -> Path:
-    """The folder of a model's simulated walk below ``out``: ``out/walk/<model>``."""
-    return Path(out) / WALK_FOLDER / model.name
+    """The folder of a model's simulated walk below ``out``: ``out/walk/<model>`` (checked by
+    :func:`hybridwalk.files.output_path`)."""
+    return output_path(out, WALK_FOLDER, model.name)
 
 
 def certificate_directory(out: str | Path, model: Model) -> Path:
-    """The folder of a model's certificate and report below ``out``: ``out/<model>``."""
-    return Path(out) / model.name
+    """The folder of a model's certificate and report (or of its generated files, for ``derive``)
+    below ``out``: ``out/<model>`` (checked by :func:`hybridwalk.files.output_path`)."""
+    return output_path(out, model.name)
+
+
+def certificate_path(out: str | Path, model: Model) -> Path:
+    """``out/<model>/certificate.json``, refused (:class:`OutputError`) when it cannot be written:
+    called before the certificate is computed, and again when it is written."""
+    path = output_path(out, model.name, "certificate.json")
+    if path.is_dir() and not path.is_symlink():
+        raise OutputError(f"{path}: is a folder, not a file")
+    return path
 
 
 @dataclass(frozen=True)
@@ -90,8 +107,11 @@ def derive_model(model: Model, out: str | Path = "derivations", *, check: bool =
     (:func:`hybridwalk.derivation.codegen.generate`) and write them to ``out/<model>`` at once;
     with ``check``, write nothing and raise :class:`ArtifactError` naming the files that differ."""
     from hybridwalk.derivation.codegen import check_artifacts, generate, write_artifacts
+    from hybridwalk.derivation.layout import is_generated_name
 
-    directory = Path(out) / model.name
+    directory = certificate_directory(out, model)
+    if not check:  # before the derivation: a folder that write_artifacts would refuse to replace
+        check_replaceable(directory, lambda name: is_generated_name(model.name, name))
     t0 = time.perf_counter()
     artifacts = generate(model)
     seconds = time.perf_counter() - t0
@@ -164,7 +184,7 @@ def write_certificate(out: str | Path, model: Model, cert: dict[str, Any]) -> Pa
     """Write ``out/<model>/certificate.json`` (atomically) and return its path."""
     from hybridwalk.files import write_file
 
-    return write_file(certificate_directory(out, model) / "certificate.json", certificate_bytes(cert))
+    return write_file(certificate_path(out, model), certificate_bytes(cert))
 
 
 def read_certificate(folder: Path, model: Model) -> dict[str, Any]:
@@ -237,7 +257,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     walk = json.loads(summary.read_text()) if summary.is_file() else None
     files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix())
     for name, data in files.items():
-        write_file(folder / name, data)
+        write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)
 
 
@@ -291,18 +311,27 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
                   timeseries: bool = True) -> WalkRun:
     """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
     simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
-    (:func:`walk_directory`, where :func:`write_report` finds them), all at once."""
+    (:func:`walk_directory`, where :func:`write_report` finds them), all at once. ``duration`` is
+    at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
+    output folder is checked before the walk is planned."""
     from hybridwalk.files import write_directory
+    from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
     from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.walk.outputs import simulation_files
+    from hybridwalk.walk.outputs import WALK_FILES, simulation_files
     from hybridwalk.walk.plant import PlantOptions
     from hybridwalk.walk.sim import SimOptions, simulate, summarize
     from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
+    if not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION_S):
+        raise OptionError(f"duration must be in (0, {MAX_DURATION_S:g}] s (MAX_DURATION_S: the time series is kept in "
+                          f"memory, about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second), "
+                          f"got {duration!r}")
+    directory = walk_directory(out, model)
+    check_replaceable(directory, WALK_FILES)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
     walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
     result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference))
     summary = summarize(result, walk, model)
-    directory = walk_directory(out, model)
-    write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary))
+    write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
+                    WALK_FILES)
     return WalkRun(directory, result, walk, summary)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
+from hybridwalk.errors import GainsError, OptionError
 from hybridwalk.switched import lmi
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.chain import Model
@@ -88,7 +89,7 @@ def retune_mode(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, alp
     g0 = gains.mode(mode.name)
     z0 = np.array([float(np.mean(g0.K1)), float(np.mean(g0.K2)), float(np.mean(g0.K3))])
     if not all(np.allclose(k, k[0]) for k in (g0.K1, g0.K2, g0.K3)):
-        raise ValueError(f"{mode.name}: the starting gains must be uniform over the drives")
+        raise GainsError(f"{mode.name}: the starting gains must be uniform over the drives")
     conditions = gain_conditions(mode, alpha, holding_voltage(loop, nominal_postures(model, mode.name)),
                                  options.conditions)
     o = options.conditions
@@ -133,7 +134,7 @@ def tune_switched(model: Model, derivations: dict[str, Derivation], loops: dict[
     results = {}
     for m in modes:
         if model.mode(m).mirror_of is not None:
-            raise ValueError(f"{m} is the mirror of {model.mode(m).mirror_of}: retune the source")
+            raise OptionError(f"{m} is the mirror of {model.mode(m).mirror_of}: retune the source")
         gains, results[m] = retune_mode(model, derivations[m], loops[m], gains, alphas[m], options)
     return gains, results
 

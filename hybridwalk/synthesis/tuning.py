@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
+from hybridwalk.errors import InfeasibleError
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.chain import Model
 from hybridwalk.per_mode.regulation import ClosedLoop, equilibrium
@@ -114,7 +115,7 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
     z = result.x
     c = conditions(z)
     if np.any(c < 0):
-        raise ArithmeticError(f"{mode.name}: no gains satisfy the conditions within the ranges "
+        raise InfeasibleError(f"{mode.name}: no gains satisfy the conditions within the ranges "
                               f"(worst constraint {c.min():.4g}); widen the ranges or lower the margins")
     K1, K2, K3 = uniform_gains(n, z)
     R = dissipation_matrix(mode, K2, K3)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybridwalk.errors import InfeasibleError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, double_support_modes, pseudo_inverse
@@ -82,7 +83,7 @@ def walk_gait(artifacts, gains: Gains, *, walk=None) -> GaitTiming:
     options = walk.options
     result = simulate(artifacts, gains, walk)
     if result.status != "completed":
-        raise ArithmeticError(f"the default walk does not complete with these gains: {result.message}")
+        raise InfeasibleError(f"the default walk does not complete with these gains: {result.message}")
     n = len(model.physical_joints)
     envelope = {}
     for k, m in enumerate(MODES):

@@ -33,9 +33,15 @@ from hybridwalk.model.modes import MODES  # noqa: E402
 from hybridwalk.walk.sim import SimResult, summarize  # noqa: E402
 from hybridwalk.walk.trajectory import PHASE_INDEX, Walk  # noqa: E402
 
-__all__ = ["simulation_files", "npz_bytes", "figure_bytes", "DPI"]
+__all__ = ["simulation_files", "npz_bytes", "figure_bytes", "DPI", "TIMESERIES_FILES", "WALK_FILES"]
 
 DPI = 100
+#: The time series files (left out with ``timeseries=False``) and every file a run writes: what
+#: :func:`hybridwalk.files.write_directory` recognises as a walk folder's own before replacing it.
+TIMESERIES_FILES = ("timeseries.npz", "timeseries.csv")
+WALK_FILES = (*TIMESERIES_FILES, "switches.csv", "summary.json", "fig5_joint_tracking.png", "fig6_com_feet.png",
+              "fig7_foot_forces.png", "fig8_voltages.png", "fig_modes.png")
+
 SHADE = {"ds": "#d9c8f0", "rss": "#f4b8b8", "lss": "#f7eaa0"}  # Fig. 7: purple, red, yellow
 JOINTS = ("ankle", "knee", "hip")
 
@@ -216,11 +222,8 @@ def simulation_files(result: SimResult, walk: Walk, model, *, timeseries: bool =
         ",".join([repr(s.t), s.source, s.target, repr(s.representation_jump), repr(s.physical_jump),
                   repr(s.rate_jump), "" if math.isnan(s.landing_height) else repr(s.landing_height)])
         for s in result.switches]
-    files = {
-        "timeseries.npz": npz_bytes(arrays),
-        "timeseries.csv": _csv(header, rows),
-    } if timeseries else {}
-    return files | {
+    files = dict(zip(TIMESERIES_FILES, (npz_bytes(arrays), _csv(header, rows)))) if timeseries else {}
+    files |= {
         "switches.csv": ("\n".join(sw_lines) + "\n").encode(),
         "summary.json": (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode(),
         "fig5_joint_tracking.png": figure_bytes(fig_joint_tracking(result, model)),
@@ -229,3 +232,5 @@ def simulation_files(result: SimResult, walk: Walk, model, *, timeseries: bool =
         "fig8_voltages.png": figure_bytes(fig_voltages(result, model)),
         "fig_modes.png": figure_bytes(fig_modes(result, walk)),
     }
+    assert set(files) <= set(WALK_FILES), set(files) - set(WALK_FILES)
+    return files
