@@ -32,30 +32,64 @@ def test_help(command, capsys):
     assert ("--model" in out) == (command is not None)
 
 
-@pytest.mark.parametrize("argv, fragment", [
+E = "hybridwalk: error: "
+NUMBER_ERRORS = [  # every numeric option: out of range, NaN, infinity, not a number -> the exact line
+    (["certify", "--tol", "0"], "argument --tol: must be a finite number in (0, 1], got '0'"),
+    (["certify", "--tol", "inf"], "argument --tol: must be a finite number in (0, 1], got 'inf'"),
+    (["bound", "--tol", "nan"], "argument --tol: must be a finite number in (0, 1], got 'nan'"),
+    (["bound", "--tol", "2"], "argument --tol: must be a finite number in (0, 1], got '2'"),
+    (["bound", "--max-boxes", "0"], "argument --max-boxes: must be an integer in [1, 10000000], got '0'"),
+    (["bound", "--max-boxes", "1e9"], "argument --max-boxes: must be an integer in [1, 10000000], got '1e9'"),
+    (["bound", "--max-seconds=-inf"], "argument --max-seconds: must be a finite number in (0, 86400] s, got '-inf'"),
+    (["bound", "--max-seconds", "1e6"], "argument --max-seconds: must be a finite number in (0, 86400] s, got '1e6'"),
+    (["certify", "--robust-dwell", "-1"], "argument --robust-dwell: must be an integer in [0, 16], got '-1'"),
+    (["certify", "--robust-dwell", "two"], "argument --robust-dwell: must be an integer in [0, 16], got 'two'"),
+    (["certify", "--robust-dwell", "17"], "argument --robust-dwell: must be an integer in [0, 16], got '17'"),
+    (["certify", "--reference-rate", "NaN"],
+     "argument --reference-rate: must be a finite number in (0, 100] rad/s, got 'NaN'"),
+    (["tune", "-o", "g.toml", "--max-evaluations", "0"],
+     "argument --max-evaluations: must be an integer in [1, 10000], got '0'"),
+    (["tune", "-o", "g.toml", "--alpha-margin", "inf"],
+     "argument --alpha-margin: must be a finite number in (0, 10], got 'inf'"),
+    (["tune", "-o", "g.toml", "--voltage-limit", "1e300"],
+     "argument --voltage-limit: must be a finite number in (0, 1000] V, got '1e300'"),
+    (["simulate", "--duration", "soon"], "argument --duration: must be a finite number in (0, 300] s, got 'soon'"),
+    (["simulate", "--duration", "1e9"], "argument --duration: must be a finite number in (0, 300] s, got '1e9'"),
+    (["simulate", "--duration", "nan"], "argument --duration: must be a finite number in (0, 300] s, got 'nan'"),
+    (["derive", "--max-links", "0"], "argument --max-links: must be an integer in [1, 100], got '0'"),
+    (["simulate", "--max-links", "1000"], "argument --max-links: must be an integer in [1, 100], got '1000'"),
+]
+
+
+@pytest.mark.parametrize("argv, message", [
     ([], "the following arguments are required: command"),
-    (["fly"], "invalid choice: 'fly'"),
+    (["fly"], "argument command: invalid choice: 'fly' (choose from ..."),
     (["derive", "--colour", "red"], "unrecognized arguments: --colour red"),
     (["export-urdf", "-o", "x.urdf"], "the following arguments are required: --mode"),
     (["tune"], "the following arguments are required: -o/--output"),
-    (["certify", "--tol", "0"], "argument --tol: must be a finite number > 0, got '0'"),
-    (["certify", "--tol", "inf"], "argument --tol: must be a finite number > 0"),
-    (["certify", "--robust-dwell", "-1"], "argument --robust-dwell: must be >= 0, got -1"),
-    (["certify", "--robust-dwell", "two"], "argument --robust-dwell: must be an integer, got 'two'"),
-    (["tune", "-o", "g.toml", "--max-evaluations", "0"], "argument --max-evaluations: must be >= 1, got 0"),
-    (["bound", "--box", "cube"], "argument --box: invalid choice: 'cube'"),
-    (["simulate", "--ds-reference", "left"], "argument --ds-reference: invalid choice: 'left'"),
-    (["simulate", "--duration", "soon"], "argument --duration: invalid float value: 'soon'"),
+    (["bound", "--box", "cube"], "argument --box: invalid choice: 'cube' (choose from ..."),
+    (["simulate", "--ds-reference", "left"], "argument --ds-reference: invalid choice: 'left' (choose from ..."),
+    *NUMBER_ERRORS,
 ])
-def test_usage_errors_are_one_line_exit_2(argv, fragment, capsys, tmp_path, monkeypatch):
+def test_usage_errors_are_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as info:
         main(argv)
     captured = capsys.readouterr()
     assert info.value.code == 2
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("hybridwalk: error: ") and fragment in lines[0], captured.err
+    lines = captured.err.splitlines()
+    if message.endswith(" ..."):  # the list of choices is quoted differently by Python versions
+        assert len(lines) == 1 and lines[0].startswith(E + message[:-4]), captured.err
+    else:
+        assert lines == [E + message], captured.err
     assert captured.out == "" and list(tmp_path.iterdir()) == []
+
+
+def test_every_numeric_option_has_a_range():
+    """No option is parsed as a bare float or int: each has a range checked by the parser."""
+    for command, sub in next(a for a in build_parser()._actions if a.dest == "command").choices.items():
+        for action in sub._actions:
+            assert action.type not in (float, int), (command, action.dest)
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in BAD.glob("*.toml")))
