@@ -12,6 +12,7 @@ import pytest
 
 from conftest import ROOT
 from hybridwalk.cli import build_parser, main
+from test_files import tree
 
 BAD = Path(__file__).parent / "bad_inputs"
 SUBCOMMANDS = ("derive", "export-urdf", "certify", "report", "tune", "bound", "simulate")
@@ -143,3 +144,124 @@ def test_simulate_then_report_with_the_defaults(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     md = _report_with_a_walk(tmp_path, [], capsys)
     assert WALK_HEADING in md
+
+
+# ----------------------------------------------------------------- output paths, before any work
+
+def _refuses(argv: list[str], message: str, root: Path, capsys, code: int = 2) -> None:
+    """``argv`` exits with ``code``, stderr exactly the one line ``message``, nothing on stdout, and
+    nothing below ``root`` (which holds --out, the CWD and anything a link points to) changed."""
+    before = tree(root)
+    assert main(argv) == code
+    captured = capsys.readouterr()
+    assert captured.err.splitlines() == [E + message] and captured.out == "", captured.err
+    assert tree(root) == before
+
+
+OUT_COMMANDS = {  # every command with --out, as it would run (fast: each is refused before any work)
+    "derive": ["derive"],
+    "certify": ["certify", "--switched"],
+    "simulate": ["simulate", "--duration", "2", "--derivations", str(ROOT / "derivations")],
+    "report": ["report"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(OUT_COMMANDS))
+def test_out_naming_a_file_is_refused_before_any_work(command, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("not a folder")
+    _refuses([*OUT_COMMANDS[command], "--out", "afile"], "--out afile: is a file, not a folder", tmp_path, capsys)
+    _refuses([*OUT_COMMANDS[command], "--out", "afile/below"], "--out afile/below: afile is a file, not a folder",
+             tmp_path, capsys)
+
+
+@pytest.mark.parametrize("argv", [["export-urdf", "--mode", "ds"], ["tune"], ["tune", "--switched"]])
+def test_dash_o_naming_a_folder_is_refused_before_any_work(argv, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "afile").write_text("x")
+    _refuses([*argv, "-o", "folder"], "-o/--output folder: is a folder, not a file", tmp_path, capsys)
+    _refuses([*argv, "-o", "afile/g.toml"], "-o/--output afile/g.toml: afile is a file, not a folder", tmp_path, capsys)
+
+
+LINKED = {  # command -> the folder below --out that is made a link
+    "derive": "coman", "certify": "coman", "report": "coman", "simulate": "walk/coman",
+}
+
+
+@pytest.mark.parametrize("command", sorted(LINKED))
+def test_a_linked_model_folder_is_refused_and_nothing_is_written_through_it(command, tmp_path, monkeypatch, capsys):
+    """OUT/<model> (OUT/walk/<model> for simulate) a symbolic link to a folder outside OUT: refused
+    in one line, the linked folder untouched; the next run after the link is removed succeeds as
+    far as its own checks go (no hidden ``.coman.old`` to remove by hand)."""
+    monkeypatch.chdir(tmp_path)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "certificate.json").write_text("{}")
+    link = tmp_path / "X" / LINKED[command]
+    link.parent.mkdir(parents=True)
+    link.symlink_to(elsewhere)
+    _refuses([*OUT_COMMANDS[command], "--out", "X"], f"X/{LINKED[command]}: is a symbolic link; hybridwalk writes "
+             "only into real folders below X (remove the link or choose another --out)", tmp_path, capsys)
+    assert sorted(p.name for p in link.parent.iterdir()) == [Path(LINKED[command]).name]
+
+
+@pytest.mark.parametrize("command, folder", [("derive", "coman"), ("simulate", "walk/coman")])
+@pytest.mark.parametrize("intruder", ["notes.txt", "sub"])
+def test_a_folder_with_foreign_files_is_not_replaced(command, folder, intruder, tmp_path, monkeypatch, capsys):
+    """derive replaces OUT/<model> and simulate OUT/walk/<model> as a whole: a file (or folder)
+    they did not write there refuses the run before any work, and nothing is deleted."""
+    monkeypatch.chdir(tmp_path)
+    target = tmp_path / "X" / folder
+    target.mkdir(parents=True)
+    (target / "summary.json").write_text("{}")          # a name hybridwalk writes there (simulate)
+    (target / intruder).mkdir() if intruder == "sub" else (target / intruder).write_text("mine")
+    foreign = sorted({intruder} | ({"summary.json"} if command == "derive" else set()))
+    shown = ", ".join(repr(n) for n in foreign)
+    _refuses([*OUT_COMMANDS[command], "--out", "X"], f"X/{folder}: holds {len(foreign)} "
+             f"entr{'y' if len(foreign) == 1 else 'ies'} hybridwalk did not write ({shown}); refusing to replace the "
+             "folder (move them away or choose another --out)", tmp_path, capsys)
+
+
+def test_certificate_json_a_folder_is_refused_before_certifying(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "X" / "coman" / "certificate.json").mkdir(parents=True)
+    _refuses(["certify", "--out", "X"], "X/coman/certificate.json: is a folder, not a file", tmp_path, capsys)
+
+
+# -------------------------------------------------------------------------- --max-links, tune
+
+def test_max_links_raises_the_link_limit(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    model = str(BAD / "too_many_links.toml")
+    _refuses(["export-urdf", "--mode", "ss", "-o", "x.urdf", "--model", model],
+             "too_many_links.toml: modes.ss.links has 25 entries, more than the limit of 24 links per mode (MAX_LINKS_PER_MODE; "
+             "20 links take ~36 s to derive); --max-links N (load_model(..., max_links=N)) raises it", tmp_path, capsys)
+    assert main(["export-urdf", "--mode", "ss", "-o", "x.urdf", "--model", model, "--max-links", "25"]) == 0
+    assert capsys.readouterr().out == "x.urdf: URDF of chain2 mode ss (25 joints)\n"
+    assert (tmp_path / "x.urdf").read_text().count("<joint ") >= 25
+    _refuses(["export-urdf", "--mode", "ss", "-o", "y.urdf", "--model", "chain2", "--max-links", "1"],
+             "chain2.toml: modes.ss.links has 2 entries, more than the limit of 1 links per mode (MAX_LINKS_PER_MODE; "
+             "20 links take ~36 s to derive); --max-links N (load_model(..., max_links=N)) raises it", tmp_path, capsys)
+
+
+def test_tune_without_feasible_gains_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    """A pendulum whose drive is too weak to hold it (V = 1e-3 N m/V, the lower end of its
+    documented range): no gains meet the voltage budget. One line, exit 2, no gain file."""
+    import functools
+
+    import hybridwalk.synthesis.tuning as tuning
+
+    monkeypatch.chdir(tmp_path)
+    text = (ROOT / "hybridwalk" / "data" / "models" / "pendulum1.toml").read_text()
+    assert "\nV = 6.0\n" in text
+    (tmp_path / "weak.toml").write_text(text.replace("\nV = 6.0\n", "\nV = 0.001\n"))
+    monkeypatch.setattr(tuning, "TuningOptions", functools.partial(tuning.TuningOptions, maxiter=3))  # quick
+    before = tree(tmp_path)
+    assert main(["tune", "--model", "weak.toml", "-o", "gains.toml"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert len(lines) == 1 and captured.out == "", captured.err
+    assert lines[0].startswith(f"{E}ss: no gains satisfy the conditions within the ranges (worst constraint -")
+    assert lines[0].endswith("); widen the ranges or lower the margins")
+    assert tree(tmp_path) == before

@@ -80,7 +80,7 @@ EXPECTED = {
     "deep_dotted_keys": "tables and arrays nested 20 levels deep; the limit is 10 (MAX_NESTING_DEPTH)",
     "not_utf8": "not UTF-8 text (byte 47",
     "too_many_links": "modes.ss.links has 25 entries, more than the limit of 24 links per mode (MAX_LINKS_PER_MODE; "
-                      "20 links take ~36 s to derive); load_model(..., max_links=N) raises it",
+                      "20 links take ~36 s to derive); --max-links N (load_model(..., max_links=N)) raises it",
 }
 
 
@@ -269,7 +269,7 @@ def test_alpha_bound_stays_finite_at_the_ends_of_every_range(end):
 
 def test_link_limit_is_raised_by_a_keyword():
     assert MAX_LINKS_PER_MODE == 24
-    with pytest.raises(ModelError, match="load_model\\(..., max_links=N\\) raises it"):
+    with pytest.raises(ModelError, match="--max-links N \\(load_model\\(..., max_links=N\\)\\) raises it"):
         load_model(BAD / "too_many_links.toml")
     assert load_model(BAD / "too_many_links.toml", max_links=25).mode("ss").n_joints == 25
     with pytest.raises(ModelError, match="more than the limit of 1 links per mode"):

@@ -290,7 +290,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: 
         top.fail("modes", f"has {len(modes_table)} modes, more than the limit of {MAX_MODES} (MAX_MODES)")
     for mode_name in modes_table:
         top.check_name("modes: mode name", mode_name)
-    raise_it = "; load_model(..., max_links=N) raises it"
+    raise_it = "; --max-links N (load_model(..., max_links=N)) raises it"
 
     physical = top.get("physical_joints", None)
     explicit = physical is not None
