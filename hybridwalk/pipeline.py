@@ -254,7 +254,10 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     cert = read_certificate(folder, model)
     walk_dir = walk_directory(out, model)
     summary = walk_dir / "summary.json"
-    walk = json.loads(summary.read_text()) if summary.is_file() else None
+    try:
+        walk = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(f"{summary}: unreadable ({str(exc).splitlines()[0][:80]}); run `hybridwalk simulate`") from None
     files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix())
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)

@@ -265,3 +265,21 @@ def test_tune_without_feasible_gains_is_one_line_exit_2(tmp_path, monkeypatch, c
     assert lines[0].startswith(f"{E}ss: no gains satisfy the conditions within the ranges (worst constraint -")
     assert lines[0].endswith("); widen the ranges or lower the margins")
     assert tree(tmp_path) == before
+
+
+@pytest.mark.slow
+def test_derive_cleans_its_leftovers_and_replaces_its_own_folder(tmp_path, monkeypatch, capsys):
+    """What an interrupted derive leaves (a hidden staging folder, an earlier version's
+    ``.coman.old``) is removed by the next derive into the same folder; derive replaces its own
+    folder; nothing else in OUT is touched; ``derive --check`` then finds the files up to date."""
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "X"
+    (out / ".coman.hybridwalk-staging-abcd_123").mkdir(parents=True)
+    (out / ".coman.hybridwalk-staging-abcd_123" / "ds_tau_g.casadi").write_bytes(b"half")
+    (out / ".coman.old").mkdir()
+    (out / "keep.txt").write_text("a user's file beside the model folder")
+    for _ in range(2):
+        assert main(["derive", "--out", "X"]) == 0
+        assert sorted(p.name for p in out.iterdir()) == ["coman", "keep.txt"]
+    assert main(["derive", "--check", "--out", "X"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("X/coman: 34 files up to date")

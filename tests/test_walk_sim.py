@@ -217,8 +217,7 @@ def test_cli_simulate(tmp_path, walk_gains, capsys):
     assert "modes: DS" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("extra,message", [
-    (["--duration", "-1"], "--duration must be a finite number of seconds > 0"),
+@pytest.mark.parametrize("extra,message", [  # --duration: tests/test_cli.py (NUMBER_ERRORS)
     (["--gains", "missing.toml"], "missing.toml: no such gain file"),
 ])
 def test_cli_simulate_errors(tmp_path, capsys, extra, message):
