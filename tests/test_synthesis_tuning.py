@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hybridwalk.cli import main
-from hybridwalk.errors import OptionError
+from hybridwalk.errors import InfeasibleError
 from hybridwalk.model import load_model
 from hybridwalk.model.gains import ModeGains, gains_from_dict
 from hybridwalk.model.postures import nominal_postures
@@ -91,7 +91,7 @@ def test_gain_file_header():
 def test_infeasible_options_are_refused(coman, coman_derivations, coman_functions):
     """A voltage limit below the holding voltage: no gains can meet the budget."""
     loop = closed_loop(coman_derivations["rss"].mode, coman_functions["rss"])
-    with pytest.raises(OptionError, match=r"rss: no gains satisfy the conditions within the ranges "
+    with pytest.raises(InfeasibleError, match=r"rss: no gains satisfy the conditions within the ranges "
                                           r"\(worst: the voltage budget, short by [0-9.]+\)"):
         tune_mode(loop, 50.0, nominal_postures(coman, "rss"), TuningOptions(voltage_limit=0.5, maxiter=2))
 

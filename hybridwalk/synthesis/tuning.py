@@ -27,7 +27,7 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from hybridwalk.bounds.alpha import AlphaBound, alpha_bound
-from hybridwalk.errors import OptionError
+from hybridwalk.errors import InfeasibleError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains, ModeGains, gains_to_toml
 from hybridwalk.per_mode.regulation import ClosedLoop, derive_closed_loops, equilibrium
@@ -122,8 +122,8 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
     if np.any(c < 0):
         worst = ("(a) lambda_min(T) >= (1 + alpha_margin) alpha", "(b) lambda_min(sym R) >= min_dissipation",
                  "the voltage budget")[int(np.argmin(c))]
-        raise OptionError(f"{mode.name}: no gains satisfy the conditions within the ranges (worst: {worst}, "
-                          f"short by {-c.min():.4g}); widen the ranges, raise the voltage limit or lower the margins")
+        raise InfeasibleError(f"{mode.name}: no gains satisfy the conditions within the ranges (worst: {worst}, "
+                              f"short by {-c.min():.4g}); widen the ranges, raise the voltage limit or lower the margins")
     K1, K2, K3 = uniform_gains(n, z)
     R = dissipation_matrix(mode, K2, K3)
     return ModeTuning(
