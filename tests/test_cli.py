@@ -262,8 +262,8 @@ def test_tune_without_feasible_gains_is_one_line_exit_2(tmp_path, monkeypatch, c
     captured = capsys.readouterr()
     lines = captured.err.splitlines()
     assert len(lines) == 1 and captured.out == "", captured.err
-    assert lines[0].startswith(f"{E}ss: no gains satisfy the conditions within the ranges (worst constraint -")
-    assert lines[0].endswith("); widen the ranges or lower the margins")
+    assert lines[0].startswith(f"{E}ss: no gains satisfy the conditions within the ranges (worst: ")
+    assert lines[0].endswith("); widen the ranges, raise the voltage limit or lower the margins")
     assert tree(tmp_path) == before
 
 
