@@ -185,14 +185,23 @@ def write_certificate(out: str | Path, model: Model, cert: dict[str, Any]) -> Pa
     return write_file(certificate_path(out, model), certificate_bytes(cert))
 
 
-def read_certificate(folder: Path, model: Model) -> dict[str, Any]:
-    """``folder/certificate.json``, refused when missing or made for another model version."""
+def read_certificate(folder: Path, model: Model, *, recheck: bool = True) -> dict[str, Any]:
+    """``folder/certificate.json`` read safely and validated against the shipped JSON Schema
+    (:func:`hybridwalk.report.recheck.load_certificate`: a malformed file is
+    :class:`hybridwalk.report.recheck.CertificateError`), refused when missing or made for another
+    model version (:class:`ArtifactError`), and with ``recheck`` every verdict its numbers decide
+    recomputed (:func:`hybridwalk.report.recheck.recheck`: one that does not follow is
+    :class:`hybridwalk.report.recheck.VerdictMismatch`, an :class:`ArtifactError`)."""
+    from hybridwalk.report.recheck import load_certificate, recheck as recheck_certificate
+
     path = Path(folder) / "certificate.json"
     if not path.is_file():
         raise ArtifactError(f"{path}: missing; run `hybridwalk certify` first")
-    cert = json.loads(path.read_text())
-    if cert.get("model", {}).get("digest") != model.digest:
+    cert = load_certificate(path)
+    if cert["model"]["digest"] != model.digest:
         raise ArtifactError(f"{path}: made for another version of model {model.name!r}; run `hybridwalk certify`")
+    if recheck:
+        recheck_certificate(cert, path)
     return cert
 
 
