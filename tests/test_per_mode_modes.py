@@ -17,6 +17,7 @@ from hybridwalk.bounds import alpha as bounds
 from hybridwalk.model import load_model
 from hybridwalk.model.gains import gains_from_dict, load_gains
 from hybridwalk.model.postures import nominal_postures
+from hybridwalk.report.recheck import load_certificate, recheck
 from hybridwalk.per_mode.modes import (CertifyOptions, alpha_run, certify_modes, condition_a, condition_a_prime,
                                        regulation_run)
 from hybridwalk.per_mode.regulation import derive_closed_loops
@@ -115,26 +116,18 @@ def test_condition_a_verdicts_at_the_bracket():
 
 
 def test_committed_coman_certificate_rechecks_with_numpy_alone():
-    """What a third party would do: read certificate.json and re-verify its verdicts with numpy.
-    Every COMAN mode is certified on both boxes through (a) and (b): re-checked here from T, R
-    and the alpha bracket alone."""
-    cert = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
-    jsonschema.validate(cert, SCHEMA)
+    """What a third party would do: read certificate.json and re-verify its verdicts from its own
+    numbers (hybridwalk.report.recheck, what `hybridwalk report` runs: numpy and exact LDL^T on T,
+    R and the alpha brackets). Every COMAN mode is certified on both boxes through (a) and (b)."""
+    path = ROOT / "certificates" / "coman" / "certificate.json"
+    cert = load_certificate(path)
     assert cert["model"]["digest"] == load_model("coman").digest
+    recheck(cert, path)
     for name, m in cert["modes"].items():
-        T, R = np.array(m["matrices"]["T"]), np.array(m["matrices"]["R"])
-        lam_T = np.linalg.eigvalsh(T).min()
-        lam_R = np.linalg.eigvalsh((R + R.T) / 2).min()
-        assert m["margins"]["lambda_min_T"]["value"] <= lam_T <= m["margins"]["lambda_min_T"]["value"] * (1 + 1e-6)
-        assert m["margins"]["condition_b"] == "certified" and lam_R > 0
+        assert m["margins"]["condition_b"] == "certified"
         for box, r in m["boxes"].items():
-            al = r["alpha"]
-            assert al["lower"] <= al["upper"] <= al["lower"] * (1 + al["tol"]) * (1 + 1e-12)
             assert r["theorem"] == {"verdict": "certified", "via": ["a", "b"], "unmet": []}, (name, box)
-            assert r["condition_a"]["verdict"] == "certified" and lam_T > al["upper"]
-            assert r["condition_a"]["margin"] == pytest.approx(lam_T - al["upper"], rel=1e-6)
         assert m["regulation"]["verdict"] == "numerical"
-        assert m["regulation"]["final_error_max"] < m["regulation"]["tolerance"]
 
 
 @pytest.mark.slow

@@ -108,6 +108,11 @@ PEND = [
      f"{M}.boxes.limits.condition_a.margin: states -1, the numbers give"),
     ("T = -I", _set(("modes", "ss", "matrices", "T"), (-np.eye(2)).tolist()), 1,
      f"{M}.margins.lambda_min_T.value: states"),
+    ("T = -I and its lambda_min, (a) certified", lambda c: (
+        _set(("modes", "ss", "matrices", "T"), (-np.eye(2)).tolist())(c),
+        _set(("modes", "ss", "margins", "lambda_min_T", "value"), -1.5)(c)), 1,
+     f"{M}.boxes.torus.condition_a.verdict: states certified, the numbers give refuted (lambda_min(T) -1.5 against "
+     f"alpha in ["),
     ("R = -I", _set(("modes", "ss", "matrices", "R"), (-np.eye(2)).tolist()), 1,
      f"{M}.margins.lambda_min_sym_R.value: states"),
     ("condition (b) flipped", _set(("modes", "ss", "margins", "condition_b"), "not_found"), 1,

@@ -15,6 +15,7 @@ import pytest
 
 from hybridwalk.switched import lmi
 from hybridwalk.cli import main
+from hybridwalk.report.recheck import recheck
 from hybridwalk.bounds.enclosure import ChainHessian
 from hybridwalk.model.gains import load_gains
 from hybridwalk.per_mode.regulation import closed_loop, equilibrium
@@ -190,6 +191,7 @@ def test_committed_switched_certificate_rechecks_with_numpy_alone(capsys):
     sw = cert["switched"]
     assert sw["dwell_time"]["uniform"]["verdict"] == "certified"
     assert sw["dwell_time"]["uniform"]["exact"] is True
+    recheck(cert, CERT)  # what `hybridwalk report` runs on every stored certificate
     out = _run_readme(ROOT, capsys)
     lines = out.strip().splitlines()
     assert len(lines) == 1 + len(sw["mode_wise"]["gravity_ldi"]) and all(line.endswith("True") for line in lines)
