@@ -30,7 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.dwell import dwell_certificate
+from hybridwalk.switched.lyapunov import common_lyapunov, mode_lyapunov
+from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.bounds.enclosure import ChainHessian
 from hybridwalk.model.gains import gains_from_dict, load_gains
@@ -54,8 +56,8 @@ def coman(solvers: tuple[str, ...], robust: int = 0) -> tuple[float, dict]:
     derivations, loops = derive_closed_loops(model)
     t0 = time.perf_counter()
     gait = walk_gait(open_artifacts(model, ROOT / "derivations" / model.name), gains) if robust else None
-    with lmi.solver_order(*solvers):
-        out = certify_switched(model, derivations, loops, gains, SwitchedOptions(robust_segments=robust), gait=gait)
+    out = certify_switched(model, derivations, loops, gains, SwitchedOptions(robust_segments=robust, solvers=solvers),
+                           gait=gait)
     return time.perf_counter() - t0, out
 
 
@@ -90,17 +92,17 @@ def chain(n: int, T: float = 1.0) -> dict:
                              "modes": {"ss": {"K1": [k1] * n, "K2": [k2] * n, "K3": [k3] * n}}}, model)
         dyn[name] = error_dynamics(model, d, loops["ss"], g)
     eye = np.eye(dyn["a"].n)
-    system = lmi.SwitchedSystem({m: (e.A,) for m, e in dyn.items()}, {("a", "b"): eye, ("b", "a"): eye})
-    ldi = lmi.SwitchedSystem({"a": (dyn["a"].A_center,)}, {}, {"a": (dyn["a"].B, dyn["a"].C)})
+    system = SwitchedSystem({m: (e.A,) for m, e in dyn.items()}, {("a", "b"): eye, ("b", "a"): eye})
+    ldi = SwitchedSystem({"a": (dyn["a"].A_center,)}, {}, {"a": (dyn["a"].B, dyn["a"].C)})
     out = {"hurwitz": all(np.linalg.eigvals(e.A).real.max() < 0 for e in dyn.values())}
     t0 = time.perf_counter()
-    c = lmi.common_lyapunov(system, beta_tol=0.05)
+    c = common_lyapunov(system, beta_tol=0.05)
     out["common"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    dw = lmi.dwell_certificate(system, {"a": T, "b": T})
+    dw = dwell_certificate(system, {"a": T, "b": T})
     out["dwell"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    m = lmi.mode_lyapunov(ldi, "a")
+    m = mode_lyapunov(ldi, "a")
     out["ldi"] = time.perf_counter() - t0
     out["result"] = (f"Hurwitz {out['hurwitz']}; common {c.verdict} ({len(c.history)} SDPs); dwell {T:g} s "
                      f"{dw.verdict}; LDI ({2 ** n} vertices) {m.verdict}")

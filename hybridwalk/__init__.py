@@ -28,7 +28,7 @@ _LAZY = {
     "alpha_bound": "bounds.alpha", "AlphaBound": "bounds.alpha",
     "theorem_margins": "per_mode.theorems", "CertifyOptions": "per_mode.modes", "certify_modes": "per_mode.modes",
     "derive_closed_loops": "per_mode.regulation",
-    "SwitchedSystem": "switched.lmi", "common_lyapunov": "switched.lmi",
+    "SwitchedSystem": "switched.systems", "common_lyapunov": "switched.lyapunov",
     "SwitchedOptions": "switched.error_dynamics", "error_dynamics": "switched.error_dynamics",
     "certify_switched": "switched.certificate",
     "synthesize": "synthesis.tuning", "synthesize_switched": "synthesis.switched",

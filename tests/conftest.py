@@ -36,7 +36,7 @@ def coman_functions(coman_derivations):
     return {name: mode_functions(d) for name, d in coman_derivations.items()}
 
 
-# ------------------------------------------------- a switched pair (test_lmi, test_lmi_dual)
+# ------------------------------------------------- switched pairs (tests/test_switched_*.py)
 
 # Both Hurwitz (eigenvalues -0.1 +- i sqrt(2)), but switching between them can diverge.
 A1 = np.array([[-0.1, -1.0], [2.0, -0.1]])
@@ -114,3 +114,41 @@ def coman_artifacts(coman):
 @pytest.fixture(scope="session")
 def walk_gains(coman):
     return stability_gains(coman)
+
+
+def _switched_systems():
+    from hybridwalk.switched.systems import SwitchedSystem, Symmetry
+    pair = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
+    # Both have symmetric part -I: P = I is a common quadratic Lyapunov function (decay rate 1).
+    shared = SwitchedSystem({"a": (np.array([[-1.0, 1.0], [-1.0, -1.0]]),),
+                             "b": (np.array([[-1.0, -2.0], [2.0, -1.0]]),)},
+                            {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
+    # the pair is symmetric: A2 = S A1 S^T for the rotation S (then the resets map I -> -I)
+    sym = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): -np.eye(2)},
+                         symmetry=Symmetry({"a": "b", "b": "a"}, {"a": ROT, "b": ROT.T}))
+    return pair, shared, sym
+
+
+ROT = np.array([[0.0, 1.0], [-1.0, 0.0]])
+UNSTABLE_PAIR, SHARED, SYM_PAIR = _switched_systems()
+# A damped oscillator with an uncertain stiffness k in [1 - rho, 1 + rho]: x'' + 0.4 x' + k x = 0.
+OSC = np.array([[0.0, 1.0], [-1.0, -0.4]])
+B_K, C_K = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])
+
+
+def numpy_adjoint(system, Z: dict, W: dict) -> np.ndarray:
+    """M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_ij (Phi_j G W G^T Phi_j^T - Phi_i W Phi_i^T),
+    written out again here (one vertex per mode), independently of hybridwalk.switched.dual_check."""
+    Phi = system.embeddings or {m: np.eye(system.dim(m)) for m in system.modes}
+    M = sum(Phi[m] @ (system.A[m][0] @ Z[f"lyapunov[{m}][0]"] + Z[f"lyapunov[{m}][0]"] @ system.A[m][0].T)
+            @ Phi[m].T for m in system.modes)
+    for (i, j), G in system.resets.items():
+        M = M + Phi[j] @ G @ W[(i, j)] @ G.T @ Phi[j].T - Phi[i] @ W[(i, j)] @ Phi[i].T
+    return M
+
+
+# A 2-state mode and a 1-state mode on the first axis; the flows share P = I, but the reset into
+# the small mode doubles x_1 and the reset back keeps it, so fast switching doubles it per cycle.
+A_BIG, A_SMALL = np.array([[-1.0, 0.0], [1.0, -1.0]]), np.array([[-1.0]])
+EMBED = {"big": np.eye(2), "small": np.array([[1.0], [0.0]])}
+RESETS = {("big", "small"): np.array([[2.0, 0.0]]), ("small", "big"): np.array([[1.0], [0.0]])}

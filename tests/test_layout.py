@@ -17,7 +17,7 @@ STAGES = {"errors": 0, "version": 0, "verdicts": 0, "files": 0, "model": 1, "der
           "bounds": 4, "per_mode": 5, "switched": 6, "synthesis": 7, "report": 8, "pipeline": 9, "cli": 10}
 MAX_LINES = 500
 #: Modules still to be split by idea (and the private imports between them); this set only shrinks.
-SPLIT_PENDING = {"hybridwalk.switched.lmi", "hybridwalk.switched.check", "hybridwalk.switched.certificate"}
+SPLIT_PENDING = {"hybridwalk.switched.certificate"}
 
 
 def _modules() -> dict[str, Path]:

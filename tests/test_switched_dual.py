@@ -1,7 +1,8 @@
 """Certificates that no common quadratic Lyapunov function exists (the dual of the CQLF LMIs),
 against independent facts: fast switching that diverges, the Shorten-Narendra criterion for
 pairs of 2 x 2 systems, the primal search finding P, a numpy re-implementation of the adjoint
-matrix, and tampered certificates. COMAN's linearisations at the end."""
+matrix (hybridwalk.switched.dual; the check itself: test_switched_dual_check.py). COMAN's
+linearisations at the end."""
 
 from __future__ import annotations
 
@@ -13,36 +14,22 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from conftest import A1, A2, growth_under_switching, monodromy_radius
+from conftest import (A_BIG, A_SMALL, EMBED, RESETS, SHARED, UNSTABLE_PAIR as PAIR, growth_under_switching,
+                      monodromy_radius, numpy_adjoint)
 from hybridwalk.model.gains import load_gains
-from hybridwalk.switched.lmi import SwitchedSystem, common_infeasibility, common_lyapunov, verify_infeasibility
 from hybridwalk.per_mode.regulation import closed_loop
+from hybridwalk.switched.certificate import _common
+from hybridwalk.switched.dual import common_infeasibility
 from hybridwalk.switched.error_dynamics import SwitchedOptions, error_dynamics, gravity_ldi, nominal_system
-from hybridwalk.switched.certificate import _common, dual_record
+from hybridwalk.switched.lyapunov import common_lyapunov
+from hybridwalk.switched.systems import SwitchedSystem
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
 
-PAIR = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
-# Both have symmetric part -I: P = I is a common quadratic Lyapunov function.
-SHARED = SwitchedSystem({"a": (np.array([[-1.0, 1.0], [-1.0, -1.0]]),), "b": (np.array([[-1.0, -2.0], [2.0, -1.0]]),)},
-                        {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
-
-
-def numpy_adjoint(system: SwitchedSystem, Z: dict, W: dict) -> np.ndarray:
-    """M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_ij (Phi_j G W G^T Phi_j^T - Phi_i W Phi_i^T),
-    written out again here (one vertex per mode), independently of hybridwalk.switched.check."""
-    Phi = system.embeddings or {m: np.eye(system.dim(m)) for m in system.modes}
-    M = sum(Phi[m] @ (system.A[m][0] @ Z[f"lyapunov[{m}][0]"] + Z[f"lyapunov[{m}][0]"] @ system.A[m][0].T)
-            @ Phi[m].T for m in system.modes)
-    for (i, j), G in system.resets.items():
-        M = M + Phi[j] @ G @ W[(i, j)] @ G.T @ Phi[j].T - Phi[i] @ W[(i, j)] @ Phi[i].T
-    return M
-
-
 def assert_dual_holds(system: SwitchedSystem, r) -> None:
     """The certificate re-checked with numpy alone: Z, W PSD, M positive definite."""
-    assert r.verdict == "certified_infeasible" and r.exact is True and r.strong, r.message
+    assert r.verdict == "certified" and r.exact is True and r.strong, r.message
     for X in [*r.Z.values(), *r.W.values()]:
         assert np.linalg.eigvalsh(X).min() >= -1e-12 * max(np.abs(X).max(), 1e-300)
     M = numpy_adjoint(system, r.Z, r.W)
@@ -55,7 +42,7 @@ def test_dual_certificate_for_a_pair_that_diverges_under_fast_switching():
     r = common_infeasibility(PAIR)
     assert_dual_holds(PAIR, r)
     assert r.min_eigenvalue > 0 and r.trace == pytest.approx(1.0, rel=1e-6)
-    assert json.dumps(dual_record(common_infeasibility(PAIR))) == json.dumps(dual_record(r))   # deterministic
+    assert json.dumps(common_infeasibility(PAIR).to_record()) == json.dumps(r.to_record())   # deterministic
     # the independent fact: some periodic switching of these two stable modes diverges
     fast = [p for p in np.linspace(0.05, 3.0, 120) if monodromy_radius(p) > 1]
     assert fast and growth_under_switching(max(fast, key=monodromy_radius)) > 1e3
@@ -95,49 +82,6 @@ def test_primal_and_dual_agree_with_the_shorten_narendra_criterion(rng):
     assert set(seen) == {True, False}
 
 
-def _tampered(r, **changes):
-    Z = {k: v.copy() for k, v in r.Z.items()}
-    W = {k: v.copy() for k, v in r.W.items()}
-    for k, f in changes.items():
-        target = Z if k in Z else W
-        key = k if k in Z else tuple(k.split("->"))
-        target[key] = f(target[key])
-    return Z, W
-
-
-def test_tampered_dual_certificates_fail():
-    r = common_infeasibility(PAIR)
-    assert verify_infeasibility(PAIR, r.Z, r.W).ok
-    # Z not PSD by a margin that floats see
-    Z, W = _tampered(r, **{"lyapunov[a][0]": lambda X: X - 1.5 * np.linalg.eigvalsh(X).max() * np.diag([1.0, 0.0])})
-    c = verify_infeasibility(PAIR, Z, W)
-    assert not c.ok and "float check failed" in c.message
-    # Z negative by 1e-14 of its norm: inside the float tolerance, caught by the exact LDL^T
-    lam, V = np.linalg.eigh(r.Z["lyapunov[a][0]"])
-    shave = (lam[0] + 1e-14 * lam[-1]) * np.outer(V[:, 0], V[:, 0])
-    Z, W = _tampered(r, **{"lyapunov[a][0]": lambda X: (X - shave + (X - shave).T) / 2})
-    assert np.linalg.eigvalsh(Z["lyapunov[a][0]"]).min() < 0
-    c = verify_infeasibility(PAIR, Z, W)
-    assert not c.ok and c.exact is False and "exact check failed" in c.message
-    assert verify_infeasibility(PAIR, Z, W, exact=False).ok        # the float check alone would pass
-    # the same dual for other flows: M is no longer PSD (SHARED has a common function, so no dual can pass)
-    c = verify_infeasibility(SHARED, r.Z, r.W)
-    assert not c.ok and "M not PSD" in c.message
-    # a negative reset multiplier, a non-symmetric Z, a missing W
-    Z, W = _tampered(r, **{"a->b": lambda X: X - np.eye(2)})
-    assert not verify_infeasibility(PAIR, Z, W).ok
-    Z, W = _tampered(r, **{"lyapunov[b][0]": lambda X: X + np.array([[0.0, 1e-9], [0.0, 0.0]])})
-    assert "symmetric" in verify_infeasibility(PAIR, Z, W).message
-    assert "missing" in verify_infeasibility(PAIR, r.Z, {}).message
-
-
-# A 2-state mode and a 1-state mode on the first axis; the flows share P = I, but the reset into
-# the small mode doubles x_1 and the reset back keeps it, so fast switching doubles it per cycle.
-A_BIG, A_SMALL = np.array([[-1.0, 0.0], [1.0, -1.0]]), np.array([[-1.0]])
-EMBED = {"big": np.eye(2), "small": np.array([[1.0], [0.0]])}
-RESETS = {("big", "small"): np.array([[2.0, 0.0]]), ("small", "big"): np.array([[1.0], [0.0]])}
-
-
 def test_infeasibility_from_a_reset_through_embeddings():
     flows_only = SwitchedSystem({"big": (A_BIG,), "small": (A_SMALL,)}, {}, embeddings=EMBED)
     assert common_lyapunov(flows_only).verdict == "certified"
@@ -156,23 +100,6 @@ def test_infeasibility_from_a_reset_through_embeddings():
     assert np.linalg.norm(x) > 1e4
 
 
-def test_a_semidefinite_dual_proves_the_weak_form_only():
-    """Flows -I: P = e2 e2^T (singular) satisfies every inequality non-strictly, so no strong
-    certificate exists and the search says not_found; the hand-made dual Z_small = 1, W = e1 e1^T
-    gives M = diag(1, 0): it proves that no P > 0 works (fast switching doubles x_1, as above)."""
-    system = SwitchedSystem({"big": (-np.eye(2),), "small": (A_SMALL,)}, RESETS, embeddings=EMBED)
-    assert common_infeasibility(system).verdict == "not_found"
-    Z = {"lyapunov[big][0]": np.zeros((2, 2)), "lyapunov[small][0]": np.ones((1, 1))}
-    W = {("big", "small"): np.diag([1.0, 0.0]), ("small", "big"): np.zeros((1, 1))}
-    np.testing.assert_array_equal(numpy_adjoint(system, Z, W), np.diag([1.0, 0.0]))
-    for exact in (False, True):
-        c = verify_infeasibility(system, Z, W, exact=exact)
-        assert c.ok and not c.strong and c.statement.startswith("no P > 0"), c.message
-        assert c.margins["adjoint"] == 0.0
-    W[("big", "small")] = np.diag([0.5, 0.0])                      # M = diag(-1, 0): not PSD
-    assert not verify_infeasibility(system, Z, W).ok
-
-
 # ------------------------------------------------------------------------------------- COMAN
 
 
@@ -184,6 +111,7 @@ def coman_systems(coman, coman_derivations, coman_functions):
     return nominal_system(coman, dyn), gravity_ldi(coman, dyn)
 
 
+@pytest.mark.slow
 def test_coman_linearisations_have_no_common_function_proved_by_the_dual(coman_systems):
     """The solver reports the CQLF LMIs infeasible; the dual certificate proves it, re-checked with
     numpy here, and the ``common`` section says so (schema-valid, implied for the gravity LDI)."""
@@ -192,7 +120,7 @@ def test_coman_linearisations_have_no_common_function_proved_by_the_dual(coman_s
     assert common["linearisation"]["verdict"] == "not_found"
     assert_dual_holds(nominal, dual)
     rec = common["linearisation_dual"]
-    assert rec["verdict"] == "certified_infeasible" and rec["exact"] is True and rec["strong"] is True
+    assert rec["verdict"] == "certified" and rec["exact"] is True and rec["strong"] is True
     assert "proved infeasible (dual certificate verified, exact)" in common["linearisation"]["message"]
     assert "proved infeasible (dual certificate verified, exact)" in common["gravity_ldi"]["message"]
     jsonschema.validate(rec, {"$defs": SCHEMA["$defs"], "$ref": "#/$defs/dual_result"})

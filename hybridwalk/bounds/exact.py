@@ -1,25 +1,41 @@
-"""Exact rational checks of positive definiteness (python-flint ``fmpq``).
+"""Exact checks of positive (semi)definiteness: rational LDL^T (python-flint ``fmpq``) and LDL^T
+in ball arithmetic (``arb``), the one kernel every exact check of the package runs on.
 
 Every IEEE double is a rational number, so a float matrix can be tested *exactly*: the LDL^T
-factorisation without pivoting of a symmetric matrix exists with all pivots d_k > 0 if and only
-if the matrix is positive definite (Sylvester's criterion on the leading minors). The pivots are
-computed in exact rational arithmetic, so the verdict has no rounding error at all.
+factorisation without pivoting of a symmetric matrix S exists with all pivots d_k > 0 if and only
+if S is positive definite (Sylvester's criterion on the leading minors). For positive
+*semi*definiteness a zero pivot is allowed when its whole remaining row is zero (then that row
+and column of S are zero after the elimination so far, and the rest is tested alone); a negative
+pivot, or a zero pivot with a nonzero row, refutes it. In rationals the pivots are exact, so the
+verdict has no rounding error at all. In ball arithmetic (a matrix enclosing, e.g., exp(A T))
+every pivot's ball must be strictly positive, so the verdict holds for every matrix in the
+enclosure; semidefiniteness admits only pivots that are exactly zero (radius 0).
 
 >>> import numpy as np
 >>> is_positive_definite(np.array([[2.0, 1.0], [1.0, 2.0]]))
 True
+>>> fmpq_positive(fmpq_matrix([[1.0, 1.0], [1.0, 1.0]]), semidefinite=True)
+True
+>>> arb_positive(arb_matrix([[1.0, 1.0], [1.0, 1.0]]))
+False
 >>> certified_min_eigenvalue(np.array([[2.0, 1.0], [1.0, 2.0]])) <= 1.0
 True
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator, Sequence
 from typing import Callable
 
 import flint
 import numpy as np
 
-__all__ = ["to_fmpq", "ldl_pivots", "is_positive_definite", "certified_lower_bound", "certified_min_eigenvalue"]
+__all__ = ["ARB_PREC", "to_fmpq", "fmpq_matrix", "fmpq_blocks", "arb_matrix", "arb_precision", "fmpq_positive",
+           "arb_positive", "ldl_pivots", "is_positive_definite", "certified_lower_bound", "certified_min_eigenvalue"]
+
+#: Ball-arithmetic precision (bits) of the exact checks that need arb (e.g. enclosures of exp(A T)).
+ARB_PREC = 128
 
 
 def to_fmpq(x: float) -> flint.fmpq:
@@ -28,30 +44,91 @@ def to_fmpq(x: float) -> flint.fmpq:
     return flint.fmpq(num, den)
 
 
+def fmpq_matrix(A: np.ndarray | Sequence) -> flint.fmpq_mat:
+    """A float matrix (or vector, as one row) as the exact rational matrix of its entries."""
+    A = np.atleast_2d(np.asarray(A, float))
+    return flint.fmpq_mat([[to_fmpq(x) for x in row] for row in A])
+
+
+def fmpq_blocks(blocks: Sequence[Sequence[flint.fmpq_mat]]) -> flint.fmpq_mat:
+    """The block matrix [[B_11, B_12, ...], [B_21, ...], ...] of rational matrices (exact)."""
+    rows = []
+    for block_row in blocks:
+        for i in range(block_row[0].nrows()):
+            rows.append([B[i, j] for B in block_row for j in range(B.ncols())])
+    return flint.fmpq_mat(rows)
+
+
+def arb_matrix(A: np.ndarray | Sequence) -> flint.arb_mat:
+    """A float matrix as an arb_mat of exact balls (every binary64 number is a dyadic rational)."""
+    return flint.arb_mat(np.atleast_2d(np.asarray(A, float)).tolist())
+
+
+@contextlib.contextmanager
+def arb_precision(bits: int = ARB_PREC) -> Iterator[None]:
+    """Run a block with python-flint's working precision at ``bits`` (restored afterwards)."""
+    old = flint.ctx.prec
+    flint.ctx.prec = bits
+    try:
+        yield
+    finally:
+        flint.ctx.prec = old
+
+
+def _ldl(W: list[list], semidefinite: bool, is_zero: Callable[[object], bool]) -> list | None:
+    """Pivots of LDL^T without pivoting of the symmetric W (list of rows, modified in place), or
+    None as soon as a pivot refutes (semi)definiteness (module docstring). ``is_zero``: is an entry
+    exactly zero (rationals: == 0; balls: exact zero)."""
+    n = len(W)
+    pivots = []
+    for k in range(n):
+        d = W[k][k]
+        rest = range(k + 1, n)
+        if semidefinite and is_zero(d):
+            if not all(is_zero(W[k][j]) for j in rest):
+                return None
+            pivots.append(d)
+            continue
+        if not d > 0:
+            return None
+        pivots.append(d)
+        row_k = W[k]
+        for i in rest:
+            if is_zero(W[i][k]):
+                continue
+            f = W[i][k] / d
+            row_i = W[i]
+            for j in rest:
+                row_i[j] -= f * row_k[j]
+    return pivots
+
+
+def _symmetric_part(S) -> list[list]:
+    n = S.nrows()
+    return [[(S[i, j] + S[j, i]) / 2 for j in range(n)] for i in range(n)]
+
+
+def fmpq_positive(S: flint.fmpq_mat, *, semidefinite: bool = False) -> bool:
+    """Exactly: is sym(S) = (S + S^T)/2 positive definite (positive semidefinite with
+    ``semidefinite``)? Rational LDL^T (module docstring)."""
+    return _ldl(_symmetric_part(S), semidefinite, lambda x: x == 0) is not None
+
+
+def arb_positive(S: flint.arb_mat, *, semidefinite: bool = False) -> bool:
+    """Rigorously, for every matrix in the ball matrix S: is its symmetric part positive definite
+    (semidefinite with ``semidefinite``)? LDL^T in ball arithmetic, every pivot's ball > 0 (or,
+    for semidefinite, exactly 0 with an exactly zero remaining row)."""
+    return _ldl(_symmetric_part(S), semidefinite, lambda x: x.is_exact() and x == 0) is not None
+
+
 def ldl_pivots(A: np.ndarray, shift: float = 0.0) -> list[flint.fmpq] | None:
     """Exact pivots of LDL^T of (A + A^T)/2 - shift I, or None at the first non-positive pivot."""
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     if A.shape != (n, n) or not np.all(np.isfinite(A)):
         raise ValueError(f"need a finite square matrix, got shape {A.shape}")
-    half = flint.fmpq(1, 2)
-    s = to_fmpq(shift)
-    W = [[(to_fmpq(A[i, j]) + to_fmpq(A[j, i])) * half - (s if i == j else 0) for j in range(n)] for i in range(n)]
-    pivots = []
-    for k in range(n):
-        d = W[k][k]
-        if d <= 0:
-            return None
-        pivots.append(d)
-        row_k = W[k]
-        for i in range(k + 1, n):
-            if W[i][k] == 0:
-                continue
-            f = W[i][k] / d
-            row_i = W[i]
-            for j in range(k + 1, n):
-                row_i[j] -= f * row_k[j]
-    return pivots
+    S = fmpq_matrix(A) - flint.fmpq_mat(n, n, [to_fmpq(shift) if i == j else 0 for i in range(n) for j in range(n)])
+    return _ldl(_symmetric_part(S), False, lambda x: x == 0)
 
 
 def is_positive_definite(A: np.ndarray, shift: float = 0.0) -> bool:

@@ -102,7 +102,7 @@ def switched_blocks(cert: dict) -> list[Block]:
                      dual["verdict"], f"lambda_min(M) > {dual['min_eigenvalue_M']:.3g}"
                      if dual.get("min_eigenvalue_M") is not None else "–",
                      f"{dual.get('solver') or '–'} ({dual.get('solver_status') or '–'})",
-                     ("exact" if dual.get("exact") else "float only") if dual["verdict"] == "certified_infeasible" else "–"])
+                     ("exact" if dual.get("exact") else "float only") if dual["verdict"] == "certified" else "–"])
     row("common quadratic Lyapunov function", "gravity LDI, resets", c["gravity_ldi"],
         "none" if c["gravity_ldi"]["verdict"] != "certified" else fmt(c["gravity_ldi"].get("decay_rate")))
     for key, where in (("gravity_ldi", "joint box"), ("gravity_ldi_walk_envelope", "walk envelope")):

@@ -2,9 +2,17 @@
 
 * :mod:`hybridwalk.switched.error_dynamics`: each mode's error dynamics as a linear system or a
   gravity LDI, resets between mode coordinates, the mirror symmetry;
-* :mod:`hybridwalk.switched.lmi`: common / multiple Lyapunov functions, dwell times, the dual
-  certificate of infeasibility, invariant ellipsoids (cvxpy + Clarabel);
-* :mod:`hybridwalk.switched.check`: the independent re-check of every returned matrix (float, arb, fmpq);
+* :mod:`hybridwalk.switched.systems`: switched systems with resets, uncertainty, embeddings, symmetry;
+* :mod:`hybridwalk.switched.blocks`: the matrix inequalities of the certificates (one formula for
+  search and check);
+* :mod:`hybridwalk.switched.sdp`: the SDP layer (cvxpy + Clarabel / SCS): solving, the solver
+  fallback, balancing, unknowns;
+* :mod:`hybridwalk.switched.lyapunov`: common and mode-wise Lyapunov functions;
+* :mod:`hybridwalk.switched.dual`: the dual certificate that no common function exists;
+* :mod:`hybridwalk.switched.dwell`: dwell times (Geromel-Colaneri, robust piecewise-linear);
+* :mod:`hybridwalk.switched.ellipsoid`: invariant ellipsoids under a bounded input;
+* :mod:`hybridwalk.switched.check`, :mod:`hybridwalk.switched.dual_check`: the independent
+  re-check of every returned matrix (float, fmpq, arb; no cvxpy);
 * :mod:`hybridwalk.switched.peak`, :mod:`hybridwalk.switched.tracking`: tracking bounds;
 * :mod:`hybridwalk.switched.certificate`: the ``switched`` section of certificate.json.
 """

@@ -8,7 +8,7 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched.error_
   solver reports the LMIs infeasible, that is only the solver's word; ``common.linearisation_dual``
   then carries a certificate of infeasibility (dual matrices Z_i >= 0 per mode, W_ij >= 0 per
   reset with M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_ij (Phi_j G W G^T Phi_j^T -
-  Phi_i W Phi_i^T) positive definite, :func:`hybridwalk.switched.lmi.common_infeasibility`), re-checked in
+  Phi_i W Phi_i^T) positive definite, :func:`hybridwalk.switched.dual.common_infeasibility`), re-checked in
   floating point and exactly: it proves that no P >= 0, P != 0, satisfies He(P_i A_i) <= 0 in
   every mode and the reset inequalities, and the messages say "proved infeasible" only when it
   passed. ``common.gravity_ldi``: the same for the gravity LDI over the joint box; the
@@ -29,7 +29,7 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched.error_
 * ``robust_dwell`` (optional, ``options.robust_segments``): piecewise-linear Lyapunov functions
   for the gravity LDIs (``walk_envelope`` and ``joint_box``) at the gait's shortest stays (robust
   version of ``at_gait``); where that fails, ``ds_dwell``: the shortest certified DS dwell with
-  single support at the gait (bisection, :func:`hybridwalk.switched.lmi.robust_min_dwell`): how close it gets.
+  single support at the gait (bisection, :func:`hybridwalk.switched.dwell.robust_min_dwell`): how close it gets.
 * ``tracking``: per mode, two bounds on each joint's error while the mode lasts, for a reference
   moving at |q_d'| <= r from zero error: an invariant ellipsoid (``ellipsoid``) and the exact
   worst case, the peak-to-peak gain r sum_l int |h_kl| rigorously enclosed (``l1``,
@@ -53,8 +53,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hybridwalk.switched import lmi, peak, tracking
-from hybridwalk.switched.check import ARB_PREC, FLOAT_MARGIN
+from hybridwalk.bounds.exact import ARB_PREC
+from hybridwalk.switched import peak, tracking
+from hybridwalk.switched.check import FLOAT_MARGIN, verify
+from hybridwalk.switched.dual import DualResult, common_infeasibility
+from hybridwalk.switched.dwell import DWELL_EPS, dwell_certificate, dwell_time, min_dwell, robust_dwell, robust_min_dwell
+from hybridwalk.switched.ellipsoid import RateEllipsoid, rate_ellipsoid, rate_ellipsoid_exact
+from hybridwalk.switched.lyapunov import LmiResult, common_lyapunov, mode_lyapunov
+from hybridwalk.switched.sdp import SCS_OPTIONS
+from hybridwalk.switched.systems import SwitchedSystem, orbit, representatives
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.chain import Model
 from hybridwalk.per_mode.regulation import ClosedLoop
@@ -63,7 +70,7 @@ from hybridwalk.walk.gait import GaitTiming, planned_gait
 from hybridwalk.model.modes import double_support_modes, state_names
 from hybridwalk.derivation.symbolic import Derivation
 
-__all__ = ["certify_switched", "gains_comparison", "lmi_record", "dual_record", "infeasibility_note", "RATE_ALPHAS", "L1_OPTIONS"]
+__all__ = ["certify_switched", "gains_comparison", "infeasibility_note", "RATE_ALPHAS", "L1_OPTIONS"]
 
 #: Decay rates tried for the per-mode rate ellipsoids, as multiples of the spectral abscissa. One
 #: trial: the ellipsoids are the cross-check of the exact worst case (:mod:`hybridwalk.switched.peak`),
@@ -81,41 +88,7 @@ def _key(t: tuple[str, str]) -> str:
     return f"{t[0]}->{t[1]}"
 
 
-def lmi_record(r: lmi.LmiResult) -> dict[str, Any]:
-    """An :class:`hybridwalk.switched.lmi.LmiResult` as plain data (every matrix of the certificate)."""
-    return {
-        "kind": r.kind, "verdict": r.verdict, "solver": r.solver, "solver_status": r.solver_status,
-        "message": r.message, "decay_rate": r.decay_rate, "dwell": r.dwell, "exact": r.exact,
-        "margins": r.margins,
-        "P": {m: _arr(P) for m, P in r.P.items()},
-        "P_common": None if r.P_common is None else _arr(r.P_common),
-        "P_nodes": None if r.P_nodes is None else {m: [_arr(X) for X in v] for m, v in r.P_nodes.items()},
-        "multipliers": {k: _arr(v) for k, v in r.multipliers.items()},
-        "history": [dict(h) for h in r.history],
-    }
-
-
-#: How a third party recomputes the adjoint matrix of ``common.linearisation_dual`` (A_i and Phi_i
-#: from ``modes``, G_ij from ``resets``; Z keys ``lyapunov[i][0]``: mode i, its matrix A).
-ADJOINT_FORMULA = ("M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_(i->j) (Phi_j G_ij W_ij G_ij^T Phi_j^T "
-                   "- Phi_i W_ij Phi_i^T); Z_i, W_ij and M must be positive semidefinite, M positive definite for "
-                   "the strong form")
-
-
-def dual_record(r: lmi.DualResult) -> dict[str, Any]:
-    """A :class:`hybridwalk.switched.lmi.DualResult` as plain data (every matrix the re-check needs)."""
-    return {
-        "kind": "common_dual", "verdict": r.verdict, "solver": r.solver, "solver_status": r.solver_status,
-        "message": r.message, "proves": r.statement, "exact": r.exact, "strong": r.strong,
-        "dual_value": r.dual_value, "min_eigenvalue_M": r.min_eigenvalue, "trace_Z": r.trace,
-        "margins": r.margins, "adjoint": ADJOINT_FORMULA,
-        "Z": {k: _arr(Z) for k, Z in r.Z.items()},
-        "W": {_key(k): _arr(W) for k, W in r.W.items()},
-        "history": [dict(h) for h in r.history],
-    }
-
-
-def infeasibility_note(dual: lmi.DualResult | None) -> str:
+def infeasibility_note(dual: DualResult | None) -> str:
     """How firmly "no common quadratic Lyapunov function" is established: proved only by a dual
     certificate that passed its check (exactly, or in floating point only)."""
     if dual is not None and dual.certified:
@@ -125,45 +98,47 @@ def infeasibility_note(dual: lmi.DualResult | None) -> str:
     return f"reported infeasible by the solver, not independently proved{why}"
 
 
-def _common(nominal: lmi.SwitchedSystem, ldi: lmi.SwitchedSystem, options: SwitchedOptions,
-            say: Callable[[str], None]) -> tuple[dict[str, Any], lmi.DualResult | None]:
+def _common(nominal: SwitchedSystem, ldi: SwitchedSystem, options: SwitchedOptions,
+            say: Callable[[str], None]) -> tuple[dict[str, Any], DualResult | None]:
     """The ``common`` section: CQLF of the linearisations, its dual certificate when the solver
     reports the LMIs infeasible, and the gravity LDI's (implied, or searched)."""
     ex = options.exact
     say("switched: common quadratic Lyapunov function (linearisations)")
-    lin = lmi.common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say)
-    out: dict[str, Any] = {"linearisation": lmi_record(lin)}
+    lin = common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say, solvers=options.solvers)
+    out: dict[str, Any] = {"linearisation": lin.to_record()}
     dual = None
     if lin.verdict == "not_found" and lin.solver_status == "infeasible":
         say("switched: certificate of infeasibility of the common function (dual, linearisations)")
-        dual = lmi.common_infeasibility(nominal, exact=ex)
+        dual = common_infeasibility(nominal, exact=ex, solvers=options.solvers)
         note = infeasibility_note(dual)
         out["linearisation"]["message"] += f"; {note}"
-        out["linearisation_dual"] = dual_record(dual)
+        out["linearisation_dual"] = dual.to_record()
         out["gravity_ldi"] = {"verdict": "not_found", "solver": lin.solver, "solver_status": lin.solver_status,
                               "message": "implied: the linearisations at the posture belong to the gravity LDI, "
                                          f"and they admit no common quadratic function ({note})"}
     else:
         say("switched: common quadratic Lyapunov function (gravity LDI)")
-        out["gravity_ldi"] = lmi_record(lmi.common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say))
+        out["gravity_ldi"] = common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say,
+                                             solvers=options.solvers).to_record()
     return out, dual
 
 
-def _mode_ldi(system: lmi.SwitchedSystem, mode: str, exact: bool, done: dict[str, lmi.LmiResult]) -> lmi.LmiResult:
+def _mode_ldi(system: SwitchedSystem, mode: str, exact: bool, done: dict[str, LmiResult],
+              solvers: tuple[str, ...]) -> LmiResult:
     """One mode's LDI certificate; a mirror image reuses its source's (mapped), re-verified."""
     sym = system.symmetry
     src = sym.modes[mode] if sym is not None else mode
     if src == mode or src not in done or not done[src].certified:
-        return lmi.mode_lyapunov(system, mode, exact=exact)
+        return mode_lyapunov(system, mode, exact=exact, solvers=solvers)
     r = done[src]
     S = sym.maps[src]
     P = {mode: S @ r.P[src] @ S.T}
     mult = {k.replace(f"[{src}]", f"[{mode}]"): v for k, v in r.multipliers.items()}
-    sub = lmi.SwitchedSystem({mode: system.A[mode]}, {}, {mode: system.uncertainty[mode]})
-    ok, margins, ex, msg = lmi.verify(sub, P, decay_rate=r.decay_rate, multipliers=mult, exact=exact)
-    return lmi.LmiResult("mode", "certified" if ok else "check_failed", r.solver, r.solver_status, P,
-                         r.decay_rate, None, margins, ex, f"mirror image of the {src} certificate: {msg}",
-                         multipliers=mult)
+    sub = SwitchedSystem({mode: system.A[mode]}, {}, {mode: system.uncertainty[mode]})
+    check = verify(sub, P, decay_rate=r.decay_rate, multipliers=mult, exact=exact)
+    return LmiResult("mode", "certified" if check.ok else "check_failed", r.solver, r.solver_status, P,
+                     r.decay_rate, None, check.margins, check.exact,
+                     f"mirror image of the {src} certificate: {check.message}", multipliers=mult)
 
 
 def _envelope_box(model: Model, gait: GaitTiming, mode: str, margin: float) -> np.ndarray:
@@ -197,22 +172,22 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
 
     common, dual = _common(nominal, ldi, options, say)
 
-    mode_ldi: dict[str, dict[str, lmi.LmiResult]] = {}
+    mode_ldi: dict[str, dict[str, LmiResult]] = {}
     for box, (_, system) in boxes.items():
         mode_ldi[box] = {}
         for m in model.mode_names:
             say(f"switched: {m} alone over the {box.replace('_', ' ')} (gravity LDI)")
-            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box])
+            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box], options.solvers)
 
     say("switched: uniform dwell time")
-    uniform = lmi.dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
-                             progress=say)
+    uniform = dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
+                         progress=say, solvers=options.solvers)
     ds = double_support_modes(model)
     ss_fixed = {m: t for m, t in stays.items() if m not in ds}
-    ds_given = {m: lmi.min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
-                                 progress=say) for m in ds}
+    ds_given = {m: min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
+                             progress=say, solvers=options.solvers) for m in ds}
     say("switched: dwell-time certificate at the gait's shortest stays")
-    at_gait = lmi.dwell_certificate(nominal, stays, exact=ex)
+    at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
     robust: dict[str, Any] = {"verdict": "not_run",
                               "message": "robust dwell check not requested (options.robust_segments = 0)"}
     if options.robust_segments > 0:
@@ -227,8 +202,8 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         "options": {k: getattr(options, k) for k in ("T_max", "dwell_tol", "beta_tol", "reference_rate",
                                                      "reference_radius", "robust_segments", "robust_tol",
                                                      "envelope_margin", "exact")}
-        | {"float_margin": FLOAT_MARGIN, "dwell_eps": lmi.DWELL_EPS, "arb_prec": ARB_PREC,
-           "solvers": list(lmi._solvers()), "scs_options": dict(lmi.SCS_OPTIONS),
+        | {"float_margin": FLOAT_MARGIN, "dwell_eps": DWELL_EPS, "arb_prec": ARB_PREC,
+           "solvers": list(options.solvers), "scs_options": dict(SCS_OPTIONS),
            "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS),
            "l1": dict(L1_OPTIONS, decay_fractions=list(peak.DECAY_FRACTIONS))},
         "gait": {"planned": gait.planned, "simulated": gait.simulated, "shortest_stay": stays, "source": gait.source,
@@ -249,12 +224,12 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                   "min_abs_eigenvalue": float(np.abs(np.linalg.eigvals(e.A)).min()),
                                   "max_abs_eigenvalue": float(np.abs(np.linalg.eigvals(e.A)).max())}
                               for m, e in dyn.items()},
-            "gravity_ldi": {m: lmi_record(r) for m, r in mode_ldi["joint_box"].items()},
-            "gravity_ldi_walk_envelope": ({m: lmi_record(r) for m, r in mode_ldi["walk_envelope"].items()}
+            "gravity_ldi": {m: r.to_record() for m, r in mode_ldi["joint_box"].items()},
+            "gravity_ldi_walk_envelope": ({m: r.to_record() for m, r in mode_ldi["walk_envelope"].items()}
                                           if "walk_envelope" in mode_ldi else None)},
-        "dwell_time": {"uniform": lmi_record(uniform),
-                       "ds_given_single_support": {m: lmi_record(r) for m, r in ds_given.items()},
-                       "at_gait": lmi_record(at_gait)},
+        "dwell_time": {"uniform": uniform.to_record(),
+                       "ds_given_single_support": {m: r.to_record() for m, r in ds_given.items()},
+                       "at_gait": at_gait.to_record()},
         "robust_dwell": robust,
         "tracking": track,
     }
@@ -276,10 +251,10 @@ def gains_comparison(model: Model, derivations: dict[str, Derivation], loops: di
     say = progress or (lambda _msg: None)
     dyn = {m: error_dynamics(model, derivations[m], loops[m], gains) for m in model.mode_names}
     ldi = gravity_ldi(model, dyn)
-    done: dict[str, lmi.LmiResult] = {}
+    done: dict[str, LmiResult] = {}
     for m in model.mode_names:
         say(f"switched, compared gains: {m} alone over the joint box (gravity LDI)")
-        done[m] = _mode_ldi(ldi, m, options.exact, done)
+        done[m] = _mode_ldi(ldi, m, options.exact, done, options.solvers)
     stays = gait.shortest()
     ds = double_support_modes(model)
     out: dict[str, Any] = {
@@ -328,15 +303,15 @@ def _robust(boxes: dict, stays: dict[str, float], ds: tuple[str, ...], options: 
     out: dict[str, Any] = {"segments": K}
     for box, (_, system) in boxes.items():
         say(f"switched: robust dwell check at the gait, {box.replace('_', ' ')} ({K} segments)")
-        r = lmi.robust_dwell(system, stays, segments=K, exact=ex)
-        rec: dict[str, Any] = {"at_gait": lmi_record(r)}
+        r = robust_dwell(system, stays, segments=K, exact=ex, solvers=options.solvers)
+        rec: dict[str, Any] = {"at_gait": r.to_record()}
         if not r.certified and ds:
             m = ds[0]
             fixed = {k: t for k, t in stays.items() if k not in ds}
             hi = max(fixed.values())
-            r2 = lmi.robust_min_dwell(system, m, fixed, stays[m], hi, segments=K, tol=options.robust_tol, exact=ex,
-                                      progress=say)
-            rec["ds_dwell"] = lmi_record(r2) | {"mode": m, "single_support": fixed}
+            r2 = robust_min_dwell(system, m, fixed, stays[m], hi, segments=K, tol=options.robust_tol, exact=ex,
+                                  progress=say, solvers=options.solvers)
+            rec["ds_dwell"] = r2.to_record() | {"mode": m, "single_support": fixed}
         out[box] = rec
     ok = [b for b in boxes if out[b]["at_gait"]["verdict"] == "certified"]
     out["verdict"] = "certified" if ok else "not_found"
@@ -380,21 +355,22 @@ def _mode_record(model: Model, e, other_boxes: dict) -> dict[str, Any]:
 def _tracking(model, derivations, dyn, nominal, at_gait, stays, options) -> dict[str, Any]:
     r = options.reference_rate
     per_mode = {}
-    reps, _ = lmi._representatives(nominal)
+    reps, _ = representatives(nominal)
     for m in model.mode_names:
-        src = m if nominal.symmetry is None else next(k for k in reps if m in lmi._orbit(nominal, k))
+        src = m if nominal.symmetry is None else next(k for k in reps if m in orbit(nominal, k))
         if src != m and src in per_mode:
             per_mode[m] = dict(per_mode[src], mirror_of=src)
             continue
         e = dyn[m]
         abscissa = -float(np.linalg.eigvals(e.A).real.max())
-        trials = [lmi.rate_ellipsoid(e.A, e.rate_input, len(e.q_d), alpha=f * abscissa, blocks=(e.n // 2, e.n // 2))
+        trials = [rate_ellipsoid(e.A, e.rate_input, len(e.q_d), alpha=f * abscissa, blocks=(e.n // 2, e.n // 2),
+                                 solvers=options.solvers)
                   for f in RATE_ALPHAS]
         ok = [t for t in trials if t.verified] or trials
         el = min(ok, key=lambda t: float(t.bound.max()))
         if options.exact and el.verified:
-            ok_exact = lmi.rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
-            el = dataclasses.replace(el, exact=ok_exact, verified=ok_exact,
+            ok_exact = rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
+            el = dataclasses.replace(el, exact=ok_exact, verdict="certified" if ok_exact else "check_failed",
                                      message=el.message + ("; exact check passed" if ok_exact else "; exact check FAILED"))
         l1 = peak.l1_gain(e.A, e.rate_input, np.eye(e.n)[:len(e.q_d)], **L1_OPTIONS)
         per_mode[m] = _per_mode_bound(el, l1, r) | {
@@ -434,7 +410,7 @@ def _tracking(model, derivations, dyn, nominal, at_gait, stays, options) -> dict
             "jumps": jump_rec, "switched": switched}
 
 
-def _per_mode_bound(el: lmi.RateEllipsoid, l1: peak.PeakGain, r: float) -> dict[str, Any]:
+def _per_mode_bound(el: RateEllipsoid, l1: peak.PeakGain, r: float) -> dict[str, Any]:
     """One mode's joint-error bounds for |q_d'| <= r: the invariant ellipsoid's and the exact
     worst case (peak-to-peak gain, rigorously enclosed); ``bound`` is, joint by joint, the
     smaller of the verified ones (``bound_source`` says which)."""
@@ -455,9 +431,7 @@ def _per_mode_bound(el: lmi.RateEllipsoid, l1: peak.PeakGain, r: float) -> dict[
                    "P": _arr(l1.P), "horizon": l1.horizon, "step": l1.step, "refine": l1.refine,
                    "undecided": l1.undecided, "lower_per_rate": _arr(l1.lower), "tail_per_rate": _arr(l1.tail),
                    "entry_upper_per_rate": _arr(l1.entry_upper)},
-            "ellipsoid": {"verified": el.verified, "exact": el.exact, "message": el.message,
-                          "solver_status": el.solver_status, "alpha": el.alpha, "mu": _arr(el.mu), "Q": _arr(el.Q),
-                          "relative_margin": el.margin, "bound_per_rate": _arr(el.bound), "bound": _arr(el.bound * r)}}
+            "ellipsoid": el.to_record(r)}
 
 
 def nominal_crouch(model: Model, dyn) -> np.ndarray:
@@ -468,7 +442,7 @@ def nominal_crouch(model: Model, dyn) -> np.ndarray:
     return qs[0]
 
 
-def _why_dwell(common_verdict: str, dual: lmi.DualResult | None) -> str:
+def _why_dwell(common_verdict: str, dual: DualResult | None) -> str:
     """Whether the dwell time is needed: only a verified dual certificate says so."""
     if common_verdict == "certified":
         return "A common quadratic Lyapunov function exists too: any switching is stable for the linearisations."
@@ -485,7 +459,7 @@ def _fmt(stays: dict[str, float] | None) -> str:
 
 
 def _gait_comparison(out: dict, gait: GaitTiming, stays: dict[str, float],
-                     dual: lmi.DualResult | None) -> dict[str, Any]:
+                     dual: DualResult | None) -> dict[str, Any]:
     """Rows (what is certified, against which stays, does it cover them) and a plain statement."""
     rows = []
     shortest = min(stays.values())

@@ -20,7 +20,7 @@ tau_g(q_d) = Hbar (q - q_d) exactly). Two linear descriptions are built:
    wbar_k is an average of w_k along the segment). Writing wbar = w_c + diag(rho) delta,
    |delta_k| <= 1 (time-varying), (*) becomes x' = (A_center + B diag(delta) C) x with
    C = [V^T 0 0 0], B = [0; blkdiag(M, J)^-1 [V diag(rho); 0]]: a polytope of 2^j vertices
-   (64 in SS, 8 in DS), handled without enumeration by the S-procedure (:mod:`hybridwalk.switched.lmi`).
+   (64 in SS, 8 in DS), handled without enumeration by the S-procedure (:mod:`hybridwalk.switched.blocks`).
    The inertia is *frozen* at M(q_d) and the Coriolis term dropped. Why not also the inertia:
    as an arbitrarily time-varying parameter, M(q)^-1 in a lightly damped link-spring-motor
    chain admits parametric excitation; in a prototype, norm-bounded inertia uncertainty
@@ -47,7 +47,7 @@ disturbance by :mod:`hybridwalk.switched.tracking`.
 
 Symmetry: LSS is RSS with the legs exchanged; in mode coordinates A_LSS = A_RSS, and the leg
 swap acts on DS by a permutation of its motors. :func:`mirror_symmetry` builds it (checked by
-:class:`hybridwalk.switched.lmi.SwitchedSystem`), so the LMIs look for mirror-invariant certificates only
+:class:`hybridwalk.switched.systems.SwitchedSystem`), so the LMIs look for mirror-invariant certificates only
 (no loss) and are half the size (when the LDI boxes differ between the legs, as the walk's
 envelope does, the symmetry does not hold exactly and is not used).
 
@@ -69,7 +69,8 @@ from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import embedding, pseudo_inverse, reset_maps
 from hybridwalk.bounds.interval import Interval, tree_evaluator
 from hybridwalk.derivation.laws import gravity_split
-from hybridwalk.switched.lmi import SwitchedSystem, Symmetry
+from hybridwalk.switched.sdp import SOLVERS
+from hybridwalk.switched.systems import SwitchedSystem, Symmetry
 from hybridwalk.model.chain import Model
 from hybridwalk.per_mode.regulation import ClosedLoop, equilibrium
 from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
@@ -94,6 +95,7 @@ class SwitchedOptions:
     envelope_margin    : margin (rad) around the simulated walk's envelope for the second LDI box
                          (None: only the joint-limit box)
     exact              : run the exact (rational / arb) checks
+    solvers            : the SDP solvers in the order they are tried (:mod:`hybridwalk.switched.sdp`)
     """
 
     T_max: float = 2.0
@@ -105,6 +107,7 @@ class SwitchedOptions:
     robust_tol: float = 0.1
     envelope_margin: float | None = 0.05
     exact: bool = True
+    solvers: tuple[str, ...] = SOLVERS
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ is >= g_k.
    Jordan blocks: beta is then nearly the spectral abscissa and the norms are tight), or, should
    that not verify, the solution of a Lyapunov equation. Everything runs in balanced coordinates
    (an exact power-of-2 diagonal similarity, which leaves h unchanged).
-2. **Grid values in ball arithmetic** (python-flint arb, :data:`hybridwalk.switched.check.ARB_PREC`
+2. **Grid values in ball arithmetic** (python-flint arb, :data:`hybridwalk.bounds.exact.ARB_PREC`
    bits): on t_i = i delta (delta a power of 2), enclosures of h(t_i) and of the *exact* interval
    integrals J_i = int_{t_i}^{t_i + delta} h = C Phi_delta exp(A t_i) B, with
    Phi_delta = int_0^delta exp(A s) ds the top-right block of exp([[A, I], [0, 0]] delta)
@@ -57,7 +57,9 @@ import flint
 import numpy as np
 import scipy.linalg
 
-from hybridwalk.switched.check import ARB_PREC, SwitchedSystem, arb_matrix, arb_precision, verify
+from hybridwalk.bounds.exact import ARB_PREC, arb_matrix, arb_precision
+from hybridwalk.switched.check import verify
+from hybridwalk.switched.systems import SwitchedSystem
 
 __all__ = ["PeakGain", "l1_gain", "decay_certificate", "DECAY_FRACTIONS"]
 
@@ -131,7 +133,7 @@ def decay_certificate(A: np.ndarray) -> tuple[np.ndarray, float, str] | None:
     for frac in DECAY_FRACTIONS:
         beta = frac * abscissa
         for how, P in (("modal", modal), ("lyapunov equation", _lyapunov_gram(A, beta))):
-            if P is not None and verify(system, {"m": P}, decay_rate=beta, exact=True)[0]:
+            if P is not None and verify(system, {"m": P}, decay_rate=beta, exact=True).ok:
                 return P, beta, how
     return None
 

@@ -7,9 +7,9 @@ mode i obeys, to first order at the walking posture (:mod:`hybridwalk.switched.e
 
 and at a switch i -> j it jumps, e+ = G_ij e- + Delta_ij, with Delta_ij the jump of the
 equilibrium (:func:`hybridwalk.switched.error_dynamics.jump_enclosure`). With the Lyapunov matrices P_i of a
-Geromel-Colaneri dwell-time certificate at dwell times tau_i (:func:`hybridwalk.switched.lmi.dwell_time`):
+Geromel-Colaneri dwell-time certificate at dwell times tau_i (:func:`hybridwalk.switched.dwell.dwell_time`):
 
-* per mode, an invariant ellipsoid (:func:`hybridwalk.switched.lmi.invariant_ellipsoid`): the response
+* per mode, an invariant ellipsoid (:func:`hybridwalk.switched.ellipsoid.invariant_ellipsoid`): the response
   zeta to the reference rate from zero satisfies zeta^T P_i zeta <= r^2 c_i;
 * kappa_ij = ||P_j^1/2 G_ij exp(A_i tau_i) P_i^-1/2|| < 1 (the certificate), which bounds every
   stay of length >= tau_i (exp(A_i s) contracts in the P_i-norm); gamma_ij = ||P_j^1/2 G_ij
@@ -37,10 +37,9 @@ import flint
 import numpy as np
 import scipy.linalg
 
-from hybridwalk.bounds.exact import to_fmpq
-from hybridwalk.switched.lmi import ellipsoid_exact, ellipsoid_margin, invariant_ellipsoid
-from hybridwalk.switched.check import (ARB_PREC, SwitchedSystem, _arb_negative_definite, _fmpq_mat, _fmpq_negative, arb_matrix,
-                        arb_precision)
+from hybridwalk.bounds.exact import ARB_PREC, arb_matrix, arb_positive, arb_precision, fmpq_matrix, fmpq_positive, to_fmpq
+from hybridwalk.switched.ellipsoid import ellipsoid_exact, ellipsoid_margin, invariant_ellipsoid
+from hybridwalk.switched.systems import SwitchedSystem
 
 __all__ = ["TrackingBound", "tracking_bound"]
 
@@ -170,12 +169,13 @@ def _exact(system, P, dwell, rate_input, alpha, mu, kappa, gamma) -> bool:
             return False
     with arb_precision(ARB_PREC):
         for (i, j), G in system.resets.items():
-            Gq, Pj, Pi = _fmpq_mat(G), _fmpq_mat(P[j]), _fmpq_mat(P[i])
-            if not _fmpq_negative(Gq.transpose() * Pj * Gq - Pi * (to_fmpq(gamma[(i, j)]) * to_fmpq(gamma[(i, j)])), strict=False):
+            Gq, Pj, Pi = fmpq_matrix(G), fmpq_matrix(P[j]), fmpq_matrix(P[i])
+            g2 = to_fmpq(gamma[(i, j)]) * to_fmpq(gamma[(i, j)])
+            if not fmpq_positive(Pi * g2 - Gq.transpose() * Pj * Gq, semidefinite=True):   # G^T P_j G <= gamma^2 P_i
                 return False
             E = (arb_matrix(system.A[i][0]) * flint.arb(dwell[i])).exp()
             GE = arb_matrix(G) * E
             B = GE.transpose() * arb_matrix(P[j]) * GE - arb_matrix(P[i]) * flint.arb(kappa[(i, j)]) ** 2
-            if not _arb_negative_definite(B):
+            if not arb_positive(-B):                                    # E^T G^T P_j G E < kappa^2 P_i
                 return False
     return True

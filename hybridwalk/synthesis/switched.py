@@ -9,7 +9,7 @@ whole box: the certified decay rate beta_i of the mode's gravity LDI,
 
 and a stay of length T_i shrinks V_i by at least exp(-2 beta_i T_i). So this synthesis, for the
 modes it is asked to retune (default: double support, whose stays are the short ones), starts
-from the given gains and maximises beta_i (:func:`hybridwalk.switched.lmi.mode_lyapunov`, every value
+from the given gains and maximises beta_i (:func:`hybridwalk.switched.lyapunov.mode_lyapunov`, every value
 re-checked) over uniform gains (K1, K2, K3), within the same conditions as the per-mode synthesis
 (Theorems 1/2 with margins, voltage budget: :func:`hybridwalk.synthesis.tuning.gain_conditions`; the
 gain ranges of :class:`hybridwalk.synthesis.tuning.TuningOptions`).
@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.lyapunov import mode_lyapunov
+from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.chain import Model
 from hybridwalk.per_mode.regulation import ClosedLoop
@@ -76,8 +77,8 @@ def _with_mode(gains: Gains, model: Model, mode: str, g: ModeGains) -> Gains:
 def ldi_decay_rate(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains) -> float | None:
     """beta of the mode's gravity LDI over the joint box, certified (None when none is found)."""
     e = error_dynamics(model, d, loop, gains)
-    system = lmi.SwitchedSystem({e.mode: (e.A_center,)}, {}, {e.mode: (e.B, e.C)})
-    r = lmi.mode_lyapunov(system, e.mode)
+    system = SwitchedSystem({e.mode: (e.A_center,)}, {}, {e.mode: (e.B, e.C)})
+    r = mode_lyapunov(system, e.mode)
     return r.decay_rate if r.certified else None
 
 
