@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hybridwalk.bounds.exact import (ARB_PREC, arb_matrix, arb_positive, arb_precision, certified_min_eigenvalue,
-                                     fmpq_blocks, fmpq_matrix, fmpq_positive, is_positive_definite, ldl_pivots)
+                                     fmpq_blocks, fmpq_matrix, fmpq_positive, is_positive_definite)
 
 
 def _random(rng, n: int, kind: str) -> np.ndarray:

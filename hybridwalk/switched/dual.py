@@ -27,7 +27,7 @@ import numpy as np
 
 from hybridwalk.switched.dual_check import adjoint, flow_vertices, verify_infeasibility
 from hybridwalk.switched.sdp import (SOLVERS, Attempt, SolverStatus, as_lists, balancing_scales, common_space,
-                                     first_verified, scaled_system, solve, symmetric_part,
+                                     first_verified, record_head, scaled_system, solve, symmetric_part,
                                      unscale)
 from hybridwalk.switched.systems import SwitchedSystem, transition_key
 from hybridwalk.verdicts import Verdict
@@ -82,9 +82,8 @@ class DualResult:
 
     def to_record(self) -> dict[str, Any]:
         """As plain data for certificate.json (every matrix the re-check needs)."""
-        return {
-            "kind": "common_dual", "verdict": self.verdict, "solver": self.solver, "solver_status": self.solver_status,
-            "message": self.message, "proves": self.statement, "exact": self.exact, "strong": self.strong,
+        return record_head("common_dual", self) | {
+            "proves": self.statement, "exact": self.exact, "strong": self.strong,
             "dual_value": self.dual_value, "min_eigenvalue_M": self.min_eigenvalue, "trace_Z": self.trace,
             "margins": self.margins, "adjoint": ADJOINT_FORMULA,
             "Z": {k: as_lists(Z) for k, Z in self.Z.items()},

@@ -26,7 +26,7 @@ import numpy as np
 from hybridwalk.switched.check import verify
 from hybridwalk.switched.sdp import (SOLVERS, Attempt, Progress, SolverStatus, as_lists, balancing_scales,
                                      common_space, exhausted_verdict, expand_multipliers, first_verified,
-                                     flow_constraints, is_hurwitz, multiplier_values, scaled_system, solve,
+                                     flow_constraints, is_hurwitz, multiplier_values, record_head, scaled_system, solve,
                                      symmetric_part, symmetric_unknown, unscale)
 from hybridwalk.switched.systems import SwitchedSystem, representatives
 from hybridwalk.verdicts import Verdict
@@ -74,10 +74,8 @@ class LmiResult:
 
     def to_record(self) -> dict[str, Any]:
         """As plain data for certificate.json (every matrix of the certificate)."""
-        return {
-            "kind": self.kind, "verdict": self.verdict, "solver": self.solver, "solver_status": self.solver_status,
-            "message": self.message, "decay_rate": self.decay_rate, "dwell": self.dwell, "exact": self.exact,
-            "margins": self.margins,
+        return record_head(self.kind, self) | {
+            "decay_rate": self.decay_rate, "dwell": self.dwell, "exact": self.exact, "margins": self.margins,
             "P": {m: as_lists(P) for m, P in self.P.items()},
             "P_common": None if self.P_common is None else as_lists(self.P_common),
             "P_nodes": None if self.P_nodes is None else {m: [as_lists(X) for X in v] for m, v in self.P_nodes.items()},
