@@ -13,7 +13,8 @@ import jsonschema
 import numpy as np
 import pytest
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.dwell import dwell_certificate
+from hybridwalk.switched.lyapunov import common_lyapunov, mode_lyapunov
 from hybridwalk.cli import main
 from hybridwalk.bounds.enclosure import ChainHessian
 from hybridwalk.model.gains import load_gains
@@ -109,7 +110,7 @@ def test_mode_wise_results_agree_with_the_per_mode_theorems(coman, dyn):
         assert per_mode[m]["boxes"]["limits"]["theorem"]["verdict"] == "certified"
         assert np.linalg.eigvals(e.A).real.max() < 0
     for m in ("rss", "ds"):
-        r = lmi.mode_lyapunov(ldi, m, exact=(m == "ds"))
+        r = mode_lyapunov(ldi, m, exact=(m == "ds"))
         assert r.verdict == "certified" and r.decay_rate > 0, r.message
 
 
@@ -155,13 +156,13 @@ def test_walk_gait_reads_the_simulated_switches(coman, coman_artifacts):
 def test_dwell_certificate_at_the_gait(coman, dyn):
     nominal = nominal_system(coman, dyn)
     gait = planned_gait(coman)
-    r = lmi.dwell_certificate(nominal, gait, exact=True)
+    r = dwell_certificate(nominal, gait, exact=True)
     assert r.verdict == "certified" and r.exact is True
     np.testing.assert_allclose(r.P["lss"], r.P["rss"])
 
 
 def test_no_common_lyapunov_function_for_the_linearisations(coman, dyn):
-    r = lmi.common_lyapunov(nominal_system(coman, dyn))
+    r = common_lyapunov(nominal_system(coman, dyn))
     assert r.verdict == "not_found" and r.solver_status == "infeasible" and not r.P
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.ellipsoid import rate_ellipsoid
 from hybridwalk.switched.peak import l1_gain
 
 CERT = Path(__file__).resolve().parents[1] / "certificates" / "coman" / "certificate.json"
@@ -114,11 +114,11 @@ def test_bang_bang_input_attains_the_gain(mode, modes):
 @pytest.mark.parametrize("mode", ["rss", "ds"])
 def test_ellipsoid_bounds_are_not_below_the_exact_worst_case(mode, modes):
     """The peak-to-peak gain is the exact worst case, so any valid bound is >= its rigorous lower
-    bound: the committed per-mode ellipsoid bounds and a fresh :func:`hybridwalk.switched.lmi.rate_ellipsoid`."""
+    bound: the committed per-mode ellipsoid bounds and a fresh :func:`hybridwalk.switched.ellipsoid.rate_ellipsoid`."""
     A, B, C, g, committed = modes[mode]
     assert np.all(committed >= g.lower)
     abscissa = -float(np.linalg.eigvals(A).real.max())
-    el = lmi.rate_ellipsoid(A, B, C.shape[0], alpha=abscissa, blocks=(len(A) // 2, len(A) // 2))
+    el = rate_ellipsoid(A, B, C.shape[0], alpha=abscissa, blocks=(len(A) // 2, len(A) // 2))
     assert el.verified
     assert np.all(el.bound >= g.lower)
 
@@ -128,7 +128,7 @@ def test_per_mode_record_reports_the_tighter_verified_bound(modes):
     smaller verified one (the exact worst case here), in plain JSON."""
     from hybridwalk.switched.certificate import _per_mode_bound
     A, B, C, g, _ = modes["ds"]
-    el = lmi.rate_ellipsoid(A, B, C.shape[0], alpha=-float(np.linalg.eigvals(A).real.max()), blocks=(9, 9))
+    el = rate_ellipsoid(A, B, C.shape[0], alpha=-float(np.linalg.eigvals(A).real.max()), blocks=(9, 9))
     rec = json.loads(json.dumps(_per_mode_bound(el, g, 2.0)))
     assert rec["verified"] and rec["exact"] and rec["bound_source"] == ["l1"] * 3
     np.testing.assert_array_equal(rec["bound"], 2.0 * g.upper)

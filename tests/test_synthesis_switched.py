@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.lyapunov import mode_lyapunov
+from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.bounds.alpha import alpha_bound
 from hybridwalk.cli import main
 from hybridwalk.model.gains import load_gains
@@ -50,8 +51,8 @@ def test_retuned_decay_rate_is_certified_and_no_worse(coman, coman_derivations, 
     r = results["ds"]
     assert r.decay_before is not None and r.decay_after >= r.decay_before
     e = error_dynamics(coman, coman_derivations["ds"], loops["ds"], gains)
-    system = lmi.SwitchedSystem({"ds": (e.A_center,)}, {}, {"ds": (e.B, e.C)})
-    cert = lmi.mode_lyapunov(system, "ds", exact=True)
+    system = SwitchedSystem({"ds": (e.A_center,)}, {}, {"ds": (e.B, e.C)})
+    cert = mode_lyapunov(system, "ds", exact=True)
     assert cert.certified and cert.exact is True and cert.decay_rate == pytest.approx(r.decay_after, rel=1e-9)
     # the claim at the vertices of the LDI, with the returned P (independent of the S-procedure)
     P = cert.P["ds"]
