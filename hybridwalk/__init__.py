@@ -39,7 +39,7 @@ _LAZY = {
     "CertifyOptions": "per_mode.modes", "certify_modes": "per_mode.modes",
     "derive_closed_loops": "per_mode.regulation",
     # stage 6, switched certificates
-    "SwitchedSystem": "switched.lmi", "common_lyapunov": "switched.lmi", "dwell_time": "switched.lmi",
+    "SwitchedSystem": "switched.systems", "common_lyapunov": "switched.lyapunov", "dwell_time": "switched.dwell",
     "SwitchedOptions": "switched.error_dynamics", "error_dynamics": "switched.error_dynamics",
     "certify_switched": "switched.certificate",
     # stage 7, synthesis

@@ -17,7 +17,7 @@ STAGES = {"errors": 0, "version": 0, "verdicts": 0, "files": 0, "model": 1, "der
           "bounds": 4, "per_mode": 5, "switched": 6, "synthesis": 7, "report": 8, "pipeline": 9, "cli": 10}
 MAX_LINES = 500
 #: Modules still to be split by idea (and the private imports between them); this set only shrinks.
-SPLIT_PENDING = {"hybridwalk.switched.lmi", "hybridwalk.switched.check"}
+SPLIT_PENDING: set[str] = set()
 
 
 def _modules() -> dict[str, Path]:
@@ -98,3 +98,11 @@ def test_walk_runtime_loads_no_sympy():
             "print('sympy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_every_module_is_in_the_api_reference():
+    """docs/api/*.md name every module (automodule), so the reference cannot fall behind the code."""
+    pages = "".join(p.read_text() for p in (PACKAGE.parent / "docs" / "api").glob("*.md"))
+    missing = [m for m, p in MODULES.items() if p.name != "__init__.py" and f".. automodule:: {m}\n" not in pages
+               and m not in ("hybridwalk.version",)]
+    assert not missing, missing

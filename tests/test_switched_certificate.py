@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 
 from conftest import A1, A2
-from hybridwalk.switched import lmi
+from hybridwalk.switched.dual import common_infeasibility
+from hybridwalk.switched.lyapunov import LmiResult, common_lyapunov
+from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.switched.records import lmi_record, lmi_verdict
 from hybridwalk.switched.results import CommonLyapunov, RobustBox, RobustDwell, gait_comparison
 from hybridwalk.verdicts import VERDICTS
@@ -22,7 +24,7 @@ from hybridwalk.verdicts import VERDICTS
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "hybridwalk" / "schemas" / "certificate.schema.json").read_text())
 COMMITTED = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
-PAIR = lmi.SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
+PAIR = SwitchedSystem({"a": (A1,), "b": (A2,)}, {("a", "b"): np.eye(2), ("b", "a"): np.eye(2)})
 
 
 def _verdicts(rec, path="switched"):
@@ -38,8 +40,8 @@ def _verdicts(rec, path="switched"):
             yield from _verdicts(v, f"{path}[{i}]")
 
 
-def _result(verdict: str, exact, dwell=None) -> lmi.LmiResult:
-    return lmi.LmiResult("dwell_time", verdict, "CLARABEL", "solved", {"a": np.eye(2)}, None, dwell,
+def _result(verdict: str, exact, dwell=None) -> LmiResult:
+    return LmiResult("dwell_time", verdict, "CLARABEL", "solved", {"a": np.eye(2)}, None, dwell,
                          {"block": -1.0}, exact, "float check passed")
 
 
@@ -53,15 +55,15 @@ def test_lmi_verdicts_map_onto_the_vocabulary():
 
 
 def test_an_exact_dual_refutes_the_common_function_a_float_one_does_not():
-    lin = lmi.common_lyapunov(PAIR)
+    lin = common_lyapunov(PAIR)
     assert lin.verdict == "not_found" and lin.solver_status == "infeasible"
-    exact = CommonLyapunov(lin, lmi.common_infeasibility(PAIR, exact=True), None)
+    exact = CommonLyapunov(lin, common_infeasibility(PAIR, exact=True), None)
     assert exact.verdict == "refuted" and exact.gravity_verdict == "refuted"
     rec = exact.to_record()
     assert rec["linearisation"]["verdict"] == "refuted" and rec["linearisation_dual"]["verdict"] == "certified"
     assert rec["gravity_ldi"] == {"verdict": "refuted", "implied_by": "linearisation", "solver": lin.solver,
                                   "solver_status": "infeasible"}
-    floating = CommonLyapunov(lin, lmi.common_infeasibility(PAIR, exact=False), None).to_record()
+    floating = CommonLyapunov(lin, common_infeasibility(PAIR, exact=False), None).to_record()
     assert floating["linearisation"]["verdict"] == "not_found"
     assert floating["linearisation_dual"]["verdict"] == "numerical"
     assert floating["gravity_ldi"]["verdict"] == "not_found"
@@ -71,7 +73,7 @@ def test_robust_dwell_verdict_is_the_strongest_box():
     stays = {"a": 1.0, "b": 0.2}
     assert RobustDwell(0, {}).verdict == "not_run" and RobustDwell(0, {}).to_record() == {
         "segments": 0, "verdict": "not_run", "holds_over": []}
-    failed = lmi.LmiResult("robust_dwell", "not_found", "CLARABEL", "infeasible", {}, None, None, {}, None, "x")
+    failed = LmiResult("robust_dwell", "not_found", "CLARABEL", "infeasible", {}, None, None, {}, None, "x")
     ds = _result("certified", True, {"a": 1.0, "b": 0.3})
     boxes = {"walk_envelope": RobustBox("walk_envelope", _result("certified", None, stays)),
              "joint_box": RobustBox("joint_box", failed, ds, "b", {"a": 1.0})}

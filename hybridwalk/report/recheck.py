@@ -358,16 +358,18 @@ def switched_check(A: dict[str, np.ndarray], resets: dict[tuple[str, str], np.nd
     ``dwell``, ``P_nodes``, ``multipliers``) checked by ``verify``, or a dual certificate (``Z``,
     ``W``; with ``embeddings``) checked by ``verify_infeasibility``; ``exact`` adds the exact check.
     """
-    from hybridwalk.switched.check import SwitchedSystem, verify, verify_infeasibility
+    from hybridwalk.switched.check import verify
+    from hybridwalk.switched.dual_check import verify_infeasibility
+    from hybridwalk.switched.systems import SwitchedSystem
 
     system = SwitchedSystem({m: (X,) for m, X in A.items()}, resets, uncertainty, embeddings)
     if "Z" in certificate:
         dual = verify_infeasibility(system, certificate["Z"], certificate["W"], exact=exact)
         return dual.ok and (dual.exact is True or not exact), dual.message
-    ok, _margins, exact_ok, message = verify(
+    check = verify(
         system, certificate["P"], decay_rate=certificate.get("decay_rate") or 0.0, dwell=certificate.get("dwell"),
         P_nodes=certificate.get("P_nodes"), multipliers=certificate.get("multipliers"), exact=exact)
-    return ok and (exact_ok is True or not exact), message
+    return check.ok and (check.exact is True or not exact), check.message
 
 
 #: The switched section's Lyapunov certificates: (path below ``switched``, which system: "nominal"

@@ -8,7 +8,7 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched.error_
   solver reports the LMIs infeasible, that is only the solver's word; ``common.linearisation_dual``
   then carries a certificate of infeasibility (dual matrices Z_i >= 0 per mode, W_ij >= 0 per
   reset with M = sum_i Phi_i (A_i Z_i + Z_i A_i^T) Phi_i^T + sum_ij (Phi_j G W G^T Phi_j^T -
-  Phi_i W Phi_i^T) positive definite, :func:`hybridwalk.switched.lmi.common_infeasibility`), re-checked in
+  Phi_i W Phi_i^T) positive definite, :func:`hybridwalk.switched.dual.common_infeasibility`), re-checked in
   floating point and exactly: it proves that no P >= 0, P != 0, satisfies He(P_i A_i) <= 0 in
   every mode and the reset inequalities; only when it passed exactly is the common function's
   verdict ``refuted``. ``common.gravity_ldi``: the same for the gravity LDI over the joint box; the
@@ -30,7 +30,7 @@ What each entry proves, and about which system (:mod:`hybridwalk.switched.error_
 * ``robust_dwell`` (optional, ``options.robust_segments``): piecewise-linear Lyapunov functions
   for the gravity LDIs (``walk_envelope`` and ``joint_box``) at the gait's shortest stays (robust
   version of ``at_gait``); where that fails, ``ds_dwell``: the shortest certified DS dwell with
-  single support at the gait (bisection, :func:`hybridwalk.switched.lmi.robust_min_dwell`): how close it gets.
+  single support at the gait (bisection, :func:`hybridwalk.switched.dwell.robust_min_dwell`): how close it gets.
 * ``tracking``: per-mode joint-error bounds for a moving reference, the equilibrium jumps at the
   switches and their combination across switches (:mod:`hybridwalk.switched.error_bounds`).
 * ``gait_comparison``: the certified dwell times against the walk's shortest stays, row by row
@@ -61,8 +61,14 @@ from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import double_support_modes, state_names, switching_graph
 from hybridwalk.per_mode.regulation import ClosedLoop
-from hybridwalk.switched import lmi, peak, tracking
-from hybridwalk.switched.check import ARB_PREC, FLOAT_MARGIN
+from hybridwalk.bounds.exact import ARB_PREC
+from hybridwalk.switched import peak, tracking
+from hybridwalk.switched.check import FLOAT_MARGIN, verify
+from hybridwalk.switched.dual import common_infeasibility
+from hybridwalk.switched.dwell import DWELL_EPS, dwell_certificate, dwell_time, min_dwell, robust_dwell, robust_min_dwell
+from hybridwalk.switched.lyapunov import LmiResult, common_lyapunov, mode_lyapunov
+from hybridwalk.switched.sdp import SCS_OPTIONS
+from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.switched.error_bounds import L1_OPTIONS, RATE_ALPHAS, Tracking, tracking_bounds
 from hybridwalk.switched.error_dynamics import (ModeErrorDynamics, SwitchedOptions, error_dynamics, gravity_ldi,
                                                 nominal_system)
@@ -93,14 +99,14 @@ class SwitchedCertificate:
     gait: GaitTiming
     dyn: dict[str, ModeErrorDynamics]
     envelope_dyn: dict[str, ModeErrorDynamics] | None
-    nominal: lmi.SwitchedSystem
+    nominal: SwitchedSystem
     graph: tuple[tuple[str, str], ...]
     excluded: tuple[tuple[str, str], ...]
     common: CommonLyapunov
     mode_ldi: dict[str, dict[str, ModeLdi]]
-    uniform: lmi.LmiResult
-    ds_given: dict[str, lmi.LmiResult]
-    at_gait: lmi.LmiResult
+    uniform: LmiResult
+    ds_given: dict[str, LmiResult]
+    at_gait: LmiResult
     robust: RobustDwell
     tracking: Tracking
     comparison: GaitComparison
@@ -112,8 +118,8 @@ class SwitchedCertificate:
             "options": {k: getattr(o, k) for k in ("T_max", "dwell_tol", "beta_tol", "reference_rate",
                                                    "reference_radius", "robust_segments", "robust_tol",
                                                    "envelope_margin", "exact")}
-            | {"float_margin": FLOAT_MARGIN, "dwell_eps": lmi.DWELL_EPS, "arb_prec": ARB_PREC,
-               "solvers": list(lmi._solvers()), "scs_options": dict(lmi.SCS_OPTIONS),
+            | {"float_margin": FLOAT_MARGIN, "dwell_eps": DWELL_EPS, "arb_prec": ARB_PREC,
+               "solvers": list(o.solvers), "scs_options": dict(SCS_OPTIONS),
                "tracking_inflation": tracking.INFLATE, "rate_alphas": list(RATE_ALPHAS),
                "l1": dict(L1_OPTIONS, decay_fractions=list(peak.DECAY_FRACTIONS))},
             "gait": _gait_record(self.gait, envelope=True),
@@ -160,35 +166,38 @@ def _gait_record(gait: GaitTiming, *, envelope: bool) -> dict[str, Any]:
     return out
 
 
-def _common(nominal: lmi.SwitchedSystem, ldi: lmi.SwitchedSystem, options: SwitchedOptions,
+def _common(nominal: SwitchedSystem, ldi: SwitchedSystem, options: SwitchedOptions,
             say: Say) -> CommonLyapunov:
     """The common quadratic Lyapunov function of the linearisations, its dual certificate when the
     solver reports the LMIs infeasible (then the gravity LDI's is implied, not searched), else the
     gravity LDI's."""
     ex = options.exact
     say("switched: common quadratic Lyapunov function (linearisations)")
-    lin = lmi.common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say)
+    lin = common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say, solvers=options.solvers)
     if lin.verdict == "not_found" and lin.solver_status == "infeasible":
         say("switched: certificate of infeasibility of the common function (dual, linearisations)")
-        return CommonLyapunov(lin, lmi.common_infeasibility(nominal, exact=ex), None)
+        return CommonLyapunov(lin, common_infeasibility(nominal, exact=ex, solvers=options.solvers), None)
     say("switched: common quadratic Lyapunov function (gravity LDI)")
-    return CommonLyapunov(lin, None, lmi.common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say))
+    return CommonLyapunov(lin, None, common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say,
+                                                     solvers=options.solvers))
 
 
-def _mode_ldi(system: lmi.SwitchedSystem, mode: str, exact: bool, done: dict[str, ModeLdi]) -> ModeLdi:
+def _mode_ldi(system: SwitchedSystem, mode: str, exact: bool, done: dict[str, ModeLdi],
+              solvers: tuple[str, ...]) -> ModeLdi:
     """One mode's LDI certificate; a mirror image reuses its source's (mapped), re-verified."""
     sym = system.symmetry
     src = sym.modes[mode] if sym is not None else mode
     if src == mode or src not in done or not done[src].result.certified:
-        return ModeLdi(mode, lmi.mode_lyapunov(system, mode, exact=exact))
+        return ModeLdi(mode, mode_lyapunov(system, mode, exact=exact, solvers=solvers))
     r = done[src].result
     S = sym.maps[src]
     P = {mode: S @ r.P[src] @ S.T}
     mult = {k.replace(f"[{src}]", f"[{mode}]"): v for k, v in r.multipliers.items()}
-    sub = lmi.SwitchedSystem({mode: system.A[mode]}, {}, {mode: system.uncertainty[mode]})
-    ok, margins, ex, msg = lmi.verify(sub, P, decay_rate=r.decay_rate, multipliers=mult, exact=exact)
-    return ModeLdi(mode, lmi.LmiResult("mode", "certified" if ok else "check_failed", r.solver, r.solver_status, P,
-                                       r.decay_rate, None, margins, ex, msg, multipliers=mult), mirror_of=src)
+    sub = SwitchedSystem({mode: system.A[mode]}, {}, {mode: system.uncertainty[mode]})
+    check = verify(sub, P, decay_rate=r.decay_rate, multipliers=mult, exact=exact)
+    return ModeLdi(mode, LmiResult("mode", "certified" if check.ok else "check_failed", r.solver, r.solver_status, P,
+                                   r.decay_rate, None, check.margins, check.exact, check.message, multipliers=mult),
+                   mirror_of=src)
 
 
 def _envelope_box(model: Model, gait: GaitTiming, mode: str, margin: float) -> np.ndarray:
@@ -197,7 +206,7 @@ def _envelope_box(model: Model, gait: GaitTiming, mode: str, margin: float) -> n
     return np.column_stack([np.maximum(lim[:, 0], env[:, 0] - margin), np.minimum(lim[:, 1], env[:, 1] + margin)])
 
 
-def _robust(boxes: dict[str, lmi.SwitchedSystem], stays: dict[str, float], ds: tuple[str, ...],
+def _robust(boxes: dict[str, SwitchedSystem], stays: dict[str, float], ds: tuple[str, ...],
             options: SwitchedOptions, say: Say) -> RobustDwell:
     """Piecewise-linear certificates of the gravity LDIs at the gait's shortest stays, per box;
     where that fails, the shortest certified DS dwell with single support at the gait."""
@@ -207,14 +216,14 @@ def _robust(boxes: dict[str, lmi.SwitchedSystem], stays: dict[str, float], ds: t
     out: dict[str, RobustBox] = {}
     for box, system in boxes.items():
         say(f"switched: robust dwell check at the gait, {box.replace('_', ' ')} ({K} segments)")
-        r = lmi.robust_dwell(system, stays, segments=K, exact=ex)
+        r = robust_dwell(system, stays, segments=K, exact=ex, solvers=options.solvers)
         if r.certified or not ds:
             out[box] = RobustBox(box, r)
             continue
         m = ds[0]
         fixed = {k: t for k, t in stays.items() if k not in ds}
-        r2 = lmi.robust_min_dwell(system, m, fixed, stays[m], max(fixed.values()), segments=K, tol=options.robust_tol,
-                                  exact=ex, progress=say)
+        r2 = robust_min_dwell(system, m, fixed, stays[m], max(fixed.values()), segments=K, tol=options.robust_tol,
+                              exact=ex, progress=say, solvers=options.solvers)
         out[box] = RobustBox(box, r, r2, m, fixed)
     return RobustDwell(K, out)
 
@@ -251,17 +260,17 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         mode_ldi[box] = {}
         for m in model.mode_names:
             say(f"switched: {m} alone over the {box.replace('_', ' ')} (gravity LDI)")
-            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box])
+            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box], options.solvers)
 
     say("switched: uniform dwell time")
-    uniform = lmi.dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
-                             progress=say)
+    uniform = dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
+                         progress=say, solvers=options.solvers)
     ds = double_support_modes(model)
     ss_fixed = {m: t for m, t in stays.items() if m not in ds}
-    ds_given = {m: lmi.min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
-                                 progress=say) for m in ds}
+    ds_given = {m: min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
+                             progress=say, solvers=options.solvers) for m in ds}
     say("switched: dwell-time certificate at the gait's shortest stays")
-    at_gait = lmi.dwell_certificate(nominal, stays, exact=ex)
+    at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
     robust = _robust(boxes, stays, ds, options, say)
 
     say("switched: tracking bound")

@@ -19,7 +19,10 @@ import numpy as np
 
 from hybridwalk.derivation.symbolic import Derivation
 from hybridwalk.model.chain import Model
-from hybridwalk.switched import lmi, peak, tracking
+from hybridwalk.switched import peak, tracking
+from hybridwalk.switched.ellipsoid import RateEllipsoid, rate_ellipsoid, rate_ellipsoid_exact
+from hybridwalk.switched.lyapunov import LmiResult
+from hybridwalk.switched.systems import SwitchedSystem, orbit, representatives
 from hybridwalk.switched.error_dynamics import JumpEnclosure, ModeErrorDynamics, SwitchedOptions, jump_enclosure
 from hybridwalk.switched.records import arr, checked_verdict, lmi_verdict, transition_key
 from hybridwalk.verdicts import Verdict
@@ -48,7 +51,7 @@ class ModeTracking:
     scale. Verdict: ``certified`` when every source used passed a rigorous check, ``numerical``
     when one passed in floating point only, ``not_found`` without a verified bound."""
 
-    ellipsoid: lmi.RateEllipsoid
+    ellipsoid: RateEllipsoid
     l1: peak.PeakGain
     rate: float
     constant_rate_lag: np.ndarray
@@ -82,9 +85,7 @@ class ModeTracking:
                       "decay_rate": l1.decay_rate, "P": arr(l1.P), "horizon": l1.horizon, "step": l1.step,
                       "refine": l1.refine, "undecided": l1.undecided, "lower_per_rate": arr(l1.lower),
                       "tail_per_rate": arr(l1.tail), "entry_upper_per_rate": arr(l1.entry_upper)},
-               "ellipsoid": {"verified": el.verified, "exact": el.exact, "message": el.message,
-                             "solver_status": el.solver_status, "alpha": el.alpha, "mu": arr(el.mu), "Q": arr(el.Q),
-                             "relative_margin": el.margin, "bound_per_rate": arr(el.bound), "bound": arr(el.bound * r)},
+               "ellipsoid": el.to_record(r),
                "constant_rate_lag": arr(self.constant_rate_lag)}
         return out if self.mirror_of is None else out | {"mirror_of": self.mirror_of}
 
@@ -164,12 +165,12 @@ def nominal_crouch(model: Model, dyn: dict[str, ModeErrorDynamics]) -> np.ndarra
 
 def _mode_tracking(e: ModeErrorDynamics, rate: float, exact: bool) -> ModeTracking:
     abscissa = -float(np.linalg.eigvals(e.A).real.max())
-    trials = [lmi.rate_ellipsoid(e.A, e.rate_input, len(e.q_d), alpha=f * abscissa, blocks=(e.n // 2, e.n // 2))
+    trials = [rate_ellipsoid(e.A, e.rate_input, len(e.q_d), alpha=f * abscissa, blocks=(e.n // 2, e.n // 2))
               for f in RATE_ALPHAS]
     ok = [t for t in trials if t.verified] or trials
     el = min(ok, key=lambda t: float(t.bound.max()))
     if exact and el.verified:
-        ok_exact = lmi.rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
+        ok_exact = rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
         el = dataclasses.replace(el, exact=ok_exact, verified=ok_exact)
     l1 = peak.l1_gain(e.A, e.rate_input, np.eye(e.n)[:len(e.q_d)], **L1_OPTIONS)
     lag = np.abs(np.linalg.solve(e.A, e.rate_input @ np.ones(len(e.q_d)))[:len(e.q_d)])
@@ -177,14 +178,14 @@ def _mode_tracking(e: ModeErrorDynamics, rate: float, exact: bool) -> ModeTracki
 
 
 def tracking_bounds(model: Model, derivations: dict[str, Derivation], dyn: dict[str, ModeErrorDynamics],
-                    nominal: lmi.SwitchedSystem, at_gait: lmi.LmiResult, options: SwitchedOptions) -> Tracking:
+                    nominal: SwitchedSystem, at_gait: LmiResult, options: SwitchedOptions) -> Tracking:
     """The tracking section (module docstring); a mirror image reuses its source's bounds (the
     leg swap maps the error dynamics onto each other exactly)."""
     r = options.reference_rate
     per_mode: dict[str, ModeTracking] = {}
-    reps, _ = lmi._representatives(nominal)
+    reps, _ = representatives(nominal)
     for m in model.mode_names:
-        src = m if nominal.symmetry is None else next(k for k in reps if m in lmi._orbit(nominal, k))
+        src = m if nominal.symmetry is None else next(k for k in reps if m in orbit(nominal, k))
         if src != m and src in per_mode:
             per_mode[m] = dataclasses.replace(per_mode[src], mirror_of=src)
         else:

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from hybridwalk.switched import lmi
+from hybridwalk.switched.dual import DualResult
+from hybridwalk.switched.lyapunov import LmiResult
 from hybridwalk.switched.records import HOLDS, arr, dual_record, lmi_record, lmi_verdict
 from hybridwalk.verdicts import Verdict
 
@@ -37,9 +38,9 @@ class CommonLyapunov:
     gravity_verdict  : of the gravity LDI's; ``refuted`` by the same dual when not searched
     """
 
-    linearisation: lmi.LmiResult
-    dual: lmi.DualResult | None
-    gravity_ldi: lmi.LmiResult | None
+    linearisation: LmiResult
+    dual: DualResult | None
+    gravity_ldi: LmiResult | None
     verdict: Verdict = field(init=False)
     gravity_verdict: Verdict = field(init=False)
 
@@ -71,7 +72,7 @@ class ModeLdi:
     (re-checked), else None."""
 
     mode: str
-    result: lmi.LmiResult
+    result: LmiResult
     mirror_of: str | None = None
     verdict: Verdict = field(init=False)
 
@@ -89,8 +90,8 @@ class RobustBox:
     double-support mode ``ds_mode`` with single support at the gait (``ds_dwell``)."""
 
     box: str
-    at_gait: lmi.LmiResult
-    ds_dwell: lmi.LmiResult | None = None
+    at_gait: LmiResult
+    ds_dwell: LmiResult | None = None
     ds_mode: str | None = None
     single_support: dict[str, float] | None = None
     verdict: Verdict = field(init=False)
@@ -154,14 +155,14 @@ class ComparisonRow:
                 "covers": self.covers}
 
 
-def _dwell_row(question: str, system: str, box: str | None, mode: str | None, r: lmi.LmiResult,
+def _dwell_row(question: str, system: str, box: str | None, mode: str | None, r: LmiResult,
                T: float | None, against: dict[str, float]) -> ComparisonRow:
     v = lmi_verdict(r)
     T = T if v in HOLDS else None
     return ComparisonRow(question, system, box, mode, T, against, v, T is not None and T <= min(against.values()))
 
 
-def _yes_no_row(question: str, system: str, box: str | None, r: lmi.LmiResult,
+def _yes_no_row(question: str, system: str, box: str | None, r: LmiResult,
                 stays: dict[str, float]) -> ComparisonRow:
     v = lmi_verdict(r)
     return ComparisonRow(question, system, box, None, None, dict(stays), v, v in HOLDS)
@@ -174,7 +175,7 @@ class GaitComparison:
     certificate's)."""
 
     rows: tuple[ComparisonRow, ...]
-    at_gait: lmi.LmiResult
+    at_gait: LmiResult
     verdict: Verdict = field(init=False)
     covered: bool = field(init=False)
 
@@ -186,7 +187,7 @@ class GaitComparison:
         return {"verdict": self.verdict, "covered": self.covered, "rows": [r.to_record() for r in self.rows]}
 
 
-def gait_comparison(uniform: lmi.LmiResult, ds_given: dict[str, lmi.LmiResult], at_gait: lmi.LmiResult,
+def gait_comparison(uniform: LmiResult, ds_given: dict[str, LmiResult], at_gait: LmiResult,
                     robust: RobustDwell, stays: dict[str, float]) -> GaitComparison:
     """The rows: the uniform dwell T* against the shortest stay, each DS dwell (single support at
     the gait) against its stay, the certificate at the gait's stays, and per robust box (walk
