@@ -267,6 +267,8 @@ def test_bound_command_errors(capsys):
     assert main(["bound", "--model", "pendulum1", "--mode", "ds"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no mode 'ds'" in err
-    assert main(["bound", "--model", "pendulum1", "--tol", "-1"]) == 2
+    with pytest.raises(SystemExit) as usage:                      # an option out of range: a usage error
+        main(["bound", "--model", "pendulum1", "--tol", "-1"])
+    assert usage.value.code == 2 and "--tol" in capsys.readouterr().err
     assert main(["bound", "--model", "coman", "--mode", "rss", "--max-boxes", "3"]) == 1
     assert "budget_exhausted" in capsys.readouterr().out

@@ -52,7 +52,7 @@ def test_design_sections_cited_by_the_code_exist():
             for ref in re.findall(r"docs/design\.md §([\d.§\-, ]+)", path.read_text()):
                 cited |= set(re.findall(r"\d+(?:\.\d+)?", ref))
     assert cited and cited <= headings, sorted(cited - headings)
-    assert not re.search(r"\bdocs/design.md §", "".join(p.read_text() for p in (ROOT / "hybridwalk").rglob("*.py")))
+    assert not re.search(r"\bDESIGN §", "".join(p.read_text() for p in (ROOT / "hybridwalk").rglob("*.py")))
 
 
 @pytest.mark.slow

@@ -138,6 +138,6 @@ def test_per_mode_record_reports_the_tighter_verified_bound(modes):
     unverified = ModeTracking(el, dataclasses.replace(g, verified=False), 1.0, np.zeros(3)).to_record()
     assert unverified["bound_source"] == ["ellipsoid"] * 3 and unverified["bound"] == list(el.bound)
     assert el.exact is None and unverified["verdict"] == "numerical" and unverified["exact"] is False
-    neither = ModeTracking(dataclasses.replace(el, verified=False), dataclasses.replace(g, verified=False), 1.0,
+    neither = ModeTracking(dataclasses.replace(el, verdict="check_failed"), dataclasses.replace(g, verified=False), 1.0,
                            np.zeros(3))
     assert neither.verdict == "not_found" and neither.bound_source == ("none",) * 3

@@ -295,7 +295,7 @@ def gains_comparison(model: Model, derivations: dict[str, Derivation], loops: di
     done: dict[str, ModeLdi] = {}
     for m in model.mode_names:
         say(f"switched, compared gains: {m} alone over the joint box (gravity LDI)")
-        done[m] = _mode_ldi(ldi, m, options.exact, done)
+        done[m] = _mode_ldi(ldi, m, options.exact, done, options.solvers)
     robust = _robust({"joint_box": ldi}, gait.shortest(), double_support_modes(model), options, say)
     return Retune(source, {m: (g.K1, g.K2, g.K3) for m, g in gains.modes.items()}, _gait_record(gait, envelope=False),
                   done, robust)

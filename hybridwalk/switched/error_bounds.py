@@ -171,7 +171,7 @@ def _mode_tracking(e: ModeErrorDynamics, rate: float, exact: bool) -> ModeTracki
     el = min(ok, key=lambda t: float(t.bound.max()))
     if exact and el.verified:
         ok_exact = rate_ellipsoid_exact(e.A, e.rate_input, el.Q, el.alpha, el.mu)
-        el = dataclasses.replace(el, exact=ok_exact, verified=ok_exact)
+        el = dataclasses.replace(el, exact=ok_exact, verdict="certified" if ok_exact else "check_failed")
     l1 = peak.l1_gain(e.A, e.rate_input, np.eye(e.n)[:len(e.q_d)], **L1_OPTIONS)
     lag = np.abs(np.linalg.solve(e.A, e.rate_input @ np.ones(len(e.q_d)))[:len(e.q_d)])
     return ModeTracking(el, l1, rate, lag)
