@@ -43,6 +43,18 @@ def test_readme_example_uses_public_names():
     assert used and used <= set(hw.__all__), used - set(hw.__all__)
 
 
+@pytest.mark.slow
+def test_readme_example_runs_as_written(tmp_path):
+    """The README's Python block, verbatim: Theorem 1's conditions on COMAN's RSS hold, and the
+    report renders from the per-mode certificate."""
+    block = re.search(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+    run = subprocess.run([sys.executable, "-c", block + "\nprint(sorted(files))\n"], env=_env(), cwd=tmp_path,
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.strip().splitlines()
+    assert lines[0] == "True True" and "'report.md'" in lines[-1] and not any(tmp_path.iterdir())
+
+
 def test_design_sections_cited_by_the_code_exist():
     design = (ROOT / "docs" / "design.md").read_text()
     headings = set(re.findall(r"^#{2,3} (\d+(?:\.\d+)?)\.? ", design, re.M))
