@@ -42,14 +42,14 @@ def main(out: Path) -> None:
     #    The per-mode certificate of every mode and box (alpha, (a), (a'), (b), equilibria, runs).
     derivations, loops = hw.derive_closed_loops(model)
     options = hw.CertifyOptions(regulation_runs=1, regulation_duration=1.0)
-    per_mode = hw.certify_modes(model, derivations, loops, gains, options)
-    for name, record in per_mode["modes"].items():
-        for box, result in record["boxes"].items():
-            print(f"per-mode {name} {box}: {result['theorem']['verdict']}")
+    per_mode = hw.certify_modes(model, derivations, loops, gains, options)   # typed results
+    for name, mode in per_mode.modes.items():
+        for box, result in mode.boxes.items():
+            print(f"per-mode {name} {box}: {result.theorem.verdict}")
 
     # 5. The switched certificate: DS, LSS, RSS together, read against the planned gait.
     switched_options = hw.SwitchedOptions(envelope_margin=None, dwell_tol=0.3, T_max=1.0)
-    switched = hw.certify_switched(model, derivations, loops, gains, switched_options)
+    switched = hw.certify_switched(model, derivations, loops, gains, switched_options).to_record()   # plain data
     print(f"switched common (linearisations): {switched['common']['linearisation']['verdict']}")
     for name, result in switched["mode_wise"]["gravity_ldi"].items():
         print(f"switched {name} alone (gravity LDI, joint box): {result['verdict']}")
@@ -57,7 +57,7 @@ def main(out: Path) -> None:
         print(f"switched dwell time {key}: {switched['dwell_time'][key]['verdict']}")
 
     # 6. certificate.json and the report rendered from it alone.
-    cert = hw.certificate_header(model, gains, options) | per_mode | {"switched": switched}
+    cert = hw.certificate_header(model, gains, options) | per_mode.to_record() | {"switched": switched}
     write_file(out / "certificate.json", hw.certificate_bytes(cert))
     for name, data in sorted(hw.render_report(cert).items()):
         write_file(out / name, data)

@@ -94,12 +94,12 @@ def test_walkthrough(tmp_path):
     assert printed == expected
 
     # The verdicts themselves, for the shipped COMAN gains: Theorems 1 and 2 hold in every mode on
-    # both boxes; no common quadratic Lyapunov function exists for the linearisations; each mode
+    # both boxes; no common quadratic Lyapunov function exists for the linearisations (refuted by the dual); each mode
     # alone is quadratically stable over the joint box; dwell times are certified, at the gait too.
     assert set(expected) == {f"per-mode {m} {b}" for m in ("rss", "lss", "ds") for b in ("torus", "limits")} | {
         "switched common (linearisations)", "switched dwell time uniform", "switched dwell time at_gait"} | {
         f"switched {m} alone (gravity LDI, joint box)" for m in ("rss", "lss", "ds")}
-    assert {k: v for k, v in expected.items() if v != "certified"} == {"switched common (linearisations)": "not_found"}
+    assert {k: v for k, v in expected.items() if v != "certified"} == {"switched common (linearisations)": "refuted"}
     assert cert["modes"]["rss"]["boxes"]["torus"]["alpha"]["upper"] < cert["modes"]["rss"]["margins"]["lambda_min_T"]["value"]
 
     report = (out / "report.md").read_text()
