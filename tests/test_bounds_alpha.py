@@ -64,6 +64,7 @@ def test_chain2_alpha_closed_form(small, box):
     assert r.status == "converged" and r.lower <= exact <= r.upper and r.upper / r.lower <= 1 + 1e-3
 
 
+@pytest.mark.slow
 def test_chain2_on_a_box_without_the_upright_pose(small):
     """A box that excludes q = 0: the answer is checked against a dense grid."""
     d = small["chain2"]
@@ -100,6 +101,7 @@ def test_coman_upper_bound_is_sound(coman_derivations, coman_alpha, mode, box):
         assert -res.fun <= r.lower * (1 + 1e-9)          # the search found the best point too
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("box", BOXES)
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_coman_bound_is_tight_and_attained(coman_derivations, coman_alpha, mode, box):
@@ -147,6 +149,7 @@ def test_alpha_is_deterministic(coman_derivations):
 
 @pytest.mark.parametrize("name, box, tol", [("pendulum1", "torus", 1e-3), ("chain2", "limits", 1e-3),
                                             ("chain2", "torus", 1e-3), ("coman-ds", "limits", 1e-2)])
+@pytest.mark.slow
 def test_general_path_agrees_with_structured(small, coman_derivations, name, box, tol):
     d = coman_derivations["ds"] if name == "coman-ds" else small[name]
     g = alpha_bound(d, box, tol=tol, method="general", max_seconds=60)
@@ -155,6 +158,7 @@ def test_general_path_agrees_with_structured(small, coman_derivations, name, box
     assert g.lower <= s.upper and s.lower <= g.upper
 
 
+@pytest.mark.slow
 def test_larger_generated_chain(rng):
     d = derive(planar_chain(4), "ss")
     r = alpha_bound(d, "limits")
@@ -191,6 +195,7 @@ def test_certify_min_eigenvalue_on_coman(coman_derivations, rng, mode):
     assert (refuted.verdict, refuted.status) == ("refuted", "converged") and refuted.margin < 0
 
 
+@pytest.mark.slow
 def test_certify_min_eigenvalue_budget(coman_derivations):
     d = coman_derivations["rss"]
     r = certify_min_eigenvalue(d, _T_D(d), c=0.0, box="limits", tol=1e-6, max_boxes=100)
@@ -263,6 +268,7 @@ def test_bound_command_table(capsys):
     assert "4.905000" in out and "converged" in out and "witness" in out
 
 
+@pytest.mark.slow
 def test_bound_command_errors(capsys):
     assert main(["bound", "--model", "pendulum1", "--mode", "ds"]) == 2
     err = capsys.readouterr().err.strip()

@@ -43,6 +43,7 @@ def test_hessian_is_sum_of_rank_one_terms(coman_derivations, rng, mode):
         np.testing.assert_allclose(ChainHessian(d).hessians(q[None])[0], expected, atol=1e-12 * np.abs(expected).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["pendulum1", "chain2"])
 def test_structured_and_tree_enclosures_agree_in_floats(small, rng, name):
     d = small[name]
@@ -80,6 +81,7 @@ def test_loewner_monotonicity_gives_the_vertex_maximum(rng):
             assert lam[:, -1].max() <= top + 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["structured", "general"])
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_every_box_bound_is_sound(coman_derivations, rng, mode, method):
@@ -104,6 +106,7 @@ def test_every_box_bound_is_sound(coman_derivations, rng, mode, method):
             assert np.all(M.lo[b] <= Hs + 1e-12) and np.all(Hs - 1e-12 <= M.hi[b])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_threshold_tests_are_sound_and_bite(coman_derivations, rng, mode):
     """norm_below / eig_above (box form, then the mean-value form) certify only true statements:

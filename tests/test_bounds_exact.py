@@ -41,6 +41,7 @@ def test_fmpq_and_arb_agree_with_the_spectrum(rng, kind):
                 assert pd == (False, False) and psd[0] is True and psd[1] <= psd[0]
 
 
+@pytest.mark.slow
 def test_a_matrix_negative_by_1e14_is_rejected_although_numpy_says_pd(rng):
     """M = X X^T (integers, exactly singular), then 1e-14 off one diagonal entry: v^T S v < 0 for
     M's null vector v, so S is indefinite exactly; numpy's eigvalsh, within its rounding error

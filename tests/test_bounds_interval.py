@@ -38,6 +38,7 @@ def _pick(x: Interval, t: float) -> float:
     return min(max(v, float(x.lo)), float(x.hi))
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(intervals(), intervals(), unit, unit)
 def test_field_operations_enclose_exact_results(x, y, s, t):
@@ -100,6 +101,7 @@ def _trig_case(draw):
     return a, a + draw(st.floats(min_value=0.0, max_value=1.0))
 
 
+@pytest.mark.slow
 @settings(max_examples=500, deadline=None)
 @given(st.data())
 def test_cos_and_sin_enclose_arb_values(data):
@@ -165,6 +167,7 @@ def expressions(draw, depth=0):
     return a + b if op == "add" else a * b
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(expressions(), st.lists(st.tuples(st.floats(-3, 3), st.floats(0, 2)), min_size=3, max_size=3), unit)
 def test_tree_evaluator_encloses_the_expression(expr, box, t):

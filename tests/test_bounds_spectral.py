@@ -23,6 +23,7 @@ def _arb_eigs(A: np.ndarray):
     return sorted((e.real for e in M.eig()), key=lambda z: float(z.mid()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 2, 3, 6, 12])
 def test_lambda_max_upper_is_sound_and_tight(rng, n):
     for _ in range(20):

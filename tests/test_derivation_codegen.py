@@ -193,6 +193,7 @@ def _reference(short: str, mode, funcs, x: dict[str, np.ndarray]) -> np.ndarray:
 # ----------------------------------------------------------------------------------- tests
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("short", CHECKED)
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_sympy_casadi_and_compiled_c_agree(coman, coman_functions, lambdified, clib, rng, mode, short):

@@ -38,6 +38,7 @@ def _initial_state(d, rng):
     return np.concatenate([q0, th0, rng.uniform(-1, 1, d.n), rng.uniform(-1, 1, mode.n_drives)])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_unforced_undamped_dynamics_conserve_energy(coman_derivations, rng, mode):
     d = coman_derivations[mode]
@@ -59,6 +60,7 @@ def test_unforced_undamped_dynamics_conserve_energy(coman_derivations, rng, mode
     assert np.ptp(sol.y[0]) > 1e-3  # it really moved
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_generated_dynamics_energy_balance(coman, coman_functions, coman_derivations, rng, mode):
     """dE/dt = -q'^T N q' - theta'^T D theta' + theta'^T V u for the generated function with damping

@@ -81,6 +81,7 @@ def test_mass_matrix_from_kinetic_energy(coman_derivations, rng, mode):
     assert 0.5 * dq @ M(q) @ dq == pytest.approx(T, rel=1e-8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_mdot_minus_2c_is_skew(coman_derivations, rng, mode):
     d = coman_derivations[mode]

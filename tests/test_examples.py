@@ -30,6 +30,7 @@ def test_every_public_name_resolves(name):
     assert name in dir(hw)
 
 
+@pytest.mark.slow
 def test_import_loads_no_heavy_backend():
     code = "import sys, hybridwalk; print(sorted({'sympy', 'casadi', 'cvxpy', 'scipy'} & set(sys.modules)))"
     run = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, check=True)

@@ -190,6 +190,7 @@ def _killed(writer: str, cwd: Path) -> None:
     assert done.returncode == 9
 
 
+@pytest.mark.slow
 def test_leftovers_of_a_killed_run_are_cleaned_by_the_next(tmp_path):
     write_directory(tmp_path / "coman", {"a.txt": b"1"})
     _killed("write_directory(Path('coman'), {'a.txt': b'2'})", tmp_path)
@@ -206,6 +207,7 @@ def test_leftovers_of_a_killed_run_are_cleaned_by_the_next(tmp_path):
     assert (tmp_path / "coman" / "a.txt").read_bytes() == b"3"
 
 
+@pytest.mark.slow
 def test_temporary_files_of_a_killed_write_are_cleaned_by_the_next(tmp_path):
     _killed("write_file(Path('certificate.json'), b'{}')", tmp_path)
     [leftover] = [p.name for p in tmp_path.iterdir()]
@@ -246,6 +248,7 @@ def test_concurrent_threads_replacing_one_folder_all_succeed(tmp_path):
     _check_after_racing(tmp_path, 3, 40)
 
 
+@pytest.mark.slow
 def test_concurrent_processes_replacing_one_folder_all_succeed(tmp_path):
     ctx = multiprocessing.get_context("spawn")
     procs = [ctx.Process(target=_replace_many, args=(str(tmp_path / "coman"), tag, 30)) for tag in range(2)]

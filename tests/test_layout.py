@@ -66,6 +66,7 @@ def test_imports_go_one_way(name):
             assert not private, f"{name} imports private {private} from {target}"
 
 
+@pytest.mark.slow
 def test_no_import_circle():
     graph = {m: {t for t, _ in _imports(p) if t in MODULES} for m, p in MODULES.items()}
     for m, deps in graph.items():  # from-imports of a module's names count as imports of the module
@@ -93,6 +94,7 @@ def test_modules_are_readable_in_one_sitting(name):
     assert lines <= MAX_LINES, f"{name}: {lines} lines (split it by idea)"
 
 
+@pytest.mark.slow
 def test_walk_runtime_loads_no_sympy():
     code = ("import sys, hybridwalk.walk.controller, hybridwalk.walk.sim, hybridwalk.walk.artifacts; "
             "print('sympy' in sys.modules)")

@@ -34,6 +34,7 @@ def _pinocchio_model(path, gravity):
     return model, model.createData()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", COMAN_MODES)
 def test_exported_urdf_matches_pinocchio(coman, coman_functions, tmp_path, rng, mode):
     pin = pytest.importorskip("pinocchio", reason="Pinocchio (PyPI 'pin', in the test extra) is needed")

@@ -69,6 +69,7 @@ def test_chain2_alpha_closed_form(chain2_certificate):
     assert al["lower"] <= exact * (1 + 1e-12) and exact <= al["upper"]
 
 
+@pytest.mark.slow
 def test_small_K1_refutes_a_and_a_prime_and_the_theorem_is_not_found():
     """lambda_min(T) = alpha / 2: (a) and (a') are refuted on both boxes (for pendulum1 both boxes
     contain q = 0, where ||d tau_g/dq|| = m g l_c), (b) holds, and the theorem is not_found (its
@@ -87,6 +88,7 @@ def test_small_K1_refutes_a_and_a_prime_and_the_theorem_is_not_found():
         assert rec == {"verdict": "not_found", "via": None, "unmet": ["a", "a_prime"]}
 
 
+@pytest.mark.slow
 def test_large_K3_fails_b_only():
     """K3 = 10 breaks (b) (gamma_0 < 0) while (a) and (a') still hold: (b) is the only unmet condition."""
     model = load_model("pendulum1")
@@ -115,6 +117,7 @@ def test_condition_a_verdicts_at_the_bracket():
     assert a.to_record() == {"verdict": "certified", "margin": 5.0, "relative_margin": 1.0}
 
 
+@pytest.mark.slow
 def test_committed_coman_certificate_rechecks_with_numpy_alone():
     """What a third party would do: read certificate.json and re-verify its verdicts from its own
     numbers (hybridwalk.report.recheck, what `hybridwalk report` runs: numpy and exact LDL^T on T,

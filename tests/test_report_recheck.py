@@ -68,6 +68,7 @@ def test_json_path():
     assert json_path(()) == "$"
 
 
+@pytest.mark.slow
 def test_a_fresh_certificate_passes_and_renders(pendulum_cert, tmp_path, capsys):
     assert validate_certificate(pendulum_cert) is None
     assert recheck(pendulum_cert) > 0
@@ -172,6 +173,7 @@ BROKEN = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what, corrupt, first", BROKEN, ids=[b[0] for b in BROKEN])
 def test_a_broken_file_is_one_line(what, corrupt, first, pendulum_cert, tmp_path, capsys):
     content = corrupt(certificate_bytes(pendulum_cert))
@@ -190,6 +192,7 @@ def test_nesting_within_json_but_beyond_the_limit(tmp_path):
 # ------------------------------------------------------------------------------- switched
 
 
+@pytest.mark.slow
 def test_a_fresh_switched_certificate_passes_and_renders(coman_cert, tmp_path, capsys):
     sw = coman_cert["switched"]
     assert sw["dwell_time"]["uniform"]["verdict"] == "certified"
@@ -206,6 +209,7 @@ SWITCHED = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("what, where, entry, first", SWITCHED, ids=[s[0] for s in SWITCHED])
 def test_an_altered_switched_matrix_is_refused(what, where, entry, first, coman_cert, tmp_path, capsys):
     cert = copy.deepcopy(coman_cert)
@@ -218,6 +222,7 @@ def test_an_altered_switched_matrix_is_refused(what, where, entry, first, coman_
     assert err.startswith(f"hybridwalk: error: {tmp_path / 'coman' / 'certificate.json'}: {first}"), err
 
 
+@pytest.mark.slow
 def test_a_numerical_verdict_is_checked_in_floating_point(coman_cert):
     """A float-only verdict needs only the float check; an altered P fails it too."""
     cert = copy.deepcopy(coman_cert)
@@ -233,6 +238,7 @@ def test_a_numerical_verdict_is_checked_in_floating_point(coman_cert):
 # ------------------------------------------------------------------------------- committed
 
 
+@pytest.mark.slow
 def test_the_committed_certificate_rechecks():
     cert_path = ROOT / "certificates" / "coman" / "certificate.json"
     try:

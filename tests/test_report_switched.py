@@ -4,6 +4,7 @@ plainly, the robust rows, the compared gains, and the CLI's one-line summaries."
 
 from __future__ import annotations
 
+import pytest
 import copy
 import json
 from pathlib import Path
@@ -32,6 +33,7 @@ def _md(sw: dict) -> str:
     return markdown(switched_blocks(dict(COMMITTED, switched=sw)))
 
 
+@pytest.mark.slow
 def test_float_only_section_is_worded_as_float_only(coman_switched):
     _, sw = coman_switched
     text = gait_statement(sw)

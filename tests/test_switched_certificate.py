@@ -97,6 +97,7 @@ def test_robust_dwell_verdict_is_the_strongest_box():
 # ------------------------------------------------------------------------------------- COMAN
 
 
+@pytest.mark.slow
 def test_coman_section_is_schema_valid_and_has_no_prose(coman_switched):
     _, rec = coman_switched
     cert = dict(COMMITTED, switched=rec)

@@ -50,6 +50,7 @@ def test_dual_certificate_for_a_pair_that_diverges_under_fast_switching():
     assert fast and growth_under_switching(max(fast, key=monodromy_radius)) > 1e3
 
 
+@pytest.mark.slow
 def test_no_dual_certificate_when_a_common_function_exists():
     assert common_lyapunov(SHARED).verdict == "certified"
     r = common_infeasibility(SHARED)
@@ -67,6 +68,7 @@ def _shorten_narendra(A: np.ndarray, B: np.ndarray) -> bool:
     return True
 
 
+@pytest.mark.slow
 def test_primal_and_dual_agree_with_the_shorten_narendra_criterion(rng):
     """Random Hurwitz pairs: the dual is certified exactly when the criterion says no CQLF exists
     and the primal exactly when it says one does; never both."""

@@ -4,6 +4,7 @@ miss, and the weak (semidefinite) form."""
 
 from __future__ import annotations
 
+import pytest
 import numpy as np
 from conftest import A_SMALL, EMBED, RESETS, SHARED, UNSTABLE_PAIR as PAIR, numpy_adjoint
 from hybridwalk.bounds.exact import fmpq_matrix
@@ -48,6 +49,7 @@ def test_tampered_dual_certificates_fail():
     assert "missing" in verify_infeasibility(PAIR, r.Z, {}).message
 
 
+@pytest.mark.slow
 def test_a_semidefinite_dual_proves_the_weak_form_only():
     """Flows -I: P = e2 e2^T (singular) satisfies every inequality non-strictly, so no strong
     certificate exists and the search says not_found; the hand-made dual Z_small = 1, W = e1 e1^T

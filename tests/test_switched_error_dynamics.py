@@ -36,6 +36,7 @@ def dyn(coman, coman_derivations, coman_functions):
     return {m: error_dynamics(coman, coman_derivations[m], loops[m], gains) for m in coman.mode_names}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["rss", "lss", "ds"])
 def test_linearisation_is_the_mechanics(mode, dyn, coman_derivations):
     """The CasADi Jacobian equals [[0, I], [-Mb^-1 (T - blkdiag(H, 0)), -Mb^-1 R]], and the LDI at
@@ -101,6 +102,7 @@ def test_jump_enclosure_contains_sampled_jumps(coman, coman_derivations, coman_f
         assert np.max(hi - lo) < 0.5                       # and it is not vacuous
 
 
+@pytest.mark.slow
 def test_mode_wise_results_agree_with_the_per_mode_theorems(coman, dyn):
     """Every mode the per-mode certificate proves stable (Theorems 1/2, committed certificate) is
     Hurwitz at the crouch and has a verified quadratic Lyapunov function for its gravity LDI over
@@ -115,6 +117,7 @@ def test_mode_wise_results_agree_with_the_per_mode_theorems(coman, dyn):
         assert r.verdict == "certified" and r.decay_rate > 0, r.message
 
 
+@pytest.mark.slow
 def test_planned_gait_is_the_trajectory_generators(coman, coman_artifacts):
     """The planned stays equal the phases hybridwalk.walk.trajectory plans for the default walk (its
     shortest DS and SS stretches, read off the planned phase list)."""
@@ -128,6 +131,7 @@ def test_planned_gait_is_the_trajectory_generators(coman, coman_artifacts):
     assert planned_gait(coman) == {"rss": 1.0, "lss": 1.0, "ds": 0.25}
 
 
+@pytest.mark.slow
 def test_walk_gait_reads_the_simulated_switches(coman, coman_artifacts):
     """Shortest completed stays from the switch times of an independent run of the same walk;
     the envelope holds every sample of q and q_d (mode coordinates) and the crouch."""
@@ -154,6 +158,7 @@ def test_walk_gait_reads_the_simulated_switches(coman, coman_artifacts):
     assert completed_stays([("ds", 0.0, 1.0), ("rss", 1.0, 2.0), ("ds", 2.0, 2.1)]) == {"ds": 1.0, "rss": 1.0}
 
 
+@pytest.mark.slow
 def test_dwell_certificate_at_the_gait(coman, dyn):
     nominal = nominal_system(coman, dyn)
     gait = planned_gait(coman)
@@ -162,6 +167,7 @@ def test_dwell_certificate_at_the_gait(coman, dyn):
     np.testing.assert_allclose(r.P["lss"], r.P["rss"])
 
 
+@pytest.mark.slow
 def test_no_common_lyapunov_function_for_the_linearisations(coman, dyn):
     r = common_lyapunov(nominal_system(coman, dyn))
     assert r.verdict == "not_found" and r.solver_status == "infeasible" and not r.P
@@ -186,6 +192,7 @@ def _run_readme(folder: Path, capsys) -> str:
     return capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_committed_switched_certificate_rechecks_with_numpy_alone(capsys):
     cert = json.loads(CERT.read_text())
     jsonschema.validate(cert, SCHEMA)
@@ -214,6 +221,7 @@ def test_a_tampered_switched_certificate_fails(where, tmp_path, capsys):
     assert "False" in out
 
 
+@pytest.mark.slow
 def test_switched_flag_on_a_single_mode_model(tmp_path, capsys):
     gains = tmp_path / "gains.toml"
     gains.write_text('format = "hybridwalk-gains"\nformat_version = 1\nmodel = "pendulum1"\n'

@@ -10,6 +10,7 @@ from hybridwalk.switched.lyapunov import common_lyapunov, mode_lyapunov
 from hybridwalk.switched.systems import SwitchedSystem
 
 
+@pytest.mark.slow
 def test_common_function_found_for_a_shared_pair():
     r = common_lyapunov(SHARED, exact=True)
     assert r.verdict == "certified" and r.exact is True

@@ -73,6 +73,7 @@ def _float_l1(A, B, C, horizon: float, dt: float, chunk: int = 256) -> np.ndarra
     return total.sum(axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["rss", "ds"])
 def test_coman_gain_brackets_a_float_quadrature(mode, modes):
     """The rigorous bounds bracket a fine trapezoidal rule (step 2e-5 s, twice the horizon; its
@@ -85,6 +86,7 @@ def test_coman_gain_brackets_a_float_quadrature(mode, modes):
     assert np.all(g.tail <= 1e-5 * g.upper)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["rss", "ds"])
 def test_bang_bang_input_attains_the_gain(mode, modes):
     """d_l(s) = sign h_kl(T - s) (r = 1), simulated exactly for piecewise-constant input on a
@@ -111,6 +113,7 @@ def test_bang_bang_input_attains_the_gain(mode, modes):
     assert peak <= g.upper.max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["rss", "ds"])
 def test_ellipsoid_bounds_are_not_below_the_exact_worst_case(mode, modes):
     """The peak-to-peak gain is the exact worst case, so any valid bound is >= its rigorous lower
@@ -123,6 +126,7 @@ def test_ellipsoid_bounds_are_not_below_the_exact_worst_case(mode, modes):
     assert np.all(el.bound >= g.lower)
 
 
+@pytest.mark.slow
 def test_per_mode_record_reports_the_tighter_verified_bound(modes):
     """The certificate's per-mode record keeps both bounds and reports, joint by joint, the
     smaller verified one (the exact worst case here), in plain JSON; a bound from the ellipsoid

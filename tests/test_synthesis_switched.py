@@ -30,6 +30,7 @@ def retuned(coman, coman_derivations, coman_functions):
     return base, loops, alpha, gains, results
 
 
+@pytest.mark.slow
 def test_retuned_gains_keep_the_per_mode_conditions(coman, retuned):
     base, loops, alpha, gains, results = retuned
     o = TuningOptions()
@@ -70,6 +71,7 @@ def test_tune_switched_refuses_a_model_without_transitions(tmp_path, capsys):
     assert "--switched" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compared_gains_are_judged_like_the_certified_ones(coman, coman_derivations, retuned):
     """switched.retune: the compared gains' mode-wise LDI decay rates are the certified ones of an
     independent search on their own error dynamics; the report's statement names the figure."""

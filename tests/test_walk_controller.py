@@ -40,6 +40,7 @@ def runtime(coman_artifacts, walk_gains):
     return ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=1e6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["rss", "lss", "ds"])
 def test_runtime_equals_the_paper_law(coman, coman_derivations, walk_gains, runtime, rng, mode):
     E, Em = coman.embedding(mode), coman.motor_embedding(mode)
@@ -113,6 +114,7 @@ def force_sequence(n, rng):
     return np.column_stack([F_L, 200 - F_L])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ds_reference", ["average", "per_leg"])
 def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference):
     rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=8.0, t0=0.0, ds_reference=ds_reference)

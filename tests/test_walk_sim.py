@@ -34,6 +34,7 @@ def six_steps(coman_artifacts, walk_gains):
     return walk, simulate(coman_artifacts, walk_gains, walk)
 
 
+@pytest.mark.slow
 def test_standing_in_ds_converges_to_the_equilibrium(coman, coman_artifacts, coman_derivations, walk_gains):
     """Theorem 2 in simulation: from a perturbed state, standing at a fixed posture (the FSM held
     in DS, so that the perturbation's ZMP excursion cannot switch it) converges to (q_d, theta_eq)."""
@@ -65,6 +66,7 @@ def test_standing_in_ds_converges_to_the_equilibrium(coman, coman_artifacts, com
     assert end < 1e-5 * start
 
 
+@pytest.mark.slow
 def test_six_step_walk(six_steps):
     walk, r = six_steps
     assert r.status == "completed" and np.all(np.isfinite(r.x))
@@ -138,6 +140,7 @@ def test_foot_forces_follow_newton_and_the_lever_rule(coman, six_steps):
         np.testing.assert_allclose((r.F_L[k], r.F_R[k]), expect, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_the_clock_does_not_switch(coman_artifacts, walk_gains):
     """With F_high above the robot's weight no foot can exceed it: the plan steps, the FSM and
     the plant stay in double support, and the feet stay on the ground."""
@@ -148,6 +151,7 @@ def test_the_clock_does_not_switch(coman_artifacts, walk_gains):
     np.testing.assert_allclose(r.ankle_right[:, 1], walk.options.foot.sole_height, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_rk4_step_agrees_with_scipy(coman, coman_artifacts, six_steps):
     """100 control periods of the RSS step (contact inactive: swing foot in the air) against
     DOP853 on the generated forward_dynamics with the same held voltages."""
@@ -187,6 +191,7 @@ def test_compiled_functions_equal_the_vm_and_are_cached(tmp_path):
     assert [p.name for p in tmp_path.glob("*.so")] == [lib.name] and lib.stat().st_mtime_ns == stamp
 
 
+@pytest.mark.slow
 def test_outputs_are_complete_and_deterministic(coman, coman_artifacts, walk_gains):
     walk = plan_walk(coman_artifacts, WalkOptions(n_steps=1))
     r = simulate(coman_artifacts, walk_gains, walk)
@@ -206,6 +211,7 @@ def test_outputs_are_complete_and_deterministic(coman, coman_artifacts, walk_gai
     assert len(files["switches.csv"].decode().splitlines()) == 1 + len(r.switches)
 
 
+@pytest.mark.slow
 def test_cli_simulate(tmp_path, walk_gains, capsys):
     gains = tmp_path / "gains.toml"
     gains.write_text(gains_to_toml(walk_gains))
@@ -228,6 +234,7 @@ def test_cli_simulate_errors(tmp_path, capsys, extra, message):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_walk_with_the_shipped_gains(coman, coman_artifacts):
     """The default `hybridwalk simulate`: the synthesised gains of hybridwalk/data/gains/coman.toml walk
     6 steps with every phase in order (looser bounds than the stiffer fixture gains above)."""
