@@ -67,8 +67,28 @@ def _benchmarks_page() -> str:
             "(`make bench`) to measure on your machine.*\n")
 
 
+def _limits_page() -> str:
+    """The input limits and the name pattern, from hybridwalk.model.limits / names and the walk's
+    duration cap (the constants the loaders check)."""
+    from hybridwalk.model import limits, names
+    from hybridwalk.walk import MAX_DURATION_S
+
+    out = ["| limit | value |", "| --- | --- |",
+           f"| names (model, mode, link, joint, drive) | `{names.NAME_PATTERN}` (ASCII) |",
+           f"| model or gain file size | {limits.MAX_FILE_BYTES} bytes, checked before parsing |",
+           f"| nesting of tables and arrays | {limits.MAX_NESTING_DEPTH} levels |",
+           f"| links per mode | {limits.MAX_LINKS_PER_MODE} (`--max-links N` raises it) |",
+           f"| modes per model | {limits.MAX_MODES} |",
+           f"| description | {limits.MAX_DESCRIPTION_CHARS} characters |",
+           f"| `simulate --duration` | {MAX_DURATION_S:g} s |", "",
+           "| field | lower | upper | unit |", "| --- | --- | --- | --- |"]
+    out += [f"| `{k}` | {lo:g} | {hi:g} | {unit} |" for k, (lo, hi, unit) in limits.RANGES.items()]
+    return "\n".join(out) + "\n"
+
+
 GENERATED.mkdir(exist_ok=True)
-for _name, _text in {"commands.md": _commands_page(), "benchmarks.md": _benchmarks_page()}.items():
+for _name, _text in {"commands.md": _commands_page(), "benchmarks.md": _benchmarks_page(),
+                     "limits.md": _limits_page()}.items():
     _path = GENERATED / _name
     if not _path.is_file() or _path.read_text() != _text:
         _path.write_text(_text)
