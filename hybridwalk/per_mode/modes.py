@@ -35,6 +35,8 @@ from typing import Any, Callable, Literal
 
 import numpy as np
 
+from hybridwalk.records import as_lists
+
 from hybridwalk.bounds import alpha as bounds
 from hybridwalk.derivation.symbolic import Derivation
 from hybridwalk.model.chain import Mode, Model
@@ -171,8 +173,6 @@ class BoxCertificate:
                 "theorem": self.theorem.to_record()}
 
 
-def _plain(x) -> Any:
-    return np.asarray(x, dtype=float).tolist()
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,8 +199,8 @@ class ModeCertificate:
             "n_joints": mode.n_joints, "n_drives": mode.n_drives, "joints": list(mode.joint_names),
             "mirror_of": mode.mirror_of,
             **({} if self.reused_from_source is None else {"reused_from_source": list(self.reused_from_source)}),
-            "gains": {"K1": _plain(g.K1), "K2": _plain(g.K2), "K3": _plain(g.K3)},
-            "matrices": {"S": _plain(mode.S), "T": _plain(self.T), "R": _plain(self.R)},
+            "gains": {"K1": as_lists(g.K1), "K2": as_lists(g.K2), "K3": as_lists(g.K3)},
+            "matrices": {"S": as_lists(mode.S), "T": as_lists(self.T), "R": as_lists(self.R)},
             "margins": self.margins.to_record(),
             "boxes": {box: r.to_record() for box, r in self.boxes.items()},
             "equilibrium": [e.to_record() for e in self.equilibrium],

@@ -15,6 +15,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from hybridwalk.records import as_lists
+
 from hybridwalk.derivation.codegen import mode_functions
 from hybridwalk.derivation.symbolic import Derivation, derive_all
 from hybridwalk.model.chain import Mode, Model
@@ -71,8 +73,6 @@ def equilibrium(loop: ClosedLoop, q_d: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(q_d, float), th, np.zeros(j + n)])
 
 
-def _plain(x) -> Any:
-    return np.asarray(x, dtype=float).tolist()
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,7 +86,7 @@ class EquilibriumResidual:
     residual: float
 
     def to_record(self) -> dict[str, Any]:
-        return {"q_d": _plain(self.q_d), "theta_d": _plain(self.theta_d), "residual": self.residual}
+        return {"q_d": as_lists(self.q_d), "theta_d": as_lists(self.theta_d), "residual": self.residual}
 
 
 def equilibrium_residual(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray) -> EquilibriumResidual:
@@ -127,10 +127,10 @@ class Regulation:
         ``RECORD_SAMPLES`` of the time samples."""
         step = max(1, len(self.t) // self.RECORD_SAMPLES)
         return {
-            "q_d": _plain(self.q_d), "runs": int(len(self.final_error)), "duration": float(self.t[-1]),
+            "q_d": as_lists(self.q_d), "runs": int(len(self.final_error)), "duration": float(self.t[-1]),
             "tolerance": self.tolerance, "verdict": self.verdict,
             "initial_error_max": float(self.initial_error.max()), "final_error_max": float(self.final_error.max()),
-            "t": _plain(self.t[::step]), "error_norm": _plain(self.error_norm[:, ::step]),
+            "t": as_lists(self.t[::step]), "error_norm": as_lists(self.error_norm[:, ::step]),
         }
 
 

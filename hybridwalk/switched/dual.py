@@ -26,7 +26,8 @@ import cvxpy as cp
 import numpy as np
 
 from hybridwalk.switched.dual_check import adjoint, flow_vertices, verify_infeasibility
-from hybridwalk.switched.sdp import (SOLVERS, Attempt, SolverStatus, as_lists, balancing_scales, common_space,
+from hybridwalk.records import as_lists
+from hybridwalk.switched.sdp import (SOLVERS, Attempt, SolverStatus, balancing_scales, common_space,
                                      first_verified, record_head, scaled_system, solve, symmetric_part,
                                      unscale)
 from hybridwalk.switched.systems import SwitchedSystem, transition_key

@@ -20,7 +20,8 @@ import cvxpy as cp
 import numpy as np
 
 from hybridwalk.bounds.exact import fmpq_blocks, fmpq_matrix, fmpq_positive, to_fmpq
-from hybridwalk.switched.sdp import (INFEASIBLE, SOLVERS, Attempt, SolverStatus, as_lists, balancing_scales,
+from hybridwalk.records import as_lists
+from hybridwalk.switched.sdp import (INFEASIBLE, SOLVERS, Attempt, SolverStatus, balancing_scales,
                                      first_verified, solve)
 from hybridwalk.switched.systems import SwitchedSystem
 from hybridwalk.verdicts import Verdict

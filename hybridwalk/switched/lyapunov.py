@@ -24,7 +24,8 @@ import cvxpy as cp
 import numpy as np
 
 from hybridwalk.switched.check import verify
-from hybridwalk.switched.sdp import (SOLVERS, Attempt, Progress, SolverStatus, as_lists, balancing_scales,
+from hybridwalk.records import as_lists
+from hybridwalk.switched.sdp import (SOLVERS, Attempt, Progress, SolverStatus, balancing_scales,
                                      common_space, exhausted_verdict, expand_multipliers, first_verified,
                                      flow_constraints, is_hurwitz, multiplier_values, record_head, scaled_system, solve,
                                      symmetric_part, symmetric_unknown, unscale)

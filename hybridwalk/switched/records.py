@@ -22,7 +22,7 @@ from hybridwalk.model.chain import Model
 from hybridwalk.model.modes import state_names
 from hybridwalk.switched.dual import DualResult
 from hybridwalk.switched.lyapunov import LmiResult
-from hybridwalk.switched.sdp import as_lists as arr
+from hybridwalk.records import as_lists as arr
 from hybridwalk.switched.systems import transition_key
 from hybridwalk.switched.error_dynamics import ModeErrorDynamics
 from hybridwalk.verdicts import Verdict, check_verdict

@@ -36,7 +36,7 @@ from hybridwalk.verdicts import Verdict
 __all__ = ["SOLVERS", "SCS_OPTIONS", "SolverStatus", "INFEASIBLE", "EVERY_STATUS", "Progress", "solve", "Attempt",
            "first_verified", "exhausted_verdict", "balancing_scales", "scaled_system", "unscale", "common_space",
            "invariant_basis", "symmetric_unknown", "symmetric_part", "modewise_unknowns", "is_hurwitz",
-           "flow_constraints", "expand_multipliers", "multiplier_values", "as_lists", "record_head"]
+           "flow_constraints", "expand_multipliers", "multiplier_values", "record_head"]
 
 #: The default solver order: Clarabel first, SCS as the fallback when Clarabel fails or its answer fails the check.
 SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS")
@@ -275,10 +275,6 @@ def multiplier_values(mult: dict[str, Any]) -> dict[str, np.ndarray]:
     """The solver's multiplier values, clipped at 0 (a multiplier must be >= 0 for the check)."""
     return {k: np.maximum(np.asarray(v.value, float).ravel(), 0.0) for k, v in mult.items()}
 
-
-def as_lists(x: Any) -> Any:
-    """A matrix or vector as nested lists of floats (certificate.json)."""
-    return np.asarray(x, dtype=float).tolist()
 
 
 def record_head(kind: str, result: Any) -> dict[str, Any]:
