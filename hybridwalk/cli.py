@@ -19,6 +19,7 @@ from pathlib import Path
 from hybridwalk.errors import ArtifactError, HybridwalkError, OptionError
 from hybridwalk.files import check_file_option, check_folder_option
 from hybridwalk.model.chain import builtin_models, load_model
+from hybridwalk.verdicts import HOLDS
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
 from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
 
@@ -141,7 +142,7 @@ def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
         c = sw["common"]["linearisation"]
         print(f"  switched: common quadratic Lyapunov function: {c['verdict']} ({c['solver']}: {c['solver_status']})")
         u = sw["dwell_time"]["uniform"]
-        if u["verdict"] in ("certified", "numerical"):
+        if u["verdict"] in HOLDS:
             print(f"  switched: uniform dwell time T* = {max(u['dwell'].values()):.4g} s ({u['message']})")
         else:
             print(f"  switched: no uniform dwell time: {u['message']}")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-__all__ = ["Verdict", "VERDICTS", "PROVED", "check_verdict"]
+__all__ = ["Verdict", "VERDICTS", "PROVED", "HOLDS", "check_verdict"]
 
 Verdict = Literal["certified", "numerical", "refuted", "not_found", "check_failed", "solver_error",
                   "budget_exhausted", "not_run"]
@@ -33,6 +33,9 @@ VERDICTS: tuple[str, ...] = get_args(Verdict)
 
 #: The verdicts that are proofs (of the claim, of its negation).
 PROVED: frozenset[str] = frozenset({"certified", "refuted"})
+
+#: The verdicts under which a claim holds: proved, or float evidence only (``numerical``).
+HOLDS: frozenset[str] = frozenset({"certified", "numerical"})
 
 
 def check_verdict(value: str) -> Verdict:

@@ -68,6 +68,7 @@ import numpy as np
 from hybridwalk.bounds.alpha import AlphaBound, EigenCertificate
 from hybridwalk.bounds.exact import is_positive_definite
 from hybridwalk.errors import ArtifactError, HybridwalkError
+from hybridwalk.verdicts import HOLDS
 from hybridwalk.per_mode.modes import BOXES, ConditionA, condition_a, theorem
 
 __all__ = ["MAX_CERTIFICATE_BYTES", "MAX_NESTING_DEPTH", "CertificateError", "VerdictMismatch", "json_path",
@@ -423,7 +424,7 @@ def _recheck_switched(cert: dict) -> int:
     count = 0
     for path, system, one in _switched_claims(sw):
         r = _get(sw, path)
-        if "P" not in r or r["verdict"] not in ("certified", "numerical"):
+        if "P" not in r or r["verdict"] not in HOLDS:
             continue  # not a claim (not_found, implied, ...): nothing to check
         full = top + path
         if system == "nominal":

@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hybridwalk.report.markup import Block, fmt, save_png
+from hybridwalk.verdicts import HOLDS
 
 __all__ = ["CLAIMS", "figure_switched", "switched_blocks", "retune_blocks", "infeasibility_note", "graph_note",
            "gait_statement", "retune_statement", "summary_lines"]
@@ -35,8 +36,6 @@ CLAIMS = {
                   "stays >= T_i in mode i.",
     "tracking": "first order at the crouch: bounds on the joint errors for |q_d'| <= r and the equilibrium jumps.",
 }
-#: The verdicts under which a claim holds (proved, or float evidence only).
-HOLDS = ("certified", "numerical")
 BOX_LABELS = {"walk_envelope": "the walk's envelope", "joint_box": "the joint-limit box"}
 
 

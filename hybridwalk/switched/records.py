@@ -25,14 +25,10 @@ from hybridwalk.switched.lyapunov import LmiResult
 from hybridwalk.records import as_lists as arr
 from hybridwalk.switched.systems import transition_key
 from hybridwalk.switched.error_dynamics import ModeErrorDynamics
-from hybridwalk.verdicts import Verdict, check_verdict
+from hybridwalk.verdicts import HOLDS, Verdict, check_verdict
 
-__all__ = ["HOLDS", "arr", "transition_key", "checked_verdict", "lmi_verdict", "lmi_record", "dual_verdict",
+__all__ = ["arr", "transition_key", "checked_verdict", "lmi_verdict", "lmi_record", "dual_verdict",
            "dual_record", "ldi_record", "mode_record"]
-
-#: The verdicts under which a claim holds (proved, or float evidence only).
-HOLDS: frozenset[str] = frozenset({"certified", "numerical"})
-
 
 def checked_verdict(passed: bool, exact: bool | None, failed: Verdict = "check_failed") -> Verdict:
     """The verdict of an independent re-check: ``certified`` when it passed including the exact

@@ -15,8 +15,8 @@ import numpy as np
 
 from hybridwalk.switched.dual import DualResult
 from hybridwalk.switched.lyapunov import LmiResult
-from hybridwalk.switched.records import HOLDS, arr, dual_record, lmi_record, lmi_verdict
-from hybridwalk.verdicts import Verdict
+from hybridwalk.switched.records import arr, dual_record, lmi_record, lmi_verdict
+from hybridwalk.verdicts import HOLDS, Verdict
 
 __all__ = ["CommonLyapunov", "ModeLdi", "RobustBox", "RobustDwell", "ComparisonRow", "GaitComparison",
            "gait_comparison", "Retune"]
