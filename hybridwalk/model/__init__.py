@@ -7,6 +7,8 @@
   table, the reset maps between mode coordinates;
 * :mod:`hybridwalk.model.postures`: the nominal postures each analysis is read at;
 * :mod:`hybridwalk.model.urdf`: URDF export of one mode's chain;
+* :mod:`hybridwalk.model.biped`: the physical robot, a floating-base sagittal tree assembled from
+  the chains (:func:`~hybridwalk.model.biped.planar_biped`), with its feet and drives;
 * :mod:`hybridwalk.model.names` (the one name pattern), :mod:`hybridwalk.model.limits` (the
   documented caps and physical ranges), :mod:`hybridwalk.model.loading` (reading model and gain
   files within those limits).

@@ -17,45 +17,18 @@ chain): a foot is the same body whichever leg it belongs to.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
 from hybridwalk.walk.artifacts import Artifacts
-from hybridwalk.errors import ModelError, OptionError
+from hybridwalk.errors import ModelError
+from hybridwalk.model.biped import FootGeometry
 from hybridwalk.model.modes import check_walking_model, leg_indices
 
 __all__ = ["FootGeometry", "WorldKinematics", "SS_MODE", "OTHER"]
 
 SS_MODE = {"left": "lss", "right": "rss"}
 OTHER = {"left": "right", "right": "left"}
-
-
-@dataclass(frozen=True)
-class FootGeometry:
-    """A flat foot (m): sole below the ankle, toe ahead of it, heel behind it."""
-
-    sole_height: float = 0.09
-    toe: float = 0.13
-    heel: float = 0.07
-
-    def __post_init__(self):
-        for name in ("sole_height", "toe", "heel"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-                raise OptionError(f"FootGeometry.{name} must be a finite number >= 0, got {v!r}")
-
-    def sole_points(self, ankle: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-        """World (x, z) of the heel and toe, shape (..., 2, 2), for ankle (..., 2) and the foot's
-        pitch (...) (positive: toe down, the IIT ankle sign)."""
-        ankle = np.asarray(ankle, dtype=float)
-        c, s = np.cos(pitch), np.sin(pitch)
-        out = []
-        for ahead in (-self.heel, self.toe):  # rotate (ahead, -sole_height) by the pitch
-            out.append(np.stack([ankle[..., 0] + c * ahead - s * self.sole_height,
-                                 ankle[..., 1] - s * ahead - c * self.sole_height], axis=-1))
-        return np.stack(out, axis=-2)
 
 
 class WorldKinematics:

@@ -1,0 +1,222 @@
+"""The physical robot: a floating-base sagittal biped built from a walking model's chains.
+
+The mode chains of :mod:`hybridwalk.model.chain` are the paper's models, each with a foot welded
+to the ground (eqs. (1)-(4)). The physical robot those chains describe is one tree, which this
+module assembles from the right-single-support chain (RSS) and the physical joint map:
+
+* the root is the **trunk** (the RSS chain's third link), a floating body in the sagittal plane
+  with the generalised coordinates (x, z, pitch): the world position of the hip axis and the
+  trunk's absolute angle (rotation about +y; 0 upright, positive tilts it forward);
+* each leg hangs from the hip axis: **thigh** (hip joint), **shank** (knee joint), **foot**
+  (ankle joint); the bodies' data are those of the RSS swing leg (links 4-6), the same body for
+  either leg (the LSS chain is RSS mirrored, paper §IV.A);
+* the coordinates are q = [x, z, pitch, q_phys], q_phys the physical joint angles in the model's
+  ``physical_joints`` order and sign convention (the one ``Model.embedding`` maps every mode to).
+
+Frames: every body frame sits at its proximal joint and is aligned with the world (x forward,
+z up) when pitch and all joints are 0 (legs straight down, feet flat: IIT's COMAN URDF
+convention). A joint turns its child about +y: a vector (x, z) of the child frame has world
+components R(phi) (x, z) with R(phi) = [[cos phi, sin phi], [-sin phi, cos phi]] and phi the
+child's absolute angle. The hanging links' COMs follow :func:`hybridwalk.model.urdf.mode_urdf`:
+(com_along sin a + com_across cos a, com_along cos a - com_across sin a) with the link's axis a.
+
+Each physical joint carries one series-elastic drive (eq. (2): J theta'' + D theta' +
+P (theta - q_joint) = V u, in the physical sign convention) and the link damper N of its chain
+link. The feet are flat plates (:class:`FootGeometry`) whose heel and toe are the contact points.
+
+:func:`frames` is the one forward kinematics of this tree. It is written over a ``sin``/``cos``
+pair, so the same code gives floats (``math``), arrays (``numpy``) and symbols (``sympy``): the
+derivation stage differentiates exactly what the tests evaluate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from hybridwalk.errors import ModelError, OptionError
+from hybridwalk.model.chain import Model
+from hybridwalk.model.modes import check_walking_model, leg_indices
+
+__all__ = ["FootGeometry", "Body", "BipedDrive", "PlanarBiped", "planar_biped", "frames", "BASE_COORDINATES",
+           "SIDES"]
+
+#: The floating base's coordinates, first in q.
+BASE_COORDINATES = ("x", "z", "pitch")
+#: The legs, in the order their bodies appear.
+SIDES = ("left", "right")
+_PREFIX = {"left": "l_", "right": "r_"}
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """A flat foot (m): sole below the ankle, toe ahead of it, heel behind it (COMAN URDF,
+    PARAMETERS §4: 0.09, 0.13, 0.07 m)."""
+
+    sole_height: float = 0.09
+    toe: float = 0.13
+    heel: float = 0.07
+
+    def __post_init__(self):
+        for name in ("sole_height", "toe", "heel"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise OptionError(f"FootGeometry.{name} must be a finite number >= 0, got {v!r}")
+
+    @property
+    def contact_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(heel, toe) in the foot frame (at the ankle axis, aligned with the world when flat)."""
+        return (-self.heel, -self.sole_height), (self.toe, -self.sole_height)
+
+    def sole_points(self, ankle: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+        """World (x, z) of the heel and toe, shape (..., 2, 2), for ankle (..., 2) and the foot's
+        pitch (...) (positive: toe down, the IIT ankle sign)."""
+        ankle = np.asarray(ankle, dtype=float)
+        c, s = np.cos(pitch), np.sin(pitch)
+        out = []
+        for ahead, down in self.contact_points:  # rotate (ahead, down) by the pitch
+            out.append(np.stack([ankle[..., 0] + c * ahead + s * down,
+                                 ankle[..., 1] - s * ahead + c * down], axis=-1))
+        return np.stack(out, axis=-2)
+
+
+@dataclass(frozen=True)
+class Body:
+    """One rigid body of the tree. ``origin`` is its joint's position in the parent frame, ``com``
+    its centre of mass in its own frame (both m, (x, z)); ``inertia`` is I_yy about the COM."""
+
+    name: str
+    parent: str | None          # None: the floating root
+    joint: str | None           # physical joint name (None for the root)
+    origin: tuple[float, float]
+    mass: float
+    com: tuple[float, float]
+    inertia: float
+    N: float                    # link damper on the joint (Nm s/rad); 0 for the root
+    limits: tuple[float, float]  # joint range (rad), physical sign convention
+
+
+@dataclass(frozen=True)
+class BipedDrive:
+    """The series-elastic drive of one physical joint, eq. (2), in the physical sign convention."""
+
+    joint: str
+    P: float
+    J: float
+    D: float
+    V: float
+
+
+@dataclass(frozen=True)
+class PlanarBiped:
+    """The floating-base sagittal biped (see the module docstring). ``bodies`` lists the trunk
+    first, then each leg's thigh, shank and foot (left, then right): every parent precedes its
+    children. ``joints`` is the model's ``physical_joints`` order, the order of q[3:]."""
+
+    name: str
+    gravity: float
+    bodies: tuple[Body, ...]
+    joints: tuple[str, ...]
+    drives: tuple[BipedDrive, ...]   # one per joint, in ``joints`` order
+    foot: FootGeometry
+
+    @property
+    def n_q(self) -> int:
+        return len(BASE_COORDINATES) + len(self.joints)
+
+    @property
+    def mass(self) -> float:
+        return float(sum(b.mass for b in self.bodies))
+
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise ModelError(f"biped {self.name!r} has no body {name!r}")
+
+    def foot_body(self, side: str) -> str:
+        return f"{_PREFIX[side]}foot"
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return BASE_COORDINATES + self.joints
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "gravity": self.gravity, "joints": list(self.joints),
+                "bodies": [b.__dict__ | {"origin": list(b.origin), "com": list(b.com), "limits": list(b.limits)}
+                           for b in self.bodies],
+                "drives": [d.__dict__.copy() for d in self.drives], "foot": self.foot.__dict__.copy()}
+
+
+def _com(link) -> tuple[float, float]:
+    s, c = math.sin(link.axis), math.cos(link.axis)
+    return (link.com_along * s + link.com_across * c, link.com_along * c - link.com_across * s)
+
+
+def planar_biped(model: Model, foot: FootGeometry = FootGeometry()) -> PlanarBiped:
+    """The physical biped of a walking model (modes ds, lss, rss; a 6-link RSS chain whose third
+    link is the trunk, with the two hip axes coincident, links 4-6 hanging)."""
+    check_walking_model(model)
+    rss = model.mode("rss")
+    if rss.n_joints != 6 or rss.links[2].length != 0.0:
+        raise ModelError(f"model {model.name!r}: the physical biped needs a 6-link SS chain with coincident hip axes")
+    trunk, thigh, shank, foot_link = rss.links[2], rss.links[3], rss.links[4], rss.links[5]
+    for link in (thigh, shank, foot_link):
+        if abs(math.cos(link.axis) + 1.0) > 1e-12:
+            raise ModelError(f"model {model.name!r}: RSS link {link.name!r} must hang (axis pi) for the physical biped")
+    E = model.embedding("rss")
+    joints = model.physical_joints
+    sign = {joints[int(np.flatnonzero(E[:, i])[0])]: float(E[:, i].sum()) for i in range(6)}
+    # the swing leg's physical limits (coordinate = sign * physical joint): link i of RSS holds them
+    limits = {}
+    for i, link in enumerate(rss.links):
+        name = joints[int(np.flatnonzero(E[:, i])[0])]
+        lo, hi = sorted((sign[name] * link.limits[0], sign[name] * link.limits[1]))
+        limits[name] = (lo, hi)
+    legs = leg_indices(model)
+    bodies = [Body("trunk", None, None, (0.0, 0.0), trunk.mass, _com(trunk), trunk.inertia, 0.0, (-math.inf, math.inf))]
+    for side in SIDES:
+        ankle, knee, hip = (joints[i] for i in legs[side])
+        p = _PREFIX[side]
+        for body, parent, joint, origin, link in (
+                (f"{p}thigh", "trunk", hip, (0.0, 0.0), thigh),
+                (f"{p}shank", f"{p}thigh", knee, (0.0, -thigh.length), shank),
+                (f"{p}foot", f"{p}shank", ankle, (0.0, -shank.length), foot_link)):
+            bodies.append(Body(body, parent, joint, origin, link.mass, _com(link), link.inertia, link.N, limits[joint]))
+    Em = model.motor_embedding("rss")
+    by_joint = {joints[int(np.flatnonzero(Em[:, k])[0])]: d for k, d in enumerate(rss.drives)}
+    missing = [j for j in joints if j not in by_joint]
+    if missing:
+        raise ModelError(f"model {model.name!r}: physical joint {missing[0]!r} has no drive in the RSS chain")
+    drives = tuple(BipedDrive(j, by_joint[j].P, by_joint[j].J, by_joint[j].D, by_joint[j].V) for j in joints)
+    return PlanarBiped(model.name, model.gravity, tuple(bodies), joints, drives, foot)
+
+
+def frames(biped: PlanarBiped, q, sin: Callable = math.sin, cos: Callable = math.cos) -> dict[str, tuple]:
+    """Forward kinematics: body name -> (x, z, phi), the world position of the body frame's origin
+    (its joint) and its absolute angle, for q = [x, z, pitch, q_phys] (any sequence whose entries
+    ``sin``/``cos`` accept: floats, numpy arrays, sympy symbols)."""
+    index = {j: 3 + k for k, j in enumerate(biped.joints)}
+    out: dict[str, tuple] = {}
+    for b in biped.bodies:
+        if b.parent is None:
+            out[b.name] = (q[0], q[1], q[2])
+            continue
+        px, pz, pphi = out[b.parent]
+        c, s = cos(pphi), sin(pphi)
+        ox, oz = b.origin
+        out[b.name] = (px + c * ox + s * oz, pz - s * ox + c * oz, pphi + q[index[b.joint]])
+    return out
+
+
+def world_point(frame: tuple, point: tuple[float, float], sin: Callable = math.sin, cos: Callable = math.cos) -> tuple:
+    """World (x, z) of a point given in a body frame (x, z, phi) of :func:`frames`."""
+    x, z, phi = frame
+    c, s = cos(phi), sin(phi)
+    return (x + c * point[0] + s * point[1], z - s * point[0] + c * point[1])
+
+
+__all__ += ["world_point"]
