@@ -1,0 +1,84 @@
+"""What a physical plant is: the interface both physical simulators of the walk implement.
+
+hybridwalk's mode plant (:mod:`hybridwalk.walk.plant`) integrates the paper's welded-foot chains
+and computes the foot forces by formula. A *physical* plant instead simulates the whole robot of
+:mod:`hybridwalk.model.biped` (floating base, both legs, series-elastic drives) on the ground, and
+the foot forces are what its contact model produces. Two implement this interface:
+
+* hybridwalk's own constrained-dynamics plant (rigid flat, heel or toe contact as holonomic
+  constraints, Lagrange multipliers as the ground reaction, rigid impacts at touchdown);
+* MuJoCo (an independent simulator, soft contacts), from an MJCF generated from the same biped.
+
+The closed loop drives either through :class:`PhysicalPlant`: every control period it reads a
+:class:`PlantSample`, gives the controller runtime (q_phys, theta, q_phys', theta', F_L, F_R) and
+applies its voltages for one period (zero-order hold). Coordinates are the biped's:
+q = [x, z, pitch, q_phys] (9), theta the six motor angles, physical joint order and signs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from hybridwalk.model.biped import PlanarBiped
+
+__all__ = ["CONTACT_STATES", "FootContact", "PlantSample", "PhysicalPlant"]
+
+#: How a foot touches the ground: flat on it, on its heel or toe edge only, or not at all.
+CONTACT_STATES = ("flat", "heel", "toe", "air")
+
+
+@dataclass(frozen=True)
+class FootContact:
+    """The ground reaction on one foot, world frame, acting on the robot.
+
+    F_x, F_z : N (F_z > 0 pushes the robot up); cop : x of the centre of pressure (m, world; nan
+    when F_z = 0); state : one of CONTACT_STATES; slipping : the foot slides (|F_x| = mu F_z)."""
+
+    state: str
+    F_x: float
+    F_z: float
+    cop: float
+    slipping: bool = False
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """The plant's state at one control sample, and its contact reactions."""
+
+    t: float
+    q: np.ndarray        # (9) [x, z, pitch, q_phys]
+    dq: np.ndarray       # (9)
+    theta: np.ndarray    # (6) motor angles, physical order
+    dtheta: np.ndarray   # (6)
+    left: FootContact
+    right: FootContact
+
+    @property
+    def q_phys(self) -> np.ndarray:
+        return self.q[3:]
+
+    @property
+    def dq_phys(self) -> np.ndarray:
+        return self.dq[3:]
+
+
+class PhysicalPlant(Protocol):
+    """A simulator of the physical biped (see the module docstring)."""
+
+    biped: PlanarBiped
+
+    def reset(self, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t: float = 0.0) -> None:
+        """Start at this state; the feet whose soles touch the ground (within the plant's
+        tolerance) are in contact."""
+        ...
+
+    def step(self, u: np.ndarray, dt: float) -> None:
+        """Advance dt seconds with the motor voltages u (6, physical order) held."""
+        ...
+
+    def sample(self) -> PlantSample:
+        """The current state and contact reactions."""
+        ...
