@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from hybridwalk.per_mode.modes import CertifyOptions, certify_modes
+from hybridwalk.per_mode.modes import CertifyOptions, certify_modes, walk_box
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.errors import ArtifactError, OptionError, OutputError
 from hybridwalk.files import check_replaceable, output_path
@@ -168,10 +168,15 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     models without transitions between modes have none. ``gait``: the
     :class:`hybridwalk.walk.gait.GaitTiming` to read it against (default: the planned gait only);
     ``compare``: (gains, their GaitTiming, source) judged the same way (``switched.retune``).
+    A simulated ``gait`` also gives each mode the per-mode ``walk`` box (the configurations the
+    walk visits, :func:`hybridwalk.per_mode.modes.walk_box`).
     """
     derivations, loops = derive_closed_loops(model)
+    walk_boxes = None
+    if gait is not None and gait.visited is not None:
+        walk_boxes = {m: walk_box(v, options.walk_margin) for m, v in gait.visited.items()}
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
-                                                                      progress).to_record()
+                                                                      progress, walk_boxes=walk_boxes).to_record()
     if switched is not None and switching_graph(model):
         from hybridwalk.switched.certificate import certify_switched
 

@@ -56,7 +56,8 @@ def coman_cert() -> dict:
 
     model = load_model("coman")
     switched = SwitchedOptions(exact=True, dwell_tol=0.2, beta_tol=0.2)
-    gait = GaitTiming(planned_gait(model), None, "planned, envelope: the crouch +- 0.2 rad", _envelope(model))
+    gait = GaitTiming(planned_gait(model), None, "planned, envelope: the crouch +- 0.2 rad", _envelope(model),
+                      visited=_envelope(model, 0.1))
     other = load_gains(ROOT / "certificates" / "coman" / "gains-switched.toml", model)
     return json.loads(certificate_bytes(build_certificate(model, load_gains(None, model), COMAN_CHEAP,
                                                           switched=switched, gait=gait,
@@ -317,6 +318,46 @@ def test_a_switched_matrix_not_the_models_is_refused(what, change, first, coman_
     got, err = _report(tmp_path, "coman", _tampered(coman_cert, change), capsys)
     assert got == 1
     assert err.startswith(f"hybridwalk: error: {tmp_path / 'coman' / 'certificate.json'}: {first}"), err
+
+
+def _witness_out(cert):
+    r = cert["modes"]["rss"]["boxes"]["walk"]
+    r["alpha"]["witness"][0] = r["box_bounds"][0][1] + 0.3
+
+
+WALK = [
+    ("a walk-box witness outside the box", _witness_out, 1, "modes.rss.boxes.walk.alpha.witness: states a witness "
+     "outside the walk box"),
+    ("the walk box without its bounds", lambda c: c["modes"]["ds"]["boxes"]["walk"].pop("box_bounds"), 2,
+     "modes.ds.boxes.walk: box_bounds must be given exactly for the 'walk' box"),
+    ("a Table II reading without (a') on the walk box",
+     lambda c: c["paper"]["recovered"]["ss"].pop("condition_a_prime_walk"), 2,
+     "paper.recovered.ss: condition_a_prime_walk must be present exactly when"),
+    ("a Table II (a) verdict on the walk box flipped",
+     lambda c: c["paper"]["recovered"]["ss"]["condition_a"]["walk"].update(verdict="refuted"), 1,
+     "paper.recovered.ss.condition_a.walk.verdict: states refuted"),
+]
+
+
+@pytest.mark.parametrize("what, change, code, first", WALK, ids=[w[0] for w in WALK])
+def test_a_tampered_walk_box_is_refused(what, change, code, first, coman_cert, tmp_path, capsys):
+    """The per-mode walk box (the region the walk visits): its witnesses lie in it, its bounds are
+    recorded, and the Table II reading covers it."""
+    got, err = _report(tmp_path, "coman", _tampered(coman_cert, change), capsys)
+    assert got == code, err
+    assert err.startswith(f"hybridwalk: error: {tmp_path / 'coman' / 'certificate.json'}: {first}"), err
+
+
+def test_the_walk_box_is_the_visited_range_widened(coman_cert):
+    """Each mode's walk box is the gait's visited range (here the crouch +- 0.1 rad) widened by
+    options.walk_margin, and its alpha is at most the joint box's (a sub-box) up to the tolerance."""
+    model = load_model("coman")
+    margin = coman_cert["options"]["walk_margin"]
+    for m, visited in _envelope(model, 0.1).items():
+        r = coman_cert["modes"][m]["boxes"]["walk"]
+        np.testing.assert_allclose(r["box_bounds"], np.column_stack([visited[:, 0] - margin, visited[:, 1] + margin]))
+        limits = coman_cert["modes"][m]["boxes"]["limits"]["alpha"]
+        assert r["alpha"]["lower"] <= limits["upper"] * (1 + 1e-12)
 
 
 SWITCHED = [

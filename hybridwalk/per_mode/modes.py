@@ -3,7 +3,11 @@ witness and verdict (:mod:`hybridwalk.verdicts`), as typed results whose ``to_re
 plain data of ``certificates/<model>/certificate.json``.
 
 For each mode and each box (``torus``: the paper's global statement; ``limits``: regional, valid
-on the largest sublevel set of the Lyapunov function (22) inside the joint box):
+on the largest sublevel set of the Lyapunov function (22) inside the joint box; ``walk``, when the
+walk was simulated: the box of the configurations the simulated walk visits in that mode, its q
+and q_d widened by ``CertifyOptions.walk_margin``, regional like ``limits``. The walk box is read off
+a simulation: it says whether the theorems hold where the walk goes, not that the walk stays
+there):
 
 * alpha: sampled lower bound with witness, certified upper bound (:mod:`hybridwalk.bounds.alpha`);
 * (a)  lambda_min(T) > alpha (:class:`ConditionA`): certified when the certified lambda_min(T)
@@ -48,13 +52,18 @@ from hybridwalk.per_mode.theorems import (Margins, dissipation_matrix, stiffness
                                           uniform_K1_for_lambda)
 from hybridwalk.verdicts import Verdict
 
-__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem",
+__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem",
            "BoxCertificate", "ModeCertificate", "RecoveredGain", "PaperReading", "PerModeCertificate",
            "alpha_run", "condition_a_prime", "regulation_run", "certify_modes"]
 
 BOXES = ("torus", "limits")
+#: The box of the configurations the simulated walk visits (present when a walk was simulated).
+WALK_BOX = "walk"
 REGION = {"torus": "global (the torus [-pi, pi]^n, the paper's statement)",
-          "limits": "regional (the joint-limit box: valid on the largest sublevel set of V (22) inside it)"}
+          "limits": "regional (the joint-limit box: valid on the largest sublevel set of V (22) inside it)",
+          WALK_BOX: "regional (the box of the simulated walk's q and q_d in this mode, widened by "
+                    "options.walk_margin: valid on the largest sublevel set of V (22) inside it; the box is "
+                    "read off a simulation, nothing proves the walk stays in it)"}
 
 #: The paper's Table II (docs/design.md §4).
 TABLE_II = {
@@ -78,13 +87,14 @@ class CertifyOptions:
     regulation_runs: int = 20
     regulation_duration: float = 6.0
     regulation_tolerance: float = 1e-3
+    walk_margin: float = 0.05  # rad, around the simulated walk's q and q_d for the walk box
 
     def to_record(self) -> dict[str, Any]:
         """The ``options`` record of certificate.json (max_seconds is left out: it is a wall-clock
         budget, and a run it stopped says so in its own record)."""
         return {"tol": self.tol, "eig_tol": self.eig_tol, "max_boxes": self.max_boxes, "seed": self.seed,
                 "regulation_runs": self.regulation_runs, "regulation_duration": self.regulation_duration,
-                "regulation_tolerance": self.regulation_tolerance}
+                "regulation_tolerance": self.regulation_tolerance, "walk_margin": self.walk_margin}
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,7 +178,8 @@ class BoxCertificate:
     theorem: Theorem
 
     def to_record(self) -> dict[str, Any]:
-        return {"region": REGION[self.box], "alpha": self.alpha.to_record(),
+        region = {"box_bounds": as_lists(self.alpha.bound.box_bounds)} if self.box == WALK_BOX else {}
+        return {"region": REGION[self.box], **region, "alpha": self.alpha.to_record(),
                 "condition_a": self.condition_a.to_record(), "condition_a_prime": self.condition_a_prime.to_record(),
                 "theorem": self.theorem.to_record()}
 
@@ -218,12 +229,15 @@ class RecoveredGain:
     uniform_K1: float
     condition_a: dict[str, ConditionA]
     condition_a_prime_limits: bounds.EigenCertificate
+    condition_a_prime_walk: bounds.EigenCertificate | None = None
 
     def to_record(self) -> dict[str, Any]:
+        walk = {} if self.condition_a_prime_walk is None else {
+            "condition_a_prime_walk": self.condition_a_prime_walk.to_record()}
         return {"mode": self.mode, "lambda_min_T_table_ii": self.lambda_min_T_table_ii,
                 "uniform_K1": self.uniform_K1, "method": "brentq on lambda_min(T(K1 * ones)) = Table II value",
                 "condition_a": {box: a.to_record() for box, a in self.condition_a.items()},
-                "condition_a_prime_limits": self.condition_a_prime_limits.to_record()}
+                "condition_a_prime_limits": self.condition_a_prime_limits.to_record(), **walk}
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,10 +263,11 @@ class PerModeCertificate:
         return {"modes": {name: m.to_record() for name, m in self.modes.items()}, "paper": self.paper.to_record()}
 
 
-def alpha_run(d: Derivation, box: str, options: CertifyOptions, progress=None) -> AlphaRun:
-    """alpha on one box, recording the branch-and-bound history (see :class:`AlphaRun`)."""
+def alpha_run(d: Derivation, box: str | np.ndarray, options: CertifyOptions, progress=None) -> AlphaRun:
+    """alpha on one box (a name of :func:`hybridwalk.bounds.alpha.alpha_bound` or an (n, 2) array),
+    recording the branch-and-bound history (see :class:`AlphaRun`)."""
     history: list[tuple[int, float, int]] = []
-    user_cb = progress(f"alpha {d.mode.name} {box}") if progress else None
+    user_cb = progress(f"alpha {d.mode.name} {_label(box)}") if progress else None
 
     def cb(n, lo, n_open):
         history.append((int(n), float(lo), int(n_open)))
@@ -266,10 +281,14 @@ def alpha_run(d: Derivation, box: str, options: CertifyOptions, progress=None) -
     return AlphaRun(alpha, tuple(history))
 
 
-def condition_a_prime(d: Derivation, T: np.ndarray, box: str, options: CertifyOptions,
+def _label(box: str | np.ndarray) -> str:
+    return box if isinstance(box, str) else WALK_BOX
+
+
+def condition_a_prime(d: Derivation, T: np.ndarray, box: str | np.ndarray, options: CertifyOptions,
                       progress=None) -> bounds.EigenCertificate:
     """Condition (a') on one box: T - blkdiag(d tau_g/dq(q), 0) >= 0 for every q in it."""
-    user_cb = progress(f"(a') {d.mode.name} {box}") if progress else None
+    user_cb = progress(f"(a') {d.mode.name} {_label(box)}") if progress else None
     return bounds.certify_min_eigenvalue(d, T, c=0.0, box=box, tol=options.eig_tol, max_boxes=options.max_boxes,
                                          max_seconds=options.max_seconds, seed=options.seed, progress=user_cb)
 
@@ -287,7 +306,7 @@ REUSABLE = ("alpha", "condition_a_prime", "regulation")
 def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
                   gains: Gains, options: CertifyOptions = CertifyOptions(),
                   progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
-                  *, reuse_mirrors: bool = True) -> PerModeCertificate:
+                  *, reuse_mirrors: bool = True, walk_boxes: dict[str, np.ndarray] | None = None) -> PerModeCertificate:
     """The per-mode certificate (``to_record()``: the ``modes`` and ``paper`` sections of
     certificate.json, see the JSON Schema).
 
@@ -297,6 +316,10 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
     taken over instead of computed again, listed in the record's ``reused_from_source``; everything
     else (T, R, margins, equilibria, verdicts) is computed for the mode itself. ``reuse_mirrors=False``
     computes every mode from scratch (the same numbers).
+
+    ``walk_boxes``: mode -> (n, 2) box of the configurations the simulated walk visits in that
+    mode (:func:`walk_box`); each mode then has a third box, ``walk``. A mirror's walk box is its
+    own (the walk visits the mirrored modes differently), so nothing of it is taken over.
     """
     modes: dict[str, ModeCertificate] = {}
     for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
@@ -310,17 +333,20 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
                                              for k in ("K1", "K2", "K3"))
         reused = set()
         per_box = {}
-        for box in BOXES:
-            if src is not None:
+        regions: dict[str, str | np.ndarray] = {box: box for box in BOXES}
+        if walk_boxes is not None and mode.name in walk_boxes:
+            regions[WALK_BOX] = walk_boxes[mode.name]
+        for box, region in regions.items():
+            if src is not None and box in BOXES:
                 alpha = src.boxes[box].alpha
                 reused.add("alpha")
             else:
-                alpha = alpha_run(d, box, options, progress)
-            if same_gains:
+                alpha = alpha_run(d, region, options, progress)
+            if same_gains and box in BOXES:
                 ap = src.boxes[box].condition_a_prime
                 reused.add("condition_a_prime")
             else:
-                ap = condition_a_prime(d, T, box, options, progress)
+                ap = condition_a_prime(d, T, region, options, progress)
             a = condition_a(margins.lambda_min_T, alpha.bound)
             per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b))
         loop = loops[mode.name]
@@ -334,11 +360,22 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
             tuple(equilibrium_residual(loop, g, q) for q in postures), regulation,
             tuple(k for k in REUSABLE if k in reused) if mode.mirror_of and reuse_mirrors else None)
     modes = {m.name: modes[m.name] for m in model.modes}  # the model's order
-    return PerModeCertificate(modes, _paper_reading(model, modes, derivations, options))
+    return PerModeCertificate(modes, _paper_reading(model, modes, derivations, options, walk_boxes))
+
+
+def walk_box(visited: np.ndarray, margin: float) -> np.ndarray:
+    """The walk box of one mode: the (n, 2) range of the simulated q and q_d in that mode
+    (:attr:`hybridwalk.walk.gait.GaitTiming.visited`) widened by ``margin`` (rad) on each side.
+
+    >>> walk_box(np.array([[0.1, 0.3], [-0.2, -0.1]]), 0.05).round(3).tolist()
+    [[0.05, 0.35], [-0.25, -0.05]]
+    """
+    v = np.asarray(visited, dtype=float)
+    return np.column_stack([v[:, 0] - margin, v[:, 1] + margin])
 
 
 def _paper_reading(model: Model, modes: dict[str, ModeCertificate], derivations: dict[str, Derivation],
-                   options: CertifyOptions) -> PaperReading:
+                   options: CertifyOptions, walk_boxes: dict[str, np.ndarray] | None = None) -> PaperReading:
     """Table II beside ours, and the uniform K1 the paper's lambda_min(T) values imply."""
     recovered: dict[str, RecoveredGain] = {}
     for mode in model.modes:
@@ -350,7 +387,10 @@ def _paper_reading(model: Model, modes: dict[str, ModeCertificate], derivations:
         lam = TABLE_II[key]["lambda_min_T"]
         K1 = uniform_K1_for_lambda(mode, lam)
         T = stiffness_matrix(mode, np.full(mode.n_drives, K1))
+        boxes = modes[mode.name].boxes
+        walk = (condition_a_prime(derivations[mode.name], T, walk_boxes[mode.name], options)
+                if WALK_BOX in boxes else None)
         recovered[key] = RecoveredGain(
-            mode.name, lam, K1, {box: condition_a(lam, modes[mode.name].boxes[box].alpha.bound) for box in BOXES},
-            condition_a_prime(derivations[mode.name], T, "limits", options))
+            mode.name, lam, K1, {box: condition_a(lam, boxes[box].alpha.bound) for box in boxes},
+            condition_a_prime(derivations[mode.name], T, "limits", options), walk)
     return PaperReading(recovered)

@@ -82,7 +82,9 @@ def figure_alpha(cert: dict) -> bytes:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     ax = axes[0]
     for name, m in modes.items():
-        for box, style in (("limits", "-"), ("torus", "--")):
+        for box, style in (("limits", "-"), ("torus", "--"), ("walk", ":")):
+            if box not in m["boxes"]:
+                continue
             h = np.array(m["boxes"][box]["alpha"]["history"], dtype=float).reshape(-1, 3)
             if len(h):
                 ax.plot(np.maximum(h[:, 0], 1), np.maximum(h[:, 2], 0.8), style, marker="o", ms=3,
@@ -97,7 +99,7 @@ def figure_alpha(cert: dict) -> bytes:
     ax = axes[1]
     labels, lows, ups = [], [], []
     for name, m in modes.items():
-        for box in ("torus", "limits"):
+        for box in m["boxes"]:
             al = m["boxes"][box]["alpha"]
             labels.append(f"{name}\n{box}")
             lows.append(al["lower"])
@@ -168,7 +170,11 @@ def mode_text_blocks(cert: dict) -> list[Block]:
                     "compensation is unique and asymptotically stable if (a) lambda_min(T) > alpha and (b) the "
                     "symmetric part of the dissipation matrix R is positive definite; (a') T - blkdiag(d tau_g/dq(q), 0) "
                     "> 0 for all q is weaker than (a) and enough for the same proof. On the torus the result is "
-                    "global (the paper's claim); on the joint box it is regional."),
+                    "global (the paper's claim); on the joint box it is regional."
+                    + (" The walk box is the range of the simulated walk's q and q_d in that mode, widened by "
+                       f"{fmt(cert['options']['walk_margin'])} rad: where the walk goes (the theorem there is regional "
+                       "like the joint box's; the box is read off a simulation, nothing proves the walk stays in it)."
+                       if any("walk" in m["boxes"] for m in modes.values()) else "")),
     ]
     rows = [["mode", "box", "alpha lower", "alpha upper", "gap", "lambda_min(T)", "(a)", "(a') min eig",
              "(b) lambda_min(sym R)", "verdict"]]
@@ -209,7 +215,8 @@ def mode_text_blocks(cert: dict) -> list[Block]:
         label = "DS" if key == "ds" else "LSS, RSS"
         rows.append([f"alpha, {label}", fmt(ref["alpha"]),
                      f"{fmt(m['boxes']['torus']['alpha']['upper'])} (torus), "
-                     f"{fmt(m['boxes']['limits']['alpha']['upper'])} (joint box)",
+                     f"{fmt(m['boxes']['limits']['alpha']['upper'])} (joint box)"
+                     + (f", {fmt(m['boxes']['walk']['alpha']['upper'])} (walk box)" if "walk" in m["boxes"] else ""),
                      "certified upper bound, interval branch and bound"])
         rows.append([f"lambda_min(T), {label}", fmt(ref["lambda_min_T"]), fmt(m["margins"]["lambda_min_T"]["value"]),
                      "our gains; certified by exact rational LDL^T"])
@@ -227,20 +234,24 @@ def mode_text_blocks(cert: dict) -> list[Block]:
                          "single support the paper's gamma (15) equals gamma_0 (D + V K2) per joint, with the same "
                          "sign, so both are reported there. The paper gives neither its parameters nor its gains: "
                          "equality with Table II is not expected."))
+    walk = any("condition_a_prime_walk" in r for r in paper["recovered"].values())
     rows = [["Table II entry", "uniform K1 it implies (V/rad)", "(a) on the torus", "(a) on the joint box",
-             "(a') on the joint box"]]
+             "(a') on the joint box"] + (["(a) on the walk box", "(a') on the walk box"] if walk else [])]
     for key, r in paper["recovered"].items():
         rows.append([f"lambda_min(T) = {fmt(r['lambda_min_T_table_ii'])} ({r['mode']})", fmt(r["uniform_K1"]),
                      condition_a_text(r["condition_a"]["torus"]["verdict"]),
                      condition_a_text(r["condition_a"]["limits"]["verdict"]),
-                     a_prime_text(r["condition_a_prime_limits"])])
+                     a_prime_text(r["condition_a_prime_limits"])]
+                    + ([condition_a_text(r["condition_a"]["walk"]["verdict"]),
+                        a_prime_text(r["condition_a_prime_walk"])] if "condition_a_prime_walk" in r else
+                       ["–", "–"] if walk else []))
     b.append(Block("h3", "The gains behind Table II"))
     b.append(Block("p", "Assuming uniform gains per mode, the K1 that gives the paper's lambda_min(T) on our model "
                          "(a check that our T matrices are the paper's: T depends only on P, V and K1), and whether "
                          "the paper's own conditions then hold with our certified alpha:"))
     b.append(Block("table", rows))
     for key, r in paper["recovered"].items():
-        for box in ("torus", "limits"):
+        for box in r["condition_a"]:
             why = condition_a_reason(r["condition_a"][box], r["lambda_min_T_table_ii"],
                                      modes[r["mode"]]["boxes"][box]["alpha"])
             b.append(Block("p", f"{r['mode']} with the Table II gain, {box}: {why}"))

@@ -84,7 +84,7 @@ import numpy as np
 from hybridwalk.bounds.alpha import AlphaBound, EigenCertificate
 from hybridwalk.bounds.exact import is_positive_definite
 from hybridwalk.verdicts import HOLDS
-from hybridwalk.per_mode.modes import BOXES, ConditionA, condition_a, theorem
+from hybridwalk.per_mode.modes import WALK_BOX, ConditionA, condition_a, theorem
 from hybridwalk.report.recompute import recompute
 from hybridwalk.report.certdata import (CERTIFICATE_FORMAT_VERSION, REL_TOL, CertificateError, JsonPath, VerdictMismatch, close, json_path,
                                         matrix_at, refusal, value_at, vector_at)
@@ -274,7 +274,15 @@ def _recheck_mode(cert: dict, name: str) -> int:
                       f"{b} (certified lower bound of lambda_min(sym R) {lam_R:.10g})")
     for box, r in m["boxes"].items():
         path = base + ("boxes", box)
+        if (box == WALK_BOX) != ("box_bounds" in r):
+            raise CertificateError(f"{json_path(path)}: box_bounds must be given exactly for the {WALK_BOX!r} box")
         alpha = _alpha(r["alpha"], path + ("alpha",), name, box)
+        if box == WALK_BOX:
+            region = matrix_at(cert, path + ("box_bounds",), (m["n_joints"], 2))
+            for key, record in (("alpha", r["alpha"]), ("condition_a_prime", r["condition_a_prime"])):
+                w = np.asarray(record["witness"], dtype=float)
+                if w.shape != (m["n_joints"],) or np.any(w < region[:, 0]) or np.any(w > region[:, 1]):
+                    raise refusal(path + (key, "witness"), "a witness outside the walk box", "a point of box_bounds")
         a = _condition_a(lam_T, alpha, r["condition_a"], path + ("condition_a",))
         ap = _condition_a_prime(r["condition_a_prime"], path + ("condition_a_prime",), name, box)
         want = theorem(a, ap, b).to_record()
@@ -297,12 +305,22 @@ def _recheck_paper(cert: dict) -> int:
         mode = r["mode"]
         if mode not in cert["modes"]:
             raise CertificateError(f"{json_path(path + ('mode',))}: no mode {mode!r} in modes")
-        for box in BOXES:
-            alpha = _search(AlphaBound, cert["modes"][mode]["boxes"][box]["alpha"], mode, box)
+        boxes = cert["modes"][mode]["boxes"]
+        if set(r["condition_a"]) != set(boxes):
+            raise CertificateError(f"{json_path(path + ('condition_a',))}: boxes {sorted(r['condition_a'])} "
+                                   f"are not the mode's {sorted(boxes)}")
+        for box in boxes:
+            alpha = _search(AlphaBound, boxes[box]["alpha"], mode, box)
             _condition_a(r["lambda_min_T_table_ii"], alpha, r["condition_a"][box], path + ("condition_a", box))
             count += 1
         _condition_a_prime(r["condition_a_prime_limits"], path + ("condition_a_prime_limits",), mode, "limits")
         count += 1
+        if (WALK_BOX in boxes) != ("condition_a_prime_walk" in r):
+            raise CertificateError(f"{json_path(path)}: condition_a_prime_walk must be present exactly when the "
+                                   f"mode has a {WALK_BOX!r} box")
+        if WALK_BOX in boxes:
+            _condition_a_prime(r["condition_a_prime_walk"], path + ("condition_a_prime_walk",), mode, WALK_BOX)
+            count += 1
     return count
 
 

@@ -36,12 +36,16 @@ class GaitTiming:
     envelope  : mode -> (j, 2) per-joint range (rad, mode coordinates) of q and q_d over the
                 simulated samples in that mode, with the crouch the error dynamics are built at:
                 the smallest box the walk's gravity LDI must cover
+    visited   : mode -> (j, 2) per-joint range (rad, mode coordinates) of q and q_d over the
+                simulated samples in that mode alone (no crouch): where the walk goes, the box of
+                the per-mode theorems' walk reading (:func:`hybridwalk.per_mode.modes.walk_box`)
     """
 
     planned: dict[str, float]
     simulated: dict[str, float] | None
     source: str
     envelope: dict[str, np.ndarray] | None = None
+    visited: dict[str, np.ndarray] | None = None
 
     def shortest(self) -> dict[str, float]:
         """Per mode, the shorter of the planned and the simulated stay: what a certificate must cover."""
@@ -85,18 +89,19 @@ def walk_gait(artifacts, gains: Gains, *, walk=None) -> GaitTiming:
     if result.status != "completed":
         raise InfeasibleError(f"the default walk does not complete with these gains: {result.message}")
     n = len(model.physical_joints)
-    envelope = {}
+    envelope, visited = {}, {}
     for k, m in enumerate(MODES):
         sel = result.mode == k
         if m in model.mode_names and sel.any():
             Ep = pseudo_inverse(model.embedding(m))
             crouch = nominal_postures(model, m)[WALKING_POSTURE]
-            q = np.vstack([result.x[sel, :n] @ Ep.T, result.q_d[sel] @ Ep.T, crouch[None]])
-            envelope[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
+            q = np.vstack([result.x[sel, :n] @ Ep.T, result.q_d[sel] @ Ep.T])
+            visited[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
+            envelope[m] = np.column_stack([np.minimum(visited[m][:, 0], crouch), np.maximum(visited[m][:, 1], crouch)])
     return GaitTiming(planned_gait(model, options), completed_stays(result.segments()),
                       f"planned: hybridwalk.walk.trajectory.WalkOptions() (t_ss {options.t_ss:g} s, t_ds {options.t_ds:g} s); "
                       f"simulated: hybridwalk.walk.sim, default walk of {options.duration:g} s ({options.n_steps} steps), "
-                      "shortest completed stay per mode", envelope)
+                      "shortest completed stay per mode", envelope, visited)
 
 
 def completed_stays(segments: list[tuple[str, float, float]]) -> dict[str, float]:
