@@ -250,3 +250,19 @@ def test_walk_with_the_shipped_gains(coman, coman_artifacts):
         err[sel] = np.abs((r.x[sel, :6] - r.q_d[sel]) @ np.linalg.pinv(walk.embeddings[m]).T).max(axis=1)
     assert err.max() < 0.4
     assert np.abs(r.com - walk.com).max() < 0.06
+
+
+def test_the_force_figure_shows_every_force(six_steps):
+    """Fig. 7's axes contain the whole simulated force (nothing clipped at 2 F_high)."""
+    import matplotlib.pyplot as plt
+
+    from hybridwalk.walk.outputs import fig_foot_forces
+
+    result = six_steps[1]
+    fig = fig_foot_forces(result)
+    try:
+        for ax, force in zip(fig.axes[:2], (result.F_R, result.F_L)):
+            lo, hi = ax.get_ylim()
+            assert lo <= force.min() and force.max() <= hi
+    finally:
+        plt.close(fig)

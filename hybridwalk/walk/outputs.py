@@ -133,8 +133,9 @@ def fig_foot_forces(result: SimResult):
         ax.axhline(result.fsm.F_high, color="C3", lw=0.8, ls="--", label="$F_{high}$")
         ax.axhline(result.fsm.F_low, color="C2", lw=0.8, ls="--", label="$F_{low}$")
         ax.set_ylabel(f"{side} foot normal force (N)")
-        top = max(2.0 * result.fsm.F_high, 1.0)
-        ax.set_ylim(-0.05 * top, top)
+        peak = float(np.nanmax(np.abs(np.concatenate([raw, filt])))) if len(raw) else 0.0
+        top = max(2.0 * result.fsm.F_high, 1.05 * peak, 1.0)  # never clip the simulated force
+        ax.set_ylim(min(-0.05 * top, 1.05 * float(np.nanmin(raw)) if len(raw) else 0.0), top)
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t (s)")
