@@ -11,7 +11,9 @@ rates, the normal foot forces F_L, F_R, the time t) and the reference q_d(t), an
        SS (7), (8):  u = K1 (q_d - theta) - K2 theta' - K3 q' - V^-1 (V K1 P^-1 + I) tau_g(q_d)
        DS (11), (12): u = K1 (S q_d - theta) - K2 theta' - K3 S q' - V^-1 (V K1 P^-1 + I) (S^T)^+ tau_g0(q_d)
    with the gains of that mode, so on a switch the model, the gains and the gravity vector change;
-4. saturates the voltages at +-u_max and returns them in physical motor order, u_phys = E_m u_mode.
+4. saturates the voltages per drive (:mod:`hybridwalk.walk.saturation`: the current limit as a band
+   |u - (D/V) theta'| <= tau_max / V around the back-EMF, then the supply |u| <= u_max; limits
+   from :mod:`hybridwalk.model.drives`) and returns them in physical motor order, u_phys = E_m u_mode.
 
 In DS, law (11) gives both drives of a joint the same reference S q_d,ds: the average of the two
 legs (``ds_reference="average"``, the paper). With the feet a step apart the legs differ, and the
@@ -44,9 +46,11 @@ import numpy as np
 
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.errors import ArtifactError, OptionError
+from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, check_walking_model
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
+from hybridwalk.walk.saturation import mode_saturation
 
 __all__ = ["Measurement", "Command", "ControllerRuntime", "build_c_check", "c_config_text", "c_sources"]
 
@@ -71,7 +75,7 @@ class Command:
     u: np.ndarray
     mode: str
     switched: bool
-    saturated: int   # number of channels at +-u_max
+    saturated: int   # number of channels the saturation changed (voltage or current limit)
 
 
 class ControllerRuntime:
@@ -82,31 +86,44 @@ class ControllerRuntime:
     ``self.u_raw``. :meth:`step` wraps the same call with dataclasses.
     """
 
-    def __init__(self, artifacts: Artifacts, gains: Gains, fsm: FsmOptions, *, u_max: float = 100.0,
-                 initial_mode: str = "ds", t0: float = 0.0, ds_reference: str = "average",
-                 state_buffer: np.ndarray | None = None):
-        """``state_buffer``: optionally a contiguous float64 array [q; theta; dq; dtheta] (4 n)
-        that the runtime reads in place (``inputs[1..4]`` become views of it)."""
+    def __init__(self, artifacts: Artifacts, gains: Gains, fsm: FsmOptions, *, u_max: float = SIMULATOR_CLAMP_V,
+                 limits: DriveLimits | None = None, gc_ramp: float = 0.0, initial_mode: str = "ds", t0: float = 0.0,
+                 ds_reference: str = "average", state_buffer: np.ndarray | None = None):
+        """``limits``: the drives' voltage and current limits (:mod:`hybridwalk.model.drives`); None:
+        every drive clamped at +-``u_max`` V, no current limit (:meth:`DriveLimits.voltage_only`).
+        ``gc_ramp`` (s, 0: off): bumpless transfer, see :meth:`update`. ``state_buffer``:
+        optionally a contiguous float64 array [q; theta; dq; dtheta] (4 n) that the runtime reads
+        in place (``inputs[1..4]`` become views of it)."""
         model = artifacts.model
         check_walking_model(model)
         if gains.model != model.name:
             raise OptionError(f"gains are for model {gains.model!r}, not {model.name!r}")
         if not (math.isfinite(u_max) and u_max > 0):
             raise OptionError(f"u_max must be a finite number > 0 (V), got {u_max!r}")
+        if limits is not None and u_max != SIMULATOR_CLAMP_V:
+            raise OptionError("give the voltage limit either as u_max or in limits, not both")
+        if isinstance(gc_ramp, bool) or not isinstance(gc_ramp, (int, float)) or not (math.isfinite(gc_ramp)
+                                                                                      and gc_ramp >= 0):
+            raise OptionError(f"gc_ramp must be a finite number >= 0 (s), got {gc_ramp!r}")
         if ds_reference not in ("average", "per_leg"):
             raise OptionError(f"ds_reference must be 'average' or 'per_leg', got {ds_reference!r}")
         self.ds_reference = ds_reference
         if initial_mode not in MODES:
             raise OptionError(f"initial_mode must be one of {', '.join(MODES)}, got {initial_mode!r}")
-        self.model, self.gains, self.fsm, self.u_max = model, gains, fsm, float(u_max)
+        self.limits = DriveLimits.voltage_only(model, u_max) if limits is None else limits
+        self.limits.check(model)
+        self.model, self.gains, self.fsm, self.gc_ramp = model, gains, fsm, float(gc_ramp)
         self.state = FsmState(initial_mode, t0)
         n = len(model.physical_joints)
         if state_buffer is None:
             state_buffer = np.zeros(4 * n)
         if state_buffer.shape != (4 * n,) or state_buffer.dtype != np.float64 or not state_buffer.flags.c_contiguous:
             raise OptionError(f"state_buffer must be a contiguous float64 array of {4 * n}")
-        # q_d, q, theta, dq, dtheta (physical)
+        # q_d, q, theta, dq, dtheta (physical), with the ramp also the offset (physical)
         self.inputs = [np.zeros(n)] + [state_buffer[i * n:(i + 1) * n] for i in range(4)]
+        if self.gc_ramp > 0:
+            self.inputs.append(np.zeros(n))
+        self._ramp_delta, self._ramp_start = np.zeros(n), -math.inf
         self._laws = {}
         for mode in MODES:
             self._laws[mode] = FunctionBuffer(self._physical_law(artifacts, mode), self.inputs)
@@ -123,22 +140,36 @@ class ControllerRuntime:
 
     def _physical_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
         """u_phys = E_m sat(control_mode(E^+ q_d, E^+ q, E_m^+ theta, E^+ dq, E_m^+ dtheta, K1, K2, K3)
-        + K1 R q_d) with R of :meth:`reference_correction`."""
+        + K1 R q_d) with R of :meth:`reference_correction` and sat the drive saturation of
+        :mod:`hybridwalk.walk.saturation` (at the measured E_m^+ theta'). With the ramp
+        (``gc_ramp`` > 0) a sixth input, a physical offset, is added before sat, and a third
+        output is the gravity compensation alone, E_m u_gc(q_d) = E_m control(q_d, ., S q_d, 0, 0)."""
         E, Em = self.model.embedding(mode), self.model.motor_embedding(mode)
         Ep, Emp = ca.DM(np.linalg.pinv(E)), ca.DM(np.linalg.pinv(Em))
         g = self.gains.mode(mode)
         n = E.shape[0]
-        q_d, q, th, dq, dth = (ca.SX.sym(s, n) for s in ("q_d", "q", "theta", "dq", "dtheta"))
+        names = ["q_d", "q", "theta", "dq", "dtheta"] + (["offset"] if self.gc_ramp > 0 else [])
+        args = [ca.SX.sym(s, n) for s in names]
+        q_d, q, th, dq, dth = args[:5]
         law = artifacts.function(mode, "control")
-        u = law(ca.mtimes(Ep, q_d), ca.mtimes(Ep, q), ca.mtimes(Emp, th), ca.mtimes(Ep, dq), ca.mtimes(Emp, dth),
-                ca.DM(g.K1), ca.DM(g.K2), ca.DM(g.K3))
+        K = (ca.DM(g.K1), ca.DM(g.K2), ca.DM(g.K3))
+        dth_m = ca.mtimes(Emp, dth)
+        u = law(ca.mtimes(Ep, q_d), ca.mtimes(Ep, q), ca.mtimes(Emp, th), ca.mtimes(Ep, dq), dth_m, *K)
         R = self.reference_correction(mode)
         if np.any(R):
             u = u + ca.DM(g.K1) * ca.mtimes(ca.DM(R), q_d)
-        u_sat = ca.fmin(ca.fmax(u, -self.u_max), self.u_max)
+        outputs = []
+        if self.gc_ramp > 0:
+            u = u + ca.mtimes(Emp, args[5])
+            qd_m = ca.mtimes(Ep, q_d)
+            zero = ca.DM.zeros(Em.shape[1])
+            gc = law(qd_m, ca.mtimes(Ep, q), ca.mtimes(ca.DM(self.model.mode(mode).S), qd_m),
+                     ca.DM.zeros(E.shape[1]), zero, *K)
+            outputs = [ca.mtimes(ca.DM(Em), gc)]
+        u_sat = mode_saturation(self.limits, self.model, mode)(u, dth_m)
         Emd = ca.DM(Em)
-        return ca.Function(f"{mode}_runtime", [q_d, q, th, dq, dth], [ca.mtimes(Emd, u_sat), ca.mtimes(Emd, u)],
-                           ["q_d", "q", "theta", "dq", "dtheta"], ["u", "u_raw"])
+        return ca.Function(f"{mode}_runtime", args, [ca.mtimes(Emd, u_sat), ca.mtimes(Emd, u), *outputs],
+                           names, ["u", "u_raw", "u_gc"][:2 + len(outputs)])
 
     @property
     def mode(self) -> str:
@@ -146,15 +177,36 @@ class ControllerRuntime:
 
     def reset(self, mode: str = "ds", t0: float = 0.0) -> None:
         self.state = FsmState(mode, t0)
+        self._ramp_delta[:], self._ramp_start = 0.0, -math.inf
+
+    def ramp_weight(self, t: float) -> float:
+        """w(t) = max(0, 1 - (t - t_s) / gc_ramp) after the last switch at t_s (0 without the ramp)."""
+        return max(0.0, 1.0 - (t - self._ramp_start) / self.gc_ramp) if self.gc_ramp > 0 else 0.0
 
     def update(self, t: float, F_L: float, F_R: float) -> bool:
-        """One control step on the bound input arrays; returns True if the FSM switched."""
+        """One control step on the bound input arrays; returns True if the FSM switched.
+
+        Bumpless transfer (``gc_ramp`` = T > 0, beyond the paper): at a switch at t_s the
+        gravity compensation applied so far (the old mode's E_m u_gc plus what is left of an
+        earlier ramp) minus the new mode's, Delta, is carried over and faded out linearly,
+        u = sat(u_new + w(t) Delta), w(t) = max(0, 1 - (t - t_s) / T); after T the law is the
+        paper's again."""
         before = self.state.mode
         self.state = fsm_step(self.state, F_L, F_R, t, self.fsm)
         law = self._laws[self.state.mode]
+        switched = self.state.mode != before
+        if self.gc_ramp > 0:
+            offset = self.inputs[5]
+            if switched:
+                old = self._laws[before]
+                old()
+                law()
+                self._ramp_delta[:] = old.res[2] + self.ramp_weight(t) * self._ramp_delta - law.res[2]
+                self._ramp_start = t
+            offset[:] = self.ramp_weight(t) * self._ramp_delta
         law()
         self.u, self.u_raw = law.res[0], law.res[1]
-        return self.state.mode != before
+        return switched
 
     def step(self, m: Measurement, q_d: np.ndarray) -> Command:
         """One control step from a :class:`Measurement` and the physical reference q_d(t)."""
@@ -181,16 +233,21 @@ def c_sources() -> Path:
 
 def c_config_text(runtime: ControllerRuntime) -> str:
     """The runtime's configuration in the order ``hw_check`` reads it (see ``hw_controller.h``):
-    F_high F_low dwell filter_tau u_max, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6), E_m^+ (n_m x 6),
-    E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`), K1, K2, K3 (n_m
-    each); all row-major, ``repr`` floats (exact round trip)."""
+    F_high F_low dwell filter_tau, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6), E_m^+ (n_m x 6),
+    E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`), K1, K2, K3, and the
+    saturation u_max, D/V, tau_max/V (:meth:`DriveLimits.mode_bounds`; ``inf``: no current limit),
+    n_m each; all row-major, ``repr`` floats (exact round trip). The C step has no ramp
+    (``gc_ramp`` > 0 is refused)."""
+    if runtime.gc_ramp > 0:
+        raise OptionError("the C controller step has no gravity-compensation ramp (gc_ramp must be 0)")
     f = runtime.fsm
-    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau, runtime.u_max))]
+    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau))]
     for mode in MODES:
         E, Em = runtime.model.embedding(mode), runtime.model.motor_embedding(mode)
         g = runtime.gains.mode(mode)
         rows.append(f"{E.shape[1]} {Em.shape[1]}")
-        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode), g.K1, g.K2, g.K3):
+        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode), g.K1, g.K2, g.K3,
+                    *runtime.limits.mode_bounds(runtime.model, mode)):
             rows.append(" ".join(repr(float(v)) for v in np.ravel(mat)))
     return "\n".join(rows) + "\n"
 

@@ -9,6 +9,11 @@ cannot sink into the ground, and just after a DS -> SS switch the rear foot, sti
 pushes on the ground instead of through it. The state is physical, x_phys = [q; theta; q';
 theta'] (24); a step projects it on the mode (E^T, a signed permutation), integrates and embeds.
 
+**Drives.** With drive limits (:mod:`hybridwalk.model.drives`) the held voltage u of every
+drive passes the saturation of :mod:`hybridwalk.walk.saturation` at the instantaneous motor rate
+in every Runge-Kutta stage: the supply |u| <= u_max and the current limit
+|V u - D theta'| <= tau_max (a band around the back-EMF), as the drive's own current loop would.
+
 **Double support.** The plant is the DS model, eqs. (3)-(4) (the generated ``forward_dynamics``;
 both feet welded), whose state x_ds = [q; theta; q'; theta'] (3 + 6 + 3 + 6) describes the two
 legs' *average*. The physical legs are reconstructed around it: left = E q_ds + delta, right =
@@ -50,9 +55,11 @@ import numpy as np
 
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.errors import OptionError
+from hybridwalk.model.drives import DriveLimits
 from hybridwalk.model.modes import MODES
 from hybridwalk.walk.jit import compile_function
 from hybridwalk.walk.kinematics import SS_MODE, FootGeometry, WorldKinematics
+from hybridwalk.walk.saturation import mode_saturation
 
 __all__ = ["PlantOptions", "Plant", "foot_forces", "SUPPORT_SIDE"]
 
@@ -124,9 +131,15 @@ class Plant:
     ground and total normal contact force (SS; zeros in DS).
     """
 
-    def __init__(self, artifacts: Artifacts, options: PlantOptions = PlantOptions(), foot: FootGeometry = FootGeometry()):
+    def __init__(self, artifacts: Artifacts, options: PlantOptions = PlantOptions(), foot: FootGeometry = FootGeometry(),
+                 limits: DriveLimits | None = None):
+        """``limits``: the drives' saturation, applied to the held voltages inside every
+        Runge-Kutta stage (:mod:`hybridwalk.walk.saturation`); None: the voltages act as given."""
         self.artifacts, self.options, self.foot = artifacts, options, foot
         self.model = artifacts.model
+        if limits is not None:
+            limits.check(self.model)
+        self.limits = limits
         self.kin = WorldKinematics(artifacts, foot)
         self.n_phys = len(self.model.physical_joints)
         self.masses: dict[str, tuple[float, float]] = {}
@@ -269,10 +282,14 @@ class Plant:
         contact = self._contact(mode) if mode != "ds" else None
         spring_shift = ca.SX.sym("d_drive", nm) if mode == "ds" else None
         feet = ca.SX.sym("feet", 2)
+        saturate = None if self.limits is None else mode_saturation(self.limits, model, mode)
 
         def f(xb, ub):
             """x' of the mode's model; in SS plus the swing foot's ground contact, in DS with each
-            motor's spring on its own leg, P (theta - S q - E_m^+ d) (d the legs' difference)."""
+            motor's spring on its own leg, P (theta - S q - E_m^+ d) (d the legs' difference);
+            the voltages through the drives' saturation at the motor rates of xb (if limited)."""
+            if saturate is not None:
+                ub = saturate(ub, xb[2 * nq + nm:])
             xdot = fd(xb, ub)
             if contact is not None:
                 acc = contact(xb[:nq], xb[nq + nm:2 * nq + nm])[0]

@@ -35,13 +35,14 @@ import numpy as np
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.errors import OptionError
+from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, drive_constants
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, SUPPORT, reset_jump, reset_map, transition_table
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.plant import Plant, PlantOptions
 from hybridwalk.walk.trajectory import Walk
 
-__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize", "summary_text"]
+__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize", "summary_text", "drive_summary"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 
@@ -49,15 +50,25 @@ MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 @dataclass(frozen=True)
 class SimOptions:
     """Options of the closed loop. ``fsm`` None: :meth:`FsmOptions.from_weight` of the robot's
-    weight (thresholds 0.85 / 0.6 m g, 0.1 s dwell, 50 ms force filter); ``u_max`` the voltage
-    limit (V; the COMAN simulator's clamp, PARAMETERS §2.2: the hardware limit is not
-    documented); ``ds_reference`` the runtime's DS reference, "average" (the paper's law (11))
-    or "per_leg" (see :mod:`hybridwalk.walk.controller`)."""
+    weight (thresholds 0.85 / 0.6 m g, 0.1 s dwell, 50 ms force filter); ``drives`` the drives'
+    voltage and current limits (:mod:`hybridwalk.model.drives`, e.g. the shipped
+    :func:`~hybridwalk.model.drives.shipped_drive_limits`), applied by the runtime and inside the
+    plant; None (the default, what the certificates' walk uses): the runtime's clamp at +-``u_max``
+    alone (V; the COMAN simulator's 100 V, PARAMETERS §2.2, not a hardware limit) and the plant
+    unlimited; ``gc_ramp`` the runtime's bumpless transfer (s, 0: off;
+    :meth:`ControllerRuntime.update`); ``ds_reference`` the runtime's DS reference, "average"
+    (the paper's law (11)) or "per_leg" (see :mod:`hybridwalk.walk.controller`)."""
 
     plant: PlantOptions = field(default_factory=PlantOptions)
     fsm: FsmOptions | None = None
-    u_max: float = 100.0
+    u_max: float = SIMULATOR_CLAMP_V
     ds_reference: str = "average"   # the runtime's DS reference: "average" (paper) or "per_leg"
+    drives: DriveLimits | None = None
+    gc_ramp: float = 0.0
+
+    def limits(self, model) -> DriveLimits:
+        """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
+        return self.drives if self.drives is not None else DriveLimits.voltage_only(model, self.u_max)
 
 
 @dataclass(frozen=True)
@@ -134,12 +145,13 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
     dt = walk.options.dt
     if abs(options.plant.dt - dt) > 1e-15:
         raise OptionError(f"the plant's dt ({options.plant.dt}) must equal the walk's sample period ({dt})")
-    plant = Plant(artifacts, options.plant, walk.options.foot)
+    plant = Plant(artifacts, options.plant, walk.options.foot, limits=options.drives)
     fsm = options.fsm or FsmOptions.from_weight(plant.kin.m_total * model.gravity)
     n = plant.n_phys
     xbuf, ubuf = np.zeros(4 * n), np.zeros(n)  # the physical state is the runtime's measurement
-    runtime = ControllerRuntime(artifacts, gains, fsm, u_max=options.u_max, initial_mode="ds", t0=float(walk.t[0]),
-                                ds_reference=options.ds_reference, state_buffer=xbuf)
+    runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(model), gc_ramp=options.gc_ramp,
+                                initial_mode="ds", t0=float(walk.t[0]), ds_reference=options.ds_reference,
+                                state_buffer=xbuf)
     x_eq = plant.equilibrium("ds", walk.q[0], gains.mode("ds").K1, options.ds_reference)
     nds = len(x_eq)
     dsbuf, zbuf, feet = np.zeros(nds), np.zeros(2), np.zeros(2)  # feet: welded ankles' x (L, R)
@@ -281,8 +293,9 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
         },
         "com_error_m": {"max": float(np.abs(result.com - com_ref).max()),
                         "rms_x": float(np.sqrt(np.mean((result.com[:, 0] - com_ref[:, 0]) ** 2)))},
-        "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": result.options.u_max,
+        "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": max(result.options.limits(model).voltage),
                     "saturated_fraction": float(np.mean(result.u != result.u_raw))},
+        "drives": drive_summary(result, model),
         "min_other_sole_height_m": float(result.sole_other[result.mode != MODE_INDEX["ds"]].min())
         if np.any(result.mode != MODE_INDEX["ds"]) else None,
         "fsm": {"F_high_N": result.fsm.F_high, "F_low_N": result.fsm.F_low, "dwell_s": result.fsm.dwell,
@@ -293,11 +306,63 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
                   "contact_stiffness_N_per_m": result.options.plant.contact_stiffness,
                   "lever_rule_in_ss": result.options.plant.lever_rule_in_ss},
         "ds_reference": result.options.ds_reference,
+        "gc_ramp_s": result.options.gc_ramp,
     }
 
 
+def motor_torque(result: SimResult, model) -> tuple[np.ndarray, np.ndarray]:
+    """(tau_m, D/V), each (K, 6), at the control samples: tau_m = V u - D theta' (N m), the torque
+    of the winding current i = tau_m / (D/V) (:mod:`hybridwalk.model.drives`), with the active
+    mode's V, D per physical drive."""
+    n = result.q_d.shape[1]
+    V, D = np.ones(result.u.shape), np.zeros(result.u.shape)
+    for i, m in enumerate(MODES):
+        V[result.mode == i], D[result.mode == i] = drive_constants(model, m)
+    return V * result.u - D * result.x[:, 3 * n:4 * n], D / V
+
+
+def drive_summary(result: SimResult, model) -> dict:
+    """Per physical drive: the time the runtime's saturation changed the command (s and % of the
+    run; split into the supply limit, |u| = u_max, and the current limit otherwise), the peak
+    |u| before and after it, the peak net motor torque |V u - D theta'| and its current
+    (tau_m V / D), all at the control samples; the voltage jumps at the FSM switches
+    (max_d |u_d(t_s) - u_d(t_s - dt)|); the limits with their provenance."""
+    limits = result.options.limits(model)
+    dt = float(result.t[1] - result.t[0])
+    changed = result.u != result.u_raw
+    at_supply = changed & (np.abs(result.u) >= np.asarray(limits.voltage))
+    tau, per_amp = motor_torque(result, model)
+    current = np.divide(tau, per_amp, out=np.full(tau.shape, np.nan), where=per_amp > 0)
+    n = result.q_d.shape[1]
+    per = {}
+    for i, name in enumerate(model.physical_joints):
+        per[name] = {"saturated_s": float(changed[:, i].sum() * dt),
+                     "saturated_percent": float(100.0 * changed[:, i].mean()),
+                     "voltage_limited_s": float(at_supply[:, i].sum() * dt),
+                     "current_limited_s": float((changed[:, i] & ~at_supply[:, i]).sum() * dt),
+                     "peak_abs_u_V": float(np.abs(result.u[:, i]).max()),
+                     "peak_abs_u_raw_V": float(np.abs(result.u_raw[:, i]).max()),
+                     "peak_abs_motor_torque_Nm": float(np.abs(tau[:, i]).max()),
+                     "peak_abs_current_A": float(np.nanmax(np.abs(current[:, i]))) if (per_amp[:, i] > 0).all()
+                     else None,
+                     "peak_abs_motor_rate_rad_s": float(np.abs(result.x[:, 3 * n + i]).max())}
+    k = [j for j in (int(np.searchsorted(result.t, s.t)) for s in result.switches) if 0 < j < len(result.t)]
+    jumps = [float(np.abs(result.u[j] - result.u[j - 1]).max()) for j in k]
+    steps = np.abs(np.diff(result.u, axis=0)).max(axis=1)
+    steps[np.asarray(k, dtype=int) - 1] = 0.0
+    return {"limits": limits.to_record(model), "per_drive": per,
+            "saturated_s_any": float(changed.any(axis=1).sum() * dt),
+            "switch_voltage_jump_V": {"max": max(jumps) if jumps else None,
+                                      "mean": float(np.mean(jumps)) if jumps else None,
+                                      "max_elsewhere": float(steps.max()) if len(steps) else None}}
+
+
+def _or_none(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
 def summary_text(summary: dict, where: str) -> str:
-    """A run's :func:`summarize` in five lines, the first naming ``where`` its files are: status,
+    """A run's :func:`summarize` in six lines, the first naming ``where`` its files are: status,
     mode sequence, mean phase durations, tracking errors and voltage, real-time factor."""
     seq = " ".join(m.upper() for m in summary["mode_sequence"])
     durations = ", ".join(f"{m.upper()} {d['count']} x {d['mean']:.3f} s"
@@ -308,6 +373,9 @@ def summary_text(summary: dict, where: str) -> str:
         f"  phases (mean): {durations}",
         f"  tracking error, active mode: max {summary['tracking_error_rad']['active_mode_max']:.4f} rad; "
         f"CoM max {summary['com_error_m']['max']:.4f} m; max |u| {summary['voltage']['max_abs_V']:.1f} V",
+        f"  drives ({summary['drives']['limits']['source']}): saturated {summary['drives']['saturated_s_any']:.3f} s; "
+        f"peak motor torque {max(d['peak_abs_motor_torque_Nm'] for d in summary['drives']['per_drive'].values()):.1f} "
+        f"N m; voltage jump at switches max {_or_none(summary['drives']['switch_voltage_jump_V']['max'])} V",
         f"  real-time factor {summary['real_time_factor']:.1f} (loop {summary['wall_seconds']:.2f} s, "
         f"setup {summary['setup_seconds']:.2f} s)",
     ])

@@ -1,4 +1,5 @@
 /* hybridwalk: one step of the switched walking controller (see hw_controller.h). */
+#include <math.h>
 #include "hw_controller.h"
 
 #ifndef HW_MODEL_HEADER
@@ -81,8 +82,13 @@ int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double 
         double r = 0.0;
         for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * q_d[j];
         if (r != 0.0) u_m[k] += c->K1[m][k] * r;
-        if (u_m[k] > c->u_max) u_m[k] = c->u_max;
-        else if (u_m[k] < -c->u_max) u_m[k] = -c->u_max;
+        if (!isinf(c->band[m][k])) {   /* the current limit: a band around the back-EMF */
+            double centre = c->band_gain[m][k] * dth_m[k];
+            if (u_m[k] < centre - c->band[m][k]) u_m[k] = centre - c->band[m][k];
+            if (u_m[k] > centre + c->band[m][k]) u_m[k] = centre + c->band[m][k];
+        }
+        if (u_m[k] > c->u_max[m][k]) u_m[k] = c->u_max[m][k];
+        else if (u_m[k] < -c->u_max[m][k]) u_m[k] = -c->u_max[m][k];
     }
     for (int i = 0; i < HW_NPHYS; ++i) {
         double acc = 0.0;

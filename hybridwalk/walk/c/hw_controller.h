@@ -7,7 +7,10 @@
  *   3. the generated <mode>_control function (PDD + desired gravity compensation, eqs. (7)/(8)
  *      in single support, (11)/(12) in double support), with that mode's gains, plus K1 (R q_d)
  *      (R = 0 except for the per-leg DS reference, see ControllerRuntime.reference_correction);
- *   4. saturation at +-u_max and u_phys = E_m u_mode (physical motor order).
+ *   4. the drive saturation of hybridwalk.walk.saturation, per drive k of the mode:
+ *      u = clip(clip(u, g theta' - b, g theta' + b), -u_max, u_max), g = D/V, b = tau_max/V
+ *      (the current limit as a band around the back-EMF, then the supply; b = inf: no current
+ *      limit), and u_phys = E_m u_mode (physical motor order).
  * Modes: HW_DS = 0, HW_LSS = 1, HW_RSS = 2 (the order of hybridwalk.hybrid.MODES).
  * No allocation, no I/O; the generated functions need no work memory.
  */
@@ -26,7 +29,10 @@ typedef struct {
     double Em[HW_NMODES][HW_NPHYS * HW_NPHYS];       /* E_m, 6 x n_m */
     double R[HW_NMODES][HW_NPHYS * HW_NPHYS];        /* n_m x 6: u += K1 (R q_d) (per-leg DS reference) */
     double K1[HW_NMODES][HW_NPHYS], K2[HW_NMODES][HW_NPHYS], K3[HW_NMODES][HW_NPHYS];
-    double F_high, F_low, dwell, filter_tau, u_max;
+    double u_max[HW_NMODES][HW_NPHYS];           /* V, supply limit of each drive of the mode */
+    double band_gain[HW_NMODES][HW_NPHYS];       /* D/V (V s/rad): the back-EMF voltage per motor rate */
+    double band[HW_NMODES][HW_NPHYS];            /* tau_max/V (V): the current limit's half width; inf: none */
+    double F_high, F_low, dwell, filter_tau;
 } hw_config;
 
 typedef struct {
