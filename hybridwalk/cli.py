@@ -251,11 +251,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from hybridwalk.pipeline import simulate_walk
     from hybridwalk.walk.sim import summary_text
 
+    from hybridwalk.model.drives import load_drive_limits, shipped_drive_limits
+
     check_folder_option(args.out, "--out")
     model = _load(args)
+    drives = None if args.drive_limits is None else (
+        shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
     run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
                         derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
-                        timeseries=not args.no_timeseries)
+                        timeseries=not args.no_timeseries, drives=drives, gc_ramp=args.gc_ramp)
     print(summary_text(run.summary, str(run.directory)))
     return 0 if run.completed else 1
 
@@ -358,6 +362,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")
     p.add_argument("--ds-reference", choices=("average", "per_leg"), default="average",
                    help="DS reference of the drives: the legs' average (paper eq. (11), default) or each leg's own")
+    p.add_argument("--drive-limits", default=None, metavar="FILE",
+                   help="the drives' voltage and current limits (a hybridwalk-drive-limits file, or 'shipped' for "
+                        "the model's own, hybridwalk/data/drives/<model>.toml), applied by the controller and the "
+                        "plant (default: the simulator's 100 V clamp alone, as the certificates' walk)")
+    p.add_argument("--gc-ramp", type=_number(0, 1, "s"), default=0.0, metavar="S",
+                   help="bumpless transfer: fade the gravity-compensation step at each switch out over S seconds, "
+                        "in (0, 1] (default: off, the paper's law)")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")

@@ -349,12 +349,13 @@ class WalkRun:
 
 def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
                   derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
-                  timeseries: bool = True) -> WalkRun:
+                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0) -> WalkRun:
     """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
     simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
     (:func:`walk_directory`, where :func:`write_report` finds them), all at once. ``duration`` is
     at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
-    output folder is checked before the walk is planned."""
+    output folder is checked before the walk is planned. ``drives`` (a
+    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
     from hybridwalk.walk.artifacts import open_artifacts
@@ -371,7 +372,8 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     check_replaceable(directory, WALK_FILES)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
     walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
-    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference))
+    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference,
+                                                         drives=drives, gc_ramp=gc_ramp))
     summary = summarize(result, walk, model)
     write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
                     WALK_FILES)

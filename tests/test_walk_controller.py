@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from hybridwalk.model.drives import shipped_drive_limits
 from hybridwalk.walk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text
 from hybridwalk.errors import OptionError
 from hybridwalk.walk.fsm import FsmOptions, FsmState
@@ -77,6 +78,70 @@ def test_saturation(coman_artifacts, walk_gains, rng):
     assert np.abs(cmd.u).max() == 5.0 and cmd.saturated > 0
 
 
+def gc_voltage(d, gains, q_d):
+    """u_gc = -V^-1 (V K1 P^-1 + I) (S^T)^+ tau_g(q_d) in the mode's coordinates (sympy tau_g)."""
+    mode = d.mode
+    tau = np.asarray(sp.lambdify([d.q], d.tau_g, "numpy")(q_d), dtype=float).ravel()
+    return -(1.0 / mode.V) * (mode.V * gains.K1 / mode.P + 1.0) * (np.linalg.pinv(mode.S.T) @ tau)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["rss", "ds"])
+def test_current_limit_is_a_band_around_the_back_emf(coman, coman_derivations, coman_artifacts, walk_gains, rng, mode):
+    """With COMAN's limits (12 A, 24 V): the paper's law, then per drive the band
+    |u - (D/V) theta'| <= 12 D / V^2 = 8.03 V and the supply |u| <= 24 V, written out here."""
+    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, limits=shipped_drive_limits(coman))
+    E, Em = coman.embedding(mode), coman.motor_embedding(mode)
+    g, b = 25.52 / 6.175, 12 * 25.52 / 6.175 ** 2
+    band_only = 0
+    for _ in range(20):
+        rt.state = FsmState(mode, -1e9)
+        m = random_measurement(rng, F=(120.0, 120.0))
+        q_d = m.q + rng.uniform(-0.15, 0.15, 6)
+        cmd = rt.step(m, q_d)
+        Ep = np.linalg.pinv(E)
+        u = paper_law(coman_derivations[mode], walk_gains.mode(mode), Ep @ q_d, Ep @ m.q, Em.T @ m.theta,
+                      Ep @ m.dq, Em.T @ m.dtheta)
+        emf = g * (Em.T @ m.dtheta)
+        expected = Em @ np.clip(np.clip(u, emf - b, emf + b), -24.0, 24.0)
+        np.testing.assert_allclose(cmd.u, expected, rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(rt.u_raw, Em @ u, rtol=1e-12, atol=1e-10)
+        band_only += int(np.sum((cmd.u != rt.u_raw) & (np.abs(cmd.u) < 24.0)))
+        tau = 6.175 * cmd.u - 25.52 * m.dtheta   # the motor torque of the winding current
+        assert np.all(np.abs(tau) <= 12 * 25.52 / 6.175 * (1 + 1e-12))
+    assert band_only > 10   # the current limit, not the supply, is what binds here
+
+
+@pytest.mark.slow
+def test_gravity_compensation_ramp_carries_the_old_modes_term_and_fades(coman, coman_derivations, coman_artifacts,
+                                                                       walk_gains, rng):
+    """Bumpless transfer: at a DS -> LSS switch the ramped runtime adds E_m,ds u_gc,ds(q_d) -
+    E_m,lss u_gc,lss(q_d) (sympy tau_g) to the plain one, w(t) = 1 - (t - t_s)/T of it later, none after T."""
+    T, fsm = 0.02, FsmOptions(150.0, 100.0, dwell=0.0, filter_tau=0.0)
+    plain = ControllerRuntime(coman_artifacts, walk_gains, fsm, u_max=1e6, t0=-1.0)
+    ramped = ControllerRuntime(coman_artifacts, walk_gains, fsm, u_max=1e6, gc_ramp=T, t0=-1.0)
+    m, q_d = random_measurement(rng, t=-0.5, F=(120.0, 120.0)), rng.uniform(-0.4, 0.4, 6)
+    for rt in (plain, ramped):
+        rt.step(m, q_d)
+    np.testing.assert_array_equal(ramped.u, plain.u)     # no switch yet: the paper's law
+    delta = None
+    for t, w in ((0.0, 1.0), (0.005, 0.75), (0.015, 0.25), (0.03, 0.0)):
+        sample = Measurement(t, m.q, m.theta, m.dq, m.dtheta, 300.0, 0.0)   # the left foot loaded: LSS
+        a, c = plain.step(sample, q_d), ramped.step(sample, q_d)
+        assert a.mode == c.mode == "lss"
+        if delta is None:
+            dec = coman_derivations
+            Ep = {k: np.linalg.pinv(coman.embedding(k)) for k in ("ds", "lss")}
+            delta = (coman.motor_embedding("ds") @ gc_voltage(dec["ds"], walk_gains.mode("ds"), Ep["ds"] @ q_d)
+                     - coman.motor_embedding("lss") @ gc_voltage(dec["lss"], walk_gains.mode("lss"), Ep["lss"] @ q_d))
+            assert np.abs(delta).max() > 0.5
+        np.testing.assert_allclose(c.u - a.u, w * delta, atol=1e-9)
+    with pytest.raises(OptionError, match="gc_ramp must be a finite number >= 0"):
+        ControllerRuntime(coman_artifacts, walk_gains, FSM, gc_ramp=-1.0)
+    with pytest.raises(OptionError, match="no gravity-compensation ramp"):
+        c_config_text(ramped)
+
+
 def test_runtime_follows_the_foot_forces(coman_artifacts, walk_gains, rng):
     rt = ControllerRuntime(coman_artifacts, walk_gains, FsmOptions(150.0, 100.0, dwell=0.0, filter_tau=0.0))
     q_d = np.zeros(6)
@@ -95,6 +160,8 @@ def test_inputs_are_validated(coman_artifacts, walk_gains, runtime, rng):
         ControllerRuntime(coman_artifacts, walk_gains, FSM, ds_reference="both")
     with pytest.raises(OptionError, match="u_max must be a finite number > 0"):
         ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=0.0)
+    with pytest.raises(OptionError, match="either as u_max or in limits"):
+        ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=8.0, limits=shipped_drive_limits(coman_artifacts.model))
 
 
 # ------------------------------------------------------------------------------ the C step
@@ -117,9 +184,13 @@ def force_sequence(n, rng):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("ds_reference", ["average", "per_leg"])
-def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference):
-    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=8.0, t0=0.0, ds_reference=ds_reference)
+@pytest.mark.parametrize("ds_reference,limits", [("average", "8V"), ("per_leg", "8V"), ("average", "coman")])
+def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference, limits):
+    """The C step equals the runtime, with a plain 8 V clamp and with COMAN's current limit (the
+    band around the back-EMF binding without the 24 V supply)."""
+    kw = {"u_max": 8.0} if limits == "8V" else {"limits": shipped_drive_limits(coman_artifacts.model)}
+    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, **kw)
+    band_only = 0
     n = 600
     forces = force_sequence(n, rng)
     lines, expected = [], []
@@ -127,6 +198,7 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
         m = random_measurement(rng, t=k * 1e-3, F=tuple(forces[k]))
         q_d = m.q + rng.uniform(-0.3, 0.3, 6)
         cmd = rt.step(m, q_d)
+        band_only += int(np.sum((cmd.u != rt.u_raw) & (np.abs(cmd.u) < 8.0)))
         expected.append((cmd.mode, cmd.u))
         lines.append(" ".join(repr(float(v)) for v in (m.t, m.F_L, m.F_R, *q_d, *m.q, *m.theta, *m.dq, *m.dtheta)))
     done = subprocess.run([str(c_check)], input=c_config_text(rt) + "\n".join(lines) + "\n",
@@ -139,5 +211,8 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
     assert set(modes) == set(names) and sum(a != b for a, b in zip(modes, modes[1:])) >= 6
     u_c = np.array([[float(v) for v in r[1:]] for r in rows])
     u_py = np.array([u for _, u in expected])
-    assert np.abs(u_py).max() == 8.0  # saturation is exercised
+    if limits == "8V":
+        assert np.abs(u_py).max() == 8.0  # saturation is exercised
+    else:
+        assert band_only > 100            # the current limit is exercised
     np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-12)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import box_sample
+from hybridwalk.model.drives import shipped_drive_limits
 from hybridwalk.model.modes import MODES
 from hybridwalk.walk.plant import SUPPORT_SIDE, Plant, PlantOptions, foot_forces
 
@@ -115,3 +116,40 @@ def test_compiled_step_equals_casadis_vm(coman, coman_artifacts, plant, rng, tmp
         for c, vm in zip(compiled.step[mode](*args), plant.step[mode](*args)):
             c, vm = np.asarray(c).ravel(), np.asarray(vm).ravel()
             np.testing.assert_allclose(c, vm, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(vm).max()), err_msg=mode)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["rss", "ds"])
+def test_the_drives_current_limit_acts_inside_the_plant(coman, coman_artifacts, plant, rng, mode):
+    """With COMAN's limits a 1000 V command drives each motor with its current-limited torque:
+    over a 1 us step the motor rates change as with the unlimited plant given the band's edge
+    u = (D theta' + tau_max) / V (tau_max = 12 A x D/V, written out here); commands inside the
+    band act as given; 1000 V and 500 V give the same step."""
+    fine = PlantOptions(dt=1e-6)
+    limited = Plant(coman_artifacts, fine, limits=shipped_drive_limits(coman))
+    free = Plant(coman_artifacts, fine)
+    Em = coman.motor_embedding(mode)
+    if mode == "ds":
+        xb = _ds_state(coman, coman_artifacts, rng)
+        x, extra = xb, (np.zeros(2), np.zeros(2))
+        dtheta = Em @ xb[12:]
+        rates = slice(12, 18)
+    else:
+        x = _ss_state(coman, coman_artifacts, plant, mode, rng)
+        extra = (np.array([0.02, -0.05]),)
+        dtheta = x[18:]
+        rates = slice(18, 24)
+    tau_max = 12 * 25.52 / 6.175
+    edge = (25.52 * dtheta + tau_max) / 6.175            # physical: the upper edge of the band
+    big = np.full(6, 1000.0)
+    a = np.asarray(limited.step[mode](x, big, *extra)[0]).ravel()
+    b = np.asarray(free.step[mode](x, edge, *extra)[0]).ravel()
+    dt = fine.dt
+    # to O(dt): the limited plant holds V u - D theta' at tau_max as theta' moves, the fixed edge does not
+    np.testing.assert_allclose((a[rates] - x[rates]) / dt, (b[rates] - x[rates]) / dt, rtol=1e-3)
+    np.testing.assert_array_equal(a, np.asarray(limited.step[mode](x, big / 2, *extra)[0]).ravel())
+    unlimited = np.asarray(free.step[mode](x, big, *extra)[0]).ravel()
+    assert np.abs((unlimited[rates] - x[rates]) / dt).max() > 1e4      # 1000 V would accelerate far more
+    small = edge - 1.0                                                    # inside the band and the supply
+    np.testing.assert_array_equal(np.asarray(limited.step[mode](x, small, *extra)[0]).ravel(),
+                                  np.asarray(free.step[mode](x, small, *extra)[0]).ravel())

@@ -221,10 +221,15 @@ def test_cli_simulate(tmp_path, walk_gains, capsys):
     assert main(args) == 0
     assert (out / "walk" / "coman" / "fig7_foot_forces.png").is_file() and (out / "walk" / "coman" / "summary.json").is_file()
     assert "modes: DS" in capsys.readouterr().out
+    assert main(args + ["--drive-limits", "shipped", "--gc-ramp", "0.02"]) == 0
+    summary = json.loads((out / "walk" / "coman" / "summary.json").read_text())
+    assert summary["drives"]["limits"]["drives"]["l_knee"]["current_limit_A"] == 12.0 and summary["gc_ramp_s"] == 0.02
+    assert "drives (shipped: hybridwalk/data/drives/coman.toml)" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("extra,message", [  # --duration: tests/test_cli.py (NUMBER_ERRORS)
     (["--gains", "missing.toml"], "missing.toml: no such gain file"),
+    (["--drive-limits", "missing.toml"], "missing.toml: no such drive limits file"),
 ])
 def test_cli_simulate_errors(tmp_path, capsys, extra, message):
     out = tmp_path / "sim"
@@ -250,3 +255,37 @@ def test_walk_with_the_shipped_gains(coman, coman_artifacts):
         err[sel] = np.abs((r.x[sel, :6] - r.q_d[sel]) @ np.linalg.pinv(walk.embeddings[m]).T).max(axis=1)
     assert err.max() < 0.4
     assert np.abs(r.com - walk.com).max() < 0.06
+
+
+@pytest.mark.slow
+def test_walk_with_comans_drive_limits(coman, coman_artifacts):
+    """The shipped gains with COMAN's drive limits (12 A, 24 V; hybridwalk/data/drives/coman.toml):
+    the walk keeps its phases and tracking; the knees' current limit binds after the lift-offs and
+    no sampled motor torque exceeds 12 A x D/V = 49.6 N m; the summary counts what the run logged."""
+    from hybridwalk.model.drives import shipped_drive_limits
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.walk.sim import summarize
+
+    walk = plan_walk(coman_artifacts, WalkOptions(n_steps=6))
+    gains = load_gains(None, coman)
+    r = simulate(coman_artifacts, gains, walk, SimOptions(drives=shipped_drive_limits(coman)))
+    free = simulate(coman_artifacts, gains, walk)
+    assert r.status == "completed"
+    assert [m for m, _, _ in r.segments()] == [m for m, _, _ in free.segments()]
+    s, s_free = summarize(r, walk, coman), summarize(free, walk, coman)
+    assert s["tracking_error_rad"]["active_mode_max"] < 0.4
+    tau = 6.175 * r.u - 25.52 * r.x[:, 18:24]
+    assert np.abs(tau).max() <= 12 * 25.52 / 6.175 * (1 + 1e-12)
+    assert np.abs(6.175 * free.u - 25.52 * free.x[:, 18:24]).max() > 70    # unlimited: about 80 N m
+    d = s["drives"]
+    changed = r.u != r.u_raw
+    dt = r.t[1] - r.t[0]
+    for i, name in enumerate(coman.physical_joints):
+        assert d["per_drive"][name]["saturated_s"] == pytest.approx(changed[:, i].sum() * dt)
+        assert d["per_drive"][name]["peak_abs_motor_torque_Nm"] == pytest.approx(np.abs(tau[:, i]).max())
+    for knee in ("l_knee", "r_knee"):
+        assert d["per_drive"][knee]["current_limited_s"] > 0 and d["per_drive"][knee]["peak_abs_current_A"] == \
+            pytest.approx(12.0)
+    assert d["limits"]["source"] == "shipped: hybridwalk/data/drives/coman.toml"
+    assert s_free["drives"]["saturated_s_any"] == 0.0 and s_free["drives"]["limits"]["source"] == "voltage only, 100 V"
+    assert d["switch_voltage_jump_V"]["max"] < s_free["drives"]["switch_voltage_jump_V"]["max"]

@@ -42,7 +42,7 @@ the field (:class:`~hybridwalk.errors.ModelError`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -160,11 +160,12 @@ def drive_limits_path(model: Model) -> Path | None:
 
 
 def shipped_drive_limits(model: Model) -> DriveLimits:
-    """The shipped limits of ``model`` (:func:`drive_limits_path`)."""
+    """The shipped limits of ``model`` (:func:`drive_limits_path`); ``source`` names the file
+    inside the package (no machine path)."""
     path = drive_limits_path(model)
     if path is None:
         raise ModelError(f"model {model.name!r} ships no drive limits; pass a limits file")
-    return load_drive_limits(path, model)
+    return replace(load_drive_limits(path, model), source=f"shipped: hybridwalk/data/drives/{model.name}.toml")
 
 
 def load_drive_limits(path: str | Path, model: Model) -> DriveLimits:

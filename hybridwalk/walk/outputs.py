@@ -143,18 +143,32 @@ def fig_foot_forces(result: SimResult):
 
 
 def fig_voltages(result: SimResult, model):
+    """The voltages per joint (both legs); where the saturation changed a command, a dark tick
+    below the axis; the supply limit as dotted lines when it is within 1.5 times the peak."""
     legs = _legs(model)
+    limits = result.options.limits(model)
     fig, axes = plt.subplots(3, 1, figsize=(11, 7), sharex=True)
+    changed = result.u != result.u_raw
     for r, joint in enumerate(JOINTS):
         ax = axes[r]
         _shade(ax, result)
+        peak = 0.0
         for side, color in (("left", "C2"), ("right", "C3")):
-            ax.plot(result.t, result.u[:, legs[side][r]], color, lw=0.9, label=f"{side}")
+            i = legs[side][r]
+            ax.plot(result.t, result.u[:, i], color, lw=0.9, label=f"{side}")
+            peak = max(peak, float(np.abs(result.u[:, i]).max()))
+            if changed[:, i].any():
+                ax.plot(result.t[changed[:, i]], np.full(int(changed[:, i].sum()), -1.1 * peak), "|", color=color,
+                        ms=6, label=f"{side} saturated")
+            if limits.voltage[i] < 1.5 * max(peak, 1e-9):
+                ax.axhline(limits.voltage[i], color="0.3", ls=":", lw=0.8)
+                ax.axhline(-limits.voltage[i], color="0.3", ls=":", lw=0.8)
         ax.set_ylabel(f"{joint} voltage (V)")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    fig.suptitle(f"Control voltages, saturated at ±{result.options.u_max:g} V (cf. paper Fig. 8)")
+    where = "current and supply limits" if limits.has_current_limit else f"±{max(limits.voltage):g} V"
+    fig.suptitle(f"Control voltages, saturated at {where} (ticks: saturated samples; cf. paper Fig. 8)")
     return fig
 
 
