@@ -138,8 +138,6 @@ def test_gravity_compensation_ramp_carries_the_old_modes_term_and_fades(coman, c
         np.testing.assert_allclose(c.u - a.u, w * delta, atol=1e-9)
     with pytest.raises(OptionError, match="gc_ramp must be a finite number >= 0"):
         ControllerRuntime(coman_artifacts, walk_gains, FSM, gc_ramp=-1.0)
-    with pytest.raises(OptionError, match="no gravity-compensation ramp"):
-        c_config_text(ramped)
 
 
 def test_runtime_follows_the_foot_forces(coman_artifacts, walk_gains, rng):
@@ -184,13 +182,16 @@ def force_sequence(n, rng):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("ds_reference,limits", [("average", "8V"), ("per_leg", "8V"), ("average", "coman")])
+@pytest.mark.parametrize("ds_reference,limits", [("average", "8V"), ("per_leg", "8V"), ("average", "coman"),
+                                                 ("per_leg", "8V+ramp")])
 def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference, limits):
-    """The C step equals the runtime, with a plain 8 V clamp and with COMAN's current limit (the
-    band around the back-EMF binding without the 24 V supply)."""
-    kw = {"u_max": 8.0} if limits == "8V" else {"limits": shipped_drive_limits(coman_artifacts.model)}
+    """The C step equals the runtime, with a plain 8 V clamp, with COMAN's current limit (the
+    band around the back-EMF binding without the 24 V supply) and with the gravity ramp."""
+    kw = ({"u_max": 8.0} if limits == "8V" else {"u_max": 8.0, "gc_ramp": 0.05} if limits == "8V+ramp"
+          else {"limits": shipped_drive_limits(coman_artifacts.model)})
     rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, **kw)
-    band_only = 0
+    plain = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, u_max=8.0)
+    band_only, ramp_effect = 0, 0.0
     n = 600
     forces = force_sequence(n, rng)
     lines, expected = [], []
@@ -199,6 +200,8 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
         q_d = m.q + rng.uniform(-0.3, 0.3, 6)
         cmd = rt.step(m, q_d)
         band_only += int(np.sum((cmd.u != rt.u_raw) & (np.abs(cmd.u) < 8.0)))
+        plain.step(m, q_d)
+        ramp_effect = max(ramp_effect, float(np.abs(rt.u_raw - plain.u_raw).max()))
         expected.append((cmd.mode, cmd.u))
         lines.append(" ".join(repr(float(v)) for v in (m.t, m.F_L, m.F_R, *q_d, *m.q, *m.theta, *m.dq, *m.dtheta)))
     done = subprocess.run([str(c_check)], input=c_config_text(rt) + "\n".join(lines) + "\n",
@@ -211,8 +214,9 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
     assert set(modes) == set(names) and sum(a != b for a, b in zip(modes, modes[1:])) >= 6
     u_c = np.array([[float(v) for v in r[1:]] for r in rows])
     u_py = np.array([u for _, u in expected])
-    if limits == "8V":
+    if limits.startswith("8V"):
         assert np.abs(u_py).max() == 8.0  # saturation is exercised
     else:
         assert band_only > 100            # the current limit is exercised
+    assert (ramp_effect > 0.1) == limits.endswith("ramp")
     np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-12)

@@ -233,21 +233,19 @@ def c_sources() -> Path:
 
 def c_config_text(runtime: ControllerRuntime) -> str:
     """The runtime's configuration in the order ``hw_check`` reads it (see ``hw_controller.h``):
-    F_high F_low dwell filter_tau, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6), E_m^+ (n_m x 6),
-    E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`), K1, K2, K3, and the
-    saturation u_max, D/V, tau_max/V (:meth:`DriveLimits.mode_bounds`; ``inf``: no current limit),
-    n_m each; all row-major, ``repr`` floats (exact round trip). The C step has no ramp
-    (``gc_ramp`` > 0 is refused)."""
-    if runtime.gc_ramp > 0:
-        raise OptionError("the C controller step has no gravity-compensation ramp (gc_ramp must be 0)")
+    F_high F_low dwell filter_tau gc_ramp, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6),
+    E_m^+ (n_m x 6), E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`),
+    S (n_m x n_q), K1, K2, K3, and the saturation u_max, D/V, tau_max/V
+    (:meth:`DriveLimits.mode_bounds`; ``inf``: no current limit), n_m each; all row-major,
+    ``repr`` floats (exact round trip)."""
     f = runtime.fsm
-    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau))]
+    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau, runtime.gc_ramp))]
     for mode in MODES:
         E, Em = runtime.model.embedding(mode), runtime.model.motor_embedding(mode)
         g = runtime.gains.mode(mode)
         rows.append(f"{E.shape[1]} {Em.shape[1]}")
-        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode), g.K1, g.K2, g.K3,
-                    *runtime.limits.mode_bounds(runtime.model, mode)):
+        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode),
+                    runtime.model.mode(mode).S, g.K1, g.K2, g.K3, *runtime.limits.mode_bounds(runtime.model, mode)):
             rows.append(" ".join(repr(float(v)) for v in np.ravel(mat)))
     return "\n".join(rows) + "\n"
 

@@ -16,7 +16,7 @@
 static int read_config(hw_config* c)
 {
     memset(c, 0, sizeof *c);
-    if (scanf("%lf %lf %lf %lf", &c->F_high, &c->F_low, &c->dwell, &c->filter_tau) != 4) return 0;
+    if (scanf("%lf %lf %lf %lf %lf", &c->F_high, &c->F_low, &c->dwell, &c->filter_tau, &c->gc_ramp) != 5) return 0;
     for (int m = 0; m < HW_NMODES; ++m) {
         int nq, nm;
         if (scanf("%d %d", &nq, &nm) != 2 || nq < 1 || nq > HW_NPHYS || nm < 1 || nm > HW_NPHYS) return 0;
@@ -25,6 +25,7 @@ static int read_config(hw_config* c)
         for (int i = 0; i < nm * HW_NPHYS; ++i) if (scanf("%lf", &c->Em_pinv[m][i]) != 1) return 0;
         for (int i = 0; i < HW_NPHYS * nm; ++i) if (scanf("%lf", &c->Em[m][i]) != 1) return 0;
         for (int i = 0; i < nm * HW_NPHYS; ++i) if (scanf("%lf", &c->R[m][i]) != 1) return 0;
+        for (int i = 0; i < nm * nq; ++i) if (scanf("%lf", &c->S[m][i]) != 1) return 0;
         for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K1[m][k]) != 1) return 0;
         for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K2[m][k]) != 1) return 0;
         for (int k = 0; k < nm; ++k) if (scanf("%lf", &c->K3[m][k]) != 1) return 0;

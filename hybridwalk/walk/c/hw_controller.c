@@ -16,6 +16,8 @@ void hw_fsm_init(hw_fsm* s, int mode, double t0)
     s->since = t0;
     s->started = 0;
     s->F_L = s->F_R = s->t = 0.0;
+    for (int i = 0; i < HW_NPHYS; ++i) s->ramp_delta[i] = 0.0;
+    s->ramp_start = -INFINITY;
 }
 
 int hw_fsm_step(hw_fsm* s, const hw_config* c, double t, double F_L, double F_R)
@@ -60,10 +62,44 @@ static void hw_map(const double* A, int rows, const double* x, double* y)
     }
 }
 
+/* The gravity compensation of mode m in physical motor order: E_m control(q_d, q, S q_d, 0, 0). */
+static int hw_gravity(const hw_config* c, int m, const double* q_d, const double* q, double* out)
+{
+    double qd_m[HW_NPHYS], q_m[HW_NPHYS], th_m[HW_NPHYS], zero[HW_NPHYS] = {0}, g_m[HW_NPHYS];
+    const casadi_real* arg[8];
+    casadi_real* res[1];
+    int nq = c->n_q[m], nm = c->n_m[m];
+    hw_map(c->Eq_pinv[m], nq, q_d, qd_m);
+    hw_map(c->Eq_pinv[m], nq, q, q_m);
+    for (int k = 0; k < nm; ++k) {
+        double acc = 0.0;
+        for (int j = 0; j < nq; ++j) acc += c->S[m][k * nq + j] * qd_m[j];
+        th_m[k] = acc;
+    }
+    arg[0] = qd_m; arg[1] = q_m; arg[2] = th_m; arg[3] = zero; arg[4] = zero;
+    arg[5] = c->K1[m]; arg[6] = c->K2[m]; arg[7] = c->K3[m];
+    res[0] = g_m;
+    if (LAWS[m](arg, res, 0, 0, 0)) return -1;
+    for (int i = 0; i < HW_NPHYS; ++i) {
+        double acc = 0.0;
+        for (int k = 0; k < nm; ++k) acc += c->Em[m][i * nm + k] * g_m[k];
+        out[i] = acc;
+    }
+    return 0;
+}
+
+static double hw_ramp_weight(const hw_config* c, const hw_fsm* s, double t)
+{
+    double w = 1.0 - (t - s->ramp_start) / c->gc_ramp;
+    return w > 0.0 ? w : 0.0;
+}
+
 int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double F_R,
                     const double* q_d, const double* q, const double* theta,
                     const double* dq, const double* dtheta, double* u)
 {
+    int before = s->mode;
+    double offset[HW_NPHYS] = {0};
     double qd_m[HW_NPHYS], q_m[HW_NPHYS], th_m[HW_NPHYS], dq_m[HW_NPHYS], dth_m[HW_NPHYS], u_m[HW_NPHYS];
     const casadi_real* arg[8];
     casadi_real* res[1];
@@ -78,10 +114,25 @@ int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double 
     arg[5] = c->K1[m]; arg[6] = c->K2[m]; arg[7] = c->K3[m];
     res[0] = u_m;
     if (LAWS[m](arg, res, 0, 0, 0)) return -1;
+    if (c->gc_ramp > 0) {
+        if (switched) {
+            double g_old[HW_NPHYS], g_new[HW_NPHYS], w = hw_ramp_weight(c, s, t);
+            if (hw_gravity(c, before, q_d, q, g_old) || hw_gravity(c, m, q_d, q, g_new)) return -1;
+            for (int i = 0; i < HW_NPHYS; ++i) s->ramp_delta[i] = g_old[i] + w * s->ramp_delta[i] - g_new[i];
+            s->ramp_start = t;
+        }
+        double w = hw_ramp_weight(c, s, t);
+        for (int i = 0; i < HW_NPHYS; ++i) offset[i] = w * s->ramp_delta[i];
+    }
     for (int k = 0; k < nm; ++k) {
         double r = 0.0;
         for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * q_d[j];
         if (r != 0.0) u_m[k] += c->K1[m][k] * r;
+        if (c->gc_ramp > 0) {
+            double o = 0.0;
+            for (int j = 0; j < HW_NPHYS; ++j) o += c->Em_pinv[m][k * HW_NPHYS + j] * offset[j];
+            u_m[k] += o;
+        }
         if (!isinf(c->band[m][k])) {   /* the current limit: a band around the back-EMF */
             double centre = c->band_gain[m][k] * dth_m[k];
             if (u_m[k] < centre - c->band[m][k]) u_m[k] = centre - c->band[m][k];

@@ -11,6 +11,10 @@
  *      u = clip(clip(u, g theta' - b, g theta' + b), -u_max, u_max), g = D/V, b = tau_max/V
  *      (the current limit as a band around the back-EMF, then the supply; b = inf: no current
  *      limit), and u_phys = E_m u_mode (physical motor order).
+ *   Optional bumpless transfer (gc_ramp = T > 0, ControllerRuntime.update): at a switch at t_s
+ *   Delta = (old mode's E_m u_gc + what is left of an earlier ramp) - new mode's E_m u_gc, with
+ *   u_gc = <mode>_control(q_d, q, S q_d, 0, 0) (mode coordinates), is added before the
+ *   saturation as E_m^+ (w Delta), w = max(0, 1 - (t - t_s) / T).
  * Modes: HW_DS = 0, HW_LSS = 1, HW_RSS = 2 (the order of hybridwalk.hybrid.MODES).
  * No allocation, no I/O; the generated functions need no work memory.
  */
@@ -28,11 +32,13 @@ typedef struct {
     double Em_pinv[HW_NMODES][HW_NPHYS * HW_NPHYS];  /* E_m^+, n_m x 6 */
     double Em[HW_NMODES][HW_NPHYS * HW_NPHYS];       /* E_m, 6 x n_m */
     double R[HW_NMODES][HW_NPHYS * HW_NPHYS];        /* n_m x 6: u += K1 (R q_d) (per-leg DS reference) */
+    double S[HW_NMODES][HW_NPHYS * HW_NPHYS];        /* n_m x n_q: drives per joint (eq. (5); I in SS) */
     double K1[HW_NMODES][HW_NPHYS], K2[HW_NMODES][HW_NPHYS], K3[HW_NMODES][HW_NPHYS];
     double u_max[HW_NMODES][HW_NPHYS];           /* V, supply limit of each drive of the mode */
     double band_gain[HW_NMODES][HW_NPHYS];       /* D/V (V s/rad): the back-EMF voltage per motor rate */
     double band[HW_NMODES][HW_NPHYS];            /* tau_max/V (V): the current limit's half width; inf: none */
     double F_high, F_low, dwell, filter_tau;
+    double gc_ramp;                              /* s, bumpless transfer; 0: off */
 } hw_config;
 
 typedef struct {
@@ -40,6 +46,8 @@ typedef struct {
     double since;        /* time it was entered (s) */
     int started;         /* 0 until the first sample (filter state unset) */
     double F_L, F_R, t;  /* filtered forces at the last sample t */
+    double ramp_delta[HW_NPHYS];  /* the gravity-compensation step carried over (physical, V) */
+    double ramp_start;            /* time of the last switch (s; -inf: none) */
 } hw_fsm;
 
 /* The FSM entering `mode` at time t0, no sample seen yet. */
