@@ -5,6 +5,7 @@
   reference gait (ZMP preview, inverse kinematics);
 * :mod:`hybridwalk.walk.fsm`: the foot-force finite state machine;
 * :mod:`hybridwalk.walk.controller`: the controller runtime (Python and C);
+  :mod:`hybridwalk.walk.saturation`: the drives' voltage and current limits as one saturation;
 * :mod:`hybridwalk.walk.plant`, :mod:`hybridwalk.walk.sim`: the simulated robot and the switched
   closed loop; :mod:`hybridwalk.walk.gait`: the walk's phase timing, what the switched
   certificates are read against; :mod:`hybridwalk.walk.outputs`: files and figures of a walk.

@@ -175,6 +175,11 @@ class ControllerRuntime:
     def mode(self) -> str:
         return self.state.mode
 
+    @property
+    def u_max(self) -> float:
+        """The largest supply limit over the drives (V); per drive: ``limits.voltage``."""
+        return max(self.limits.voltage)
+
     def reset(self, mode: str = "ds", t0: float = 0.0) -> None:
         self.state = FsmState(mode, t0)
         self._ramp_delta[:], self._ramp_start = 0.0, -math.inf
