@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from conftest import ROOT
 from hybridwalk.cli import main
+from hybridwalk.errors import OptionError
 from hybridwalk.model.gains import gains_to_toml
 from hybridwalk.model.modes import MODES, TRANSITIONS
 from hybridwalk.walk.fsm import FsmOptions
@@ -289,3 +290,5 @@ def test_walk_with_comans_drive_limits(coman, coman_artifacts):
     assert d["limits"]["source"] == "shipped: hybridwalk/data/drives/coman.toml"
     assert s_free["drives"]["saturated_s_any"] == 0.0 and s_free["drives"]["limits"]["source"] == "voltage only, 100 V"
     assert d["switch_voltage_jump_V"]["max"] < s_free["drives"]["switch_voltage_jump_V"]["max"]
+    with pytest.raises(OptionError, match="either as u_max or in drives"):
+        SimOptions(u_max=24.0, drives=shipped_drive_limits(coman))

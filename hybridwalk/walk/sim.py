@@ -66,6 +66,10 @@ class SimOptions:
     drives: DriveLimits | None = None
     gc_ramp: float = 0.0
 
+    def __post_init__(self):
+        if self.drives is not None and self.u_max != SIMULATOR_CLAMP_V:
+            raise OptionError("SimOptions: give the voltage limit either as u_max or in drives, not both")
+
     def limits(self, model) -> DriveLimits:
         """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
         return self.drives if self.drives is not None else DriveLimits.voltage_only(model, self.u_max)
