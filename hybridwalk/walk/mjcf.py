@@ -1,0 +1,160 @@
+"""The physical biped as a MuJoCo model (MJCF), for an independent simulation of the walk.
+
+:func:`biped_mjcf` writes the :class:`~hybridwalk.model.biped.PlanarBiped` of a walking model as
+an MJCF document (built with :mod:`xml.etree.ElementTree`). The construction, body by body:
+
+* **planar root**: the body ``trunk`` carries three joints, ``x`` (slide along world x), ``z``
+  (slide along world z) and ``pitch`` (hinge about +y), so MuJoCo's qpos of the root is exactly the
+  biped's (x, z, pitch): the body frame sits at the hip axis, world-aligned at q = 0;
+* **links**: every other body is placed at its ``origin`` in the parent frame with a hinge about
+  (0, 1, 0) named after its physical joint. MuJoCo turns a child about +y by R_y(phi), whose (x, z)
+  block [[cos, sin], [-sin, cos]] is the rotation of :func:`hybridwalk.model.biped.frames`, so the
+  hinge angles are the physical joint angles in their own sign; the link damper N is the hinge's
+  ``damping``. The inertial is the body's mass at its COM (com_x, 0, com_z) with I_yy its inertia;
+  I_xx = I_zz = I_yy (a physical tensor, the triangle inequality holds; these never act in the
+  plane);
+* **drives** (eq. (2), J theta'' + D theta' + P (theta - q) = V u): each drive is a body
+  ``<joint>_rotor`` at the joint's axis in the link's parent, with a hinge ``<joint>_rotor`` about
+  +y, *no mass* (a token :data:`ROTOR_BODY_MASS`, MuJoCo needs one) and the motor inertia as the hinge's ``armature`` J (armature adds J to the rotor
+  degree of freedom's diagonal of the mass matrix only, so the rotor's inertia does not leak into
+  the link dynamics: the paper's decoupled rotor), the motor damping D as its ``damping``, and a
+  ``motor`` actuator of gear V on that hinge (ctrl = the voltage u, unlimited: the runtime clamps);
+  the spring is a fixed tendon ``<joint>_spring`` of length theta - q_joint with stiffness P and
+  rest length 0, so it applies P (theta - q) to the link joint and -P (theta - q) to the rotor;
+* **feet**: two spheres per foot (``<foot>_heel``, ``<foot>_toe``) of radius r whose lowest points
+  are the sole points of :class:`~hybridwalk.model.biped.FootGeometry` when the foot is flat; they
+  collide with the ``floor`` plane (z = 0) only (no self-collision), friction mu;
+* gravity (0, 0, -g); no joint limits (neither of hybridwalk's plants has them), no gravity
+  compensation of any kind.
+
+Options (:class:`MjcfOptions`, documented there): timestep 0.5 ms, the ``implicitfast``
+integrator (the dampers D and N implicit), the elliptic friction cone, contact softness ``solref``
+(time constant 5 ms, critically damped: at least two timesteps, as MuJoCo requires for stability),
+``solimp`` MuJoCo's default.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+from hybridwalk.errors import OptionError
+from hybridwalk.model.biped import BASE_COORDINATES, PlanarBiped
+
+__all__ = ["MjcfOptions", "biped_mjcf", "rotor_name", "spring_name", "sole_geom_name", "FLOOR", "ROTOR_BODY_MASS"]
+
+#: The ground plane's geom name.
+FLOOR = "floor"
+#: Mass (kg) and inertia (kg m^2) of a rotor *body*: MuJoCo refuses moving bodies without mass, so
+#: the rotor body gets this token mass at its axis; the motor inertia is the hinge's armature.
+#: Its leak into the link dynamics is of this order (12 orders below the links').
+ROTOR_BODY_MASS = 1e-12
+
+
+@dataclass(frozen=True)
+class MjcfOptions:
+    """Options of the generated MJCF.
+
+    timestep   : MuJoCo's integration step (s); the control period must be a multiple of it
+    integrator : MuJoCo integrator ("implicitfast": damping implicit; "Euler", "RK4", "implicit")
+    mu         : sliding friction coefficient of the soles on the floor (an assumption: rubber
+                 soles on a hard floor; COMAN's is not documented)
+    sole_radius: radius of the heel and toe spheres (m)
+    contact_timeconst, contact_dampratio : ``solref`` of the sole contacts (s, -): the soft
+                 contact's time constant and damping ratio (>= 2 timesteps for stability)
+    cone       : friction cone, "elliptic" or "pyramidal"
+    """
+
+    timestep: float = 0.0005
+    integrator: str = "implicitfast"
+    mu: float = 0.8
+    sole_radius: float = 0.005
+    contact_timeconst: float = 0.005
+    contact_dampratio: float = 1.0
+    cone: str = "elliptic"
+
+    def __post_init__(self):
+        for name in ("timestep", "mu", "sole_radius", "contact_timeconst", "contact_dampratio"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise OptionError(f"MjcfOptions.{name} must be a finite number > 0, got {v!r}")
+        if self.integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
+            raise OptionError(f"MjcfOptions.integrator must be Euler, RK4, implicit or implicitfast, got {self.integrator!r}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise OptionError(f"MjcfOptions.cone must be elliptic or pyramidal, got {self.cone!r}")
+        if self.contact_timeconst < 2 * self.timestep:
+            raise OptionError(f"MjcfOptions.contact_timeconst ({self.contact_timeconst}) must be at least two "
+                              f"timesteps ({2 * self.timestep})")
+
+
+def rotor_name(joint: str) -> str:
+    """Name of the rotor body, hinge and actuator of a physical joint's drive."""
+    return f"{joint}_rotor"
+
+
+def spring_name(joint: str) -> str:
+    """Name of the tendon spring of a physical joint's drive."""
+    return f"{joint}_spring"
+
+
+def sole_geom_name(foot_body: str, point: str) -> str:
+    """Name of a sole sphere, ``point`` "heel" or "toe"."""
+    return f"{foot_body}_{point}"
+
+
+def _num(*values: float) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def biped_mjcf(biped: PlanarBiped, options: MjcfOptions = MjcfOptions()) -> str:
+    """The MJCF document of ``biped`` (see the module docstring), as a string."""
+    root = ET.Element("mujoco", model=biped.name)
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    ET.SubElement(root, "option", timestep=_num(options.timestep), gravity=_num(0.0, 0.0, -biped.gravity),
+                  integrator=options.integrator, cone=options.cone)
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "geom", name=FLOOR, type="plane", size=_num(0, 0, 1), contype="0", conaffinity="1",
+                  friction=_num(options.mu, 0.005, 0.0001))
+    elements = {}
+    drive = {d.joint: d for d in biped.drives}
+    heel, toe = biped.foot.contact_points
+    r = options.sole_radius
+    for b in biped.bodies:
+        parent = world if b.parent is None else elements[b.parent]
+        body = ET.SubElement(parent, "body", name=b.name, pos=_num(b.origin[0], 0.0, b.origin[1]))
+        if b.parent is None:
+            for name, axis in zip(BASE_COORDINATES, ((1, 0, 0), (0, 0, 1), (0, 1, 0))):
+                ET.SubElement(body, "joint", name=name, type="slide" if name != "pitch" else "hinge",
+                              axis=_num(*axis), limited="false", damping="0")
+        else:
+            ET.SubElement(body, "joint", name=b.joint, type="hinge", axis=_num(0, 1, 0), limited="false",
+                          damping=_num(b.N))
+        ET.SubElement(body, "inertial", pos=_num(b.com[0], 0.0, b.com[1]), mass=_num(b.mass),
+                      diaginertia=_num(b.inertia, b.inertia, b.inertia))
+        elements[b.name] = body
+        if b.joint is not None:  # the drive's rotor: massless, on the joint axis, in the parent link
+            d = drive[b.joint]
+            rotor = ET.SubElement(parent, "body", name=rotor_name(b.joint), pos=_num(b.origin[0], 0.0, b.origin[1]))
+            ET.SubElement(rotor, "joint", name=rotor_name(b.joint), type="hinge", axis=_num(0, 1, 0),
+                          limited="false", armature=_num(d.J), damping=_num(d.D))
+            ET.SubElement(rotor, "inertial", pos=_num(0, 0, 0), mass=_num(ROTOR_BODY_MASS),
+                          diaginertia=_num(ROTOR_BODY_MASS, ROTOR_BODY_MASS, ROTOR_BODY_MASS))
+        if b.name in {biped.foot_body(s) for s in ("left", "right")}:
+            for point, (px, pz) in (("heel", heel), ("toe", toe)):
+                ET.SubElement(body, "geom", name=sole_geom_name(b.name, point), type="sphere", size=_num(r),
+                              pos=_num(px, 0.0, pz + r), contype="1", conaffinity="0", condim="3",
+                              friction=_num(options.mu, 0.005, 0.0001),
+                              solref=_num(options.contact_timeconst, options.contact_dampratio))
+    tendons = ET.SubElement(root, "tendon")
+    actuators = ET.SubElement(root, "actuator")
+    for j in biped.joints:
+        d = drive[j]
+        spring = ET.SubElement(tendons, "fixed", name=spring_name(j), stiffness=_num(d.P), springlength="0",
+                               limited="false")
+        ET.SubElement(spring, "joint", joint=rotor_name(j), coef="1")
+        ET.SubElement(spring, "joint", joint=j, coef="-1")
+        ET.SubElement(actuators, "motor", name=rotor_name(j), joint=rotor_name(j), gear=_num(d.V),
+                      ctrllimited="false")
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
