@@ -253,6 +253,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     check_folder_option(args.out, "--out")
     model = _load(args)
+    if args.plant != "chain":  # a physical plant: hybridwalk.walk.closed_loop, files in OUT/walk-<plant>/<model>
+        from hybridwalk.walk.closed_loop import physical_summary_text, simulate_physical_walk
+        folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
+                                                 out=args.out, derivations=args.derivations,
+                                                 ds_reference=args.ds_reference, timeseries=not args.no_timeseries)
+        print(physical_summary_text(summary, str(folder)))
+        return 0 if summary["status"] == "completed" else 1
     run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
                         derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
                         timeseries=not args.no_timeseries)
@@ -358,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")
     p.add_argument("--ds-reference", choices=("average", "per_leg"), default="average",
                    help="DS reference of the drives: the legs' average (paper eq. (11), default) or each leg's own")
+    p.add_argument("--plant", choices=("chain", "mujoco"), default="chain",
+                   help="the simulated robot: the paper's mode chains (default) or the whole biped on MuJoCo "
+                        "(summary.json, timeseries.npz in OUT/walk-mujoco/<model>/)")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")

@@ -27,7 +27,8 @@ an MJCF document (built with :mod:`xml.etree.ElementTree`). The construction, bo
 * gravity (0, 0, -g); no joint limits (neither of hybridwalk's plants has them), no gravity
   compensation of any kind.
 
-Options (:class:`MjcfOptions`, documented there): timestep 0.5 ms, the ``implicitfast``
+Options (:class:`MjcfOptions`, documented there): timestep 1 ms (the control period: one MuJoCo step per sample; a
+10 s walk at 0.5 ms differs by at most 7e-4 rad, same phases), the ``implicitfast``
 integrator (the dampers D and N implicit), the elliptic friction cone, contact softness ``solref``
 (time constant 5 ms, critically damped: at least two timesteps, as MuJoCo requires for stability),
 ``solimp`` MuJoCo's default.
@@ -66,7 +67,7 @@ class MjcfOptions:
     cone       : friction cone, "elliptic" or "pyramidal"
     """
 
-    timestep: float = 0.0005
+    timestep: float = 0.001
     integrator: str = "implicitfast"
     mu: float = 0.8
     sole_radius: float = 0.005

@@ -1,0 +1,381 @@
+"""The closed loop on a physical plant: the controller runtime driving a whole simulated robot.
+
+:func:`simulate_physical` runs the same :class:`~hybridwalk.walk.controller.ControllerRuntime` as
+:func:`hybridwalk.walk.sim.simulate` (the generated laws, the foot-force FSM) on any
+:class:`~hybridwalk.walk.physical.PhysicalPlant` (MuJoCo, :mod:`hybridwalk.walk.mujoco_plant`, or
+hybridwalk's constrained-dynamics plant). Every control period dt (the walk's sample period):
+
+1. read :meth:`PhysicalPlant.sample` (physical q, theta, their rates, each foot's ground reaction);
+2. give the runtime the measurement and q_d(t); the FSM sees F_L, F_R = the feet's F_z (what the
+   plant's contact model produces, through the runtime's force filter), and the active law
+   returns the saturated voltages u;
+3. hold u for dt on the plant (zero-order hold).
+
+There are no resets: the plant's state is the robot's, whatever the mode; a switch only changes
+the law. The loop stops early when the state is not finite, the plant's clock jumps (MuJoCo
+resets its state when its accelerations blow up), or the robot falls (the hip below
+``fall_height`` m or |pitch| > ``fall_pitch`` rad).
+
+**Initial state** (:func:`standing_state`): the walk's q_d(0) with the trunk upright and the
+floating base placed by :func:`~hybridwalk.model.biped.frames` so that the left ankle is at the
+walk's left ankle position (both feet flat at sole height on the ground); the motors at theta =
+q + tau / P, with tau the least-norm static split of gravity over the six spring torques and the
+two feet's wrenches (g(q) = S tau + J_L^T w_L + J_R^T w_R, g the gradient of the potential energy
+and J the foot frames' Jacobians, both by central differences of frames()). Then a **pre-roll**
+of ``pre_roll`` s (default 0.5 s) with the DS law holding q_d(0) lets the soft contacts and the
+drives settle; it is not part of the result (its time runs from t0 - pre_roll to t0), and the FSM
+is restarted in DS at t0. The summary reports the pre-roll's settling (state change in its last
+10 ms) and whether the FSM would have switched in it.
+
+:func:`summarize_physical` condenses a run into plain numbers in the style of
+:func:`hybridwalk.walk.sim.summarize`: phase sequence and durations, tracking errors, CoM error,
+foot forces and the contact-viability margins (F_z, mu F_z - |F_x|, centre of pressure to heel
+and toe) while a foot is loaded, time per contact state, voltages, real-time factor.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hybridwalk.errors import OptionError
+from hybridwalk.model.biped import SIDES, PlanarBiped, frames, planar_biped, world_point
+from hybridwalk.model.gains import Gains
+from hybridwalk.model.modes import MODES
+from hybridwalk.walk.artifacts import Artifacts
+from hybridwalk.walk.controller import ControllerRuntime
+from hybridwalk.walk.fsm import FsmOptions
+from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
+from hybridwalk.walk.trajectory import Walk
+
+__all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split", "simulate_physical",
+           "summarize_physical", "physical_summary_text", "PHYSICAL_PLANTS", "physical_walk_folder",
+           "simulate_physical_walk"]
+
+MODE_INDEX = {m: i for i, m in enumerate(MODES)}
+CONTACT_INDEX = {s: i for i, s in enumerate(CONTACT_STATES)}
+_H = 1e-6  # central-difference step (rad, m) of the static split
+
+
+@dataclass(frozen=True)
+class PhysicalOptions:
+    """Options of the physical closed loop.
+
+    fsm          : None: :meth:`FsmOptions.from_weight` of the biped's weight (as the chain loop)
+    u_max        : voltage clamp of the runtime (V), as :class:`hybridwalk.walk.sim.SimOptions`
+    ds_reference : the runtime's DS reference, "average" (paper) or "per_leg"
+    pre_roll     : settling time (s) before t0 with the DS law on q_d(0), not logged (>= 0)
+    t_end        : stop at this time (s) instead of the walk's end (None: the whole walk)
+    mu           : friction coefficient the viability margins are measured against (the plant's)
+    fall_height, fall_pitch : the robot has fallen when the hip is below fall_height (m) or the
+                   trunk's |pitch| exceeds fall_pitch (rad)
+    """
+
+    fsm: FsmOptions | None = None
+    u_max: float = 100.0
+    ds_reference: str = "average"
+    pre_roll: float = 0.5
+    t_end: float | None = None
+    mu: float = 0.8
+    fall_height: float = 0.25
+    fall_pitch: float = 1.0
+
+    def __post_init__(self):
+        for name in ("u_max", "pre_roll", "mu", "fall_height", "fall_pitch"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise OptionError(f"PhysicalOptions.{name} must be a finite number >= 0, got {v!r}")
+        if self.t_end is not None and not (math.isfinite(self.t_end) and self.t_end > 0):
+            raise OptionError(f"PhysicalOptions.t_end must be > 0 or None, got {self.t_end!r}")
+
+
+@dataclass(frozen=True)
+class PhysicalResult:
+    """Time series of a physical closed-loop run (K control samples) and its bookkeeping."""
+
+    t: np.ndarray
+    mode: np.ndarray        # (K,) index into MODES of the law applied from t_k to t_k+1
+    q: np.ndarray           # (K, 9) [x, z, pitch, q_phys]
+    dq: np.ndarray
+    theta: np.ndarray       # (K, 6)
+    dtheta: np.ndarray
+    q_d: np.ndarray         # (K, 6)
+    u: np.ndarray           # (K, 6) saturated voltages (V)
+    u_raw: np.ndarray
+    force: np.ndarray       # (K, 2, 3) per foot (left, right): F_x, F_z (N, on the robot), CoP x (m)
+    contact: np.ndarray     # (K, 2) index into CONTACT_STATES
+    slipping: np.ndarray    # (K, 2) bool
+    F_filtered: np.ndarray  # (K, 2) the forces the FSM's guards saw
+    switches: tuple[tuple[float, str, str], ...]   # (t, from, to)
+    status: str             # "completed" | "diverged" | "fell"
+    message: str
+    wall_time: float        # s, the loop (pre-roll excluded)
+    setup_time: float       # s, runtime, initial state and pre-roll
+    pre_roll: dict = field(default_factory=dict)
+    fsm: FsmOptions | None = None
+    options: PhysicalOptions = field(default_factory=PhysicalOptions)
+
+    @property
+    def real_time_factor(self) -> float:
+        return float(len(self.t) * (self.t[1] - self.t[0]) / self.wall_time) if self.wall_time > 0 else math.inf
+
+    def segments(self) -> list[tuple[str, float, float]]:
+        """(mode, t_start, t_end) of each stretch of constant mode."""
+        dt = self.t[1] - self.t[0]
+        cut = np.flatnonzero(np.diff(self.mode)) + 1
+        starts, ends = np.concatenate([[0], cut]), np.concatenate([cut, [len(self.t)]])
+        return [(MODES[self.mode[a]], float(self.t[a]), float(self.t[b - 1] + dt)) for a, b in zip(starts, ends)]
+
+
+def _potential(biped: PlanarBiped, q) -> float:
+    f = frames(biped, q)
+    return sum(b.mass * biped.gravity * world_point(f[b.name], b.com)[1] for b in biped.bodies)
+
+
+def static_split(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-norm (tau, w) with g(q) = S tau + J_L^T w_L + J_R^T w_R: tau the six joint torques
+    (physical order), w (2, 3) each foot's wrench on the foot frame's (x, z, phi) (N, N, Nm); g and
+    the foot Jacobians J by central differences of :func:`frames` (step 1e-6)."""
+    q = np.asarray(q, dtype=float)
+    n = biped.n_q
+    g = np.zeros(n)
+    J = np.zeros((2, 3, n))
+    feet = [biped.foot_body(s) for s in SIDES]
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = _H
+        g[i] = (_potential(biped, q + e) - _potential(biped, q - e)) / (2 * _H)
+        fp, fm = frames(biped, q + e), frames(biped, q - e)
+        for k, foot in enumerate(feet):
+            J[k, :, i] = (np.array(fp[foot]) - np.array(fm[foot])) / (2 * _H)
+    S = np.vstack([np.zeros((3, n - 3)), np.eye(n - 3)])
+    A = np.hstack([S, J[0].T, J[1].T])
+    x = np.linalg.lstsq(A, g, rcond=None)[0]
+    return x[:n - 3], x[n - 3:].reshape(2, 3)
+
+
+def standing_state(biped: PlanarBiped, walk: Walk) -> tuple[np.ndarray, np.ndarray]:
+    """(q, theta) of the start: q_d(0), trunk upright, the base placed so that the left ankle is at
+    the walk's (the right one follows from the plan's inverse kinematics, checked to 1 mm), the
+    motors deflected by the static split's spring torques, theta = q + tau / P."""
+    q = np.concatenate([[0.0, 0.0, 0.0], walk.q[0]])
+    f = frames(biped, q)
+    left, right = (f[biped.foot_body(s)] for s in SIDES)
+    q[0], q[1] = walk.ankle_left[0, 0] - left[0], walk.ankle_left[0, 1] - left[1]
+    miss = math.hypot(q[0] + right[0] - walk.ankle_right[0, 0], q[1] + right[1] - walk.ankle_right[0, 1])
+    if miss > 1e-3 or max(abs(left[2]), abs(right[2])) > 1e-3:
+        raise OptionError(f"the walk's start is not both feet flat at its ankles (right ankle off by {miss:.2g} m)")
+    tau, _ = static_split(biped, q)
+    return q, q[3:] + tau / np.array([d.P for d in biped.drives])
+
+
+def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: PhysicalPlant,
+                      options: PhysicalOptions = PhysicalOptions()) -> PhysicalResult:
+    """Run the controller runtime on ``plant`` along ``walk`` (see the module docstring)."""
+    t_setup = time.perf_counter()
+    biped = plant.biped
+    dt = walk.options.dt
+    n = len(biped.joints)
+    fsm = options.fsm or FsmOptions.from_weight(biped.mass * biped.gravity)
+    xbuf = np.zeros(4 * n)
+    t0 = float(walk.t[0])
+    runtime = ControllerRuntime(artifacts, gains, fsm, u_max=options.u_max, initial_mode="ds",
+                                t0=t0 - options.pre_roll, ds_reference=options.ds_reference, state_buffer=xbuf)
+    q_d = runtime.inputs[0]
+
+    def measure(s) -> None:
+        xbuf[0:n], xbuf[n:2 * n], xbuf[2 * n:3 * n], xbuf[3 * n:] = s.q[3:], s.theta, s.dq[3:], s.dtheta
+
+    q0, theta0 = standing_state(biped, walk)
+    plant.reset(q0, np.zeros(biped.n_q), theta0, np.zeros(n), t0 - options.pre_roll)
+    n_pre = int(round(options.pre_roll / dt))
+    q_d[:] = walk.q[0]
+    pre_switched, history = False, []
+    for k in range(n_pre):
+        s = plant.sample()
+        measure(s)
+        pre_switched |= runtime.update(s.t, s.left.F_z, s.right.F_z)
+        plant.step(runtime.u, dt)
+        history.append(np.concatenate([s.q, s.theta]))
+    s = plant.sample()
+    settle = float(np.abs(history[-1] - history[max(0, len(history) - 10)]).max()) if history else 0.0
+    pre = {"seconds": n_pre * dt, "fsm_would_switch": bool(pre_switched), "last_10ms_max_change": settle,
+           "initial_spring_torque_Nm": [float(v) for v in (theta0 - q0[3:]) * [d.P for d in biped.drives]],
+           "settled_q": [float(v) for v in s.q]}
+    if not np.all(np.isfinite(s.q)):
+        raise OptionError("the pre-roll diverged: the plant cannot hold the walk's initial posture")
+    plant.reset(s.q, s.dq, s.theta, s.dtheta, t0)
+    runtime.reset("ds", t0)
+
+    K = len(walk.t) if options.t_end is None else min(len(walk.t), int(round((options.t_end - t0) / dt)))
+    samples, commands = [], []  # per sample: the PlantSample; (mode, u, u_raw, filtered F_L, F_R)
+    switches: list[tuple[float, str, str]] = []
+    status, message = "completed", f"{K} samples, {K * dt:.3f} s"
+    setup = time.perf_counter() - t_setup
+    start = time.perf_counter()
+    for k in range(K):
+        t = float(walk.t[k])
+        s = plant.sample()
+        if abs(s.t - t) > 1e-6 * max(1.0, abs(t)) or not (np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.theta))):
+            status, message = "diverged", f"plant state lost at t = {t:.4f} s (clock {s.t:.4f} s)"
+            break
+        if s.q[1] < options.fall_height or abs(s.q[2]) > options.fall_pitch:
+            status, message = "fell", f"fell at t = {t:.4f} s (hip z {s.q[1]:.3f} m, pitch {s.q[2]:.3f} rad)"
+            break
+        measure(s)
+        q_d[:] = walk.q[k]
+        before = runtime.mode
+        if runtime.update(t, s.left.F_z, s.right.F_z):
+            switches.append((t, before, runtime.mode))
+        state = runtime.state
+        samples.append(s)
+        commands.append((MODE_INDEX[state.mode], runtime.u.copy(), runtime.u_raw.copy(), state.F_L, state.F_R))
+        plant.step(runtime.u, dt)
+    wall = time.perf_counter() - start
+    k_end = len(samples)
+    if k_end < 2:
+        raise OptionError(f"the physical walk stopped at its start: {message}")
+    feet = [(s.left, s.right) for s in samples]
+    force = np.array([[(f.F_x, f.F_z, f.cop) for f in pair] for pair in feet])
+    contact = np.array([[CONTACT_INDEX[f.state] for f in pair] for pair in feet], dtype=int)
+    slipping = np.array([[f.slipping for f in pair] for pair in feet], dtype=bool)
+    mode, u, u_raw, F_L, F_R = zip(*commands)
+    c = slice(0, k_end)
+    return PhysicalResult(walk.t[c].copy(), np.array(mode, dtype=int), np.array([s.q for s in samples]),
+                          np.array([s.dq for s in samples]), np.array([s.theta for s in samples]),
+                          np.array([s.dtheta for s in samples]), walk.q[c].copy(), np.array(u), np.array(u_raw),
+                          force, contact, slipping, np.column_stack([F_L, F_R]), tuple(switches),
+                          status, message, wall, setup, pre, fsm, options)
+
+
+def _com_and_soles(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """CoM (K, 2) and the soles' world x (K, 2 feet, heel/toe) along q (K, 9)."""
+    f = frames(biped, q.T, np.sin, np.cos)
+    com = sum(b.mass * np.array(world_point(f[b.name], b.com, np.sin, np.cos)) for b in biped.bodies) / biped.mass
+    soles = np.stack([np.stack([world_point(f[biped.foot_body(s)], p, np.sin, np.cos)[0]
+                                for p in biped.foot.contact_points], axis=-1) for s in SIDES], axis=1)
+    return com.T, soles
+
+
+def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -> dict:
+    """Plain numbers of a physical run (see the module docstring); wall-clock figures included."""
+    err = result.q[:, 3:] - result.q_d
+    segments = result.segments()
+    durations: dict[str, list[float]] = {m: [] for m in MODES}
+    for m, a, b in segments:
+        durations[m].append(b - a)
+    com, soles = _com_and_soles(biped, result.q)
+    com_ref = walk.com[:len(result.t)]
+    dt = float(result.t[1] - result.t[0])
+    feet = {}
+    for k, side in enumerate(SIDES):
+        F_x, F_z, cop = result.force[:, k, 0], result.force[:, k, 1], result.force[:, k, 2]
+        loaded = result.contact[:, k] != CONTACT_INDEX["air"]
+        margins = {}
+        if loaded.any():
+            margins = {"F_z_min_N": float(F_z[loaded].min()),
+                       "friction_min_N": float((result.options.mu * F_z - np.abs(F_x))[loaded].min()),
+                       "cop_to_heel_min_m": float((cop - soles[:, k, 0])[loaded].min()),
+                       "cop_to_toe_min_m": float((soles[:, k, 1] - cop)[loaded].min())}
+        feet[side] = {"F_z_max_N": float(F_z.max()), "F_x_max_abs_N": float(np.abs(F_x).max()),
+                      "seconds_in_state": {s: float(np.sum(result.contact[:, k] == i) * dt)
+                                           for i, s in enumerate(CONTACT_STATES)},
+                      "slipping_seconds": float(result.slipping[:, k].sum() * dt),
+                      "viability_while_loaded": margins}
+    return {
+        "status": result.status, "message": result.message,
+        "simulated_seconds": float(len(result.t) * dt),
+        "wall_seconds": result.wall_time, "setup_seconds": result.setup_time,
+        "real_time_factor": result.real_time_factor,
+        "steps_planned": walk.options.n_steps,
+        "mode_sequence": [m for m, _, _ in segments],
+        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
+        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
+                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
+                            for m, v in durations.items()},
+        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
+        "switches": [{"t": t, "from": a, "to": b} for t, a, b in result.switches],
+        "tracking_error_rad": {
+            "physical_max": {j: float(np.abs(err[:, i]).max()) for i, j in enumerate(biped.joints)},
+            "physical_rms": {j: float(np.sqrt(np.mean(err[:, i] ** 2))) for i, j in enumerate(biped.joints)},
+            "max": float(np.abs(err).max())},
+        "com_error_m": {"max": float(np.abs(com - com_ref).max()),
+                        "rms_x": float(np.sqrt(np.mean((com[:, 0] - com_ref[:, 0]) ** 2)))},
+        "trunk_pitch_max_abs_rad": float(np.abs(result.q[:, 2]).max()),
+        "feet": feet,
+        "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": result.options.u_max,
+                    "saturated_fraction": float(np.mean(result.u != result.u_raw))},
+        "fsm": {"F_high_N": result.fsm.F_high, "F_low_N": result.fsm.F_low, "dwell_s": result.fsm.dwell},
+        "pre_roll": result.pre_roll,
+        "ds_reference": result.options.ds_reference,
+    }
+
+
+def physical_summary_text(summary: dict, where: str) -> str:
+    """A physical run's :func:`summarize_physical` in a few lines, the first naming ``where``."""
+    seq = " ".join(m.upper() for m in summary["mode_sequence"])
+    durations = ", ".join(f"{m.upper()} {d['count']} x {d['mean']:.3f} s"
+                          for m, d in summary["phase_durations"].items() if d["count"])
+    low = min((f["viability_while_loaded"].get("F_z_min_N", math.inf) for f in summary["feet"].values()))
+    return "\n".join([
+        f"{where}: {summary['status']} ({summary['message']}), {summary['steps_planned']} steps planned",
+        f"  modes: {seq}",
+        f"  phases (mean): {durations}",
+        f"  tracking error max {summary['tracking_error_rad']['max']:.4f} rad; CoM max {summary['com_error_m']['max']:.4f} m; "
+        f"max |u| {summary['voltage']['max_abs_V']:.1f} V; lowest loaded F_z {low:.1f} N",
+        f"  real-time factor {summary['real_time_factor']:.1f} (loop {summary['wall_seconds']:.2f} s, "
+        f"setup {summary['setup_seconds']:.2f} s)",
+    ])
+
+
+def _mujoco_plant(biped: PlanarBiped) -> PhysicalPlant:
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+
+    return MujocoPlant(biped)
+
+
+#: The physical plants by name (``hybridwalk simulate --plant``): a factory of the biped.
+PHYSICAL_PLANTS = {"mujoco": _mujoco_plant}
+#: The files a physical walk writes.
+PHYSICAL_WALK_FILES = ("summary.json", "timeseries.npz")
+
+
+def physical_walk_folder(plant: str) -> str:
+    """The folder name below ``--out`` of a walk on a physical plant: ``walk-<plant>``."""
+    return f"walk-{plant}"
+
+
+def simulate_physical_walk(model, gains: Gains, duration: float, *, plant: str = "mujoco",
+                           out: str | Path = "certificates", derivations: str | Path = "derivations",
+                           ds_reference: str = "average", timeseries: bool = True) -> tuple[Path, dict]:
+    """Plan the walk of ``duration`` s (as :func:`hybridwalk.pipeline.simulate_walk`), run it on the
+    physical plant ``plant`` and write ``summary.json`` (and ``timeseries.npz``) to
+    ``out/walk-<plant>/<model>``; returns (folder, summary)."""
+    from hybridwalk.files import check_replaceable, output_path, write_directory
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.outputs import npz_bytes
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    if plant not in PHYSICAL_PLANTS:
+        raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
+    directory = output_path(out, physical_walk_folder(plant), model.name)
+    check_replaceable(directory, PHYSICAL_WALK_FILES)
+    biped = planar_biped(model)
+    simulator = PHYSICAL_PLANTS[plant](biped)
+    artifacts = open_artifacts(model, Path(derivations) / model.name)
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
+    result = simulate_physical(artifacts, gains, walk, simulator, PhysicalOptions(ds_reference=ds_reference))
+    summary = summarize_physical(result, walk, biped) | {"plant": plant}
+    files = {"summary.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode()}
+    if timeseries:
+        files["timeseries.npz"] = npz_bytes({
+            "t": result.t, "mode": result.mode, "q": result.q, "dq": result.dq, "theta": result.theta,
+            "dtheta": result.dtheta, "q_d": result.q_d, "u": result.u, "u_raw": result.u_raw, "force": result.force,
+            "contact": result.contact, "slipping": result.slipping, "F_filtered": result.F_filtered})
+    write_directory(directory, files, PHYSICAL_WALK_FILES)
+    return directory, summary

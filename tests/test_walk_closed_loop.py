@@ -1,0 +1,127 @@
+"""The closed loop on a physical plant (MuJoCo): initial state, a short walk, the CLI switch."""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hybridwalk.cli import main
+from hybridwalk.errors import OptionError
+from hybridwalk.model.biped import SIDES, frames, planar_biped, world_point
+from hybridwalk.model.chain import load_model
+from hybridwalk.model.gains import load_gains
+from hybridwalk.walk.artifacts import open_artifacts
+from hybridwalk.walk.closed_loop import (PhysicalOptions, physical_summary_text, simulate_physical, standing_state,
+                                         static_split, summarize_physical)
+from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+ROOT = Path(__file__).resolve().parents[1]
+mujoco = pytest.importorskip("mujoco")
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_model("coman")
+
+
+@pytest.fixture(scope="module")
+def biped(model):
+    return planar_biped(model)
+
+
+@pytest.fixture(scope="module")
+def artifacts(model):
+    return open_artifacts(model, ROOT / "derivations" / "coman")
+
+
+@pytest.fixture(scope="module")
+def one_step(artifacts):
+    """One step after 0.3 s of standing: DS until 0.55 s (plan), then LSS."""
+    return plan_walk(artifacts, WalkOptions(n_steps=1, stand_before=0.3))
+
+
+def test_static_split_balances_gravity(biped):
+    rng = np.random.default_rng(1)
+    q = np.concatenate([[0.1, 0.5, 0.05], rng.uniform(-0.5, 0.5, 6)])
+    tau, w = static_split(biped, q)
+    # the residual of the static balance, recomputed from the potential energy by a finer difference
+    h = 1e-5
+    g = np.zeros(biped.n_q)
+    J = np.zeros((2, 3, biped.n_q))
+    for i in range(biped.n_q):
+        e = np.zeros(biped.n_q)
+        e[i] = h
+        V = [sum(b.mass * biped.gravity * world_point(frames(biped, x)[b.name], b.com)[1] for b in biped.bodies)
+             for x in (q + e, q - e)]
+        g[i] = (V[0] - V[1]) / (2 * h)
+        for k, s in enumerate(SIDES):
+            J[k, :, i] = (np.array(frames(biped, q + e)[biped.foot_body(s)]) -
+                          np.array(frames(biped, q - e)[biped.foot_body(s)])) / (2 * h)
+    residual = g - np.concatenate([np.zeros(3), tau]) - J[0].T @ w[0] - J[1].T @ w[1]
+    assert np.abs(residual).max() < 1e-6
+    assert w[:, 1].sum() == pytest.approx(biped.mass * biped.gravity, rel=1e-6)
+
+
+def test_the_walk_starts_with_both_feet_flat_at_its_ankles(biped, one_step):
+    q, theta = standing_state(biped, one_step)
+    f = frames(biped, q)
+    for side, ankle in (("left", one_step.ankle_left[0]), ("right", one_step.ankle_right[0])):
+        x, z, phi = f[biped.foot_body(side)]
+        assert (x, z) == pytest.approx(tuple(ankle), abs=1e-6) and phi == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(q[3:], one_step.q[0])
+    assert q[2] == 0.0 and np.abs(theta - q[3:]).max() < 0.05
+
+
+def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(model, biped, artifacts, one_step):
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+
+    gains = load_gains(None, model)
+    result = simulate_physical(artifacts, gains, one_step, MujocoPlant(biped),
+                               PhysicalOptions(t_end=1.2, ds_reference="per_leg"))
+    assert result.status == "completed", result.message
+    assert len(result.t) == 1200 and np.all(np.isfinite(result.q))
+    s = summarize_physical(result, one_step, biped)
+    assert s["mode_sequence"][:2] == ["ds", "lss"]
+    assert s["segments"][0]["end"] > 0.3          # it stood first
+    assert s["pre_roll"]["last_10ms_max_change"] < 1e-3 and not s["pre_roll"]["fsm_would_switch"]
+    assert s["tracking_error_rad"]["max"] < 0.5 and s["com_error_m"]["max"] < 0.05
+    assert abs(s["trunk_pitch_max_abs_rad"]) < 0.2
+    # the left foot carries the robot in LSS, the right one swings in the air
+    lss = result.mode == 1
+    assert np.all(result.force[lss, 0, 1] > 0.5 * biped.mass * biped.gravity)
+    assert np.any(result.contact[lss, 1] == 3)
+    json.dumps(s, allow_nan=False)
+    assert "modes: DS LSS" in physical_summary_text(s, "here")
+
+
+def test_options_are_checked():
+    with pytest.raises(OptionError, match="pre_roll"):
+        PhysicalOptions(pre_roll=-1.0)
+    with pytest.raises(OptionError, match="t_end"):
+        PhysicalOptions(t_end=math.nan)
+
+
+def test_cli_simulate_plant_mujoco_writes_its_summary(tmp_path, capsys):
+    status = main(["simulate", "--plant", "mujoco", "--duration", "1.75", "--ds-reference", "per_leg",
+                   "--out", str(tmp_path), "--derivations", str(ROOT / "derivations")])
+    assert status == 0, capsys.readouterr()
+    folder = tmp_path / "walk-mujoco" / "coman"
+    assert sorted(p.name for p in folder.iterdir()) == ["summary.json", "timeseries.npz"]
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["plant"] == "mujoco" and summary["status"] == "completed"
+    assert summary["mode_sequence"] == ["ds"]
+    series = np.load(folder / "timeseries.npz")
+    assert series["q"].shape == (len(series["t"]), 9) and series["t"][-1] >= 1.74
+    assert str(folder) in capsys.readouterr().out
+
+
+def test_cli_without_mujoco_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco raises ImportError
+    status = main(["simulate", "--plant", "mujoco", "--duration", "0.5", "--out", str(tmp_path),
+                   "--derivations", str(ROOT / "derivations")])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and "pip install mujoco==4.1.0" in err
+    assert not (tmp_path / "walk-mujoco").exists()
