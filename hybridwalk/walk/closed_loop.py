@@ -115,6 +115,7 @@ class PhysicalResult:
     status: str             # "completed" | "diverged" | "fell"
     message: str
     wall_time: float        # s, the loop (pre-roll excluded)
+    cpu_time: float         # s, this process's CPU time in the loop (on a shared machine: less than wall)
     setup_time: float       # s, runtime, initial state and pre-roll
     pre_roll: dict = field(default_factory=dict)
     fsm: FsmOptions | None = None
@@ -123,6 +124,11 @@ class PhysicalResult:
     @property
     def real_time_factor(self) -> float:
         return float(len(self.t) * (self.t[1] - self.t[0]) / self.wall_time) if self.wall_time > 0 else math.inf
+
+    @property
+    def real_time_factor_cpu(self) -> float:
+        """Simulated time / the loop's CPU time (what the machine's load does not inflate)."""
+        return float(len(self.t) * (self.t[1] - self.t[0]) / self.cpu_time) if self.cpu_time > 0 else math.inf
 
     def segments(self) -> list[tuple[str, float, float]]:
         """(mode, t_start, t_end) of each stretch of constant mode."""
@@ -217,11 +223,12 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     switches: list[tuple[float, str, str]] = []
     status, message = "completed", f"{K} samples, {K * dt:.3f} s"
     setup = time.perf_counter() - t_setup
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
+    times = walk.t.tolist()
     for k in range(K):
-        t = float(walk.t[k])
+        t = times[k]
         s = plant.sample()
-        if abs(s.t - t) > 1e-6 * max(1.0, abs(t)) or not (np.all(np.isfinite(s.q)) and np.all(np.isfinite(s.theta))):
+        if abs(s.t - t) > 1e-6 * max(1.0, abs(t)) or not math.isfinite(s.q.sum() + s.theta.sum()):
             status, message = "diverged", f"plant state lost at t = {t:.4f} s (clock {s.t:.4f} s)"
             break
         if s.q[1] < options.fall_height or abs(s.q[2]) > options.fall_pitch:
@@ -236,7 +243,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         samples.append(s)
         commands.append((MODE_INDEX[state.mode], runtime.u.copy(), runtime.u_raw.copy(), state.F_L, state.F_R))
         plant.step(runtime.u, dt)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     k_end = len(samples)
     if k_end < 2:
         raise OptionError(f"the physical walk stopped at its start: {message}")
@@ -250,7 +257,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
                           np.array([s.dq for s in samples]), np.array([s.theta for s in samples]),
                           np.array([s.dtheta for s in samples]), walk.q[c].copy(), np.array(u), np.array(u_raw),
                           force, contact, slipping, np.column_stack([F_L, F_R]), tuple(switches),
-                          status, message, wall, setup, pre, fsm, options)
+                          status, message, wall, cpu, setup, pre, fsm, options)
 
 
 def _com_and_soles(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,7 +298,8 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -
         "status": result.status, "message": result.message,
         "simulated_seconds": float(len(result.t) * dt),
         "wall_seconds": result.wall_time, "setup_seconds": result.setup_time,
-        "real_time_factor": result.real_time_factor,
+        "real_time_factor": result.real_time_factor, "cpu_seconds": result.cpu_time,
+        "real_time_factor_cpu": result.real_time_factor_cpu,
         "steps_planned": walk.options.n_steps,
         "mode_sequence": [m for m, _, _ in segments],
         "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
@@ -328,7 +336,8 @@ def physical_summary_text(summary: dict, where: str) -> str:
         f"  phases (mean): {durations}",
         f"  tracking error max {summary['tracking_error_rad']['max']:.4f} rad; CoM max {summary['com_error_m']['max']:.4f} m; "
         f"max |u| {summary['voltage']['max_abs_V']:.1f} V; lowest loaded F_z {low:.1f} N",
-        f"  real-time factor {summary['real_time_factor']:.1f} (loop {summary['wall_seconds']:.2f} s, "
+        f"  real-time factor {summary['real_time_factor']:.1f}, {summary['real_time_factor_cpu']:.1f} by CPU time "
+        f"(loop {summary['wall_seconds']:.2f} s, "
         f"setup {summary['setup_seconds']:.2f} s)",
     ])
 
