@@ -11,7 +11,6 @@ import pytest
 from hybridwalk.cli import main
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, world_point
-from hybridwalk.model.chain import load_model
 from hybridwalk.model.gains import load_gains
 from hybridwalk.walk.artifacts import open_artifacts
 from hybridwalk.walk.closed_loop import (PhysicalOptions, physical_summary_text, simulate_physical, standing_state,
@@ -23,18 +22,13 @@ mujoco = pytest.importorskip("mujoco")
 
 
 @pytest.fixture(scope="module")
-def model():
-    return load_model("coman")
+def biped(coman):
+    return planar_biped(coman)
 
 
 @pytest.fixture(scope="module")
-def biped(model):
-    return planar_biped(model)
-
-
-@pytest.fixture(scope="module")
-def artifacts(model):
-    return open_artifacts(model, ROOT / "derivations" / "coman")
+def artifacts(coman):
+    return open_artifacts(coman, ROOT / "derivations" / "coman")
 
 
 @pytest.fixture(scope="module")
@@ -75,10 +69,10 @@ def test_the_walk_starts_with_both_feet_flat_at_its_ankles(biped, one_step):
     assert q[2] == 0.0 and np.abs(theta - q[3:]).max() < 0.05
 
 
-def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(model, biped, artifacts, one_step):
+def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(coman, biped, artifacts, one_step):
     from hybridwalk.walk.mujoco_plant import MujocoPlant
 
-    gains = load_gains(None, model)
+    gains = load_gains(None, coman)
     result = simulate_physical(artifacts, gains, one_step, MujocoPlant(biped),
                                PhysicalOptions(t_end=1.2, ds_reference="per_leg"))
     assert result.status == "completed", result.message

@@ -54,7 +54,7 @@ from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
 from hybridwalk.walk.trajectory import Walk
 
 __all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split", "simulate_physical",
-           "summarize_physical", "physical_summary_text", "PHYSICAL_PLANTS", "physical_walk_folder",
+           "summarize_physical", "phase_record", "physical_summary_text", "PHYSICAL_PLANTS", "physical_walk_folder",
            "simulate_physical_walk"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
@@ -269,13 +269,28 @@ def _com_and_soles(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.nd
     return com.T, soles
 
 
+def phase_record(segments: list[tuple[str, float, float]], walk: Walk) -> dict:
+    """The phase part of a run's summary: steps planned, the FSM's mode sequence and segments, the
+    count, mean, min and max duration per mode, and the plan's phases. (The same record as the
+    chain loop's :func:`hybridwalk.walk.sim.summarize` spells out; it can call this one.)"""
+    durations: dict[str, list[float]] = {m: [] for m in MODES}
+    for m, a, b in segments:
+        durations[m].append(b - a)
+    return {
+        "steps_planned": walk.options.n_steps,
+        "mode_sequence": [m for m, _, _ in segments],
+        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
+        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
+                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
+                            for m, v in durations.items()},
+        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
+    }
+
+
 def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -> dict:
     """Plain numbers of a physical run (see the module docstring); wall-clock figures included."""
     err = result.q[:, 3:] - result.q_d
     segments = result.segments()
-    durations: dict[str, list[float]] = {m: [] for m in MODES}
-    for m, a, b in segments:
-        durations[m].append(b - a)
     com, soles = _com_and_soles(biped, result.q)
     com_ref = walk.com[:len(result.t)]
     dt = float(result.t[1] - result.t[0])
@@ -300,13 +315,7 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -
         "wall_seconds": result.wall_time, "setup_seconds": result.setup_time,
         "real_time_factor": result.real_time_factor, "cpu_seconds": result.cpu_time,
         "real_time_factor_cpu": result.real_time_factor_cpu,
-        "steps_planned": walk.options.n_steps,
-        "mode_sequence": [m for m, _, _ in segments],
-        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
-        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
-                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
-                            for m, v in durations.items()},
-        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
+        **phase_record(segments, walk),
         "switches": [{"t": t, "from": a, "to": b} for t, a, b in result.switches],
         "tracking_error_rad": {
             "physical_max": {j: float(np.abs(err[:, i]).max()) for i, j in enumerate(biped.joints)},
