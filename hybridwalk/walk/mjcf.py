@@ -31,7 +31,8 @@ Options (:class:`MjcfOptions`, documented there): timestep 1 ms (the control per
 10 s walk at 0.5 ms differs by at most 7e-4 rad, same phases), the ``implicitfast``
 integrator (the dampers D and N implicit), the elliptic friction cone, contact softness ``solref``
 (time constant 5 ms, critically damped: at least two timesteps, as MuJoCo requires for stability),
-``solimp`` MuJoCo's default.
+``solimp`` MuJoCo's default, the constraint solver MuJoCo's default (Newton, 100 iterations,
+tolerance 1e-8).
 """
 
 from __future__ import annotations
