@@ -209,7 +209,8 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         plant.step(runtime.u, dt)
         history.append(np.concatenate([s.q, s.theta]))
     s = plant.sample()
-    settle = float(np.abs(history[-1] - history[max(0, len(history) - 10)]).max()) if history else 0.0
+    last_10ms = max(0, len(history) - max(1, int(round(0.01 / dt))))
+    settle = float(np.abs(history[-1] - history[last_10ms]).max()) if history else 0.0
     pre = {"seconds": n_pre * dt, "fsm_would_switch": bool(pre_switched), "last_10ms_max_change": settle,
            "initial_spring_torque_Nm": [float(v) for v in (theta0 - q0[3:]) * [d.P for d in biped.drives]],
            "settled_q": [float(v) for v in s.q]}
