@@ -66,8 +66,8 @@ class MujocoPlant:
         self._vel_index = np.concatenate([self._qvel, self._rvel])
         self._elliptic = options.cone == "elliptic"
         self._ctrl = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, rotor_name(j)) for j in biped.joints])
-        # geom id -> (foot: 0 left / 1 right, sole point: 0 heel / 1 toe)
-        self._sole = {}
+        # geom id -> (foot: 0 left / 1 right, sole point: 0 heel / 1 toe), None for other geoms
+        self._sole: list[tuple[int, int] | None] = [None] * m.ngeom
         for k, side in enumerate(SIDES):
             for p, point in enumerate(("heel", "toe")):
                 self._sole[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, sole_geom_name(biped.foot_body(side), point))] = (k, p)
@@ -119,16 +119,16 @@ class MujocoPlant:
         if n:
             con = d.contact
             geoms, frame_rows = con.geom.tolist(), con.frame.tolist()
-            xs, mus = con.pos[:, 0].tolist(), con.friction[:, 0].tolist()
+            points, friction = con.pos.tolist(), con.friction.tolist()
             if self._elliptic:  # the constraint forces of an elliptic contact are its contact-frame forces
                 efc, address = d.efc_force.tolist(), con.efc_address.tolist()
             f = self._force
             for i in range(n):
                 g1, g2 = geoms[i]
-                sole = self._sole.get(g1)
+                sole = self._sole[g1]
                 sign = -1.0                    # contact forces act on geom2: the robot's is geom1
                 if sole is None:
-                    sole, sign = self._sole.get(g2), 1.0
+                    sole, sign = self._sole[g2], 1.0
                     if sole is None:
                         continue
                 if self._elliptic:
@@ -142,9 +142,9 @@ class MujocoPlant:
                 a[1] += sign * (fn * r[2] + ft1 * r[5] + ft2 * r[8])
                 if fn > LOADED_N:
                     a[2] += fn
-                    a[3] += fn * xs[i]
+                    a[3] += fn * points[i][0]
                     a[4 + sole[1]] = True
-                    if math.hypot(ft1, ft2) >= _SLIP * mus[i] * fn:
+                    if math.hypot(ft1, ft2) >= _SLIP * friction[i][0] * fn:
                         a[6] = True
         feet = []
         for F_x, F_z, w, wx, heel, toe, slipping in acc:
