@@ -195,7 +195,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     q_d = runtime.inputs[0]
 
     def measure(s) -> None:
-        xbuf[0:n], xbuf[n:2 * n], xbuf[2 * n:3 * n], xbuf[3 * n:] = s.q[3:], s.theta, s.dq[3:], s.dtheta
+        np.concatenate((s.q[3:], s.theta, s.dq[3:], s.dtheta), out=xbuf)
 
     q0, theta0 = standing_state(biped, walk)
     plant.reset(q0, np.zeros(biped.n_q), theta0, np.zeros(n), t0 - options.pre_roll)

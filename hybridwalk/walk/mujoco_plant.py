@@ -65,6 +65,7 @@ class MujocoPlant:
         self._pos_index = np.concatenate([self._qpos, self._rpos])   # [q; theta] out of qpos
         self._vel_index = np.concatenate([self._qvel, self._rvel])
         self._elliptic = options.cone == "elliptic"
+        self._nq = biped.n_q
         self._ctrl = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, rotor_name(j)) for j in biped.joints])
         # geom id -> (foot: 0 left / 1 right, sole point: 0 heel / 1 toe), None for other geoms
         self._sole: list[tuple[int, int] | None] = [None] * m.ngeom
@@ -151,5 +152,5 @@ class MujocoPlant:
             state = ("flat" if toe else "heel") if heel else ("toe" if toe else "air")
             feet.append(FootContact(state, F_x, F_z, wx / w if w > 0 else math.nan, slipping))
         pos, vel = d.qpos.take(self._pos_index), d.qvel.take(self._vel_index)
-        nq = self.biped.n_q
+        nq = self._nq
         return PlantSample(float(d.time), pos[:nq], vel[:nq], pos[nq:], vel[nq:], feet[0], feet[1])
