@@ -257,11 +257,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     model = _load(args)
     drives = None if args.drive_limits is None else (
         shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
-    if args.plant != "chain":  # a physical plant: hybridwalk.walk.closed_loop, files in OUT/walk-<plant>/<model>
-        from hybridwalk.walk.closed_loop import physical_summary_text, simulate_physical_walk
+    if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>/<model>
+        from hybridwalk.walk.closed_loop import physical_summary_text
+        from hybridwalk.walk.physical_outputs import simulate_physical_walk
         folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
                                                  out=args.out, derivations=args.derivations,
-                                                 ds_reference=args.ds_reference, timeseries=not args.no_timeseries)
+                                                 ds_reference=args.ds_reference, drives=drives, gc_ramp=args.gc_ramp,
+                                                 timeseries=not args.no_timeseries)
         print(physical_summary_text(summary, str(folder)))
         return 0 if summary["status"] == "completed" else 1
     run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
@@ -378,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "in (0, 1] (default: off, the paper's law)")
     p.add_argument("--plant", choices=("chain", "mujoco"), default="chain",
                    help="the simulated robot: the paper's mode chains (default) or the whole biped on MuJoCo "
-                        "(summary.json, timeseries.npz in OUT/walk-mujoco/<model>/)")
+                        "(summary, time series and figures in OUT/walk-mujoco-<ds reference>/<model>/)")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")

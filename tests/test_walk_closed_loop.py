@@ -15,6 +15,7 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.walk.artifacts import open_artifacts
 from hybridwalk.walk.closed_loop import (PhysicalOptions, physical_summary_text, simulate_physical, standing_state,
                                          static_split, summarize_physical)
+from hybridwalk.walk.physical_outputs import PHYSICAL_TIMING_KEYS, PHYSICAL_WALK_FILES
 from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,7 +78,7 @@ def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(coman, biped, ar
                                PhysicalOptions(t_end=1.2, ds_reference="per_leg"))
     assert result.status == "completed", result.message
     assert len(result.t) == 1200 and np.all(np.isfinite(result.q))
-    s = summarize_physical(result, one_step, biped)
+    s = summarize_physical(result, one_step, biped, coman)
     assert s["mode_sequence"][:2] == ["ds", "lss"]
     assert s["segments"][0]["end"] > 0.3          # it stood first
     assert s["pre_roll"]["last_10ms_max_change"] < 1e-3 and not s["pre_roll"]["fsm_would_switch"]
@@ -102,10 +103,12 @@ def test_cli_simulate_plant_mujoco_writes_its_summary(tmp_path, capsys):
     status = main(["simulate", "--plant", "mujoco", "--duration", "1.75", "--ds-reference", "per_leg",
                    "--out", str(tmp_path), "--derivations", str(ROOT / "derivations")])
     assert status == 0, capsys.readouterr()
-    folder = tmp_path / "walk-mujoco" / "coman"
-    assert sorted(p.name for p in folder.iterdir()) == ["summary.json", "timeseries.npz"]
+    folder = tmp_path / "walk-mujoco-per_leg" / "coman"
+    assert sorted(p.name for p in folder.iterdir()) == sorted(PHYSICAL_WALK_FILES)
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["plant"] == "mujoco" and summary["status"] == "completed"
+    assert not set(PHYSICAL_TIMING_KEYS) & set(summary)   # the written summary is free of wall-clock figures
+    assert summary["drives"]["limits"]["source"].startswith("voltage only")
     assert summary["mode_sequence"] == ["ds"]
     series = np.load(folder / "timeseries.npz")
     assert series["q"].shape == (len(series["t"]), 9) and series["t"][-1] >= 1.74
@@ -118,4 +121,4 @@ def test_cli_without_mujoco_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch
                    "--derivations", str(ROOT / "derivations")])
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "pip install mujoco==4.1.0" in err
-    assert not (tmp_path / "walk-mujoco").exists()
+    assert not any(tmp_path.iterdir())

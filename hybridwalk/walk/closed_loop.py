@@ -35,27 +35,26 @@ and toe) while a foot is loaded, time per contact state, voltages, real-time fac
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from hybridwalk.errors import OptionError
-from hybridwalk.model.biped import SIDES, PlanarBiped, frames, planar_biped, world_point
+from hybridwalk.model.biped import SIDES, PlanarBiped, frames, world_point
+from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
+from hybridwalk.walk.sim import drive_record, phase_record
 from hybridwalk.walk.trajectory import Walk
 
 __all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split", "simulate_physical",
-           "summarize_physical", "phase_record", "physical_summary_text", "PHYSICAL_PLANTS", "physical_walk_folder",
-           "simulate_physical_walk"]
+           "summarize_physical", "physical_summary_text", "foot_soles"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 CONTACT_INDEX = {s: i for i, s in enumerate(CONTACT_STATES)}
@@ -68,6 +67,10 @@ class PhysicalOptions:
 
     fsm          : None: :meth:`FsmOptions.from_weight` of the biped's weight (as the chain loop)
     u_max        : voltage clamp of the runtime (V), as :class:`hybridwalk.walk.sim.SimOptions`
+    drives       : the drives' voltage and current limits (:mod:`hybridwalk.model.drives`) the
+                   runtime applies at every control sample (the plant holds the saturated u for
+                   dt); None: the clamp at +-u_max alone. Give one of u_max and drives.
+    gc_ramp      : bumpless transfer of the gravity-compensation step (s, 0: off), as SimOptions
     ds_reference : the runtime's DS reference, "average" (paper) or "per_leg"
     pre_roll     : settling time (s) before t0 with the DS law on q_d(0), not logged (>= 0)
     t_end        : stop at this time (s) instead of the walk's end (None: the whole walk)
@@ -77,7 +80,9 @@ class PhysicalOptions:
     """
 
     fsm: FsmOptions | None = None
-    u_max: float = 100.0
+    u_max: float = SIMULATOR_CLAMP_V
+    drives: DriveLimits | None = None
+    gc_ramp: float = 0.0
     ds_reference: str = "average"
     pre_roll: float = 0.5
     t_end: float | None = None
@@ -86,12 +91,18 @@ class PhysicalOptions:
     fall_pitch: float = 1.0
 
     def __post_init__(self):
-        for name in ("u_max", "pre_roll", "mu", "fall_height", "fall_pitch"):
+        if self.drives is not None and self.u_max != SIMULATOR_CLAMP_V:
+            raise OptionError("PhysicalOptions: give the voltage limit either as u_max or in drives, not both")
+        for name in ("u_max", "gc_ramp", "pre_roll", "mu", "fall_height", "fall_pitch"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise OptionError(f"PhysicalOptions.{name} must be a finite number >= 0, got {v!r}")
         if self.t_end is not None and not (math.isfinite(self.t_end) and self.t_end > 0):
             raise OptionError(f"PhysicalOptions.t_end must be > 0 or None, got {self.t_end!r}")
+
+    def limits(self, model) -> DriveLimits:
+        """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
+        return self.drives if self.drives is not None else DriveLimits.voltage_only(model, self.u_max)
 
 
 @dataclass(frozen=True)
@@ -190,8 +201,9 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     fsm = options.fsm or FsmOptions.from_weight(biped.mass * biped.gravity)
     xbuf = np.zeros(4 * n)
     t0 = float(walk.t[0])
-    runtime = ControllerRuntime(artifacts, gains, fsm, u_max=options.u_max, initial_mode="ds",
-                                t0=t0 - options.pre_roll, ds_reference=options.ds_reference, state_buffer=xbuf)
+    runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(artifacts.model), gc_ramp=options.gc_ramp,
+                                initial_mode="ds", t0=t0 - options.pre_roll, ds_reference=options.ds_reference,
+                                state_buffer=xbuf)
     q_d = runtime.inputs[0]
 
     def measure(s) -> None:
@@ -270,25 +282,12 @@ def _com_and_soles(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.nd
     return com.T, soles
 
 
-def phase_record(segments: list[tuple[str, float, float]], walk: Walk) -> dict:
-    """The phase part of a run's summary: steps planned, the FSM's mode sequence and segments, the
-    count, mean, min and max duration per mode, and the plan's phases. (The same record as the
-    chain loop's :func:`hybridwalk.walk.sim.summarize` spells out; it can call this one.)"""
-    durations: dict[str, list[float]] = {m: [] for m in MODES}
-    for m, a, b in segments:
-        durations[m].append(b - a)
-    return {
-        "steps_planned": walk.options.n_steps,
-        "mode_sequence": [m for m, _, _ in segments],
-        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
-        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
-                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
-                            for m, v in durations.items()},
-        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
-    }
+def foot_soles(biped: PlanarBiped, q: np.ndarray) -> np.ndarray:
+    """The world x of each foot's heel and toe (K, 2 feet, 2) along q (K, 9)."""
+    return _com_and_soles(biped, q)[1]
 
 
-def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -> dict:
+def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, model) -> dict:
     """Plain numbers of a physical run (see the module docstring); wall-clock figures included."""
     err = result.q[:, 3:] - result.q_d
     segments = result.segments()
@@ -326,8 +325,11 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped) -
                         "rms_x": float(np.sqrt(np.mean((com[:, 0] - com_ref[:, 0]) ** 2)))},
         "trunk_pitch_max_abs_rad": float(np.abs(result.q[:, 2]).max()),
         "feet": feet,
-        "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": result.options.u_max,
+        "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": max(result.options.limits(model).voltage),
                     "saturated_fraction": float(np.mean(result.u != result.u_raw))},
+        "drives": drive_record(model, result.options.limits(model), result.t, result.mode, result.u, result.u_raw,
+                               result.dtheta, [t for t, _, _ in result.switches]),
+        "gc_ramp_s": result.options.gc_ramp,
         "fsm": {"F_high_N": result.fsm.F_high, "F_low_N": result.fsm.F_low, "dwell_s": result.fsm.dwell},
         "pre_roll": result.pre_roll,
         "ds_reference": result.options.ds_reference,
@@ -350,51 +352,3 @@ def physical_summary_text(summary: dict, where: str) -> str:
         f"(loop {summary['wall_seconds']:.2f} s, "
         f"setup {summary['setup_seconds']:.2f} s)",
     ])
-
-
-def _mujoco_plant(biped: PlanarBiped) -> PhysicalPlant:
-    from hybridwalk.walk.mujoco_plant import MujocoPlant
-
-    return MujocoPlant(biped)
-
-
-#: The physical plants by name (``hybridwalk simulate --plant``): a factory of the biped.
-PHYSICAL_PLANTS = {"mujoco": _mujoco_plant}
-#: The files a physical walk writes.
-PHYSICAL_WALK_FILES = ("summary.json", "timeseries.npz")
-
-
-def physical_walk_folder(plant: str) -> str:
-    """The folder name below ``--out`` of a walk on a physical plant: ``walk-<plant>``."""
-    return f"walk-{plant}"
-
-
-def simulate_physical_walk(model, gains: Gains, duration: float, *, plant: str = "mujoco",
-                           out: str | Path = "certificates", derivations: str | Path = "derivations",
-                           ds_reference: str = "average", timeseries: bool = True) -> tuple[Path, dict]:
-    """Plan the walk of ``duration`` s (as :func:`hybridwalk.pipeline.simulate_walk`), run it on the
-    physical plant ``plant`` and write ``summary.json`` (and ``timeseries.npz``) to
-    ``out/walk-<plant>/<model>``; returns (folder, summary)."""
-    from hybridwalk.files import check_replaceable, output_path, write_directory
-    from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.walk.outputs import npz_bytes
-    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
-
-    if plant not in PHYSICAL_PLANTS:
-        raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
-    directory = output_path(out, physical_walk_folder(plant), model.name)
-    check_replaceable(directory, PHYSICAL_WALK_FILES)
-    biped = planar_biped(model)
-    simulator = PHYSICAL_PLANTS[plant](biped)
-    artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
-    result = simulate_physical(artifacts, gains, walk, simulator, PhysicalOptions(ds_reference=ds_reference))
-    summary = summarize_physical(result, walk, biped) | {"plant": plant}
-    files = {"summary.json": (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode()}
-    if timeseries:
-        files["timeseries.npz"] = npz_bytes({
-            "t": result.t, "mode": result.mode, "q": result.q, "dq": result.dq, "theta": result.theta,
-            "dtheta": result.dtheta, "q_d": result.q_d, "u": result.u, "u_raw": result.u_raw, "force": result.force,
-            "contact": result.contact, "slipping": result.slipping, "F_filtered": result.F_filtered})
-    write_directory(directory, files, PHYSICAL_WALK_FILES)
-    return directory, summary

@@ -42,7 +42,7 @@ from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.plant import Plant, PlantOptions
 from hybridwalk.walk.trajectory import Walk
 
-__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize", "summary_text", "drive_summary"]
+__all__ = ["SimOptions", "Switch", "SimResult", "simulate", "summarize", "summary_text", "drive_record", "motor_torque_of", "phase_record", "drive_summary"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 
@@ -252,6 +252,24 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
                      log_pos[s, 4:6], log_pos[s, 6], tuple(switches), status, message, wall, setup, fsm, options)
 
 
+def phase_record(segments: list[tuple[str, float, float]], walk: Walk) -> dict:
+    """The phase part of a run's summary: steps planned, the FSM's mode sequence and segments, the
+    count, mean, min and max duration per mode, and the plan's phases (the chain loop's and the
+    physical loop's, :mod:`hybridwalk.walk.closed_loop`)."""
+    durations: dict[str, list[float]] = {m: [] for m in MODES}
+    for m, a, b in segments:
+        durations[m].append(b - a)
+    return {
+        "steps_planned": walk.options.n_steps,
+        "mode_sequence": [m for m, _, _ in segments],
+        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
+        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
+                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
+                            for m, v in durations.items()},
+        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
+    }
+
+
 def summarize(result: SimResult, walk: Walk, model) -> dict:
     """Plain numbers of a run (what ``summary.json`` holds): modes, phases, jumps, errors, speed."""
     n = result.q_d.shape[1]
@@ -259,9 +277,6 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
     err = q - result.q_d
     names = list(model.physical_joints)
     segments = result.segments()
-    durations: dict[str, list[float]] = {m: [] for m in MODES}
-    for m, a, b in segments:
-        durations[m].append(b - a)
     mode_err = np.zeros(len(result.t))
     for i, m in enumerate(MODES):
         sel = result.mode == i
@@ -278,13 +293,7 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
         "simulated_seconds": float(len(result.t) * (result.t[1] - result.t[0])),
         "wall_seconds": result.wall_time, "setup_seconds": result.setup_time,
         "real_time_factor": result.real_time_factor,
-        "steps_planned": walk.options.n_steps,
-        "mode_sequence": [m for m, _, _ in segments],
-        "segments": [{"mode": m, "start": a, "end": b} for m, a, b in segments],
-        "phase_durations": {m: {"count": len(v), "mean": float(np.mean(v)) if v else None,
-                                "min": float(np.min(v)) if v else None, "max": float(np.max(v)) if v else None}
-                            for m, v in durations.items()},
-        "planned_phases": [{"mode": m, "start": a, "end": b} for m, a, b in walk.phases],
+        **phase_record(segments, walk),
         "switches": [{"t": s.t, "from": s.source, "to": s.target, "representation_jump_rad": s.representation_jump,
                       "physical_jump_rad": s.physical_jump, "rate_jump_rad_s": s.rate_jump,
                       "landing_height_m": None if math.isnan(s.landing_height) else s.landing_height,
@@ -319,10 +328,15 @@ def motor_torque(result: SimResult, model) -> tuple[np.ndarray, np.ndarray]:
     of the winding current i = tau_m / (D/V) (:mod:`hybridwalk.model.drives`), with the active
     mode's V, D per physical drive."""
     n = result.q_d.shape[1]
-    V, D = np.ones(result.u.shape), np.zeros(result.u.shape)
+    return motor_torque_of(model, result.mode, result.u, result.x[:, 3 * n:4 * n])
+
+
+def motor_torque_of(model, mode: np.ndarray, u: np.ndarray, dtheta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`motor_torque` of arrays: the active mode per sample (index into MODES), u, theta'."""
+    V, D = np.ones(u.shape), np.zeros(u.shape)
     for i, m in enumerate(MODES):
-        V[result.mode == i], D[result.mode == i] = drive_constants(model, m)
-    return V * result.u - D * result.x[:, 3 * n:4 * n], D / V
+        V[mode == i], D[mode == i] = drive_constants(model, m)
+    return V * u - D * dtheta, D / V
 
 
 def drive_summary(result: SimResult, model) -> dict:
@@ -331,28 +345,35 @@ def drive_summary(result: SimResult, model) -> dict:
     |u| before and after it, the peak net motor torque |V u - D theta'| and its current
     (tau_m V / D), all at the control samples; the voltage jumps at the FSM switches
     (max_d |u_d(t_s) - u_d(t_s - dt)|); the limits with their provenance."""
-    limits = result.options.limits(model)
-    dt = float(result.t[1] - result.t[0])
-    changed = result.u != result.u_raw
-    at_supply = changed & (np.abs(result.u) >= np.asarray(limits.voltage))
-    tau, per_amp = motor_torque(result, model)
-    current = np.divide(tau, per_amp, out=np.full(tau.shape, np.nan), where=per_amp > 0)
     n = result.q_d.shape[1]
+    return drive_record(model, result.options.limits(model), result.t, result.mode, result.u, result.u_raw,
+                        result.x[:, 3 * n:4 * n], [s.t for s in result.switches])
+
+
+def drive_record(model, limits: DriveLimits, t: np.ndarray, mode: np.ndarray, u: np.ndarray, u_raw: np.ndarray,
+                 dtheta: np.ndarray, switch_times: list[float]) -> dict:
+    """:func:`drive_summary` of any run's arrays (K samples, physical order): the chain loop's
+    and the physical loop's (:mod:`hybridwalk.walk.closed_loop`) drive records are this one."""
+    dt = float(t[1] - t[0])
+    changed = u != u_raw
+    at_supply = changed & (np.abs(u) >= np.asarray(limits.voltage))
+    tau, per_amp = motor_torque_of(model, mode, u, dtheta)
+    current = np.divide(tau, per_amp, out=np.full(tau.shape, np.nan), where=per_amp > 0)
     per = {}
     for i, name in enumerate(model.physical_joints):
         per[name] = {"saturated_s": float(changed[:, i].sum() * dt),
                      "saturated_percent": float(100.0 * changed[:, i].mean()),
                      "voltage_limited_s": float(at_supply[:, i].sum() * dt),
                      "current_limited_s": float((changed[:, i] & ~at_supply[:, i]).sum() * dt),
-                     "peak_abs_u_V": float(np.abs(result.u[:, i]).max()),
-                     "peak_abs_u_raw_V": float(np.abs(result.u_raw[:, i]).max()),
+                     "peak_abs_u_V": float(np.abs(u[:, i]).max()),
+                     "peak_abs_u_raw_V": float(np.abs(u_raw[:, i]).max()),
                      "peak_abs_motor_torque_Nm": float(np.abs(tau[:, i]).max()),
                      "peak_abs_current_A": float(np.nanmax(np.abs(current[:, i]))) if (per_amp[:, i] > 0).all()
                      else None,
-                     "peak_abs_motor_rate_rad_s": float(np.abs(result.x[:, 3 * n + i]).max())}
-    k = [j for j in (int(np.searchsorted(result.t, s.t)) for s in result.switches) if 0 < j < len(result.t)]
-    jumps = [float(np.abs(result.u[j] - result.u[j - 1]).max()) for j in k]
-    steps = np.abs(np.diff(result.u, axis=0)).max(axis=1)
+                     "peak_abs_motor_rate_rad_s": float(np.abs(dtheta[:, i]).max())}
+    k = [j for j in (int(np.searchsorted(t, ts)) for ts in switch_times) if 0 < j < len(t)]
+    jumps = [float(np.abs(u[j] - u[j - 1]).max()) for j in k]
+    steps = np.abs(np.diff(u, axis=0)).max(axis=1)
     steps[np.asarray(k, dtype=int) - 1] = 0.0
     return {"limits": limits.to_record(model), "per_drive": per,
             "saturated_s_any": float(changed.any(axis=1).sum() * dt),
