@@ -287,21 +287,54 @@ class ReportResult:
     walk_included: bool
 
 
+def _walk_summary(path: Path) -> dict | None:
+    """A walk's summary.json (None when there is none), read within the size limit of a
+    summary; an unreadable one is an :class:`ArtifactError`."""
+    if not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SUMMARY_BYTES + 1)
+        if len(data) > MAX_SUMMARY_BYTES:
+            raise ValueError(f"larger than {MAX_SUMMARY_BYTES} bytes")
+        summary = json.loads(data.decode("utf-8"))
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+        return summary
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(f"{path}: unreadable ({str(exc).splitlines()[0][:80]}); run `hybridwalk simulate`") from None
+
+
+#: The largest walk summary.json ``report`` reads.
+MAX_SUMMARY_BYTES = 4_000_000
+
+
 def write_report(model: Model, out: str | Path = "certificates") -> ReportResult:
     """Render ``out/<model>/certificate.json`` as report.md, report.html and PNGs beside it, with
-    the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there."""
+    the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there, and the
+    walks on physical plants in ``out/walk-<plant>-<ds reference>/<model>`` that are there."""
     from hybridwalk.files import write_file
     from hybridwalk.report.render import render_report
+
+    from hybridwalk.walk.physical_outputs import PHYSICAL_PLANTS, physical_walk_folder
 
     folder = certificate_directory(out, model)
     cert = read_certificate(folder, model)
     walk_dir = walk_directory(out, model)
-    summary = walk_dir / "summary.json"
+    walk = _walk_summary(walk_dir / "summary.json")
+    physical = {}
+    for plant in PHYSICAL_PLANTS:
+        for reference in ("average", "per_leg"):
+            name = physical_walk_folder(plant, reference)
+            summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
+            if summary is not None:
+                physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
     try:
-        walk = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
-    except (OSError, ValueError) as exc:
-        raise ArtifactError(f"{summary}: unreadable ({str(exc).splitlines()[0][:80]}); run `hybridwalk simulate`") from None
-    files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix())
+        files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
+                              physical=physical)
+    except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
+        raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
+                            f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)

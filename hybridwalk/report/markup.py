@@ -62,7 +62,7 @@ def markdown(blocks: list[Block]) -> str:
         elif blk.kind == "p":
             out.append(blk.content)
         elif blk.kind == "table":
-            head, *rows = blk.content
+            head, *rows = ([c.replace("|", "\\|") for c in r] for r in blk.content)  # a cell's | is not a column
             out.append("| " + " | ".join(head) + " |")
             out.append("|" + "---|" * len(head))
             out += ["| " + " | ".join(r) + " |" for r in rows]

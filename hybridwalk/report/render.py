@@ -10,29 +10,37 @@ from __future__ import annotations
 
 from hybridwalk.report.markup import Block, html_page, markdown
 from hybridwalk.report.modes import gains_blocks, mode_blocks
+from hybridwalk.report.physical import figure_walks, physical_blocks
 from hybridwalk.report.switched import figure_switched, switched_blocks
 from hybridwalk.report.walk import walk_blocks
 
 __all__ = ["render_report"]
 
 
-def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk") -> tuple[list[Block], dict[str, bytes]]:
+def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
+                  physical: dict[str, tuple[dict, str]] | None = None) -> tuple[list[Block], dict[str, bytes]]:
     """The report as blocks and figures: per mode, switched (when the certificate has it), the
-    walk (when its summary is given), gains and assumptions."""
+    walk (when its summary is given), the walks on physical plants (``physical``: folder name ->
+    (summary, folder relative to the report)), gains and assumptions."""
     b, figs = mode_blocks(cert)
     if "switched" in cert:
         figs["switched.png"] = figure_switched(cert)
         b += switched_blocks(cert)
     if walk is not None:
         b += walk_blocks(walk, walk_dir)
+    if physical:
+        figs["walks.png"] = figure_walks(physical, walk)
+        b += physical_blocks(physical, walk)
     b += gains_blocks(cert)
     return b, figs
 
 
-def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk") -> dict[str, bytes]:
+def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk",
+                  physical: dict[str, tuple[dict, str]] | None = None) -> dict[str, bytes]:
     """report.md, report.html and the figures, as file name -> bytes (the walk's figures are
-    referenced from ``walk_dir``, relative to the report, when a walk summary is given)."""
-    blocks, figs = report_blocks(cert, walk, walk_dir)
+    referenced from ``walk_dir``, relative to the report, when a walk summary is given; likewise
+    each physical walk's from its folder)."""
+    blocks, figs = report_blocks(cert, walk, walk_dir, physical)
     files = dict(figs)
     files["report.md"] = markdown(blocks).encode()
     files["report.html"] = html_page(blocks, f"hybridwalk certificate: {cert['model']['name']}").encode()
