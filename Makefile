@@ -23,7 +23,13 @@ report: $(VENV)/.installed
 	$(BIN)/hybridwalk tune --model coman --switched -o certificates/coman/gains-switched.toml --cache certificates/sdp-cache
 	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4 --cache certificates/sdp-cache \
 		--compare-gains certificates/coman/gains-switched.toml
-	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries
+	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped
+	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
+		--plant mujoco --ds-reference per_leg
+	@# The paper's DS reference (the legs' average) on the physical robot: it falls, and the report
+	@# shows where; the exit status 1 of a walk that does not complete is expected here.
+	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
+		--plant mujoco --ds-reference average
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed
