@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hybridwalk.derivation.floating import SITE_NAMES, floating_functions, site_index
-from hybridwalk.model.biped import frames, planar_biped, world_point
+from hybridwalk.derivation.floating import floating_functions
+from hybridwalk.model.biped import SITE_NAMES, frames, planar_biped, site_index, world_point
 
 from pinocchio_biped import pinocchio_biped, pinocchio_sites
 

@@ -15,7 +15,7 @@ J^T lambda). Planar rotation has no gyroscopic term (Jw_b' = 0). h = C(q, q') q'
 same bias Pinocchio's ``rnea(q, v, 0)`` returns (tests/test_derivation_floating.py).
 
 **Sites** are the places the ground can hold, per foot (left, then right), seven coordinates:
-``SITE_NAMES`` = ankle x, ankle z, foot angle (the foot frame), heel x, heel z, toe x, toe z (the
+:data:`hybridwalk.model.biped.SITE_NAMES` = ankle x, ankle z, foot angle (the foot frame), heel x, heel z, toe x, toe z (the
 sole's contact points of :class:`hybridwalk.model.biped.FootGeometry`). A contact set is a choice
 of rows: a flat foot holds its frame (3 rows), a heel or toe contact that point (2 rows). For the
 14 sites s(q) the module gives J_s = ds/dq and the bias J_s' q' (so s'' = J_s q'' + J_s' q').
@@ -36,18 +36,9 @@ import casadi as ca
 import sympy as sp
 
 from hybridwalk.derivation.codegen import to_casadi
-from hybridwalk.model.biped import SIDES, PlanarBiped, frames, world_point
+from hybridwalk.model.biped import SIDES, SITE_NAMES, PlanarBiped, frames, world_point
 
-__all__ = ["SITE_NAMES", "FloatingDerivation", "FloatingFunctions", "derive_floating", "floating_functions",
-           "site_index"]
-
-#: The seven sites of one foot, in the order of the site vector (left foot's first, then the right's).
-SITE_NAMES = ("ankle_x", "ankle_z", "foot_angle", "heel_x", "heel_z", "toe_x", "toe_z")
-
-
-def site_index(side: str, site: str) -> int:
-    """Row of a site in the 14-vector of :class:`FloatingFunctions` ``sites``."""
-    return SIDES.index(side) * len(SITE_NAMES) + SITE_NAMES.index(site)
+__all__ = ["FloatingDerivation", "FloatingFunctions", "derive_floating", "floating_functions"]
 
 
 @dataclass(frozen=True)
@@ -112,11 +103,12 @@ def derive_floating(biped: PlanarBiped) -> FloatingDerivation:
     com /= sp.Float(biped.mass)
     gravity = sp.Matrix([V]).jacobian(q).T
     site_list = []
-    for side in SIDES:
+    for side in SIDES:  # in SITE_NAMES order: the frame, the heel, the toe
         frame = f[biped.foot_body(side)]
         site_list += list(frame)
-        for point in biped.foot.contact_points:  # heel, toe
+        for point in biped.foot.contact_points:
             site_list += list(world_point(frame, point, sp.sin, sp.cos))
+    assert len(site_list) == len(SIDES) * len(SITE_NAMES)
     sites = sp.Matrix(site_list)
     Js = sites.jacobian(q)
     site_bias = _rate(Js * dq, q, dq)

@@ -219,4 +219,14 @@ def world_point(frame: tuple, point: tuple[float, float], sin: Callable = math.s
     return (x + c * point[0] + s * point[1], z - s * point[0] + c * point[1])
 
 
-__all__ += ["world_point"]
+#: The seven sites of one foot the ground can hold (the foot frame, then the heel and toe points):
+#: the order of the site vector of :mod:`hybridwalk.derivation.floating` (left foot, then right).
+SITE_NAMES = ("ankle_x", "ankle_z", "foot_angle", "heel_x", "heel_z", "toe_x", "toe_z")
+
+
+def site_index(side: str, site: str) -> int:
+    """Row of one site in the 14-vector of both feet's sites."""
+    return SIDES.index(side) * len(SITE_NAMES) + SITE_NAMES.index(site)
+
+
+__all__ += ["world_point", "SITE_NAMES", "site_index"]
