@@ -118,7 +118,7 @@ def test_static_stance_carries_the_weight_with_the_cop_under_the_com(biped, dyn)
     x = np.concatenate([q, theta, np.zeros(15)])
     xdot, lam = dyn.solve(("flat", "flat"), x, np.zeros(6))
     assert np.abs(xdot[15:24]).max() < 1e-9
-    r = dyn.reactions(("flat", "flat"), q, lam)
+    r = dyn.reactions(("flat", "flat"), x)
     mg = biped.mass * biped.gravity
     assert r["left"].F_z + r["right"].F_z == pytest.approx(mg, abs=1e-9)
     assert r["left"].F_x + r["right"].F_x == pytest.approx(0.0, abs=1e-9)

@@ -16,7 +16,8 @@ generalised reactions, solved from the KKT system
     [ M  J^T ] [  q''    ]   [ tau - h          ]
     [ J   0  ] [ -lambda ] = [ -J' q' - b(q,q') ]
 
-so M q'' + h = tau + J^T lambda. ``b`` is optional Baumgarte stabilisation (:class:`Baumgarte`),
+so M q'' + h = tau + J^T lambda (solved by its Schur complement with unrolled Cholesky
+factorisations of M and J M^-1 J^T, :func:`cholesky_solve`). ``b`` is optional Baumgarte stabilisation (:class:`Baumgarte`),
 b = 2 alpha J q' + beta^2 (s(q) - s*), which pulls the held sites back to their anchors s*
 (the ground: z = 0 at a sole point, the sole height at the ankle, angle 0; x where the contact was
 made); alpha = beta = 0 (the default) is the exact index-3 constraint J q'' = -J' q'.
@@ -50,7 +51,8 @@ from hybridwalk.walk.physical import CONTACT_STATES, FootContact
 if TYPE_CHECKING:  # the functions come from the derivation stage; the runtime never imports sympy
     from hybridwalk.derivation.floating import FloatingFunctions
 
-__all__ = ["CONTACT_SITES", "Baumgarte", "ContactDynamics", "constraint_rows", "violations"]
+__all__ = ["CONTACT_SITES", "Baumgarte", "ContactDynamics", "cholesky_solve", "constraint_rows", "feet_contacts",
+           "violations"]
 #: The sites a contact state holds.
 CONTACT_SITES = {"flat": ("ankle_x", "ankle_z", "foot_angle"), "heel": ("heel_x", "heel_z"),
                  "toe": ("toe_x", "toe_z"), "air": ()}
@@ -78,19 +80,47 @@ class Baumgarte:
                 raise OptionError(f"Baumgarte.{name} must be a finite number >= 0, got {v!r}")
 
 
-def violations(contact: FootContact, heel_x: float, toe_x: float, mu: float) -> tuple[str, ...]:
-    """The viability conditions a foot's reaction breaks ("pull", "cop", "friction"); heel_x and
-    toe_x are the world x of the foot's sole points (the cop must lie between them)."""
+def cholesky_solve(A: ca.SX, B: ca.SX) -> ca.SX:
+    """A^-1 B for a symmetric positive definite A, by an unrolled Cholesky factorisation A = L L^T
+    (a few hundred SX operations for 9 x 9, against thousands for CasADi's symbolic QR)."""
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))
+            L[i][j] = ca.sqrt(acc) if i == j else acc / L[j][j]
+    cols = []
+    for c in range(B.shape[1]):
+        y = [None] * n
+        for i in range(n):  # L y = b
+            y[i] = (B[i, c] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) / L[i][i]
+        x = [None] * n
+        for i in reversed(range(n)):  # L^T x = y
+            x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
+        cols.append(ca.vertcat(*x))
+    return ca.horzcat(*cols)
+
+
+def feet_contacts(contacts: tuple[str, str], feet: np.ndarray) -> dict[str, FootContact]:
+    """The FootContact of each foot from a ``feet`` vector (F_x, F_z, cop per foot)."""
+    return {side: FootContact(state, float(feet[3 * i]), float(feet[3 * i + 1]),
+                              float(feet[3 * i + 2]) if state != "air" else math.nan)
+            for i, (side, state) in enumerate(zip(SIDES, contacts))}
+
+
+def violations(contact: FootContact, heel_x: float, toe_x: float, mu: float, tol: float = 0.0) -> tuple[str, ...]:
+    """The viability conditions a foot's reaction breaks ("pull": F_z < -tol; "cop": outside
+    [heel_x, toe_x] (world x of the foot's sole points) for a flat foot carrying |F_z| > tol;
+    "friction": |F_x| > mu F_z + tol)."""
     if contact.state == "air":
         return ()
-    out = []
-    if not contact.F_z > 0:
+    if contact.F_z < -tol:
         return ("pull",)
+    out = []
     lo, hi = min(heel_x, toe_x), max(heel_x, toe_x)
-    tol = 1e-9 * max(1.0, hi - lo)
-    if contact.state == "flat" and not (lo - tol <= contact.cop <= hi + tol):
+    if contact.state == "flat" and abs(contact.F_z) > tol and not (lo - 1e-12 <= contact.cop <= hi + 1e-12):
         out.append("cop")
-    if abs(contact.F_x) > mu * contact.F_z:
+    if abs(contact.F_x) > mu * contact.F_z + tol:
         out.append("friction")
     return tuple(out)
 
@@ -112,11 +142,12 @@ class ContactDynamics:
         for body in b.bodies:
             if body.joint is not None:
                 self.N[index[body.joint]] = body.N
-        self._functions: dict[tuple[str, str], ca.Function] = {}
+        self._functions: dict[tuple[str, ...], ca.Function] = {}
 
     # ---------------------------------------------------------------- symbolic (CasADi SX)
-    def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """(x', lambda) for the contact set, in SX (module docstring)."""
+    def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """(x', lambda, feet) for the contact set, in SX (module docstring); feet = (F_x, F_z, cop)
+        of the left foot, then the right (zeros and cop = nan for a foot in the air)."""
         n, m = self.biped.n_q, len(self.biped.joints)
         q, theta, dq, dtheta = x[:n], x[n:n + m], x[n + m:2 * n + m], x[2 * n + m:]
         M, h, _ = self.functions.dynamics(q, dq)
@@ -125,7 +156,8 @@ class ContactDynamics:
         ddtheta = (ca.DM(self.V) * u - ca.DM(self.D) * dtheta - spring) / ca.DM(self.J)
         rows = list(constraint_rows(contacts))
         if not rows:
-            return ca.vertcat(dq, dtheta, ca.solve(M, tau - h), ddtheta), ca.SX.zeros(0)
+            feet = ca.DM([0.0, 0.0, math.nan] * len(SIDES))
+            return ca.vertcat(dq, dtheta, cholesky_solve(M, tau - h), ddtheta), ca.SX.zeros(0), feet
         s, Js, sb = self.functions.sites(q, dq)
         Jc, rhs = Js[rows, :], -sb[rows]
         a, bt = self.baumgarte.alpha, self.baumgarte.beta
@@ -133,20 +165,39 @@ class ContactDynamics:
             rhs = rhs - 2 * a * ca.mtimes(Jc, dq)
         if bt:
             rhs = rhs - bt ** 2 * (s[rows] - s_star[rows])
-        k = len(rows)
-        K = ca.vertcat(ca.horzcat(M, Jc.T), ca.horzcat(Jc, ca.SX.zeros(k, k)))
-        sol = ca.solve(K, ca.vertcat(tau - h, rhs))
-        return ca.vertcat(dq, dtheta, sol[:n], ddtheta), -sol[n:]
+        # the KKT system by its Schur complement: Y = M^-1 [tau - h, J^T], (J M^-1 J^T) lambda = rhs - J Y_0
+        Y = cholesky_solve(M, ca.horzcat(tau - h, Jc.T))
+        lam = cholesky_solve(ca.mtimes(Jc, Y[:, 1:]), rhs - ca.mtimes(Jc, Y[:, 0]))
+        ddq = Y[:, 0] + ca.mtimes(Y[:, 1:], lam)
+        return ca.vertcat(dq, dtheta, ddq, ddtheta), lam, self._feet_sx(contacts, s, lam)
+
+    @staticmethod
+    def _feet_sx(contacts: tuple[str, str], s: ca.SX, lam: ca.SX) -> ca.SX:
+        """(F_x, F_z, cop) per foot from the multipliers (module docstring)."""
+        out, at = [], 0
+        for side, state in zip(SIDES, contacts):
+            if state == "air":
+                out += [ca.SX(0.0), ca.SX(0.0), ca.SX(math.nan)]
+                continue
+            Fx, Fz = lam[at], lam[at + 1]
+            if state == "flat":
+                ax, az = s[site_index(side, "ankle_x")], s[site_index(side, "ankle_z")]
+                cop = ax - (lam[at + 2] + az * Fx) / Fz
+            else:
+                cop = s[site_index(side, f"{state}_x")]
+            out += [Fx, Fz, cop]
+            at += len(CONTACT_SITES[state])
+        return ca.vertcat(*out)
 
     def function(self, contacts: tuple[str, str]) -> ca.Function:
-        """``f(x, u, s_star) -> (xdot, lambda)`` for the contact set (cached)."""
+        """``f(x, u, s_star) -> (xdot, lambda, feet)`` for the contact set (cached)."""
         contacts = tuple(contacts)
         if contacts not in self._functions:
             n = 2 * (self.biped.n_q + len(self.biped.joints))
             x, u, s_star = ca.SX.sym("x", n), ca.SX.sym("u", len(self.biped.joints)), ca.SX.sym("s_star", 14)
-            xdot, lam = self.xdot_sx(contacts, x, u, s_star)
-            self._functions[contacts] = ca.Function(f"contact_{'_'.join(contacts)}", [x, u, s_star], [xdot, lam],
-                                                    ["x", "u", "s_star"], ["xdot", "lambda"])
+            xdot, lam, feet = self.xdot_sx(contacts, x, u, s_star)
+            self._functions[contacts] = ca.Function(f"contact_{'_'.join(contacts)}", [x, u, s_star], [xdot, lam, feet],
+                                                    ["x", "u", "s_star"], ["xdot", "lambda", "feet"])
         return self._functions[contacts]
 
     # ---------------------------------------------------------------- numeric
@@ -155,38 +206,29 @@ class ContactDynamics:
         """(x', lambda) at a state (numbers); s_star defaults to the current sites."""
         if s_star is None:
             s_star = self.sites(x[:self.biped.n_q])
-        xdot, lam = self.function(contacts)(x, u, s_star)
+        xdot, lam, _ = self.function(contacts)(x, u, s_star)
         return np.array(xdot).ravel(), np.array(lam).ravel()
 
     def sites(self, q: np.ndarray) -> np.ndarray:
         """The 14 site values at q."""
         return np.array(self.functions.sites(q, np.zeros(self.biped.n_q))[0]).ravel()
 
-    def reactions(self, contacts: tuple[str, str], q: np.ndarray, lam: np.ndarray) -> dict[str, FootContact]:
-        """Each foot's ground reaction (F_x, F_z, centre of pressure) from the multipliers."""
-        s = self.sites(q)
-        out, at = {}, 0
-        for side, state in zip(SIDES, contacts):
-            k = len(CONTACT_SITES[state])
-            part = lam[at:at + k]
-            at += k
-            if state == "air":
-                out[side] = FootContact("air", 0.0, 0.0, math.nan)
-                continue
-            Fx, Fz = float(part[0]), float(part[1])
-            if state == "flat":
-                ax, az = s[site_index(side, "ankle_x")], s[site_index(side, "ankle_z")]
-                cop = ax - (float(part[2]) + az * Fx) / Fz if Fz != 0 else math.nan
-            else:
-                cop = float(s[site_index(side, f"{state}_x")])
-            out[side] = FootContact(state, Fx, Fz, float(cop))
-        return out
+    def reactions(self, contacts: tuple[str, str], x: np.ndarray) -> dict[str, FootContact]:
+        """Each foot's ground reaction (F_x, F_z, centre of pressure) at a state (they do not
+        depend on the voltages, nor, without Baumgarte's position term, on the anchors)."""
+        n = self.biped.n_q
+        _, _, feet = self.function(contacts)(x, np.zeros(len(self.biped.joints)), self.sites(x[:n]))
+        return feet_contacts(contacts, np.array(feet).ravel())
 
-    def foot_violations(self, reactions: dict[str, FootContact], q: np.ndarray, mu: float) -> dict[str, tuple[str, ...]]:
-        """:func:`violations` of each foot at q."""
-        s = self.sites(q)
-        return {side: violations(c, s[site_index(side, "heel_x")], s[site_index(side, "toe_x")], mu)
-                for side, c in reactions.items()}
+    def feet(self, contacts: tuple[str, str], q: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """(F_x, F_z, cop) per foot of multipliers lam at q (forces, or impulses with the impulse's
+        centre of pressure), by the formula of the module docstring."""
+        key = ("feet", *contacts)
+        if key not in self._functions:
+            qs, ls = ca.SX.sym("q", self.biped.n_q), ca.SX.sym("lam", len(constraint_rows(contacts)))
+            s = self.functions.sites(qs, ca.SX.zeros(self.biped.n_q))[0]
+            self._functions[key] = ca.Function(f"feet_{'_'.join(contacts)}", [qs, ls], [self._feet_sx(contacts, s, ls)])
+        return np.array(self._functions[key](q, lam)).ravel()
 
     def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q'+, Lambda): the rigid impact map onto a contact set (module docstring)."""
