@@ -11,6 +11,7 @@ the derivations folder.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -19,10 +20,11 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from hybridwalk.errors import ArtifactError
 
-__all__ = ["cache_directory", "compile_function"]
+__all__ = ["cache_directory", "compile_function", "NativeFunction", "native_function"]
 
 
 def cache_directory() -> Path:
@@ -37,6 +39,11 @@ def cache_directory() -> Path:
 def compile_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
                      flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
     """``f`` compiled to a shared library (cached) and loaded back; same inputs and outputs."""
+    return ca.external(f.name(), str(_library(f, cache, cc, flags)))
+
+
+def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...]) -> Path:
+    """The cached shared library of ``f`` (compiled if missing)."""
     compiler = shutil.which(cc)
     if compiler is None:
         raise ArtifactError(f"C compiler {cc!r} not found (needed to compile {f.name()})")
@@ -57,4 +64,50 @@ def compile_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gc
                 partial.unlink(missing_ok=True)
                 raise ArtifactError(f"compiling {f.name()} failed: {done.stderr.strip()[-300:]}")
             os.replace(partial, lib)
-    return ca.external(f.name(), str(lib))
+    return lib
+
+
+class NativeFunction:
+    """A compiled CasADi function called through ctypes on preallocated numpy buffers: the same
+    numbers as ``f``, without CasADi's per-call conversions of arguments and results (about 10x
+    less overhead). Inputs and outputs must be dense; each call returns the outputs as fresh arrays
+    of their shapes."""
+
+    def __init__(self, f: ca.Function, library: Path):
+        for i in range(f.n_in()):
+            if not f.sparsity_in(i).is_dense():
+                raise ArtifactError(f"{f.name()}: input {i} is not dense")
+        for i in range(f.n_out()):
+            if not f.sparsity_out(i).is_dense():
+                raise ArtifactError(f"{f.name()}: output {i} is not dense")
+        self.name = f.name()
+        self._lib = ctypes.CDLL(str(library))
+        self._call = getattr(self._lib, self.name)
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(self._lib, f"{self.name}_work")(*(ctypes.byref(v) for v in sizes))
+        n_arg, n_res, n_iw, n_w = (max(1, v.value) for v in sizes)
+        self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._shapes = [f.size_out(i) for i in range(f.n_out())]
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        ptr = ctypes.c_void_p
+        self._arg = (ptr * n_arg)(*[a.ctypes.data for a in self._in])
+        self._res = (ptr * n_res)(*[a.ctypes.data for a in self._out])
+        self._call.argtypes = [ptr, ptr, ptr, ptr, ctypes.c_int]
+        self._call.restype = ctypes.c_int
+        self._ptrs = (ctypes.cast(self._arg, ptr), ctypes.cast(self._res, ptr), ptr(self._iw.ctypes.data),
+                      ptr(self._w.ctypes.data))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for buf, a in zip(self._in, args, strict=True):
+            buf[:] = np.asarray(a, dtype=float).ravel(order="F")
+        if self._call(*self._ptrs, 0) != 0:
+            raise ArtifactError(f"{self.name}: the compiled function failed")
+        return [o.reshape(shape, order="F").copy() for o, shape in zip(self._out, self._shapes)]
+
+
+def native_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
+                    flags: tuple[str, ...] = ("-O1",)) -> NativeFunction:
+    """``f`` compiled (cached like :func:`compile_function`) and called through ctypes."""
+    return NativeFunction(f, _library(f, cache, cc, flags))
