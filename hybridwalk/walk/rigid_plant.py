@@ -1,0 +1,359 @@
+"""hybridwalk's physical plant: the floating biped on rigid ground with a contact state machine.
+
+Implements :class:`hybridwalk.walk.physical.PhysicalPlant` over the constrained dynamics of
+:mod:`hybridwalk.walk.contact`. Each foot is ``flat``, on its ``heel`` or ``toe`` edge, or in the
+``air``; the contact set changes only as the physics says. The rule is the rigid contact
+complementarity problem, solved by enumerating the contact sets the sole points on the ground
+allow (at most 16; :meth:`RigidContactPlant._resolve`): every held foot pushes (F_z >= 0, and a flat
+foot's centre of pressure on its sole, i.e. both its heel and toe push) and every sole point on the
+ground that is released leaves it (its z'' >= 0 for forces, z' >= 0 after an impulse); the set
+with most constraints that meets them is taken. It is solved
+
+* **when the current set's reactions stop holding** at a substep's start (F_z <= 0, or a flat
+  foot's centre of pressure leaves its sole): a foot lifts off (``lift_off``), or a flat foot
+  turns about the edge its centre of pressure crossed (``rotate_toe``/``rotate_heel``: that edge
+  stays held, the foot frame is released);
+* **at touchdown**, when a sole point its foot does not hold reaches z <= 0 moving down
+  (``touchdown_heel``/``touchdown_toe``, ``touchdown_flat`` for both points; a foot on one edge
+  whose other point arrives comes down flat, its angle back at 0): q is projected onto the new
+  set's constraints (the touchdown is detected at the end of a substep, up to its speed times the
+  substep late), the rigid impact map of :meth:`ContactDynamics.impact` gives the links' rates
+  (motors unchanged) with the impulse version of the conditions (a foot whose impulse would pull
+  is released), then the force version settles the points left at rest on the ground.
+
+A set that meets the conditions within ``COMPLEMENTARITY_TOLERANCE`` is taken; if none does, the
+closest is taken and an ``unresolved_settle``/``unresolved_impact`` violation is logged.
+**Friction** is not modelled as sliding: a held foot stays stuck, and |F_x| > mu F_z is logged in
+:attr:`RigidContactPlant.violations` (time, foot, ``friction``) when it starts, and the sample says
+``slipping``. The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to
+their anchors (z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the
+contact was made); the reported reactions include their (small) forces.
+
+Integration: classical Runge-Kutta 4 at a fixed substep with the voltages held and the contact set
+fixed within the substep, one CasADi function per contact set and number of substeps (optionally
+compiled and called through ctypes, :func:`hybridwalk.walk.jit.native_function`). One call
+advances a whole control period optimistically, returning the reactions and the sole points at
+every substep; the substeps up to the first at which the set must change are kept, the change is
+made, and the rest of the period is advanced from there (a period without a change costs one call).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable
+
+import casadi as ca
+import numpy as np
+
+from hybridwalk.errors import OptionError
+from hybridwalk.model.biped import SIDES, site_index
+from hybridwalk.walk.contact import (CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows)
+from hybridwalk.walk.jit import native_function
+from hybridwalk.walk.physical import FootContact, PlantSample
+
+if TYPE_CHECKING:
+    from hybridwalk.derivation.floating import FloatingFunctions
+
+__all__ = ["RigidPlantOptions", "ContactEvent", "RigidContactPlant", "HELD_POINTS"]
+
+#: (m, m/s): a sole point this close to the ground (and, for the forces, this slow) is on it.
+GROUND_TOLERANCE = (1e-6, 1e-6)
+#: Per unit mass, what counts as no pull and no approach: 0.1 mm/s for impulses and rates, 1 mm/s^2
+#: for forces and accelerations (:meth:`RigidContactPlant._complementarity_miss`).
+COMPLEMENTARITY_TOLERANCE = {"impact": 1e-4, "settle": 1e-3}
+#: The sole points a contact state keeps on the ground.
+HELD_POINTS = {"flat": frozenset({"heel", "toe"}), "heel": frozenset({"heel"}), "toe": frozenset({"toe"}),
+               "air": frozenset()}
+
+
+@dataclass(frozen=True)
+class RigidPlantOptions:
+    """substep (s): RK4 step; mu: friction coefficient (reported, not enforced); baumgarte: the
+    constraint stabilisation (1/s); touch_tolerance (m): at reset, a sole point this close to the
+    ground touches it; compiled: compile each contact set's step to machine code (called through
+    ctypes)."""
+
+    substep: float = 0.001
+    mu: float = 0.8
+    baumgarte: Baumgarte = field(default_factory=lambda: Baumgarte(alpha=40.0, beta=40.0))
+    touch_tolerance: float = 1e-4
+    compiled: bool = False
+
+    def __post_init__(self):
+        for name in ("substep", "mu", "touch_tolerance"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise OptionError(f"RigidPlantOptions.{name} must be a finite number > 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """At time t, a change of a foot's contact or a broken condition (``event``); foot "left",
+    "right", or "both" for the contact problem as a whole."""
+
+    t: float
+    foot: str
+    event: str
+
+
+class RigidContactPlant:
+    """The floating biped on rigid ground (module docstring); a :class:`PhysicalPlant`.
+
+    ``events`` logs the contact changes (lift_off, rotate_*, touchdown_*), ``violations`` the
+    start of each friction violation and every unresolved contact problem (module docstring)."""
+
+    def __init__(self, functions: "FloatingFunctions", options: RigidPlantOptions = RigidPlantOptions()):
+        self.options = options
+        self.biped = functions.biped
+        self.dynamics = ContactDynamics(functions, options.baumgarte)
+        self._n, self._m = self.biped.n_q, len(self.biped.joints)
+        self._periods: dict[tuple[tuple[str, str], int], Callable] = {}
+        self._sole_rows = [site_index(side, f"{p}_{a}") for side in SIDES for p in ("heel", "toe") for a in "xz"]
+        self._sole_z = [site_index(side, f"{p}_z") for side in SIDES for p in ("heel", "toe")]
+        self.reset(np.zeros(self._n), np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:self._n]
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self.x[self._n + self._m:2 * self._n + self._m]
+
+    # ---------------------------------------------------------------- the integrator
+    def _period(self, contacts: tuple[str, str], k: int) -> Callable[..., list[np.ndarray]]:
+        """``f(x, u, s_star) -> [X, feet, soles]`` (arrays): k RK4 substeps with the set held; X (30 x k) the
+        states after each, feet (6 x k+1) and soles (heel x, z, toe x, z per foot, then the heels'
+        and toes' z'; 12 x k+1) at the start state and after each substep."""
+        if (contacts, k) not in self._periods:
+            f = self.dynamics.function(contacts)
+            x0, u, s_star = ca.SX.sym("x", self.x.size), ca.SX.sym("u", self._m), ca.SX.sym("s_star", 14)
+            h = self.options.substep
+            x, states, feet, soles = x0, [], [], []
+            for j in range(k + 1):
+                k1, _, r = f(x, u, s_star)
+                feet.append(r)
+                site, Js, _ = self.dynamics.functions.sites(x[:self._n], x[self._n + self._m:2 * self._n + self._m])
+                rate = ca.mtimes(Js[self._sole_z, :], x[self._n + self._m:2 * self._n + self._m])
+                soles.append(ca.vertcat(site[self._sole_rows], rate))
+                if j == k:
+                    break
+                k2 = f(x + h / 2 * k1, u, s_star)[0]
+                k3 = f(x + h / 2 * k2, u, s_star)[0]
+                k4 = f(x + h * k3, u, s_star)[0]
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                states.append(x)
+            fun = ca.Function(f"rigid_period_{'_'.join(contacts)}_{k}", [x0, u, s_star],
+                              [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles)],
+                              ["x", "u", "s_star"], ["X", "feet", "soles"])
+            if self.options.compiled:
+                self._periods[contacts, k] = native_function(fun)
+            else:
+                self._periods[contacts, k] = lambda *a, fun=fun: [np.array(v) for v in fun(*a)]
+        return self._periods[contacts, k]
+
+    # ---------------------------------------------------------------- the contact state machine
+    def _holds(self, feet: list[float], soles: list[float]) -> bool:
+        """Do the current set's reactions (one column of a period) hold: every held foot F_z > 0,
+        a flat foot's centre of pressure between its heel and toe?"""
+        for i, state in enumerate(self.contacts):
+            if state == "air":
+                continue
+            if not feet[3 * i + 1] > 0:
+                return False
+            if state == "flat" and not soles[4 * i] - 1e-12 <= feet[3 * i + 2] <= soles[4 * i + 2] + 1e-12:
+                return False
+        return True
+
+    def _landed(self, soles: list[float]) -> bool:
+        """Has a sole point its foot does not hold reached the ground, moving down (one column)?"""
+        return any(soles[4 * i + 2 * k + 1] <= 0.0 and soles[8 + 2 * i + k] < 0.0
+                   for i, state in enumerate(self.contacts) for k, p in enumerate(("heel", "toe"))
+                   if p not in HELD_POINTS[state])
+
+    def _candidates(self, on_ground: list[set[str]]) -> list[tuple[str, str]]:
+        """The contact sets the points on the ground allow, most constraints first."""
+        per = []
+        for points in on_ground:
+            per.append(["flat", "heel", "toe", "air"] if points == {"heel", "toe"} else sorted(points) + ["air"])
+        return [(a, b) for a in per[0] for b in per[1]]
+
+    def _resolve(self, kind: str) -> bool:
+        """The contact set that solves the contact complementarity problem at this instant, by
+        enumeration (``kind`` "settle": forces and accelerations; "impact": impulses and post-impact
+        rates): every held foot pushes (F_z >= 0, a flat foot's cop on its sole) and every released
+        point on the ground leaves it (z'' >= 0, resp. z' >= 0). On the ground: the held points and
+        those within ``GROUND_TOLERANCE`` of it (at rest on it, for "settle"). Applies the first
+        that does, most constraints first (an impact also projects q onto its constraints, then
+        maps the rates); False if none does (an impact then applies the set with most constraints,
+        a reported violation)."""
+        n, m = self._n, self._m
+        s = self.dynamics.sites(self.q)
+        J, b = (np.array(a) for a in self._site_values(self.q, self.dq))
+        v = J @ self.dq
+        z_tol, v_tol = GROUND_TOLERANCE
+        on_ground = [HELD_POINTS[state] | {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= z_tol
+                                           and (kind == "impact" or v[site_index(side, f"{p}_z")] <= v_tol)}
+                     for side, state in zip(SIDES, self.contacts)]
+        v_held = max((abs(v[site_index(side, f"{p}_z")]) for side, state in zip(SIDES, self.contacts)
+                      for p in HELD_POINTS[state]), default=0.0)
+        # what the held points' stabilisation velocities alone cause counts as 0
+        tol = COMPLEMENTARITY_TOLERANCE[kind] + (v_held if kind == "impact" else 0.0)
+        candidates = self._candidates(on_ground)
+        best = None
+        for cand in candidates:
+            if kind == "settle":
+                xdot, lam = self.dynamics.solve(cand, self.x, self._u, self._anchors_for(cand, s))
+                rates = J @ xdot[n + m:2 * n + m] + b.ravel()
+            else:
+                dq_plus, lam = self.dynamics.impact(cand, self.q, self.dq)
+                rates = J @ dq_plus
+            miss = self._complementarity_miss(cand, on_ground, self.dynamics.feet(cand, self.q, lam), rates, s)
+            if best is None or miss < best[0] - 1e-15:
+                best = (miss, cand)
+            if miss <= tol:
+                break
+        miss, cand = best
+        if miss > tol:
+            self.violations.append(ContactEvent(self.t, "both", f"unresolved_{kind}"))
+        self._apply(cand, kind, s)
+        return miss <= tol
+
+    def _complementarity_miss(self, contacts, on_ground, feet: np.ndarray, rates: np.ndarray, s: np.ndarray) -> float:
+        """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
+        impulses and rates, m/s^2 for forces and accelerations): the pull at each held sole point
+        (a flat foot's F_z split between heel and toe by its centre of pressure) and the approach
+        of each released point on the ground."""
+        miss = 0.0
+        for i, (side, state) in enumerate(zip(SIDES, contacts)):
+            Fz, cop = feet[3 * i + 1], feet[3 * i + 2]
+            if state == "flat":
+                heel, toe = s[site_index(side, "heel_x")], s[site_index(side, "toe_x")]
+                share = (cop - heel) / (toe - heel) if math.isfinite(cop) else 0.5
+                miss += max(0.0, -Fz * share) + max(0.0, -Fz * (1.0 - share))
+            elif state != "air":
+                miss += max(0.0, -Fz)
+            for p in on_ground[i] - HELD_POINTS[state]:
+                miss += max(0.0, -rates[site_index(side, f"{p}_z")]) * self.biped.mass
+        return miss / self.biped.mass
+
+    def _project(self) -> None:
+        """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
+        dq = -M^-1 J^T (J M^-1 J^T)^-1 (s - s*)): the sinking of a touchdown detected a substep late."""
+        rows = list(constraint_rows(self.contacts))
+        if not rows:
+            return
+        for _ in range(3):
+            r = self.dynamics.sites(self.q)[rows] - self._anchor[rows]
+            if np.abs(r).max() < 1e-12:
+                return
+            M = np.array(self.dynamics.functions.dynamics(self.q, self.dq)[0])
+            Jc = self._site_values(self.q, self.dq)[0][rows]
+            MiJt = np.linalg.solve(M, Jc.T)
+            self.x[:self._n] -= MiJt @ np.linalg.solve(Jc @ MiJt, r)
+
+    def _anchors_for(self, contacts: tuple[str, str], s: np.ndarray) -> np.ndarray:
+        """The anchors of a contact set: kept for sites already held, else the current x and the ground."""
+        anchor = self._anchor.copy()
+        ground = {"ankle_z": self.biped.foot.sole_height, "foot_angle": 0.0, "heel_z": 0.0, "toe_z": 0.0}
+        for side, old, new in zip(SIDES, self.contacts, contacts):
+            for site in set(CONTACT_SITES[new]) - set(CONTACT_SITES[old]):
+                k = site_index(side, site)
+                anchor[k] = ground.get(site, s[k])
+        return anchor
+
+    def _apply(self, contacts: tuple[str, str], kind: str, s: np.ndarray) -> None:
+        """Make ``contacts`` the set (anchors, events); an impact projects q and maps the rates."""
+        self._anchor = self._anchors_for(contacts, s)
+        for side, old, new in zip(SIDES, self.contacts, contacts):
+            if new != old:
+                event = "lift_off" if new == "air" else f"rotate_{new}" if old == "flat" else f"touchdown_{new}"
+                self.events.append(ContactEvent(self.t, side, event))
+        self.contacts = contacts
+        if kind == "impact":
+            self._project()
+            n0 = self._n + self._m
+            self.x[n0:n0 + self._n] = self.dynamics.impact(contacts, self.q, self.dq)[0]
+        self._feet = None
+
+    def _site_values(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J_s, J_s' q') at a state."""
+        _, J, b = self.dynamics.functions.sites(q, dq)
+        return np.array(J), np.array(b).ravel()
+
+    def _friction(self, feet: list[float]) -> None:
+        """Friction report at one accepted substep's start (the feet stay stuck)."""
+        for i, (side, state) in enumerate(zip(SIDES, self.contacts)):
+            slip = state != "air" and abs(feet[3 * i]) > self.options.mu * feet[3 * i + 1]
+            if slip and not self._slipping[side]:
+                self.violations.append(ContactEvent(self.t, side, "friction"))
+            self._slipping[side] = slip
+
+    # ---------------------------------------------------------------- PhysicalPlant
+    def reset(self, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t: float = 0.0) -> None:
+        """Start here; sole points within ``touch_tolerance`` of the ground touch it (logged as
+        touchdowns at t), q is projected onto them and the rates made consistent by the impact map
+        (identity if they are)."""
+        self.x = np.concatenate([q, theta, dq, dtheta]).astype(float)
+        self.t = float(t)
+        self.events: list[ContactEvent] = []
+        self.violations: list[ContactEvent] = []
+        self._slipping = {side: False for side in SIDES}
+        self._u = np.zeros(self._m)
+        self._anchor = np.zeros(14)
+        self._feet: np.ndarray | None = None
+        self._soles = np.zeros(12)
+        s = self.dynamics.sites(self.q)
+        start = []
+        for side in SIDES:
+            down = {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= self.options.touch_tolerance}
+            start.append("flat" if len(down) == 2 else (down.pop() if down else "air"))
+        self.contacts = ("air", "air")
+        self._apply(tuple(start), "settle", s)  # type: ignore[arg-type]
+        if any(c != "air" for c in self.contacts):
+            self._resolve("impact")
+            self._resolve("settle")
+
+    def step(self, u: np.ndarray, dt: float) -> None:
+        """Advance dt (rounded to a whole number of substeps, at least one) with the voltages u held."""
+        self._u = np.asarray(u, dtype=float)
+        h = self.options.substep
+        left, force = max(1, int(round(dt / h))), False
+        while left > 0:
+            X, feet, soles = self._period(self.contacts, left)(self.x, self._u, self._anchor)
+            F, S = feet.T.tolist(), soles.T.tolist()
+            done, event = left, None
+            for j in range(left):
+                if not (force and j == 0) and not self._holds(F[j], S[j]):
+                    done, event = j, "settle"
+                    break
+                self._friction(F[j])
+                self.t += h
+                if self._landed(S[j + 1]):
+                    done, event = j + 1, "impact"
+                    break
+            if done:
+                self.x = X[:, done - 1].copy()
+                self._feet = feet[:, done] if event is None else None
+                self._soles = soles[:, done]
+            left -= done
+            force = False
+            if event == "settle":  # no consistent set: integrate one substep with this one
+                force = not self._resolve("settle")
+            elif event == "impact":  # the impulses, then the forces of the points left at rest on the ground
+                self._resolve("impact")
+                self._resolve("settle")
+        if self._feet is not None and not self._holds(self._feet.tolist(), self._soles.tolist()):
+            self._resolve("settle")  # the next substep's check, at the same instant: samples see the settled set
+
+    def sample(self) -> PlantSample:
+        """The state and the reactions of the current contact set (they do not depend on u)."""
+        n, m = self._n, self._m
+        if self._feet is None:
+            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor)[1][:, 0]
+        f = self._feet.tolist()
+        foot = [FootContact(state, f[3 * i], f[3 * i + 1], f[3 * i + 2] if state != "air" else math.nan,
+                            self._slipping[side]) for i, (side, state) in enumerate(zip(SIDES, self.contacts))]
+        x = self.x.copy()
+        return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:], foot[0], foot[1])

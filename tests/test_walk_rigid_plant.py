@@ -1,0 +1,197 @@
+"""The rigid-contact plant: energy and free-fall of the centre of mass in flight (no damping, no
+contact), a static stance that stays put with the weight on the feet, a drop onto the ground whose
+impacts leave the soles on it and whose reactions stay viable, a heel-first landing, and the
+compiled step against CasADi's virtual machine."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hybridwalk.derivation.floating import floating_functions
+from hybridwalk.errors import OptionError
+from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
+from hybridwalk.walk.contact import constraint_rows
+from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
+
+from test_walk_contact import _standing
+
+
+@pytest.fixture(scope="module")
+def biped(coman):
+    return planar_biped(coman)
+
+
+def _drive_arrays(biped):
+    return (np.array([getattr(d, k) for d in biped.drives]) for k in "PJDV")
+
+
+def _static_stance(biped):
+    """(q, theta, u) standing on both flat feet in equilibrium: the joint torques hold gravity with
+    the feet held ([S^T J^T] [tau; lambda] = g, minimum norm), the motors hold their springs."""
+    q = _standing(biped)
+    fun = floating_functions(biped)
+    g = np.array(fun.dynamics(q, np.zeros(9))[2]).ravel()
+    Jc = np.array(fun.sites(q, np.zeros(9))[1])[list(constraint_rows(("flat", "flat")))]
+    sol = np.linalg.lstsq(np.hstack([np.vstack([np.zeros((3, 6)), np.eye(6)]), Jc.T]), g, rcond=None)[0]
+    P, _, _, V = _drive_arrays(biped)
+    theta = q[3:] + sol[:6] / P
+    return q, theta, P * (theta - q[3:]) / V
+
+
+def _energy(biped, fun, x):
+    P, J, _, _ = _drive_arrays(biped)
+    q, theta, dq, dtheta = x[:9], x[9:15], x[15:24], x[24:]
+    T, V = (float(np.array(a).item()) for a in fun.energy(q, dq)[:2])
+    return T + V + 0.5 * J @ dtheta ** 2 + 0.5 * P @ (theta - q[3:]) ** 2
+
+
+def _com(biped, q):
+    f = frames(biped, q)
+    return sum(b.mass * np.array(world_point(f[b.name], b.com)) for b in biped.bodies) / biped.mass
+
+
+@pytest.mark.slow
+def test_flight_without_damping_keeps_energy_and_the_com_falls_freely(biped):
+    bodies = tuple(dataclasses.replace(b, N=0.0) for b in biped.bodies)
+    drives = tuple(dataclasses.replace(d, D=0.0) for d in biped.drives)
+    free = dataclasses.replace(biped, bodies=bodies, drives=drives)
+    fun = floating_functions(free)
+    rng = np.random.default_rng(11)
+    q = np.concatenate([[0.0, 3.0, 0.1], rng.uniform(-0.3, 0.3, 6)])
+    dq = rng.uniform(-1, 1, 9)
+    theta = q[3:] + rng.uniform(-0.05, 0.05, 6)
+    eps = 1e-6  # the centre of mass velocity by a central difference along q'
+    vc0 = (_com(free, q + eps * dq) - _com(free, q - eps * dq)) / (2 * eps)
+    drift = {}
+    for h in (0.0005, 0.00025):
+        plant = RigidContactPlant(fun, RigidPlantOptions(substep=h))
+        plant.reset(q, dq, theta, np.zeros(6))
+        assert plant.contacts == ("air", "air")
+        E0 = _energy(free, fun, plant.x)
+        for _ in range(500):
+            plant.step(np.zeros(6), 0.001)
+        drift[h] = abs(_energy(free, fun, plant.x) - E0)
+        assert plant.t == pytest.approx(0.5) and plant.events == [] and plant.violations == []
+    assert drift[0.00025] < 1e-4  # J, of about 507 J (kinetic and spring energy about 5 J)
+    assert drift[0.0005] > 16 * drift[0.00025]  # at least fourth order: RK4
+    t = plant.t
+    expect = _com(free, q) + vc0 * t + np.array([0.0, -0.5 * free.gravity * t ** 2])
+    np.testing.assert_allclose(_com(free, plant.q), expect, atol=1e-8)
+
+
+def test_static_stance_stays_put_with_the_weight_on_the_feet(biped):
+    q, theta, u = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    assert plant.contacts == ("flat", "flat")
+    for _ in range(500):
+        plant.step(u, 0.001)
+        s = plant.sample()
+        assert s.left.F_z + s.right.F_z == pytest.approx(biped.mass * biped.gravity, abs=1e-8)
+    assert np.abs(s.q - q).max() < 1e-9 and np.abs(s.theta - theta).max() < 1e-9
+    assert [e.event for e in plant.events] == ["touchdown_flat", "touchdown_flat"]  # the start
+    assert plant.violations == []
+    for side in SIDES:
+        c = getattr(s, side)
+        sole = plant.dynamics.sites(s.q)
+        assert sole[site_index(side, "heel_x")] <= c.cop <= sole[site_index(side, "toe_x")]
+
+
+def _drop(biped, pitch: float, mu: float = 0.8, duration: float = 0.5):
+    """Drop the static stance from 1 cm (base pitched), motors held by a PD on their angles."""
+    q, theta, u0 = _static_stance(biped)
+    q = q.copy()
+    q[1] += 0.01
+    q[2] += pitch
+    plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(mu=mu))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    samples, lowest = [], 0.0
+    for _ in range(int(round(duration / 0.001))):
+        s = plant.sample()
+        samples.append(s)
+        plant.step(u0 + 20.0 * (theta - s.theta) - 2.0 * s.dtheta, 0.001)
+        sites = plant.dynamics.sites(plant.q)
+        lowest = min(lowest, *(sites[site_index(side, f"{p}_z")] for side in SIDES for p in ("heel", "toe")))
+    return plant, samples, lowest
+
+
+@pytest.mark.slow
+def test_a_drop_lands_on_the_soles_with_viable_reactions(biped):
+    plant, samples, lowest = _drop(biped, 0.0)
+    assert samples[0].left.state == samples[0].right.state == "air"
+    first = plant.events[0]
+    # free fall of 1 cm takes sqrt(2 h / g) = 45 ms (the legs move a little in flight)
+    assert first.event.startswith("touchdown") and abs(first.t - math.sqrt(2 * 0.01 / biped.gravity)) < 0.005
+    assert lowest > -1e-6  # every touchdown is projected onto the ground; the held points stay there
+    for s in samples:
+        for side in SIDES:
+            c = getattr(s, side)
+            if c.state == "air":
+                continue
+            assert c.F_z > 0
+            sole = plant.dynamics.sites(s.q)
+            if c.state == "flat":
+                assert sole[site_index(side, "heel_x")] - 1e-9 <= c.cop <= sole[site_index(side, "toe_x")] + 1e-9
+            else:  # an edge contact's centre of pressure is its edge
+                assert c.cop == pytest.approx(sole[site_index(side, f"{c.state}_x")], abs=1e-12)
+    final = samples[-1]
+    assert final.left.state != "air" and final.right.state != "air"
+    # held points do not move (up to the stabilisation's corrections)
+    fun = floating_functions(biped)
+    J = np.array(fun.sites(plant.q, plant.dq)[1])
+    assert np.abs(J[list(constraint_rows(plant.contacts))] @ plant.dq).max() < 1e-3
+
+
+def test_a_pitched_drop_lands_on_the_heels_first(biped):
+    plant, _, lowest = _drop(biped, -0.08, duration=0.1)
+    first = [e for e in plant.events if e.event.startswith("touchdown")][:1]
+    assert first and first[0].event == "touchdown_heel"
+    assert any(e.event == "touchdown_flat" for e in plant.events)
+    assert lowest > -1e-6
+
+
+def test_slipping_is_reported_not_simulated(biped):
+    plant, samples, _ = _drop(biped, 0.0, mu=0.01, duration=0.1)
+    assert any(v.event == "friction" for v in plant.violations)
+    assert any(s.left.slipping or s.right.slipping for s in samples)
+
+
+def test_options_are_checked():
+    with pytest.raises(OptionError):
+        RigidPlantOptions(substep=0.0)
+    with pytest.raises(OptionError):
+        RigidPlantOptions(mu=-1.0)
+
+
+@pytest.mark.slow
+def test_the_compiled_step_equals_the_virtual_machine(biped, tmp_path, monkeypatch):
+    monkeypatch.setenv("HYBRIDWALK_CACHE", str(tmp_path))
+    q, theta, u = _static_stance(biped)
+    out = []
+    for compiled in (False, True):
+        plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(compiled=compiled))
+        plant.reset(q, np.zeros(9), theta, np.zeros(6))
+        for _ in range(50):  # the motors pushed off their equilibrium: the robot moves on its feet
+            plant.step(u + 0.2, 0.001)
+        out.append(plant.x.copy())
+    assert np.abs(out[0] - np.concatenate([q, theta, np.zeros(15)])).max() > 1e-4
+    np.testing.assert_allclose(out[0], out[1], atol=1e-12, rtol=0)
+
+
+def test_native_function_equals_casadi(tmp_path):
+    import casadi as ca
+    from hybridwalk.walk.jit import native_function
+    a, b = ca.SX.sym("a", 4), ca.SX.sym("b", 2)
+    f = ca.Function("native_check", [a, b], [ca.horzcat(a * b[0], ca.sin(a) + b[1]), ca.dot(a, a)])
+    g = native_function(f, cache=tmp_path)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        x, y = rng.normal(size=4), rng.normal(size=2)
+        got, want = g(x, y), f(x, y)
+        assert [o.shape for o in got] == [(4, 2), (1, 1)]
+        for o, w in zip(got, want):
+            np.testing.assert_array_equal(o, np.array(w))
