@@ -230,11 +230,14 @@ class ContactDynamics:
             self._functions[key] = ca.Function(f"feet_{'_'.join(contacts)}", [qs, ls], [self._feet_sx(contacts, s, ls)])
         return np.array(self._functions[key](q, lam)).ravel()
 
-    def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(q'+, Lambda): the rigid impact map onto a contact set (module docstring)."""
+    def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray,
+               M: np.ndarray | None = None, Js: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(q'+, Lambda): the rigid impact map onto a contact set (module docstring); M(q) and the
+        sites' Jacobian J_s(q) may be passed when known."""
         n = self.biped.n_q
-        M = np.array(self.functions.dynamics(q, dq_minus)[0])
-        Jc = np.array(self.functions.sites(q, dq_minus)[1])[list(constraint_rows(contacts)), :]
+        M = np.array(self.functions.dynamics(q, dq_minus)[0]) if M is None else M
+        Js = np.array(self.functions.sites(q, dq_minus)[1]) if Js is None else Js
+        Jc = Js[list(constraint_rows(contacts)), :]
         k = Jc.shape[0]
         K = np.block([[M, Jc.T], [Jc, np.zeros((k, k))]])
         sol = np.linalg.solve(K, np.concatenate([M @ dq_minus, np.zeros(k)]))

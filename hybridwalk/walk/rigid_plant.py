@@ -59,9 +59,11 @@ __all__ = ["RigidPlantOptions", "ContactEvent", "RigidContactPlant", "HELD_POINT
 
 #: (m, m/s): a sole point this close to the ground (and, for the forces, this slow) is on it.
 GROUND_TOLERANCE = (1e-6, 1e-6)
-#: Per unit mass, what counts as no pull and no approach: 0.1 mm/s for impulses and rates, 1 mm/s^2
-#: for forces and accelerations (:meth:`RigidContactPlant._complementarity_miss`).
-COMPLEMENTARITY_TOLERANCE = {"impact": 1e-4, "settle": 1e-3}
+#: Per unit mass, what counts as no pull and no approach: 1 mm/s for impulses and rates (1 um over
+#: a 1 ms substep: below what the plant resolves; without it a stance whose feet cannot both be flat
+#: rocks between them at every substep), 1 mm/s^2 for forces and accelerations
+#: (:meth:`RigidContactPlant._complementarity_miss`).
+COMPLEMENTARITY_TOLERANCE = {"impact": 1e-3, "settle": 1e-3}
 #: The sole points a contact state keeps on the ground.
 HELD_POINTS = {"flat": frozenset({"heel", "toe"}), "heel": frozenset({"heel"}), "toe": frozenset({"toe"}),
                "air": frozenset()}
@@ -123,17 +125,18 @@ class RigidContactPlant:
 
     # ---------------------------------------------------------------- the integrator
     def _period(self, contacts: tuple[str, str], k: int) -> Callable[..., list[np.ndarray]]:
-        """``f(x, u, s_star) -> [X, feet, soles]`` (arrays): k RK4 substeps with the set held; X (30 x k) the
-        states after each, feet (6 x k+1) and soles (heel x, z, toe x, z per foot, then the heels'
-        and toes' z'; 12 x k+1) at the start state and after each substep."""
+        """``f(x, u, s_star) -> [X, feet, soles, xdot]`` (arrays): k RK4 substeps with the set held;
+        X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per foot, then
+        the heels' and toes' z'; 12 x k+1) and x' (30 x k+1) at the start state and after each."""
         if (contacts, k) not in self._periods:
             f = self.dynamics.function(contacts)
             x0, u, s_star = ca.SX.sym("x", self.x.size), ca.SX.sym("u", self._m), ca.SX.sym("s_star", 14)
             h = self.options.substep
-            x, states, feet, soles = x0, [], [], []
+            x, states, feet, soles, rates = x0, [], [], [], []
             for j in range(k + 1):
                 k1, _, r = f(x, u, s_star)
                 feet.append(r)
+                rates.append(k1)
                 site, Js, _ = self.dynamics.functions.sites(x[:self._n], x[self._n + self._m:2 * self._n + self._m])
                 rate = ca.mtimes(Js[self._sole_z, :], x[self._n + self._m:2 * self._n + self._m])
                 soles.append(ca.vertcat(site[self._sole_rows], rate))
@@ -145,8 +148,8 @@ class RigidContactPlant:
                 x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 states.append(x)
             fun = ca.Function(f"rigid_period_{'_'.join(contacts)}_{k}", [x0, u, s_star],
-                              [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles)],
-                              ["x", "u", "s_star"], ["X", "feet", "soles"])
+                              [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles), ca.horzcat(*rates)],
+                              ["x", "u", "s_star"], ["X", "feet", "soles", "xdot"])
             if self.options.compiled:
                 self._periods[contacts, k] = native_function(fun)
             else:
@@ -155,16 +158,24 @@ class RigidContactPlant:
 
     # ---------------------------------------------------------------- the contact state machine
     def _holds(self, feet: list[float], soles: list[float]) -> bool:
-        """Do the current set's reactions (one column of a period) hold: every held foot F_z > 0,
-        a flat foot's centre of pressure between its heel and toe?"""
-        for i, state in enumerate(self.contacts):
-            if state == "air":
-                continue
-            if not feet[3 * i + 1] > 0:
-                return False
-            if state == "flat" and not soles[4 * i] - 1e-12 <= feet[3 * i + 2] <= soles[4 * i + 2] + 1e-12:
-                return False
-        return True
+        """Do the current set's reactions (one column of a period) hold: no held sole point pulls
+        (within ``COMPLEMENTARITY_TOLERANCE``)?"""
+        sole_x = [(soles[4 * i], soles[4 * i + 2]) for i in range(len(SIDES))]
+        return self._pull(self.contacts, feet, sole_x) <= COMPLEMENTARITY_TOLERANCE["settle"]
+
+    def _pull(self, contacts: tuple[str, str], feet, sole_x: list[tuple[float, float]]) -> float:
+        """The pull at the held sole points, per unit mass: a flat foot's F_z split between its heel
+        and toe by its centre of pressure (sole_x: each foot's heel and toe x), an edge's F_z."""
+        pull = 0.0
+        for i, state in enumerate(contacts):
+            Fz, cop = feet[3 * i + 1], feet[3 * i + 2]
+            if state == "flat":
+                heel, toe = sole_x[i]
+                share = (cop - heel) / (toe - heel) if math.isfinite(cop) else 0.5
+                pull += max(0.0, -Fz * share) + max(0.0, -Fz * (1.0 - share))
+            elif state != "air":
+                pull += max(0.0, -Fz)
+        return pull / self.biped.mass
 
     def _landed(self, soles: list[float]) -> bool:
         """Has a sole point its foot does not hold reached the ground, moving down (one column)?"""
@@ -190,7 +201,8 @@ class RigidContactPlant:
         a reported violation)."""
         n, m = self._n, self._m
         s = self.dynamics.sites(self.q)
-        J, b = (np.array(a) for a in self._site_values(self.q, self.dq))
+        J, b = self._site_values(self.q, self.dq)
+        M = np.array(self.dynamics.functions.dynamics(self.q, self.dq)[0]) if kind == "impact" else None
         v = J @ self.dq
         z_tol, v_tol = GROUND_TOLERANCE
         on_ground = [HELD_POINTS[state] | {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= z_tol
@@ -204,12 +216,12 @@ class RigidContactPlant:
         best = None
         for cand in candidates:
             if kind == "settle":
-                xdot, lam = self.dynamics.solve(cand, self.x, self._u, self._anchors_for(cand, s))
-                rates = J @ xdot[n + m:2 * n + m] + b.ravel()
+                _, feet, _, xdot = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s))
+                feet, rates = feet[:, 0], J @ xdot[n + m:2 * n + m, 0] + b
             else:
-                dq_plus, lam = self.dynamics.impact(cand, self.q, self.dq)
-                rates = J @ dq_plus
-            miss = self._complementarity_miss(cand, on_ground, self.dynamics.feet(cand, self.q, lam), rates, s)
+                dq_plus, lam = self.dynamics.impact(cand, self.q, self.dq, M, J)
+                feet, rates = self.dynamics.feet(cand, self.q, lam), J @ dq_plus
+            miss = self._complementarity_miss(cand, on_ground, feet, rates, s)
             if best is None or miss < best[0] - 1e-15:
                 best = (miss, cand)
             if miss <= tol:
@@ -222,21 +234,14 @@ class RigidContactPlant:
 
     def _complementarity_miss(self, contacts, on_ground, feet: np.ndarray, rates: np.ndarray, s: np.ndarray) -> float:
         """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
-        impulses and rates, m/s^2 for forces and accelerations): the pull at each held sole point
-        (a flat foot's F_z split between heel and toe by its centre of pressure) and the approach
-        of each released point on the ground."""
-        miss = 0.0
+        impulses and rates, m/s^2 for forces and accelerations): the :meth:`_pull` of its held
+        points and the approach of each released point on the ground."""
+        sole_x = [(s[site_index(side, "heel_x")], s[site_index(side, "toe_x")]) for side in SIDES]
+        miss = self._pull(contacts, feet, sole_x)
         for i, (side, state) in enumerate(zip(SIDES, contacts)):
-            Fz, cop = feet[3 * i + 1], feet[3 * i + 2]
-            if state == "flat":
-                heel, toe = s[site_index(side, "heel_x")], s[site_index(side, "toe_x")]
-                share = (cop - heel) / (toe - heel) if math.isfinite(cop) else 0.5
-                miss += max(0.0, -Fz * share) + max(0.0, -Fz * (1.0 - share))
-            elif state != "air":
-                miss += max(0.0, -Fz)
             for p in on_ground[i] - HELD_POINTS[state]:
-                miss += max(0.0, -rates[site_index(side, f"{p}_z")]) * self.biped.mass
-        return miss / self.biped.mass
+                miss += max(0.0, -rates[site_index(side, f"{p}_z")])
+        return miss
 
     def _project(self) -> None:
         """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
@@ -321,7 +326,7 @@ class RigidContactPlant:
         h = self.options.substep
         left, force = max(1, int(round(dt / h))), False
         while left > 0:
-            X, feet, soles = self._period(self.contacts, left)(self.x, self._u, self._anchor)
+            X, feet, soles, _ = self._period(self.contacts, left)(self.x, self._u, self._anchor)
             F, S = feet.T.tolist(), soles.T.tolist()
             done, event = left, None
             for j in range(left):
