@@ -1,5 +1,6 @@
 """Constrained dynamics, reactions and impacts of the floating biped against independent
-computations: a KKT system solved with numpy on Pinocchio's M, h and contact Jacobians; a static
+computations: pinocchio.forwardDynamics and impulseDynamics, and a KKT system solved with numpy on
+Pinocchio's M, h and contact Jacobians; a static
 stance whose reactions must carry the weight with the centre of pressure under the centre of mass;
 the impact map's sticking and momentum balance (angular momentum about a single impact point from
 Pinocchio's centroidal momentum)."""
@@ -64,6 +65,36 @@ def _pinocchio_kkt(biped, pino, contacts, x):
     ddq = np.empty(9)
     ddq[perm] = sol[:9]
     return ddq, -sol[9:]
+
+
+def _pinocchio_contact(pino, contacts, q, dq):
+    """Pinocchio's contact Jacobian and drift J' q' of a contact set (our coordinate order)."""
+    model, data, perm, fr = pino
+    _, J, b = pinocchio_sites(model, data, fr, q[perm], dq[perm])
+    rows = [7 * SIDES.index(side) + r for side, st in zip(SIDES, contacts) for r in ROWS[st]]
+    return J[rows], b[rows]
+
+
+@pytest.mark.parametrize("contacts", [("flat", "flat"), ("heel", "air"), ("toe", "flat")])
+def test_constrained_dynamics_and_impacts_equal_pinocchios_own(biped, dyn, pino, contacts):
+    """pinocchio.forwardDynamics (constrained) and pinocchio.impulseDynamics on its own M, h."""
+    model, data, perm, _ = pino
+    P, N = _drives(biped)
+    rng = np.random.default_rng(len(contacts[0]) + 3 * len(contacts[1]))
+    for _ in range(3):
+        x = np.concatenate([rng.uniform(-0.8, 0.8, 15), rng.uniform(-2, 2, 15)])
+        q, theta, dq = x[:9], x[9:15], x[15:24]
+        tau = np.concatenate([np.zeros(3), P * (theta - q[3:]) - N * dq[3:]])
+        J, drift = _pinocchio_contact(pino, contacts, q, dq)
+        ddq_p = pin.forwardDynamics(model, data, q[perm], dq[perm], tau[perm], J, drift)
+        lam_p = data.lambda_c.copy()
+        xdot, lam = dyn.solve(contacts, x, np.zeros(6))
+        np.testing.assert_allclose(xdot[15:24][perm], ddq_p, atol=1e-9 * max(1, np.abs(ddq_p).max()), rtol=0)
+        np.testing.assert_allclose(lam, lam_p, atol=1e-9 * max(1, np.abs(lam_p).max()), rtol=0)
+        v_p = pin.impulseDynamics(model, data, q[perm], dq[perm], J, 0.0, 0.0)
+        dq_plus, Lam = dyn.impact(contacts, q, dq)
+        np.testing.assert_allclose(dq_plus[perm], v_p, atol=1e-10, rtol=0)
+        np.testing.assert_allclose(Lam, data.impulse_c, atol=1e-9, rtol=0)
 
 
 @pytest.mark.parametrize("contacts", [("flat", "flat"), ("heel", "air"), ("air", "toe"), ("toe", "flat"),
