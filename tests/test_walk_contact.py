@@ -1,9 +1,8 @@
 """Constrained dynamics, reactions and impacts of the floating biped against independent
 computations: pinocchio.forwardDynamics and impulseDynamics, and a KKT system solved with numpy on
-Pinocchio's M, h and contact Jacobians; a static
-stance whose reactions must carry the weight with the centre of pressure under the centre of mass;
-the impact map's sticking and momentum balance (angular momentum about a single impact point from
-Pinocchio's centroidal momentum)."""
+Pinocchio's M, h and contact Jacobians; a static stance whose reactions must carry the weight with
+the centre of pressure under the centre of mass; the impact map's sticking and momentum balance
+(angular momentum about a single impact point from Pinocchio's centroidal momentum)."""
 
 from __future__ import annotations
 
