@@ -17,8 +17,8 @@ generalised reactions, solved from the KKT system
     [ J   0  ] [ -lambda ] = [ -J' q' - b(q,q') ]
 
 so M q'' + h = tau + J^T lambda (solved by its Schur complement with unrolled Cholesky
-factorisations of M and J M^-1 J^T, :func:`cholesky_solve`). ``b`` is optional Baumgarte stabilisation (:class:`Baumgarte`),
-b = 2 alpha J q' + beta^2 (s(q) - s*), which pulls the held sites back to their anchors s*
+factorisations of M and J M^-1 J^T, :func:`cholesky_solve`). ``b`` is optional Baumgarte
+stabilisation (:class:`Baumgarte`), b = 2 alpha J q' + beta^2 (s(q) - s*), which pulls the held sites back to their anchors s*
 (the ground: z = 0 at a sole point, the sole height at the ankle, angle 0; x where the contact was
 made); alpha = beta = 0 (the default) is the exact index-3 constraint J q'' = -J' q'.
 
@@ -26,8 +26,8 @@ made); alpha = beta = 0 (the default) is the exact index-3 constraint J q'' = -J
 (M_y about +y, the foot angle's generalised force), and the centre of pressure on the ground
 z = 0 is x_a - (M_y + z_a F_x) / F_z (the force at (cop, 0) has that moment about the ankle
 (x_a, z_a)); for an edge contact lambda = (F_x, F_z) at the edge, which is the centre of pressure.
-**Viability** (:func:`violations`): F_z > 0 (``"pull"``), heel <= cop <= toe (``"cop"``),
-|F_x| <= mu F_z (``"friction"``).
+**Viability** (:func:`violations`): F_z >= 0 (``"pull"``), heel <= cop <= toe for a flat foot
+(``"cop"``), |F_x| <= mu F_z (``"friction"``).
 
 **Impact** (:meth:`ContactDynamics.impact`): at touchdown the new contact set's constraints act
 impulsively on the links, [M J^T; J 0] [q'+; -Lambda] = [M q'-; 0]: J q'+ = 0 (no velocity into
@@ -53,6 +53,7 @@ if TYPE_CHECKING:  # the functions come from the derivation stage; the runtime n
 
 __all__ = ["CONTACT_SITES", "Baumgarte", "ContactDynamics", "cholesky_solve", "constraint_rows", "feet_contacts",
            "violations"]
+
 #: The sites a contact state holds.
 CONTACT_SITES = {"flat": ("ankle_x", "ankle_z", "foot_angle"), "heel": ("heel_x", "heel_z"),
                  "toe": ("toe_x", "toe_z"), "air": ()}
