@@ -18,6 +18,9 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# The walks on the physical plants (MuJoCo, hybridwalk's rigid contact) run with both DS references;
+# with the paper's (the legs' average) the robot falls, and the report shows where: the exit status 1
+# of a walk that does not complete is expected there (the '-' lines).
 report: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --model coman --out derivations
 	$(BIN)/hybridwalk tune --model coman --switched -o certificates/coman/gains-switched.toml --cache certificates/sdp-cache
@@ -26,10 +29,12 @@ report: $(VENV)/.installed
 	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped
 	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
 		--plant mujoco --ds-reference per_leg
-	@# The paper's DS reference (the legs' average) on the physical robot: it falls, and the report
-	@# shows where; the exit status 1 of a walk that does not complete is expected here.
 	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
 		--plant mujoco --ds-reference average
+	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
+		--plant rigid --ds-reference per_leg
+	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
+		--plant rigid --ds-reference average
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed

@@ -258,8 +258,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     drives = None if args.drive_limits is None else (
         shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
     if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>/<model>
+        from hybridwalk.pipeline import simulate_physical_walk
         from hybridwalk.walk.closed_loop import physical_summary_text
-        from hybridwalk.walk.physical_outputs import simulate_physical_walk
         folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
                                                  out=args.out, derivations=args.derivations,
                                                  ds_reference=args.ds_reference, drives=drives, gc_ramp=args.gc_ramp,
@@ -378,9 +378,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gc-ramp", type=_number(0, 1, "s"), default=0.0, metavar="S",
                    help="bumpless transfer: fade the gravity-compensation step at each switch out over S seconds, "
                         "in (0, 1] (default: off, the paper's law)")
-    p.add_argument("--plant", choices=("chain", "mujoco"), default="chain",
-                   help="the simulated robot: the paper's mode chains (default) or the whole biped on MuJoCo "
-                        "(summary, time series and figures in OUT/walk-mujoco-<ds reference>/<model>/)")
+    p.add_argument("--plant", choices=("chain", "mujoco", "rigid"), default="chain",
+                   help="the simulated robot: the paper's mode chains (default), or the whole biped on MuJoCo or "
+                        "on hybridwalk's rigid-contact plant (summary, figures and time series in "
+                        "OUT/walk-<plant>-<ds reference>/<model>/)")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")

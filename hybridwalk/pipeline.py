@@ -316,7 +316,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     from hybridwalk.files import write_file
     from hybridwalk.report.render import render_report
 
-    from hybridwalk.walk.physical_outputs import PHYSICAL_PLANTS, physical_walk_folder
+    from hybridwalk.walk.physical_outputs import physical_walk_folder
 
     folder = certificate_directory(out, model)
     cert = read_certificate(folder, model)
@@ -416,3 +416,54 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
                     WALK_FILES)
     return WalkRun(directory, result, walk, summary)
+
+
+def _mujoco_plant(model: Model):
+    from hybridwalk.model.biped import planar_biped
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+
+    return MujocoPlant(planar_biped(model))
+
+
+def _rigid_plant(model: Model):
+    from hybridwalk.derivation.floating import floating_functions
+    from hybridwalk.model.biped import planar_biped
+    from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
+
+    return RigidContactPlant(floating_functions(planar_biped(model)), RigidPlantOptions(compiled=True))
+
+
+#: The physical plants by name (``hybridwalk simulate --plant``), each a factory of the model:
+#: MuJoCo (:mod:`hybridwalk.walk.mujoco_plant`) and hybridwalk's rigid-contact plant
+#: (:mod:`hybridwalk.walk.rigid_plant`, on the sympy-derived :mod:`hybridwalk.derivation.floating`).
+PHYSICAL_PLANTS = {"mujoco": _mujoco_plant, "rigid": _rigid_plant}
+
+
+def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant: str = "mujoco",
+                           out: str | Path = "certificates", derivations: str | Path = "derivations",
+                           ds_reference: str = "average", drives=None, gc_ramp: float = 0.0,
+                           timeseries: bool = True) -> tuple[Path, dict[str, Any]]:
+    """Plan the walk of ``duration`` s (as :func:`simulate_walk`), run it on the physical plant
+    ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None: the 100 V clamp
+    alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
+    ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock
+    figures included)."""
+    from hybridwalk.files import write_directory
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
+    from hybridwalk.walk.physical_outputs import PHYSICAL_WALK_FILES, physical_walk_files, physical_walk_folder
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    if plant not in PHYSICAL_PLANTS:
+        raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
+    options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp)
+    directory = output_path(out, physical_walk_folder(plant, ds_reference), model.name)
+    check_replaceable(directory, PHYSICAL_WALK_FILES)
+    simulator = PHYSICAL_PLANTS[plant](model)
+    artifacts = open_artifacts(model, Path(derivations) / model.name)
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
+    result = simulate_physical(artifacts, gains, walk, simulator, options)
+    summary = summarize_physical(result, walk, simulator.biped, model) | {"plant": plant}
+    write_directory(directory, physical_walk_files(result, summary, model, simulator.biped, timeseries=timeseries),
+                    PHYSICAL_WALK_FILES)
+    return directory, summary

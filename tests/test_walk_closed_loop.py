@@ -122,3 +122,27 @@ def test_cli_without_mujoco_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and "pip install mujoco==4.1.0" in err
     assert not any(tmp_path.iterdir())
+
+
+def test_the_rigid_plant_and_mujoco_walk_the_same_first_step(coman, biped, artifacts, one_step):
+    """Two independent physical plants (hybridwalk's rigid contact on the sympy-derived dynamics,
+    MuJoCo's soft contact on its own) under the same runtime: the same phases (DS, then LSS) with the
+    DS stay within the report's phase tolerance, and every joint's tracking maximum within its
+    tracking tolerance."""
+    from hybridwalk.derivation.floating import floating_functions
+    from hybridwalk.report.physical import PHASE_TOLERANCE_S, TRACKING_TOLERANCE_RAD
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+    from hybridwalk.walk.rigid_plant import RigidContactPlant
+
+    gains = load_gains(None, coman)
+    options = PhysicalOptions(t_end=1.2, ds_reference="per_leg")
+    runs = {name: simulate_physical(artifacts, gains, one_step, plant, options)
+            for name, plant in (("rigid", RigidContactPlant(floating_functions(biped))), ("mujoco", MujocoPlant(biped)))}
+    segments = {name: r.segments() for name, r in runs.items()}
+    for name, r in runs.items():
+        assert r.status == "completed", (name, r.message)
+        assert [m for m, _, _ in segments[name]][:2] == ["ds", "lss"], (name, segments[name])
+    ds = {name: s[0][2] - s[0][1] for name, s in segments.items()}
+    assert abs(ds["rigid"] - ds["mujoco"]) <= PHASE_TOLERANCE_S, ds
+    err = {name: np.abs(r.q[:, 3:] - r.q_d).max(axis=0) for name, r in runs.items()}
+    assert np.abs(err["rigid"] - err["mujoco"]).max() <= TRACKING_TOLERANCE_RAD, err

@@ -1,7 +1,8 @@
-"""The files of a walk on a physical plant, and the plants by name (``hybridwalk simulate --plant``).
+"""The files of a walk on a physical plant (``hybridwalk simulate --plant``).
 
-:func:`simulate_physical_walk` plans the default walk, runs it on a physical plant
-(:mod:`hybridwalk.walk.closed_loop`) and writes ``OUT/walk-<plant>-<ds reference>/<model>/``:
+:func:`hybridwalk.pipeline.simulate_physical_walk` plans the default walk, runs it on a physical
+plant (:mod:`hybridwalk.walk.closed_loop`) and writes ``OUT/walk-<plant>-<ds reference>/<model>/``
+with :func:`physical_walk_files`:
 
 * ``summary.json`` (:func:`~hybridwalk.walk.closed_loop.summarize_physical`, without wall-clock
   figures, so the file depends only on the code and its inputs) and, unless left out,
@@ -22,32 +23,19 @@ different walks on a physical robot, and the report shows both.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
-from hybridwalk.errors import OptionError
-from hybridwalk.model.biped import SIDES, PlanarBiped, planar_biped
+from hybridwalk.model.biped import SIDES, PlanarBiped
 from hybridwalk.model.drives import DriveLimits
-from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, leg_indices
-from hybridwalk.walk.closed_loop import (PhysicalOptions, PhysicalResult, foot_soles, simulate_physical,
-                                         summarize_physical)
+from hybridwalk.walk.closed_loop import PhysicalResult, foot_soles
 from hybridwalk.walk.outputs import JOINTS, SHADE, figure_bytes, npz_bytes, plt
-from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
+from hybridwalk.walk.physical import CONTACT_STATES
 
-__all__ = ["PHYSICAL_PLANTS", "PHYSICAL_WALK_FILES", "PHYSICAL_TIMING_KEYS", "physical_walk_folder",
-           "physical_walk_files", "simulate_physical_walk"]
-
-
-def _mujoco_plant(biped: PlanarBiped) -> PhysicalPlant:
-    from hybridwalk.walk.mujoco_plant import MujocoPlant
-
-    return MujocoPlant(biped)
+__all__ = ["PHYSICAL_WALK_FILES", "PHYSICAL_TIMING_KEYS", "physical_walk_folder", "physical_walk_files"]
 
 
-#: The physical plants by name (``hybridwalk simulate --plant``): a factory of the biped.
-PHYSICAL_PLANTS = {"mujoco": _mujoco_plant}
 #: The figures of a physical walk, and every file it writes.
 PHYSICAL_FIGURES = ("fig_physical_tracking.png", "fig_physical_forces.png", "fig_physical_viability.png",
                     "fig_physical_voltages.png")
@@ -175,31 +163,3 @@ def physical_walk_files(result: PhysicalResult, summary: dict, model, biped: Pla
     files["fig_physical_viability.png"] = figure_bytes(fig_viability(result, biped))
     files["fig_physical_voltages.png"] = figure_bytes(fig_voltages(result, model, result.options.limits(model)))
     return files
-
-
-def simulate_physical_walk(model, gains: Gains, duration: float, *, plant: str = "mujoco",
-                           out: str | Path = "certificates", derivations: str | Path = "derivations",
-                           ds_reference: str = "average", drives: DriveLimits | None = None, gc_ramp: float = 0.0,
-                           timeseries: bool = True) -> tuple[Path, dict]:
-    """Plan the walk of ``duration`` s (as :func:`hybridwalk.pipeline.simulate_walk`), run it on the
-    physical plant ``plant`` with the drive limits ``drives`` (None: the 100 V clamp alone) and
-    write its files (module docstring) to ``out/walk-<plant>-<ds_reference>/<model>``, all at once;
-    returns (folder, summary, wall-clock figures included)."""
-    from hybridwalk.files import check_replaceable, output_path, write_directory
-    from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
-
-    if plant not in PHYSICAL_PLANTS:
-        raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
-    options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp)
-    directory = output_path(out, physical_walk_folder(plant, ds_reference), model.name)
-    check_replaceable(directory, PHYSICAL_WALK_FILES)
-    biped = planar_biped(model)
-    simulator = PHYSICAL_PLANTS[plant](biped)
-    artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
-    result = simulate_physical(artifacts, gains, walk, simulator, options)
-    summary = summarize_physical(result, walk, biped, model) | {"plant": plant}
-    write_directory(directory, physical_walk_files(result, summary, model, biped, timeseries=timeseries),
-                    PHYSICAL_WALK_FILES)
-    return directory, summary
