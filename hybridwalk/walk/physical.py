@@ -35,7 +35,9 @@ class FootContact:
     """The ground reaction on one foot, world frame, acting on the robot.
 
     F_x, F_z : N (F_z > 0 pushes the robot up); cop : x of the centre of pressure (m, world; nan
-    when F_z = 0); state : one of CONTACT_STATES; slipping : the foot slides (|F_x| = mu F_z)."""
+    when F_z = 0); state : one of CONTACT_STATES; slipping : the friction cone is reached
+    (|F_x| >= mu F_z): on MuJoCo the foot then slides; hybridwalk's rigid plant keeps it stuck and
+    logs the violation (:mod:`hybridwalk.walk.rigid_plant`)."""
 
     state: str
     F_x: float
