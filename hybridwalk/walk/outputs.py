@@ -78,23 +78,31 @@ def _legs(model) -> dict[str, tuple[int, int, int]]:
     return leg_indices(model)
 
 
-def fig_joint_tracking(result: SimResult, model):
+def joint_tracking_figure(t: np.ndarray, segments, q: np.ndarray, q_d: np.ndarray, model, *, label: str, title: str):
+    """Ankle, knee and hip of both legs (deg): the link angle ``q`` (K, 6, physical order) against
+    the reference ``q_d``, the FSM's modes (``segments``: (mode, start, end)) shaded."""
     legs = _legs(model)
     fig, axes = plt.subplots(3, 2, figsize=(11, 7.5), sharex=True)
-    q = result.x[:, :result.q_d.shape[1]]
     for c, side in enumerate(("left", "right")):
         for r, joint in enumerate(JOINTS):
             ax, i = axes[r, c], legs[side][r]
-            _shade(ax, result)
-            ax.plot(result.t, np.degrees(result.q_d[:, i]), "k--", lw=1.0, label="reference $q_d$")
-            ax.plot(result.t, np.degrees(q[:, i]), "C0", lw=1.0, label="link $q$")
+            for mode, a, b in segments:
+                ax.axvspan(a, b, color=SHADE[mode], lw=0, zorder=0)
+            ax.plot(t, np.degrees(q_d[:, i]), "k--", lw=1.0, label="reference $q_d$")
+            ax.plot(t, np.degrees(q[:, i]), "C0", lw=1.0, label=label)
             ax.set_ylabel(f"{side} {joint} (deg)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="upper right", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
-    fig.suptitle("Joint tracking (cf. paper Fig. 5); shading: FSM mode (DS purple, RSS red, LSS yellow)")
+    fig.suptitle(title)
     return fig
+
+
+def fig_joint_tracking(result: SimResult, model):
+    return joint_tracking_figure(result.t, result.segments(), result.x[:, :result.q_d.shape[1]], result.q_d, model,
+                                 label="link $q$", title="Joint tracking (cf. paper Fig. 5); shading: FSM mode "
+                                                         "(DS purple, RSS red, LSS yellow)")
 
 
 def fig_com_feet(result: SimResult, walk: Walk):

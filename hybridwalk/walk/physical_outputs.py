@@ -30,7 +30,7 @@ from hybridwalk.model.biped import SIDES, PlanarBiped
 from hybridwalk.model.drives import DriveLimits
 from hybridwalk.model.modes import MODES, leg_indices
 from hybridwalk.walk.closed_loop import PhysicalResult, foot_soles
-from hybridwalk.walk.outputs import JOINTS, SHADE, figure_bytes, npz_bytes, plt
+from hybridwalk.walk.outputs import JOINTS, SHADE, figure_bytes, joint_tracking_figure, npz_bytes, plt
 from hybridwalk.walk.physical import CONTACT_STATES
 
 __all__ = ["PHYSICAL_WALK_FILES", "PHYSICAL_TIMING_KEYS", "physical_walk_folder", "physical_walk_files"]
@@ -56,21 +56,9 @@ def _shade(ax, result: PhysicalResult) -> None:
 
 
 def fig_tracking(result: PhysicalResult, model):
-    legs = leg_indices(model)
-    fig, axes = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
-    for c, side in enumerate(SIDES):
-        for r, joint in enumerate(JOINTS):
-            ax, i = axes[r, c], legs[side][r]
-            _shade(ax, result)
-            ax.plot(result.t, result.q_d[:, i], "k--", lw=0.9, label="reference")
-            ax.plot(result.t, result.q[:, 3 + i], "C0", lw=1.0, label="physical plant")
-            ax.set_ylabel(f"{side} {joint} (rad)")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(loc="upper right", fontsize=8)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    fig.suptitle("Joint tracking on the physical plant, FSM modes shaded: DS purple, RSS red, LSS yellow")
-    return fig
+    return joint_tracking_figure(result.t, result.segments(), result.q[:, 3:], result.q_d, model,
+                                 label="physical plant $q$", title="Joint tracking on the physical plant, FSM modes "
+                                                                   "shaded: DS purple, RSS red, LSS yellow")
 
 
 def fig_forces(result: PhysicalResult, fsm_high: float, fsm_low: float):
