@@ -145,7 +145,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
     cache = _cache_folder(args.cache, model.name)
     run = CertifyRun(switched=switched, derivations=Path(args.derivations) / model.name, walk=not args.no_walk,
                      compare_gains=other, compare_label=f"{args.compare_gains} ({other.source})" if other else "",
-                     cache=cache)
+                     cache=cache, previous=certificate_path(args.out, model))
     log = _TimedLog(t0)
     cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress_bars(), say=log)
     path = write_certificate(args.out, model, cert)

@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # the stages' result types, imported where they are used (the
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
            "write_certificate", "certificate_directory", "certificate_path", "WALK_FOLDER", "walk_directory", "CertifyRun",
            "DeriveResult", "derive_model", "ReportResult", "write_report", "bound_alphas", "alpha_table",
-           "WalkRun", "simulate_walk", "sdp_cache"]
+           "WalkRun", "simulate_walk", "sdp_cache", "previous_hints"]
 
 #: Where a walk's files live below an output folder: ``OUT/walk/<model>`` (``simulate`` writes
 #: there, ``report`` reads from there).
@@ -160,14 +160,16 @@ def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> d
 
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
                       progress=None, *, switched=None, switched_progress=None, gait=None,
-                      compare=None) -> dict[str, Any]:
+                      compare=None, hints: dict[str, float] | None = None) -> dict[str, Any]:
     """The whole certificate.json content (deterministic for a given model, gains and options).
 
     ``switched``: a :class:`hybridwalk.switched.error_dynamics.SwitchedOptions` to add the
     ``switched`` section (DS, LSS, RSS certified together, :mod:`hybridwalk.switched.certificate`);
     models without transitions between modes have none. ``gait``: the
     :class:`hybridwalk.walk.gait.GaitTiming` to read it against (default: the planned gait only);
-    ``compare``: (gains, their GaitTiming, source) judged the same way (``switched.retune``).
+    ``compare``: (gains, their GaitTiming, source) judged the same way (``switched.retune``);
+    ``hints``: where the switched searches start (:func:`previous_hints`; the content does not
+    depend on them when the searches' outcomes are monotone, :mod:`hybridwalk.switched.bisection`).
     """
     derivations, loops = derive_closed_loops(model)
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
@@ -176,7 +178,7 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
         from hybridwalk.switched.certificate import certify_switched
 
         cert["switched"] = certify_switched(model, derivations, loops, gains, switched, switched_progress,
-                                            gait=gait, compare=compare).to_record()
+                                            gait=gait, compare=compare, hints=hints).to_record()
     return cert
 
 
@@ -224,6 +226,9 @@ class CertifyRun:
     compare_label : how the compared gains are named in certificate.json
     cache         : folder of cached SDP answers (:mod:`hybridwalk.switched.cache`): read before,
                     rewritten after the run with the answers it used; None: no cache
+    previous      : a previous certificate.json (e.g. the one this run replaces): when it is one
+                    of the same model (digest), its switched searches' answers are the hints
+                    where this run's searches start (:func:`previous_hints`); None: no hints
     """
 
     switched: Any = None
@@ -232,6 +237,26 @@ class CertifyRun:
     compare_gains: Gains | None = None
     compare_label: str = ""
     cache: Path | None = None
+    previous: Path | None = None
+
+
+def previous_hints(path: Path | None, model: Model) -> dict[str, float]:
+    """The hints of a previous certificate.json (:func:`hybridwalk.switched.certificate.hints_from_record`):
+    none when the file is missing, larger than a certificate may be, not JSON or made for another
+    model digest. Neither validated nor re-checked (that takes seconds): a hint is never trusted,
+    it only orders the trials of a search whose every claimed value is verified."""
+    from hybridwalk.report.recheck import MAX_CERTIFICATE_BYTES
+    from hybridwalk.switched.certificate import hints_from_record
+
+    try:
+        with open(path, "rb") as stream:
+            cert = json.loads(stream.read(MAX_CERTIFICATE_BYTES + 1))
+    except (TypeError, OSError, ValueError, RecursionError):
+        return {}
+    if not isinstance(cert, dict) or not isinstance(cert.get("model"), dict) \
+            or cert["model"].get("digest") != model.digest or not isinstance(cert.get("switched"), dict):
+        return {}
+    return hints_from_record(cert["switched"])
 
 
 def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(), run: CertifyRun = CertifyRun(),
@@ -248,9 +273,12 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
         gait = walk_gait(artifacts, gains, walk=walk)
         if run.compare_gains is not None:
             compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
+    hints = previous_hints(run.previous, model) if run.switched is not None else {}
+    if hints and say is not None:
+        say(f"switched: {len(hints)} searches start from the answers in {run.previous}")
     with sdp_cache(run.cache if run.switched is not None else None, say):
         return build_certificate(model, gains, options, progress=progress, switched=run.switched,
-                                 switched_progress=say, gait=gait, compare=compare)
+                                 switched_progress=say, gait=gait, compare=compare, hints=hints)
 
 
 @contextmanager

@@ -90,8 +90,15 @@ def test_robust_min_dwell_brackets_the_shortest_certified_dwell():
     Tb = r.dwell["b"]
     assert 0 < Tb <= 3 * T
     assert verify(sys_u, r.P, dwell=r.dwell, P_nodes=r.P_nodes, multipliers=r.multipliers, exact=True).ok
+    # the history holds the deciding trials: the certified edge, and the failed trial under it
+    # unless the edge is the lowest candidate of the grid
+    assert r.history[-1]["dwell"] == Tb and r.history[-1]["outcome"] == "certified" and len(r.history) <= 2
     assert all(h["dwell"] < Tb for h in r.history if h["outcome"] != "certified")
-    assert any(h["outcome"] != "certified" for h in r.history) and len(r.history) >= 3
+    # bracketed from the answer as a hint: the same record after at most two trials
+    trials = []
+    hinted = robust_min_dwell(sys_u, "b", {"a": 3 * T}, 0.0, 3 * T, segments=8, tol=0.05, exact=True, hint=Tb,
+                              progress=trials.append)
+    assert hinted.to_record() == r.to_record() and len(trials) <= 2
     # stays of 3T in a and Tb in b: the nominal periodic switching contracts, as certified
     mono = scipy.linalg.expm(A2 * Tb) @ scipy.linalg.expm(A1 * 3 * T)
     assert max(abs(np.linalg.eigvals(mono))) < 1

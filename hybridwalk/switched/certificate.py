@@ -79,9 +79,51 @@ from hybridwalk.switched.results import (CommonLyapunov, GaitComparison, ModeLdi
                                          gait_comparison)
 from hybridwalk.walk.gait import GaitTiming, planned_gait
 
-__all__ = ["SwitchedCertificate", "certify_switched", "gains_comparison"]
+__all__ = ["SwitchedCertificate", "certify_switched", "gains_comparison", "Hints", "hints_from_record"]
 
 Say = Callable[[str], None]
+#: Search -> its answer in a previous certificate (:func:`hints_from_record`): where each search
+#: starts its bracket (:mod:`hybridwalk.switched.bisection`); never trusted, never recorded.
+Hints = dict[str, float]
+
+
+def _number(x: Any) -> float | None:
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and x == x and abs(x) < 1e300 else None
+
+
+def hints_from_record(section: dict[str, Any]) -> Hints:
+    """The answers of the searches in a previous certificate.json's ``switched`` section, as
+    hints for the same searches of the next run: ``common/<system>`` decay rates,
+    ``dwell_time/uniform``, ``dwell_time/ds_given_single_support/<mode>``,
+    ``robust_dwell/<box>/ds_dwell`` and ``retune/robust_dwell/<box>/ds_dwell`` dwell times. Read
+    as plain numbers only: anything missing or malformed is no hint (a hint only orders the
+    trials of a search; the answer is what the trials verify)."""
+    out: Hints = {}
+
+    def get(rec: Any, *path: str) -> Any:
+        for k in path:
+            rec = rec.get(k) if isinstance(rec, dict) else None
+        return rec
+
+    def put(key: str, value: Any) -> None:
+        if (v := _number(value)) is not None and v > 0:
+            out[key] = v
+
+    for system in ("linearisation", "gravity_ldi"):
+        put(f"common/{system}", get(section, "common", system, "decay_rate"))
+    uniform = get(section, "dwell_time", "uniform", "dwell")
+    if isinstance(uniform, dict) and uniform:
+        put("dwell_time/uniform", max((_number(v) or 0.0) for v in uniform.values()))
+    given = get(section, "dwell_time", "ds_given_single_support")
+    for m, rec in (given.items() if isinstance(given, dict) else ()):
+        put(f"dwell_time/ds_given_single_support/{m}", get(rec, "dwell", m))
+    for head, where in (("", ("robust_dwell",)), ("retune/", ("retune", "robust_dwell"))):
+        boxes = get(section, *where)
+        for box, rec in (boxes.items() if isinstance(boxes, dict) else ()):
+            mode = get(rec, "ds_dwell", "mode")
+            if isinstance(mode, str):
+                put(f"{head}robust_dwell/{box}/ds_dwell", get(rec, "ds_dwell", "dwell", mode))
+    return out
 
 
 @dataclass(frozen=True)
@@ -163,19 +205,20 @@ def _gait_record(gait: GaitTiming, *, envelope: bool) -> dict[str, Any]:
 
 
 def _common(nominal: SwitchedSystem, ldi: SwitchedSystem, options: SwitchedOptions,
-            say: Say) -> CommonLyapunov:
+            say: Say, hints: Hints) -> CommonLyapunov:
     """The common quadratic Lyapunov function of the linearisations, its dual certificate when the
     solver reports the LMIs infeasible (then the gravity LDI's is implied, not searched), else the
     gravity LDI's."""
     ex = options.exact
     say("switched: common quadratic Lyapunov function (linearisations)")
-    lin = common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say, solvers=options.solvers)
+    lin = common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say, solvers=options.solvers,
+                          hint=hints.get("common/linearisation"))
     if lin.verdict == "not_found" and lin.solver_status == "infeasible":
         say("switched: certificate of infeasibility of the common function (dual, linearisations)")
         return CommonLyapunov(lin, common_infeasibility(nominal, exact=ex, solvers=options.solvers), None)
     say("switched: common quadratic Lyapunov function (gravity LDI)")
     return CommonLyapunov(lin, None, common_lyapunov(ldi, beta_tol=options.beta_tol, exact=ex, progress=say,
-                                                     solvers=options.solvers))
+                                                     solvers=options.solvers, hint=hints.get("common/gravity_ldi")))
 
 
 def _mode_ldi(system: SwitchedSystem, mode: str, exact: bool, done: dict[str, ModeLdi],
@@ -197,10 +240,12 @@ def _mode_ldi(system: SwitchedSystem, mode: str, exact: bool, done: dict[str, Mo
 
 
 def _robust_box(box: str, system: SwitchedSystem, stays: dict[str, float], ds: tuple[str, ...],
-                options: SwitchedOptions, cache: SolveCache | None = None) -> tuple[RobustBox, SolveCache | None]:
+                options: SwitchedOptions, cache: SolveCache | None = None,
+                hint: float | None = None) -> tuple[RobustBox, SolveCache | None]:
     """The piecewise-linear certificate of one box's gravity LDI at the gait's shortest stays;
-    where that fails, the shortest certified DS dwell with single support at the gait. Top level
-    (a worker process runs it); ``cache`` (the caller's, pickled) is used and handed back."""
+    where that fails, the shortest certified DS dwell with single support at the gait (its
+    search bracketed from ``hint``). Top level (a worker process runs it); ``cache`` (the
+    caller's, pickled) is used and handed back."""
     K, ex = options.robust_segments, options.exact
     with using(cache):
         r = robust_dwell(system, stays, segments=K, exact=ex, solvers=options.solvers)
@@ -209,33 +254,44 @@ def _robust_box(box: str, system: SwitchedSystem, stays: dict[str, float], ds: t
         m = ds[0]
         fixed = {k: t for k, t in stays.items() if k not in ds}
         r2 = robust_min_dwell(system, m, fixed, stays[m], max(fixed.values()), segments=K, tol=options.robust_tol,
-                              exact=ex, solvers=options.solvers)
+                              exact=ex, solvers=options.solvers, hint=hint)
     return RobustBox(box, r, r2, m, fixed), cache
 
 
 Task = tuple[str, str]  # (whose gains: "certified" or "compared", box)
 
 
+def _task_hint(task: Task, hints: Hints) -> float | None:
+    """The hint of a robust task's DS dwell search: its own previous answer; for the compared
+    gains without one, the certified gains' answer over the same box."""
+    gains, box = task
+    own = hints.get(f"{'retune/' if gains == 'compared' else ''}robust_dwell/{box}/ds_dwell")
+    return own if own is not None else hints.get(f"robust_dwell/{box}/ds_dwell")
+
+
 def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
-            options: SwitchedOptions, say: Say) -> dict[Task, RobustBox]:
+            options: SwitchedOptions, say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
     """The robust dwell checks of independent tasks ((gains, box) -> (system, stays)), in
     ``options.workers`` processes when there are several (single-threaded Clarabel each); the
     SDP cache in use is handed to each worker and their answers merged back. No task runs without ``options.robust_segments`` (an empty result)."""
     if options.robust_segments <= 0:
         return {}
+    hints = hints or {}
     cache = current_cache()
     workers = min(options.workers, len(tasks))
     say(f"switched: robust dwell checks ({options.robust_segments} segments): "
         + ", ".join(f"{g} gains over the {b.replace('_', ' ')}" for g, b in tasks)
         + (f", in {workers} processes" if workers > 1 else ""))
     if workers <= 1:
-        return {t: _robust_box(t[1], system, stays, ds, options, cache)[0] for t, (system, stays) in tasks.items()}
+        return {t: _robust_box(t[1], system, stays, ds, options, cache, _task_hint(t, hints))[0]
+                for t, (system, stays) in tasks.items()}
     done = {}
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
         # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
         # longest tasks start first; the results do not depend on the order)
         order = sorted(tasks, key=lambda t: t[1] != "joint_box")
-        futures = {t: pool.submit(_robust_box, t[1], *tasks[t], ds, options, cache and cache.child()) for t in order}
+        futures = {t: pool.submit(_robust_box, t[1], *tasks[t], ds, options, cache and cache.child(),
+                                  _task_hint(t, hints)) for t in order}
         for t in tasks:
             done[t], used = futures[t].result()
             if cache is not None:
@@ -251,15 +307,20 @@ def _robust_of(done: dict[Task, RobustBox], gains: str, options: SwitchedOptions
 def certify_switched(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,
                      options: SwitchedOptions = SwitchedOptions(), progress: Say | None = None,
                      *, gait: GaitTiming | None = None,
-                     compare: tuple[Gains, GaitTiming, str] | None = None) -> SwitchedCertificate:
+                     compare: tuple[Gains, GaitTiming, str] | None = None,
+                     hints: Hints | None = None) -> SwitchedCertificate:
     """The switched certificate (module docstring); deterministic. ``.to_record()`` is the
     ``switched`` section of certificate.json.
 
     ``gait``: the phase durations to read the certificates against (:func:`hybridwalk.walk.gait.walk_gait`
     for the planned and simulated default walk); default the planned gait alone. ``compare``:
     other gains (e.g. from ``hybridwalk tune --switched``), their own walk's timing and where they
-    come from, judged the same way over the joint box (:func:`gains_comparison`), in ``retune``."""
+    come from, judged the same way over the joint box (:func:`gains_comparison`), in ``retune``.
+    ``hints``: the previous certificate's answers (:func:`hints_from_record`), where the searches
+    start; the result is the same with or without them when the searches' trial outcomes are
+    monotone (:mod:`hybridwalk.switched.bisection`)."""
     say = progress or (lambda _msg: None)
+    hints = hints or {}
     ex = options.exact
     if gait is None:
         gait = GaitTiming(planned_gait(model), None, "planned: hybridwalk.walk.trajectory.WalkOptions() (not simulated)")
@@ -273,7 +334,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                    box=envelope_box(model, m, gait.envelope[m], options.envelope_margin)) for m in model.mode_names}
         boxes["walk_envelope"] = gravity_ldi(model, dyn_w)
 
-    common = _common(nominal, ldi, options, say)
+    common = _common(nominal, ldi, options, say, hints)
 
     mode_ldi: dict[str, dict[str, ModeLdi]] = {}
     for box, system in boxes.items():
@@ -284,11 +345,12 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
 
     say("switched: uniform dwell time")
     uniform = dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
-                         progress=say, solvers=options.solvers)
+                         progress=say, solvers=options.solvers, hint=hints.get("dwell_time/uniform"))
     ds = double_support_modes(model)
     ss_fixed = {m: t for m, t in stays.items() if m not in ds}
     ds_given = {m: min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
-                             progress=say, solvers=options.solvers) for m in ds}
+                             progress=say, solvers=options.solvers,
+                             hint=hints.get(f"dwell_time/ds_given_single_support/{m}")) for m in ds}
     say("switched: dwell-time certificate at the gait's shortest stays")
     at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
     tasks = {("certified", box): (system, stays) for box, system in boxes.items()}
@@ -296,7 +358,7 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     if compare is not None:
         compared_dyn = {m: error_dynamics(model, derivations[m], loops[m], compare[0]) for m in model.mode_names}
         tasks[("compared", "joint_box")] = (gravity_ldi(model, compared_dyn), compare[1].shortest())
-    done = _robust(tasks, ds, options, say)
+    done = _robust(tasks, ds, options, say, hints)
     robust = _robust_of(done, "certified", options)
 
     say("switched: tracking bound")

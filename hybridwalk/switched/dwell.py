@@ -25,10 +25,11 @@ import dataclasses
 import cvxpy as cp
 import numpy as np
 
+from hybridwalk.switched.bisection import Edge, candidates, lowest_certified
 from hybridwalk.switched.blocks import dwell_matrix
 from hybridwalk.switched.check import verify
 from hybridwalk.switched.lyapunov import LmiResult, lmi_failure
-from hybridwalk.switched.sdp import (EVERY_STATUS, INFEASIBLE, SOLVERS, Attempt, Progress, balancing_scales,
+from hybridwalk.switched.sdp import (INFEASIBLE, SOLVERS, Attempt, Progress, balancing_scales,
                                      exhausted_verdict, expand_multipliers, first_verified, flow_constraints,
                                      modewise_unknowns, multiplier_values, scaled_system, solve, symmetric_part,
                                      unscale)
@@ -58,14 +59,13 @@ def _feasible_dwell(sys_s: SwitchedSystem, dwell: dict[str, float], solver: str,
 
 
 class _DwellSearch:
-    """Trials of the Geromel-Colaneri LMIs on one (scaled) system, with their history.
+    """Trials of the Geromel-Colaneri LMIs on one (scaled) system.
 
     A trial is one SDP with the first solver; the next is tried when an answer fails the float
-    check (never accepted unchecked), and when ``fallback_on_error`` also when a solver gives no
-    answer (used for the first trial: inside a bisection an undecided trial only keeps the
-    bracket). A verified trial's P also holds for every larger dwell time on any mode
-    (exp(A_i s) contracts in the P_i-norm, as He(P_i A_i) < 0), so :meth:`keep` lowers the
-    trial's dwell times on the searched modes as far as that P allows (cheap numpy checks).
+    check (never accepted unchecked) or when the solver gives no answer without calling the
+    problem infeasible. :meth:`lowest` searches a dwell time on the grid of the tolerance
+    (:mod:`hybridwalk.switched.bisection`); a result records the trials that decide it, the same
+    whether or not the search had a hint.
     """
 
     def __init__(self, system: SwitchedSystem, tol: float, eps: float, solvers: tuple[str, ...]):
@@ -74,15 +74,16 @@ class _DwellSearch:
         self.system, self.tol, self.eps, self.solvers = system, tol, eps, solvers
         self.scales, _ = balancing_scales(system)
         self.sys_s = scaled_system(system, self.scales, None)
-        self.history: list[dict] = []
 
-    def trial(self, dwell: dict[str, float], fallback_on_error: bool = False):
+    def trial(self, dwell: dict[str, float]) -> _Trial:
+        """One trial at ``dwell``: (dwell, (P, solver, status) when verified else None, its records)."""
         dwell = tie_to_orbits(self.system, dwell)
+        records: list[dict] = []
 
         def attempt(solver: str) -> Attempt:
             status, Ps = _feasible_dwell(self.sys_s, dwell, solver, self.eps)
             rec = {"dwell": dict(dwell), "solver": solver, "status": status}
-            self.history.append(rec)
+            records.append(rec)
             if Ps is None:
                 rec["outcome"] = "no solution"
                 return Attempt(solver, status, False)
@@ -91,109 +92,98 @@ class _DwellSearch:
             rec["outcome"] = "verified" if check.ok else f"check failed ({check.message})"
             return Attempt(solver, status, True, (P, solver, status) if check.ok else None)
 
-        return first_verified(attempt, self.solvers, INFEASIBLE if fallback_on_error else EVERY_STATUS)[-1].certificate
+        found = first_verified(attempt, self.solvers, INFEASIBLE)[-1].certificate
+        return dwell, found, tuple(records)
 
-    def keep(self, dwell: dict[str, float], found, which) -> tuple[dict[str, float], tuple]:
-        P, solver, status = found
-
-        def scaled(f):
-            return tie_to_orbits(self.system, {m: (dwell[m] * f if m in which else dwell[m]) for m in dwell})
-        lo, hi = 0.0, 1.0
-        if verify(self.system, P, dwell=scaled(0.0)).ok:
-            hi = 0.0
-        while hi - lo > self.tol / 4:
-            mid = (lo + hi) / 2
-            if verify(self.system, P, dwell=scaled(mid)).ok:
-                hi = mid
-            else:
-                lo = mid
-        return scaled(hi), (P, solver, status)
-
-    def bisect(self, start: dict[str, float], which, found, progress: Progress, label: str):
-        """Lower the dwell times of ``which`` (all by one factor) from a verified ``start``."""
-        best, cert = self.keep(start, found, which)
-        ref = max(start[m] for m in which)
-        lo, hi = 0.0, max(best[m] for m in which) / ref if ref > 0 else 0.0
-        while hi > 0 and hi - lo > self.tol * hi:
-            mid = (lo + hi) / 2
-            trial_d = tie_to_orbits(self.system, {m: (start[m] * mid if m in which else start[m]) for m in start})
+    def lowest(self, fixed: dict[str, float], which, lo: float, hi: float, hint: float | None,
+               progress: Progress, label: str, top: _Trial | None = None) -> Edge[_Trial]:
+        """The edge of the certified dwell times T in (lo, hi] of the modes ``which`` (tied, on the
+        grid of ``tol``), the other modes at ``fixed``; ``top``: the trial at hi when already made."""
+        def decide(T: float) -> tuple[bool, _Trial]:
             if progress:
-                progress(f"{label} {max(trial_d[m] for m in which):.4g} s")
-            f = self.trial(trial_d)
-            if f is None:
-                lo = mid
-            else:
-                best, cert = self.keep(trial_d, f, which)
-                hi = max(best[m] for m in which) / ref
-        return best, cert
+                progress(f"{label} {T:.4g} s")
+            t = self.trial(dict(fixed) | dict.fromkeys(which, T))
+            return t[1] is not None, t
+        return lowest_certified(candidates(lo, hi, self.tol), decide, hint,
+                                top=None if top is None else (top[1] is not None, top))
 
-    def result(self, dwell, cert, exact: bool, note: str = "") -> LmiResult:
-        P, solver, status = cert
+    def result(self, trial: _Trial, history: tuple[dict, ...], exact: bool, note: str = "") -> LmiResult:
+        dwell, (P, solver, status), _ = trial
         check = verify(self.system, P, dwell=dwell, exact=exact)
         if not check.ok:
-            return lmi_failure("dwell_time", "check_failed", solver, status, check.message, self.history)
+            return lmi_failure("dwell_time", "check_failed", solver, status, check.message, history)
         return LmiResult("dwell_time", "certified", solver, status, P, None, dwell, check.margins, check.exact,
-                         check.message + note, history=tuple(self.history))
+                         check.message + note, history=history)
 
-    def not_found(self, message: str) -> LmiResult:
-        """No verified trial: the last trial's solver and status, the whole history."""
-        last = self.history[-1]
-        return lmi_failure("dwell_time", "not_found", last["solver"], last["status"],
-                           f"{message} (last solver status {last['status']})", self.history)
+
+#: One dwell-time trial: the dwell times, (P, solver, status) when verified (else None), its records.
+_Trial = tuple[dict[str, float], tuple | None, tuple[dict, ...]]
+
+
+def _records(edge: Edge[_Trial]) -> tuple[dict, ...]:
+    """The records of the trials that decide an edge (:meth:`Edge.deciding`)."""
+    return tuple(r for _, t in edge.deciding() for r in t[2])
+
+
+def _not_found(history: tuple[dict, ...], message: str) -> LmiResult:
+    """No verified trial: the last deciding trial's solver and status, the deciding trials."""
+    last = history[-1]
+    return lmi_failure("dwell_time", "not_found", last["solver"], last["status"],
+                       f"{message} (last solver status {last['status']})", history)
 
 
 def dwell_time(system: SwitchedSystem, *, T_max: float = 10.0, tol: float = 1e-2, eps: float = DWELL_EPS,
                mode_dependent: bool = True, exact: bool = False, progress: Progress = None,
-               solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
-    """The smallest certified uniform dwell time T* by bisection, then (``mode_dependent``) each
-    mode's dwell time lowered in turn with the others held (one mode per symmetry orbit).
+               solvers: tuple[str, ...] = SOLVERS, hint: float | None = None) -> LmiResult:
+    """The smallest certified uniform dwell time T* in (0, T_max] on the grid of ``tol``
+    (relative; :mod:`hybridwalk.switched.bisection`, bracketed from ``hint`` when given, e.g. the
+    previous certificate's T*), then (``mode_dependent``) each mode's dwell time lowered in turn
+    with the others held (one mode per symmetry orbit).
 
-    ``tol`` is relative. The exact check runs on the final certificate; ``history`` lists every
-    trial. See :class:`_DwellSearch` for how trials are decided.
+    The exact check runs on the final certificate; ``history`` lists the trials that decide it
+    (at the edge and under it), the same with or without a hint.
     """
     search = _DwellSearch(system, tol, eps, solvers)
-    top = dict.fromkeys(system.modes, T_max)
-    found = search.trial(top, fallback_on_error=True)
-    if found is None:
-        return search.not_found(f"no verified dwell-time certificate with T <= {T_max} s")
-    best, cert = search.bisect(top, system.modes, found, progress, "uniform dwell time")
-    uniform = max(best.values())
+    edge = search.lowest({}, system.modes, 0.0, T_max, hint, progress, "uniform dwell time")
+    history = _records(edge)
+    if not edge.found:
+        return _not_found(history, f"no verified dwell-time certificate with T <= {T_max} s")
+    best = edge.result
     if mode_dependent:
         for m in representatives(system)[0]:
-            best, cert = search.bisect(best, orbit(system, m), cert, progress, f"dwell time of {m}")
-    return search.result(best, cert, exact, f"; uniform dwell time {uniform:.4g} s")
+            e = search.lowest(best[0], orbit(system, m), 0.0, best[0][m], None, progress, f"dwell time of {m}",
+                              top=best)
+            history += tuple(r for r in _records(e) if r not in history)
+            best = e.result
+    return search.result(best, history, exact, f"; uniform dwell time {edge.value:.4g} s")
 
 
 def min_dwell(system: SwitchedSystem, mode: str, fixed: dict[str, float], *, T_max: float = 10.0,
               tol: float = 1e-2, eps: float = DWELL_EPS, exact: bool = False, progress: Progress = None,
-              solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
+              solvers: tuple[str, ...] = SOLVERS, hint: float | None = None) -> LmiResult:
     """The smallest certified dwell time of ``mode`` (and its mirror image) when every other mode
-    dwells at least ``fixed[m]``: T = 0 first, then bisection down from T_max."""
+    dwells at least ``fixed[m]``: T = 0 first, then the grid search in (0, T_max] (from ``hint``
+    when given)."""
     search = _DwellSearch(system, tol, eps, solvers)
     tied = orbit(system, mode)
-    zero = tie_to_orbits(system, dict(fixed) | dict.fromkeys(tied, 0.0))
-    found = search.trial(zero, fallback_on_error=False)
-    if found is not None:
-        return search.result(zero, found, exact)
-    top = tie_to_orbits(system, dict(fixed) | dict.fromkeys(tied, T_max))
-    found = search.trial(top, fallback_on_error=True)
-    if found is None:
-        last = search.history[-1]
-        return lmi_failure("dwell_time", "not_found", last["solver"], last["status"],
-                           f"no verified certificate with T[{mode}] <= {T_max} s and {fixed}", search.history)
-    best, cert = search.bisect(top, tied, found, progress, f"dwell time of {mode}")
-    return search.result(best, cert, exact)
+    zero = search.trial(dict(fixed) | dict.fromkeys(tied, 0.0))
+    if zero[1] is not None:
+        return search.result(zero, zero[2], exact)
+    edge = search.lowest(fixed, tied, 0.0, T_max, hint, progress, f"dwell time of {mode}")
+    history = zero[2] + _records(edge)
+    if not edge.found:
+        return _not_found(history, f"no verified certificate with T[{mode}] <= {T_max} s and {fixed}")
+    return search.result(edge.result, history, exact)
 
 
 def dwell_certificate(system: SwitchedSystem, dwell: dict[str, float], *, eps: float = DWELL_EPS,
                       exact: bool = False, solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
     """The Geromel-Colaneri certificate at given dwell times (one SDP, falling back along ``solvers``)."""
     search = _DwellSearch(system, 1e-2, eps, solvers)
-    dwell = tie_to_orbits(system, dwell)
-    found = search.trial(dwell, fallback_on_error=True)
-    if found is None:
-        return search.not_found(f"no verified dwell-time certificate at {dwell}")
-    return search.result(dwell, found, exact)
+    trial = search.trial(dwell)
+    if trial[1] is None:
+        return _not_found(trial[2], f"no verified dwell-time certificate at {trial[0]}")
+    return search.result(trial, trial[2], exact)
 
 
 # ---------------------------------------------------------------------- robust dwell time
@@ -251,57 +241,43 @@ def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: i
 
 def robust_min_dwell(system: SwitchedSystem, mode: str, fixed: dict[str, float], lo: float, hi: float, *,
                      segments: int = 4, tol: float = 0.1, eps: float = DWELL_EPS, exact: bool = False,
-                     progress: Progress = None, solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
-    """The shortest dwell time of ``mode`` (and its mirror image) in [lo, hi] for which
-    :func:`robust_dwell` finds a verified certificate, the other modes held at ``fixed``: bisection
-    until the bracket is narrower than ``tol`` * its upper end. The upper end ``hi`` itself is
-    tried only when the first trial below it is not certified (when that trial is, ``hi`` decides
-    nothing: one SDP saved); when ``hi`` is not certified either, there is no certificate.
+                     progress: Progress = None, solvers: tuple[str, ...] = SOLVERS,
+                     hint: float | None = None) -> LmiResult:
+    """The shortest dwell time of ``mode`` (and its mirror image) in (lo, hi] for which
+    :func:`robust_dwell` finds a verified certificate, the other modes held at ``fixed`` (``lo``
+    itself is the caller's failed trial): the grid search of ``tol`` (relative;
+    :mod:`hybridwalk.switched.bisection`), bracketed from ``hint`` when given (e.g. the previous
+    certificate's answer). The upper end ``hi`` is tried only when a trial below it fails before
+    any is certified; when ``hi`` is not certified either, there is no certificate.
 
     Every trial is one SDP and is verified like every result; a trial without a verified answer
     (infeasible, inaccurate or failing the check) counts as "not certified", so the returned
     dwell time is certified and the true shortest one may be smaller, never larger. ``history``
-    lists the trials. The exact check (``exact``) runs on the returned certificate only."""
+    lists the trials that decide the answer (the edge and the failed trial under it), the same
+    with or without a hint. The exact check (``exact``) runs on the returned certificate only."""
     tied = orbit(system, mode)
 
-    def at(T: float) -> LmiResult:
-        return robust_dwell(system, tie_to_orbits(system, dict(fixed) | dict.fromkeys(tied, T)), segments=segments,
-                            eps=eps, solvers=solvers)
-
-    history: list[dict] = []
-
-    def trial(T: float) -> LmiResult:
-        r = at(T)
-        history.append({"dwell": T, "solver": r.solver, "status": r.solver_status, "outcome": r.verdict})
-        return r
-
-    def none_up_to(top: float, r: LmiResult) -> LmiResult:
-        return dataclasses.replace(r, message=f"no robust certificate with T[{mode}] <= {top:g} s: {r.message}",
-                                   history=tuple(history))
-
-    best, top = None, hi
-    while hi - lo > tol * hi:
-        mid = (lo + hi) / 2
+    def decide(T: float) -> tuple[bool, LmiResult]:
         if progress:
-            progress(f"robust dwell time of {mode}: {mid:.4g} s")
-        r = trial(mid)
-        if r.certified:
-            best, hi = r, mid
-            continue
-        lo = mid
-        if best is None:  # nothing certified yet: is the upper end certified at all?
-            best = trial(top)
-            if not best.certified:
-                return none_up_to(top, best)
-    if best is None:
-        best = trial(top)
-        if not best.certified:
-            return none_up_to(top, best)
+            progress(f"robust dwell time of {mode}: {T:.4g} s")
+        r = robust_dwell(system, tie_to_orbits(system, dict(fixed) | dict.fromkeys(tied, T)), segments=segments,
+                         eps=eps, solvers=solvers)
+        return r.certified, r
+
+    edge = lowest_certified(candidates(lo, hi, tol), decide, hint)
+    history = tuple({"dwell": T, "solver": r.solver, "status": r.solver_status, "outcome": r.verdict}
+                    for T, r in edge.deciding())
+    if not edge.found:
+        r = edge.below_result
+        return dataclasses.replace(r, message=f"no robust certificate with T[{mode}] <= {hi:g} s: {r.message}",
+                                   history=history)
+    best = edge.result
     if exact:
         check = verify(system, best.P, dwell=best.dwell, P_nodes=best.P_nodes, multipliers=best.multipliers,
                        exact=True)
         best = dataclasses.replace(best, verdict="certified" if check.ok else "check_failed", margins=check.margins,
                                    exact=check.exact, message=check.message)
-    return dataclasses.replace(best, history=tuple(history),
-                               message=best.message + f"; shortest certified T[{mode}] = {hi:.4g} s "
-                                       f"(search bracket down to {lo:.4g} s)")
+    below = lo if edge.below is None else edge.below
+    return dataclasses.replace(best, history=history,
+                               message=best.message + f"; shortest certified T[{mode}] = {edge.value:.4g} s "
+                                       f"(search bracket down to {below:.4g} s)")

@@ -4,7 +4,7 @@
   every delta, by the S-procedure of :mod:`hybridwalk.switched.blocks`) and G^T P_j G <= P_i for
   every reset, where P_i = Phi_i^T P Phi_i when the modes live in a common space through
   embeddings Phi_i, else P_i = P. Stability under arbitrary switching, with the largest decay rate
-  beta found by bisection.
+  beta found by a grid search (:mod:`hybridwalk.switched.bisection`).
 * :func:`mode_lyapunov`: one mode alone, the same inequality (quadratic stability of the mode's
   inclusion), with the decay rate certified for the returned P.
 
@@ -23,6 +23,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from hybridwalk.switched.bisection import candidates, lowest_certified
 from hybridwalk.switched.cache import fresh_if_rejected
 from hybridwalk.switched.check import verify
 from hybridwalk.records import as_lists
@@ -121,11 +122,15 @@ def _feasible_common(sys_s: SwitchedSystem, beta: float, solver: str):
 
 
 def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bool = False,
-                    progress: Progress = None, solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
+                    progress: Progress = None, solvers: tuple[str, ...] = SOLVERS,
+                    hint: float | None = None) -> LmiResult:
     """The common quadratic Lyapunov function with the largest decay rate (module docstring).
 
-    The first trial (beta = 0) falls back along ``solvers``; the bisection on beta then stays
-    with the solver whose answer passed the check.
+    The first trial (beta = 0) falls back along ``solvers``; the search on beta (on the grid of
+    ``beta_tol``, relative, below the modes' smallest decay -max Re lambda(A); bracketed from
+    ``hint`` when given: :mod:`hybridwalk.switched.bisection`) then stays with the solver whose
+    answer passed the check. ``history``: the first trial's attempts and the trials that decide
+    the rate (the same with or without a hint).
 
     >>> a = np.array([[-1.0, 1.0], [-1.0, -1.0]])          # sym part -I: P = I, decay rate 1
     >>> r = common_lyapunov(SwitchedSystem({"a": (a,), "b": (a.T,)}, {}), beta_tol=1e-2)
@@ -173,16 +178,22 @@ def common_lyapunov(system: SwitchedSystem, *, beta_tol: float = 1e-3, exact: bo
                            f"no verified common Lyapunov function (last solver status {last.status})", history)
     solver = last.solver
     hi = min(-float(np.linalg.eigvals(A).real.max()) for m in sys_s.modes for A in sys_s.A[m])
-    lo, best = 0.0, last
-    while hi > 0 and hi - lo > beta_tol * max(hi, 1e-12):
-        mid = (lo + hi) / 2
+    first = len(history)
+    records: dict[float, list[dict]] = {}
+
+    def decide(beta: float) -> tuple[bool, Attempt]:
         if progress:
-            progress(f"common decay rate {mid:.4g} 1/s")
-        trial = fresh_if_rejected(lambda: attempt(mid, solver))
-        if trial.certificate is None:
-            hi = mid
-        else:
-            lo, best = mid, trial
+            progress(f"common decay rate {beta:.4g} 1/s")
+        start = len(history)
+        trial = fresh_if_rejected(lambda: attempt(beta, solver))
+        records[beta] = history[start:]
+        return trial.certificate is not None, trial
+
+    # decay rates from hard to easy: the grid of beta_tol below hi, descending, then 0 (certified above)
+    points = ([] if hi <= 0 else candidates(0.0, hi, beta_tol)[-2::-1]) + [0.0]
+    edge = lowest_certified(points, decide, hint, top=(True, last))
+    history = history[:first] + [r for b, _ in edge.deciding() if b != 0.0 for r in records[b]]
+    lo, best = edge.value, edge.result
     P, Pc, mult, check = best.certificate
     return LmiResult("common", "certified", solver, best.status, P, lo, None, check.margins, check.exact,
                      check.message, P_common=Pc, multipliers=mult, history=tuple(history))
