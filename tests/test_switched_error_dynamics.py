@@ -257,3 +257,26 @@ def test_the_jump_bound_is_an_upper_bound_in_exact_arithmetic(rng):
             best = max(best, q)
     assert to_fmpq(bound) ** 2 >= best
     assert bound <= float(best) ** 0.5 * (1 + 1e-12)
+
+
+def test_the_jump_bound_skips_only_boxes_that_cannot_raise_it(rng):
+    """JumpEnclosure.bound enumerates boxes by a cheap upper bound and stops when it falls below
+    the best term: the same float as every box's vertices enumerated (the terms spelt out here),
+    for many small boxes (most are skipped) and for wide ones, with a badly conditioned P."""
+    from hybridwalk.switched.error_dynamics import JumpEnclosure
+
+    n = 7
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    P = Q @ np.diag(np.logspace(-4, 4, n)) @ Q.T
+    P = (P + P.T) / 2
+    signs = np.array(np.meshgrid(*[[0, 1]] * n, indexing="ij")).reshape(n, -1).T == 1
+    gamma = (2 * n + 2) * 2.0 ** -53 / (1 - (2 * n + 2) * 2.0 ** -53)
+    for width in (1e-3, 1.0):
+        lo = rng.normal(size=(300, n))
+        hi = lo + width * rng.random((300, n))
+        best = 0.0
+        for a, b in zip(lo, hi):
+            V = np.where(signs, b, a)
+            m = np.maximum(np.abs(a), np.abs(b))
+            best = max(best, float(((V @ P) * V).sum(axis=1).max()) + 2 * gamma * float(m @ np.abs(P) @ m))
+        assert JumpEnclosure(("a", "b"), np.zeros((n, 2)), lo, hi).bound(P) == np.nextafter(np.sqrt(best), np.inf)

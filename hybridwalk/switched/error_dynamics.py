@@ -291,18 +291,32 @@ class JumpEnclosure:
         P: each vertex value v^T P v is computed in floats, and the rounding error of that
         computation is bounded a priori by gamma_k |v|^T |P| |v| <= gamma_k m^T |P| m (k = 2 nz + 2
         operations per value, gamma_k = k u / (1 - k u), m = max(|lo|, |hi|), doubled for the
-        rounding of the bound itself); the square root is rounded up."""
+        rounding of the bound itself); the square root is rounded up.
+
+        Boxes are enumerated in the order of a cheap upper bound of their term, c^T P c +
+        2 |P c|^T r + r^T |P| r (c, r the box's centre and half-widths) plus 1e-9 m^T |P| m (more
+        than every rounding error of both, which are below 8 gamma_k m^T |P| m); once that bound
+        is below the best term so far, no later box can raise it and the rest are skipped. The
+        result is the same float as enumerating every box (a maximum of the same terms)."""
         best = 0.0
         nz = np.flatnonzero((np.abs(self.lo) + np.abs(self.hi)).max(axis=0) > 0)
         if len(nz) > 16:
             raise ValueError(f"jump of {self.transition}: {len(nz)} nonzero components, too many vertices")
-        signs = np.array(np.meshgrid(*[[0, 1]] * len(nz), indexing="ij")).reshape(len(nz), -1).T
+        upper = np.array(np.meshgrid(*[[0, 1]] * len(nz), indexing="ij")).reshape(len(nz), -1).T == 1
         Pz = P[np.ix_(nz, nz)]
         absP = np.abs(Pz)
         k = 2 * len(nz) + 2
         gamma = k * 2.0 ** -53 / (1 - k * 2.0 ** -53)
-        for lo, hi in zip(self.lo[:, nz], self.hi[:, nz]):
-            V = np.where(signs == 1, hi, lo)
+        lo_all, hi_all = self.lo[:, nz], self.hi[:, nz]
+        c, r = (lo_all + hi_all) / 2, (hi_all - lo_all) / 2
+        m_all = np.maximum(np.abs(lo_all), np.abs(hi_all))
+        cap = (np.einsum("bi,ij,bj->b", c, Pz, c) + 2 * np.einsum("bi,bi->b", np.abs(c @ Pz), r)
+               + np.einsum("bi,ij,bj->b", r, absP, r) + 1e-9 * np.einsum("bi,ij,bj->b", m_all, absP, m_all))
+        for b in np.argsort(-cap, kind="stable"):
+            if cap[b] < best:
+                break
+            lo, hi = lo_all[b], hi_all[b]
+            V = np.where(upper, hi, lo)
             m = np.maximum(np.abs(lo), np.abs(hi))
             best = max(best, float(((V @ Pz) * V).sum(axis=1).max()) + 2 * gamma * float(m @ absP @ m))
         return float(np.nextafter(np.sqrt(best), np.inf))
