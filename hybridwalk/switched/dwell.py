@@ -3,7 +3,7 @@
 * :func:`dwell_time`: Geromel and Colaneri (2006), with resets: P_i > 0, He(P_i A_i) < 0 and
   exp(A_i^T T_i) G_ij^T P_j G_ij exp(A_i T_i) - P_i < 0 for every transition; then every
   switching signal that stays at least T_i in mode i is globally exponentially stable. Uniform
-  T* by bisection, then mode-dependent T_i by bisection mode by mode; :func:`min_dwell` lowers
+  T* by a grid search, then mode-dependent T_i mode by mode; :func:`min_dwell` lowers
   one mode's T_i with the others held at given values; :func:`dwell_certificate` checks given
   dwell times. One matrix per mode, no uncertainty (exp is not convex in A).
 * :func:`robust_dwell`: the same question for uncertain modes, with P_i(t) piecewise linear on
@@ -15,7 +15,9 @@
 
 Every trial is solved through :mod:`hybridwalk.switched.sdp` (balanced coordinates, the solver
 fallback along ``solvers``) and accepted only after :func:`hybridwalk.switched.check.verify`; with
-a :class:`hybridwalk.switched.systems.Symmetry`, dwell times are tied on each orbit.
+a :class:`hybridwalk.switched.systems.Symmetry`, dwell times are tied on each orbit. The searches
+run on a fixed grid of their tolerance and may start from a hint (the previous answer):
+:mod:`hybridwalk.switched.bisection`.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from hybridwalk.switched.bisection import Edge, candidates, lowest_certified
 from hybridwalk.switched.blocks import dwell_matrix
 from hybridwalk.switched.check import verify
 from hybridwalk.switched.lyapunov import LmiResult, lmi_failure
-from hybridwalk.switched.sdp import (INFEASIBLE, SOLVERS, Attempt, Progress, balancing_scales,
+from hybridwalk.switched.sdp import (EVERY_STATUS, INFEASIBLE, SOLVERS, Attempt, Progress, balancing_scales,
                                      exhausted_verdict, expand_multipliers, first_verified, flow_constraints,
                                      modewise_unknowns, multiplier_values, scaled_system, solve, symmetric_part,
                                      unscale)
@@ -75,8 +77,10 @@ class _DwellSearch:
         self.scales, _ = balancing_scales(system)
         self.sys_s = scaled_system(system, self.scales, None)
 
-    def trial(self, dwell: dict[str, float]) -> _Trial:
-        """One trial at ``dwell``: (dwell, (P, solver, status) when verified else None, its records)."""
+    def trial(self, dwell: dict[str, float], fallback_on_error: bool = True) -> _Trial:
+        """One trial at ``dwell``: (dwell, (P, solver, status) when verified else None, its records).
+        Without ``fallback_on_error`` a solver that gives no answer ends the trial (inside a
+        search an undecided trial only counts as not certified)."""
         dwell = tie_to_orbits(self.system, dwell)
         records: list[dict] = []
 
@@ -92,17 +96,19 @@ class _DwellSearch:
             rec["outcome"] = "verified" if check.ok else f"check failed ({check.message})"
             return Attempt(solver, status, True, (P, solver, status) if check.ok else None)
 
-        found = first_verified(attempt, self.solvers, INFEASIBLE)[-1].certificate
+        found = first_verified(attempt, self.solvers, INFEASIBLE if fallback_on_error else EVERY_STATUS)[-1].certificate
         return dwell, found, tuple(records)
 
     def lowest(self, fixed: dict[str, float], which, lo: float, hi: float, hint: float | None,
                progress: Progress, label: str, top: _Trial | None = None) -> Edge[_Trial]:
         """The edge of the certified dwell times T in (lo, hi] of the modes ``which`` (tied, on the
-        grid of ``tol``), the other modes at ``fixed``; ``top``: the trial at hi when already made."""
+        grid of ``tol``), the other modes at ``fixed``; ``top``: the trial at hi when already made.
+        Only the trial at hi falls back to the next solver when a solver gives no answer (far
+        below the edge a fallback to SCS costs its iteration cap and decides nothing)."""
         def decide(T: float) -> tuple[bool, _Trial]:
             if progress:
                 progress(f"{label} {T:.4g} s")
-            t = self.trial(dict(fixed) | dict.fromkeys(which, T))
+            t = self.trial(dict(fixed) | dict.fromkeys(which, T), fallback_on_error=T == hi)
             return t[1] is not None, t
         return lowest_certified(candidates(lo, hi, self.tol), decide, hint,
                                 top=None if top is None else (top[1] is not None, top))
