@@ -21,9 +21,12 @@
 
 4. The ``certify`` stage of ``make report`` (``hybridwalk certify --switched --robust-dwell 4
    --compare-gains certificates/coman/gains-switched.toml``, a subprocess each) cold, with an empty
-   SDP cache, then warm, with the cache the cold run left (every answer re-verified, nothing
-   solved): total and per-stage seconds from ``timings.json``, the warm/cold ratio, and whether
-   the two certificates are byte-identical. Then one robust dwell SDP of that run (the joint box at
+   SDP cache and no previous certificate; hinted cold, with an empty cache and the cold run's
+   certificate.json under ``--out`` (its answers start the searches,
+   :mod:`hybridwalk.switched.bisection`); then warm, with the cache and certificate the cold run
+   left (every answer re-verified, nothing solved): total and per-stage seconds from
+   ``timings.json``, the SDPs solved and the cache hits (the deterministic measure on a shared
+   machine), and whether the three certificates are byte-identical. Then one robust dwell SDP of that run (the joint box at
    the DS dwell it certified) solved by Clarabel with its default thread count and with one thread
    (the setting hybridwalk uses), and its exact re-check by ball LDL^T (hybridwalk) against rational
    LDL^T (the previous kernel, kept in this script as the baseline), same run. Skipped with
@@ -79,14 +82,14 @@ def _summary(out: dict) -> str:
     u = out["dwell_time"]["uniform"]
     T = f"{max(u['dwell'].values()):.4g} s" if u["verdict"] == "certified" else u["verdict"]
     solvers = sorted({h["solver"] for h in u["history"]})
-    text = (f"common {out['common']['linearisation']['verdict']}, T* {T} ({len(u['history'])} trials, "
+    text = (f"common {out['common']['linearisation']['verdict']}, T* {T} ({len(u['history'])} deciding trials, "
             f"{'/'.join(solvers)}), gait covered: {out['gait_comparison']['covered']}")
     rb = out["robust_dwell"]
     for box in ("walk_envelope", "joint_box"):
         if box in rb:
             d = rb[box].get("ds_dwell")
             text += (f"; robust {box}: {rb[box]['at_gait']['verdict']}"
-                     + (f", DS dwell {d['dwell'][d['mode']]:.4g} s ({len(d['history'])} SDPs)" if d and d["dwell"] else ""))
+                     + (f", DS dwell {d['dwell'][d['mode']]:.4g} s ({len(d['history'])} deciding SDPs)" if d and d["dwell"] else ""))
     return text
 
 
@@ -123,15 +126,25 @@ def chain(n: int, T: float = 1.0) -> dict:
     return out
 
 
-def _certify_run(out: Path, cache: Path) -> tuple[float, dict, bytes]:
+def _certify_run(out: Path, cache: Path, previous: bytes | None = None) -> tuple[float, dict, bytes, tuple[int, int]]:
+    """One ``certify`` subprocess writing to ``out`` with the SDP cache ``cache``; ``previous``: a
+    certificate.json put under ``out`` first (its answers are the searches' hints). Wall seconds,
+    timings.json, certificate.json and (cached answers re-verified, SDPs solved)."""
+    import re
+
     cmd = [sys.executable, "-m", "hybridwalk.cli", "certify", "--model", "coman", "--out", str(out), "--switched",
            "--robust-dwell", "4", "--cache", str(cache), "--compare-gains",
            str(ROOT / "certificates" / "coman" / "gains-switched.toml")]
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    seconds = time.perf_counter() - t0
     folder = out / "coman"
-    return seconds, json.loads((folder / "timings.json").read_text()), (folder / "certificate.json").read_bytes()
+    if previous is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "certificate.json").write_bytes(previous)
+    t0 = time.perf_counter()
+    run = subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seconds = time.perf_counter() - t0
+    counts = re.search(r"SDP cache .*: (\d+) cached answers re-verified, (\d+) solved", run.stderr)
+    return (seconds, json.loads((folder / "timings.json").read_text()), (folder / "certificate.json").read_bytes(),
+            (int(counts[1]), int(counts[2])))
 
 
 def _stages(timings: dict) -> dict[str, float]:
@@ -153,18 +166,24 @@ def pipeline() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        cold_s, cold_t, cold_c = _certify_run(tmp / "cold", tmp / "cache")
-        warm_s, warm_t, warm_c = _certify_run(tmp / "warm", tmp / "cache")
-        cold, warm = _stages(cold_t), _stages(warm_t)
-        print("`make report`'s certify stage (subprocess, wall seconds): cold (empty SDP cache) and warm (the cold "
-              "run's cache: every answer re-verified, nothing solved)")
-        print(f"{'stage':32s} {'cold (s)':>9} {'warm (s)':>9} {'warm/cold':>10}")
-        for k in cold:
-            print(f"{k:32s} {cold[k]:9.1f} {warm[k]:9.1f} {warm[k] / max(cold[k], 1e-9):10.2f}")
-        print(f"{'total (with start-up)':32s} {cold_s:9.1f} {warm_s:9.1f} {warm_s / cold_s:10.2f}")
-        print(f"certificates byte-identical: {cold_c == warm_c}; targets: cold < 60 s "
+        runs = {"cold": _certify_run(tmp / "cold", tmp / "cache")}
+        runs["hinted cold"] = _certify_run(tmp / "hinted", tmp / "cache-hinted", previous=runs["cold"][2])
+        runs["warm"] = _certify_run(tmp / "warm", tmp / "cache", previous=runs["cold"][2])
+        stages = {k: _stages(r[1]) for k, r in runs.items()}
+        print("`make report`'s certify stage (subprocess, wall seconds): cold (empty SDP cache, no previous "
+              "certificate), hinted cold (empty cache, the cold run's certificate.json under --out: its answers "
+              "start the searches) and warm (the cold run's cache and certificate: every answer re-verified, "
+              "nothing solved)")
+        print(f"{'stage':32s} " + " ".join(f"{k + ' (s)':>16}" for k in runs))
+        for stage in stages["cold"]:
+            print(f"{stage:32s} " + " ".join(f"{stages[k][stage]:16.1f}" for k in runs))
+        print(f"{'total (with start-up)':32s} " + " ".join(f"{r[0]:16.1f}" for r in runs.values()))
+        print(f"{'SDPs solved (cache hits)':32s} " + " ".join(f"{f'{r[3][1]} ({r[3][0]})':>16}" for r in runs.values()))
+        same = all(r[2] == runs["cold"][2] for r in runs.values())
+        cold_s, warm_s = runs["cold"][0], runs["warm"][0]
+        print(f"certificates byte-identical: {same}; targets: cold < 60 s "
               f"{'met' if cold_s < 60 else 'MISSED'}, unchanged re-run < 15 s {'met' if warm_s < 15 else 'MISSED'}")
-        cert = json.loads(cold_c)
+        cert = json.loads(runs["cold"][2])
     _threads(cert)
 
 

@@ -95,9 +95,11 @@ class Flow:
 
 
 def flow_conditions(system: SwitchedSystem, modes: Iterable[str], P: dict | None, decay_rate: float,
-                    dwell: dict[str, float] | None, P_nodes: dict | None, mult: dict) -> Iterator[Flow]:
+                    dwell: dict[str, float] | None, P_nodes: dict | None, mult: dict,
+                    rates: dict | None = None) -> Iterator[Flow]:
     """Every flow condition of ``modes`` (a :class:`Flow` each), for a fixed P or for the nodes
-    of piecewise-linear P_i(t)."""
+    of piecewise-linear P_i(t) with Pdot = K (P_{k+1} - P_k) / T_i; ``rates``: 1 / T_i per mode
+    in place of ``dwell`` (cvxpy Parameters: the conditions are then affine in them)."""
     for m in modes:
         unc = system.uncertainty.get(m)
         for v, A in enumerate(system.A[m]):
@@ -108,7 +110,7 @@ def flow_conditions(system: SwitchedSystem, modes: Iterable[str], P: dict | None
             nodes = P_nodes[m]
             K = len(nodes) - 1
             for k in range(K):
-                Pdot = (nodes[k + 1] - nodes[k]) * (K / dwell[m])
+                Pdot = (nodes[k + 1] - nodes[k]) * (K / dwell[m] if rates is None else K * rates[m])
                 for end in (k, k + 1):
                     name = f"flow[{m}][{v}][{k}][{end - k}]"
                     yield Flow(name, m, A, nodes[end], unc, mult.get(name), Pdot, 0.0, (k, K))

@@ -195,36 +195,70 @@ def dwell_certificate(system: SwitchedSystem, dwell: dict[str, float], *, eps: f
 # ---------------------------------------------------------------------- robust dwell time
 
 
-def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: int = 4, eps: float = DWELL_EPS,
-                 exact: bool = False, solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
-    """Piecewise-linear P_i(t) dwell-time conditions at the given dwell times (module docstring),
-    for uncertain modes (S-procedure) or vertex lists. One SDP per solver; verified like every result."""
-    scales, _ = balancing_scales(system)
-    sys_s = scaled_system(system, scales, None)
-    modes, trans = representatives(system)
-    dwell = tie_to_orbits(system, dwell)
-    K = {m: (segments if dwell[m] > 0 else 0) for m in system.modes}
+class _RobustLmis:
+    """The piecewise-linear LMIs of one system and segment pattern K (module docstring), as one
+    cvxpy problem: the dwell times enter only as Parameters 1 / T_i (Pdot_i = K (P_i,k+1 -
+    P_i,k) / T_i, affine in them), so the trials of a search change parameter values and cvxpy
+    canonicalises the problem once (issue 12: 3-6 s per robust trial on COMAN otherwise)."""
 
-    def attempt(solver: str) -> Attempt:
-        nodes = {}
+    def __init__(self, system: SwitchedSystem, K: dict[str, int], eps: float):
+        self.scales, _ = balancing_scales(system)
+        sys_s = scaled_system(system, self.scales, None)
+        modes, trans = representatives(system)
+        self.nodes: dict[str, list] = {}
         for m in modes:
             reps = [modewise_unknowns(sys_s, [m]) for _ in range(K[m] + 1)]
             for k in range(K[m] + 1):
                 for key, X in reps[k].items():
-                    nodes.setdefault(key, []).append(X)
-        cons, mult = flow_constraints(sys_s, None, modes, 0.0, nodes=nodes, dwell=dwell)
+                    self.nodes.setdefault(key, []).append(X)
+        self.rates = {m: cp.Parameter(nonneg=True) for m in system.modes if K[m] > 0}
+        cons, self.mult = flow_constraints(sys_s, None, modes, 0.0, nodes=self.nodes, rates=self.rates)
         for i, j in trans:
             G = sys_s.resets[(i, j)]
-            cons.append(symmetric_part(G.T @ nodes[j][0] @ G - nodes[i][-1]) << -eps * np.eye(sys_s.dim(i)))
-        status = solve(cp.Problem(cp.Minimize(0), cons), solver)
+            cons.append(symmetric_part(G.T @ self.nodes[j][0] @ G - self.nodes[i][-1]) << -eps * np.eye(sys_s.dim(i)))
+        self.problem = cp.Problem(cp.Minimize(0), cons)
+
+    def solve(self, dwell: dict[str, float], solver: str) -> str:
+        """Solve at ``dwell`` (no value of an earlier trial survives: every variable is reset)."""
+        for m, rate in self.rates.items():
+            rate.value = 1.0 / dwell[m]
+        for v in self.problem.variables():
+            v.value = None
+        return solve(self.problem, solver)
+
+
+#: The last problems built, (id(system), K, eps) -> (system, problem): a search's trials share one.
+_BUILT: dict[tuple, tuple[SwitchedSystem, _RobustLmis]] = {}
+
+
+def _robust_lmis(system: SwitchedSystem, K: dict[str, int], eps: float) -> _RobustLmis:
+    key = (id(system), tuple(sorted(K.items())), eps)
+    if key not in _BUILT or _BUILT[key][0] is not system:
+        while len(_BUILT) >= 2:
+            del _BUILT[next(iter(_BUILT))]
+        _BUILT[key] = (system, _RobustLmis(system, K, eps))
+    return _BUILT[key][1]
+
+
+def robust_dwell(system: SwitchedSystem, dwell: dict[str, float], *, segments: int = 4, eps: float = DWELL_EPS,
+                 exact: bool = False, solvers: tuple[str, ...] = SOLVERS) -> LmiResult:
+    """Piecewise-linear P_i(t) dwell-time conditions at the given dwell times (module docstring),
+    for uncertain modes (S-procedure) or vertex lists. One SDP per solver (the problem built once
+    per system and segment pattern, :class:`_RobustLmis`); verified like every result."""
+    dwell = tie_to_orbits(system, dwell)
+    K = {m: (segments if dwell[m] > 0 else 0) for m in system.modes}
+    lmis = _robust_lmis(system, K, eps)
+
+    def attempt(solver: str) -> Attempt:
+        status = lmis.solve(dwell, solver)
         try:
-            vals = {m: tuple(unscale(np.asarray((X.value + X.value.T) / 2, float), scales[m]) for X in nodes[m])
-                    for m in system.modes}
+            vals = {m: tuple(unscale(np.asarray((X.value + X.value.T) / 2, float), lmis.scales[m])
+                             for X in lmis.nodes[m]) for m in system.modes}
         except (TypeError, AttributeError):
             vals = None
         if vals is None or any(v.shape == () for vs in vals.values() for v in vs):
             return Attempt(solver, status, False)
-        m_vals = expand_multipliers(system, multiplier_values(mult))
+        m_vals = expand_multipliers(system, multiplier_values(lmis.mult))
         P_end = {m: vs[-1] for m, vs in vals.items()}
         check = verify(system, P_end, dwell=dwell, P_nodes=vals, multipliers=m_vals, exact=exact)
         if not check.ok:

@@ -284,12 +284,13 @@ def is_hurwitz(A: np.ndarray) -> bool:
 
 
 def flow_constraints(system: SwitchedSystem, P: dict | None, modes: list[str], beta: float,
-                     nodes: dict | None = None, dwell: dict[str, float] | None = None) -> tuple[list, dict]:
+                     nodes: dict | None = None, dwell: dict[str, float] | None = None,
+                     rates: dict | None = None) -> tuple[list, dict]:
     """cvxpy constraints (normalised: block <= -I) and multiplier variables of the flow LMIs
-    (:func:`hybridwalk.switched.blocks.flow_conditions`); P_m >= I where the flow LMI does not
-    imply P_m > 0 (A not Hurwitz)."""
+    (:func:`hybridwalk.switched.blocks.flow_conditions`, ``rates`` = 1 / dwell as Parameters);
+    P_m >= I where the flow LMI does not imply P_m > 0 (A not Hurwitz)."""
     cons, mult = [], {}
-    for f in flow_conditions(system, modes, P, beta, dwell, nodes, {}):
+    for f in flow_conditions(system, modes, P, beta, dwell, nodes, {}, rates):
         lam = cp.Variable(f.unc[0].shape[1], nonneg=True) if f.unc is not None else None
         blk = lyapunov_block(f.A, f.P, f.unc, lam, f.beta, f.Pdot, bmat=cp.bmat, diag=cp.diag)
         cons.append(symmetric_part(blk) << -np.eye(blk.shape[0]))
