@@ -220,3 +220,45 @@ def test_robust_checks_in_worker_processes_match_one_process():
                 assert dataclasses.replace(x, history=()).to_record() == dataclasses.replace(y, history=()).to_record()
     assert one[("certified", "wide")].ds_dwell is not None and one[("compared", "wide")].verdict == "certified"
     assert sorted(c1.used) == sorted(c2.used) and c2.misses == c1.misses > 0
+
+
+def test_hints_are_read_from_a_record_as_plain_numbers_only():
+    from hybridwalk.switched.certificate import hints_from_record
+
+    hints = hints_from_record(COMMITTED["switched"])
+    old = COMMITTED["switched"]
+    assert hints["dwell_time/uniform"] == max(old["dwell_time"]["uniform"]["dwell"].values())
+    assert hints["robust_dwell/joint_box/ds_dwell"] == old["robust_dwell"]["joint_box"]["ds_dwell"]["dwell"]["ds"]
+    assert hints["retune/robust_dwell/joint_box/ds_dwell"] == \
+        old["retune"]["robust_dwell"]["joint_box"]["ds_dwell"]["dwell"]["ds"]
+    assert hints_from_record({}) == {}
+    broken = {"dwell_time": {"uniform": {"dwell": {"a": "x", "b": float("nan")}}, "ds_given_single_support": [1]},
+              "common": {"linearisation": {"decay_rate": True}, "gravity_ldi": 7},
+              "robust_dwell": {"joint_box": {"ds_dwell": {"mode": 3}}}, "retune": "no"}
+    assert hints_from_record(broken) == {}
+
+
+@pytest.mark.slow
+def test_a_run_hinted_by_its_own_answers_writes_the_same_record(coman, coman_derivations, coman_functions,
+                                                                 coman_switched):
+    """certify_switched started from the answers of its own record (as `certify` does from the
+    certificate.json it replaces) gives the same record: the searches end at the same edges and
+    record the same deciding trials."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.per_mode.regulation import closed_loop
+    from hybridwalk.switched.certificate import certify_switched, hints_from_record
+    from hybridwalk.switched.error_dynamics import SwitchedOptions
+    from hybridwalk.walk.gait import GaitTiming, planned_gait
+
+    _, rec = coman_switched
+    hints = hints_from_record(rec)
+    assert "dwell_time/uniform" in hints
+    loops = {m: closed_loop(coman_derivations[m].mode, coman_functions[m]) for m in coman.mode_names}
+    other = load_gains(ROOT / "certificates" / "coman" / "gains-switched.toml", coman)
+    compare = (other, GaitTiming(planned_gait(coman), None, "planned"), "gains-switched.toml")
+    lines: list[str] = []
+    hinted = certify_switched(coman, coman_derivations, loops, load_gains(None, coman),
+                              SwitchedOptions(exact=False, dwell_tol=0.2, beta_tol=0.2), lines.append,
+                              compare=compare, hints=hints)
+    assert hinted.to_record() == rec
+    assert sum("uniform dwell time " in line and " s" in line for line in lines) <= 2
