@@ -274,8 +274,6 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
         if run.compare_gains is not None:
             compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
     hints = previous_hints(run.previous, model) if run.switched is not None else {}
-    if hints and say is not None:
-        say(f"switched: {len(hints)} searches start from the answers in {run.previous}")
     with sdp_cache(run.cache if run.switched is not None else None, say):
         return build_certificate(model, gains, options, progress=progress, switched=run.switched,
                                  switched_progress=say, gait=gait, compare=compare, hints=hints)

@@ -321,6 +321,8 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
     monotone (:mod:`hybridwalk.switched.bisection`)."""
     say = progress or (lambda _msg: None)
     hints = hints or {}
+    if hints:
+        say(f"switched: {len(hints)} searches start from a previous certificate's answers ({', '.join(sorted(hints))})")
     ex = options.exact
     if gait is None:
         gait = GaitTiming(planned_gait(model), None, "planned: hybridwalk.walk.trajectory.WalkOptions() (not simulated)")
