@@ -121,7 +121,7 @@ def chain(n: int, T: float = 1.0) -> dict:
     t0 = time.perf_counter()
     m = mode_lyapunov(ldi, "a")
     out["ldi"] = time.perf_counter() - t0
-    out["result"] = (f"Hurwitz {out['hurwitz']}; common {c.verdict} ({len(c.history)} SDPs); dwell {T:g} s "
+    out["result"] = (f"Hurwitz {out['hurwitz']}; common {c.verdict} ({len(c.history)} recorded trials); dwell {T:g} s "
                      f"{dw.verdict}; LDI ({2 ** n} vertices) {m.verdict}")
     return out
 

@@ -205,11 +205,11 @@ def _gait_record(gait: GaitTiming, *, envelope: bool) -> dict[str, Any]:
 
 
 def _common(nominal: SwitchedSystem, ldi: SwitchedSystem, options: SwitchedOptions,
-            say: Say, hints: Hints) -> CommonLyapunov:
+            say: Say, hints: Hints | None = None) -> CommonLyapunov:
     """The common quadratic Lyapunov function of the linearisations, its dual certificate when the
     solver reports the LMIs infeasible (then the gravity LDI's is implied, not searched), else the
     gravity LDI's."""
-    ex = options.exact
+    ex, hints = options.exact, hints or {}
     say("switched: common quadratic Lyapunov function (linearisations)")
     lin = common_lyapunov(nominal, beta_tol=options.beta_tol, exact=ex, progress=say, solvers=options.solvers,
                           hint=hints.get("common/linearisation"))
