@@ -182,7 +182,7 @@ def _row_text(row: dict) -> tuple[str, str]:
 
 
 def figure_switched(cert: dict) -> bytes:
-    """Left: certified dwell times (and every bisection trial) against the gait's phase
+    """Left: certified dwell times (and the trials that decide each search) against the gait's phase
     durations. Right: tracking-error bounds per physical joint."""
     sw = cert["switched"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
@@ -212,7 +212,7 @@ def figure_switched(cert: dict) -> bytes:
     for k, (lab, T) in enumerate(bars):
         ax.barh(k + 1, max(T, 1e-4), color="tab:green", alpha=0.7)
         ax.text(max(T, 1e-4), k + 1, f" {T:.3g} s", va="center", fontsize=8)
-    ax.set_yticks([0] + [k + 1 for k in range(len(bars))], ["bisection trials"] + [lab for lab, _ in bars], fontsize=8)
+    ax.set_yticks([0] + [k + 1 for k in range(len(bars))], ["deciding trials"] + [lab for lab, _ in bars], fontsize=8)
     ax.set_xlim(0, 1.15 * max([ss_stay, ds_stay] + [T for _, T in bars] + [T for T, _ in trials]))
     ax.set_xlabel("dwell time (s)")
     ax.set_title("certified dwell times vs the walk")
@@ -381,7 +381,7 @@ def switched_blocks(cert: dict) -> list[Block]:
         rows.append([name, fmt(tr["per_mode_physical"][k], 4)]
                     + ([fmt(s["physical"]["combined"][k], 4)] if across else []))
     b.append(Block("table", rows))
-    b.append(Block("p", "switched.png: left, the certified dwell times (bars) and every trial of the bisection "
+    b.append(Block("p", "switched.png: left, the certified dwell times (bars) and the trials that decide each search "
                          "(green: verified certificate, red: infeasible or undecided) against the shortest single "
                          "and double support of the walk (dashed; planned and simulated); right, the per-mode tracking bound and the "
                          "equilibrium jump per physical joint."))
