@@ -117,3 +117,27 @@ def test_options_are_checked():
         MjcfOptions(timestep=0.01)
     with pytest.raises(OptionError, match="integrator"):
         MjcfOptions(integrator="leapfrog")
+
+
+def test_mujoco_equals_hybridwalks_floating_dynamics_with_velocities(biped, mj):
+    """MuJoCo's M(q) and bias C(q, q') q' + g(q) at random states (rates included) equal the
+    rigid plant's, hybridwalk.derivation.floating (Kane's equations over the same bodies), to 1e-8."""
+    from hybridwalk.derivation.floating import floating_functions
+
+    m, link, rotor = mj
+    dynamics = floating_functions(biped).dynamics
+    rng = np.random.default_rng(29)
+    for _ in range(20):
+        q = np.concatenate([rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi, biped.n_q - 2)])
+        dq = rng.uniform(-3, 3, biped.n_q)
+        d = mujoco.MjData(m)
+        qadr = np.array(m.jnt_qposadr)[[int(np.flatnonzero(m.jnt_dofadr == v)[0]) for v in link]]
+        radr = np.array(m.jnt_qposadr)[[int(np.flatnonzero(m.jnt_dofadr == v)[0]) for v in rotor]]
+        d.qpos[qadr], d.qpos[radr] = q, q[3:]
+        d.qvel[link] = dq
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        M_hw, h_hw, _ = (np.asarray(v) for v in dynamics(q, dq))
+        np.testing.assert_allclose(M[np.ix_(link, link)], M_hw, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(d.qfrc_bias[link], h_hw.ravel(), rtol=0, atol=1e-8)
