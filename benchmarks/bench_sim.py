@@ -98,6 +98,30 @@ def main() -> int:
           f"{max(te['physical_max'].values()):.4f} rad, rms {max(te['physical_rms'].values()):.4f} rad; "
           f"CoM max {s['com_error_m']['max']:.4f} m; max |u| {s['voltage']['max_abs_V']:.1f} V")
 
+    # The physical plants (issue 13's benchmark): the whole robot on MuJoCo and on hybridwalk's
+    # rigid-contact plant (compiled), shipped gains, per-leg DS reference (the paper's average falls on
+    # both), COMAN's drive limits; beside the chain plant with the same gains and limits.
+    from hybridwalk.model.drives import shipped_drive_limits
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.pipeline import PHYSICAL_PLANTS
+    from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
+
+    shipped, drives = load_gains(None, model), shipped_drive_limits(model)
+    chain = summarize(simulate(artifacts, shipped, walk, SimOptions(plant=PlantOptions(compile=True), drives=drives,
+                                                                       ds_reference="per_leg")), walk, model)
+    physical_rows = [("chain plant, compiled (baseline)", chain["real_time_factor"], chain["real_time_factor"],
+                      chain["wall_seconds"], chain["status"], len(chain["mode_sequence"]))]
+    for name, factory in PHYSICAL_PLANTS.items():
+        plant = factory(model)
+        simulate_physical(artifacts, shipped, walk, plant, PhysicalOptions(drives=drives, ds_reference="per_leg",
+                                                                          t_end=0.5))  # compiles, warms caches
+        r = simulate_physical(artifacts, shipped, walk, plant, PhysicalOptions(drives=drives, ds_reference="per_leg"))
+        ps = summarize_physical(r, walk, plant.biped, model)
+        physical_rows.append((name, ps["real_time_factor"], ps["real_time_factor_cpu"], ps["wall_seconds"],
+                              ps["status"], len(ps["mode_sequence"])))
+        print(f"  {name:10s} real-time factor {ps['real_time_factor']:6.1f} ({ps['real_time_factor_cpu']:.1f} by CPU), "
+              f"{ps['status']}, {len(ps['mode_sequence'])} phases")
+
     fsm = FsmOptions.from_weight(17.65 * 9.81)
     runtime = ControllerRuntime(artifacts, gains, fsm)
     fast, full = python_step_times(runtime)
@@ -125,6 +149,11 @@ def main() -> int:
               ("plant", "real-time factor", "ratio", "loop", "set-up", "status"), walk_rows),
         Table("One control step (FSM + gravity compensation + PDD, one sample); ratio: to the C step, same run",
               ("implementation", "time per step", "ratio"), step_rows),
+        Table(f"Walk of {walk.options.duration:.2f} s on the physical plants (shipped gains, per-leg DS reference, "
+              "COMAN's drive limits; target: 20x real time); ratio: real-time factor to the chain plant's, same run",
+              ("plant", "real-time factor", "by CPU time", "ratio", "loop", "status", "phases"),
+              [(label, f"{rtf:.1f}", f"{cpu:.1f}", ratio(rtf, physical_rows[0][1]), f"{wall:.2f} s", status, str(n))
+               for label, rtf, cpu, wall, status, n in physical_rows]),
     ])
     return 0
 
