@@ -340,7 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --switched: Nelder-Mead budget per mode, in [1, 10000] (default 120)")
     p.set_defaults(func=cmd_tune)
 
-    from hybridwalk.bounds.alpha import DEFAULTS
+    from hybridwalk.bounds.budgets import DEFAULTS
 
     p = sub.add_parser("bound", help="certify alpha >= ||d tau_g/dq||_2 over a box (exit 1 if a budget runs out)")
     _model_arg(p)

@@ -41,6 +41,7 @@ from typing import Any, Callable, ClassVar, Literal
 import numpy as np
 from scipy.optimize import minimize
 
+from hybridwalk.bounds.budgets import DEFAULTS
 from hybridwalk.bounds.enclosure import HessianEnclosure, enclosure_for
 from hybridwalk.errors import OptionError
 from hybridwalk.derivation.symbolic import Derivation
@@ -49,9 +50,6 @@ from hybridwalk.verdicts import Verdict
 __all__ = ["BoxSearch", "AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
            "hessian_norm", "DEFAULTS"]
 
-DEFAULTS: dict[str, Any] = {"tol": 1e-3, "eig_tol": 1e-2, "samples": 4096, "starts": 6, "max_boxes": 200_000,
-                            "max_seconds": 120.0, "seed": 0, "batch": None}
-"""Default tolerance and budgets of :func:`alpha_bound` and :func:`certify_min_eigenvalue`."""
 
 _PI_UP = float(np.nextafter(math.pi, math.inf))
 Progress = Callable[[int, float, int], None]   # (boxes processed, best value, open boxes) -> None
