@@ -103,7 +103,7 @@ def main() -> int:
     # both), COMAN's drive limits; beside the chain plant with the same gains and limits.
     from hybridwalk.model.drives import shipped_drive_limits
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.pipeline import PHYSICAL_PLANTS
+    from hybridwalk.walks import PHYSICAL_PLANTS
     from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
 
     shipped, drives = load_gains(None, model), shipped_drive_limits(model)

@@ -258,7 +258,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     drives = None if args.drive_limits is None else (
         shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
     if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>/<model>
-        from hybridwalk.pipeline import simulate_physical_walk
+        from hybridwalk.walks import simulate_physical_walk
         from hybridwalk.walk.closed_loop import physical_summary_text
         folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
                                                  out=args.out, derivations=args.derivations,

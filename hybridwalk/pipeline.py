@@ -160,7 +160,7 @@ def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> d
 
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
                       progress=None, *, switched=None, switched_progress=None, gait=None,
-                      compare=None, hints: dict[str, float] | None = None) -> dict[str, Any]:
+                      compare=None, hints: dict[str, float] | None = None, visited=None) -> dict[str, Any]:
     """The whole certificate.json content (deterministic for a given model, gains and options).
 
     ``switched``: a :class:`hybridwalk.switched.error_dynamics.SwitchedOptions` to add the
@@ -170,15 +170,20 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     ``compare``: (gains, their GaitTiming, source) judged the same way (``switched.retune``);
     ``hints``: where the switched searches start (:func:`previous_hints`; the content does not
     depend on them when the searches' outcomes are monotone, :mod:`hybridwalk.switched.bisection`).
-    A simulated ``gait`` also gives each mode the per-mode ``walk`` box (the configurations the
-    walk visits, :func:`hybridwalk.per_mode.modes.walk_box`).
+    ``visited``: (source, mode -> range) of the walk whose configurations give each mode its
+    per-mode ``walk`` box (:func:`hybridwalk.per_mode.modes.walk_box`); None: the simulated
+    ``gait``'s, if any.
     """
     derivations, loops = derive_closed_loops(model)
-    walk_boxes = None
-    if gait is not None and gait.visited is not None:
-        walk_boxes = {m: walk_box(v, options.walk_margin) for m, v in gait.visited.items()}
+    walk_boxes, source = None, ""
+    if visited is not None:
+        (source, visited_ranges) = visited
+        walk_boxes = {m: walk_box(v, options.walk_margin) for m, v in visited_ranges.items()}
+    elif gait is not None and gait.visited is not None:
+        walk_boxes, source = {m: walk_box(v, options.walk_margin) for m, v in gait.visited.items()}, gait.source
     cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
-                                                                      progress, walk_boxes=walk_boxes).to_record()
+                                                                      progress, walk_boxes=walk_boxes,
+                                                                      walk_source=source).to_record()
     if switched is not None and switching_graph(model):
         from hybridwalk.switched.certificate import certify_switched
 
@@ -268,7 +273,7 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
             *, progress=None, say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The certificate of ``model`` with ``gains``: per mode and, with ``run.switched``, switched,
     read against the default walk simulated on the generated functions in ``run.derivations``."""
-    gait = compare = None
+    gait = compare = visited = None
     if run.switched is not None and switching_graph(model) and run.walk:
         from hybridwalk.walk.artifacts import open_artifacts
         from hybridwalk.walk.gait import default_walk, walk_gait
@@ -278,10 +283,14 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
         gait = walk_gait(artifacts, gains, walk=walk)
         if run.compare_gains is not None:
             compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
+        from hybridwalk.walks import physical_visited
+
+        visited = physical_visited(model, gains, artifacts, walk, say)
     hints = previous_hints(run.previous, model) if run.switched is not None else {}
     with sdp_cache(run.cache if run.switched is not None else None, say):
         return build_certificate(model, gains, options, progress=progress, switched=run.switched,
-                                 switched_progress=say, gait=gait, compare=compare, hints=hints)
+                                 switched_progress=say, gait=gait, compare=compare, hints=hints,
+                                 visited=visited if gait is not None else None)
 
 
 @contextmanager
@@ -343,6 +352,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     from hybridwalk.report.render import render_report
 
     from hybridwalk.walk.physical_outputs import physical_walk_folder
+    from hybridwalk.walks import PHYSICAL_PLANTS
 
     folder = certificate_directory(out, model)
     cert = read_certificate(folder, model)
@@ -442,54 +452,3 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
                     WALK_FILES)
     return WalkRun(directory, result, walk, summary)
-
-
-def _mujoco_plant(model: Model):
-    from hybridwalk.model.biped import planar_biped
-    from hybridwalk.walk.mujoco_plant import MujocoPlant
-
-    return MujocoPlant(planar_biped(model))
-
-
-def _rigid_plant(model: Model):
-    from hybridwalk.derivation.floating import floating_functions
-    from hybridwalk.model.biped import planar_biped
-    from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
-
-    return RigidContactPlant(floating_functions(planar_biped(model)), RigidPlantOptions(compiled=True))
-
-
-#: The physical plants by name (``hybridwalk simulate --plant``), each a factory of the model:
-#: MuJoCo (:mod:`hybridwalk.walk.mujoco_plant`) and hybridwalk's rigid-contact plant
-#: (:mod:`hybridwalk.walk.rigid_plant`, on the sympy-derived :mod:`hybridwalk.derivation.floating`).
-PHYSICAL_PLANTS = {"mujoco": _mujoco_plant, "rigid": _rigid_plant}
-
-
-def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant: str = "mujoco",
-                           out: str | Path = "certificates", derivations: str | Path = "derivations",
-                           ds_reference: str = "average", drives=None, gc_ramp: float = 0.0,
-                           timeseries: bool = True) -> tuple[Path, dict[str, Any]]:
-    """Plan the walk of ``duration`` s (as :func:`simulate_walk`), run it on the physical plant
-    ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None: the 100 V clamp
-    alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
-    ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock
-    figures included)."""
-    from hybridwalk.files import write_directory
-    from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
-    from hybridwalk.walk.physical_outputs import PHYSICAL_WALK_FILES, physical_walk_files, physical_walk_folder
-    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
-
-    if plant not in PHYSICAL_PLANTS:
-        raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
-    options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp)
-    directory = output_path(out, physical_walk_folder(plant, ds_reference), model.name)
-    check_replaceable(directory, PHYSICAL_WALK_FILES)
-    simulator = PHYSICAL_PLANTS[plant](model)
-    artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
-    result = simulate_physical(artifacts, gains, walk, simulator, options)
-    summary = summarize_physical(result, walk, simulator.biped, model) | {"plant": plant}
-    write_directory(directory, physical_walk_files(result, summary, model, simulator.biped, timeseries=timeseries),
-                    PHYSICAL_WALK_FILES)
-    return directory, summary

@@ -90,6 +90,17 @@ def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(coman, biped, ar
     assert np.any(result.contact[lss, 1] == 3)
     json.dumps(s, allow_nan=False)
     assert "modes: DS LSS" in physical_summary_text(s, "here")
+    # the configurations it visits per mode (the certificate's walk boxes): every sample in its box
+    from hybridwalk.model.modes import pseudo_inverse
+    from hybridwalk.walk.closed_loop import visited_ranges
+
+    boxes = visited_ranges(result, coman)
+    assert set(boxes) == {"ds", "lss"}
+    for k, m in ((0, "ds"), (1, "lss")):
+        Ep = pseudo_inverse(coman.embedding(m))
+        q, q_d = result.q[result.mode == k, 3:] @ Ep.T, result.q_d[result.mode == k] @ Ep.T
+        np.testing.assert_array_equal(boxes[m][:, 0], np.minimum(q.min(axis=0), q_d.min(axis=0)))
+        np.testing.assert_array_equal(boxes[m][:, 1], np.maximum(q.max(axis=0), q_d.max(axis=0)))
 
 
 def test_options_are_checked():

@@ -61,8 +61,8 @@ BOXES = ("torus", "limits")
 WALK_BOX = "walk"
 REGION = {"torus": "global (the torus [-pi, pi]^n, the paper's statement)",
           "limits": "regional (the joint-limit box: valid on the largest sublevel set of V (22) inside it)",
-          WALK_BOX: "regional (the box of the simulated walk's q and q_d in this mode, widened by "
-                    "options.walk_margin: valid on the largest sublevel set of V (22) inside it; the box is "
+          WALK_BOX: "regional (the box of the simulated walk's q and q_d in this mode (box_source), widened "
+                    "by options.walk_margin: valid on the largest sublevel set of V (22) inside it; the box is "
                     "read off a simulation, nothing proves the walk stays in it)"}
 
 #: The paper's Table II (docs/design.md §4).
@@ -176,9 +176,11 @@ class BoxCertificate:
     condition_a: ConditionA
     condition_a_prime: bounds.EigenCertificate
     theorem: Theorem
+    source: str | None = None   # the walk box: which simulated walk it was read off
 
     def to_record(self) -> dict[str, Any]:
-        region = {"box_bounds": as_lists(self.alpha.bound.box_bounds)} if self.box == WALK_BOX else {}
+        region = ({"box_bounds": as_lists(self.alpha.bound.box_bounds), "box_source": self.source or ""}
+                  if self.box == WALK_BOX else {})
         return {"region": REGION[self.box], **region, "alpha": self.alpha.to_record(),
                 "condition_a": self.condition_a.to_record(), "condition_a_prime": self.condition_a_prime.to_record(),
                 "theorem": self.theorem.to_record()}
@@ -306,7 +308,8 @@ REUSABLE = ("alpha", "condition_a_prime", "regulation")
 def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
                   gains: Gains, options: CertifyOptions = CertifyOptions(),
                   progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
-                  *, reuse_mirrors: bool = True, walk_boxes: dict[str, np.ndarray] | None = None) -> PerModeCertificate:
+                  *, reuse_mirrors: bool = True, walk_boxes: dict[str, np.ndarray] | None = None,
+                  walk_source: str = "") -> PerModeCertificate:
     """The per-mode certificate (``to_record()``: the ``modes`` and ``paper`` sections of
     certificate.json, see the JSON Schema).
 
@@ -320,6 +323,7 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
     ``walk_boxes``: mode -> (n, 2) box of the configurations the simulated walk visits in that
     mode (:func:`walk_box`); each mode then has a third box, ``walk``. A mirror's walk box is its
     own (the walk visits the mirrored modes differently), so nothing of it is taken over.
+    ``walk_source`` says which simulated walk the walk boxes were read off (recorded).
     """
     modes: dict[str, ModeCertificate] = {}
     for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
@@ -348,7 +352,8 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
             else:
                 ap = condition_a_prime(d, T, region, options, progress)
             a = condition_a(margins.lambda_min_T, alpha.bound)
-            per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b))
+            per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b),
+                                          walk_source if box == WALK_BOX else None)
         loop = loops[mode.name]
         if same_gains and np.array_equal(postures[1], src.regulation.q_d):
             regulation = src.regulation

@@ -45,7 +45,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, PlanarBiped, frames, world_point
 from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits
 from hybridwalk.model.gains import Gains
-from hybridwalk.model.modes import MODES
+from hybridwalk.model.modes import MODES, pseudo_inverse
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.walk.fsm import FsmOptions
@@ -54,7 +54,7 @@ from hybridwalk.walk.sim import drive_record, phase_record
 from hybridwalk.walk.trajectory import Walk
 
 __all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split", "simulate_physical",
-           "summarize_physical", "physical_summary_text", "foot_soles"]
+           "summarize_physical", "physical_summary_text", "foot_soles", "visited_ranges"]
 
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 CONTACT_INDEX = {s: i for i, s in enumerate(CONTACT_STATES)}
@@ -352,3 +352,17 @@ def physical_summary_text(summary: dict, where: str) -> str:
         f"(loop {summary['wall_seconds']:.2f} s, "
         f"setup {summary['setup_seconds']:.2f} s)",
     ])
+
+
+def visited_ranges(result: PhysicalResult, model) -> dict[str, np.ndarray]:
+    """Per FSM mode, the (j, 2) range of the physical walk's q and q_d in that mode's coordinates
+    (q_mode = E^+ q_phys; in DS the legs' average), over the samples the law of that mode ran:
+    where the walk goes, read like :attr:`hybridwalk.walk.gait.GaitTiming.visited` of the chain walk."""
+    out = {}
+    for k, m in enumerate(MODES):
+        sel = result.mode == k
+        if m in model.mode_names and sel.any():
+            Ep = pseudo_inverse(model.embedding(m))
+            q = np.vstack([result.q[sel, 3:] @ Ep.T, result.q_d[sel] @ Ep.T])
+            out[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
+    return out
