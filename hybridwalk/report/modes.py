@@ -173,7 +173,10 @@ def mode_text_blocks(cert: dict) -> list[Block]:
                     "global (the paper's claim); on the joint box it is regional."
                     + (" The walk box is the range of the simulated walk's q and q_d in that mode, widened by "
                        f"{fmt(cert['options']['walk_margin'])} rad: where the walk goes (the theorem there is regional "
-                       "like the joint box's; the box is read off a simulation, nothing proves the walk stays in it)."
+                       "like the joint box's; the box is read off a simulation, nothing proves the walk stays in it)"
+                       + "".join(f"; walk read: {src}" for src in sorted({m["boxes"]["walk"].get("box_source", "")
+                                                                           for m in modes.values() if "walk" in m["boxes"]})
+                                 if src) + "."
                        if any("walk" in m["boxes"] for m in modes.values()) else "")),
     ]
     rows = [["mode", "box", "alpha lower", "alpha upper", "gap", "lambda_min(T)", "(a)", "(a') min eig",
