@@ -66,6 +66,24 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import_urdf(args: argparse.Namespace) -> int:
+    from hybridwalk.model.drive_table import load_drive_table
+    from hybridwalk.model.urdf_import import ImportOptions, import_urdf, parse_assignments
+    from hybridwalk.model.urdf_tree import read_urdf
+
+    check_file_option(args.output, "-o/--output")
+    options = ImportOptions(joints=parse_assignments(args.joints, "--joints"),
+                            posture=parse_assignments(args.posture, "--posture", float),
+                            drop=tuple(d.strip() for d in (args.drop or "").split(",") if d.strip()),
+                            total_mass=args.total_mass, name=args.name)
+    imported = import_urdf(read_urdf(args.urdf), load_drive_table(args.drives), options)
+    write_file(Path(args.output), imported.text)
+    m = imported.model
+    print(f"{args.output}: model {m.name} from {Path(args.urdf).name} (modes {', '.join(m.mode_names)}; "
+          f"{sum(s.mass for s in imported.segments.values()):.6g} kg)")
+    return 0
+
+
 def _progress_bars():
     """The one progress-bar factory: label -> callback(boxes processed, best value, open boxes),
     the branch and bounds' progress (:mod:`hybridwalk.bounds.alpha`), drawn with tqdm on stderr
@@ -289,6 +307,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", required=True, help="mode name (coman: ds, lss, rss)")
     p.add_argument("-o", "--output", required=True, help="URDF file to write")
     p.set_defaults(func=cmd_export_urdf)
+
+    p = sub.add_parser("import-urdf", help="lump a 3D biped URDF into a sagittal model file (RSS, LSS, DS)")
+    p.add_argument("urdf", help="the robot's URDF file (read safely; meshes are never opened)")
+    p.add_argument("--drives", required=True, help="drive table TOML (P, J, D, V, N per joint; docs/model-format.md)")
+    p.add_argument("-o", "--output", required=True, help="model file to write")
+    p.add_argument("--joints", help="leg pitch joints by role, e.g. l_hip=LHipSag,r_knee=RKneeSag (default: by axis)")
+    p.add_argument("--posture", help="locked joints' angles (rad), e.g. WaistLat=0.1 (default: 0)")
+    p.add_argument("--drop", help="links removed with their subtrees, comma-separated")
+    p.add_argument("--total-mass", type=float, default=None, help="scale the trunk so the robot weighs this (kg; an estimate)")
+    p.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
+    p.set_defaults(func=cmd_import_urdf)
 
     p = sub.add_parser("certify", help="check Theorems 1 and 2 per mode; write certificates/<model>/certificate.json")
     _model_arg(p)

@@ -42,13 +42,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybridwalk.errors import ModelError
+from hybridwalk.errors import ModelError, OptionError
 from hybridwalk.model.chain import Model, model_from_dict
 from hybridwalk.model.drive_table import ROLES, DriveTable
 from hybridwalk.model.loading import parse_toml
 from hybridwalk.model.urdf_tree import Tree
 
-__all__ = ["ImportOptions", "Segment", "Imported", "import_urdf", "lump", "MIRROR_TOLERANCE", "AXIS_TOLERANCE"]
+__all__ = ["ImportOptions", "Segment", "Imported", "import_urdf", "lump", "parse_assignments", "MIRROR_TOLERANCE", "AXIS_TOLERANCE"]
 
 #: Largest difference (m, kg, kg m^2, rad) between a left-support chain value and RSS's that still
 #: writes LSS as a mirror (COMAN's URDF legs differ by 4e-9 in their last digits).
@@ -95,6 +95,21 @@ class Imported:
     axis_signs: dict[str, int]
     segments: dict[str, Segment]
     notes: tuple[str, ...]
+
+
+def parse_assignments(text: str | None, option: str, value: type = str) -> dict:
+    """``a=x,b=y`` -> {a: value(x), b: value(y)} (the CLI's --joints, --posture); one line naming
+    the option on a bad entry."""
+    out = {}
+    for item in filter(None, (part.strip() for part in (text or "").split(","))):
+        key, eq, v = item.partition("=")
+        try:
+            if not (key.strip() and eq):
+                raise ValueError
+            out[key.strip()] = value(v.strip())
+        except ValueError:
+            raise OptionError(f"{option}: expected NAME=VALUE[,NAME=VALUE...], got {item!r}") from None
+    return out
 
 
 def lump(tree: Tree, poses: dict, bodies: list[str]) -> Segment:
@@ -260,8 +275,12 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
     for link in options.drop:
         if link not in tree.links:
             raise ModelError(f"{label}: --drop names an unknown link {link!r}")
-    for name in options.posture:
+    for name, angle in options.posture.items():
         tree.joint(name)
+        if not (math.isfinite(angle) and abs(angle) <= 2 * math.pi):
+            raise ModelError(f"{label}: posture {name} must be a finite angle within 2 pi rad, got {angle!r}")
+    if options.total_mass is not None and not (math.isfinite(options.total_mass) and options.total_mass > 0):
+        raise ModelError(f"{label}: --total-mass must be a finite mass > 0 kg, got {options.total_mass!r}")
     unknown = sorted(set(options.joints) - set(ROLES))
     if unknown:
         raise ModelError(f"{label}: unknown joint role {unknown[0]!r} (roles: {', '.join(ROLES)})")
