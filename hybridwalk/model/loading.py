@@ -29,7 +29,7 @@ from hybridwalk.errors import HybridwalkError
 from hybridwalk.model.limits import MAX_FILE_BYTES, MAX_NESTING_DEPTH
 from hybridwalk.model.names import NAME_PATTERN, is_name, shown
 
-__all__ = ["read_toml", "parse_toml", "nesting_depth", "Fields"]
+__all__ = ["read_toml", "read_bytes", "parse_toml", "nesting_depth", "Fields"]
 
 
 
@@ -40,16 +40,20 @@ def read_toml(path: Path, error: type[HybridwalkError], *, what: str) -> dict[st
     the exception class raised.
     """
     path = Path(path)
+    return parse_toml(read_bytes(path, error, what=what, limit=MAX_FILE_BYTES), path.name, error)
+
+
+def read_bytes(path: Path, error: type[HybridwalkError], *, what: str, limit: int) -> bytes:
+    """At most ``limit + 1`` bytes of a regular file (the caller refuses more than ``limit``)."""
     try:
         if path.exists() and not path.is_file():
             raise error(f"{path}: is not a regular file (a {what} is expected)")
         with path.open("rb") as stream:
-            data = stream.read(MAX_FILE_BYTES + 1)
+            return stream.read(limit + 1)
     except FileNotFoundError:
         raise error(f"{path}: no such {what}") from None
     except OSError as exc:
         raise error(f"{path}: cannot read ({type(exc).__name__}: {exc.strerror or exc})") from None
-    return parse_toml(data, path.name, error)
 
 
 def parse_toml(data: bytes, label: str, error: type[HybridwalkError]) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from hybridwalk.errors import ModelError
+from hybridwalk.model.loading import read_bytes
 
 __all__ = ["Inertial", "Joint", "Tree", "parse_urdf", "read_urdf", "rpy_matrix", "MAX_URDF_BYTES",
            "MAX_URDF_LINKS", "JOINT_TYPES"]
@@ -129,15 +130,7 @@ def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 def read_urdf(path: str | Path) -> Tree:
     """Read and parse a URDF file (at most MAX_URDF_BYTES + 1 bytes are read)."""
     path = Path(path)
-    try:
-        if path.exists() and not path.is_file():
-            raise ModelError(f"{path}: is not a regular file (a URDF is expected)")
-        with path.open("rb") as stream:
-            data = stream.read(MAX_URDF_BYTES + 1)
-    except FileNotFoundError:
-        raise ModelError(f"{path}: no such URDF file") from None
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read ({type(exc).__name__}: {exc.strerror or exc})") from None
+    data = read_bytes(path, ModelError, what="URDF file", limit=MAX_URDF_BYTES)
     return parse_urdf(data, path.name)
 
 
