@@ -180,15 +180,15 @@ COMAN_POSTURE = {"WaistLat": 0.2, "WaistYaw": 0.3, "RShSag": 0.4, "LHipLat": 0.0
 @pytest.mark.parametrize("mode", ["rss", "lss", "ds"])
 def test_imported_chain_equals_pinocchio_on_the_3d_urdf(drives, robot, posture, mode):
     """tau_g and M of the imported chain (hybridwalk's sympy derivation) equal Pinocchio's on the
-    original 3D URDF at 10 random postures: 1e-9 (RSS and DS, exact lumping); LSS is written as
-    RSS's mirror, exact to the URDF's left/right rounding (COMAN: 2.6e-9 in the values), 1e-7."""
+    original 3D URDF at 10 random postures, to 1e-9 (LSS as its own chain, mirror_tolerance=0:
+    COMAN's left and right legs differ by 2.6e-9 in their last digits; the mirror's error is 1e-7)."""
     urdf = toy_biped() if robot == "toy" else COMAN_URDF.read_text()
-    imp = import_urdf(read_urdf_tree(urdf), drives, ImportOptions(posture=posture))
+    imp = import_urdf(read_urdf_tree(urdf), drives, ImportOptions(posture=posture, mirror_tolerance=0.0))
     pinocchio_at = _pinocchio_fixed_foot(urdf, imp, mode, posture)
     d = derive(imp.model, mode)
     tau = sp.lambdify([d.q], d.tau_g, "numpy")
     M = sp.lambdify([d.q], d.mass_matrix, "numpy")
-    tol = 1e-7 if (mode == "lss" and robot == "coman") else 1e-9
+    tol = 1e-9
     rng = np.random.default_rng(15)
     for _ in range(10):
         q = rng.uniform(-1.0, 1.0, d.n)

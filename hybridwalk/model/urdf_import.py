@@ -63,7 +63,8 @@ POINT_TOLERANCE = 1e-9
 class ImportOptions:
     """joints: role -> URDF joint (the rest found by axis); posture: locked joint -> angle (rad);
     drop: links removed with their subtrees; total_mass: scale the trunk to this robot mass (kg);
-    name: the model's name (default: the URDF robot name); gravity (m/s^2)."""
+    name: the model's name (default: the URDF robot name); gravity (m/s^2); mirror_tolerance: LSS
+    is written as RSS's mirror when their chain values differ by at most this (0: only if equal)."""
 
     joints: dict[str, str] = field(default_factory=dict)
     posture: dict[str, float] = field(default_factory=dict)
@@ -71,6 +72,7 @@ class ImportOptions:
     total_mass: float | None = None
     name: str | None = None
     gravity: float = 9.81
+    mirror_tolerance: float = MIRROR_TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -368,7 +370,7 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
         return block
 
     out += mode_block("rss", rss_lines, "Right foot on the ground; q from the support ankle up.")
-    if gap <= MIRROR_TOLERANCE:
+    if gap <= options.mirror_tolerance:
         pairs = [(_other(p), -signs[_other(p)] if up else signs[_other(p)]) for *_, up, p in _RSS]
         m = ", ".join(f'[{{ joint = "{j}", sign = {s} }}]' for j, s in pairs)
         d = ", ".join(f'{{ joint = "{j}", sign = {s} }}' for j, s in pairs)
