@@ -280,3 +280,27 @@ def test_cli_import_urdf_refuses_bad_input(tmp_path, capsys, extra, fragment):
     work = tmp_path / "out"
     argv = ["import-urdf", str(COMAN_URDF), "--drives", str(COMAN_DRIVES), "-o", str(work / "m.toml"), *extra]
     cli_refuses(argv, fragment, work, capsys)
+
+
+def test_drive_table_overrides_and_names_joints(tmp_path):
+    """A [joints.<role>] table overrides constants and limits and names the URDF joint; --joints
+    (ImportOptions.joints) wins over it."""
+    table = COMAN_DRIVES.read_text() + (
+        '\n[joints.l_knee]\nurdf_joint = "l_hip_pitch"\nP = 300.0\nlimits = [-0.5, 1.0]\n'
+        'basis = { P = "ESTIMATE: softer", limits = "a test range" }\n')
+    path = tmp_path / "toy-drives.toml"
+    path.write_text(table)
+    drives = load_drive_table(path)
+    assert drives.joints["l_knee"].values["P"] == 300.0 and drives.joints["r_knee"].values["P"] == 395.46
+    tree = parse_urdf(toy_biped().encode(), "toy.urdf")
+    with pytest.raises(ModelError, match="must be distinct"):  # the table names l_hip_pitch as l_knee
+        import_urdf(tree, drives)
+    imp = import_urdf(tree, drives, ImportOptions(joints={"l_knee": "l_knee"}))
+    swing_shank = imp.model.mode("rss").links[4]
+    assert swing_shank.limits == (-0.5, 1.0) and imp.model.mode("rss").drives[4].P == 300.0
+    assert "ESTIMATE: softer" in imp.text and "a test range" in imp.text
+    lss = imp.model.mode("lss")  # the left knee's own drive and range: no longer RSS's mirror
+    assert lss.mirror_of is None and lss.links[1].limits == (-1.0, 0.5) and lss.drives[1].P == 300.0
+    path.write_text(table.replace("P = 300.0", "P = -1.0"))
+    with pytest.raises(ModelError, match=re.escape("joints.l_knee.P must be > 0")):
+        load_drive_table(path)

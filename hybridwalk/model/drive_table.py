@@ -4,8 +4,9 @@
 A drive table is TOML (format ``hybridwalk-drive-table``, ``format_version = 1``). ``[default]``
 gives every physical sagittal joint its drive of eq. (2), J theta'' + D theta' + P (theta - q) = V u,
 and its link damping N of eq. (1); ``[joints.<role>]`` (role one of :data:`ROLES`) overrides any of
-them for one joint and may give ``limits`` = [lower, upper] (rad, in the URDF joint's own angle)
-in place of the URDF's. Each value has a provenance string in ``[basis]`` (``[joints.<role>.basis]``
+them for one joint, may give ``limits`` = [lower, upper] (rad, in the URDF joint's own angle)
+in place of the URDF's, and ``urdf_joint`` names the URDF joint of that role (the importer's
+``--joints`` wins over it; unnamed roles are found by axis). Each value has a provenance string in ``[basis]`` (``[joints.<role>.basis]``
 for an override), written next to the value in the imported model::
 
     format = "hybridwalk-drive-table"
@@ -21,6 +22,7 @@ for an override), written next to the value in the imported model::
     P = "DATA S2 Actuator_KKs[*_SAG]"
     ...
     [joints.l_knee]
+    urdf_joint = "LKneeSag"
     P = 300.0
     basis = { P = "ESTIMATE: ..." }
 
@@ -58,6 +60,7 @@ class JointDrive:
     basis: dict[str, str]
     limits: tuple[float, float] | None
     limits_basis: str
+    urdf_joint: str | None = None
 
 
 @dataclass(frozen=True)
@@ -96,10 +99,12 @@ def load_drive_table(path: str | Path) -> DriveTable:
     joints = {}
     for role in ROLES:
         values, basis = dict(base), {k: base_basis.get(k, "") for k in CONSTANTS}
-        limits, limits_basis = None, ""
+        limits, limits_basis, urdf_joint = None, "", None
         if role in per.table:
-            f = Fields(label, f"joints.{role}", per.table[role], set(CONSTANTS) | {"basis", "limits"}, ModelError)
+            f = Fields(label, f"joints.{role}", per.table[role], set(CONSTANTS) | {"basis", "limits", "urdf_joint"}, ModelError)
             own, own_basis = _read_values(f, f"joints.{role}")
+            if "urdf_joint" in f.table:
+                urdf_joint = f.text("urdf_joint", max_chars=MAX_BASIS_CHARS)
             values.update(own)
             basis.update({k: own_basis.get(k, "") for k in own})
             if "limits" in f.table:
@@ -110,5 +115,5 @@ def load_drive_table(path: str | Path) -> DriveTable:
                 if not lo < hi:
                     f.fail(f.at("limits"), f"lower {lo!r} must be below upper {hi!r}")
                 limits, limits_basis = (lo, hi), own_basis.get("limits", "")
-        joints[role] = JointDrive(values, basis, limits, limits_basis)
+        joints[role] = JointDrive(values, basis, limits, limits_basis, urdf_joint)
     return DriveTable(description, joints, str(path))

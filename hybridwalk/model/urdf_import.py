@@ -27,7 +27,7 @@ Steps (the tree is read by :mod:`hybridwalk.model.urdf_tree`; the drives by
    frame (e_a, e_c) = ((sin a, cos a), (cos a, -sin a)) of the derivation. The support side enters
    with a minus sign (a chain joint turns the distal link about the proximal one), times the URDF
    axis sign: q_phys = sign q_chain. LSS is ``mirror_of = "rss"`` when the left-support chain equals
-   RSS to MIRROR_TOLERANCE, else its own chain. DS (both legs together, q_l = q_r): shanks, thighs,
+   RSS to MIRROR_TOLERANCE (geometry, inertia, limits, N and drive constants), else its own chain. DS (both legs together, q_l = q_r): shanks, thighs,
    trunk, each leg pair lumped into one link (masses summed, COM the weighted mean, I_yy about it),
    N0 = N_l + N_r, two drives per joint; the legs' joint points must agree in x-z.
 
@@ -61,7 +61,7 @@ POINT_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class ImportOptions:
-    """joints: role -> URDF joint (the rest found by axis); posture: locked joint -> angle (rad);
+    """joints: role -> URDF joint (over the drive table's ``urdf_joint``; the rest found by axis); posture: locked joint -> angle (rad);
     drop: links removed with their subtrees; total_mass: scale the trunk to this robot mass (kg);
     name: the model's name (default: the URDF robot name); gravity (m/s^2); mirror_tolerance: LSS
     is written as RSS's mirror when their chain values differ by at most this (0: only if equal)."""
@@ -287,7 +287,8 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
     if unknown:
         raise ModelError(f"{label}: unknown joint role {unknown[0]!r} (roles: {', '.join(ROLES)})")
     poses = tree.poses(options.posture)
-    joints = _find_legs(tree, poses, dict(options.joints))
+    named = {r: jd.urdf_joint for r, jd in drives.joints.items() if jd.urdf_joint} | dict(options.joints)
+    joints = _find_legs(tree, poses, named)
     signs = _check_legs(tree, poses, joints)
     for role in ROLES:
         if options.posture.get(joints[role], 0.0) != 0.0:
@@ -331,11 +332,12 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
             geometry = (f"URDF {joints[p0]} -> {joints[p1]} in x-z" if p1 is not None
                         else f"URDF {joints[p0]}: end of the chain")
             jd = drives.joints[phys]
-            lines.append(_link_lines(name, joint, v, note(seg), _limits(tree, drives, joints, phys, s),
+            limits = _limits(tree, drives, joints, phys, s)
+            lines.append(_link_lines(name, joint, v, note(seg), limits,
                                      jd.values["N"], f"drive table{': ' + jd.basis['N'] if jd.basis['N'] else ''}",
                                      [(phys, s)], geometry)
                          + ["<drive>"] + _drive_lines(phys, joint, s, drives))
-            values.append(v)
+            values.append({**v, "lower": limits[0][0], "upper": limits[0][1], **jd.values})  # all a mirror must keep
         return values, lines
 
     rss_values, rss_lines = chain(False)
