@@ -304,3 +304,12 @@ def test_drive_table_overrides_and_names_joints(tmp_path):
     path.write_text(table.replace("P = 300.0", "P = -1.0"))
     with pytest.raises(ModelError, match=re.escape("joints.l_knee.P must be > 0")):
         load_drive_table(path)
+
+
+def test_urdf_names_cannot_inject_toml(drives, tmp_path):
+    """A link name with a character-referenced line break and a file name with a quote stay inside
+    their comment and string: the model loads with the toy's numbers."""
+    evil = toy_biped().replace('"l_cover"', '"l_cover&#10;mass = 100.0&#13;&#10;[modes.x]"')
+    imp = import_urdf(parse_urdf(evil.encode(), 'to"y\\.urdf'), drives)
+    assert imp.model.mode("rss").links[4].mass == 2.0 and "x" not in imp.model.mode_names
+    assert 'to"y' in imp.model.description

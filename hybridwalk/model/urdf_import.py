@@ -36,6 +36,7 @@ Every written value carries its provenance (URDF link and joint names) as a TOML
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -209,6 +210,16 @@ def _chain_link(seg: Segment, p0: np.ndarray, p1: np.ndarray | None, upward: boo
             "com_across": float(r @ e_c), "inertia": seg.inertia}
 
 
+#: What must not reach a written line: URDF names and drive-table text are free text, and a line
+#: break in one would start a new TOML line (control characters, NEL, the Unicode line separators).
+_BREAKS = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _one_line(line: str) -> str:
+    """``line`` with every control character replaced by a space (keeps a comment a comment)."""
+    return _BREAKS.sub(" ", line)
+
+
 def _f(x: float) -> str:
     return repr(float(0.0 if x == 0 else x))
 
@@ -357,8 +368,8 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
         name = f"robot_{name}"[:64]
     total = sum(s.mass for s in segments.values())
     out += [f'name = "{name}"',
-            f'description = "{name} imported from {label}: 6-DOF single support (RSS, LSS) and 3-DOF double '
-            f'support, {total:.6g} kg."', f"gravity = {_f(options.gravity)}",
+            "description = " + json.dumps(f"{name} imported from {label}: 6-DOF single support (RSS, LSS) and "
+                                          f"3-DOF double support, {total:.6g} kg.", ensure_ascii=False), f"gravity = {_f(options.gravity)}",
             f"physical_joints = [{', '.join(repr(r).replace(chr(39), chr(34)) for r in ROLES)}]"]
 
     def mode_block(mode: str, lines: list[list[str]], description: str) -> list[str]:
@@ -381,7 +392,7 @@ def import_urdf(tree: Tree, drives: DriveTable, options: ImportOptions = ImportO
     else:
         out += mode_block("lss", lss_lines, "Left foot on the ground; q from the support ankle up.")
     out += _ds_block(tree, drives, joints, signs, segments, point, note)
-    text = "\n".join(out) + "\n"
+    text = "\n".join(_one_line(line) for line in out) + "\n"
     model = model_from_dict(parse_toml(text.encode(), label, ModelError), label=f"import of {label}")
     return Imported(text, model, joints, signs, segments, tuple(notes))
 
