@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--joints", help="leg pitch joints by role, e.g. l_hip=LHipSag,r_knee=RKneeSag (default: by axis)")
     p.add_argument("--posture", help="locked joints' angles (rad), e.g. WaistLat=0.1 (default: 0)")
     p.add_argument("--drop", help="links removed with their subtrees, comma-separated")
-    p.add_argument("--total-mass", type=float, default=None, help="scale the trunk so the robot weighs this (kg; an estimate)")
+    p.add_argument("--total-mass", type=_number(0, 1e4, "kg"), default=None, help="scale the trunk so the robot weighs this (kg; an estimate)")
     p.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
     p.set_defaults(func=cmd_import_urdf)
 

@@ -15,7 +15,7 @@ from hybridwalk.cli import build_parser, main
 from test_files import tree
 
 BAD = Path(__file__).parent / "bad_inputs"
-SUBCOMMANDS = ("derive", "export-urdf", "certify", "report", "tune", "bound", "simulate")
+SUBCOMMANDS = ("derive", "export-urdf", "import-urdf", "certify", "report", "tune", "bound", "simulate")
 
 
 def test_the_subcommands_are_the_documented_ones():
@@ -30,7 +30,7 @@ def test_help(command, capsys):
     out = capsys.readouterr().out
     assert info.value.code == 0
     assert out.startswith(f"usage: hybridwalk {command}" if command else "usage: hybridwalk ") and "options:" in out
-    assert ("--model" in out) == (command is not None)
+    assert ("--model" in out) == (command not in (None, "import-urdf"))  # import-urdf makes a model
 
 
 E = "hybridwalk: error: "
