@@ -175,15 +175,29 @@ def read_urdf_tree(text: str):
 COMAN_POSTURE = {"WaistLat": 0.2, "WaistYaw": 0.3, "RShSag": 0.4, "LHipLat": 0.0}
 
 
-@pytest.mark.parametrize("robot, posture", [("toy", {"l_ankle_roll": 0.3, "r_ankle_roll": -0.2}),
+def flipped_toy() -> str:
+    """The toy with its left knee and right ankle turning about -y (the physical signs flip)."""
+    text = toy_biped()
+    for joint in ("l_knee", "r_ankle_pitch"):
+        head = f'<joint name="{joint}" type="revolute">'
+        start = text.index(head)
+        end = text.index("</joint>", start)
+        text = text[:start] + text[start:end].replace('axis xyz="0 1 0"', 'axis xyz="0 -1 0"') + text[end:]
+    return text
+
+
+@pytest.mark.parametrize("robot, posture", [("toy", {"l_ankle_roll": 0.3, "r_ankle_roll": -0.2}), ("flipped", {}),
                                             ("coman", {}), ("coman", COMAN_POSTURE)])
 @pytest.mark.parametrize("mode", ["rss", "lss", "ds"])
 def test_imported_chain_equals_pinocchio_on_the_3d_urdf(drives, robot, posture, mode):
     """tau_g and M of the imported chain (hybridwalk's sympy derivation) equal Pinocchio's on the
     original 3D URDF at 10 random postures, to 1e-9 (LSS as its own chain, mirror_tolerance=0:
     COMAN's left and right legs differ by 2.6e-9 in their last digits; the mirror's error is 1e-7)."""
-    urdf = toy_biped() if robot == "toy" else COMAN_URDF.read_text()
+    urdf = {"toy": toy_biped, "flipped": flipped_toy}.get(robot, COMAN_URDF.read_text)()
     imp = import_urdf(read_urdf_tree(urdf), drives, ImportOptions(posture=posture, mirror_tolerance=0.0))
+    if robot == "flipped":
+        assert imp.axis_signs == {"l_ankle": 1, "l_knee": -1, "l_hip": 1, "r_ankle": -1, "r_knee": 1, "r_hip": 1}
+        assert imp.model.mode("rss").link_physical[0] == (("r_ankle", 1),)  # support side: -(-1)
     pinocchio_at = _pinocchio_fixed_foot(urdf, imp, mode, posture)
     d = derive(imp.model, mode)
     tau = sp.lambdify([d.q], d.tau_g, "numpy")

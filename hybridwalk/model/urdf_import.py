@@ -89,8 +89,9 @@ class Segment:
 
 @dataclass(frozen=True)
 class Imported:
-    """The import: the model file text, the validated model, the chosen URDF joints per role,
-    the q_phys = sign q_urdf... signs (URDF axis sign per role), the segments and notes."""
+    """The import: the model file text, the validated model, the URDF joint of each role, each
+    role's axis sign (+1: the URDF axis is +y, -1: -y), the lumped segments (by role of their
+    proximal pitch joint, and ``trunk``) and notes (a trunk rescaling)."""
 
     text: str
     model: Model
