@@ -195,7 +195,8 @@ def test_planar_chain_is_valid_for_any_length():
 
 
 SHIPPED_DIGESTS = {  # recorded before names and ranges were validated: validation changes no digest
-    "coman": "241ebf5418b58d566d16a8cee19e1b918f3e834313ba49506df57ed0065e2917",
+    # coman: since it is generated from IIT's URDF by import-urdf (it was 241ebf54... hand-lumped)
+    "coman": "3464acac8030dd7dfd6bd7905d9923726305ddb650dcda4c309d45992e0948ae",
     "pendulum1": "069f205a0710746678ca34b086b0cd0c1c6e8e788be058419545cb7065d2fd13",
     "chain2": "78889822040dbc632f3d52a0ee1ce1854b380c14e28dabf7214c6acbc907cab6",
 }

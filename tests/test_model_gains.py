@@ -98,9 +98,9 @@ def test_files_that_cannot_be_read(coman, tmp_path):
 
 
 BAD_GAINS = {
-    "negative gain": ('K1 = [55.86552229604129,', 'K1 = [-55.8,', "modes.rss.K1[0] must be > 0"),
+    "negative gain": ('K1 = [55.86485747972472,', 'K1 = [-55.8,', "modes.rss.K1[0] must be > 0"),
     "wrong size": ('K2 = [0.005150999014082558, ', 'K2 = [', "modes.ds.K2 must have 6 entries"),
-    "NaN": ('K3 = [0.9104747781310829,', 'K3 = [nan,', "modes.rss.K3[0] must be finite"),
+    "NaN": ('K3 = [0.9111935859314979,', 'K3 = [nan,', "modes.rss.K3[0] must be finite"),
     "missing mode": ('[modes.lss]\nmirror_of = "rss"\n', '', "modes.lss is missing"),
     "unknown key": ('[modes.lss]\n', '[modes.lss]\nK4 = [1.0]\n', "modes.lss.K4 is not allowed"),
 }

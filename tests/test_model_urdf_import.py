@@ -107,23 +107,46 @@ def test_toy_biped_has_the_hand_lumped_chain(drives):
     assert "toy.urdf" in imp.text and "l_shank + l_cover" in imp.text
 
 
-def test_coman_import_reproduces_the_hand_lumped_model(drives):
-    """COMAN's URDF with option B's choices (torso shell and IMU dropped, trunk scaled to 17.65 kg)
-    against coman.toml: every length, axis, limit, N, drive and physical map equal; masses, COMs
-    and inertias equal to the 6 significant digits coman.toml was written with."""
-    ref = load_model("coman")
+#: coman.toml as it was lumped by hand from the same URDF before it was generated (PARAMETERS.md
+#: section 6, 6 significant digits): (link, mass, com_along, com_across, inertia) per RSS and DS link.
+HAND_LUMPED = {
+    "rss": [("support_shank", 2.13974, 0.075856, 0.001922, 0.0107086),
+            ("support_thigh", 3.61731, 0.125336, 0.00074, 0.0265146),
+            ("trunk", 4.80298, 0.086072, -0.007267, 0.021883),
+            ("swing_thigh", 3.61731, 0.100464, -0.00074, 0.0265146),
+            ("swing_shank", 2.13974, 0.125144, -0.001922, 0.0107086),
+            ("swing_foot", 0.666467, 0.043062, -0.009692, 0.0015852)],
+    "ds": [("shanks", 4.27948, 0.075856, 0.001922, 0.0214173),
+           ("thighs", 7.23461, 0.125336, 0.00074, 0.0530292),
+           ("trunk", 4.80298, 0.086072, -0.007267, 0.021883)],
+}
+
+
+def test_the_shipped_coman_model_is_the_import_of_its_urdf(drives):
+    """hybridwalk/data/models/coman.toml is, below its header comment, exactly what import-urdf
+    writes for COMAN's URDF with option B's choices (torso shell and IMU dropped, trunk scaled to
+    17.65 kg): regenerating it gives the same file."""
+    shipped = (DATA / "models" / "coman.toml").read_text(encoding="utf-8")
+    generated = import_urdf(read_urdf(COMAN_URDF), drives, OPTION_B).text
+    assert shipped.endswith(generated)
+    assert all(not line or line.startswith("#") for line in shipped[:-len(generated)].splitlines())
+
+
+def test_coman_import_against_the_hand_lumped_model(drives):
+    """The generated COMAN model against the hand-lumped one it replaced: masses, COMs and
+    inertias equal to the 6 significant digits the hand-lumped file was written with (the bounds
+    its header states); the LSS mirror and the physical maps as before."""
     got = import_urdf(read_urdf(COMAN_URDF), drives, OPTION_B).model
-    assert got.physical_joints == ref.physical_joints and got.mode_names == ref.mode_names
-    assert got.mode("lss").mirror_of == "rss"
-    assert got.mode("lss").link_physical == ref.mode("lss").link_physical
-    for mode in ("rss", "ds"):
-        a, b = ref.mode(mode), got.mode(mode)
-        assert a.drives == b.drives and a.link_physical == b.link_physical and a.drive_physical == b.drive_physical
-        for x, y in zip(a.links, b.links):
-            assert (x.name, x.joint, x.length, x.axis, x.limits, x.N) == (y.name, y.joint, y.length, y.axis, y.limits, y.N)
-            assert y.mass == pytest.approx(x.mass, rel=2e-6)
-            assert y.inertia == pytest.approx(x.inertia, rel=1e-5)
-            assert (y.com_along, y.com_across) == pytest.approx((x.com_along, x.com_across), abs=5e-7)
+    assert got.physical_joints == ("l_ankle", "l_knee", "l_hip", "r_ankle", "r_knee", "r_hip")
+    assert got.mode_names == ("rss", "lss", "ds") and got.mode("lss").mirror_of == "rss"
+    for mode, rows in HAND_LUMPED.items():
+        links = got.mode(mode).links
+        assert [link.name for link in links] == [r[0] for r in rows]
+        for link, (_, mass, along, across, inertia) in zip(links, rows):
+            assert link.mass == pytest.approx(mass, rel=2e-6)
+            assert link.inertia == pytest.approx(inertia, rel=1e-5)
+            assert (link.com_along, link.com_across) == pytest.approx((along, across), abs=5e-7)
+    assert sum(link.mass for link in got.mode("rss").links) + got.mode("rss").links[-1].mass == pytest.approx(17.65)
     # the whole URDF (torso, arms, IMU: no option) is a different, heavier trunk
     full = import_urdf(read_urdf(COMAN_URDF), drives).model.mode("rss").links[2]
     assert full.mass == pytest.approx(19.2068, abs=1e-4)
