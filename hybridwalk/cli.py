@@ -22,7 +22,7 @@ from hybridwalk.files import check_file_option, check_folder_option, output_path
 from hybridwalk.model.chain import builtin_models, load_model
 from hybridwalk.verdicts import HOLDS
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
-from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
+from hybridwalk.walk import DS_REFERENCES, MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
 
 __all__ = ["main", "build_parser"]
 
@@ -398,7 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
                    help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")
-    p.add_argument("--ds-reference", choices=("average", "per_leg"), default="average",
+    p.add_argument("--ds-reference", choices=DS_REFERENCES, default="average",
                    help="DS reference of the drives: the legs' average (paper eq. (11), default) or each leg's own")
     p.add_argument("--drive-limits", default=None, metavar="FILE",
                    help="the drives' voltage and current limits (a hybridwalk-drive-limits file, or 'shipped' for "

@@ -325,18 +325,19 @@ class ReportResult:
 def _walk_summary(path: Path) -> dict | None:
     """A walk's summary.json (None when there is none), read within the size limit of a
     summary; an unreadable one is an :class:`ArtifactError`."""
+    from hybridwalk.model.loading import read_bytes
+
     if not path.is_file():
         return None
+    data = read_bytes(path, ArtifactError, what="walk summary", limit=MAX_SUMMARY_BYTES)
     try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_SUMMARY_BYTES + 1)
         if len(data) > MAX_SUMMARY_BYTES:
             raise ValueError(f"larger than {MAX_SUMMARY_BYTES} bytes")
         summary = json.loads(data.decode("utf-8"))
         if not isinstance(summary, dict):
             raise ValueError("not a JSON object")
         return summary
-    except (OSError, ValueError) as exc:
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
         raise ArtifactError(f"{path}: unreadable ({str(exc).splitlines()[0][:80]}); run `hybridwalk simulate`") from None
 
 
@@ -351,6 +352,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     from hybridwalk.files import write_file
     from hybridwalk.report.render import render_report
 
+    from hybridwalk.walk import DS_REFERENCES
     from hybridwalk.walk.physical_outputs import physical_walk_folder
     from hybridwalk.walks import PHYSICAL_PLANTS
 
@@ -360,7 +362,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     walk = _walk_summary(walk_dir / "summary.json")
     physical = {}
     for plant in PHYSICAL_PLANTS:
-        for reference in ("average", "per_leg"):
+        for reference in DS_REFERENCES:
             name = physical_walk_folder(plant, reference)
             summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
             if summary is not None:

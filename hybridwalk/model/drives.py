@@ -49,14 +49,14 @@ from typing import Any
 
 import numpy as np
 
-from hybridwalk.errors import ModelError
+from hybridwalk.errors import ModelError, OptionError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.limits import MAX_DESCRIPTION_CHARS
 from hybridwalk.model.loading import Fields, read_toml
 from hybridwalk.model.names import shown
 
 __all__ = ["DriveLimits", "load_drive_limits", "shipped_drive_limits", "drive_limits_path", "drive_constants",
-           "STATUSES", "RANGES", "SIMULATOR_CLAMP_V"]
+           "STATUSES", "RANGES", "SIMULATOR_CLAMP_V", "check_one_voltage_limit", "applied_limits"]
 
 FORMAT = "hybridwalk-drive-limits"
 FORMAT_VERSION = 1
@@ -140,6 +140,19 @@ class DriveLimits:
                           "current_limit_A": self.current[i] if math.isfinite(self.current[i]) else None,
                           "torque_limit_Nm": (taus[0] if len(taus) == 1 else taus) if math.isfinite(taus[0]) else None}
         return {"source": self.source, "drives": rows, "provenance": dict(self.provenance)}
+
+
+def check_one_voltage_limit(limits: DriveLimits | None, u_max: float, where: str, field: str) -> None:
+    """The voltage limit is given once: either as ``u_max`` or in the drive limits ``limits`` (the
+    option called ``field`` of ``where``), not both."""
+    if limits is not None and u_max != SIMULATOR_CLAMP_V:
+        raise OptionError(f"{where}give the voltage limit either as u_max or in {field}, not both")
+
+
+def applied_limits(model: Model, limits: DriveLimits | None, u_max: float) -> DriveLimits:
+    """The drive limits a runtime applies: ``limits``, or ``u_max`` on every drive
+    (:meth:`DriveLimits.voltage_only`)."""
+    return DriveLimits.voltage_only(model, u_max) if limits is None else limits
 
 
 def drive_constants(model: Model, mode: str) -> tuple[np.ndarray, np.ndarray]:

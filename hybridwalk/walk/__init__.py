@@ -8,7 +8,11 @@
   :mod:`hybridwalk.walk.saturation`: the drives' voltage and current limits as one saturation;
 * :mod:`hybridwalk.walk.plant`, :mod:`hybridwalk.walk.sim`: the simulated robot and the switched
   closed loop; :mod:`hybridwalk.walk.gait`: the walk's phase timing, what the switched
-  certificates are read against; :mod:`hybridwalk.walk.outputs`: files and figures of a walk.
+  certificates are read against; :mod:`hybridwalk.walk.outputs`: files and figures of a walk;
+* :mod:`hybridwalk.walk.physical`, :mod:`hybridwalk.walk.closed_loop`: the whole robot on a
+  physical plant (:mod:`hybridwalk.walk.rigid_plant` on :mod:`hybridwalk.walk.contact`,
+  :mod:`hybridwalk.walk.mujoco_plant` on :mod:`hybridwalk.walk.mjcf`) under the same runtime;
+  :mod:`hybridwalk.walk.physical_outputs`: its files and figures.
 
 This stage depends on the model and on the generated files only; the analyses may read its
 results, never the other way round.
@@ -21,3 +25,6 @@ SIMULATION_BYTES_PER_SECOND = 3.3e6
 #: The longest walk :func:`hybridwalk.pipeline.simulate_walk` runs (``simulate --duration``), in
 #: simulated seconds: about 1.2 GB of peak memory at SIMULATION_BYTES_PER_SECOND.
 MAX_DURATION_S = 300.0
+#: The runtime's DS references (``ds_reference``, ``simulate --ds-reference``): the legs' average
+#: (the paper's law (11)) or each leg's own (:mod:`hybridwalk.walk.controller`).
+DS_REFERENCES = ("average", "per_leg")

@@ -43,12 +43,13 @@ import numpy as np
 
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, PlanarBiped, frames, world_point
-from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits
+from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit
 from hybridwalk.model.gains import Gains
-from hybridwalk.model.modes import MODES, pseudo_inverse
+from hybridwalk.model.modes import MODES
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.walk.fsm import FsmOptions
+from hybridwalk.walk.gait import mode_ranges
 from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
 from hybridwalk.walk.sim import drive_record, phase_record
 from hybridwalk.walk.trajectory import Walk
@@ -91,8 +92,7 @@ class PhysicalOptions:
     fall_pitch: float = 1.0
 
     def __post_init__(self):
-        if self.drives is not None and self.u_max != SIMULATOR_CLAMP_V:
-            raise OptionError("PhysicalOptions: give the voltage limit either as u_max or in drives, not both")
+        check_one_voltage_limit(self.drives, self.u_max, "PhysicalOptions: ", "drives")
         for name in ("u_max", "gc_ramp", "pre_roll", "mu", "fall_height", "fall_pitch"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -102,7 +102,7 @@ class PhysicalOptions:
 
     def limits(self, model) -> DriveLimits:
         """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
-        return self.drives if self.drives is not None else DriveLimits.voltage_only(model, self.u_max)
+        return applied_limits(model, self.drives, self.u_max)
 
 
 @dataclass(frozen=True)
@@ -273,18 +273,19 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
                           status, message, wall, cpu, setup, pre, fsm, options)
 
 
+def foot_soles(biped: PlanarBiped, q: np.ndarray, f: dict | None = None) -> np.ndarray:
+    """The world x of each foot's heel and toe (K, 2 feet, 2) along q (K, 9); ``f``: the
+    :func:`~hybridwalk.model.biped.frames` of q when already computed."""
+    f = frames(biped, q.T, np.sin, np.cos) if f is None else f
+    return np.stack([np.stack([world_point(f[biped.foot_body(s)], p, np.sin, np.cos)[0]
+                               for p in biped.foot.contact_points], axis=-1) for s in SIDES], axis=1)
+
+
 def _com_and_soles(biped: PlanarBiped, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """CoM (K, 2) and the soles' world x (K, 2 feet, heel/toe) along q (K, 9)."""
+    """CoM (K, 2) and the soles' world x (K, 2 feet, heel/toe) along q (K, 9), from one frames()."""
     f = frames(biped, q.T, np.sin, np.cos)
     com = sum(b.mass * np.array(world_point(f[b.name], b.com, np.sin, np.cos)) for b in biped.bodies) / biped.mass
-    soles = np.stack([np.stack([world_point(f[biped.foot_body(s)], p, np.sin, np.cos)[0]
-                                for p in biped.foot.contact_points], axis=-1) for s in SIDES], axis=1)
-    return com.T, soles
-
-
-def foot_soles(biped: PlanarBiped, q: np.ndarray) -> np.ndarray:
-    """The world x of each foot's heel and toe (K, 2 feet, 2) along q (K, 9)."""
-    return _com_and_soles(biped, q)[1]
+    return com.T, foot_soles(biped, q, f)
 
 
 def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, model) -> dict:
@@ -356,13 +357,6 @@ def physical_summary_text(summary: dict, where: str) -> str:
 
 def visited_ranges(result: PhysicalResult, model) -> dict[str, np.ndarray]:
     """Per FSM mode, the (j, 2) range of the physical walk's q and q_d in that mode's coordinates
-    (q_mode = E^+ q_phys; in DS the legs' average), over the samples the law of that mode ran:
-    where the walk goes, read like :attr:`hybridwalk.walk.gait.GaitTiming.visited` of the chain walk."""
-    out = {}
-    for k, m in enumerate(MODES):
-        sel = result.mode == k
-        if m in model.mode_names and sel.any():
-            Ep = pseudo_inverse(model.embedding(m))
-            q = np.vstack([result.q[sel, 3:] @ Ep.T, result.q_d[sel] @ Ep.T])
-            out[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
-    return out
+    over the samples the law of that mode ran (:func:`hybridwalk.walk.gait.mode_ranges`, as for
+    the chain walk's :attr:`~hybridwalk.walk.gait.GaitTiming.visited`)."""
+    return mode_ranges(model, result.mode, result.q[:, 3:], result.q_d)

@@ -44,9 +44,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from hybridwalk.walk import DS_REFERENCES
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.errors import ArtifactError, OptionError
-from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits
+from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, check_walking_model
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
@@ -100,17 +101,16 @@ class ControllerRuntime:
             raise OptionError(f"gains are for model {gains.model!r}, not {model.name!r}")
         if not (math.isfinite(u_max) and u_max > 0):
             raise OptionError(f"u_max must be a finite number > 0 (V), got {u_max!r}")
-        if limits is not None and u_max != SIMULATOR_CLAMP_V:
-            raise OptionError("give the voltage limit either as u_max or in limits, not both")
+        check_one_voltage_limit(limits, u_max, "", "limits")
         if isinstance(gc_ramp, bool) or not isinstance(gc_ramp, (int, float)) or not (math.isfinite(gc_ramp)
                                                                                       and gc_ramp >= 0):
             raise OptionError(f"gc_ramp must be a finite number >= 0 (s), got {gc_ramp!r}")
-        if ds_reference not in ("average", "per_leg"):
+        if ds_reference not in DS_REFERENCES:
             raise OptionError(f"ds_reference must be 'average' or 'per_leg', got {ds_reference!r}")
         self.ds_reference = ds_reference
         if initial_mode not in MODES:
             raise OptionError(f"initial_mode must be one of {', '.join(MODES)}, got {initial_mode!r}")
-        self.limits = DriveLimits.voltage_only(model, u_max) if limits is None else limits
+        self.limits = applied_limits(model, limits, u_max)
         self.limits.check(model)
         self.model, self.gains, self.fsm, self.gc_ramp = model, gains, fsm, float(gc_ramp)
         self.state = FsmState(initial_mode, t0)

@@ -19,7 +19,7 @@ from hybridwalk.model.modes import MODES, double_support_modes, pseudo_inverse
 from hybridwalk.model.postures import WALKING_POSTURE, nominal_postures
 from hybridwalk.walk.trajectory import WalkOptions
 
-__all__ = ["GaitTiming", "planned_gait", "default_walk", "walk_gait", "completed_stays"]
+__all__ = ["GaitTiming", "planned_gait", "default_walk", "walk_gait", "mode_ranges", "completed_stays"]
 
 
 @dataclass(frozen=True)
@@ -89,19 +89,30 @@ def walk_gait(artifacts, gains: Gains, *, walk=None) -> GaitTiming:
     if result.status != "completed":
         raise InfeasibleError(f"the default walk does not complete with these gains: {result.message}")
     n = len(model.physical_joints)
-    envelope, visited = {}, {}
-    for k, m in enumerate(MODES):
-        sel = result.mode == k
-        if m in model.mode_names and sel.any():
-            Ep = pseudo_inverse(model.embedding(m))
-            crouch = nominal_postures(model, m)[WALKING_POSTURE]
-            q = np.vstack([result.x[sel, :n] @ Ep.T, result.q_d[sel] @ Ep.T])
-            visited[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
-            envelope[m] = np.column_stack([np.minimum(visited[m][:, 0], crouch), np.maximum(visited[m][:, 1], crouch)])
+    visited = mode_ranges(model, result.mode, result.x[:, :n], result.q_d)
+    envelope = {}
+    for m, box in visited.items():
+        crouch = nominal_postures(model, m)[WALKING_POSTURE]
+        envelope[m] = np.column_stack([np.minimum(box[:, 0], crouch), np.maximum(box[:, 1], crouch)])
     return GaitTiming(planned_gait(model, options), completed_stays(result.segments()),
                       f"planned: hybridwalk.walk.trajectory.WalkOptions() (t_ss {options.t_ss:g} s, t_ds {options.t_ds:g} s); "
                       f"simulated: hybridwalk.walk.sim, default walk of {options.duration:g} s ({options.n_steps} steps), "
                       "shortest completed stay per mode", envelope, visited)
+
+
+def mode_ranges(model: Model, mode: np.ndarray, q_phys: np.ndarray, q_d: np.ndarray) -> dict[str, np.ndarray]:
+    """Per mode of the run, the (j, 2) range of q and q_d (K, physical order) over the samples
+    whose mode (``mode``: index into MODES per sample) it is, in that mode's coordinates
+    (q_mode = E^+ q_phys; in DS the legs' average): where a walk goes, :attr:`GaitTiming.visited`
+    (the chain walk's here, the physical walk's in :func:`hybridwalk.walk.closed_loop.visited_ranges`)."""
+    out = {}
+    for k, m in enumerate(MODES):
+        sel = mode == k
+        if m in model.mode_names and sel.any():
+            Ep = pseudo_inverse(model.embedding(m))
+            q = np.vstack([q_phys[sel] @ Ep.T, q_d[sel] @ Ep.T])
+            out[m] = np.column_stack([q.min(axis=0), q.max(axis=0)])
+    return out
 
 
 def completed_stays(segments: list[tuple[str, float, float]]) -> dict[str, float]:

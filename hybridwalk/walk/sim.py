@@ -35,7 +35,8 @@ import numpy as np
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.errors import OptionError
-from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, drive_constants
+from hybridwalk.model.drives import (SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit,
+                                     drive_constants)
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES, SUPPORT, reset_jump, reset_map, transition_table
 from hybridwalk.walk.fsm import FsmOptions
@@ -67,12 +68,11 @@ class SimOptions:
     gc_ramp: float = 0.0
 
     def __post_init__(self):
-        if self.drives is not None and self.u_max != SIMULATOR_CLAMP_V:
-            raise OptionError("SimOptions: give the voltage limit either as u_max or in drives, not both")
+        check_one_voltage_limit(self.drives, self.u_max, "SimOptions: ", "drives")
 
     def limits(self, model) -> DriveLimits:
         """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
-        return self.drives if self.drives is not None else DriveLimits.voltage_only(model, self.u_max)
+        return applied_limits(model, self.drives, self.u_max)
 
 
 @dataclass(frozen=True)
