@@ -40,7 +40,8 @@ def test_float_only_section_is_worded_as_float_only(coman_switched):
     assert "The default walk stays at least RSS 1 s, LSS 1 s, DS 0.25 s as planned." in text
     T = max(sw["dwell_time"]["uniform"]["dwell"].values())
     assert f"stays at least T* = {T:.3g} s in each mode is exponentially stable for the linearisations at the " \
-           "crouch (float check only): this covers the walk." in text
+           "crouch (float check only): the walk's stays are that long (a statement about those linear models switched " \
+           "as the walk switches, not about the walking robot)." in text
     assert ("No common quadratic Lyapunov function exists (proved infeasible (dual certificate verified in floating "
             "point; exact check not run)), so this dwell time is needed") in text
     md = _md(sw)

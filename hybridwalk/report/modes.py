@@ -165,6 +165,15 @@ def mode_text_blocks(cert: dict) -> list[Block]:
         Block("p", f"Model digest `{model['digest']}`; gains from `{cert['gains_source']}`; "
                     f"hybridwalk {cert['versions']['hybridwalk']}. Rendered from `certificate.json` by "
                     "`hybridwalk report`; every number below is in that file with its method."),
+        Block("h2", "What is proved, and what is not"),
+        Block("p", "Proved, each on the model and region its section names: the paper's Theorems 1 and 2 per "
+                    "mode (regulation of each mode's compliant chain to a fixed posture, on the torus, the joint box "
+                    "and the box the simulated walk visits) and, when certified, the switched certificates (the "
+                    "closed loops linearised at one crouch posture, and a gravity LDI with the inertia frozen and "
+                    "the Coriolis term dropped). Not proved: that the walking robot tracks its moving reference. No "
+                    "certificate here is about the nonlinear hybrid closed loop along the walk's reference (a "
+                    "certified tube around the gait is hybridwalk's open issue 14), and the walks below, on the mode "
+                    "chains and on the physical plants, are simulations."),
         Block("h2", "Verdicts"),
         Block("p", "Theorems 1 and 2 of the paper: the equilibrium (q_d, theta_d, 0, 0) under desired gravity "
                     "compensation is unique and asymptotically stable if (a) lambda_min(T) > alpha and (b) the "

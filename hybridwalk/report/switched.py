@@ -108,7 +108,8 @@ def gait_statement(sw: dict) -> str:
         parts.append(f"Every switching signal that stays at least T* = {u['certified_s']:.3g} s in each mode is "
                      "exponentially stable for the linearisations at the crouch"
                      + ("" if u["verdict"] == "certified" else " (float check only)") + ": "
-                     + f"{'this covers' if u['covers'] else 'this does NOT cover'} the walk.")
+                     + f"the walk's stays {'are' if u['covers'] else 'are NOT'} that long (a statement about those "
+                     "linear models switched as the walk switches, not about the walking robot).")
     parts.append(_why_dwell(sw["common"]))
     stays = gait["shortest_stay"]
     for box in ("walk_envelope", "joint_box"):
@@ -320,7 +321,7 @@ def switched_blocks(cert: dict) -> list[Block]:
     g = sw["gait_comparison"]
     b.append(Block("h3", "Against the walk"))
     b.append(Block("p", gait_statement(sw) + f" Phase durations: {sw['gait']['source']}."))
-    rows = [["question", "certified", "against (shortest stay)", "covers the walk"]]
+    rows = [["question", "certified", "against (shortest stay)", "the walk's stays long enough"]]
     for r in g["rows"]:
         val = r["certified_s"]
         what, against = _row_text(r)
