@@ -20,10 +20,14 @@ def _problem(shift: float = 1.0):
     return X, cp.Problem(cp.Minimize(cp.trace(X)), [X >> shift * np.eye(2)])
 
 
-def test_the_key_is_the_compiled_data_and_a_hit_sets_the_variables():
-    keys = [C.problem_key(_problem(s)[1].get_problem_data(cp.CLARABEL)[0], "CLARABEL", {}) for s in (1.0, 1.0, 2.0)]
+def test_the_key_is_the_problems_tree_and_a_hit_sets_the_variables():
+    keys = [C.problem_key(_problem(s)[1], "CLARABEL", {}) for s in (1.0, 1.0, 2.0)]
     assert keys[0] == keys[1] != keys[2]
-    assert C.problem_key(_problem()[1].get_problem_data(cp.CLARABEL)[0], "CLARABEL", {"max_threads": 2}) != keys[0]
+    assert C.problem_key(_problem()[1], "CLARABEL", {"max_threads": 2}) != keys[0]
+    X = cp.Variable((2, 2), symmetric=True)                       # the same numbers, another tree
+    assert C.problem_key(cp.Problem(cp.Minimize(cp.trace(X)), [X - np.eye(2) >> 0]), "CLARABEL", {}) != keys[0]
+    X = cp.Variable((2, 2))                                       # the same tree, X not symmetric
+    assert C.problem_key(cp.Problem(cp.Minimize(cp.trace(X)), [X >> np.eye(2)]), "CLARABEL", {}) != keys[0]
     cache = C.SolveCache()
     with C.using(cache):
         X, p = _problem()
@@ -88,3 +92,18 @@ def test_cache_needs_switched():
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and r.stderr.strip().splitlines() == [
         "hybridwalk: error: --cache needs --switched (it holds the switched searches' SDP answers)"]
+
+
+def test_keys_do_not_depend_on_the_process(tmp_path):
+    """The committed cache serves a fresh process: the robust dwell SDP's key (the largest tree:
+    bmat, index, hstack, Parameters) is the same in two interpreters."""
+    code = ("import cvxpy as cp, numpy as np\n"
+            "from hybridwalk.switched import cache as C\n"
+            "X = cp.Variable((3, 3), symmetric=True); lam = cp.Variable(2, nonneg=True); t = cp.Parameter(value=0.5)\n"
+            "A = np.arange(9.0).reshape(3, 3); B = np.ones((3, 2))\n"
+            "blk = cp.bmat([[A.T @ X + X @ A + t * X, X @ B], [B.T @ X, -cp.diag(lam)]])\n"
+            "p = cp.Problem(cp.Maximize(cp.sum(lam[0:1])), [(blk + blk.T) / 2 << 0, X >> np.eye(3)])\n"
+            "print(C.problem_key(p, 'CLARABEL', {'max_threads': 1}))\n")
+    keys = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
+            for _ in range(2)}
+    assert len(keys) == 1 and len(keys.pop().strip()) == 64

@@ -1,12 +1,15 @@
 """A content-addressed cache of SDP answers: re-verification instead of re-solving (issue 12, item 3).
 
 Every SDP of the switched searches is solved by :func:`hybridwalk.switched.sdp.solve`. With a
-cache in use (:func:`using`), ``solve`` first compiles the problem to the data cvxpy hands the
-solver (the balanced, scaled problem: c, A, b and the cone sizes) and looks it up:
+cache in use (:func:`using`), ``solve`` first looks the problem up, before cvxpy compiles it:
 
 * **key**: sha256 over :data:`CACHE_FORMAT`, hybridwalk's version, the solver's name and options
-  and the versions of cvxpy, Clarabel, SCS and numpy, then the problem data's canonical bytes
-  (sparse A in sorted CSC form). Equal keys mean the solver was given the same numbers.
+  and the versions of cvxpy, Clarabel, SCS and numpy, then the problem's expression tree node by
+  node (:func:`problem_key`): each atom's type, shape and own data (an index, an axis), each
+  variable's place in ``problem.variables()`` and its flags (symmetric, nonneg, ...), each
+  constant's and parameter's value as little-endian float64 bytes (sparse ones in sorted CSC
+  form). cvxpy compiles a tree to the solver's data deterministically, so equal keys mean the
+  solver would be given the same numbers; walking the tree costs about 1 % of compiling it.
 * **value**: the solver's status (cvxpy's word) and the values of the problem's variables in
   ``problem.variables()`` order, as little-endian float64 (base64 in a JSON object).
 
@@ -38,8 +41,10 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any, TypeVar
 
+import cvxpy as cp
 import numpy as np
 import scipy.sparse
+from cvxpy.constraints.constraint import Constraint
 
 from hybridwalk.version import __version__
 
@@ -47,7 +52,7 @@ __all__ = ["CACHE_FORMAT", "MAX_ENTRY_BYTES", "MAX_ENTRIES", "ENTRY_NAME", "Solv
            "fresh_if_rejected", "problem_key"]
 
 #: Changes when the key or the entry layout changes (old entries are then misses).
-CACHE_FORMAT = "hybridwalk-sdp-cache-1"
+CACHE_FORMAT = "hybridwalk-sdp-cache-2"
 #: Bytes of one entry file (the COMAN robust dwell answers are about 50 kB).
 MAX_ENTRY_BYTES = 16 << 20
 #: Entries read from one folder.
@@ -77,16 +82,39 @@ def _array_bytes(x: Any) -> bytes:
     return b"arr" + np.asarray(a.shape, "<i8").tobytes() + a.tobytes()
 
 
-def problem_key(data: dict[str, Any], solver: str, options: dict[str, Any]) -> str:
-    """The sha256 key of a compiled problem (``problem.get_problem_data(solver)[0]``) for
-    ``solver`` with ``options`` (module docstring)."""
+def problem_key(problem: cp.Problem, solver: str, options: dict[str, Any]) -> str:
+    """The sha256 key of ``problem`` for ``solver`` with ``options`` (module docstring): its
+    expression tree, leaf by leaf, before cvxpy compiles it (compiling is what a hit saves)."""
     h = hashlib.sha256()
     head = {"format": CACHE_FORMAT, "hybridwalk": __version__, "solver": solver, "options": options,
-            "versions": _versions(), "dims": str(data["dims"])}
+            "versions": _versions()}
     h.update(json.dumps(head, sort_keys=True).encode())
-    for name in ("c", "A", "b", "P"):
-        if data.get(name) is not None:
-            h.update(name.encode() + _array_bytes(data[name]))
+    variables = {v.id: i for i, v in enumerate(problem.variables())}
+    parameters = {q.id: i for i, q in enumerate(problem.parameters())}
+    seen: dict[int, int] = {}
+
+    def walk(e) -> None:
+        if id(e) in seen:                       # a shared subexpression: the same node again
+            h.update(b"@%d" % seen[id(e)])
+            return
+        seen[id(e)] = len(seen)
+        h.update(type(e).__name__.encode() + repr(tuple(getattr(e, "shape", ()))).encode())
+        if isinstance(e, cp.Variable):
+            flags = sorted(k for k, v in e.attributes.items() if v is True)
+            h.update(b"v%d" % variables[e.id] + repr(flags).encode())
+        elif isinstance(e, (cp.Parameter, cp.Constant)):
+            h.update(b"p%d" % parameters[e.id] if isinstance(e, cp.Parameter) else b"c")
+            h.update(_array_bytes(e.value))
+        else:
+            if not isinstance(e, Constraint):     # a constraint's own data is its id
+                h.update(repr(e.get_data()).encode())
+            h.update(b"(")
+            for a in e.args:
+                walk(a)
+            h.update(b")")
+    walk(problem.objective)
+    for c in problem.constraints:
+        walk(c)
     return h.hexdigest()
 
 

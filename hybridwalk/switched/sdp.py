@@ -82,9 +82,9 @@ def solve(problem: cp.Problem, solver: str) -> SolverStatus:
     "solver_error"). cvxpy's "may be inaccurate" warnings are silenced: the status says it, and
     nothing is accepted without the independent check anyway.
 
-    With a :class:`hybridwalk.switched.cache.SolveCache` in use, the compiled problem's data is
-    looked up first: a hit sets the variables (re-verified by the caller like a fresh answer), a
-    miss is solved and kept."""
+    With a :class:`hybridwalk.switched.cache.SolveCache` in use, the problem is looked up first
+    (:func:`hybridwalk.switched.cache.problem_key`, before cvxpy compiles it): a hit sets the
+    variables (re-verified by the caller like a fresh answer), a miss is compiled, solved and kept."""
     _check_solvers((solver,))
     cache = current_cache()
     const = cp.SCS if solver == "SCS" else cp.CLARABEL
@@ -92,11 +92,10 @@ def solve(problem: cp.Problem, solver: str) -> SolverStatus:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            data, chain, inverse = problem.get_problem_data(const)
             key = None
             vars_ = problem.variables()
             if cache is not None:
-                key = problem_key(data, solver, options)
+                key = problem_key(problem, solver, options)
                 found = cache.lookup(key, [v.shape for v in vars_])
                 if found is not None:
                     status, values = found
@@ -104,6 +103,7 @@ def solve(problem: cp.Problem, solver: str) -> SolverStatus:
                     problem.unpack(Solution(status, 0.0, primal if status in cp.settings.SOLUTION_PRESENT else {},
                                             {}, {}))
                     return _FROM_CVXPY.get(problem.status, "solver_error")
+            data, chain, inverse = problem.get_problem_data(const)
             raw = chain.solve_via_data(problem, data, False, False, options)
             problem.unpack_results(raw, chain, inverse)
     except (cp.error.SolverError, ArithmeticError, ValueError):
