@@ -42,6 +42,7 @@ The numbers are named constants in :mod:`hybridwalk.model.limits`.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -56,11 +57,23 @@ from hybridwalk.model.limits import MAX_DESCRIPTION_CHARS, MAX_LINKS_PER_MODE, M
 from hybridwalk.model.loading import Fields, parse_toml, read_toml
 from hybridwalk.model.names import shown
 
-__all__ = ["Link", "Drive", "Mode", "Model", "load_model", "model_from_dict", "builtin_models", "planar_chain"]
+__all__ = ["Uncertain", "Link", "Drive", "Mode", "Model", "load_model", "model_from_dict", "builtin_models", "planar_chain"]
 
 FORMAT = "hybridwalk-model"
 FORMAT_VERSION = 1
 
+
+@dataclass(frozen=True)
+class Uncertain:
+    """An interval [lo, hi] of one physical value ``field`` of ``part`` ("links", "drives") number
+    ``index`` of source mode ``mode``; the nominal stays in the Link / Drive (and the digest)."""
+
+    mode: str
+    part: str
+    index: int
+    field: str
+    lo: float
+    hi: float
 
 
 @dataclass(frozen=True)
@@ -164,6 +177,8 @@ class Model:
     modes: tuple[Mode, ...]
     digest: str = field(compare=False)
     source: str = field(default="", compare=False)
+    #: the intervals the file gives (docs/model-format.md), never part of the digest or of to_dict
+    intervals: tuple["Uncertain", ...] = field(default=(), compare=False)
 
     @property
     def mode_names(self) -> tuple[str, ...]:
@@ -306,14 +321,15 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: 
     elif len(modes_table) != 1:
         top.fail("physical_joints", "is missing (required when a model has more than one mode)")
 
-    raw_modes = {}
+    raw_modes, intervals = {}, []
     for mode_name, table in modes_table.items():
         raw_modes[mode_name] = _fields(label, f"modes.{mode_name}", table, _MODE)
 
     chains = {}
     for mode_name, f in raw_modes.items():
         if "mirror_of" not in f.table:
-            chains[mode_name] = _chain(f, physical, max_links, raise_it)
+            *chains[mode_name], found = _chain(f, physical, max_links, raise_it)
+            intervals += [dataclasses.replace(u, mode=mode_name) for u in found]
     if not chains:
         top.fail("modes", "needs at least one mode that is not a mirror")
     if physical is None:  # a single plain chain: its own joints are the physical ones
@@ -345,7 +361,7 @@ def model_from_dict(data: dict[str, Any], *, label: str = "<model>", max_links: 
 
     canon = _canonical(name, description, gravity, physical, modes)
     digest = hashlib.sha256(json.dumps(canon, sort_keys=True).encode()).hexdigest()
-    return Model(name, description, gravity, physical, tuple(modes), digest, label)
+    return Model(name, description, gravity, physical, tuple(modes), digest, label, tuple(intervals))
 
 
 def _unique(f: Fields, key: str, kind: str, names: list[str]) -> None:
@@ -360,7 +376,7 @@ def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it
     raw_links = f.array("links", at_most=max_links, limit=f" links per mode (MAX_LINKS_PER_MODE; 20 links take ~36 s to derive){raise_it}")
     if not raw_links:
         f.fail(f.at("links"), "must have at least one link")
-    links, link_phys = [], []
+    links, link_phys, intervals = [], [], []
     for i, raw in enumerate(raw_links):
         lf = _fields(f.label, f"{f.at('links')}[{i}]", raw, _LINK)
         lim = lf.array("limits")
@@ -370,16 +386,10 @@ def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it
         hi = lf.check_number(lf.at("limits") + "[1]", lim[1], within=RANGES["limits"])
         if not lo < hi:
             lf.fail(lf.at("limits"), f"must have lower < upper, got [{lo}, {hi}]")
-        links.append(Link(
-            name=lf.name("name"), joint=lf.name("joint"),
-            length=lf.number("length", nonneg=True, within=RANGES["length"]),
-            mass=lf.number("mass", positive=True, within=RANGES["mass"]),
-            com_along=lf.number("com_along", within=RANGES["com_along"]),
-            com_across=lf.number("com_across", 0.0, within=RANGES["com_across"]),
-            inertia=lf.number("inertia", nonneg=True, within=RANGES["inertia"]),
-            axis=lf.number("axis", 0.0, within=RANGES["axis"]),
-            limits=(lo, hi), N=lf.number("N", positive=True, within=RANGES["N"]),
-        ))
+        q = _quantities(lf, ("links", i), intervals, length={"nonneg": True}, mass={"positive": True}, com_along={},
+                        com_across={"default": 0.0}, inertia={"nonneg": True}, N={"positive": True})
+        links.append(Link(name=lf.name("name"), joint=lf.name("joint"), axis=lf.number("axis", 0.0, within=RANGES["axis"]),
+                          limits=(lo, hi), **q))
         if physical is None:
             if "physical" in lf.table:
                 lf.fail(lf.at("physical"), "needs physical_joints at the top of the file")
@@ -398,11 +408,9 @@ def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it
         joint = df.name("joint")
         if joint not in joints:
             df.fail(df.at("joint"), f"must name a joint of this mode ({', '.join(joints)}), got {joint!r}")
-        drives.append(Drive(
-            name=df.name("name"), joint=joints.index(joint),
-            P=df.number("P", positive=True, within=RANGES["P"]), J=df.number("J", positive=True, within=RANGES["J"]),
-            D=df.number("D", positive=True, within=RANGES["D"]), V=df.number("V", positive=True, within=RANGES["V"]),
-        ))
+        q = _quantities(df, ("drives", k), intervals, P={"positive": True}, J={"positive": True}, D={"positive": True},
+                        V={"positive": True})
+        drives.append(Drive(name=df.name("name"), joint=joints.index(joint), **q))
         if physical is None:
             drive_phys.append((joint, 1))
         else:
@@ -411,7 +419,20 @@ def _chain(f: Fields, physical: tuple[str, ...] | None, max_links: int, raise_it
     undriven = sorted(set(range(len(joints))) - {d.joint for d in drives})
     if undriven:
         f.fail(f.at("drives"), f"leave joint {joints[undriven[0]]!r} without a drive")
-    return tuple(links), tuple(drives), tuple(link_phys), tuple(drive_phys)
+    return tuple(links), tuple(drives), tuple(link_phys), tuple(drive_phys), tuple(intervals)
+
+
+def _quantities(f: Fields, at: tuple[str, int], intervals: list, **spec: dict) -> dict[str, float]:
+    """Read the physical values named in ``spec`` (each a number or a {nominal, lo, hi} table,
+    :meth:`Fields.quantity`); the nominal values are returned, the intervals appended to
+    ``intervals`` as :class:`Uncertain` (mode filled in by the caller)."""
+    out = {}
+    for key, opts in spec.items():
+        opts = dict(opts)
+        out[key], box = f.quantity(key, opts.pop("default", ...), within=RANGES[key], **opts)
+        if box is not None:
+            intervals.append(Uncertain("", at[0], at[1], key, *box))
+    return out
 
 
 def _map_one(f: Fields, where: str, raw: Any) -> tuple[str, int]:

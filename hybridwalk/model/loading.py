@@ -189,6 +189,33 @@ class Fields:
             self.fail(where, f"must be in [{lo:g}, {hi:g}] {unit}, got {v!r}")
         return v
 
+    def quantity(self, key: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False,
+                 within: tuple[float, float, str] | None = None) -> tuple[float, tuple[float, float] | None]:
+        """A physical value that may be uncertain: a number (``mass = 2.0``: no interval) or a table
+        ``{nominal = 2.0, lo = 1.9, hi = 2.1}`` with lo <= nominal <= hi, each end checked as the
+        number itself (finite, sign, ``within``). Returns (nominal, (lo, hi) or None)."""
+        v = self.get(key, default)
+        where = self.at(key)
+        if not isinstance(v, dict):
+            if isinstance(v, (list, str)):
+                self.fail(where, f"must be a number or a {{nominal, lo, hi}} table, got {shown(v)}")
+            return self.check_number(where, v, positive=positive, nonneg=nonneg, within=within), None
+        unknown = sorted(set(v) - {"nominal", "lo", "hi"})
+        if unknown:
+            self.fail(f"{where}.{_key(unknown[0])}", "is not a known field of an interval (known: hi, lo, nominal)")
+        ends = []
+        for part in ("nominal", "lo", "hi"):
+            if part not in v:
+                self.fail(f"{where}.{part}", "is missing (an interval is {nominal = x, lo = a, hi = b})")
+            ends.append(self.check_number(f"{where}.{part}", v[part], positive=positive, nonneg=nonneg,
+                                          within=within))
+        nominal, lo, hi = ends
+        if lo > hi:
+            self.fail(where, f"must have lo <= hi, got lo = {lo!r} > hi = {hi!r}")
+        if not lo <= nominal <= hi:
+            self.fail(where, f"must have lo <= nominal <= hi, got lo = {lo!r}, nominal = {nominal!r}, hi = {hi!r}")
+        return nominal, (lo, hi)
+
     def array(self, key: str, default: Any = ..., *, at_most: int | None = None, limit: str = "") -> list:
         """An array field, of at most ``at_most`` entries (``limit`` says which limit and how to raise it)."""
         v = self.get(key, default)
