@@ -48,7 +48,7 @@ from hybridwalk.derivation.symbolic import Derivation
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["BoxSearch", "AlphaBound", "EigenCertificate", "alpha_bound", "certify_min_eigenvalue", "box_bounds",
-           "hessian_norm", "DEFAULTS"]
+           "hessian_norm", "DEFAULTS", "local_search", "structured_seeds", "alpha_objective", "check_search"]
 
 
 _PI_UP = float(np.nextafter(math.pi, math.inf))
@@ -194,7 +194,7 @@ def _batch(batch: int | None, n: int) -> int:
     return batch
 
 
-def _check_search(samples: int, starts: int) -> None:
+def check_search(samples: int, starts: int) -> None:
     for name, v in (("samples", samples), ("starts", starts)):
         if not (isinstance(v, int) and v >= 0):
             raise OptionError(f"{name} must be an integer >= 0, got {v!r}")
@@ -229,7 +229,7 @@ def _ascend(f_and_grad, starts: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> t
     return np.array(pts), np.array(vals)
 
 
-def _search(objective, enc: HessianEnclosure, lo, hi, seeds, samples, starts, rng):
+def local_search(objective, enc: HessianEnclosure, lo, hi, seeds, samples, starts, rng):
     """Best of seeded sampling plus local descent of ``objective`` (to minimise, batched)."""
     Q = rng.uniform(lo, hi, size=(samples, len(lo)))
     if len(seeds):
@@ -248,7 +248,7 @@ def _search(objective, enc: HessianEnclosure, lo, hi, seeds, samples, starts, rn
     return pts[i], float(vals[i])
 
 
-def _alpha_objective(enc: HessianEnclosure):
+def alpha_objective(enc: HessianEnclosure):
     """-||H(q)||_2 (to minimise) and its gradient -sign(lambda) x^T dH/dq x."""
     def obj(Q, grad=False):
         val, sign, x = _norms(enc.hessians(Q))
@@ -258,7 +258,7 @@ def _alpha_objective(enc: HessianEnclosure):
     return obj
 
 
-def _structured_seeds(enc: HessianEnclosure, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def structured_seeds(enc: HessianEnclosure, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """q with every phi_m + beta_m = 0 (all w_m = +R_m) or = pi (all w_m = -R_m), each q_i
     wrapped to within pi of the box centre (then clipped to the box by the caller)."""
     offset = getattr(enc, "offset", None)
@@ -347,7 +347,7 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
                 method: str = "auto", samples: int = DEFAULTS["samples"], starts: int = DEFAULTS["starts"],
                 max_boxes: int = DEFAULTS["max_boxes"], max_seconds: float = DEFAULTS["max_seconds"],
                 seed: int = DEFAULTS["seed"], batch: int | None = DEFAULTS["batch"],
-                progress: Progress | None = None) -> AlphaBound:
+                progress: Progress | None = None, enclosure: HessianEnclosure | None = None) -> AlphaBound:
     """Certify alpha = sup_{q in box} ||d tau_g/dq (q)||_2 to ``upper / lower <= 1 + tol``.
 
     d : the mode's derivation.  box : "limits", "torus" or an (n, 2) array.
@@ -356,6 +356,8 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
     max_boxes, max_seconds : branch-and-bound budget; when exhausted, ``upper`` is still rigorous.
     batch : boxes bisected per round (default: about 2^18 / n^2, between 256 and 8192).
     progress : called as progress(boxes, lower, open boxes) after each round of boxes.
+    enclosure : the Hessian enclosure to use instead of ``method``'s (one over a parameter box,
+    :mod:`hybridwalk.bounds.parametric`, brings its own objective ``norm_objective``).
 
     >>> from hybridwalk.model.chain import load_model
     >>> from hybridwalk.derivation.symbolic import derive
@@ -365,20 +367,20 @@ def alpha_bound(d: Derivation, box: str | np.ndarray = "limits", *, tol: float =
     (True, True, 'interval-bnb/structured')
     """
     _check_options(tol, max_boxes, max_seconds)
-    _check_search(samples, starts)
+    check_search(samples, starts)
     t0 = time.perf_counter()
     name, b = box_bounds(d, box)
     lo, hi = b[:, 0], b[:, 1]
-    enc = enclosure_for(d, method)
-    obj = _alpha_objective(enc)
+    enc = enclosure or enclosure_for(d, method)
+    obj = getattr(enc, "norm_objective", None) or alpha_objective(enc)
     rng = np.random.default_rng(seed)
-    q0, v0 = _search(obj, enc, lo, hi, _structured_seeds(enc, lo, hi), samples, starts, rng)
+    q0, v0 = local_search(obj, enc, lo, hi, structured_seeds(enc, lo, hi), samples, starts, rng)
     upper, best, best_q, boxes, exhausted = _branch_and_bound(
         lambda L, U: enc.norm_upper(L, U)[0], enc.norm_below, lambda Q: -obj(Q), lo, hi, enc.split_scores,
         -v0, q0, lambda v: v * (1.0 + tol * (1.0 - 1e-9)), lambda v: False, tol=tol, max_boxes=max_boxes,
         max_seconds=max_seconds, batch=_batch(batch, d.n), t0=t0, progress=progress, rng=rng)
     if best > -v0:                                   # branch and bound found a better point: polish
-        q1, v1 = _search(obj, enc, lo, hi, best_q[None, :], 0, 0, rng)
+        q1, v1 = local_search(obj, enc, lo, hi, best_q[None, :], 0, 0, rng)
         best_q = q1 if -v1 > best else best_q
     witness = np.clip(best_q, lo, hi)
     lower = float(-obj(witness[None, :])[0])
@@ -414,14 +416,16 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
                            samples: int = DEFAULTS["samples"], starts: int = DEFAULTS["starts"],
                            max_boxes: int = DEFAULTS["max_boxes"], max_seconds: float = DEFAULTS["max_seconds"],
                            seed: int = DEFAULTS["seed"], batch: int | None = DEFAULTS["batch"],
-                           progress: Progress | None = None) -> EigenCertificate:
+                           progress: Progress | None = None, enclosure: HessianEnclosure | None = None
+                           ) -> EigenCertificate:
     """Certify lambda_min(T - blkdiag(d tau_g/dq (q), 0)) >= c for every q in the box.
 
     This is condition (a') of docs/design.md §4 with T = T_S or T_D (paper §III.B). T : constant
     symmetric (N, N) matrix, N >= n, its floats taken exactly. The minimum is bracketed,
     ``lower <= min_q lambda_min <= upper``, until lower >= c and upper - lower <= tol * |upper|
     (lower rigorous, upper attained at ``witness``; default tol 1e-2: the bracket of a margin);
-    other arguments as in :func:`alpha_bound`.
+    other arguments as in :func:`alpha_bound` (an ``enclosure`` over a parameter box gives, at q,
+    its Loewner-largest d tau_g/dq, the worst case of this claim).
 
     >>> from hybridwalk.model.chain import load_model
     >>> from hybridwalk.derivation.symbolic import derive
@@ -432,7 +436,7 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
     ('certified', 'converged', True, True)
     """
     _check_options(tol, max_boxes, max_seconds)
-    _check_search(samples, starts)
+    check_search(samples, starts)
     t0 = time.perf_counter()
     T = np.asarray(T, dtype=float)
     if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] < d.n or not np.all(np.isfinite(T)) \
@@ -440,7 +444,7 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
         raise OptionError(f"T must be a finite symmetric (N, N) matrix with N >= {d.n}, got shape {T.shape}")
     name, b = box_bounds(d, box)
     lo, hi = b[:, 0], b[:, 1]
-    enc = enclosure_for(d, method)
+    enc = enclosure or enclosure_for(d, method)
     n = d.n
 
     def obj(Q, grad=False):                          # lambda_min(T - blkdiag(H(q), 0)), minimised
@@ -452,7 +456,7 @@ def certify_min_eigenvalue(d: Derivation, T, *, c: float = 0.0, box: str | np.nd
         return lam[:, 0], -enc.quad_grad(Q, V[:, :n, 0])
 
     rng = np.random.default_rng(seed)
-    q0, v0 = _search(obj, enc, lo, hi, _structured_seeds(enc, lo, hi)[:1], samples, starts, rng)
+    q0, v0 = local_search(obj, enc, lo, hi, structured_seeds(enc, lo, hi)[:1], samples, starts, rng)
     scale = max(float(np.abs(T).max()) * 1e-12, 1e-300)
     neg_lower, best, best_q, boxes, exhausted = _branch_and_bound(
         lambda L, U: -enc.eig_lower(T, L, U)[0], lambda L, U, v: enc.eig_above(T, L, U, -v),

@@ -54,7 +54,7 @@ from hybridwalk.bounds.spectral import (UNIT_ROUNDOFF, lambda_max_below, lambda_
 from hybridwalk.errors import OptionError
 from hybridwalk.derivation.symbolic import Derivation
 
-__all__ = ["HessianEnclosure", "ChainHessian", "TreeHessian", "enclosure_for"]
+__all__ = ["HessianEnclosure", "ChainHessian", "TreeHessian", "enclosure_for", "arb_to_interval", "exact_arb"]
 
 
 class HessianEnclosure(Protocol):
@@ -93,7 +93,7 @@ class HessianEnclosure(Protocol):
         """(B,) True where inf lambda_min(T - blkdiag(d tau_g/dq, 0)) >= c on the box is certified."""
 
 
-def _arb_to_interval(x: arb) -> tuple[float, float]:
+def arb_to_interval(x: arb) -> tuple[float, float]:
     """Floats lo <= every point of the ball x <= hi."""
     lo, hi = float(x.lower()), float(x.upper())
     while not arb(lo) <= x:
@@ -103,7 +103,7 @@ def _arb_to_interval(x: arb) -> tuple[float, float]:
     return lo, hi
 
 
-def _exact(x: float) -> arb:
+def exact_arb(x: float) -> arb:
     """A binary64 number as an exact arb ball."""
     return arb(fmpq(*Fraction(x).as_integer_ratio()))
 
@@ -150,15 +150,15 @@ class ChainHessian:
         old = ctx.prec
         ctx.prec = 128
         try:
-            g = _exact(d.gravity)
+            g = exact_arb(d.gravity)
             links = d.mode.links
             for m, link in enumerate(links):
-                outboard = sum((_exact(lk.mass) for lk in links[m + 1:]), arb(0))
-                A = _exact(link.mass) * _exact(link.com_along) + outboard * _exact(link.length)
-                B = _exact(link.mass) * _exact(link.com_across)
-                R_ends.append(_arb_to_interval(g * (A * A + B * B).sqrt()))
+                outboard = sum((exact_arb(lk.mass) for lk in links[m + 1:]), arb(0))
+                A = exact_arb(link.mass) * exact_arb(link.com_along) + outboard * exact_arb(link.length)
+                B = exact_arb(link.mass) * exact_arb(link.com_across)
+                R_ends.append(arb_to_interval(g * (A * A + B * B).sqrt()))
                 beta = arb(0) if (A.is_zero() and B.is_zero()) else arb.atan2(B, A)
-                beta_ends.append(_arb_to_interval(beta))
+                beta_ends.append(arb_to_interval(beta))
         finally:
             ctx.prec = old
         r_lo, r_hi = np.array(R_ends).T
@@ -196,13 +196,16 @@ class ChainHessian:
     # -- rigorous side -----------------------------------------------------------------------
     def w_box(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
         """Enclosure of w_m = R_m cos(phi_m + beta_m) over each q-box, shape (B, n)."""
+        return self.R * self.angle_box(lo, hi).cos()
+
+    def angle_box(self, lo: np.ndarray, hi: np.ndarray) -> Interval:
+        """Enclosure of phi_m + beta_m over each q-box, shape (B, n)."""
         theta = []
         acc = Interval.of(np.zeros(lo.shape[:-1]))
         for m in range(self.n):
             acc = acc + Interval(lo[..., m], hi[..., m])
             theta.append(acc + self.offset[m])
-        th = Interval(np.stack([t.lo for t in theta], -1), np.stack([t.hi for t in theta], -1))
-        return self.R * th.cos()
+        return Interval(np.stack([t.lo for t in theta], -1), np.stack([t.hi for t in theta], -1))
 
     def _vertex(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(H, r): the float matrix H(w) for float w (B, n) and r >= max_jk |H_jk - exact H(w)_jk|
@@ -231,12 +234,15 @@ class ChainHessian:
         b, x = lambda_max_upper_point(-A, state)
         return down(-b - e), x
 
-    def taylor(self, lo: np.ndarray, hi: np.ndarray, upper: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def taylor(self, lo: np.ndarray, hi: np.ndarray, upper: bool, R: Interval | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, b, h): for q = c + delta in each box (c its float centre, |delta_i| <= h_i),
         w(q) <= a + b o Delta(delta) (upper=True) or w(q) >= a + b o Delta (upper=False), with
         Delta_m = delta_1 + ... + delta_m. From w_m = R_m cos(theta_m + Delta_m) =
         R_m cos theta_m - R_m sin theta_m Delta_m - R_m cos(xi) Delta_m^2 / 2: a holds the first
-        and the remainder terms (and the rounding of b) as intervals, b the float slope."""
+        and the remainder terms (and the rounding of b) as intervals, b the float slope. ``R``
+        (default ``self.R``) may be given per box, shape (B, n)."""
+        R = self.R if R is None else R
         c = 0.5 * lo + 0.5 * hi
         h = np.maximum(up(hi - c), up(c - lo))
         n = self.n
@@ -249,11 +255,11 @@ class ChainHessian:
             r.append(rad)
         th = Interval(np.stack([t.lo for t in theta_c], -1), np.stack([t.hi for t in theta_c], -1))
         r = np.stack(r, -1)
-        slope = -(self.R * th.sin())
+        slope = -(R * th.sin())
         b, b_rad = slope.mid_rad()
         box = th + Interval(-r, r)
-        rem = (self.R * (-box.cos())) * Interval.of(np.zeros_like(r), up(0.5 * up(r * r)))
-        val = self.R * th.cos()
+        rem = (R * (-box.cos())) * Interval.of(np.zeros_like(r), up(0.5 * up(r * r)))
+        val = R * th.cos()
         spread = up(b_rad * r)
         if upper:
             return up(up(val.hi + rem.hi) + spread), b, h
