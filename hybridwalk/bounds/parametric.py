@@ -245,8 +245,9 @@ class ParametricAlpha:
 
     bound          : the branch and bound over the relaxation (module docstring): ``upper``
                      rigorous for the whole box, ``lower`` attained by the relaxation
-    sampled_lower  : attained by a point of the parameter box (``sampled_index`` in
-                     :func:`parameter_samples`' order, at joint angles ``sampled_witness``)
+    sampled_lower  : attained by a point of the parameter box (``sampled_point``, number
+                     ``sampled_index`` in :func:`parameter_samples`' order), at joint angles
+                     ``sampled_witness``
     samples        : parameter points tried (corners and nominal included)
     parameters     : the box, :meth:`ModeBox.to_record`
     """
@@ -257,6 +258,11 @@ class ParametricAlpha:
     sampled_index: int
     samples: int
     parameters: dict[str, Any]
+    sampled_point: Mode
+
+    def point_values(self) -> dict[str, dict[str, float]]:
+        """The sampled point's gravity values, by link: ``{link: {field: value}}``."""
+        return {lk.name: {f: getattr(lk, f) for f in GRAVITY_FIELDS} for lk in self.sampled_point.links}
 
     @property
     def upper(self) -> float:
@@ -266,6 +272,7 @@ class ParametricAlpha:
         return self.bound.to_record() | {"sampled_lower": self.sampled_lower,
                                          "sampled_witness": self.sampled_witness.tolist(),
                                          "sampled_index": self.sampled_index, "parameter_samples": self.samples,
+                                         "sampled_point": self.point_values(),
                                          "relaxation": "per link [R_m] x [beta_m] (hybridwalk.bounds.parametric)"}
 
 
@@ -293,5 +300,5 @@ def alpha_over_box(d: Derivation, box: ModeBox, joints: str | np.ndarray = "toru
         v, q = sampled_alpha(d, point, joints, samples=search_samples, starts=2, seed=seed + i)
         if v > best[0]:
             best = (v, q, i)
-    return ParametricAlpha(bound, best[0], best[1], best[2], len(points), box.to_record())
+    return ParametricAlpha(bound, best[0], best[1], best[2], len(points), box.to_record(), points[best[2]])
 
