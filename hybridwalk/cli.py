@@ -264,6 +264,21 @@ def cmd_bound(args: argparse.Namespace) -> int:
     return 0 if all(r.status == "converged" for r in results) else 1
 
 
+def cmd_robust(args: argparse.Namespace) -> int:
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.per_mode.modes import CertifyOptions
+    from hybridwalk.pipeline import ROBUST_FILE, certificate_directory, write_robust
+    from hybridwalk.synthesis.robust import summary_text
+
+    check_folder_option(args.out, "--out")
+    model = _load(args)
+    study = write_robust(model, load_gains(args.gains, model), args.parameter_box, args.out, tune=args.tune,
+                         options=CertifyOptions(tol=args.tol))
+    print(f"{certificate_directory(args.out, model) / ROBUST_FILE}: {model.name} over {study.parameter_box}")
+    print(summary_text(study.to_record()))
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from hybridwalk.model.gains import load_gains
     from hybridwalk.pipeline import simulate_walk
@@ -384,6 +399,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time budget per mode in seconds, in (0, 86400] (default: %(default)g)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=cmd_bound)
+
+    p = sub.add_parser("robust", help="conditions (a), (a'), (b) over a parameter box; robust gains with --tune")
+    _model_arg(p)
+    p.add_argument("--parameter-box", default=None, metavar="coman|FILE",
+                   help="parameter-box file applied on top of the model (default: the model file's own intervals)")
+    p.add_argument("--gains", default=None, help="gain file (default: the model's shipped gains)")
+    p.add_argument("--tune", action="store_true", help="also synthesise gains valid over the whole box, and certify them")
+    p.add_argument("--out", default="robust", help="parent folder; OUT/<model>/robust.json (default: robust)")
+    p.add_argument("--tol", type=_TOL, default=1e-3, help=f"relative gap of the alpha bounds, in {_TOL.range}")
+    p.set_defaults(func=cmd_robust)
 
     p = sub.add_parser("simulate", help="walk the model: ZMP-preview trajectory, force-driven FSM, switched closed "
                        "loop; time series, summary and figures")

@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # the stages' result types, imported where they are used (the
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
            "write_certificate", "certificate_directory", "certificate_path", "WALK_FOLDER", "walk_directory", "CertifyRun",
            "DeriveResult", "derive_model", "ReportResult", "write_report", "bound_alphas", "alpha_table",
-           "WalkRun", "simulate_walk", "sdp_cache", "previous_hints"]
+           "WalkRun", "simulate_walk", "sdp_cache", "previous_hints", "ROBUST_FILE", "ROBUST_GAINS_FILE", "write_robust"]
 
 #: Where a walk's files live below an output folder: ``OUT/walk/<model>`` (``simulate`` writes
 #: there, ``report`` reads from there).
@@ -376,6 +376,32 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)
+
+
+#: The files of ``hybridwalk robust`` below ``OUT/<model>/``: the study and, with ``--tune``, the robust gains.
+ROBUST_FILE, ROBUST_GAINS_FILE = "robust.json", "gains-robust.toml"
+
+
+def write_robust(model: Model, gains: Gains, parameter_box: str | None, out: str | Path, *, tune: bool = False,
+                 options: CertifyOptions = CertifyOptions()):
+    """``hybridwalk robust``: ``model`` with the parameter-box file ``parameter_box`` applied (None:
+    the model file's own intervals), :func:`hybridwalk.synthesis.robust.robust_study`, written to
+    ``OUT/<model>/robust.json`` (and the robust gains to ``gains-robust.toml``). Returns the study."""
+    from hybridwalk.files import write_file
+    from hybridwalk.model.parameter_box import load_parameter_box
+    from hybridwalk.synthesis.robust import robust_study
+
+    path, gains_path = output_path(out, model.name, ROBUST_FILE), output_path(out, model.name, ROBUST_GAINS_FILE)
+    boxed = model if parameter_box is None else load_parameter_box(parameter_box, model)
+    if not boxed.intervals:
+        raise OptionError(f"model {model.name!r} gives no intervals: name a parameter-box file (--parameter-box)")
+    study = robust_study(boxed, gains, parameter_box=parameter_box or model.source, tune=tune, options=options)
+    write_file(path, certificate_bytes(study.to_record()))
+    if study.synthesis is not None:
+        write_file(gains_path, study.synthesis.gain_file())
+    elif gains_path.is_file():                       # an earlier --tune's gains would now be stale
+        gains_path.unlink()
+    return study
 
 
 def bound_alphas(model: Model, mode: str = "all", box: str = "limits", *, tol: float, max_boxes: int,

@@ -17,6 +17,17 @@ not depend on the gains); e_design and w_design are the motor-angle error and ra
 must leave room for. The search is scipy's differential evolution with a fixed seed, so the
 result is deterministic; its output is the shipped gain file, never gains typed in by hand
 (:meth:`Synthesis.gain_file`, whose header records the options and each mode's margins).
+
+**Robust margins** (``synthesize(..., robust=True)``, ``hybridwalk robust --tune``): gains valid
+over a model's whole parameter box (:mod:`hybridwalk.model.parameter_box`). Each constraint takes
+its worst case over the box: alpha is the certified bound over the torus x the parameter box
+(:func:`hybridwalk.bounds.parametric.alpha_over_box`), lambda_min(T) is taken at the corner
+(P_lo, V_lo) where it is smallest and lambda_min(sym R) at (N_lo, D_lo, V_hi) (both by the
+monotonicity proved in :mod:`hybridwalk.per_mode.robust`; for sym R - c I with c =
+min_dissipation the same argument holds with D - c in place of D, which needs D_lo >= c, checked).
+The decay rate is still the nominal model's, and so is the holding voltage of the budget (the
+budget is a design margin, not a condition of the theorems). The result is then certified over
+the box by :func:`hybridwalk.per_mode.robust.certify_mode_over_box`.
 """
 
 from __future__ import annotations
@@ -27,10 +38,13 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from hybridwalk.bounds.alpha import AlphaBound, alpha_bound
-from hybridwalk.errors import InfeasibleError
+from hybridwalk.bounds.parametric import alpha_over_box
+from hybridwalk.errors import InfeasibleError, OptionError
 from hybridwalk.model.chain import Model
+from hybridwalk.model.parameter_box import ModeBox, mode_box
 from hybridwalk.model.gains import Gains, ModeGains, gains_to_toml
 from hybridwalk.per_mode.regulation import ClosedLoop, derive_closed_loops, equilibrium
+from hybridwalk.per_mode.robust import GAMMA_CORNER, T_CORNER
 from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
 from hybridwalk.model.postures import nominal_postures
 
@@ -84,13 +98,17 @@ def holding_voltage(loop: ClosedLoop, postures: list[np.ndarray]) -> float:
                for q in postures)
 
 
-def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = TuningOptions()):
+def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = TuningOptions(),
+                    box: ModeBox | None = None):
     """z = (k1, k2, k3) -> the margins of (a), (b) and the voltage budget (module docstring); all
-    must be >= 0. Shared by every synthesis, so each searches within the same conditions."""
+    must be >= 0. Shared by every synthesis, so each searches within the same conditions. With a
+    parameter ``box``, (a) and (b) are taken at their worst corners (robust margins)."""
+    mode_T, mode_R = _worst_modes(mode, box, options)
+
     def conditions(z: np.ndarray) -> np.ndarray:
         K1, K2, K3 = uniform_gains(mode.n_drives, z)
-        lam_T = np.linalg.eigvalsh(stiffness_matrix(mode, K1)).min()
-        R = dissipation_matrix(mode, K2, K3)
+        lam_T = np.linalg.eigvalsh(stiffness_matrix(mode_T, K1)).min()
+        R = dissipation_matrix(mode_R, K2, K3)
         lam_R = np.linalg.eigvalsh((R + R.T) / 2).min()
         budget = hold + z[0] * options.design_error + (z[1] + z[2]) * options.design_rate
         return np.array([lam_T - (1 + options.alpha_margin) * alpha, lam_R - options.min_dissipation,
@@ -98,9 +116,20 @@ def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = Tu
     return conditions
 
 
+def _worst_modes(mode, box: ModeBox | None, options: TuningOptions):
+    """(chain for (a), chain for (b)): the mode itself, or the box's worst corners."""
+    if box is None:
+        return mode, mode
+    if box.lo.D.min() < options.min_dissipation:
+        raise OptionError(f"{mode.name}: robust margins need D_lo >= min_dissipation = {options.min_dissipation:g}, "
+                          f"got D_lo = {box.lo.D.min():g}")
+    return box.corner(**T_CORNER), box.corner(**GAMMA_CORNER)
+
+
 def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
-              options: TuningOptions = TuningOptions()) -> ModeTuning:
-    """Synthesise uniform gains for one mode (see the module docstring)."""
+              options: TuningOptions = TuningOptions(), box: ModeBox | None = None) -> ModeTuning:
+    """Synthesise uniform gains for one mode (see the module docstring; ``box``: robust margins,
+    ``alpha`` then the bound over the box, and the reported lambda_min at the worst corners)."""
     mode = loop.mode
     n = mode.n_drives
     equilibria = [(q, equilibrium(loop, q)) for q in postures]
@@ -110,7 +139,7 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
         K = uniform_gains(n, z)
         return min(-float(np.linalg.eigvals(np.asarray(loop.jacobian(x, q, *K))).real.max()) for q, x in equilibria)
 
-    conditions = gain_conditions(mode, alpha, hold, options)
+    conditions = gain_conditions(mode, alpha, hold, options, box)
 
     bounds = [options.K1_range, options.K2_range, options.K3_range]
     result = differential_evolution(
@@ -125,22 +154,25 @@ def tune_mode(loop: ClosedLoop, alpha: float, postures: list[np.ndarray],
         raise InfeasibleError(f"{mode.name}: no gains satisfy the conditions within the ranges (worst: {worst}, "
                               f"short by {-c.min():.4g}); widen the ranges, raise the voltage limit or lower the margins")
     K1, K2, K3 = uniform_gains(n, z)
-    R = dissipation_matrix(mode, K2, K3)
+    mode_T, mode_R = _worst_modes(mode, box, options)
+    R = dissipation_matrix(mode_R, K2, K3)
     return ModeTuning(
         mode=mode.name, gains=ModeGains(K1, K2, K3), decay_rate=decay(z),
-        lambda_min_T=float(np.linalg.eigvalsh(stiffness_matrix(mode, K1)).min()),
+        lambda_min_T=float(np.linalg.eigvalsh(stiffness_matrix(mode_T, K1)).min()),
         lambda_min_sym_R=float(np.linalg.eigvalsh((R + R.T) / 2).min()), alpha=alpha, holding_voltage=hold,
         voltage_budget_used=float(options.voltage_limit - c[2]),
     )
 
 
 def tune(model: Model, loops: dict[str, ClosedLoop], alphas: dict[str, float],
-         options: TuningOptions = TuningOptions()) -> tuple[Gains, dict[str, ModeTuning]]:
-    """Gains for every mode; a mirror mode takes its source's gains (same chain, docs/design.md §2)."""
+         options: TuningOptions = TuningOptions(), *, robust: bool = False) -> tuple[Gains, dict[str, ModeTuning]]:
+    """Gains for every mode; a mirror mode takes its source's gains (same chain, docs/design.md §2).
+    ``robust``: margins over each mode's parameter box (module docstring)."""
     results: dict[str, ModeTuning] = {}
     for m in model.modes:
         if m.mirror_of is None:
-            results[m.name] = tune_mode(loops[m.name], alphas[m.name], nominal_postures(model, m.name), options)
+            results[m.name] = tune_mode(loops[m.name], alphas[m.name], nominal_postures(model, m.name), options,
+                                        mode_box(model, m.name) if robust else None)
     modes = {m.name: results[m.mirror_of or m.name].gains for m in model.modes}
     mirrors = {m.name: m.mirror_of for m in model.modes if m.mirror_of}
     return Gains(model.name, modes, mirrors, "hybridwalk tune"), results
@@ -151,12 +183,17 @@ def options_dict(options: TuningOptions) -> dict:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(options).items()}
 
 
-def gain_file_header(model: Model, options: TuningOptions, results: dict[str, ModeTuning]) -> str:
+def gain_file_header(model: Model, options: TuningOptions, results: dict[str, ModeTuning], *,
+                     robust: bool = False) -> str:
     """The header of the gain file ``hybridwalk tune`` writes: provenance, the options, and per
-    tuned mode its decay rate and the margins of (a), (b) and the voltage budget."""
-    return (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by `hybridwalk tune`;\n"
+    tuned mode its decay rate and the margins of (a), (b) and the voltage budget (``robust``: over
+    the parameter box, at the worst corners)."""
+    return (f"Gains for model {model.name} (digest {model.digest[:16]}), produced by "
+            f"`hybridwalk {'robust --tune' if robust else 'tune'}`;\n"
             "do not edit by hand: rerun the synthesis instead (hybridwalk/synthesis/tuning.py).\n"
             f"options: {options_dict(options)}\n"
+            + ("robust margins over the parameter box: alpha over the torus x the box, lambda_min(T) at "
+               "(P_lo, V_lo), lambda_min(sym R) at (N_lo, D_lo, V_hi)\n" if robust else "")
             + "\n".join(f"{r.mode}: decay rate {r.decay_rate:.6g} 1/s, lambda_min(T) {r.lambda_min_T:.6g} > "
                         f"(1 + margin) alpha_torus = {(1 + options.alpha_margin) * r.alpha:.6g}, "
                         f"lambda_min(sym R) {r.lambda_min_sym_R:.6g}, voltage budget {r.voltage_budget_used:.4g} V"
@@ -173,24 +210,28 @@ class Synthesis:
     gains: Gains
     modes: dict[str, ModeTuning]
     alphas: dict[str, AlphaBound]
+    robust: bool = False
 
     @property
     def header(self) -> str:
         """The gain file's header (:func:`gain_file_header`)."""
-        return gain_file_header(self.model, self.options, self.modes)
+        return gain_file_header(self.model, self.options, self.modes, robust=self.robust)
 
     def gain_file(self) -> str:
         """The gain file's text (deterministic: the shipped ``data/gains/<model>.toml``)."""
         return gains_to_toml(self.gains, header=self.header)
 
 
-def synthesize(model: Model, options: TuningOptions = TuningOptions()) -> Synthesis:
+def synthesize(model: Model, options: TuningOptions = TuningOptions(), *, robust: bool = False) -> Synthesis:
     """The full synthesis of ``hybridwalk tune``: certified alpha on the torus per mode, then
-    :func:`tune`."""
+    :func:`tune`. ``robust``: alpha over the torus x each mode's parameter box and the worst
+    corners in every constraint (module docstring)."""
     derivations, loops = derive_closed_loops(model)
     alphas = {}
     for m in model.modes:
         if m.mirror_of is None:
-            alphas[m.name] = alpha_bound(derivations[m.name], "torus", max_seconds=1e9)
-    gains, results = tune(model, loops, {k: a.upper for k, a in alphas.items()}, options)
-    return Synthesis(model, options, gains, results, alphas)
+            d = derivations[m.name]
+            alphas[m.name] = (alpha_over_box(d, mode_box(model, m.name), "torus", max_seconds=1e9).bound if robust
+                              else alpha_bound(d, "torus", max_seconds=1e9))
+    gains, results = tune(model, loops, {k: a.upper for k, a in alphas.items()}, options, robust=robust)
+    return Synthesis(model, options, gains, results, alphas, robust)
