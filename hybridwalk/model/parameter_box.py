@@ -140,7 +140,7 @@ def load_parameter_box(name_or_path: str | Path, model: Model) -> Model:
         return apply_parameter_box(parse_toml(res.read_bytes(), f"{s}.toml", ModelError), model, label=f"{s}.toml")
     path = Path(s)
     if not path.is_file():
-        raise ModelError(f"{shown(s, 200)}: no such parameter-box file, and not a built-in one "
+        raise ModelError(f"{s if s.isprintable() and len(s) <= 200 else shown(s, 200)}: no such parameter-box file, and not a built-in one "
                          f"({', '.join(builtin_parameter_boxes())})")
     return apply_parameter_box(read_toml(path, ModelError, what="parameter-box file"), model, label=path.name)
 
