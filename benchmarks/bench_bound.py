@@ -1,11 +1,16 @@
 """Time to certify alpha = sup ||d tau_g/dq||_2 to upper/lower - 1 <= 1e-3 (docs/design.md §5).
 
-    python benchmarks/bench_bound.py [--max-n 24] [--samples 1000000]
+    python benchmarks/bench_bound.py [--max-n 24] [--samples 1000000] [--only parameter-box]
 
 1. COMAN ds, lss, rss on the joint-limit box and on the torus (target: < 1 s each).
 2. Plain sampling with 10^6 points on the same boxes, in the same run: its value and time, and
    the fact that its gap to the true maximum is unknown (it is only a lower bound).
-3. Generated planar chains (``planar_chain(N)``, N = 3, 6, 12, 24) on their own limit box and
+3. alpha over the joint box x COMAN's parameter box (hybridwalk/data/uncertainty/coman.toml:
+   masses +-5 %, trunk options B to C; N and P do not enter alpha), certified to the same 1e-3,
+   with the nominal alpha's time on the same box in the same run, and the time of the 30
+   parameter samples that give the attained lower bound (``--only parameter-box`` runs this
+   table alone).
+4. Generated planar chains (``planar_chain(N)``, N = 3, 6, 12, 24) on their own limit box and
    on the torus (target: N = 12 < 10 s), and on a "zig-zag" box (joints alternately in
    [0.1, 0.4] and [-0.6, -0.25]) whose constraints couple, the hard case for branch and bound.
 
@@ -30,6 +35,8 @@ from _results import Run, Table, ratio  # noqa: E402
 
 from hybridwalk.bounds.alpha import alpha_bound, box_bounds  # noqa: E402
 from hybridwalk.bounds.enclosure import enclosure_for  # noqa: E402
+from hybridwalk.bounds.parametric import alpha_over_box  # noqa: E402
+from hybridwalk.model.parameter_box import load_parameter_box, mode_box  # noqa: E402
 from hybridwalk.model import load_model, planar_chain  # noqa: E402
 from hybridwalk.derivation.symbolic import derive, derive_all  # noqa: E402
 
@@ -68,12 +75,48 @@ COLUMNS = ("case", "lower", "upper", "gap", "boxes", "wall", "cpu")
 HEAD = f"{'case':<22}{'lower':>14}{'upper':>14}{'gap':>11}{'boxes':>9}{'wall s':>9}{'cpu s':>8}  status"
 
 
+def parameter_box_table(samples: int = 30) -> Table:
+    """COMAN: alpha over joint box x parameter box beside the nominal alpha, same run."""
+    model = load_parameter_box("coman", load_model("coman"))
+    rows = []
+    print(f"\nalpha over joint box x COMAN's parameter box ({samples} parameter samples for the attained bound):")
+    print(f"{'case':<22}{'nominal':>11}{'wall s':>8}{'box upper':>11}{'attained':>11}{'gap':>10}{'boxes':>8}"
+          f"{'wall s':>8}{'samples s':>10}{'ratio':>8}")
+    for mode in ("ds", "lss", "rss"):
+        d = derive(model, mode)
+        for box in ("limits", "torus"):
+            nominal, _ = timed(d, box)
+            t0 = time.perf_counter()
+            r = alpha_over_box(d, mode_box(model, mode), box, samples=samples, tol=1e-3)
+            total = time.perf_counter() - t0
+            b = r.bound
+            sampling = total - b.seconds
+            print(f"{f'coman {mode} {box}':<22}{nominal.upper:>11.4f}{nominal.seconds:>8.3f}{b.upper:>11.4f}"
+                  f"{r.sampled_lower:>11.4f}{b.upper / r.sampled_lower - 1:>10.2e}{b.boxes_processed:>8d}"
+                  f"{b.seconds:>8.3f}{sampling:>10.2f}{ratio(b.seconds, nominal.seconds):>8}  {b.status}")
+            rows.append([f"coman {mode} {box}", f"{nominal.upper:.6f}", f"{nominal.seconds:.3f} s",
+                         str(nominal.boxes_processed), f"{b.upper:.6f}", f"{r.sampled_lower:.6f}",
+                         f"{b.upper / r.sampled_lower - 1:.2e}", str(b.boxes_processed), f"{b.seconds:.3f} s",
+                         ratio(b.seconds, nominal.seconds), f"{sampling:.2f} s", b.status])
+    return Table("COMAN: alpha over joint box x parameter box (data/uncertainty/coman.toml), certified to "
+                 "upper / lower - 1 <= 1e-3 over the relaxation (hybridwalk.bounds.parametric); baseline: the nominal "
+                 f"alpha on the same box, same run (ratio: box wall / nominal wall); attained: the largest of {samples} "
+                 "parameter samples and the two corners (gap: upper / attained - 1)",
+                 ("case", "nominal alpha", "nominal wall", "nominal boxes", "box upper", "attained", "gap", "boxes",
+                  "box wall", "ratio", "samples wall", "status"), rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=24, help="largest generated chain (default 24)")
     ap.add_argument("--samples", type=int, default=1_000_000, help="points for plain sampling")
+    ap.add_argument("--only", choices=["parameter-box"], default=None,
+                    help="run one table alone (parameter-box: alpha over COMAN's parameter box)")
     args = ap.parse_args()
     run = Run("bench_bound", ("numpy", "sympy", "python-flint"))
+    if args.only == "parameter-box":
+        run.write([parameter_box_table()])
+        return
     print(f"hybridwalk bench_bound  (python {platform.python_version()}, numpy {np.__version__}, "
           f"{platform.machine()})\n")
 
@@ -112,6 +155,7 @@ def main() -> None:
             r, cpu = timed(d, box, max_seconds=30.0)
             print(row(f"chain{n} {label}", r, cpu), f"{t_derive:>8.1f}")
             chain_rows.append(cells(f"chain{n} {label}", r, cpu) + [f"{t_derive:.1f} s"])
+    box_table = parameter_box_table()
     run.write([
         Table(f"COMAN: alpha certified to upper / lower - 1 <= 1e-3 (target < 1 s each); baseline: plain sampling of "
               f"{args.samples:,} points on the same box, same run (ratio: certify wall / sampling wall; shortfall: "
@@ -119,6 +163,7 @@ def main() -> None:
               (*COLUMNS, "status", "sampling", "ratio", "shortfall"), coman_rows),
         Table("Generated planar chains (target: N = 12 under 10 s on each box); derivation timed apart",
               (*COLUMNS, "status", "derive"), chain_rows),
+        box_table,
     ])
 
 
