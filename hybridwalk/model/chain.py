@@ -30,7 +30,8 @@ Nothing in a file is ever evaluated as code. What a file may hold:
   are unique within a mode;
 * every number is finite and inside its documented physical range RANGES (below; e.g. a mass in
   [1e-6, 1e4] kg, a length in [0, 100] m, an angle within 2 pi rad), so that no later product of
-  the model's numbers (bounds, gains) overflows;
+  the model's numbers (bounds, gains) overflows; a link or drive value may be an interval
+  ``{nominal, lo, hi}`` (each end checked so; ``Model.intervals``, :mod:`hybridwalk.model.parameter_box`);
 * at most MAX_LINKS_PER_MODE = 24 links per mode (``load_model(..., max_links=N)`` raises it),
   twice as many drives and physical joints, MAX_MODES = 16 modes, descriptions of at most
   MAX_DESCRIPTION_CHARS = 2000 characters;
