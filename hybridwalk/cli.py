@@ -291,6 +291,42 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if run.completed else 1
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from hybridwalk.campaign import (CAMPAIGN_FILES, CAMPAIGN_FOLDER, CampaignOptions, check_scheduler_address,
+                                     run_campaign, write_campaign)
+    from hybridwalk.files import check_replaceable
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.model.parameter_box import load_parameter_box
+
+    check_folder_option(args.out, "--out")
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)
+    nominal = _load(args)
+    check_replaceable(output_path(args.out, CAMPAIGN_FOLDER, nominal.name), CAMPAIGN_FILES)  # before the work
+    model = load_parameter_box(args.parameter_box, nominal) if args.parameter_box else nominal
+    options = CampaignOptions(samples=args.samples, seed=args.seed, walk_seconds=args.walk_seconds, plant=args.plant,
+                              gain_spread=args.gain_spread, interval=args.interval)
+    from tqdm import tqdm
+    bars: list = []    # drawn from the first finished sample on (an input refused before has no bar)
+
+    def progress(n: int, total: int) -> None:
+        if not bars:
+            bars.append(tqdm(total=total, desc="campaign", unit=" samples", file=sys.stderr, mininterval=1.0))
+        bars[0].update(n - bars[0].n)
+    try:
+        result = run_campaign(model, load_gains(args.gains, nominal), options, scheduler=args.scheduler,
+                              workers=args.workers, progress=progress)
+    finally:
+        for bar in bars:
+            bar.close()
+    folder = write_campaign(args.out, result)
+    r = result.to_record()
+    print(f"{folder}: {r['samples']} samples ({result.where}, {result.seconds:.1f} s); every mode's theorem holds "
+          f"in {r['certified']}, per mode {r['per_mode_certified']}; walks passed: {r['walks_passed']}; "
+          f"agreement with the interval certificate: {r['agreement']}")
+    return 1 if result.agreement == "check_failed" else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="hybridwalk", description="Symbolic derivation and certificates for switched "
                      "walking controllers of compliant bipeds.")
@@ -415,6 +451,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "
+                       "sample, on Dask; OUT/campaign/<model>/ (samples.csv, summary.json, certified_fraction.png)")
+    _model_arg(p)
+    p.add_argument("--parameter-box", default=None, metavar="coman|FILE",
+                   help="intervals applied on top of the model (default: the model file's own intervals)")
+    p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
+    p.add_argument("--samples", type=_integer(1, 100_000), default=20, metavar="N", help="samples (default 20)")
+    p.add_argument("--seed", type=_integer(0, 2**32 - 1), default=0, help="sample k is drawn from the seed [SEED, k]")
+    p.add_argument("--walk-seconds", type=float, default=4.0, metavar="S",
+                   help="the simulated walk per sample, 0 (none) or in [3, 60] s (default 4)")
+    p.add_argument("--plant", choices=("mujoco", "chain"), default="mujoco",
+                   help="the walk's plant: MuJoCo (the whole biped with contacts, default) or the mode chains")
+    p.add_argument("--gain-spread", type=float, default=0.0, metavar="R",
+                   help="also sample each mode's K1, K2, K3 by factors in [1 - R, 1 + R], R in [0, 1) (default 0)")
+    p.add_argument("--interval", action="store_true",
+                   help="also certify each mode over the whole box and check that no sample contradicts it")
+    p.add_argument("--workers", type=_integer(0, 64), default=2,
+                   help="worker processes of a distributed.LocalCluster (0: in this process; default 2)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask cluster's scheduler, e.g. tcp://127.0.0.1:8786 (instead of a LocalCluster)")
+    p.add_argument("--out", default="certificates", help="parent folder (default: certificates)")
+    p.set_defaults(func=cmd_campaign)
     return parser
 
 

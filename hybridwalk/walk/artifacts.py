@@ -46,6 +46,17 @@ class Artifacts:
     manifest: dict = field(repr=False)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
+    @classmethod
+    def of_functions(cls, model: Model, functions: dict[tuple[str, str], ca.Function]) -> Artifacts:
+        """Artifacts held in memory: ``functions`` maps (mode, name) to the generated function
+        (:func:`hybridwalk.derivation.codegen.mode_functions` of each mode's derivation), one per
+        mode of the model and name of :data:`FUNCTION_NAMES`. Nothing is read or written; for
+        models that never get a derivations folder (a campaign's sampled robots)."""
+        missing = [f"{m}_{n}" for m in model.mode_names for n in FUNCTION_NAMES if (m, n) not in functions]
+        if missing:
+            raise ArtifactError(f"in-memory functions of {model.name}: missing {', '.join(missing[:3])}")
+        return cls(model, Path(f"<in memory: {model.name}>"), {"model_digest": model.digest}, dict(functions))
+
     def function(self, mode: str, name: str) -> ca.Function:
         """``<mode>_<name>`` (e.g. ``rss_forward_dynamics``), loaded once."""
         key = (mode, name)
