@@ -1,4 +1,5 @@
-"""The ``hybridwalk`` command line (docs/design.md §8). The only module that prints or exits.
+"""The ``hybridwalk`` command line (docs/design.md §8): the argument parser and :func:`main`; what
+each subcommand does is in :mod:`hybridwalk.commands`. The only modules that print or exit.
 
 Every input error (bad model, gain file or option) is one line on stderr naming the field, exit
 status 2, no traceback, and nothing half-written. Options are checked before any work: numbers
@@ -11,16 +12,13 @@ match their manifest are exit status 1 (:class:`hybridwalk.errors.ArtifactError`
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-import time
-from pathlib import Path
 
-from hybridwalk.errors import ArtifactError, HybridwalkError, OptionError
-from hybridwalk.files import check_file_option, check_folder_option, output_path, write_file
-from hybridwalk.model.chain import builtin_models, load_model
-from hybridwalk.verdicts import HOLDS
+from hybridwalk.commands import (cmd_bound, cmd_campaign, cmd_certify, cmd_derive, cmd_export_urdf, cmd_import_urdf,
+                                 cmd_report, cmd_robust, cmd_simulate, cmd_tune)
+from hybridwalk.errors import ArtifactError, HybridwalkError
+from hybridwalk.model.chain import builtin_models
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
 from hybridwalk.walk import DS_REFERENCES, MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
 
@@ -40,306 +38,6 @@ def _model_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-links", type=_integer(1, MAX_LINKS_RAISED), default=MAX_LINKS_PER_MODE, metavar="N",
                    help=f"links per mode a model file may give (default {MAX_LINKS_PER_MODE}, at most "
                         f"{MAX_LINKS_RAISED}); the derivation grows steeply with the chain (20 links take ~36 s)")
-
-
-def _load(args: argparse.Namespace):
-    """The model of ``--model``, with the link limit of ``--max-links``."""
-    return load_model(args.model, max_links=args.max_links)
-
-
-def cmd_derive(args: argparse.Namespace) -> int:
-    from hybridwalk.pipeline import derive_model
-
-    check_folder_option(args.out, "--out")
-    print(derive_model(_load(args), args.out, check=args.check).summary())
-    return 0
-
-
-def cmd_export_urdf(args: argparse.Namespace) -> int:
-    from hybridwalk.model.urdf import mode_urdf
-
-    check_file_option(args.output, "-o/--output")
-    model = _load(args)
-    text = mode_urdf(model, args.mode)
-    write_file(Path(args.output), text)
-    print(f"{args.output}: URDF of {model.name} mode {args.mode} ({model.mode(args.mode).n_joints} joints)")
-    return 0
-
-
-def cmd_import_urdf(args: argparse.Namespace) -> int:
-    from hybridwalk.model.drive_table import load_drive_table
-    from hybridwalk.model.urdf_import import ImportOptions, import_urdf, parse_assignments
-    from hybridwalk.model.urdf_tree import read_urdf
-
-    check_file_option(args.output, "-o/--output")
-    options = ImportOptions(joints=parse_assignments(args.joints, "--joints"),
-                            posture=parse_assignments(args.posture, "--posture", float),
-                            drop=tuple(d.strip() for d in (args.drop or "").split(",") if d.strip()),
-                            total_mass=args.total_mass, name=args.name)
-    imported = import_urdf(read_urdf(args.urdf), load_drive_table(args.drives), options)
-    write_file(Path(args.output), imported.text)
-    m = imported.model
-    print(f"{args.output}: model {m.name} from {Path(args.urdf).name} (modes {', '.join(m.mode_names)}; "
-          f"{sum(s.mass for s in imported.segments.values()):.6g} kg)")
-    return 0
-
-
-def _progress_bars():
-    """The one progress-bar factory: label -> callback(boxes processed, best value, open boxes),
-    the branch and bounds' progress (:mod:`hybridwalk.bounds.alpha`), drawn with tqdm on stderr
-    when stderr is a terminal (else None: no bars in logs). A new label closes the previous bar."""
-    if not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    bars: list = []
-
-    def factory(label: str):
-        while bars:
-            bars.pop().close()
-        bars.append(bar := tqdm(desc=label, unit=" boxes", leave=False, file=sys.stderr, delay=1.0, mininterval=0.5))
-
-        def update(boxes: int, best: float, open_boxes: int) -> None:
-            bar.update(boxes - bar.n)
-            bar.set_postfix_str(f"open {open_boxes}, best {best:.6g}", refresh=False)
-        return update
-    return factory
-
-
-#: The side file of ``certify``'s stage timings, beside certificate.json (not in it: the
-#: certificate stays deterministic; git ignores the side file).
-TIMINGS_FILE = "timings.json"
-
-
-class _TimedLog:
-    """Progress lines of the long steps on stderr, with the seconds since ``t0`` (on a terminal and
-    in logs alike: CI and ``make report`` show where the time goes), and their timings."""
-
-    def __init__(self, t0: float):
-        self.t0, self.lines = t0, []
-
-    def __call__(self, msg: str) -> None:
-        t = time.perf_counter() - self.t0
-        self.lines.append((t, msg))
-        print(f"  [{t:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
-    def timings(self) -> str:
-        """The steps as JSON: each line's start and the seconds until the next line (or now)."""
-        end = time.perf_counter() - self.t0
-        steps = [{"step": msg, "start_s": round(t, 3), "seconds": round(nxt - t, 3)}
-                 for (t, msg), nxt in zip(self.lines, [t for t, _ in self.lines[1:]] + [end])]
-        return json.dumps({"total_s": round(end, 3), "steps": steps}, indent=1) + "\n"
-
-
-
-def _cache_folder(option: str | None, name: str) -> Path | None:
-    """The SDP cache folder ``--cache``/``name`` (checked: a folder, the name kept under it), or None."""
-    if option is None:
-        return None
-    check_folder_option(option, "--cache")
-    return output_path(option, name)
-
-
-def cmd_certify(args: argparse.Namespace) -> int:
-    from hybridwalk.model.gains import load_gains
-    from hybridwalk.per_mode.modes import CertifyOptions
-    from hybridwalk.pipeline import CertifyRun, certificate_path, certify, write_certificate
-
-    if args.compare_gains is not None and (args.no_walk or not args.switched):
-        raise OptionError("--compare-gains needs --switched and the simulated walk (not --no-walk)")
-    check_folder_option(args.out, "--out")
-    t0, model = time.perf_counter(), _load(args)
-    certificate_path(args.out, model)  # refused now, not after the computation
-    gains = load_gains(args.gains, model)
-    other = load_gains(args.compare_gains, model) if args.compare_gains is not None else None
-    switched = None
-    if args.switched:  # the SDP layer is imported only when asked for
-        from hybridwalk.switched.error_dynamics import SwitchedOptions
-
-        switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
-                                   exact=not args.no_exact)
-    if args.cache is not None and not args.switched:
-        raise OptionError("--cache needs --switched (it holds the switched searches' SDP answers)")
-    cache = _cache_folder(args.cache, model.name)
-    run = CertifyRun(switched=switched, derivations=Path(args.derivations) / model.name, walk=not args.no_walk,
-                     compare_gains=other, compare_label=f"{args.compare_gains} ({other.source})" if other else "",
-                     cache=cache, previous=certificate_path(args.out, model))
-    log = _TimedLog(t0)
-    cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress_bars(), say=log)
-    path = write_certificate(args.out, model, cert)
-    write_file(path.parent / TIMINGS_FILE, log.timings())
-    print(f"{path}: certificate for {model.name} in {time.perf_counter() - t0:.1f} s")
-    _print_certificate(cert, switched_asked=args.switched)
-    return 0
-
-
-def _print_certificate(cert: dict, *, switched_asked: bool) -> None:
-    from hybridwalk.report.modes import theorem_reasons, theorem_verdict
-
-    for name, m in cert["modes"].items():
-        for box, r in m["boxes"].items():
-            al = r["alpha"]
-            print(f"  {name:4s} {box:6s} alpha in [{al['lower']:.6g}, {al['upper']:.6g}]  "
-                  f"lambda_min(T) = {m['margins']['lambda_min_T']['value']:.6g}  "
-                  f"{theorem_verdict(r['theorem'], with_via=False)}")
-            if r["theorem"]["verdict"] != "certified":
-                for why in theorem_reasons(m, box):
-                    print(f"       {why}")
-    if "switched" in cert:
-        sw = cert["switched"]
-        c = sw["common"]["linearisation"]
-        print(f"  switched: common quadratic Lyapunov function: {c['verdict']} ({c['solver']}: {c['solver_status']})")
-        u = sw["dwell_time"]["uniform"]
-        if u["verdict"] in HOLDS:
-            print(f"  switched: uniform dwell time T* = {max(u['dwell'].values()):.4g} s ({u['message']})")
-        else:
-            print(f"  switched: no uniform dwell time: {u['message']}")
-        from hybridwalk.report.switched import summary_lines
-
-        for line in summary_lines(sw):
-            print(f"  {line}")
-    elif switched_asked:
-        print("  switched: not applicable (the model has no transitions between modes)")
-
-
-def cmd_report(args: argparse.Namespace) -> int:
-    from hybridwalk.pipeline import write_report
-
-    check_folder_option(args.out, "--out")
-    written = write_report(_load(args), args.out)
-    print(f"{written.directory}: wrote {', '.join(written.files)}")
-    return 0
-
-
-def cmd_tune(args: argparse.Namespace) -> int:
-    from hybridwalk.synthesis.tuning import TuningOptions, synthesize
-
-    check_file_option(args.output, "-o/--output")
-    model = _load(args)
-    options = TuningOptions(alpha_margin=args.alpha_margin, voltage_limit=args.voltage_limit)
-    if args.switched:
-        return _tune_switched(args, model, options)
-    if args.gains is not None or args.max_evaluations is not None or args.cache is not None:
-        raise OptionError("--gains, --max-evaluations and --cache belong to `tune --switched`")
-    synthesis = synthesize(model, options)
-    write_file(Path(args.output), synthesis.gain_file())
-    print(f"{args.output}: gains for {', '.join(model.mode_names)}")
-    print(synthesis.header)
-    return 0
-
-
-def _tune_switched(args: argparse.Namespace, model, options) -> int:
-    from hybridwalk.model.gains import gains_to_toml, load_gains
-    from hybridwalk.model.modes import switching_graph
-    from hybridwalk.synthesis.switched import SwitchedTuningOptions, switched_gain_file_header, synthesize_switched
-
-    if not switching_graph(model):
-        raise OptionError(f"--switched: model {model.name!r} has no transitions between modes")
-    from hybridwalk.pipeline import sdp_cache
-
-    base = load_gains(args.gains, model)
-    budget = 120 if args.max_evaluations is None else args.max_evaluations
-    sw_options = SwitchedTuningOptions(max_evaluations=budget, conditions=options)
-    with sdp_cache(_cache_folder(args.cache, f"{model.name}-tune")):
-        gains, results = synthesize_switched(model, base, sw_options)
-    header = switched_gain_file_header(model, args.gains or "the shipped gains", sw_options, results)
-    write_file(Path(args.output), gains_to_toml(gains, header=header))
-    print(f"{args.output}: gains for {', '.join(model.mode_names)}")
-    print(header)
-    return 0
-
-
-def cmd_bound(args: argparse.Namespace) -> int:
-    import json
-
-    from hybridwalk.pipeline import alpha_table, bound_alphas
-
-    model = _load(args)
-    results = bound_alphas(model, args.mode, args.box, tol=args.tol, max_boxes=args.max_boxes,
-                           max_seconds=args.max_seconds, progress=_progress_bars())
-    if args.json:
-        print(json.dumps([r.to_dict() for r in results], indent=2))
-    else:
-        print(alpha_table(model, args.box, args.tol, results))
-    return 0 if all(r.status == "converged" for r in results) else 1
-
-
-def cmd_robust(args: argparse.Namespace) -> int:
-    from hybridwalk.model.gains import load_gains
-    from hybridwalk.per_mode.modes import CertifyOptions
-    from hybridwalk.pipeline import ROBUST_FILE, certificate_directory, write_robust
-    from hybridwalk.synthesis.robust import summary_text
-
-    check_folder_option(args.out, "--out")
-    model = _load(args)
-    study = write_robust(model, load_gains(args.gains, model), args.parameter_box, args.out, tune=args.tune,
-                         options=CertifyOptions(tol=args.tol))
-    print(f"{certificate_directory(args.out, model) / ROBUST_FILE}: {model.name} over {study.parameter_box}")
-    print(summary_text(study.to_record()))
-    return 0
-
-
-def cmd_simulate(args: argparse.Namespace) -> int:
-    from hybridwalk.model.gains import load_gains
-    from hybridwalk.pipeline import simulate_walk
-    from hybridwalk.walk.sim import summary_text
-
-    from hybridwalk.model.drives import load_drive_limits, shipped_drive_limits
-
-    check_folder_option(args.out, "--out")
-    model = _load(args)
-    drives = None if args.drive_limits is None else (
-        shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
-    if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>/<model>
-        from hybridwalk.walks import simulate_physical_walk
-        from hybridwalk.walk.closed_loop import physical_summary_text
-        folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
-                                                 out=args.out, derivations=args.derivations,
-                                                 ds_reference=args.ds_reference, drives=drives, gc_ramp=args.gc_ramp,
-                                                 timeseries=not args.no_timeseries)
-        print(physical_summary_text(summary, str(folder)))
-        return 0 if summary["status"] == "completed" else 1
-    run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
-                        derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
-                        timeseries=not args.no_timeseries, drives=drives, gc_ramp=args.gc_ramp)
-    print(summary_text(run.summary, str(run.directory)))
-    return 0 if run.completed else 1
-
-
-def cmd_campaign(args: argparse.Namespace) -> int:
-    from hybridwalk.campaign import (CAMPAIGN_FILES, CAMPAIGN_FOLDER, CampaignOptions, check_scheduler_address,
-                                     run_campaign, write_campaign)
-    from hybridwalk.files import check_replaceable
-    from hybridwalk.model.gains import load_gains
-    from hybridwalk.model.parameter_box import load_parameter_box
-
-    check_folder_option(args.out, "--out")
-    if args.scheduler is not None:
-        check_scheduler_address(args.scheduler)
-    nominal = _load(args)
-    check_replaceable(output_path(args.out, CAMPAIGN_FOLDER, nominal.name), CAMPAIGN_FILES)  # before the work
-    model = load_parameter_box(args.parameter_box, nominal) if args.parameter_box else nominal
-    options = CampaignOptions(samples=args.samples, seed=args.seed, walk_seconds=args.walk_seconds, plant=args.plant,
-                              gain_spread=args.gain_spread, interval=args.interval)
-    from tqdm import tqdm
-    bars: list = []    # drawn from the first finished sample on (an input refused before has no bar)
-
-    def progress(n: int, total: int) -> None:
-        if not bars:
-            bars.append(tqdm(total=total, desc="campaign", unit=" samples", file=sys.stderr, mininterval=1.0))
-        bars[0].update(n - bars[0].n)
-    try:
-        result = run_campaign(model, load_gains(args.gains, nominal), options, scheduler=args.scheduler,
-                              workers=args.workers, progress=progress)
-    finally:
-        for bar in bars:
-            bar.close()
-    folder = write_campaign(args.out, result)
-    r = result.to_record()
-    print(f"{folder}: {r['samples']} samples ({result.where}, {result.seconds:.1f} s); every mode's theorem holds "
-          f"in {r['certified']}, per mode {r['per_mode_certified']}; walks passed: {r['walks_passed']}; "
-          f"agreement with the interval certificate: {r['agreement']}")
-    return 1 if result.agreement == "check_failed" else 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -485,12 +183,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
     p.add_argument("--samples", type=_integer(1, 100_000), default=20, metavar="N", help="samples (default 20)")
     p.add_argument("--seed", type=_integer(0, 2**32 - 1), default=0, help="sample k is drawn from the seed [SEED, k]")
-    p.add_argument("--walk-seconds", type=float, default=4.0, metavar="S",
+    p.add_argument("--walk-seconds", type=_number(0, 60, "s", with_low=True), default=4.0, metavar="S",
                    help="the simulated walk per sample, 0 (none) or in [3, 60] s (default 4)")
     p.add_argument("--plant", choices=("mujoco", "chain"), default="mujoco",
                    help="the walk's plant: MuJoCo (the whole biped with contacts, default) or the mode chains")
-    p.add_argument("--gain-spread", type=float, default=0.0, metavar="R",
-                   help="also sample each mode's K1, K2, K3 by factors in [1 - R, 1 + R], R in [0, 1) (default 0)")
+    p.add_argument("--gain-spread", type=_number(0, 0.9, with_low=True), default=0.0, metavar="R",
+                   help="also sample each mode's K1, K2, K3 by factors in [1 - R, 1 + R], R in [0, 0.9] (default 0)")
     p.add_argument("--interval", action="store_true",
                    help="also certify each mode over the whole box and check that no sample contradicts it")
     p.add_argument("--workers", type=_integer(0, 64), default=2,
@@ -519,17 +217,17 @@ def _integer(low: int, high: int):
     return parse
 
 
-def _number(low: float, high: float, unit: str = ""):
-    """An argparse type: a finite number in (low, high] (NaN and infinity refused); ``.range``
-    is the interval as the help and the messages show it."""
-    shown = f"({low:g}, {high:g}]" + (f" {unit}" if unit else "")
+def _number(low: float, high: float, unit: str = "", *, with_low: bool = False):
+    """An argparse type: a finite number in (low, high], or [low, high] ``with_low`` (NaN and
+    infinity refused); ``.range`` is the interval as the help and the messages show it."""
+    shown = f"{'[' if with_low else '('}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
 
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             v = math.nan
-        if not low < v <= high:  # False for NaN
+        if not (low <= v <= high if with_low else low < v <= high):  # False for NaN
             raise argparse.ArgumentTypeError(f"must be a finite number in {shown}, got {text!r}")
         return v
     parse.range = shown

@@ -177,9 +177,9 @@ def test_scheduler_addresses_are_checked(address):
 @pytest.mark.parametrize("args, message", [
     (["--scheduler", "nowhere"], "not a Dask scheduler address"),
     (["--walk-seconds", "1"], "walk_seconds must be 0"),
-    (["--gain-spread", "1.5"], "gain_spread must be in"),
-    (["--gain-spread", "nan"], "gain_spread must be in"),
-    (["--walk-seconds", "inf"], "walk_seconds must be 0"),
+    (["--gain-spread", "1.5"], "must be a finite number in [0, 0.9]"),
+    (["--gain-spread", "nan"], "must be a finite number in [0, 0.9]"),
+    (["--walk-seconds", "inf"], "must be a finite number in [0, 60] s"),
     (["--samples", "0"], "must be an integer in [1, 100000]"),
     (["--parameter-box", "no-such-box"], "no such parameter-box file"),
     ([], "no parameter intervals"),
