@@ -35,6 +35,7 @@ report: $(VENV)/.installed
 		--plant rigid --ds-reference per_leg
 	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
 		--plant rigid --ds-reference average
+	$(BIN)/hybridwalk robust --model coman --parameter-box coman --tune --out certificates
 	$(BIN)/hybridwalk report --model coman --out certificates
 
 test: $(VENV)/.installed

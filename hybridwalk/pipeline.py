@@ -347,8 +347,9 @@ MAX_SUMMARY_BYTES = 4_000_000
 
 def write_report(model: Model, out: str | Path = "certificates") -> ReportResult:
     """Render ``out/<model>/certificate.json`` as report.md, report.html and PNGs beside it, with
-    the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there, and the
-    walks on physical plants in ``out/walk-<plant>-<ds reference>/<model>`` that are there."""
+    the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there, the
+    walks on physical plants in ``out/walk-<plant>-<ds reference>/<model>`` that are there, and the
+    verdicts over the parameter box (``out/<model>/robust.json``, re-checked) when it is there."""
     from hybridwalk.files import write_file
     from hybridwalk.report.render import render_report
 
@@ -367,9 +368,10 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
             summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
             if summary is not None:
                 physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
+    robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
     try:
         files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
-                              physical=physical)
+                              physical=physical, robust=robust)
     except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
         raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
                             f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
@@ -380,6 +382,18 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
 
 #: The files of ``hybridwalk robust`` below ``OUT/<model>/``: the study and, with ``--tune``, the robust gains.
 ROBUST_FILE, ROBUST_GAINS_FILE = "robust.json", "gains-robust.toml"
+
+
+def _robust_record(path: Path, model: Model, gains: dict) -> dict | None:
+    """robust.json beside the certificate, re-checked (:func:`hybridwalk.report.robust.recheck_robust`), or None."""
+    from hybridwalk.report.recheck import load_json_record
+    from hybridwalk.report.robust import recheck_robust
+
+    if not path.is_file():
+        return None
+    record = load_json_record(path)
+    recheck_robust(record, model, certified_gains=gains)
+    return record
 
 
 def write_robust(model: Model, gains: Gains, parameter_box: str | None, out: str | Path, *, tune: bool = False,

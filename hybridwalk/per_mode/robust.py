@@ -63,7 +63,7 @@ from hybridwalk.per_mode.modes import BOXES, CertifyOptions, Theorem, theorem
 from hybridwalk.per_mode.theorems import dissipation_matrix, gamma_exact, stiffness_matrix
 from hybridwalk.verdicts import Verdict
 
-__all__ = ["T_CORNER", "GAMMA_CORNER", "RobustConditionA", "RobustConditionB", "RobustBox", "RobustMode",
+__all__ = ["gamma_0_exact", "T_CORNER", "GAMMA_CORNER", "RobustConditionA", "RobustConditionB", "RobustBox", "RobustMode",
            "robust_condition_a", "robust_condition_b", "robust_alpha", "certify_mode_over_box"]
 
 #: The corner of the box where lambda_min(T) and T - blkdiag(H, 0) are smallest (module docstring).
@@ -159,7 +159,7 @@ def robust_condition_a(box: ModeBox, K1: np.ndarray, alpha: ParametricAlpha) -> 
                             lam / alpha.upper - 1)
 
 
-def _gamma_0_exact(mode: Mode, K2: np.ndarray, K3: np.ndarray) -> list[Fraction]:
+def gamma_0_exact(mode: Mode, K2: np.ndarray, K3: np.ndarray) -> list[Fraction]:
     """gamma_0,i = N0_i - 1/4 sum_{k on i} (V_k K3_k)^2 / (D_k + V_k K2_k), in rationals."""
     out = [Fraction(link.N) for link in mode.links]
     for k, d in enumerate(mode.drives):
@@ -171,7 +171,7 @@ def _gamma_0_exact(mode: Mode, K2: np.ndarray, K3: np.ndarray) -> list[Fraction]
 def robust_condition_b(box: ModeBox, K2: np.ndarray, K3: np.ndarray) -> RobustConditionB:
     """(b) over the box (module docstring), exactly at the corner (N_lo, D_lo, V_hi)."""
     worst = box.corner(**GAMMA_CORNER)
-    g0 = _gamma_0_exact(worst, K2, K3)
+    g0 = gamma_0_exact(worst, K2, K3)
     assert np.allclose([float(x) for x in g0], np.diag(gamma_exact(worst, K2, K3)), rtol=1e-9, atol=1e-12)
     square = worst.n_drives == worst.n_joints and np.array_equal(worst.S, np.eye(worst.n_joints))
     gamma = (tuple(float(x) for x in worst.N * (worst.D + worst.V * K2) - (worst.V * K3) ** 2 / 4)

@@ -168,7 +168,8 @@ def mode_text_blocks(cert: dict) -> list[Block]:
         Block("h2", "What is proved, and what is not"),
         Block("p", "Proved, each on the model and region its section names: the paper's Theorems 1 and 2 per "
                     "mode (regulation of each mode's compliant chain to a fixed posture, on the torus, the joint box "
-                    "and the box the simulated walk visits) and, when certified, the switched certificates (the "
+                    "and the box the simulated walk visits; over the parameter box where the report has that "
+                    "section) and, when certified, the switched certificates (the "
                     "closed loops linearised at one crouch posture, and a gravity LDI with the inertia frozen and "
                     "the Coriolis term dropped). Not proved: that the walking robot tracks its moving reference. No "
                     "certificate here is about the nonlinear hybrid closed loop along the walk's reference (a "

@@ -89,7 +89,7 @@ from hybridwalk.report.recompute import recompute
 from hybridwalk.report.certdata import (CERTIFICATE_FORMAT_VERSION, REL_TOL, CertificateError, JsonPath, VerdictMismatch, close, json_path,
                                         matrix_at, refusal, value_at, vector_at)
 
-__all__ = ["MAX_CERTIFICATE_BYTES", "MAX_NESTING_DEPTH", "CertificateError", "VerdictMismatch", "json_path",
+__all__ = ["load_json_record", "MAX_CERTIFICATE_BYTES", "MAX_NESTING_DEPTH", "CertificateError", "VerdictMismatch", "json_path",
            "load_certificate", "validate_certificate", "recheck", "switched_check", "LMI_CLAIMS"]
 
 #: Bytes of a certificate.json (64 MiB; the COMAN certificate with its switched section is 1.6 MB),
@@ -167,6 +167,21 @@ def validate_certificate(cert: Any) -> tuple[str, str] | None:
 def load_certificate(path: str | Path) -> dict[str, Any]:
     """certificate.json read safely and validated (module docstring), or :class:`CertificateError`."""
     path = Path(path)
+    cert = load_json_record(path)
+    if cert.get("format") != "hybridwalk-certificate" or cert.get("format_version") != CERTIFICATE_FORMAT_VERSION:
+        raise CertificateError(f"{path}: format {cert.get('format')!r} version {cert.get('format_version')!r}; "
+                               f"this hybridwalk reads 'hybridwalk-certificate' version {CERTIFICATE_FORMAT_VERSION}")
+    violation = validate_certificate(cert)
+    if violation:
+        raise CertificateError(f"{path}: {violation[0]}: {violation[1]} (does not follow the certificate schema)")
+    return cert
+
+
+def load_json_record(path: str | Path) -> dict[str, Any]:
+    """A JSON object that hybridwalk wrote (certificate.json, robust.json) read safely: at most
+    MAX_CERTIFICATE_BYTES, UTF-8, no duplicate key, no NaN or infinity, finite numbers, bounded
+    nesting; else :class:`CertificateError` naming the file."""
+    path = Path(path)
     try:
         size = path.stat().st_size
         if size > MAX_CERTIFICATE_BYTES:
@@ -196,12 +211,6 @@ def load_certificate(path: str | Path) -> dict[str, Any]:
     bad = _first_bad(cert)
     if bad:
         raise CertificateError(f"{path}: {json_path(bad[0])}: {bad[1]}")
-    if cert.get("format") != "hybridwalk-certificate" or cert.get("format_version") != CERTIFICATE_FORMAT_VERSION:
-        raise CertificateError(f"{path}: format {cert.get('format')!r} version {cert.get('format_version')!r}; "
-                               f"this hybridwalk reads 'hybridwalk-certificate' version {CERTIFICATE_FORMAT_VERSION}")
-    violation = validate_certificate(cert)
-    if violation:
-        raise CertificateError(f"{path}: {violation[0]}: {violation[1]} (does not follow the certificate schema)")
     return cert
 
 
