@@ -31,12 +31,16 @@ __all__ = ["FORMAT", "RobustStudy", "certify_over_box", "robust_study", "summary
 FORMAT = "hybridwalk-robust"
 
 
-def certify_over_box(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions()) -> dict[str, RobustMode]:
+def certify_over_box(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(), *,
+                     same_box: dict[str, RobustMode] | None = None) -> dict[str, RobustMode]:
     """Every mode of ``model`` with ``gains`` over its parameter box (sources before mirrors, a
-    mirror reusing its source's alpha bounds); in the model's mode order."""
+    mirror reusing its source's alpha bounds); in the model's mode order. ``same_box``: results of
+    another gain set over the same model, box and options, whose alpha bounds are reused (alpha
+    does not depend on the gains)."""
     out: dict[str, RobustMode] = {}
     for m in sorted(model.modes, key=lambda m: m.mirror_of is not None):
-        alphas = ({box: r.alpha for box, r in out[m.mirror_of].boxes.items()} if m.mirror_of else None)
+        alphas = ({box: r.alpha for box, r in out[m.mirror_of].boxes.items()} if m.mirror_of else
+                  {box: r.alpha for box, r in same_box[m.name].boxes.items()} if same_box else None)
         out[m.name] = certify_mode_over_box(derive(model, m.name), mode_box(model, m.name), gains.mode(m.name),
                                             options, alphas=alphas)
     return {m.name: out[m.name] for m in model.modes}
@@ -105,4 +109,4 @@ def robust_study(model: Model, gains: Gains, *, parameter_box: str = "", tune: b
         return RobustStudy(model, parameter_box, options, given)
     synthesis = synthesize(model, tuning, robust=True)
     return RobustStudy(model, parameter_box, options, given, synthesis,
-                       certify_over_box(model, synthesis.gains, options))
+                       certify_over_box(model, synthesis.gains, options, same_box=given))
