@@ -146,6 +146,10 @@ def _integrator(loop: ClosedLoop, t_eval: np.ndarray) -> ca.Function:
                          {"abstol": 1e-10, "reltol": 1e-8})
 
 
+#: Threads the regulation runs are integrated on (CasADi ``map``; the results do not depend on it).
+REGULATION_THREADS = 2
+
+
 def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, runs: int = 20,
                         duration: float = 6.0, samples: int = 121, spread: float = 0.3,
                         rate_spread: float = 0.5, tolerance: float = 1e-3, seed: int = 0) -> Regulation:
@@ -165,15 +169,25 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
     params = np.concatenate([q_d, gains.K1, gains.K2, gains.K3])
     errors, initial, final = [], [], []
     lim = mode.limits
+    starts = []
     for _ in range(runs):
         q0 = np.clip(q_d + rng.uniform(-spread, spread, j), lim[:, 0], lim[:, 1])
         th0 = x_eq[j:j + n] + rng.uniform(-spread, spread, n)
         rates = rng.uniform(-rate_spread, rate_spread, j + n)
-        x0 = np.concatenate([q0, th0, rates])
-        try:
-            traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
-        except RuntimeError:  # the integrator gave up: the run diverged (or is too stiff to follow)
-            traj = np.full((samples - 1, x0.size), np.inf)
+        starts.append(np.concatenate([q0, th0, rates]))
+    try:   # every run at once, on REGULATION_THREADS threads (the same numbers as one by one)
+        batch = integrate.map(runs, "thread", REGULATION_THREADS)
+        out = np.asarray(batch(np.column_stack(starts), np.tile(params[:, None], (1, runs)), *(
+            np.zeros((integrate.size1_in(i), runs * integrate.size2_in(i))) for i in range(2, integrate.n_in())))[0])
+        trajs = [out[:, r * (samples - 1):(r + 1) * (samples - 1)].T for r in range(runs)]
+    except RuntimeError:   # some run made the integrator give up: integrate them one by one
+        trajs = [None] * runs
+    for x0, traj in zip(starts, trajs):
+        if traj is None:
+            try:
+                traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
+            except RuntimeError:  # the integrator gave up: the run diverged (or is too stiff to follow)
+                traj = np.full((samples - 1, x0.size), np.inf)
         traj = np.vstack([x0, traj])
         e = np.minimum(np.nan_to_num(np.linalg.norm(traj - x_eq, axis=1), nan=DIVERGED), DIVERGED)
         errors.append(e)
