@@ -1,5 +1,6 @@
 # hybridwalk: the two quick-start commands, each doing its own set-up.
-#   make report   the main job: COMAN derivations, certificate and report (certificates/coman/)
+#   make report   the main job: COMAN derivations, certificate and report (certificates/coman/);
+#                 make report MODEL=talos (or a model file) for another robot
 #   make test     install with the test extra, check the committed derivations, run the tests
 #   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 #   make bench    install with the bench extra, run benchmarks/*.py; each writes its section of the
@@ -18,25 +19,35 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
+# The model: a built-in name (coman, talos, romeo, ...) or a model file (hybridwalk import-urdf
+# writes one); NAME is its name (the file's stem by default: give NAME= when the file's `name` differs).
+# GAINS: a gain file (default: the gains shipped for the model); LIMITS: a drive-limits file
+# (default: the shipped one, when the model has one); BOX: a parameter-box file or built-in name
+# (default: the shipped one, when the model has one; none: the section over a box is left out).
+MODEL  ?= coman
+NAME   ?= $(basename $(notdir $(MODEL)))
+GAINS  ?=
+LIMITS ?= $(if $(wildcard hybridwalk/data/drives/$(NAME).toml),shipped,)
+BOX    ?= $(if $(wildcard hybridwalk/data/uncertainty/$(NAME).toml),$(NAME),)
+HW      = $(BIN)/hybridwalk
+ON      = --model $(MODEL) $(if $(GAINS),--gains $(GAINS))
+WALK    = $(HW) simulate $(ON) --out certificates --no-timeseries $(if $(LIMITS),--drive-limits $(LIMITS))
+
 # The walks on the physical plants (MuJoCo, hybridwalk's rigid contact) run with both DS references;
 # with the paper's (the legs' average) the robot falls, and the report shows where: the exit status 1
 # of a walk that does not complete is expected there (the '-' lines).
 report: $(VENV)/.installed
-	$(BIN)/hybridwalk derive --model coman --out derivations
-	$(BIN)/hybridwalk tune --model coman --switched -o certificates/coman/gains-switched.toml --cache certificates/sdp-cache
-	$(BIN)/hybridwalk certify --model coman --out certificates --switched --robust-dwell 4 --cache certificates/sdp-cache \
-		--compare-gains certificates/coman/gains-switched.toml
-	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped
-	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
-		--plant mujoco --ds-reference per_leg
-	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
-		--plant mujoco --ds-reference average
-	$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
-		--plant rigid --ds-reference per_leg
-	-$(BIN)/hybridwalk simulate --model coman --out certificates --no-timeseries --drive-limits shipped \
-		--plant rigid --ds-reference average
-	$(BIN)/hybridwalk robust --model coman --parameter-box coman --tune --out certificates
-	$(BIN)/hybridwalk report --model coman --out certificates
+	$(HW) derive --model $(MODEL) --out derivations
+	$(HW) tune $(ON) --switched -o certificates/$(NAME)/gains-switched.toml --cache certificates/sdp-cache
+	$(HW) certify $(ON) --out certificates --switched --robust-dwell 4 --cache certificates/sdp-cache \
+		--compare-gains certificates/$(NAME)/gains-switched.toml
+	$(WALK)
+	$(WALK) --plant mujoco --ds-reference per_leg
+	-$(WALK) --plant mujoco --ds-reference average
+	$(WALK) --plant rigid --ds-reference per_leg
+	-$(WALK) --plant rigid --ds-reference average
+	$(if $(BOX),$(HW) robust $(ON) --parameter-box $(BOX) --tune --out certificates)
+	$(HW) report --model $(MODEL) --out certificates
 
 test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check
