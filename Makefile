@@ -71,6 +71,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_bound.py
 	$(BIN)/python benchmarks/bench_switched.py
+	$(BIN)/python benchmarks/bench_import.py
 	$(BIN)/python benchmarks/bench_campaign.py
 
 clean-venv:
