@@ -146,7 +146,8 @@ def test_the_committed_report_says_what_the_committed_certificate_says():
     """Every row of the committed report's verdict table is the committed certificate's verdict."""
     folder = ROOT / "certificates" / "coman"
     cert = json.loads((folder / "certificate.json").read_text())
-    md = (folder / "report.md").read_text().splitlines()
+    text = (folder / "report.md").read_text()
+    md = text[text.index("## Verdicts"):].split("\n## ")[0].splitlines()   # the verdict table's section
     for name, m in cert["modes"].items():
         for box, r in m["boxes"].items():
             (row,) = [line for line in md if line.startswith(f"| {name} | {box} |")]
