@@ -1,6 +1,6 @@
 # hybridwalk: the two quick-start commands, each doing its own set-up.
 #   make report   the main job: COMAN derivations, certificate and report (certificates/coman/);
-#                 make report MODEL=talos (or a model file) for another robot
+#                 make report MODEL=g1 (or a model file) for another robot
 #   make test     install with the test extra, check the committed derivations, run the tests
 #   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 #   make bench    install with the bench extra, run benchmarks/*.py; each writes its section of the
@@ -19,7 +19,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-# The model: a built-in name (coman, talos, romeo, ...) or a model file (hybridwalk import-urdf
+# The model: a built-in name (coman, g1, romeo, ...) or a model file (hybridwalk import-urdf
 # writes one); NAME is its name (the file's stem by default: give NAME= when the file's `name` differs).
 # GAINS: a gain file (default: the gains shipped for the model); LIMITS: a drive-limits file
 # (default: the shipped one, when the model has one); BOX: a parameter-box file or built-in name

@@ -170,6 +170,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the simulated robot: the paper's mode chains (default), or the whole biped on MuJoCo or "
                         "on hybridwalk's rigid-contact plant (summary, figures and time series in "
                         "OUT/walk-<plant>-<ds reference>/<model>/)")
+    p.add_argument("--step-length", type=_number(0, 2, "m"), default=None, metavar="M",
+                   help="distance between footprints (default: the paper's 0.12 m scaled by the model's leg, "
+                        "hybridwalk.walk.trajectory.scaled_options)")
+    p.add_argument("--swing-height", type=_number(0, 1, "m"), default=None, metavar="M",
+                   help="peak sole clearance of the swing foot (default: the paper's 0.04 m scaled so)")
+    p.add_argument("--knee-bend", type=_number(0, 2, "rad"), default=None, metavar="RAD",
+                   help="knee flexion of the standing posture that sets the CoM height (default: 0.7)")
     p.add_argument("--no-compile", action="store_true", help="evaluate the plant in CasADi's VM instead of compiled C")
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")

@@ -465,13 +465,14 @@ class WalkRun:
 
 def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
                   derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
-                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0) -> WalkRun:
+                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None) -> WalkRun:
     """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
     simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
     (:func:`walk_directory`, where :func:`write_report` finds them), all at once. ``duration`` is
     at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
     output folder is checked before the walk is planned. ``drives`` (a
-    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`."""
+    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`;
+    ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
     from hybridwalk.walk.artifacts import open_artifacts
@@ -487,7 +488,7 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     directory = walk_directory(out, model)
     check_replaceable(directory, WALK_FILES)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration, **(walk_fields or {})))
     result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference,
                                                          drives=drives, gc_ramp=gc_ramp))
     summary = summarize(result, walk, model)

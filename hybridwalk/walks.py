@@ -44,12 +44,12 @@ PHYSICAL_PLANTS = {"mujoco": _mujoco_plant, "rigid": _rigid_plant}
 def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant: str = "mujoco",
                            out: str | Path = "certificates", derivations: str | Path = "derivations",
                            ds_reference: str = "average", drives=None, gc_ramp: float = 0.0,
-                           timeseries: bool = True) -> tuple[Path, dict[str, Any]]:
+                           timeseries: bool = True, walk_fields: dict | None = None) -> tuple[Path, dict[str, Any]]:
     """Plan the walk of ``duration`` s (as :func:`hybridwalk.pipeline.simulate_walk`), run it on
     the physical plant ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None:
     the 100 V clamp alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
     ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock
-    figures included)."""
+    figures included); ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk.artifacts import open_artifacts
     from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
@@ -63,7 +63,7 @@ def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant
     check_replaceable(directory, PHYSICAL_WALK_FILES)
     simulator = PHYSICAL_PLANTS[plant](model)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration))
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration, **(walk_fields or {})))
     result = simulate_physical(artifacts, gains, walk, simulator, options)
     summary = summarize_physical(result, walk, simulator.biped, model) | {"plant": plant}
     write_directory(directory, physical_walk_files(result, summary, model, simulator.biped, timeseries=timeseries),

@@ -51,9 +51,24 @@ def test_mass_and_drives_are_the_chains(coman):
         seen.add(b.name)
 
 
-def test_tree_kinematics_equal_the_generated_chains(coman, coman_artifacts):
-    biped = planar_biped(coman)
-    kin = WorldKinematics(coman_artifacts)
+@pytest.fixture(scope="module")
+def g1_artifacts(tmp_path_factory):
+    """The G1: its thigh leans 6.9e-6 rad off the vertical (the tree puts the knee where the
+    chain does, not straight below the hip)."""
+    from hybridwalk.model import load_model
+    from hybridwalk.pipeline import derive_model
+    from hybridwalk.walk.artifacts import open_artifacts
+    model = load_model("g1")
+    out = tmp_path_factory.mktemp("derivations-g1")
+    derive_model(model, out)
+    return open_artifacts(model, out / "g1")
+
+
+@pytest.mark.parametrize("robot", ["coman", "g1"])
+def test_tree_kinematics_equal_the_generated_chains(robot, request):
+    artifacts = request.getfixturevalue(f"{robot}_artifacts")
+    biped = planar_biped(artifacts.model)
+    kin = WorldKinematics(artifacts)
     rng = np.random.default_rng(3)
     for _ in range(20):
         q_phys = rng.uniform(-0.8, 0.8, 6)

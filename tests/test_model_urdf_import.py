@@ -132,6 +132,23 @@ def test_the_shipped_coman_model_is_the_import_of_its_urdf(drives):
     assert all(not line or line.startswith("#") for line in shipped[:-len(generated)].splitlines())
 
 
+#: The example-robot-data 6.0.0 bipeds shipped with hybridwalk: model name -> URDF file.
+ROBOTS = {"g1": "g1_29dof_rev_1_0.urdf", "romeo": "romeo_small.urdf"}
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_the_shipped_robot_models_are_the_import_of_their_urdfs(name):
+    """hybridwalk/data/models/<robot>.toml is, below its header comment, exactly what import-urdf
+    writes for the shipped URDF with the robot's drive table (the command in the header)."""
+    shipped = (DATA / "models" / f"{name}.toml").read_text(encoding="utf-8")
+    table = load_drive_table(DATA / "drives" / f"{name}-sea.toml")
+    generated = import_urdf(read_urdf(DATA / "urdf" / ROBOTS[name]), table, ImportOptions(name=name)).text
+    assert shipped.endswith(generated)
+    header = shipped[:-len(generated)]
+    assert all(not line or line.startswith("#") for line in header.splitlines())
+    assert f"hybridwalk/data/urdf/{ROBOTS[name]} --drives hybridwalk/data/drives/{name}-sea.toml" in header
+
+
 def test_coman_import_against_the_hand_lumped_model(drives):
     """The generated COMAN model against the hand-lumped one it replaced: masses, COMs and
     inertias equal to the 6 significant digits the hand-lumped file was written with (the bounds
@@ -209,14 +226,22 @@ def flipped_toy() -> str:
     return text
 
 
+#: Locked joints away from 0 on G1 and Romeo (waist or trunk, head, an arm; the hips' yaw and roll
+#: stay at 0, where the pitch axes are parallel).
+G1_POSTURE = {"waist_yaw_joint": 0.2, "waist_roll_joint": 0.1, "waist_pitch_joint": -0.15,
+              "left_shoulder_pitch_joint": 0.3, "right_elbow_joint": 0.4}
+ROMEO_POSTURE = {"TrunkYaw": 0.2, "NeckYaw": -0.2, "LShoulderPitch": 0.3}
+
+
 @pytest.mark.parametrize("robot, posture", [("toy", {"l_ankle_roll": 0.3, "r_ankle_roll": -0.2}), ("flipped", {}),
-                                            ("coman", {}), ("coman", COMAN_POSTURE)])
+                                            ("coman", {}), ("coman", COMAN_POSTURE), ("g1", G1_POSTURE),
+                                            ("romeo", ROMEO_POSTURE)])
 @pytest.mark.parametrize("mode", ["rss", "lss", "ds"])
 def test_imported_chain_equals_pinocchio_on_the_3d_urdf(drives, robot, posture, mode):
     """tau_g and M of the imported chain (hybridwalk's sympy derivation) equal Pinocchio's on the
     original 3D URDF at 10 random postures, to 1e-9 (LSS as its own chain, mirror_tolerance=0:
     COMAN's left and right legs differ by 2.6e-9 in their last digits; the mirror's error is 1e-7)."""
-    urdf = {"toy": toy_biped, "flipped": flipped_toy}.get(robot, COMAN_URDF.read_text)()
+    urdf = {"toy": toy_biped, "flipped": flipped_toy}.get(robot, (DATA / "urdf" / ROBOTS.get(robot, "coman.urdf")).read_text)()
     imp = import_urdf(read_urdf_tree(urdf), drives, ImportOptions(posture=posture, mirror_tolerance=0.0))
     if robot == "flipped":
         assert imp.axis_signs == {"l_ankle": 1, "l_knee": -1, "l_hip": 1, "r_ankle": -1, "r_knee": 1, "r_hip": 1}
@@ -244,7 +269,7 @@ BAD = {
     "no name": ('<robot><link/></robot>', "a link has no name"),
     "nan mass": ('<robot><link name="a">' + _inertial("nan", "0 0 0", 0.1) + "</link></robot>", "must be finite"),
     "negative mass": ('<robot><link name="a">' + _inertial(-1, "0 0 0", 0.1) + "</link></robot>", "must be >= 0"),
-    "inertia": ('<robot><link name="a">' + _inertial(1, "0 0 0", -0.1) + "</link></robot>", "positive definite"),
+    "inertia": ('<robot><link name="a">' + _inertial(1, "0 0 0", -0.1) + "</link></robot>", "positive semidefinite"),
     "com": ('<robot><link name="a">' + _inertial(1, "0 0", 0.1) + "</link></robot>", "must be 3 numbers"),
     "unknown parent": ('<robot><link name="a"/>' + _joint("j", "fixed", "zz", "a", "0 0 0") + "</robot>",
                        "unknown link 'zz'"),
@@ -259,6 +284,13 @@ BAD = {
     "missing attribute": ('<robot><link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/>'
                           '</joint></robot>', "child link is missing"),
 }
+
+
+def test_a_point_mass_is_a_body():
+    """A zero inertia tensor (a point mass, say a sensor frame) is positive semidefinite: read."""
+    text = ('<robot><link name="a"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.1"/>'
+            '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link></robot>')
+    parse_urdf(text.encode(), "point.urdf")
 
 
 @pytest.mark.parametrize("case", sorted(BAD))

@@ -94,4 +94,4 @@ def test_sole_points_pitch_toe_down():
 @pytest.mark.parametrize("value", [-0.01, float("nan"), float("inf"), "0.1"])
 def test_foot_geometry_is_validated(field, value):
     with pytest.raises(OptionError, match=f"FootGeometry.{field} must be a finite number >= 0"):
-        FootGeometry(**{field: value})
+        FootGeometry(**({"sole_height": 0.1, "toe": 0.1, "heel": 0.1} | {field: value}))

@@ -87,7 +87,7 @@ def test_static_stance_stays_put_with_the_weight_on_the_feet(biped):
     q, theta, u = _static_stance(biped)
     plant = RigidContactPlant(floating_functions(biped))
     plant.reset(q, np.zeros(9), theta, np.zeros(6))
-    assert plant.contacts == ("flat", "flat")
+    assert "air" not in plant.contacts and not plant.violations
     for _ in range(500):
         plant.step(u, 0.001)
         s = plant.sample()
@@ -195,3 +195,19 @@ def test_native_function_equals_casadi(tmp_path):
         assert [o.shape for o in got] == [(4, 2), (1, 1)]
         for o, w in zip(got, want):
             np.testing.assert_array_equal(o, np.array(w))
+
+
+def test_the_plant_builds_for_a_foot_centred_on_the_ankle():
+    """A foot reaching as far ahead as behind the ankle (COMAN with such a foot): the plant starts
+    airborne (no contact to resolve in a straight-leg posture below the ground, where the held
+    constraints are singular) and a reset on the ground then puts both feet on it, every contact
+    problem resolved."""
+    from hybridwalk.model import load_model
+    from hybridwalk.model.feet import FootGeometry
+
+    biped = planar_biped(load_model("coman"), FootGeometry(0.09, 0.1, 0.1))
+    plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(compiled=False))
+    assert plant.contacts == ("air", "air") and not plant.violations
+    q = _standing(biped)
+    plant.reset(q, np.zeros(9), np.zeros(6), np.zeros(6))
+    assert "air" not in plant.contacts and not plant.violations

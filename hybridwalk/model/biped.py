@@ -9,7 +9,9 @@ module assembles from the right-single-support chain (RSS) and the physical join
   trunk's absolute angle (rotation about +y; 0 upright, positive tilts it forward);
 * each leg hangs from the hip axis: **thigh** (hip joint), **shank** (knee joint), **foot**
   (ankle joint); the bodies' data are those of the RSS swing leg (links 4-6), the same body for
-  either leg (the LSS chain is RSS mirrored, paper §IV.A);
+  either leg (the LSS chain is RSS mirrored, paper §IV.A); a child's joint sits at the parent
+  link's distal point, length (sin a, cos a) with the link's axis a (straight down for a = pi;
+  a thigh or shank may lean off it, the foot link must hang);
 * the coordinates are q = [x, z, pitch, q_phys], q_phys the physical joint angles in the model's
   ``physical_joints`` order and sign convention (the one ``Model.embedding`` maps every mode to).
 
@@ -22,7 +24,8 @@ child's absolute angle. The hanging links' COMs follow :func:`hybridwalk.model.u
 
 Each physical joint carries one series-elastic drive (eq. (2): J theta'' + D theta' +
 P (theta - q_joint) = V u, in the physical sign convention) and the link damper N of its chain
-link. The feet are flat plates (:class:`FootGeometry`) whose heel and toe are the contact points.
+link. The feet are flat plates (:class:`~hybridwalk.model.feet.FootGeometry`, the model's foot
+table) whose heel and toe are the contact points.
 
 :func:`frames` is the one forward kinematics of this tree. It is written over a ``sin``/``cos``
 pair, so the same code gives floats (``math``), arrays (``numpy``) and symbols (``sympy``): the
@@ -37,8 +40,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hybridwalk.errors import ModelError, OptionError
+from hybridwalk.errors import ModelError
 from hybridwalk.model.chain import Model
+from hybridwalk.model.feet import FootGeometry, foot_geometry
 from hybridwalk.model.modes import check_walking_model, leg_indices
 
 __all__ = ["FootGeometry", "Body", "BipedDrive", "PlanarBiped", "planar_biped", "frames", "BASE_COORDINATES",
@@ -49,38 +53,6 @@ BASE_COORDINATES = ("x", "z", "pitch")
 #: The legs, in the order their bodies appear.
 SIDES = ("left", "right")
 _PREFIX = {"left": "l_", "right": "r_"}
-
-
-@dataclass(frozen=True)
-class FootGeometry:
-    """A flat foot (m): sole below the ankle, toe ahead of it, heel behind it (COMAN URDF,
-    PARAMETERS §4: 0.09, 0.13, 0.07 m)."""
-
-    sole_height: float = 0.09
-    toe: float = 0.13
-    heel: float = 0.07
-
-    def __post_init__(self):
-        for name in ("sole_height", "toe", "heel"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
-                raise OptionError(f"FootGeometry.{name} must be a finite number >= 0, got {v!r}")
-
-    @property
-    def contact_points(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """(heel, toe) in the foot frame (at the ankle axis, aligned with the world when flat)."""
-        return (-self.heel, -self.sole_height), (self.toe, -self.sole_height)
-
-    def sole_points(self, ankle: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-        """World (x, z) of the heel and toe, shape (..., 2, 2), for ankle (..., 2) and the foot's
-        pitch (...) (positive: toe down, the IIT ankle sign)."""
-        ankle = np.asarray(ankle, dtype=float)
-        c, s = np.cos(pitch), np.sin(pitch)
-        out = []
-        for ahead, down in self.contact_points:  # rotate (ahead, down) by the pitch
-            out.append(np.stack([ankle[..., 0] + c * ahead + s * down,
-                                 ankle[..., 1] - s * ahead + c * down], axis=-1))
-        return np.stack(out, axis=-2)
 
 
 @dataclass(frozen=True)
@@ -151,22 +123,37 @@ class PlanarBiped:
                 "drives": [d.__dict__.copy() for d in self.drives], "foot": self.foot.__dict__.copy()}
 
 
+def _hangs(link) -> bool:
+    """The link hangs straight down at q = 0 (axis pi, to 1e-12 in cos)."""
+    return abs(math.cos(link.axis) + 1.0) <= 1e-12
+
+
+def _distal(link) -> tuple[float, float]:
+    """The link's distal joint in its own frame: length (sin a, cos a) with its axis a (the
+    direction e_a of :mod:`hybridwalk.derivation.symbolic`); (0, -length) for a hanging link, so
+    sin(pi)'s 1e-16 does not enter. A leg link may lean (the G1's thigh: 6.9e-6 rad off pi)."""
+    if _hangs(link):
+        return (0.0, -link.length)
+    return (link.length * math.sin(link.axis), link.length * math.cos(link.axis))
+
+
 def _com(link) -> tuple[float, float]:
     s, c = math.sin(link.axis), math.cos(link.axis)
     return (link.com_along * s + link.com_across * c, link.com_along * c - link.com_across * s)
 
 
-def planar_biped(model: Model, foot: FootGeometry = FootGeometry()) -> PlanarBiped:
+def planar_biped(model: Model, foot: FootGeometry | None = None) -> PlanarBiped:
     """The physical biped of a walking model (modes ds, lss, rss; a 6-link RSS chain whose third
-    link is the trunk, with the two hip axes coincident, links 4-6 hanging)."""
+    link is the trunk, with the two hip axes coincident, links 4-6 hanging); ``foot``: the model's
+    own (:func:`hybridwalk.model.feet.foot_geometry`) by default."""
     check_walking_model(model)
+    foot = foot_geometry(model) if foot is None else foot
     rss = model.mode("rss")
     if rss.n_joints != 6 or rss.links[2].length != 0.0:
         raise ModelError(f"model {model.name!r}: the physical biped needs a 6-link SS chain with coincident hip axes")
     trunk, thigh, shank, foot_link = rss.links[2], rss.links[3], rss.links[4], rss.links[5]
-    for link in (thigh, shank, foot_link):
-        if abs(math.cos(link.axis) + 1.0) > 1e-12:
-            raise ModelError(f"model {model.name!r}: RSS link {link.name!r} must hang (axis pi) for the physical biped")
+    if not _hangs(foot_link):
+        raise ModelError(f"model {model.name!r}: RSS link {foot_link.name!r} must hang (axis pi) for the physical biped")
     E = model.embedding("rss")
     joints = model.physical_joints
     sign = {joints[int(np.flatnonzero(E[:, i])[0])]: float(E[:, i].sum()) for i in range(6)}
@@ -183,8 +170,8 @@ def planar_biped(model: Model, foot: FootGeometry = FootGeometry()) -> PlanarBip
         p = _PREFIX[side]
         for body, parent, joint, origin, link in (
                 (f"{p}thigh", "trunk", hip, (0.0, 0.0), thigh),
-                (f"{p}shank", f"{p}thigh", knee, (0.0, -thigh.length), shank),
-                (f"{p}foot", f"{p}shank", ankle, (0.0, -shank.length), foot_link)):
+                (f"{p}shank", f"{p}thigh", knee, _distal(thigh), shank),
+                (f"{p}foot", f"{p}shank", ankle, _distal(shank), foot_link)):
             bodies.append(Body(body, parent, joint, origin, link.mass, _com(link), link.inertia, link.N, limits[joint]))
     Em = model.motor_embedding("rss")
     by_joint = {joints[int(np.flatnonzero(Em[:, k])[0])]: d for k, d in enumerate(rss.drives)}

@@ -56,7 +56,8 @@ from hybridwalk.model.loading import Fields, read_toml
 from hybridwalk.model.names import shown
 
 __all__ = ["DriveLimits", "load_drive_limits", "shipped_drive_limits", "drive_limits_path", "drive_constants",
-           "STATUSES", "RANGES", "SIMULATOR_CLAMP_V", "check_one_voltage_limit", "applied_limits"]
+           "STATUSES", "RANGES", "SIMULATOR_CLAMP_V", "check_one_voltage_limit", "applied_limits",
+           "check_side_table_header"]
 
 FORMAT = "hybridwalk-drive-limits"
 FORMAT_VERSION = 1
@@ -181,6 +182,18 @@ def shipped_drive_limits(model: Model) -> DriveLimits:
     return replace(load_drive_limits(path, model), source=f"shipped: hybridwalk/data/drives/{model.name}.toml")
 
 
+def check_side_table_header(top: Fields, fmt: str, version: int, model: Model) -> None:
+    """The header of a side table of ``model`` (drive limits, :mod:`hybridwalk.model.feet`):
+    ``format``, ``format_version``, ``model`` (the model in use) and an optional ``description``."""
+    if top.get("format") != fmt:
+        top.fail("format", f"must be {fmt!r}, got {shown(top.get('format'))}")
+    if isinstance(top.get("format_version"), bool) or top.get("format_version") != version:
+        top.fail("format_version", f"must be {version}, got {shown(top.get('format_version'))}")
+    if top.name("model") != model.name:
+        top.fail("model", f"must be {model.name!r} (the model in use), got {shown(top.get('model'))}")
+    top.text("description", "", max_chars=MAX_DESCRIPTION_CHARS)
+
+
 def load_drive_limits(path: str | Path, model: Model) -> DriveLimits:
     """Read and validate a limits file for ``model`` (size and nesting limits of
     :mod:`hybridwalk.model.loading`, then every field; unknown keys refused)."""
@@ -189,13 +202,7 @@ def load_drive_limits(path: str | Path, model: Model) -> DriveLimits:
     label = path.name
     top = Fields(label, "", data, {"format", "format_version", "model", "description", "voltage_limit",
                                    "current_limit", "torque_limit"}, ModelError)
-    if top.get("format") != FORMAT:
-        top.fail("format", f"must be {FORMAT!r}, got {shown(top.get('format'))}")
-    if isinstance(top.get("format_version"), bool) or top.get("format_version") != FORMAT_VERSION:
-        top.fail("format_version", f"must be {FORMAT_VERSION}, got {shown(top.get('format_version'))}")
-    if top.name("model") != model.name:
-        top.fail("model", f"must be {model.name!r} (the model in use), got {shown(top.get('model'))}")
-    top.text("description", "", max_chars=MAX_DESCRIPTION_CHARS)
+    check_side_table_header(top, FORMAT, FORMAT_VERSION, model)
     provenance, values = [], {}
     for key in ("voltage_limit", "current_limit", "torque_limit"):
         has_value = key != "torque_limit"

@@ -11,8 +11,9 @@ origins, axes and limits are read). Limits, checked before any work on the conte
 The tree: exactly one root link; every joint names a known parent and child; a link is the child
 of at most one joint; no cycle. Joint types ``fixed``, ``revolute`` and ``continuous`` are read;
 any other type (prismatic, floating, planar) is refused. A link without ``<inertial>`` is
-massless. A mass must be finite and >= 0; a positive mass needs a positive-definite inertia
-tensor (its rotation ``<origin rpy>`` applied), a zero mass a positive-semidefinite one. Every
+massless. A mass must be finite and >= 0, its inertia tensor (its rotation ``<origin rpy>``
+applied) positive semidefinite: a point mass (zero tensor, say a sensor frame) is a
+body, its I_yy about the segment COM coming from the parallel-axis term alone. Every
 refusal is one line, a :class:`~hybridwalk.errors.ModelError` naming the file and the element.
 """
 
@@ -179,11 +180,10 @@ def _inertial(label: str, link: str, element) -> Inertial:
     inertia = R @ I_local @ R.T
     low = float(np.linalg.eigvalsh(I_local).min())
     scale = max(1.0, float(np.abs(I_local).max()))
-    if mass > 0 and not low > 0:
-        raise ModelError(f"{label}: {where} inertia must be positive definite (mass {mass:g} kg), "
+    # Positive semidefinite: a point mass (I = 0, say a sensor frame) is a valid body.
+    if not low >= -1e-12 * scale:
+        raise ModelError(f"{label}: {where} inertia must be positive semidefinite (mass {mass:g} kg), "
                          f"its least eigenvalue is {low!r}")
-    if mass == 0 and low < -1e-12 * scale:
-        raise ModelError(f"{label}: {where} inertia must be positive semidefinite, its least eigenvalue is {low!r}")
     return Inertial(mass, com, inertia)
 
 

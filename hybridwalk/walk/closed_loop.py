@@ -14,7 +14,8 @@ hybridwalk's constrained-dynamics plant). Every control period dt (the walk's sa
 There are no resets: the plant's state is the robot's, whatever the mode; a switch only changes
 the law. The loop stops early when the state is not finite, the plant's clock jumps (MuJoCo
 resets its state when its accelerations blow up), or the robot falls (the hip below
-``fall_height`` m or |pitch| > ``fall_pitch`` rad).
+``fall_height`` m, by default 0.25 m times the leg over COMAN's,
+:func:`~hybridwalk.walk.trajectory.leg_scale`, or |pitch| > ``fall_pitch`` rad).
 
 **Initial state** (:func:`standing_state`): the walk's q_d(0) with the trunk upright and the
 floating base placed by :func:`~hybridwalk.model.biped.frames` so that the left ankle is at the
@@ -52,7 +53,7 @@ from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.gait import mode_ranges
 from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
 from hybridwalk.walk.sim import drive_record, phase_record
-from hybridwalk.walk.trajectory import Walk
+from hybridwalk.walk.trajectory import Walk, leg_scale
 
 __all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split", "simulate_physical",
            "summarize_physical", "physical_summary_text", "foot_soles", "visited_ranges"]
@@ -60,6 +61,11 @@ __all__ = ["PhysicalOptions", "PhysicalResult", "standing_state", "static_split"
 MODE_INDEX = {m: i for i, m in enumerate(MODES)}
 CONTACT_INDEX = {s: i for i, s in enumerate(CONTACT_STATES)}
 _H = 1e-6  # central-difference step (rad, m) of the static split
+
+
+#: Hip height (m) below which COMAN has fallen (half its standing hip height); other robots scale it
+#: by :func:`~hybridwalk.walk.trajectory.leg_scale`.
+FALL_HEIGHT = 0.25
 
 
 @dataclass(frozen=True)
@@ -76,8 +82,9 @@ class PhysicalOptions:
     pre_roll     : settling time (s) before t0 with the DS law on q_d(0), not logged (>= 0)
     t_end        : stop at this time (s) instead of the walk's end (None: the whole walk)
     mu           : friction coefficient the viability margins are measured against (the plant's)
-    fall_height, fall_pitch : the robot has fallen when the hip is below fall_height (m) or the
-                   trunk's |pitch| exceeds fall_pitch (rad)
+    fall_height, fall_pitch : the robot has fallen when the hip is below fall_height (m; None:
+                   FALL_HEIGHT times the model's leg_scale) or the trunk's |pitch| exceeds
+                   fall_pitch (rad)
     """
 
     fsm: FsmOptions | None = None
@@ -88,13 +95,15 @@ class PhysicalOptions:
     pre_roll: float = 0.5
     t_end: float | None = None
     mu: float = 0.8
-    fall_height: float = 0.25
+    fall_height: float | None = None
     fall_pitch: float = 1.0
 
     def __post_init__(self):
         check_one_voltage_limit(self.drives, self.u_max, "PhysicalOptions: ", "drives")
         for name in ("u_max", "gc_ramp", "pre_roll", "mu", "fall_height", "fall_pitch"):
             v = getattr(self, name)
+            if v is None and name == "fall_height":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise OptionError(f"PhysicalOptions.{name} must be a finite number >= 0, got {v!r}")
         if self.t_end is not None and not (math.isfinite(self.t_end) and self.t_end > 0):
@@ -197,6 +206,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     t_setup = time.perf_counter()
     biped = plant.biped
     dt = walk.options.dt
+    fall_height = FALL_HEIGHT * leg_scale(artifacts.model) if options.fall_height is None else options.fall_height
     n = len(biped.joints)
     fsm = options.fsm or FsmOptions.from_weight(biped.mass * biped.gravity)
     xbuf = np.zeros(4 * n)
@@ -244,7 +254,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         if abs(s.t - t) > 1e-6 * max(1.0, abs(t)) or not math.isfinite(s.q.sum() + s.theta.sum()):
             status, message = "diverged", f"plant state lost at t = {t:.4f} s (clock {s.t:.4f} s)"
             break
-        if s.q[1] < options.fall_height or abs(s.q[2]) > options.fall_pitch:
+        if s.q[1] < fall_height or abs(s.q[2]) > options.fall_pitch:
             status, message = "fell", f"fell at t = {t:.4f} s (hip z {s.q[1]:.3f} m, pitch {s.q[2]:.3f} rad)"
             break
         measure(s)

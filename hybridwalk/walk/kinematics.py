@@ -2,7 +2,7 @@
 
 The world frame has x forward, z up and the ground at z = 0. A foot is a flat plate: its sole is
 ``sole_height`` below the ankle axis, its toe ``toe`` ahead of and its heel ``heel`` behind the
-ankle (COMAN URDF, PARAMETERS §4: 0.09, 0.13, 0.07 m). Given the physical joint angles and the
+ankle (the model's foot table, :func:`hybridwalk.model.feet.foot_geometry`). Given the physical joint angles and the
 world position of one ankle whose foot is flat on the ground (the *base* foot), the SS chain
 standing on that foot (RSS for the right foot, LSS for the left) gives every other point with
 its generated ``joint_positions`` and ``com_position`` functions:
@@ -22,7 +22,7 @@ import numpy as np
 
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.errors import ModelError
-from hybridwalk.model.biped import FootGeometry
+from hybridwalk.model.feet import FootGeometry, foot_geometry
 from hybridwalk.model.modes import check_walking_model, leg_indices
 
 __all__ = ["FootGeometry", "WorldKinematics", "SS_MODE", "OTHER"]
@@ -38,9 +38,10 @@ class WorldKinematics:
     other foot pitch (1), robot COM (2)], all relative to the base ankle.
     """
 
-    def __init__(self, artifacts: Artifacts, foot: FootGeometry = FootGeometry()):
+    def __init__(self, artifacts: Artifacts, foot: FootGeometry | None = None):
         model = artifacts.model
         check_walking_model(model)
+        foot = foot_geometry(model) if foot is None else foot
         self.model, self.foot = model, foot
         self.legs = leg_indices(model)
         rss = model.mode("rss")

@@ -131,16 +131,18 @@ class Plant:
     ground and total normal contact force (SS; zeros in DS).
     """
 
-    def __init__(self, artifacts: Artifacts, options: PlantOptions = PlantOptions(), foot: FootGeometry = FootGeometry(),
+    def __init__(self, artifacts: Artifacts, options: PlantOptions = PlantOptions(), foot: FootGeometry | None = None,
                  limits: DriveLimits | None = None):
-        """``limits``: the drives' saturation, applied to the held voltages inside every
+        """``foot``: the model's own (:func:`hybridwalk.model.feet.foot_geometry`) by default;
+        ``limits``: the drives' saturation, applied to the held voltages inside every
         Runge-Kutta stage (:mod:`hybridwalk.walk.saturation`); None: the voltages act as given."""
-        self.artifacts, self.options, self.foot = artifacts, options, foot
+        self.artifacts, self.options = artifacts, options
         self.model = artifacts.model
         if limits is not None:
             limits.check(self.model)
         self.limits = limits
         self.kin = WorldKinematics(artifacts, foot)
+        self.foot = self.kin.foot
         self.n_phys = len(self.model.physical_joints)
         self.masses: dict[str, tuple[float, float]] = {}
         self.sense, self.step = {}, {}

@@ -113,7 +113,12 @@ class RigidContactPlant:
         self._periods: dict[tuple[tuple[str, str], int], Callable] = {}
         self._sole_rows = [site_index(side, f"{p}_{a}") for side in SIDES for p in ("heel", "toe") for a in "xz"]
         self._sole_z = [site_index(side, f"{p}_z") for side in SIDES for p in ("heel", "toe")]
-        self.reset(np.zeros(self._n), np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
+        # a first state with the base lifted clear of the ground (every body's offset summed): no
+        # contact to resolve before the caller's reset (at q = 0 the straight legs would stand
+        # below the ground in a singular posture)
+        q = np.zeros(self._n)
+        q[1] = self.biped.foot.sole_height + sum(abs(b.origin[0]) + abs(b.origin[1]) for b in self.biped.bodies) + 1.0
+        self.reset(q, np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
 
     @property
     def q(self) -> np.ndarray:

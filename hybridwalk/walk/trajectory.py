@@ -1,7 +1,11 @@
 """The reference walk: footsteps, ZMP preview control of the CoM, swing feet, inverse kinematics.
 
 Paper §III.C ("a preview control approach [4] ... computed in an offline manner") and §IV.B
-(12 cm steps, about 0.8 Hz). The pipeline, all offline:
+(12 cm steps, about 0.8 Hz). The walk scales with the robot: the step length and the swing
+height are the paper's for COMAN's leg (:data:`PAPER_LEG`) times the model's leg (shank + thigh)
+over it, the feet are the model's (:func:`hybridwalk.model.feet.foot_geometry`), the CoM height is
+the model's own CoM in the standing crouch (a knee bend, an angle), and the timing is the paper's.
+The pipeline, all offline:
 
 1. **Footsteps.** The robot starts standing with the feet one step apart (right foot at x = 0,
    left foot at x = L; in the sagittal plane a weight shift needs the feet apart), the CoM midway.
@@ -33,7 +37,7 @@ left and right joint references, and the legs' difference is not a reference of 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.linalg import solve, solve_discrete_are
@@ -41,38 +45,52 @@ from scipy.linalg import solve, solve_discrete_are
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.errors import OptionError
 from hybridwalk.model.modes import leg_indices
+from hybridwalk.model.feet import foot_path, foot_table
 from hybridwalk.walk.kinematics import FootGeometry, WorldKinematics
 
 __all__ = ["WalkOptions", "PreviewGains", "preview_gains", "preview_control", "Walk", "plan_walk",
-           "leg_ik", "minimum_jerk"]
+           "scaled_options", "leg_scale", "leg_ik", "minimum_jerk", "PAPER_LEG", "PAPER_STEP_LENGTH",
+           "PAPER_SWING_HEIGHT", "PAPER_KNEE_BEND"]
 
 PHASE_INDEX = {"ds": 0, "lss": 1, "rss": 2}
+
+#: The paper's walk (§IV.B) was planned for COMAN's leg, shank 0.201 m + thigh 0.2258 m: 12 cm
+#: steps with 4 cm of sole clearance. A model's default step length and swing height are these
+#: times its own leg (shank + thigh of its RSS chain) over PAPER_LEG.
+PAPER_LEG = 0.201 + 0.2258
+PAPER_STEP_LENGTH = 0.12
+PAPER_SWING_HEIGHT = 0.04
+#: Knee flexion (rad) of the paper walk's standing posture.
+PAPER_KNEE_BEND = 0.7
 
 
 @dataclass(frozen=True)
 class WalkOptions:
-    """Options of the reference walk (defaults: the paper's 12 cm steps at about 0.8 Hz).
+    """Options of the reference walk (defaults: the paper's walk at about 0.8 Hz, scaled to the
+    model's leg and feet by :func:`plan_walk`; None: from the model).
 
     n_steps         : number of steps (single-support phases); 0 stands still
-    step_length     : L (m), distance between consecutive footprints
+    step_length     : L (m), distance between consecutive footprints (None: PAPER_STEP_LENGTH
+                      times the model's leg over PAPER_LEG)
     step_frequency  : steps per second; one step = one SS plus one DS phase
     ds_fraction     : share of each step spent in double support
-    swing_height    : peak sole clearance of the swing foot (m)
+    swing_height    : peak sole clearance of the swing foot (m) (None: PAPER_SWING_HEIGHT, scaled so)
     knee_bend       : knee flexion (rad) of the standing posture that sets the CoM height
+                      (None: PAPER_KNEE_BEND)
     com_height      : z_c (m) of the cart-table model; None: the model's CoM in that posture
     stand_before, stand_after : standing time (s) before the first weight shift and at the end
     dt              : sample period of the references (s), the controller period
     preview_dt, preview_horizon : preview controller period and preview time (s)
     Qe, R           : weights of the ZMP error and of the jerk increment
-    foot            : foot geometry
+    foot            : foot geometry (None: the model's, :func:`hybridwalk.model.feet.foot_geometry`)
     """
 
     n_steps: int = 7
-    step_length: float = 0.12
+    step_length: float | None = None
     step_frequency: float = 0.8
     ds_fraction: float = 0.2
-    swing_height: float = 0.04
-    knee_bend: float = 0.7
+    swing_height: float | None = None
+    knee_bend: float | None = None
     com_height: float | None = None
     stand_before: float = 1.0
     stand_after: float = 0.5
@@ -81,7 +99,7 @@ class WalkOptions:
     preview_horizon: float = 1.6
     Qe: float = 1.0
     R: float = 1e-6
-    foot: FootGeometry = field(default_factory=FootGeometry)
+    foot: FootGeometry | None = None
 
     def __post_init__(self):
         if not isinstance(self.n_steps, int) or isinstance(self.n_steps, bool) or self.n_steps < 0:
@@ -89,6 +107,8 @@ class WalkOptions:
         for name in ("step_length", "step_frequency", "swing_height", "knee_bend", "stand_before",
                      "stand_after", "dt", "preview_dt", "preview_horizon", "Qe", "R"):
             v = getattr(self, name)
+            if v is None and name in ("step_length", "swing_height", "knee_bend"):
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise OptionError(f"WalkOptions.{name} must be a finite number >= 0, got {v!r}")
         for name in ("step_frequency", "dt", "preview_dt", "preview_horizon", "R"):
@@ -300,10 +320,11 @@ def _schedule(o: WalkOptions) -> tuple[list, list, list, list]:
 
 def plan_walk(artifacts: Artifacts, options: WalkOptions = WalkOptions(), *, ik_tol: float = 1e-9,
               ik_iterations: int = 50) -> Walk:
-    """Plan the reference walk of a model (see the module docstring for the method)."""
-    o = options
+    """Plan the reference walk of a model (see the module docstring for the method); the
+    walk's ``options`` are ``options`` with every None filled in from the model."""
     model = artifacts.model
-    kin = WorldKinematics(artifacts, o.foot)
+    kin = WorldKinematics(artifacts, options.foot)
+    o = scaled_options(options, kin)
     legs = leg_indices(model)
     g, h0 = model.gravity, o.foot.sole_height
 
@@ -369,6 +390,26 @@ def plan_walk(artifacts: Artifacts, options: WalkOptions = WalkOptions(), *, ik_
     _check_limits(model, q, t, embeddings)
     return Walk(o, t, phase, tuple(phases), tuple(footsteps), zmp_ref, zmp, com, com_model, hip,
                 ankles["left"], ankles["right"], q, pg, embeddings)
+
+
+def leg_scale(model) -> float:
+    """The model's leg (shank + thigh: the lengths of its RSS chain's first two links) over
+    :data:`PAPER_LEG`; exactly 1 for COMAN."""
+    rss = model.mode("rss")
+    return (rss.links[0].length + rss.links[1].length) / PAPER_LEG
+
+
+def scaled_options(options: WalkOptions, kin: WorldKinematics) -> WalkOptions:
+    """``options`` with the model's values for every None: the robot's own walk defaults from its
+    foot table (:class:`hybridwalk.model.feet.FootTable`) where it gives them, else the paper's
+    step length and swing height times :func:`leg_scale` and the paper's knee bend; the foot
+    the model's."""
+    scale = leg_scale(kin.model)
+    own = foot_table(kin.model).walk if foot_path(kin.model) is not None else {}
+    paper = {"step_length": PAPER_STEP_LENGTH * scale, "swing_height": PAPER_SWING_HEIGHT * scale,
+             "knee_bend": PAPER_KNEE_BEND}
+    return replace(options, foot=kin.foot, **{name: own.get(name, value) for name, value in paper.items()
+                                              if getattr(options, name) is None})
 
 
 def _standing_com(kin: WorldKinematics, joints, hip: np.ndarray, h0: float) -> np.ndarray:
