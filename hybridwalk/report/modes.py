@@ -217,6 +217,8 @@ def mode_text_blocks(cert: dict) -> list[Block]:
           Block("figure", ("regulation.png", "Convergence to (q_d, theta_d) from random initial states"))]
 
     b.append(Block("h2", "Beside the paper's Table II"))
+    b.append(Block("p", "The paper's column holds the values the paper publishes for COMAN; for another robot it "
+                        "is a scale of reference, not that robot's values."))
     paper = cert["paper"]
     t2 = paper["table_ii"]
     rows = [["quantity", "paper", "ours", "how ours was computed"]]
