@@ -73,6 +73,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_switched.py
 	$(BIN)/python benchmarks/bench_import.py
 	$(BIN)/python benchmarks/bench_campaign.py
+	$(BIN)/python benchmarks/study_tube.py
 
 clean-venv:
 	rm -rf $(VENV)
