@@ -25,8 +25,9 @@ sys.path.insert(0, str(ROOT))
 
 from _results import Run, Table, ratio  # noqa: E402
 from hybridwalk.cli import build_parser  # noqa: E402
+from hybridwalk.commands import import_options  # noqa: E402
 from hybridwalk.model.drive_table import load_drive_table  # noqa: E402
-from hybridwalk.model.urdf_import import ImportOptions, import_urdf, parse_assignments  # noqa: E402
+from hybridwalk.model.urdf_import import import_urdf  # noqa: E402
 from hybridwalk.model.urdf_tree import read_urdf  # noqa: E402
 
 MODELS = ROOT / "hybridwalk" / "data" / "models"
@@ -68,10 +69,7 @@ def main() -> None:
             continue
         a = build_parser().parse_args(argv)
         urdf, table = ROOT / a.urdf, load_drive_table(ROOT / a.drives)
-        options = ImportOptions(joints=parse_assignments(a.joints, "--joints"),
-                                posture=parse_assignments(a.posture, "--posture", float),
-                                drop=tuple(d.strip() for d in (a.drop or "").split(",") if d.strip()),
-                                total_mass=a.total_mass, name=a.name)
+        options = import_options(a)
         text = import_urdf(read_urdf(urdf), table, options).text
         if not model_file.read_text(encoding="utf-8").endswith(text):
             raise SystemExit(f"{model_file.name}: the import does not give the shipped file")

@@ -7,7 +7,7 @@ around the given gains, and runs for each sample what a user would run for one r
 1. **the per-mode certificates** of the sampled chains (paper Theorems 1 and 2 on the joint box
    ``limits``): the derivation (sympy, in memory), alpha (:func:`hybridwalk.per_mode.modes.alpha_run`),
    conditions (a), (b) and, where it decides the theorem ((b) holds and (a) does not), (a'), and
-   the theorem's verdict (:func:`hybridwalk.per_mode.modes.theorem`), as ``hybridwalk certify``;
+   the theorem's verdict (:func:`hybridwalk.per_mode.modes.theorem_of`), as ``hybridwalk certify``;
 2. **a short simulated walk** (``walk_seconds``; 0 for none) with the sampled robot's generated
    functions, on MuJoCo (``plant="mujoco"``, the default: the whole biped with contacts,
    :mod:`hybridwalk.walk.mujoco_plant`, DS reference per leg) or on hybridwalk's chain plant
@@ -63,6 +63,7 @@ from hybridwalk.files import output_path, write_directory
 from hybridwalk.errors import OptionError
 from hybridwalk.model.chain import Mode, Model
 from hybridwalk.model.gains import Gains, ModeGains
+from hybridwalk.model.parameter_box import with_values
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["CampaignOptions", "Sample", "SampleResult", "CampaignResult", "sample_parameters", "evaluate_sample",
@@ -181,7 +182,7 @@ def sample_parameters(model: Model, gains: Gains, options: CampaignOptions) -> l
             v = min(max(v, u.lo), u.hi)
             changes.setdefault(u.mode, {}).setdefault((u.part, u.index), {})[u.field] = v
             values[f"{u.mode}.{u.part}.{getattr(mode, u.part)[u.index].name}.{u.field}"] = v
-        sampled = {name: _changed(m, changes.get(name, {})) for name, m in sources.items()}
+        sampled = {name: with_values(m, changes.get(name, {})) for name, m in sources.items()}
         modes = tuple(sampled[m.name] if m.mirror_of is None else
                       dataclasses.replace(m, links=sampled[m.mirror_of].links, drives=sampled[m.mirror_of].drives)
                       for m in model.modes)
@@ -202,30 +203,15 @@ def sample_parameters(model: Model, gains: Gains, options: CampaignOptions) -> l
     return samples
 
 
-def _changed(mode: Mode, changes: dict[tuple[str, int], dict[str, float]]) -> Mode:
-    return dataclasses.replace(
-        mode, links=tuple(dataclasses.replace(lk, **changes.get(("links", i), {})) for i, lk in enumerate(mode.links)),
-        drives=tuple(dataclasses.replace(d, **changes.get(("drives", i), {})) for i, d in enumerate(mode.drives)))
-
-
 # ------------------------------------------------------------------------------------ one sample
 
-
-@dataclass(frozen=True)
-class _Skipped:
-    """Condition (a') where it cannot change the theorem's verdict ((b) fails, or (a) holds)."""
-
-    verdict: Verdict = "not_run"
-
-
-_NOT_RUN = _Skipped()
 
 
 def evaluate_sample(sample: Sample, options: CampaignOptions) -> SampleResult:
     """The per-mode certificates and the short walk of one sample (module docstring)."""
     from hybridwalk.derivation.codegen import mode_functions
     from hybridwalk.derivation.symbolic import derive_all
-    from hybridwalk.per_mode.modes import CertifyOptions, alpha_run, condition_a, condition_a_prime, theorem
+    from hybridwalk.per_mode.modes import CertifyOptions, alpha_run, condition_a, condition_a_prime, theorem_of
     from hybridwalk.per_mode.theorems import stiffness_matrix, theorem_margins
 
     t0 = time.perf_counter()
@@ -243,9 +229,9 @@ def evaluate_sample(sample: Sample, options: CampaignOptions) -> SampleResult:
             margins = theorem_margins(mode, g.K1, g.K2, g.K3)
             alpha = alpha_run(d, "limits", certify).bound
             a = condition_a(margins.lambda_min_T, alpha)
-            decides = margins.condition_b == "certified" and a.verdict != "certified"
-            ap = condition_a_prime(d, stiffness_matrix(mode, g.K1), "limits", certify) if decides else _NOT_RUN
-            done[key] = (theorem(a, ap, margins.condition_b).verdict, float(alpha.upper))
+            decides = margins.condition_b == "certified" and a.verdict != "certified"   # else (a') changes nothing
+            ap = condition_a_prime(d, stiffness_matrix(mode, g.K1), "limits", certify).verdict if decides else "not_run"
+            done[key] = (theorem_of(a.verdict, ap, margins.condition_b).verdict, float(alpha.upper))
         theorems[mode.name], alpha_upper[mode.name] = done[key]
     walk = _walk(model, sample.gains, derivations, options, mode_functions) \
         if options.walk_seconds > 0 else ("not_run", None, None, None, None, None, None)
@@ -410,19 +396,13 @@ def run_campaign(model: Model, gains: Gains, options: CampaignOptions = Campaign
 
 
 def _interval_verdicts(model: Model, gains: Gains, options: CampaignOptions) -> dict[str, Verdict]:
-    """The theorem's verdict on ``limits`` over the whole box, per mode (the nominal gains)."""
-    from hybridwalk.derivation.symbolic import derive_all
-    from hybridwalk.model.parameter_box import mode_box
+    """The theorem's verdict on ``limits`` over the whole box, per mode (the nominal gains;
+    :func:`hybridwalk.synthesis.robust.certify_over_box`)."""
     from hybridwalk.per_mode.modes import CertifyOptions
-    from hybridwalk.per_mode.robust import certify_mode_over_box
+    from hybridwalk.synthesis.robust import certify_over_box
 
-    derivations = derive_all(model)
-    certify = CertifyOptions(tol=options.alpha_tol, max_boxes=options.max_boxes)
-    out = {}
-    for mode in model.modes:
-        r = certify_mode_over_box(derivations[mode.name], mode_box(model, mode.name), gains.mode(mode.name), certify)
-        out[mode.name] = r.boxes["limits"].theorem.verdict
-    return out
+    over = certify_over_box(model, gains, CertifyOptions(tol=options.alpha_tol, max_boxes=options.max_boxes))
+    return {name: r.boxes["limits"].theorem.verdict for name, r in over.items()}
 
 
 def campaign_table(result: CampaignResult) -> str:

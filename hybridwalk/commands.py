@@ -20,7 +20,7 @@ from hybridwalk.files import check_file_option, check_folder_option, output_path
 from hybridwalk.model.chain import load_model
 from hybridwalk.verdicts import HOLDS
 
-__all__ = ["cmd_derive", "cmd_export_urdf", "cmd_import_urdf", "cmd_certify", "cmd_report", "cmd_tune", "cmd_bound",
+__all__ = ["cmd_derive", "cmd_export_urdf", "cmd_import_urdf", "import_options", "cmd_certify", "cmd_report", "cmd_tune", "cmd_bound",
            "cmd_robust", "cmd_simulate", "cmd_campaign", "TIMINGS_FILE"]
 
 
@@ -48,16 +48,23 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return 0
 
 
+def import_options(args: argparse.Namespace):
+    """The :class:`hybridwalk.model.urdf_import.ImportOptions` of parsed ``import-urdf`` options."""
+    from hybridwalk.model.urdf_import import ImportOptions, parse_assignments
+
+    return ImportOptions(joints=parse_assignments(args.joints, "--joints"),
+                         posture=parse_assignments(args.posture, "--posture", float),
+                         drop=tuple(d.strip() for d in (args.drop or "").split(",") if d.strip()),
+                         total_mass=args.total_mass, name=args.name)
+
+
 def cmd_import_urdf(args: argparse.Namespace) -> int:
     from hybridwalk.model.drive_table import load_drive_table
-    from hybridwalk.model.urdf_import import ImportOptions, import_urdf, parse_assignments
+    from hybridwalk.model.urdf_import import import_urdf
     from hybridwalk.model.urdf_tree import read_urdf
 
     check_file_option(args.output, "-o/--output")
-    options = ImportOptions(joints=parse_assignments(args.joints, "--joints"),
-                            posture=parse_assignments(args.posture, "--posture", float),
-                            drop=tuple(d.strip() for d in (args.drop or "").split(",") if d.strip()),
-                            total_mass=args.total_mass, name=args.name)
+    options = import_options(args)
     imported = import_urdf(read_urdf(args.urdf), load_drive_table(args.drives), options)
     write_file(Path(args.output), imported.text)
     m = imported.model

@@ -43,7 +43,7 @@ from hybridwalk.model.limits import MAX_DESCRIPTION_CHARS, RANGES
 from hybridwalk.model.loading import Fields, parse_toml, read_toml
 from hybridwalk.model.names import shown
 
-__all__ = ["LINK_FIELDS", "DRIVE_FIELDS", "ModeBox", "mode_box", "apply_parameter_box", "load_parameter_box",
+__all__ = ["LINK_FIELDS", "DRIVE_FIELDS", "ModeBox", "mode_box", "with_values", "apply_parameter_box", "load_parameter_box",
            "builtin_parameter_boxes", "MAX_INTERVAL_ENTRIES"]
 
 FORMAT = "hybridwalk-parameter-box"
@@ -117,12 +117,15 @@ def mode_box(model: Model, mode: str) -> ModeBox:
             changes["hi"].setdefault((u.part, u.index), {})[u.field] = u.hi
             uncertain.append((u.part, u.index, u.field))
 
-    def end(which: str) -> Mode:
-        c = changes[which]
-        return dataclasses.replace(
-            m, links=tuple(dataclasses.replace(lk, **c.get(("links", i), {})) for i, lk in enumerate(m.links)),
-            drives=tuple(dataclasses.replace(d, **c.get(("drives", k), {})) for k, d in enumerate(m.drives)))
-    return ModeBox(m, end("lo"), end("hi"), tuple(sorted(set(uncertain))))
+    return ModeBox(m, with_values(m, changes["lo"]), with_values(m, changes["hi"]), tuple(sorted(set(uncertain))))
+
+
+def with_values(mode: Mode, values: dict[tuple[str, int], dict[str, float]]) -> Mode:
+    """``mode`` with the values ``values[(part, index)][field]`` ("links" or "drives", the item's
+    index) in place of its own; every other value as it was."""
+    return dataclasses.replace(
+        mode, links=tuple(dataclasses.replace(lk, **values.get(("links", i), {})) for i, lk in enumerate(mode.links)),
+        drives=tuple(dataclasses.replace(d, **values.get(("drives", k), {})) for k, d in enumerate(mode.drives)))
 
 
 def builtin_parameter_boxes() -> tuple[str, ...]:

@@ -52,7 +52,7 @@ from hybridwalk.per_mode.theorems import (Margins, dissipation_matrix, stiffness
                                           uniform_K1_for_lambda)
 from hybridwalk.verdicts import Verdict
 
-__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem",
+__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem", "theorem_of",
            "BoxCertificate", "ModeCertificate", "RecoveredGain", "PaperReading", "PerModeCertificate",
            "alpha_run", "condition_a_prime", "regulation_run", "certify_modes"]
 
@@ -160,7 +160,13 @@ class Theorem:
 
 def theorem(a: ConditionA, a_prime: bounds.EigenCertificate, b: Verdict) -> Theorem:
     """The theorem's verdict from its conditions' verdicts (see :class:`Theorem`)."""
-    held = {"b": b == "certified", "a": a.verdict == "certified", "a_prime": a_prime.verdict == "certified"}
+    return theorem_of(a.verdict, a_prime.verdict, b)
+
+
+def theorem_of(a: Verdict, a_prime: Verdict, b: Verdict) -> Theorem:
+    """The theorem from the verdicts of (a), (a') and (b) alone (:class:`Theorem`); (a') may be
+    "not_run" where it cannot change the verdict."""
+    held = {"b": b == "certified", "a": a == "certified", "a_prime": a_prime == "certified"}
     unmet = tuple(c for c in ("b", "a", "a_prime") if not held[c])
     if held["b"] and (held["a"] or held["a_prime"]):
         return Theorem("certified", ("a", "b") if held["a"] else ("a_prime", "b"), unmet)

@@ -14,7 +14,7 @@ exit status 2):
   its verdict (certified iff every gamma_0 > 0);
 * condition (a) per joint box: lambda_min(T) at the corner (P_lo, V_lo) (certified lower bound)
   and the verdict against the stored alpha (certified iff lambda_min(T) > alpha upper);
-* the theorem's verdict from the conditions' verdicts (:func:`hybridwalk.per_mode.modes.theorem`).
+* the theorem's verdict from the conditions' verdicts (:func:`hybridwalk.per_mode.modes.theorem_of`).
 
 Not redone: alpha's branch and bound over joint box x parameter box and condition (a')'s (their
 bounds are taken from the record, as the certificate's alpha is; ``hybridwalk robust`` recomputes
@@ -29,7 +29,7 @@ import numpy as np
 
 from hybridwalk.model.chain import Model
 from hybridwalk.model.parameter_box import load_parameter_box, mode_box
-from hybridwalk.per_mode.modes import ConditionA, theorem
+from hybridwalk.per_mode.modes import theorem_of
 from hybridwalk.per_mode.robust import GAMMA_CORNER, T_CORNER, gamma_0_exact
 from hybridwalk.per_mode.theorems import stiffness_matrix
 from hybridwalk.bounds.exact import certified_min_eigenvalue
@@ -95,8 +95,7 @@ def recheck_robust(record: dict[str, Any], model: Model, *, certified_gains: dic
                     if (a["verdict"] == "certified") != (lam > r["alpha"]["upper"]):
                         raise refusal(at + ("condition_a", "verdict"), a["verdict"],
                                       f"lambda_min(T) {lam:.9g} against alpha upper {r['alpha']['upper']:.9g}")
-                    verdict = theorem(ConditionA(a["verdict"], 0.0, 0.0), _Stored(r["condition_a_prime"]["verdict"]),
-                                      b).verdict
+                    verdict = theorem_of(a["verdict"], r["condition_a_prime"]["verdict"], b).verdict
                     if r["theorem"]["verdict"] != verdict:
                         raise refusal(at + ("theorem", "verdict"), r["theorem"]["verdict"], verdict)
                     count += 1
@@ -104,13 +103,6 @@ def recheck_robust(record: dict[str, Any], model: Model, *, certified_gains: dic
     except (KeyError, TypeError, AttributeError, IndexError) as exc:
         raise CertificateError(f"robust.json: not a record `hybridwalk robust` wrote ({type(exc).__name__}: "
                                f"{str(exc)[:60]})") from None
-
-
-class _Stored:
-    """A stored condition verdict, where :func:`theorem` takes a condition's record."""
-
-    def __init__(self, verdict: str):
-        self.verdict = verdict
 
 
 def robust_blocks(record: dict[str, Any]) -> list[Block]:
