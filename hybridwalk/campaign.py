@@ -261,13 +261,14 @@ def _chain_walk(model: Model, gains: Gains, artifacts, walk) -> tuple:
     """The chain plant (:mod:`hybridwalk.walk.sim`): the ZMP of its cart-table formula against the
     support soles where the normal force exceeds :data:`LOADED_FRACTION` of the weight."""
     from hybridwalk.model.modes import MODES
+    from hybridwalk.walk.kinematics import WorldKinematics
     from hybridwalk.walk.sim import SimOptions, simulate, summarize
 
     result = simulate(artifacts, gains, walk, SimOptions())
     summary = summarize(result, walk, model)
     ss = sum(1 for m, _, b in result.segments() if m != "ds" and b < result.t[-1])
-    weight = float(np.sum([lk.mass for lk in model.mode("rss").links]) * model.gravity)
     foot = walk.options.foot
+    weight = WorldKinematics(artifacts, foot).m_total * model.gravity   # the weight the FSM is scaled by
     ds, left = result.mode == MODES.index("ds"), result.mode == MODES.index("lss")
     xl, xr = result.ankle_left[:, 0], result.ankle_right[:, 0]
     lo = np.where(ds, np.minimum(xl, xr), np.where(left, xl, xr)) - foot.heel
