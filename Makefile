@@ -33,21 +33,48 @@ HW      = $(BIN)/hybridwalk
 ON      = --model $(MODEL) $(if $(GAINS),--gains $(GAINS))
 WALK    = $(HW) simulate $(ON) --out certificates --no-timeseries $(if $(LIMITS),--drive-limits $(LIMITS))
 
+# make report runs its stages two at a time (-j2, whole output lines, --output-sync=line), in this
+# order: derive; then the switched tuning and certificate (the longest stage), the parameter box and
+# the walks beside it; then the report, which reads them all. The stages write different files
+# (certify and robust write into the same folder file by file, atomically and under a lock).
 # The walks on the physical plants (MuJoCo, hybridwalk's rigid contact) run with both DS references;
 # with the paper's (the legs' average) the robot falls, and the report shows where: the exit status 1
 # of a walk that does not complete is expected there (the '-' lines).
+STAGES = stage-certify $(if $(BOX),stage-robust) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
+         stage-walk-rigid stage-walk-rigid-average
+.PHONY: report-stages stage-derive $(STAGES)
+
 report: $(VENV)/.installed
+	@$(MAKE) --no-print-directory -j2 --output-sync=line report-stages
+
+report-stages: $(STAGES)
+	$(HW) report --model $(MODEL) --out certificates
+
+stage-derive:
 	$(HW) derive --model $(MODEL) --out derivations
+
+stage-certify: stage-derive
 	$(HW) tune $(ON) --switched -o certificates/$(NAME)/gains-switched.toml --cache certificates/sdp-cache
 	$(HW) certify $(ON) --out certificates --switched --robust-dwell 4 --cache certificates/sdp-cache \
 		--compare-gains certificates/$(NAME)/gains-switched.toml
+
+stage-robust: stage-derive
+	$(HW) robust $(ON) --parameter-box $(BOX) --tune --out certificates
+
+stage-walk: stage-derive
 	$(WALK)
+
+stage-walk-mujoco: stage-derive
 	$(WALK) --plant mujoco --ds-reference per_leg
+
+stage-walk-mujoco-average: stage-derive
 	-$(WALK) --plant mujoco --ds-reference average
+
+stage-walk-rigid: stage-derive
 	$(WALK) --plant rigid --ds-reference per_leg
+
+stage-walk-rigid-average: stage-derive
 	-$(WALK) --plant rigid --ds-reference average
-	$(if $(BOX),$(HW) robust $(ON) --parameter-box $(BOX) --tune --out certificates)
-	$(HW) report --model $(MODEL) --out certificates
 
 test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check

@@ -270,7 +270,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.pipeline import simulate_walk
+    from hybridwalk.walks import simulate_walk
     from hybridwalk.walk.sim import summary_text
 
     from hybridwalk.model.drives import load_drive_limits, shipped_drive_limits

@@ -6,7 +6,7 @@
 Each function here calls the stages' own functions and passes plain values between them; no
 stage imports this module. The CLI (:mod:`hybridwalk.cli`) delegates to it, one function per
 command: :func:`derive_model`, :func:`certify` and :func:`write_certificate`, :func:`write_report`,
-:func:`bound_alphas`, :func:`simulate_walk`.
+:func:`bound_alphas`; the walks are :mod:`hybridwalk.walks` (:func:`hybridwalk.walks.simulate_walk`).
 
 Where the files meet (``OUT`` a parent folder, ``certificates`` by default):
 
@@ -41,27 +41,15 @@ from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import switching_graph
 from hybridwalk.report.certdata import CERTIFICATE_FORMAT_VERSION
 from hybridwalk.version import __version__
+from hybridwalk.walks import walk_directory
 
 if TYPE_CHECKING:  # the stages' result types, imported where they are used (the CLI stays quick to start)
     from hybridwalk.bounds.alpha import AlphaBound
-    from hybridwalk.walk.sim import SimResult
-    from hybridwalk.walk.trajectory import Walk
 
 __all__ = ["certificate_header", "build_certificate", "certify", "certificate_bytes", "read_certificate",
-           "write_certificate", "certificate_directory", "certificate_path", "WALK_FOLDER", "walk_directory", "CertifyRun",
+           "write_certificate", "certificate_directory", "certificate_path", "CertifyRun",
            "DeriveResult", "derive_model", "ReportResult", "write_report", "bound_alphas", "alpha_table",
-           "WalkRun", "simulate_walk", "sdp_cache", "previous_hints", "ROBUST_FILE", "ROBUST_GAINS_FILE", "write_robust"]
-
-#: Where a walk's files live below an output folder: ``OUT/walk/<model>`` (``simulate`` writes
-#: there, ``report`` reads from there).
-WALK_FOLDER = "walk"
-
-
-def walk_directory(out: str | Path, model: Model) -> Path:
-    """The folder of a model's simulated walk below ``out``: ``out/walk/<model>`` (checked by
-    :func:`hybridwalk.files.output_path`)."""
-    return output_path(out, WALK_FOLDER, model.name)
-
+           "sdp_cache", "previous_hints", "ROBUST_FILE", "ROBUST_GAINS_FILE", "write_robust"]
 
 def certificate_directory(out: str | Path, model: Model) -> Path:
     """The folder of a model's certificate and report (or of its generated files, for ``derive``)
@@ -445,53 +433,3 @@ def alpha_table(model: Model, box: str, tol: float, results: list[AlphaBound]) -
     lines.append(f"upper: {results[0].method} (rigorous); lower: attained at the witness (rad):")
     lines += [f"  {r.mode:<6}[{', '.join(f'{v:.4f}' for v in r.witness)}]" for r in results]
     return "\n".join(lines)
-
-
-@dataclass(frozen=True)
-class WalkRun:
-    """What :func:`simulate_walk` did: the folder written, the run, its plan and its summary
-    (:func:`hybridwalk.walk.sim.summarize`, wall-clock figures included)."""
-
-    directory: Path
-    result: SimResult
-    walk: Walk
-    summary: dict[str, Any]
-
-    @property
-    def completed(self) -> bool:
-        """The run reached the end of the plan (no fall, no numerical failure)."""
-        return self.result.status == "completed"
-
-
-def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
-                  derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
-                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None) -> WalkRun:
-    """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
-    simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
-    (:func:`walk_directory`, where :func:`write_report` finds them), all at once. ``duration`` is
-    at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
-    output folder is checked before the walk is planned. ``drives`` (a
-    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`;
-    ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
-    from hybridwalk.files import write_directory
-    from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
-    from hybridwalk.walk.artifacts import open_artifacts
-    from hybridwalk.walk.outputs import WALK_FILES, simulation_files
-    from hybridwalk.walk.plant import PlantOptions
-    from hybridwalk.walk.sim import SimOptions, simulate, summarize
-    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
-
-    if not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION_S):
-        raise OptionError(f"duration must be in (0, {MAX_DURATION_S:g}] s (MAX_DURATION_S: the time series is kept in "
-                          f"memory, about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second), "
-                          f"got {duration!r}")
-    directory = walk_directory(out, model)
-    check_replaceable(directory, WALK_FILES)
-    artifacts = open_artifacts(model, Path(derivations) / model.name)
-    walk = plan_walk(artifacts, WalkOptions.for_duration(duration, **(walk_fields or {})))
-    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference,
-                                                         drives=drives, gc_ramp=gc_ramp))
-    summary = summarize(result, walk, model)
-    write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
-                    WALK_FILES)
-    return WalkRun(directory, result, walk, summary)

@@ -1,5 +1,7 @@
-"""The walks on physical plants that the pipeline runs (stage 9, beside :mod:`hybridwalk.pipeline`).
+"""The walks the pipeline runs (stage 9, beside :mod:`hybridwalk.pipeline`); no sympy, so ``simulate`` starts quickly.
 
+* :func:`simulate_walk`: the switched closed loop on the paper's mode chains, written to
+  ``OUT/walk/<model>/`` (:func:`walk_directory`);
 * :data:`PHYSICAL_PLANTS`: the plants by name (``hybridwalk simulate --plant``), each a factory of
   the model: MuJoCo (:mod:`hybridwalk.walk.mujoco_plant`) and hybridwalk's rigid-contact plant
   (:mod:`hybridwalk.walk.rigid_plant`, on the sympy-derived :mod:`hybridwalk.derivation.floating`);
@@ -11,15 +13,81 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hybridwalk.errors import OptionError
 from hybridwalk.files import check_replaceable, output_path
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
 
-__all__ = ["PHYSICAL_PLANTS", "simulate_physical_walk", "physical_visited"]
+if TYPE_CHECKING:
+    from hybridwalk.walk.sim import SimResult
+    from hybridwalk.walk.trajectory import Walk
+
+__all__ = ["WALK_FOLDER", "walk_directory", "WalkRun", "simulate_walk", "PHYSICAL_PLANTS", "simulate_physical_walk",
+           "physical_visited"]
+
+#: Where a walk's files live below an output folder: ``OUT/walk/<model>`` (``simulate`` writes
+#: there, ``report`` reads from there).
+WALK_FOLDER = "walk"
+
+
+def walk_directory(out: str | Path, model: Model) -> Path:
+    """The folder of a model's simulated walk below ``out``: ``out/walk/<model>`` (checked by
+    :func:`hybridwalk.files.output_path`)."""
+    return output_path(out, WALK_FOLDER, model.name)
+
+
+@dataclass(frozen=True)
+class WalkRun:
+    """What :func:`simulate_walk` did: the folder written, the run, its plan and its summary
+    (:func:`hybridwalk.walk.sim.summarize`, wall-clock figures included)."""
+
+    directory: Path
+    result: SimResult
+    walk: Walk
+    summary: dict[str, Any]
+
+    @property
+    def completed(self) -> bool:
+        """The run reached the end of the plan (no fall, no numerical failure)."""
+        return self.result.status == "completed"
+
+
+def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
+                  derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
+                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None) -> WalkRun:
+    """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
+    simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
+    (:func:`walk_directory`, where :func:`hybridwalk.pipeline.write_report` finds them), all at once. ``duration`` is
+    at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
+    output folder is checked before the walk is planned. ``drives`` (a
+    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`;
+    ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
+    from hybridwalk.files import write_directory
+    from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.outputs import WALK_FILES, simulation_files
+    from hybridwalk.walk.plant import PlantOptions
+    from hybridwalk.walk.sim import SimOptions, simulate, summarize
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    if not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION_S):
+        raise OptionError(f"duration must be in (0, {MAX_DURATION_S:g}] s (MAX_DURATION_S: the time series is kept in "
+                          f"memory, about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second), "
+                          f"got {duration!r}")
+    directory = walk_directory(out, model)
+    check_replaceable(directory, WALK_FILES)
+    artifacts = open_artifacts(model, Path(derivations) / model.name)
+    walk = plan_walk(artifacts, WalkOptions.for_duration(duration, **(walk_fields or {})))
+    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference,
+                                                         drives=drives, gc_ramp=gc_ramp))
+    summary = summarize(result, walk, model)
+    write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
+                    WALK_FILES)
+    return WalkRun(directory, result, walk, summary)
 
 
 def _mujoco_plant(model: Model):
@@ -45,7 +113,7 @@ def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant
                            out: str | Path = "certificates", derivations: str | Path = "derivations",
                            ds_reference: str = "average", drives=None, gc_ramp: float = 0.0,
                            timeseries: bool = True, walk_fields: dict | None = None) -> tuple[Path, dict[str, Any]]:
-    """Plan the walk of ``duration`` s (as :func:`hybridwalk.pipeline.simulate_walk`), run it on
+    """Plan the walk of ``duration`` s (as :func:`simulate_walk`), run it on
     the physical plant ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None:
     the 100 V clamp alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
     ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock

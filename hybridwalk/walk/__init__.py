@@ -22,7 +22,7 @@ results, never the other way round.
 #: 4 s, 290 MB at 24 s of ``hybridwalk simulate``): a run keeps its whole 1 kHz time series in memory
 #: (state, voltages, forces, plan), then the CSV, npz and figures made from it.
 SIMULATION_BYTES_PER_SECOND = 3.3e6
-#: The longest walk :func:`hybridwalk.pipeline.simulate_walk` runs (``simulate --duration``), in
+#: The longest walk :func:`hybridwalk.walks.simulate_walk` runs (``simulate --duration``), in
 #: simulated seconds: about 1.2 GB of peak memory at SIMULATION_BYTES_PER_SECOND.
 MAX_DURATION_S = 300.0
 #: The runtime's DS references (``ds_reference``, ``simulate --ds-reference``): the legs' average
