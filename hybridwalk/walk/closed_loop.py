@@ -51,7 +51,7 @@ from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.gait import mode_ranges
-from hybridwalk.walk.physical import CONTACT_STATES, PhysicalPlant
+from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, PhysicalPlant, sample_of, sampler, state_size
 from hybridwalk.walk.sim import drive_record, phase_record
 from hybridwalk.walk.trajectory import Walk, leg_scale
 
@@ -215,24 +215,27 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
                                 initial_mode="ds", t0=t0 - options.pre_roll, ds_reference=options.ds_reference,
                                 state_buffer=xbuf)
     q_d = runtime.inputs[0]
-
-    def measure(s) -> None:
-        np.concatenate((s.q[3:], s.theta, s.dq[3:], s.dtheta), out=xbuf)
+    sample_into = sampler(plant)
+    n_q, n_state = biped.n_q, state_size(biped)
+    # the runtime's [q_phys; theta; q_phys'; theta'] out of the plant's [q; theta; q'; theta']
+    to_runtime = np.r_[3:n_q + n, n_q + n + 3:n_state]
+    n_feet = len(FOOT_FIELDS)
 
     q0, theta0 = standing_state(biped, walk)
-    plant.reset(q0, np.zeros(biped.n_q), theta0, np.zeros(n), t0 - options.pre_roll)
+    plant.reset(q0, np.zeros(n_q), theta0, np.zeros(n), t0 - options.pre_roll)
     n_pre = int(round(options.pre_roll / dt))
     q_d[:] = walk.q[0]
-    pre_switched, history = False, []
+    pre_switched = False
+    pre_state, pre_feet = np.zeros((n_pre + 1, n_state)), np.zeros((n_pre + 1, 2, n_feet))
     for k in range(n_pre):
-        s = plant.sample()
-        measure(s)
-        pre_switched |= runtime.update(s.t, s.left.F_z, s.right.F_z)
+        t = sample_into(pre_state[k], pre_feet[k])
+        pre_state[k].take(to_runtime, out=xbuf)
+        F_L, F_R = pre_feet[k, :, 1].tolist()
+        pre_switched |= runtime.update(t, F_L, F_R)
         plant.step(runtime.u, dt)
-        history.append(np.concatenate([s.q, s.theta]))
-    s = plant.sample()
-    last_10ms = max(0, len(history) - max(1, int(round(0.01 / dt))))
-    settle = float(np.abs(history[-1] - history[last_10ms]).max()) if history else 0.0
+    s = sample_of(sample_into(pre_state[n_pre], pre_feet[n_pre]), pre_state[n_pre], pre_feet[n_pre], n_q)
+    last_10ms = max(0, n_pre - max(1, int(round(0.01 / dt))))
+    settle = float(np.abs(pre_state[n_pre - 1, :n_q + n] - pre_state[last_10ms, :n_q + n]).max()) if n_pre else 0.0
     pre = {"seconds": n_pre * dt, "fsm_would_switch": bool(pre_switched), "last_10ms_max_change": settle,
            "initial_spring_torque_Nm": [float(v) for v in (theta0 - q0[3:]) * [d.P for d in biped.drives]],
            "settled_q": [float(v) for v in s.q]}
@@ -242,45 +245,46 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     runtime.reset("ds", t0)
 
     K = len(walk.t) if options.t_end is None else min(len(walk.t), int(round((options.t_end - t0) / dt)))
-    samples, commands = [], []  # per sample: the PlantSample; (mode, u, u_raw, filtered F_L, F_R)
+    # per sample: the plant's state and feet (sample_into), the law's mode, u, u_raw, the filtered F_L, F_R
+    states, feet = np.zeros((K, n_state)), np.zeros((K, 2, n_feet))
+    mode, u, u_raw, F_filtered = np.zeros(K, dtype=int), np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, 2))
     switches: list[tuple[float, str, str]] = []
     status, message = "completed", f"{K} samples, {K * dt:.3f} s"
     setup = time.perf_counter() - t_setup
     start, start_cpu = time.perf_counter(), time.process_time()
-    times = walk.t.tolist()
+    times, n_kept = walk.t.tolist(), n_q + n   # [q; theta], what must be finite
+    k_end = K
     for k in range(K):
         t = times[k]
-        s = plant.sample()
-        if abs(s.t - t) > 1e-6 * max(1.0, abs(t)) or not math.isfinite(s.q.sum() + s.theta.sum()):
-            status, message = "diverged", f"plant state lost at t = {t:.4f} s (clock {s.t:.4f} s)"
+        x = states[k]
+        t_plant = sample_into(x, feet[k])
+        kept = x[:n_kept].tolist()
+        z, pitch = kept[1], kept[2]
+        if abs(t_plant - t) > 1e-6 * max(1.0, abs(t)) or not math.isfinite(sum(kept)):
+            status, message, k_end = "diverged", f"plant state lost at t = {t:.4f} s (clock {t_plant:.4f} s)", k
             break
-        if s.q[1] < fall_height or abs(s.q[2]) > options.fall_pitch:
-            status, message = "fell", f"fell at t = {t:.4f} s (hip z {s.q[1]:.3f} m, pitch {s.q[2]:.3f} rad)"
+        if z < fall_height or abs(pitch) > options.fall_pitch:
+            status, message, k_end = "fell", f"fell at t = {t:.4f} s (hip z {z:.3f} m, pitch {pitch:.3f} rad)", k
             break
-        measure(s)
+        x.take(to_runtime, out=xbuf)
         q_d[:] = walk.q[k]
         before = runtime.mode
-        if runtime.update(t, s.left.F_z, s.right.F_z):
+        F_L, F_R = feet[k, :, 1].tolist()
+        if runtime.update(t, F_L, F_R):
             switches.append((t, before, runtime.mode))
         state = runtime.state
-        samples.append(s)
-        commands.append((MODE_INDEX[state.mode], runtime.u.copy(), runtime.u_raw.copy(), state.F_L, state.F_R))
+        mode[k], F_filtered[k] = MODE_INDEX[state.mode], (state.F_L, state.F_R)
+        u[k], u_raw[k] = runtime.u, runtime.u_raw
         plant.step(runtime.u, dt)
     wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
-    k_end = len(samples)
     if k_end < 2:
         raise OptionError(f"the physical walk stopped at its start: {message}")
-    feet = [(s.left, s.right) for s in samples]
-    force = np.array([[(f.F_x, f.F_z, f.cop) for f in pair] for pair in feet])
-    contact = np.array([[CONTACT_INDEX[f.state] for f in pair] for pair in feet], dtype=int)
-    slipping = np.array([[f.slipping for f in pair] for pair in feet], dtype=bool)
-    mode, u, u_raw, F_L, F_R = zip(*commands)
     c = slice(0, k_end)
-    return PhysicalResult(walk.t[c].copy(), np.array(mode, dtype=int), np.array([s.q for s in samples]),
-                          np.array([s.dq for s in samples]), np.array([s.theta for s in samples]),
-                          np.array([s.dtheta for s in samples]), walk.q[c].copy(), np.array(u), np.array(u_raw),
-                          force, contact, slipping, np.column_stack([F_L, F_R]), tuple(switches),
-                          status, message, wall, cpu, setup, pre, fsm, options)
+    x, f = states[c], feet[c]
+    return PhysicalResult(walk.t[c].copy(), mode[c].copy(), x[:, :n_q].copy(), x[:, n_q + n:2 * n_q + n].copy(),
+                          x[:, n_q:n_q + n].copy(), x[:, 2 * n_q + n:].copy(), walk.q[c].copy(), u[c].copy(),
+                          u_raw[c].copy(), f[:, :, :3].copy(), f[:, :, 3].astype(int), f[:, :, 4].astype(bool),
+                          F_filtered[c].copy(), tuple(switches), status, message, wall, cpu, setup, pre, fsm, options)
 
 
 def foot_soles(biped: PlanarBiped, q: np.ndarray, f: dict | None = None) -> np.ndarray:

@@ -24,13 +24,16 @@ import numpy as np
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, PlanarBiped
 from hybridwalk.walk.mjcf import MjcfOptions, biped_mjcf, rotor_name, sole_geom_name
-from hybridwalk.walk.physical import FootContact, PlantSample
+from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, PlantSample, sample_of
 
 __all__ = ["MujocoPlant", "import_mujoco"]
 
 #: A contact carries load when its normal force exceeds this (N).
 LOADED_N = 1e-6
 _SLIP = 1.0 - 1e-6
+#: (heel loaded, toe loaded) -> index of the contact state in CONTACT_STATES
+_STATE_INDEX = {(True, True): CONTACT_STATES.index("flat"), (True, False): CONTACT_STATES.index("heel"),
+                (False, True): CONTACT_STATES.index("toe"), (False, False): CONTACT_STATES.index("air")}
 
 
 def import_mujoco():
@@ -66,6 +69,7 @@ class MujocoPlant:
         self._vel_index = np.concatenate([self._qvel, self._rvel])
         self._elliptic = options.cone == "elliptic"
         self._nq = biped.n_q
+        self._n_state = len(self._pos_index)    # n_q + n_joints
         self._ctrl = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, rotor_name(j)) for j in biped.joints])
         # geom id -> (foot: 0 left / 1 right, sole point: 0 heel / 1 toe), None for other geoms
         self._sole: list[tuple[int, int] | None] = [None] * m.ngeom
@@ -73,6 +77,8 @@ class MujocoPlant:
             for p, point in enumerate(("heel", "toe")):
                 self._sole[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, sole_geom_name(biped.foot_body(side), point))] = (k, p)
         self._force = np.zeros(6)
+        # views of MjData's fixed arrays (its buffer is allocated once; mj_resetData keeps it)
+        self._qpos_data, self._qvel_data, self._ctrl_data = self.data.qpos, self.data.qvel, self.data.ctrl
         self._hold = (math.nan, 0)   # the last hold dt and its number of MuJoCo steps
         if not np.array_equal(self._ctrl, np.arange(m.nu)):
             raise OptionError("the MJCF's actuators must be the drives in physical joint order")
@@ -108,32 +114,41 @@ class MujocoPlant:
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Hold the voltages u (physical motor order) for dt seconds (dt / timestep MuJoCo steps)."""
-        self.data.ctrl[:] = u
-        self._mj.mj_step(self.model, self.data, nstep=self.steps_per(dt))
+        self._ctrl_data[:] = u
+        self._mj.mj_step(self.model, self.data, self.steps_per(dt))
 
-    def sample(self) -> PlantSample:
-        """The state in biped coordinates and each foot's ground reaction (see the module docstring)."""
-        mj, m, d = self._mj, self.model, self.data
+    def sample_into(self, state: np.ndarray, feet: np.ndarray) -> float:
+        """Write the state [q; theta; q'; theta'] (biped coordinates) into ``state`` and each foot's
+        ground reaction (see the module docstring) into ``feet`` (2, :data:`~hybridwalk.walk.physical.FOOT_FIELDS`);
+        returns the time. One pass of Python over MuJoCo's (at most four) contacts: at that size
+        numpy's per-call cost exceeds the loop's (measured: 40 us against 8 us per sample)."""
+        d = self.data
+        n = self._n_state
+        state[:n] = self._qpos_data[self._pos_index]
+        state[n:] = self._qvel_data[self._vel_index]
         # per foot: world F_x, F_z on the robot, sum of F_n, sum of F_n x, loaded heel/toe, slipping
         acc = [[0.0, 0.0, 0.0, 0.0, False, False, False], [0.0, 0.0, 0.0, 0.0, False, False, False]]
-        n = d.ncon
-        if n:
+        ncon = d.ncon
+        if ncon:
             con = d.contact
             geoms, frame_rows = con.geom.tolist(), con.frame.tolist()
             points, friction = con.pos.tolist(), con.friction.tolist()
             if self._elliptic:  # the constraint forces of an elliptic contact are its contact-frame forces
                 efc, address = d.efc_force.tolist(), con.efc_address.tolist()
-            f = self._force
-            for i in range(n):
+            else:
+                mj, m, f = self._mj, self.model, self._force
+            sole_of = self._sole
+            for i in range(ncon):
                 g1, g2 = geoms[i]
-                sole = self._sole[g1]
+                sole = sole_of[g1]
                 sign = -1.0                    # contact forces act on geom2: the robot's is geom1
                 if sole is None:
-                    sole, sign = self._sole[g2], 1.0
+                    sole, sign = sole_of[g2], 1.0
                     if sole is None:
                         continue
                 if self._elliptic:
-                    fn, ft1, ft2 = efc[address[i]:address[i] + 3]
+                    k = address[i]
+                    fn, ft1, ft2 = efc[k:k + 3]
                 else:
                     mj.mj_contactForce(m, d, i, f)
                     fn, ft1, ft2 = f.tolist()[:3]
@@ -147,10 +162,13 @@ class MujocoPlant:
                     a[4 + sole[1]] = True
                     if math.hypot(ft1, ft2) >= _SLIP * friction[i][0] * fn:
                         a[6] = True
-        feet = []
-        for F_x, F_z, w, wx, heel, toe, slipping in acc:
-            state = ("flat" if toe else "heel") if heel else ("toe" if toe else "air")
-            feet.append(FootContact(state, F_x, F_z, wx / w if w > 0 else math.nan, slipping))
-        pos, vel = d.qpos.take(self._pos_index), d.qvel.take(self._vel_index)
-        nq = self._nq
-        return PlantSample(float(d.time), pos[:nq], vel[:nq], pos[nq:], vel[nq:], feet[0], feet[1])
+        feet[:] = [(F_x, F_z, wx / w if w > 0 else math.nan, _STATE_INDEX[heel, toe], slipping)
+                   for F_x, F_z, w, wx, heel, toe, slipping in acc]
+        return d.time
+
+    def sample(self) -> PlantSample:
+        """The state in biped coordinates and each foot's ground reaction (see the module docstring),
+        as :meth:`sample_into` writes them."""
+        state, feet = np.empty(2 * self._n_state), np.empty((2, len(FOOT_FIELDS)))
+        t = self.sample_into(state, feet)
+        return sample_of(t, state, feet, self._nq)

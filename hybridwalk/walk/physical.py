@@ -13,21 +13,31 @@ The closed loop drives either through :class:`PhysicalPlant`: every control peri
 :class:`PlantSample`, gives the controller runtime (q_phys, theta, q_phys', theta', F_L, F_R) and
 applies its voltages for one period (zero-order hold). Coordinates are the biped's:
 q = [x, z, pitch, q_phys] (9), theta the six motor angles, physical joint order and signs.
+
+The closed loop reads the same numbers in place (:func:`sampler`): a plant may implement
+``sample_into(state, feet) -> t``, writing the state [q; theta; q'; theta'] (:func:`state_size`)
+and each foot's row (:data:`FOOT_FIELDS`) into preallocated arrays, which saves the objects of a
+:class:`PlantSample` at every control period; for a plant that only has ``sample()``,
+:func:`sampler` adapts it (:func:`write_sample`). :func:`sample_of` is the way back.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 
 from hybridwalk.model.biped import PlanarBiped
 
-__all__ = ["CONTACT_STATES", "FootContact", "PlantSample", "PhysicalPlant"]
+__all__ = ["CONTACT_STATES", "FOOT_FIELDS", "FootContact", "PlantSample", "PhysicalPlant", "state_size",
+           "write_sample", "sample_of", "sampler"]
 
 #: How a foot touches the ground: flat on it, on its heel or toe edge only, or not at all.
 CONTACT_STATES = ("flat", "heel", "toe", "air")
+#: The columns of a foot's row in ``sample_into``'s ``feet`` (2, 5; left, right): the
+#: :class:`FootContact` fields, the state as its index in CONTACT_STATES, slipping as 0 or 1.
+FOOT_FIELDS = ("F_x", "F_z", "cop", "state", "slipping")
 
 
 @dataclass(frozen=True)
@@ -84,3 +94,32 @@ class PhysicalPlant(Protocol):
     def sample(self) -> PlantSample:
         """The current state and contact reactions."""
         ...
+
+
+def state_size(biped: PlanarBiped) -> int:
+    """Length of the in-place state [q; theta; q'; theta'] (2 (n_q + n_joints))."""
+    return 2 * (biped.n_q + len(biped.joints))
+
+
+def write_sample(s: PlantSample, state: np.ndarray, feet: np.ndarray) -> float:
+    """Write ``s`` into ``state`` ([q; theta; q'; theta']) and ``feet`` (2, :data:`FOOT_FIELDS`);
+    returns s.t."""
+    state[:] = np.concatenate((s.q, s.theta, s.dq, s.dtheta))
+    feet[:] = [(f.F_x, f.F_z, f.cop, CONTACT_STATES.index(f.state), f.slipping) for f in (s.left, s.right)]
+    return s.t
+
+
+def sample_of(t: float, state: np.ndarray, feet: np.ndarray, n_q: int) -> PlantSample:
+    """The :class:`PlantSample` of the in-place arrays (copies; the inverse of :func:`write_sample`)."""
+    n_j = (len(state) - 2 * n_q) // 2
+    q, theta, dq, dtheta = np.split(np.array(state, dtype=float), np.cumsum([n_q, n_j, n_q]))
+    left, right = (FootContact(CONTACT_STATES[int(state_index)], F_x, F_z, cop, bool(slipping))
+                   for F_x, F_z, cop, state_index, slipping in np.asarray(feet).tolist())
+    return PlantSample(float(t), q, dq, theta, dtheta, left, right)
+
+
+def sampler(plant: PhysicalPlant) -> Callable[[np.ndarray, np.ndarray], float]:
+    """The plant's ``sample_into(state, feet) -> t`` (see the module docstring), or, for a plant
+    without one, :func:`write_sample` of its ``sample()``."""
+    fast = getattr(plant, "sample_into", None)
+    return fast if fast is not None else (lambda state, feet: write_sample(plant.sample(), state, feet))
