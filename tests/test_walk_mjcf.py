@@ -141,3 +141,58 @@ def test_mujoco_equals_hybridwalks_floating_dynamics_with_velocities(biped, mj):
         M_hw, h_hw, _ = (np.asarray(v) for v in dynamics(q, dq))
         np.testing.assert_allclose(M[np.ix_(link, link)], M_hw, rtol=0, atol=1e-8)
         np.testing.assert_allclose(d.qfrc_bias[link], h_hw.ravel(), rtol=0, atol=1e-8)
+
+
+def test_the_link_hinges_carry_the_models_joint_ranges_and_the_rest_is_unlimited(biped, mj):
+    m, link, rotor = mj
+    by_joint = {b.joint: b.limits for b in biped.bodies if b.joint is not None}
+    assert by_joint["l_knee"] == (-0.1745, 1.9199)   # COMAN's URDF LKneeSag limit
+    for name in biped.coordinate_names:
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if name in by_joint:
+            assert m.jnt_limited[j] == 1
+            np.testing.assert_array_equal(m.jnt_range[j], by_joint[name])
+            np.testing.assert_allclose(m.jnt_solref[j], [MjcfOptions().limit_timeconst, 1.0])
+        else:
+            assert m.jnt_limited[j] == 0
+    for joint in biped.joints:
+        assert m.jnt_limited[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, rotor_name(joint))] == 0
+    with pytest.raises(OptionError, match="limit_timeconst"):
+        MjcfOptions(limit_timeconst=0.001)
+
+
+def _knee_into_its_stop(biped, sign, limited=True):
+    """The robot in the air, the left knee's motor at sign 24 V for 1 s: (knee - its range end) *
+    sign, and the motor's (per sample), and the spring torque at the end."""
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+
+    plant = MujocoPlant(biped)
+    if not limited:
+        plant.model.jnt_limited[mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_JOINT, "l_knee")] = 0
+    k = biped.joints.index("l_knee")
+    lo, hi = next(b.limits for b in biped.bodies if b.joint == "l_knee")
+    end = hi if sign > 0 else lo
+    q = np.zeros(biped.n_q)
+    q[1], q[3 + k] = 5.0, 0.5 * (lo + hi)
+    plant.reset(q, np.zeros(biped.n_q), q[3:], np.zeros(6))
+    u = np.zeros(6)
+    u[k] = sign * 24.0
+    knee, motor = [], []
+    for _ in range(1000):
+        plant.step(u, 0.001)
+        s = plant.sample()
+        knee.append(s.q[3 + k])
+        motor.append(s.theta[k])
+    return sign * (np.array(knee) - end), sign * (np.array(motor) - end), biped.drives[k].P * (motor[-1] - knee[-1])
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_knee_driven_past_its_range_is_stopped_at_the_end(biped, sign):
+    """The spring pulls the knee (about 140 N m, three times the drive's torque limit) into its end
+    stop: the knee passes the end by < 0.03 rad and rests within 0.01 rad of it while the motor
+    is far beyond; with the limit switched off in MuJoCo the same run takes the knee > 0.3 rad past."""
+    past, motor, torque = _knee_into_its_stop(biped, sign)
+    assert past.max() < 0.03 and abs(past[-1]) < 0.01
+    assert motor[-1] > 0.3 and abs(torque) > 100.0
+    free, _, _ = _knee_into_its_stop(biped, sign, limited=False)
+    assert free.max() > 0.3

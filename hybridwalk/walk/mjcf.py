@@ -24,15 +24,27 @@ an MJCF document (built with :mod:`xml.etree.ElementTree`). The construction, bo
 * **feet**: two spheres per foot (``<foot>_heel``, ``<foot>_toe``) of radius r whose lowest points
   are the sole points of :class:`~hybridwalk.model.biped.FootGeometry` when the foot is flat; they
   collide with the ``floor`` plane (z = 0) only (no self-collision), friction mu;
-* gravity (0, 0, -g); no joint limits (neither of hybridwalk's plants has them), no gravity
-  compensation of any kind.
+* **joint limits**: each link hinge has its physical joint's range (``range``, ``limited="true"``),
+  ``Body.limits`` of :mod:`hybridwalk.model.biped`, i.e. the model's link limits (for COMAN the URDF's
+  ``<limit lower upper>`` of the pitch joints, ``hybridwalk/data/models/coman.toml``) in the
+  physical sign convention. The end stops are MuJoCo limit constraints, active only at the range's
+  ends (inside it they add no constraint row: a walk that stays inside is computed exactly as
+  without them), of ``solreflimit`` (time constant ``limit_timeconst``, critically damped): a
+  mechanical stop is far stiffer than a rubber sole, so its time constant is the shortest MuJoCo
+  integrates stably, two timesteps. Measured (tests/test_walk_mjcf.py): the knee driven into a stop
+  by its spring at 24 V (about 140 N m, three times the drive's 50 N m torque limit) passes it by
+  at most 0.03 rad and rests within 0.01 rad of it. The base (x, z, pitch) and the rotors are
+  unlimited;
+* gravity (0, 0, -g); no gravity compensation of any kind.
 
 Options (:class:`MjcfOptions`, documented there): timestep 1 ms (the control period: one MuJoCo step per sample; a
 10 s walk at 0.5 ms differs by at most 7e-4 rad, same phases), the ``implicitfast``
-integrator (the dampers D and N implicit), the elliptic friction cone, contact softness ``solref``
-(time constant 5 ms, critically damped: at least two timesteps, as MuJoCo requires for stability),
+integrator (the dampers D and N implicit), the elliptic friction cone, contact softness: the soles'
+``solref`` (time constant 5 ms, critically damped); MuJoCo mixes a contact's solref from its two
+geoms by their ``solmix`` (equal here), and the floor carries MuJoCo's default (20 ms, 1), so the
+sole contacts' time constant is the mean, 12.5 ms (what ``d.contact.solref`` shows);
 ``solimp`` MuJoCo's default, the constraint solver MuJoCo's default (Newton, 100 iterations,
-tolerance 1e-8).
+tolerance 1e-8; while walking it converges in one or two iterations).
 """
 
 from __future__ import annotations
@@ -63,9 +75,12 @@ class MjcfOptions:
     mu         : sliding friction coefficient of the soles on the floor (an assumption: rubber
                  soles on a hard floor; COMAN's is not documented)
     sole_radius: radius of the heel and toe spheres (m)
-    contact_timeconst, contact_dampratio : ``solref`` of the sole contacts (s, -): the soft
-                 contact's time constant and damping ratio (>= 2 timesteps for stability)
+    contact_timeconst, contact_dampratio : ``solref`` of the sole geoms (s, -): time constant
+                 (>= 2 timesteps for stability) and damping ratio; MuJoCo averages it with the
+                 floor's default (0.02, 1) into the contacts' (module docstring)
     cone       : friction cone, "elliptic" or "pyramidal"
+    limit_timeconst : ``solreflimit`` time constant of the joint end stops (s, critically damped;
+                 >= 2 timesteps)
     """
 
     timestep: float = 0.001
@@ -75,9 +90,10 @@ class MjcfOptions:
     contact_timeconst: float = 0.005
     contact_dampratio: float = 1.0
     cone: str = "elliptic"
+    limit_timeconst: float = 0.002
 
     def __post_init__(self):
-        for name in ("timestep", "mu", "sole_radius", "contact_timeconst", "contact_dampratio"):
+        for name in ("timestep", "mu", "sole_radius", "contact_timeconst", "contact_dampratio", "limit_timeconst"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OptionError(f"MjcfOptions.{name} must be a finite number > 0, got {v!r}")
@@ -85,9 +101,10 @@ class MjcfOptions:
             raise OptionError(f"MjcfOptions.integrator must be Euler, RK4, implicit or implicitfast, got {self.integrator!r}")
         if self.cone not in ("elliptic", "pyramidal"):
             raise OptionError(f"MjcfOptions.cone must be elliptic or pyramidal, got {self.cone!r}")
-        if self.contact_timeconst < 2 * self.timestep:
-            raise OptionError(f"MjcfOptions.contact_timeconst ({self.contact_timeconst}) must be at least two "
-                              f"timesteps ({2 * self.timestep})")
+        for name in ("contact_timeconst", "limit_timeconst"):
+            if getattr(self, name) < 2 * self.timestep:
+                raise OptionError(f"MjcfOptions.{name} ({getattr(self, name)}) must be at least two "
+                                  f"timesteps ({2 * self.timestep})")
 
 
 def rotor_name(joint: str) -> str:
@@ -130,8 +147,8 @@ def biped_mjcf(biped: PlanarBiped, options: MjcfOptions = MjcfOptions()) -> str:
                 ET.SubElement(body, "joint", name=name, type="slide" if name != "pitch" else "hinge",
                               axis=_num(*axis), limited="false", damping="0")
         else:
-            ET.SubElement(body, "joint", name=b.joint, type="hinge", axis=_num(0, 1, 0), limited="false",
-                          damping=_num(b.N))
+            ET.SubElement(body, "joint", name=b.joint, type="hinge", axis=_num(0, 1, 0), limited="true",
+                          range=_num(*b.limits), solreflimit=_num(options.limit_timeconst, 1.0), damping=_num(b.N))
         ET.SubElement(body, "inertial", pos=_num(b.com[0], 0.0, b.com[1]), mass=_num(b.mass),
                       diaginertia=_num(b.inertia, b.inertia, b.inertia))
         elements[b.name] = body
