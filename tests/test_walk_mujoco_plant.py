@@ -113,3 +113,75 @@ def test_contact_states_follow_the_sole_points_that_touch(biped):
     assert s.left.state == "toe" and s.left.F_z > 0
     toe = world_point(frames(biped, q)["l_foot"], biped.foot.contact_points[1])[0]
     assert s.left.cop == pytest.approx(toe, abs=2 * plant.options.sole_radius)
+
+
+def _per_contact_reference(plant):
+    """The ground reactions as MujocoPlant.sample() computed them before the contact sensors: a
+    pass over MuJoCo's contact list (mj_contactForce, or the elliptic cone's efc_force), each
+    contact's force rotated to the world with its frame and signed onto the robot's geom."""
+    mj, m, d = plant._mj, plant.model, plant.data
+    sole = {mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, f"{biped_foot}_{point}"): (k, p)
+            for k, biped_foot in enumerate((plant.biped.foot_body("left"), plant.biped.foot_body("right")))
+            for p, point in enumerate(("heel", "toe"))}
+    acc = [[0.0, 0.0, 0.0, 0.0, False, False, False], [0.0, 0.0, 0.0, 0.0, False, False, False]]
+    f = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g1, g2 = int(c.geom[0]), int(c.geom[1])
+        sign = -1.0
+        where = sole.get(g1)
+        if where is None:
+            where, sign = sole.get(g2), 1.0
+            if where is None:
+                continue
+        if plant.options.cone == "elliptic":
+            fn, ft1, ft2 = d.efc_force[c.efc_address:c.efc_address + 3].tolist()
+        else:
+            mj.mj_contactForce(m, d, i, f)
+            fn, ft1, ft2 = f[:3].tolist()
+        r = c.frame.tolist()
+        a = acc[where[0]]
+        a[0] += sign * (fn * r[0] + ft1 * r[3] + ft2 * r[6])
+        a[1] += sign * (fn * r[2] + ft1 * r[5] + ft2 * r[8])
+        if fn > 1e-6:
+            a[2] += fn
+            a[3] += fn * c.pos[0]
+            a[4 + where[1]] = True
+            if math.hypot(ft1, ft2) >= (1.0 - 1e-6) * c.friction[0] * fn:
+                a[6] = True
+    out = []
+    for F_x, F_z, w, wx, heel, toe, slipping in acc:
+        state = ("flat" if toe else "heel") if heel else ("toe" if toe else "air")
+        out.append((state, F_x, F_z, wx / w if w > 0 else math.nan, slipping))
+    return out
+
+
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+def test_the_contact_sensors_give_the_per_contact_computation_exactly(biped, cone):
+    """From standing, random voltages for 1.2 s shake the robot through flat, heel, toe and air
+    contacts (sliding too): at every 5th sample, sample() equals the reference computation over
+    MuJoCo's contact list to the last bit, and its state is MuJoCo's qpos/qvel."""
+    q = _standing(biped)
+    tau, _ = static_split(biped, q)
+    P = np.array([d.P for d in biped.drives])
+    plant = MujocoPlant(biped, MjcfOptions(cone=cone))
+    plant.reset(q, np.zeros(9), q[3:] + tau / P, np.zeros(6))
+    rng = np.random.default_rng(5)
+    seen, slipped = set(), False
+    for k in range(1200):
+        if k % 50 == 0:
+            u = rng.uniform(-20, 20, 6)
+        plant.step(u, 0.001)
+        if k % 5:
+            continue
+        s = plant.sample()
+        ref = _per_contact_reference(plant)
+        for foot, (state, F_x, F_z, cop, slipping) in zip((s.left, s.right), ref):
+            assert (foot.state, foot.F_x, foot.F_z, foot.slipping) == (state, F_x, F_z, slipping)
+            assert foot.cop == cop or (math.isnan(foot.cop) and math.isnan(cop))
+            seen.add(state)
+            slipped |= slipping
+        d = plant.data
+        np.testing.assert_array_equal(np.concatenate([s.q, s.theta]), d.qpos[plant._pos_index])
+        np.testing.assert_array_equal(np.concatenate([s.dq, s.dtheta]), d.qvel[plant._vel_index])
+    assert seen == {"flat", "heel", "toe", "air"} and slipped

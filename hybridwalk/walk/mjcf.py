@@ -35,6 +35,12 @@ an MJCF document (built with :mod:`xml.etree.ElementTree`). The construction, bo
   by its spring at 24 V (about 140 N m, three times the drive's 50 N m torque limit) passes it by
   at most 0.03 rad and rests within 0.01 rad of it. The base (x, z, pitch) and the rotors are
   unlimited;
+* **contact sensors**: one MuJoCo ``contact`` sensor per sole sphere (``<foot>_<point>_contact``,
+  geom1 the floor, geom2 the sphere, one slot, data :data:`CONTACT_SENSOR_DATA`): MuJoCo writes
+  each sole point's contact (found, the force in the contact frame of ``mj_contactForce``, the
+  point, the frame's normal and first tangent) into ``sensordata`` in the same forward pass that
+  makes the contacts, which :class:`~hybridwalk.walk.mujoco_plant.MujocoPlant` reads as one
+  array (a sphere meets the plane at one point, so one slot holds all of it);
 * gravity (0, 0, -g); no gravity compensation of any kind.
 
 Options (:class:`MjcfOptions`, documented there): timestep 1 ms (the control period: one MuJoCo step per sample; a
@@ -56,7 +62,8 @@ from dataclasses import dataclass
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import BASE_COORDINATES, PlanarBiped
 
-__all__ = ["MjcfOptions", "biped_mjcf", "rotor_name", "spring_name", "sole_geom_name", "FLOOR", "ROTOR_BODY_MASS"]
+__all__ = ["MjcfOptions", "biped_mjcf", "rotor_name", "spring_name", "sole_geom_name", "contact_sensor_name",
+           "FLOOR", "ROTOR_BODY_MASS", "CONTACT_SENSOR_DATA", "CONTACT_SENSOR_SIZE"]
 
 #: The ground plane's geom name.
 FLOOR = "floor"
@@ -64,6 +71,11 @@ FLOOR = "floor"
 #: the rotor body gets this token mass at its axis; the motor inertia is the hinge's armature.
 #: Its leak into the link dynamics is of this order (12 orders below the links').
 ROTOR_BODY_MASS = 1e-12
+#: What each sole's contact sensor reports, in this order: found (the number of contacts), the force
+#: (normal, tangent 1, tangent 2; on geom2, the sole), the point (world), the normal and tangent 1.
+CONTACT_SENSOR_DATA = "found force pos normal tangent"
+#: Its length: 1 + 3 + 3 + 3 + 3.
+CONTACT_SENSOR_SIZE = 13
 
 
 @dataclass(frozen=True)
@@ -122,6 +134,11 @@ def sole_geom_name(foot_body: str, point: str) -> str:
     return f"{foot_body}_{point}"
 
 
+def contact_sensor_name(foot_body: str, point: str) -> str:
+    """Name of the contact sensor of a sole sphere."""
+    return f"{sole_geom_name(foot_body, point)}_contact"
+
+
 def _num(*values: float) -> str:
     return " ".join(repr(float(v)) for v in values)
 
@@ -165,6 +182,11 @@ def biped_mjcf(biped: PlanarBiped, options: MjcfOptions = MjcfOptions()) -> str:
                               pos=_num(px, 0.0, pz + r), contype="1", conaffinity="0", condim="3",
                               friction=_num(options.mu, 0.005, 0.0001),
                               solref=_num(options.contact_timeconst, options.contact_dampratio))
+    sensors = ET.SubElement(root, "sensor")
+    for foot in (biped.foot_body(s) for s in ("left", "right")):
+        for point in ("heel", "toe"):
+            ET.SubElement(sensors, "contact", name=contact_sensor_name(foot, point), geom1=FLOOR,
+                          geom2=sole_geom_name(foot, point), num="1", data=CONTACT_SENSOR_DATA)
     tendons = ET.SubElement(root, "tendon")
     actuators = ET.SubElement(root, "actuator")
     for j in biped.joints:

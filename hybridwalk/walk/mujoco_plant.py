@@ -5,14 +5,27 @@ soft contact model (no welded feet, no formula for the forces). The plant maps M
 the biped's coordinates by joint name: q = [x, z, pitch, q_phys] from the root and link hinges,
 theta from the rotor hinges (physical joint order).
 
-The ground reaction on each foot (:meth:`MujocoPlant.sample`) is the sum over MuJoCo's active
-contacts of that foot's heel and toe spheres: ``mj_contactForce`` gives each contact's force in
-its contact frame (normal first), rotated to the world with the contact frame and signed so that
-it acts on the robot; F_x, F_z are the sums, the centre of pressure is the x of the contact
-points weighted by their normal forces (nan without load). The contact state says which sole
-points carry load: both "flat", only the heel "heel", only the toe "toe", none "air". A foot is
-``slipping`` when its friction force is at the cone, |F_t| >= (1 - 1e-6) mu F_n at a loaded
-contact.
+The ground reaction on each foot (:meth:`MujocoPlant.sample_into`) is the sum over MuJoCo's
+contacts of that foot's heel and toe spheres with the floor, read from the MJCF's contact sensors
+(one per sphere, :func:`hybridwalk.walk.mjcf.contact_sensor_name`; MuJoCo fills them in the forward
+pass that makes the contacts): each contact's force in its contact frame (``mj_contactForce``:
+normal, tangent 1, tangent 2; on the sphere, as the sensor's geom2), rotated to the world with the
+frame (normal n, tangent t1, tangent 2 = n x t1, as MuJoCo builds it); F_x, F_z are the sums, the
+centre of pressure is the x of the contact points weighted by their normal forces (nan without
+load). The contact state says which sole points carry load: both "flat", only the heel "heel",
+only the toe "toe", none "air". A foot is ``slipping`` when its friction force is at the cone,
+|F_t| >= (1 - 1e-6) mu F_n at a loaded contact (mu the soles' and the floor's friction).
+
+The numbers are those of a pass over MuJoCo's contact list (``d.contact``, the previous
+implementation, kept as the reference in tests/test_walk_mujoco_plant.py, which checks equality to
+the last bit on flat, heel, toe, air and sliding contacts, both cones); the sensors save reading
+that list's arrays at every sample. Per sample the plant is a few microseconds of Python (the
+state two fancy-indexed copies of qpos and qvel, the feet one ``tolist`` of ``sensordata`` and a
+loop over the four spheres): numpy over at most four contacts costs more than that loop
+(measured: 40 us against 8 us per sample).
+
+Note the timing of MuJoCo's step: the contacts and forces a sample reads are those of the forward
+pass at the start of the last step (the state one timestep earlier), the state the integrated one.
 """
 
 from __future__ import annotations
@@ -23,7 +36,8 @@ import numpy as np
 
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, PlanarBiped
-from hybridwalk.walk.mjcf import MjcfOptions, biped_mjcf, rotor_name, sole_geom_name
+from hybridwalk.walk.mjcf import (CONTACT_SENSOR_SIZE, FLOOR, MjcfOptions, biped_mjcf, contact_sensor_name, rotor_name,
+                                  sole_geom_name)
 from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, PlantSample, sample_of
 
 __all__ = ["MujocoPlant", "import_mujoco"]
@@ -67,18 +81,24 @@ class MujocoPlant:
         self._rvel = np.array([m.jnt_dofadr[i] for i in rotors])
         self._pos_index = np.concatenate([self._qpos, self._rpos])   # [q; theta] out of qpos
         self._vel_index = np.concatenate([self._qvel, self._rvel])
-        self._elliptic = options.cone == "elliptic"
         self._nq = biped.n_q
         self._n_state = len(self._pos_index)    # n_q + n_joints
         self._ctrl = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, rotor_name(j)) for j in biped.joints])
-        # geom id -> (foot: 0 left / 1 right, sole point: 0 heel / 1 toe), None for other geoms
-        self._sole: list[tuple[int, int] | None] = [None] * m.ngeom
+        # per sole sphere: (its sensor's address in sensordata, foot: 0 left / 1 right, point: 0 heel / 1 toe,
+        # friction mu of its contact: the floor's and the sphere's are equal, so MuJoCo's mix of them is it)
+        floor = m.geom_friction[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, FLOOR), 0]
+        self._soles = []
         for k, side in enumerate(SIDES):
             for p, point in enumerate(("heel", "toe")):
-                self._sole[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, sole_geom_name(biped.foot_body(side), point))] = (k, p)
-        self._force = np.zeros(6)
+                foot = biped.foot_body(side)
+                mu = m.geom_friction[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, sole_geom_name(foot, point)), 0]
+                sensor = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SENSOR, contact_sensor_name(foot, point))
+                if mu != floor or m.sensor_dim[sensor] != CONTACT_SENSOR_SIZE:
+                    raise OptionError("the MJCF's soles and floor must have one friction, each sole one contact sensor")
+                self._soles.append((int(m.sensor_adr[sensor]), k, p, float(mu)))
         # views of MjData's fixed arrays (its buffer is allocated once; mj_resetData keeps it)
         self._qpos_data, self._qvel_data, self._ctrl_data = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._sensor_data = self.data.sensordata
         self._hold = (math.nan, 0)   # the last hold dt and its number of MuJoCo steps
         if not np.array_equal(self._ctrl, np.arange(m.nu)):
             raise OptionError("the MJCF's actuators must be the drives in physical joint order")
@@ -120,47 +140,26 @@ class MujocoPlant:
     def sample_into(self, state: np.ndarray, feet: np.ndarray) -> float:
         """Write the state [q; theta; q'; theta'] (biped coordinates) into ``state`` and each foot's
         ground reaction (see the module docstring) into ``feet`` (2, :data:`~hybridwalk.walk.physical.FOOT_FIELDS`);
-        returns the time. One pass of Python over MuJoCo's (at most four) contacts: at that size
-        numpy's per-call cost exceeds the loop's (measured: 40 us against 8 us per sample)."""
+        returns the time."""
         d = self.data
         n = self._n_state
         state[:n] = self._qpos_data[self._pos_index]
         state[n:] = self._qvel_data[self._vel_index]
+        v = self._sensor_data.tolist()
         # per foot: world F_x, F_z on the robot, sum of F_n, sum of F_n x, loaded heel/toe, slipping
         acc = [[0.0, 0.0, 0.0, 0.0, False, False, False], [0.0, 0.0, 0.0, 0.0, False, False, False]]
-        ncon = d.ncon
-        if ncon:
-            con = d.contact
-            geoms, frame_rows = con.geom.tolist(), con.frame.tolist()
-            points, friction = con.pos.tolist(), con.friction.tolist()
-            if self._elliptic:  # the constraint forces of an elliptic contact are its contact-frame forces
-                efc, address = d.efc_force.tolist(), con.efc_address.tolist()
-            else:
-                mj, m, f = self._mj, self.model, self._force
-            sole_of = self._sole
-            for i in range(ncon):
-                g1, g2 = geoms[i]
-                sole = sole_of[g1]
-                sign = -1.0                    # contact forces act on geom2: the robot's is geom1
-                if sole is None:
-                    sole, sign = sole_of[g2], 1.0
-                    if sole is None:
-                        continue
-                if self._elliptic:
-                    k = address[i]
-                    fn, ft1, ft2 = efc[k:k + 3]
-                else:
-                    mj.mj_contactForce(m, d, i, f)
-                    fn, ft1, ft2 = f.tolist()[:3]
-                r = frame_rows[i]              # rows: normal, tangent 1, tangent 2 (world)
-                a = acc[sole[0]]
-                a[0] += sign * (fn * r[0] + ft1 * r[3] + ft2 * r[6])
-                a[1] += sign * (fn * r[2] + ft1 * r[5] + ft2 * r[8])
+        for i, foot, point, mu in self._soles:
+            if v[i]:                           # found: the sphere touches the floor
+                fn, ft1, ft2, x, _, _, nx, ny, nz, t1x, t1y, t1z = v[i + 1:i + CONTACT_SENSOR_SIZE]
+                t2x, t2z = ny * t1z - nz * t1y, nx * t1y - ny * t1x   # tangent 2 = normal x tangent 1
+                a = acc[foot]
+                a[0] += fn * nx + ft1 * t1x + ft2 * t2x
+                a[1] += fn * nz + ft1 * t1z + ft2 * t2z
                 if fn > LOADED_N:
                     a[2] += fn
-                    a[3] += fn * points[i][0]
-                    a[4 + sole[1]] = True
-                    if math.hypot(ft1, ft2) >= _SLIP * friction[i][0] * fn:
+                    a[3] += fn * x
+                    a[4 + point] = True
+                    if math.hypot(ft1, ft2) >= _SLIP * mu * fn:
                         a[6] = True
         feet[:] = [(F_x, F_z, wx / w if w > 0 else math.nan, _STATE_INDEX[heel, toe], slipping)
                    for F_x, F_z, w, wx, heel, toe, slipping in acc]
