@@ -5,7 +5,9 @@
 :class:`~hybridwalk.walk.physical.PhysicalPlant` (MuJoCo, :mod:`hybridwalk.walk.mujoco_plant`, or
 hybridwalk's constrained-dynamics plant). Every control period dt (the walk's sample period):
 
-1. read :meth:`PhysicalPlant.sample` (physical q, theta, their rates, each foot's ground reaction);
+1. read the plant's sample (physical q, theta, their rates, each foot's ground reaction), in place:
+   :func:`~hybridwalk.walk.physical.sampler` writes it into the run's preallocated arrays (the
+   :class:`PhysicalResult` series are copied out of them), no objects per sample;
 2. give the runtime the measurement and q_d(t); the FSM sees F_L, F_R = the feet's F_z (what the
    plant's contact model produces, through the runtime's force filter), and the active law
    returns the saturated voltages u;
@@ -256,8 +258,8 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     k_end = K
     for k in range(K):
         t = times[k]
-        x = states[k]
-        t_plant = sample_into(x, feet[k])
+        x, f = states[k], feet[k]
+        t_plant = sample_into(x, f)
         kept = x[:n_kept].tolist()
         z, pitch = kept[1], kept[2]
         if abs(t_plant - t) > 1e-6 * max(1.0, abs(t)) or not math.isfinite(sum(kept)):
@@ -269,7 +271,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         x.take(to_runtime, out=xbuf)
         q_d[:] = walk.q[k]
         before = runtime.mode
-        F_L, F_R = feet[k, :, 1].tolist()
+        F_L, F_R = f[:, 1].tolist()
         if runtime.update(t, F_L, F_R):
             switches.append((t, before, runtime.mode))
         state = runtime.state

@@ -84,18 +84,19 @@ class MujocoPlant:
         self._nq = biped.n_q
         self._n_state = len(self._pos_index)    # n_q + n_joints
         self._ctrl = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, rotor_name(j)) for j in biped.joints])
-        # per sole sphere: (its sensor's address in sensordata, foot: 0 left / 1 right, point: 0 heel / 1 toe,
+        # per foot (left, right), per sole sphere: (its sensor's address in sensordata, point: 0 heel / 1 toe,
         # friction mu of its contact: the floor's and the sphere's are equal, so MuJoCo's mix of them is it)
         floor = m.geom_friction[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, FLOOR), 0]
         self._soles = []
-        for k, side in enumerate(SIDES):
+        for side in SIDES:
+            foot, spheres = biped.foot_body(side), []
             for p, point in enumerate(("heel", "toe")):
-                foot = biped.foot_body(side)
                 mu = m.geom_friction[mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, sole_geom_name(foot, point)), 0]
                 sensor = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SENSOR, contact_sensor_name(foot, point))
                 if mu != floor or m.sensor_dim[sensor] != CONTACT_SENSOR_SIZE:
                     raise OptionError("the MJCF's soles and floor must have one friction, each sole one contact sensor")
-                self._soles.append((int(m.sensor_adr[sensor]), k, p, float(mu)))
+                spheres.append((int(m.sensor_adr[sensor]), p, float(mu)))
+            self._soles.append(tuple(spheres))
         # views of MjData's fixed arrays (its buffer is allocated once; mj_resetData keeps it)
         self._qpos_data, self._qvel_data, self._ctrl_data = self.data.qpos, self.data.qvel, self.data.ctrl
         self._sensor_data = self.data.sensordata
@@ -146,23 +147,24 @@ class MujocoPlant:
         state[:n] = self._qpos_data[self._pos_index]
         state[n:] = self._qvel_data[self._vel_index]
         v = self._sensor_data.tolist()
-        # per foot: world F_x, F_z on the robot, sum of F_n, sum of F_n x, loaded heel/toe, slipping
-        acc = [[0.0, 0.0, 0.0, 0.0, False, False, False], [0.0, 0.0, 0.0, 0.0, False, False, False]]
-        for i, foot, point, mu in self._soles:
-            if v[i]:                           # found: the sphere touches the floor
-                fn, ft1, ft2, x, _, _, nx, ny, nz, t1x, t1y, t1z = v[i + 1:i + CONTACT_SENSOR_SIZE]
-                t2x, t2z = ny * t1z - nz * t1y, nx * t1y - ny * t1x   # tangent 2 = normal x tangent 1
-                a = acc[foot]
-                a[0] += fn * nx + ft1 * t1x + ft2 * t2x
-                a[1] += fn * nz + ft1 * t1z + ft2 * t2z
-                if fn > LOADED_N:
-                    a[2] += fn
-                    a[3] += fn * x
-                    a[4 + point] = True
-                    if math.hypot(ft1, ft2) >= _SLIP * mu * fn:
-                        a[6] = True
-        feet[:] = [(F_x, F_z, wx / w if w > 0 else math.nan, _STATE_INDEX[heel, toe], slipping)
-                   for F_x, F_z, w, wx, heel, toe, slipping in acc]
+        rows = []
+        for spheres in self._soles:            # per foot: F_x, F_z on the robot, sum F_n, sum F_n x, ...
+            F_x = F_z = w = wx = 0.0
+            loaded, slipping = [False, False], False   # heel, toe carry load; a loaded sphere slides
+            for i, point, mu in spheres:
+                if v[i]:                       # found: the sphere touches the floor
+                    fn, ft1, ft2, x, _, _, nx, ny, nz, t1x, t1y, t1z = v[i + 1:i + CONTACT_SENSOR_SIZE]
+                    # world force: fn n + ft1 t1 + ft2 t2, tangent 2 = n x t1
+                    F_x += fn * nx + ft1 * t1x + ft2 * (ny * t1z - nz * t1y)
+                    F_z += fn * nz + ft1 * t1z + ft2 * (nx * t1y - ny * t1x)
+                    if fn > LOADED_N:
+                        w += fn
+                        wx += fn * x
+                        loaded[point] = True
+                        if math.hypot(ft1, ft2) >= _SLIP * mu * fn:
+                            slipping = True
+            rows.append((F_x, F_z, wx / w if w > 0 else math.nan, _STATE_INDEX[loaded[0], loaded[1]], slipping))
+        feet[:] = rows
         return d.time
 
     def sample(self) -> PlantSample:
