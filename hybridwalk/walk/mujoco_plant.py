@@ -144,8 +144,8 @@ class MujocoPlant:
         returns the time."""
         d = self.data
         n = self._n_state
-        state[:n] = self._qpos_data[self._pos_index]
-        state[n:] = self._qvel_data[self._vel_index]
+        self._qpos_data.take(self._pos_index, out=state[:n])
+        self._qvel_data.take(self._vel_index, out=state[n:])
         v = self._sensor_data.tolist()
         rows = []
         for spheres in self._soles:            # per foot: F_x, F_z on the robot, sum F_n, sum F_n x, ...
