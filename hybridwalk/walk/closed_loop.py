@@ -230,10 +230,10 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     pre_switched = False
     pre_state, pre_feet = np.zeros((n_pre + 1, n_state)), np.zeros((n_pre + 1, 2, n_feet))
     for k in range(n_pre):
-        t = sample_into(pre_state[k], pre_feet[k])
-        pre_state[k].take(to_runtime, out=xbuf)
-        F_L, F_R = pre_feet[k, :, 1].tolist()
-        pre_switched |= runtime.update(t, F_L, F_R)
+        x, f = pre_state[k], pre_feet[k]
+        t = sample_into(x, f)
+        x.take(to_runtime, out=xbuf)
+        pre_switched |= runtime.update(t, f.item(0, 1), f.item(1, 1))
         plant.step(runtime.u, dt)
     s = sample_of(sample_into(pre_state[n_pre], pre_feet[n_pre]), pre_state[n_pre], pre_feet[n_pre], n_q)
     last_10ms = max(0, n_pre - max(1, int(round(0.01 / dt))))
@@ -249,7 +249,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     K = len(walk.t) if options.t_end is None else min(len(walk.t), int(round((options.t_end - t0) / dt)))
     # per sample: the plant's state and feet (sample_into), the law's mode, u, u_raw, the filtered F_L, F_R
     states, feet = np.zeros((K, n_state)), np.zeros((K, 2, n_feet))
-    mode, u, u_raw, F_filtered = np.zeros(K, dtype=int), np.zeros((K, n)), np.zeros((K, n)), np.zeros((K, 2))
+    u, u_raw, fsm_states = np.zeros((K, n)), np.zeros((K, n)), []   # fsm_states: the runtime's FsmState per sample
     switches: list[tuple[float, str, str]] = []
     status, message = "completed", f"{K} samples, {K * dt:.3f} s"
     setup = time.perf_counter() - t_setup
@@ -271,11 +271,9 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         x.take(to_runtime, out=xbuf)
         q_d[:] = walk.q[k]
         before = runtime.mode
-        F_L, F_R = f[:, 1].tolist()
-        if runtime.update(t, F_L, F_R):
+        if runtime.update(t, f.item(0, 1), f.item(1, 1)):    # the feet's F_z
             switches.append((t, before, runtime.mode))
-        state = runtime.state
-        mode[k], F_filtered[k] = MODE_INDEX[state.mode], (state.F_L, state.F_R)
+        fsm_states.append(runtime.state)
         u[k], u_raw[k] = runtime.u, runtime.u_raw
         plant.step(runtime.u, dt)
     wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
@@ -283,10 +281,12 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
         raise OptionError(f"the physical walk stopped at its start: {message}")
     c = slice(0, k_end)
     x, f = states[c], feet[c]
-    return PhysicalResult(walk.t[c].copy(), mode[c].copy(), x[:, :n_q].copy(), x[:, n_q + n:2 * n_q + n].copy(),
+    mode = np.array([MODE_INDEX[s.mode] for s in fsm_states], dtype=int)
+    F_filtered = np.array([(s.F_L, s.F_R) for s in fsm_states], dtype=float)
+    return PhysicalResult(walk.t[c].copy(), mode, x[:, :n_q].copy(), x[:, n_q + n:2 * n_q + n].copy(),
                           x[:, n_q:n_q + n].copy(), x[:, 2 * n_q + n:].copy(), walk.q[c].copy(), u[c].copy(),
                           u_raw[c].copy(), f[:, :, :3].copy(), f[:, :, 3].astype(int), f[:, :, 4].astype(bool),
-                          F_filtered[c].copy(), tuple(switches), status, message, wall, cpu, setup, pre, fsm, options)
+                          F_filtered, tuple(switches), status, message, wall, cpu, setup, pre, fsm, options)
 
 
 def foot_soles(biped: PlanarBiped, q: np.ndarray, f: dict | None = None) -> np.ndarray:
