@@ -157,3 +157,42 @@ def test_the_rigid_plant_and_mujoco_walk_the_same_first_step(coman, biped, artif
     assert abs(ds["rigid"] - ds["mujoco"]) <= PHASE_TOLERANCE_S, ds
     err = {name: np.abs(r.q[:, 3:] - r.q_d).max(axis=0) for name, r in runs.items()}
     assert np.abs(err["rigid"] - err["mujoco"]).max() <= TRACKING_TOLERANCE_RAD, err
+
+
+def test_a_plant_with_only_sample_runs_through_the_adapter_with_the_same_numbers(coman, biped, artifacts, one_step):
+    """physical.sampler: a plant without sample_into (here MuJoCo behind the bare protocol) is read
+    through write_sample(sample()); the walk equals the in-place one number for number."""
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+    from hybridwalk.walk.physical import sample_of, sampler, state_size, write_sample
+
+    class BarePlant:
+        def __init__(self):
+            self._plant = MujocoPlant(biped)
+            self.biped = biped
+
+        def reset(self, *args, **kwargs):
+            self._plant.reset(*args, **kwargs)
+
+        def step(self, u, dt):
+            self._plant.step(u, dt)
+
+        def sample(self):
+            return self._plant.sample()
+
+    bare = BarePlant()
+    assert sampler(bare) != bare._plant.sample_into and sampler(bare._plant) == bare._plant.sample_into
+    gains = load_gains(None, coman)
+    options = PhysicalOptions(t_end=0.3, ds_reference="per_leg", pre_roll=0.1)
+    a = simulate_physical(artifacts, gains, one_step, MujocoPlant(biped), options)
+    b = simulate_physical(artifacts, gains, one_step, bare, options)
+    for name in ("mode", "q", "dq", "theta", "dtheta", "u", "u_raw", "force", "contact", "slipping", "F_filtered"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert a.pre_roll == b.pre_roll and a.switches == b.switches
+    # write_sample and sample_of are each other's inverse
+    s = bare.sample()
+    state, feet = np.zeros(state_size(biped)), np.zeros((2, 5))
+    assert write_sample(s, state, feet) == s.t
+    back = sample_of(s.t, state, feet, biped.n_q)
+    assert back.left == s.left and back.right == s.right
+    for name in ("q", "dq", "theta", "dtheta"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(s, name))
