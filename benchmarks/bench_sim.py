@@ -6,6 +6,11 @@ one control step in C, each beside a baseline measured in the same run.
 * walk: plan (ZMP preview + IK), then the closed loop with the plant compiled to C
   (hybridwalk.walk.jit; the first run compiles, later runs load the cached library) and, as the
   baseline, in CasADi's virtual machine. Real-time factor = simulated seconds / loop seconds.
+* physical plants (issue 13): the 10 s walk on MuJoCo and on hybridwalk's rigid-contact plant
+  (hybridwalk.walk.closed_loop, shipped gains, per-leg DS reference, COMAN's drive limits) beside
+  the chain plant, each after a 0.5 s warm-up run; the real-time factor by wall and by CPU time
+  (on a shared machine the wall figure includes the time other processes take; the target of
+  20x is MuJoCo's);
 * control step: the C step (FSM + gravity compensation + PDD, hybridwalk/c/hw_controller.c on the
   generated C, gcc -O2) timed over 10^6 steps by the driver ``hw_check bench``; baselines: the
   Python runtime's fast path (``ControllerRuntime.update``) and its dataclass API (``step``).
