@@ -9,8 +9,8 @@ import json
 import pytest
 
 from hybridwalk.report.markup import markdown
-from hybridwalk.report.physical import (PHASE_TOLERANCE_S, TRACKING_TOLERANCE_RAD, agreement, figure_walks,
-                                        physical_blocks)
+from hybridwalk.report.physical import (PHASE_TOLERANCE_S, TRACKING_TOLERANCE_RAD, agreement, ending,
+                                        figure_walks, physical_blocks)
 
 
 def _summary(plant="mujoco", ds=0.33, knee=0.37, sequence=("ds", "lss", "ds", "rss")) -> dict:
@@ -54,6 +54,34 @@ def test_the_table_shows_every_walk_and_the_comparison():
     assert "](../walk-rigid-per_leg/coman/fig_physical_forces.png)" in text
     assert figure_walks(walks, None)[:8] == b"\x89PNG\r\n\x1a\n"
     assert physical_blocks({}, None) == []
+
+
+def _ended(mode="rss", contact=("flat", "flat"), plan=("ds", "lss", "ds", "rss", "ds")) -> dict:
+    """A walk run along ``plan`` whose FSM stayed in ``mode`` after its fourth phase."""
+    w = _summary(sequence=plan[:4])
+    w["planned_phases"] = _summary(sequence=plan)["segments"]
+    w["fsm"] = {"F_high_N": 147.2, "F_low_N": 103.9, "dwell_s": 0.1}
+    w["end"] = {"t_s": 10.0, "mode": mode, "since_s": 3.9, "F_filtered_N": {"left": 7.9, "right": 165.3},
+                "contact": dict(zip(("left", "right"), contact))}
+    return w
+
+
+def test_a_walk_that_ends_in_another_mode_than_the_plan_says_how():
+    chain = _summary(sequence=("ds", "lss", "ds", "rss", "ds"))
+    text = ending(_ended(), chain)
+    assert text.startswith("mujoco, DS reference per_leg ends in RSS, entered at 3.9 s, where the plan ends in DS")
+    assert "F_L = 7.9 N, F_R = 165.3 N" in text
+    assert "RSS ends when the right foot's force falls below F_low = 103.9 N; it stays at 165.3 N" in text
+    assert "with the left foot on the ground too" in text and "The chain plant's walk does end in DS" in text
+    # the swing foot still in the air: no reading about the weight on both feet; no chain walk: no comparison
+    lifted = ending(_ended(contact=("air", "flat")))
+    assert "stays at 165.3 N." in lifted and "ground too" not in lifted and "chain plant" not in lifted
+    # the walk ends as planned, or did not complete, or its summary predates the end record: nothing to say
+    assert ending(_ended(plan=("ds", "lss", "ds", "rss", "rss")) | {"end": _ended()["end"]}) is None
+    assert ending(_ended() | {"status": "fell"}) is None
+    assert ending(_summary()) is None
+    walks = {"walk-mujoco-per_leg": (_ended(), "../walk-mujoco-per_leg/coman")}
+    assert text in markdown(physical_blocks(walks, chain))
 
 
 def test_a_summary_simulate_did_not_write_is_one_line(tmp_path, capsys):

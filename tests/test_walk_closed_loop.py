@@ -88,6 +88,12 @@ def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(coman, biped, ar
     lss = result.mode == 1
     assert np.all(result.force[lss, 0, 1] > 0.5 * biped.mass * biped.gravity)
     assert np.any(result.contact[lss, 1] == 3)
+    # how it ends: the last sample, the law's mode since the last switch, the guards' forces, the contacts
+    end = s["end"]
+    assert end["t_s"] == result.t[-1] and end["mode"] == s["mode_sequence"][-1] == "lss"
+    assert end["since_s"] == result.switches[-1][0] == s["segments"][-1]["start"]
+    assert [end["F_filtered_N"][f] for f in ("left", "right")] == result.F_filtered[-1].tolist()
+    assert end["contact"]["left"] == "flat" and end["F_filtered_N"]["left"] > s["fsm"]["F_low_N"]
     json.dumps(s, allow_nan=False)
     assert "modes: DS LSS" in physical_summary_text(s, "here")
     # the configurations it visits per mode (the certificate's walk boxes): every sample in its box

@@ -10,6 +10,8 @@ beside the chain plant's walk (the paper's welded-foot models, :mod:`hybridwalk.
 * where two physical plants ran the same DS reference, whether they agree within
   :data:`PHASE_TOLERANCE_S` on every phase's mean duration and :data:`TRACKING_TOLERANCE_RAD` on
   every joint's largest tracking error, with the same phase sequence;
+* for a completed walk that ends in another mode than the plan, how it ends (:func:`ending`): the
+  last mode and since when, the contact states and the forces the FSM's guards saw at the end;
 * ``walks.png`` (drawn here from the summaries' segments): the mode timeline of the plan and of
   every walk; and each physical walk's own figures, by reference.
 
@@ -20,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybridwalk.model.modes import SUPPORT
 from hybridwalk.report.markup import Block, fmt, plt, save_png
 
-__all__ = ["PHASE_TOLERANCE_S", "TRACKING_TOLERANCE_RAD", "physical_blocks", "figure_walks", "agreement"]
+__all__ = ["PHASE_TOLERANCE_S", "TRACKING_TOLERANCE_RAD", "physical_blocks", "figure_walks", "agreement", "ending"]
 
 #: Two walks agree when their phase sequences are equal, each mode's mean stay differs by at most
 #: this (s), and each joint's largest tracking error by at most TRACKING_TOLERANCE_RAD.
@@ -59,6 +62,33 @@ def agreement(a: dict, b: dict) -> tuple[bool, list[str]]:
         if eb is not None and abs(ea - eb) > TRACKING_TOLERANCE_RAD:
             diffs.append(f"{j} tracking max {fmt(ea, 3)} rad against {fmt(eb, 3)} rad")
     return not diffs, diffs
+
+
+def ending(w: dict, chain: dict | None = None) -> str | None:
+    """A sentence on how a completed walk ends when its last mode is not the plan's (None
+    otherwise, or for a summary without an ``end`` record); ``chain``: the chain plant's walk."""
+    end, planned = w.get("end"), w["planned_phases"][-1]
+    if w["status"] != "completed" or end is None or end["mode"] == planned["mode"]:
+        return None
+    mode, F, contact = end["mode"], end["F_filtered_N"], end["contact"]
+    text = (f"{_label(w)} ends in {mode.upper()}, entered at {fmt(end['since_s'], 4)} s, where the plan ends in "
+            f"{planned['mode'].upper()} ({fmt(planned['start'], 4)} to {fmt(planned['end'], 4)} s). At its last sample "
+            f"({fmt(end['t_s'], 4)} s) the left foot is {contact['left']}, the right foot {contact['right']}, and the "
+            f"forces the FSM's guards see are F_L = {fmt(F['left'], 4)} N, F_R = {fmt(F['right'], 4)} N.")
+    support = SUPPORT[mode]
+    if support in F:
+        other = "right" if support == "left" else "left"
+        text += (f" {mode.upper()} ends when the {support} foot's force falls below F_low = "
+                 f"{fmt(w['fsm']['F_low_N'], 4)} N; it stays at {fmt(F[support], 4)} N")
+        if contact[other] != "air":
+            text += (f" with the {other} foot on the ground too: the single-support law compensates gravity as if "
+                     f"the {support} leg carried the whole robot, so standing on both feet the weight stays on that "
+                     f"leg, and the guard never fires")
+            if chain is not None and chain["mode_sequence"][-1] == planned["mode"]:
+                text += (". The chain plant's walk does end in " + planned["mode"].upper() + ": its foot forces "
+                         "are a lever rule on the centre of mass between the feet, not a reaction")
+        text += "."
+    return text
 
 
 def _durations(w: dict) -> str:
@@ -124,6 +154,7 @@ def physical_blocks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> l
                                        f"{PHASE_TOLERANCE_S:g} s, joint tracking maxima within "
                                        f"{TRACKING_TOLERANCE_RAD:g} rad)." if ok else
                                        "they differ: " + "; ".join(diffs) + ".")))
+    b += [Block("p", text) for text in (ending(w, chain) for w in summaries) if text is not None]
     b.append(Block("figure", ("walks.png", "Mode timelines: the plan and every simulated walk")))
     for name, (s, folder) in walks.items():
         for file, caption in _FIGURES:

@@ -341,6 +341,7 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, m
         "com_error_m": {"max": float(np.abs(com - com_ref).max()),
                         "rms_x": float(np.sqrt(np.mean((com[:, 0] - com_ref[:, 0]) ** 2)))},
         "trunk_pitch_max_abs_rad": float(np.abs(result.q[:, 2]).max()),
+        "end": _end_record(result),
         "feet": feet,
         "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": max(result.options.limits(model).voltage),
                     "saturated_fraction": float(np.mean(result.u != result.u_raw))},
@@ -351,6 +352,15 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, m
         "pre_roll": result.pre_roll,
         "ds_reference": result.options.ds_reference,
     }
+
+
+def _end_record(result: PhysicalResult) -> dict:
+    """How the run ends: the last sample's time, the FSM's mode and since when, the forces its
+    guards saw there (filtered) and each foot's contact state."""
+    since = result.switches[-1][0] if result.switches else float(result.t[0])
+    return {"t_s": float(result.t[-1]), "mode": MODES[int(result.mode[-1])], "since_s": float(since),
+            "F_filtered_N": {side: float(result.F_filtered[-1, k]) for k, side in enumerate(SIDES)},
+            "contact": {side: CONTACT_STATES[int(result.contact[-1, k])] for k, side in enumerate(SIDES)}}
 
 
 def physical_summary_text(summary: dict, where: str) -> str:
