@@ -25,13 +25,15 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 # (default: the shipped one, when the model has one); BOX: a parameter-box file or built-in name
 # (default: the shipped one, when the model has one; none: the section over a box is left out).
 MODEL  ?= coman
+# OUT: the output folder (default certificates, the committed one; benchmarks/bench_report.py points it elsewhere).
+OUT    ?= certificates
 NAME   ?= $(basename $(notdir $(MODEL)))
 GAINS  ?=
 LIMITS ?= $(if $(wildcard hybridwalk/data/drives/$(NAME).toml),shipped,)
 BOX    ?= $(if $(wildcard hybridwalk/data/uncertainty/$(NAME).toml),$(NAME),)
 HW      = $(BIN)/hybridwalk
 ON      = --model $(MODEL) $(if $(GAINS),--gains $(GAINS))
-WALK    = $(HW) simulate $(ON) --out certificates --no-timeseries $(if $(LIMITS),--drive-limits $(LIMITS))
+WALK    = $(HW) simulate $(ON) --out $(OUT) --no-timeseries $(if $(LIMITS),--drive-limits $(LIMITS))
 
 # make report runs its stages two at a time (-j2, whole output lines, --output-sync=line), in this
 # order: derive; then the switched tuning and certificate (the longest stage), the parameter box and
@@ -48,18 +50,18 @@ report: $(VENV)/.installed
 	@$(MAKE) --no-print-directory -j2 --output-sync=line report-stages
 
 report-stages: $(STAGES)
-	$(HW) report --model $(MODEL) --out certificates
+	$(HW) report --model $(MODEL) --out $(OUT)
 
 stage-derive:
 	$(HW) derive --model $(MODEL) --out derivations
 
 stage-certify: stage-derive
-	$(HW) tune $(ON) --switched -o certificates/$(NAME)/gains-switched.toml --cache certificates/sdp-cache
-	$(HW) certify $(ON) --out certificates --switched --robust-dwell 4 --cache certificates/sdp-cache \
-		--compare-gains certificates/$(NAME)/gains-switched.toml
+	$(HW) tune $(ON) --switched -o $(OUT)/$(NAME)/gains-switched.toml --cache $(OUT)/sdp-cache
+	$(HW) certify $(ON) --out $(OUT) --switched --robust-dwell 4 --cache $(OUT)/sdp-cache \
+		--compare-gains $(OUT)/$(NAME)/gains-switched.toml
 
 stage-robust: stage-derive
-	$(HW) robust $(ON) --parameter-box $(BOX) --tune --out certificates
+	$(HW) robust $(ON) --parameter-box $(BOX) --tune --out $(OUT)
 
 stage-walk: stage-derive
 	$(WALK)
@@ -100,6 +102,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_switched.py
 	$(BIN)/python benchmarks/bench_import.py
 	$(BIN)/python benchmarks/bench_campaign.py
+	$(BIN)/python benchmarks/bench_report.py
 	$(BIN)/python benchmarks/study_tube.py
 
 clean-venv:
