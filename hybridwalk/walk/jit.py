@@ -6,7 +6,10 @@ C source comes from CasADi's code generator, is compiled with the system compile
 ``<cache>/<sha256>.so`` (written under a temporary name, then renamed) and loaded with
 ``casadi.external``; an identical function later finds the library in the cache. The cache is
 ``$HYBRIDWALK_CACHE`` or ``$XDG_CACHE_HOME/hybridwalk`` (default ``~/.cache/hybridwalk``), never
-the derivations folder.
+the derivations folder. A cached library is content-addressed by its source, not trusted:
+:func:`native_function` evaluates it once at a fixed pseudo-random input against CasADi's virtual
+machine and recompiles it if they differ (:data:`CHECK_TOLERANCE`), so a corrupted or replaced
+file cannot change results silently.
 """
 
 from __future__ import annotations
@@ -24,7 +27,11 @@ import numpy as np
 
 from hybridwalk.errors import ArtifactError
 
-__all__ = ["cache_directory", "compile_function", "NativeFunction", "native_function"]
+__all__ = ["CHECK_TOLERANCE", "cache_directory", "compile_function", "NativeFunction", "native_function"]
+
+#: Relative agreement (to the output's largest magnitude, at least 1) a loaded library must show
+#: with the virtual machine at the check input (the compiled C rounds differently, ~1e-15).
+CHECK_TOLERANCE = 1e-9
 
 
 def cache_directory() -> Path:
@@ -39,11 +46,14 @@ def cache_directory() -> Path:
 def compile_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
                      flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
     """``f`` compiled to a shared library (cached) and loaded back; same inputs and outputs."""
-    return ca.external(f.name(), str(_library(f, cache, cc, flags)))
+    return ca.external(f.name(), str(_library(f, cache, cc, flags)[0]))
 
 
-def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...]) -> Path:
-    """The cached shared library of ``f`` (compiled if missing)."""
+def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...],
+             rebuild: bool = False) -> tuple[Path, Path]:
+    """(library, loadable): the cached shared library of ``f``, compiled if missing; with
+    ``rebuild`` compiled again to a fresh file (loadable: a process that loaded the old file under
+    the library's name would get that back), which replaces the library."""
     compiler = shutil.which(cc)
     if compiler is None:
         raise ArtifactError(f"C compiler {cc!r} not found (needed to compile {f.name()})")
@@ -55,16 +65,21 @@ def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...]
         source = Path(tmp, f"{f.name()}.c").read_bytes()
         key = hashlib.sha256(source + " ".join((cc, *flags)).encode()).hexdigest()[:32]
         lib = cache / f"{f.name()}-{key}.so"
-        if not lib.is_file():
-            cache.mkdir(parents=True, exist_ok=True)
-            partial = cache / f".{lib.name}.{os.getpid()}.tmp"
-            done = subprocess.run([compiler, *flags, "-shared", "-fPIC", str(Path(tmp, f"{f.name()}.c")), "-o",
-                                   str(partial)], capture_output=True, text=True)
-            if done.returncode != 0:
-                partial.unlink(missing_ok=True)
-                raise ArtifactError(f"compiling {f.name()} failed: {done.stderr.strip()[-300:]}")
+        if lib.is_file() and not rebuild:
+            return lib, lib
+        cache.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{lib.name}.", suffix=".tmp", dir=cache)
+        os.close(fd)
+        partial = Path(name)
+        done = subprocess.run([compiler, *flags, "-shared", "-fPIC", str(Path(tmp, f"{f.name()}.c")), "-o",
+                               str(partial)], capture_output=True, text=True)
+        if done.returncode != 0:
+            partial.unlink(missing_ok=True)
+            raise ArtifactError(f"compiling {f.name()} failed: {done.stderr.strip()[-300:]}")
+        if not rebuild:
             os.replace(partial, lib)
-    return lib
+            return lib, lib
+        return lib, partial
 
 
 class NativeFunction:
@@ -88,7 +103,7 @@ class NativeFunction:
         n_arg, n_res, n_iw, n_w = (max(1, v.value) for v in sizes)
         self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
         self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        self._shapes = [f.size_out(i) for i in range(f.n_out())]
+        self._views = [o.reshape(f.size_out(i), order="F") for i, o in enumerate(self._out)]
         self._iw = np.zeros(n_iw, dtype=np.int64)
         self._w = np.zeros(n_w)
         ptr = ctypes.c_void_p
@@ -100,14 +115,47 @@ class NativeFunction:
                       ptr(self._w.ctypes.data))
 
     def __call__(self, *args) -> list[np.ndarray]:
+        return [o.copy() for o in self.call_views(*args)]
+
+    def call_views(self, *args) -> list[np.ndarray]:
+        """Like a call, but the outputs are views of the function's own buffers, overwritten by
+        its next call (copy what is kept)."""
         for buf, a in zip(self._in, args, strict=True):
-            buf[:] = np.asarray(a, dtype=float).ravel(order="F")
+            buf[:] = a if isinstance(a, np.ndarray) and a.ndim == 1 else np.ravel(a, order="F")
         if self._call(*self._ptrs, 0) != 0:
             raise ArtifactError(f"{self.name}: the compiled function failed")
-        return [o.reshape(shape, order="F").copy() for o, shape in zip(self._out, self._shapes)]
+        return self._views
+
+
+def _agrees(native: NativeFunction, f: ca.Function) -> bool:
+    """Does the library compute ``f``: both at one fixed pseudo-random input (entries in [-0.5, 0.5])
+    within :data:`CHECK_TOLERANCE`, nan where ``f`` has nan?"""
+    rng = np.random.default_rng(20261217)
+    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
+    for got, want in zip(native(*args), f(*args) if f.n_out() > 1 else [f(*args)]):
+        want = np.array(want, dtype=float).reshape(got.shape)
+        finite = np.isfinite(want)
+        scale = max(1.0, float(np.abs(want[finite]).max(initial=0.0)))
+        if not (np.array_equal(finite, np.isfinite(got))
+                and np.all(np.abs(got[finite] - want[finite]) <= CHECK_TOLERANCE * scale)):
+            return False
+    return True
 
 
 def native_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
                     flags: tuple[str, ...] = ("-O1",)) -> NativeFunction:
-    """``f`` compiled (cached like :func:`compile_function`) and called through ctypes."""
-    return NativeFunction(f, _library(f, cache, cc, flags))
+    """``f`` compiled (cached like :func:`compile_function`) and called through ctypes; a cached
+    library that does not compute ``f`` (module docstring) is compiled again, and an error raised
+    if the new one does not either."""
+    native = NativeFunction(f, _library(f, cache, cc, flags)[0])
+    if _agrees(native, f):
+        return native
+    lib, fresh = _library(f, cache, cc, flags, rebuild=True)
+    try:
+        native = NativeFunction(f, fresh)
+        if not _agrees(native, f):
+            raise ArtifactError(f"{f.name()}: the compiled library does not compute the function")
+        os.replace(fresh, lib)
+    finally:
+        fresh.unlink(missing_ok=True)
+    return native

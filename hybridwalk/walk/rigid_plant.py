@@ -39,6 +39,7 @@ made, and the rest of the period is advanced from there (a period without a chan
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
@@ -50,7 +51,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, site_index
 from hybridwalk.walk.contact import (CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows)
 from hybridwalk.walk.jit import native_function
-from hybridwalk.walk.physical import FootContact, PlantSample
+from hybridwalk.walk.physical import CONTACT_STATES, FootContact, PlantSample
 
 if TYPE_CHECKING:
     from hybridwalk.derivation.floating import FloatingFunctions
@@ -111,6 +112,7 @@ class RigidContactPlant:
         self.dynamics = ContactDynamics(functions, options.baumgarte)
         self._n, self._m = self.biped.n_q, len(self.biped.joints)
         self._periods: dict[tuple[tuple[str, str], int], Callable] = {}
+        self._impulse_checks: dict[tuple[str, str], ca.Function] = {}
         self._sole_rows = [site_index(side, f"{p}_{a}") for side in SIDES for p in ("heel", "toe") for a in "xz"]
         self._sole_z = [site_index(side, f"{p}_z") for side in SIDES for p in ("heel", "toe")]
         # a first state with the base lifted clear of the ground (every body's offset summed): no
@@ -119,6 +121,8 @@ class RigidContactPlant:
         q = np.zeros(self._n)
         q[1] = self.biped.foot.sole_height + sum(abs(b.origin[0]) + abs(b.origin[1]) for b in self.biped.bodies) + 1.0
         self.reset(q, np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
+        if options.compiled:
+            self.prepare()
 
     @property
     def q(self) -> np.ndarray:
@@ -130,14 +134,16 @@ class RigidContactPlant:
 
     # ---------------------------------------------------------------- the integrator
     def _period(self, contacts: tuple[str, str], k: int) -> Callable[..., list[np.ndarray]]:
-        """``f(x, u, s_star) -> [X, feet, soles, xdot]`` (arrays): k RK4 substeps with the set held;
-        X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per foot, then
-        the heels' and toes' z'; 12 x k+1) and x' (30 x k+1) at the start state and after each."""
+        """``f(x, u, s_star) -> [X, feet, soles, xdot, checks]`` (arrays): k RK4 substeps with the
+        set held; X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per
+        foot, then the heels' and toes' z'; 12 x k+1), x' (30 x k+1) and the checks (3 x k+1: the
+        :meth:`_checks_sx`) at the start state and after each. Compiled functions are views of
+        their buffers, valid until their next call."""
         if (contacts, k) not in self._periods:
             f = self.dynamics.function(contacts)
             x0, u, s_star = ca.SX.sym("x", self.x.size), ca.SX.sym("u", self._m), ca.SX.sym("s_star", 14)
             h = self.options.substep
-            x, states, feet, soles, rates = x0, [], [], [], []
+            x, states, feet, soles, rates, checks = x0, [], [], [], [], []
             for j in range(k + 1):
                 k1, _, r = f(x, u, s_star)
                 feet.append(r)
@@ -145,6 +151,7 @@ class RigidContactPlant:
                 site, Js, _ = self.dynamics.functions.sites(x[:self._n], x[self._n + self._m:2 * self._n + self._m])
                 rate = ca.mtimes(Js[self._sole_z, :], x[self._n + self._m:2 * self._n + self._m])
                 soles.append(ca.vertcat(site[self._sole_rows], rate))
+                checks.append(self._checks_sx(contacts, r, soles[-1]))
                 if j == k:
                     break
                 k2 = f(x + h / 2 * k1, u, s_star)[0]
@@ -153,41 +160,42 @@ class RigidContactPlant:
                 x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 states.append(x)
             fun = ca.Function(f"rigid_period_{'_'.join(contacts)}_{k}", [x0, u, s_star],
-                              [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles), ca.horzcat(*rates)],
-                              ["x", "u", "s_star"], ["X", "feet", "soles", "xdot"])
+                              [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles), ca.horzcat(*rates),
+                               ca.horzcat(*checks)], ["x", "u", "s_star"], ["X", "feet", "soles", "xdot", "checks"])
             if self.options.compiled:
-                self._periods[contacts, k] = native_function(fun)
+                self._periods[contacts, k] = native_function(fun).call_views
             else:
                 self._periods[contacts, k] = lambda *a, fun=fun: [np.array(v) for v in fun(*a)]
         return self._periods[contacts, k]
 
-    # ---------------------------------------------------------------- the contact state machine
-    def _holds(self, feet: list[float], soles: list[float]) -> bool:
-        """Do the current set's reactions (one column of a period) hold: no held sole point pulls
-        (within ``COMPLEMENTARITY_TOLERANCE``)?"""
-        sole_x = [(soles[4 * i], soles[4 * i + 2]) for i in range(len(SIDES))]
-        return self._pull(self.contacts, feet, sole_x) <= COMPLEMENTARITY_TOLERANCE["settle"]
-
-    def _pull(self, contacts: tuple[str, str], feet, sole_x: list[tuple[float, float]]) -> float:
-        """The pull at the held sole points, per unit mass: a flat foot's F_z split between its heel
-        and toe by its centre of pressure (sole_x: each foot's heel and toe x), an edge's F_z."""
-        pull = 0.0
+    def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX) -> ca.SX:
+        """At one state of a period (its ``feet`` and ``soles`` columns): (pull, landed, friction
+        left, friction right). pull: the pull at the held sole points per unit mass (a flat foot's
+        F_z split between its heel and toe by its centre of pressure, an edge's F_z); landed: 1 if a
+        sole point its foot does not hold is on the ground (z <= 0) moving down (z' < 0); friction:
+        1 if a held foot's |F_x| > mu F_z."""
+        pull, landed, friction = ca.SX(0.0), ca.SX(0.0), []
         for i, state in enumerate(contacts):
-            Fz, cop = feet[3 * i + 1], feet[3 * i + 2]
+            Fx, Fz, cop = feet[3 * i], feet[3 * i + 1], feet[3 * i + 2]
             if state == "flat":
-                heel, toe = sole_x[i]
-                share = (cop - heel) / (toe - heel) if math.isfinite(cop) else 0.5
-                pull += max(0.0, -Fz * share) + max(0.0, -Fz * (1.0 - share))
+                heel, toe = soles[4 * i], soles[4 * i + 2]
+                share = ca.if_else(ca.fabs(cop) < ca.inf, (cop - heel) / (toe - heel), 0.5)
+                pull = pull + (ca.fmax(0.0, -Fz * share) + ca.fmax(0.0, -Fz * (1.0 - share)))
             elif state != "air":
-                pull += max(0.0, -Fz)
-        return pull / self.biped.mass
+                pull = pull + ca.fmax(0.0, -Fz)
+            for j, p in enumerate(("heel", "toe")):
+                if p not in HELD_POINTS[state]:
+                    landed = ca.logic_or(landed, ca.logic_and(soles[4 * i + 2 * j + 1] <= 0.0, soles[8 + 2 * i + j] < 0.0))
+            friction.append(ca.SX(0.0) if state == "air" else ca.fabs(Fx) > self.options.mu * Fz)
+        return ca.vertcat(pull / self.biped.mass, landed, *friction)
 
-    def _landed(self, soles: list[float]) -> bool:
-        """Has a sole point its foot does not hold reached the ground, moving down (one column)?"""
-        return any(soles[4 * i + 2 * k + 1] <= 0.0 and soles[8 + 2 * i + k] < 0.0
-                   for i, state in enumerate(self.contacts) for k, p in enumerate(("heel", "toe"))
-                   if p not in HELD_POINTS[state])
+    def prepare(self, k: int = 1) -> None:
+        """Build (and compile) the period of every contact set for k substeps now, not when a set
+        first occurs (:meth:`step` needs k = its dt / the substep; k = 1 is the contact problem's)."""
+        for contacts in itertools.product(CONTACT_STATES, repeat=len(SIDES)):
+            self._period(contacts, k)
 
+    # ---------------------------------------------------------------- the contact state machine
     def _candidates(self, on_ground: list[set[str]]) -> list[tuple[str, str]]:
         """The contact sets the points on the ground allow, most constraints first."""
         per = []
@@ -221,12 +229,12 @@ class RigidContactPlant:
         best = None
         for cand in candidates:
             if kind == "settle":
-                _, feet, _, xdot = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s))
-                feet, rates = feet[:, 0], J @ xdot[n + m:2 * n + m, 0] + b
+                _, _, _, xdot, checks = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s))
+                pull, rates = float(checks[0, 0]), J @ xdot[n + m:2 * n + m, 0] + b
             else:
                 dq_plus, lam = self.dynamics.impact(cand, self.q, self.dq, M, J)
-                feet, rates = self.dynamics.feet(cand, self.q, lam), J @ dq_plus
-            miss = self._complementarity_miss(cand, on_ground, feet, rates, s)
+                pull, rates = self._impulse_pull(cand, lam, s), J @ dq_plus
+            miss = self._complementarity_miss(cand, on_ground, pull, rates)
             if best is None or miss < best[0] - 1e-15:
                 best = (miss, cand)
             if miss <= tol:
@@ -237,16 +245,24 @@ class RigidContactPlant:
         self._apply(cand, kind, s)
         return miss <= tol
 
-    def _complementarity_miss(self, contacts, on_ground, feet: np.ndarray, rates: np.ndarray, s: np.ndarray) -> float:
+    def _complementarity_miss(self, contacts, on_ground, pull: float, rates: np.ndarray) -> float:
         """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
-        impulses and rates, m/s^2 for forces and accelerations): the :meth:`_pull` of its held
-        points and the approach of each released point on the ground."""
-        sole_x = [(s[site_index(side, "heel_x")], s[site_index(side, "toe_x")]) for side in SIDES]
-        miss = self._pull(contacts, feet, sole_x)
+        impulses and rates, m/s^2 for forces and accelerations): the pull of its held points
+        (:meth:`_checks_sx`) and the approach of each released point on the ground."""
+        miss = pull
         for i, (side, state) in enumerate(zip(SIDES, contacts)):
             for p in on_ground[i] - HELD_POINTS[state]:
                 miss += max(0.0, -rates[site_index(side, f"{p}_z")])
         return miss
+
+    def _impulse_pull(self, contacts: tuple[str, str], lam: np.ndarray, s: np.ndarray) -> float:
+        """The pull (:meth:`_checks_sx`) of an impact's impulses lam at the sites s."""
+        if contacts not in self._impulse_checks:
+            feet, soles = ca.SX.sym("feet", 6), ca.SX.sym("soles", 12)
+            self._impulse_checks[contacts] = ca.Function(f"rigid_checks_{'_'.join(contacts)}", [feet, soles],
+                                                         [self._checks_sx(contacts, feet, soles)[0]])
+        soles = np.concatenate([s[self._sole_rows], np.zeros(4)])
+        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles))
 
     def _project(self) -> None:
         """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
@@ -292,13 +308,15 @@ class RigidContactPlant:
         _, J, b = self.dynamics.functions.sites(q, dq)
         return np.array(J), np.array(b).ravel()
 
-    def _friction(self, feet: list[float]) -> None:
-        """Friction report at one accepted substep's start (the feet stay stuck)."""
-        for i, (side, state) in enumerate(zip(SIDES, self.contacts)):
-            slip = state != "air" and abs(feet[3 * i]) > self.options.mu * feet[3 * i + 1]
+    def _friction(self, flags) -> None:
+        """Friction report at one accepted substep's start (flags: each foot's |F_x| > mu F_z, from
+        the period's checks; the feet stay stuck)."""
+        for side, flag in zip(SIDES, flags):
+            slip = bool(flag)
             if slip and not self._slipping[side]:
                 self.violations.append(ContactEvent(self.t, side, "friction"))
             self._slipping[side] = slip
+        self._slipping_now = tuple(float(self._slipping[side]) for side in SIDES)
 
     # ---------------------------------------------------------------- PhysicalPlant
     def reset(self, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t: float = 0.0) -> None:
@@ -310,10 +328,11 @@ class RigidContactPlant:
         self.events: list[ContactEvent] = []
         self.violations: list[ContactEvent] = []
         self._slipping = {side: False for side in SIDES}
+        self._slipping_now = (0.0, 0.0)  # the friction checks' flags that _slipping says
         self._u = np.zeros(self._m)
         self._anchor = np.zeros(14)
-        self._feet: np.ndarray | None = None
-        self._soles = np.zeros(12)
+        self._feet: list[float] | None = None
+        self._pull_now = 0.0
         s = self.dynamics.sites(self.q)
         start = []
         for side in SIDES:
@@ -328,25 +347,26 @@ class RigidContactPlant:
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance dt (rounded to a whole number of substeps, at least one) with the voltages u held."""
         self._u = np.asarray(u, dtype=float)
-        h = self.options.substep
+        h, tol = self.options.substep, COMPLEMENTARITY_TOLERANCE["settle"]
         left, force = max(1, int(round(dt / h))), False
         while left > 0:
-            X, feet, soles, _ = self._period(self.contacts, left)(self.x, self._u, self._anchor)
-            F, S = feet.T.tolist(), soles.T.tolist()
+            X, feet, soles, _, checks = self._period(self.contacts, left)(self.x, self._u, self._anchor)
+            pull, landed, friction_left, friction_right = checks.tolist()
             done, event = left, None
             for j in range(left):
-                if not (force and j == 0) and not self._holds(F[j], S[j]):
+                if not (force and j == 0) and pull[j] > tol:
                     done, event = j, "settle"
                     break
-                self._friction(F[j])
+                if (friction_left[j], friction_right[j]) != self._slipping_now:
+                    self._friction((friction_left[j], friction_right[j]))
                 self.t += h
-                if self._landed(S[j + 1]):
+                if landed[j + 1]:
                     done, event = j + 1, "impact"
                     break
             if done:
                 self.x = X[:, done - 1].copy()
-                self._feet = feet[:, done] if event is None else None
-                self._soles = soles[:, done]
+                self._feet = feet[:, done].tolist() if event is None else None
+                self._pull_now = pull[done]
             left -= done
             force = False
             if event == "settle":  # no consistent set: integrate one substep with this one
@@ -354,16 +374,17 @@ class RigidContactPlant:
             elif event == "impact":  # the impulses, then the forces of the points left at rest on the ground
                 self._resolve("impact")
                 self._resolve("settle")
-        if self._feet is not None and not self._holds(self._feet.tolist(), self._soles.tolist()):
+        if self._feet is not None and self._pull_now > tol:
             self._resolve("settle")  # the next substep's check, at the same instant: samples see the settled set
 
     def sample(self) -> PlantSample:
         """The state and the reactions of the current contact set (they do not depend on u)."""
         n, m = self._n, self._m
         if self._feet is None:
-            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor)[1][:, 0]
-        f = self._feet.tolist()
-        foot = [FootContact(state, f[3 * i], f[3 * i + 1], f[3 * i + 2] if state != "air" else math.nan,
-                            self._slipping[side]) for i, (side, state) in enumerate(zip(SIDES, self.contacts))]
+            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor)[1][:, 0].tolist()
+        f, (left, right) = self._feet, self.contacts
         x = self.x.copy()
-        return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:], foot[0], foot[1])
+        return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:],
+                           FootContact(left, f[0], f[1], f[2] if left != "air" else math.nan, self._slipping["left"]),
+                           FootContact(right, f[3], f[4], f[5] if right != "air" else math.nan,
+                                       self._slipping["right"]))
