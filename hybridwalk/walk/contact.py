@@ -46,6 +46,7 @@ import numpy as np
 
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, site_index
+from hybridwalk.walk.jit import BufferedFunction
 from hybridwalk.walk.physical import CONTACT_STATES, FootContact
 
 if TYPE_CHECKING:  # the functions come from the derivation stage; the runtime never imports sympy
@@ -143,7 +144,8 @@ class ContactDynamics:
         for body in b.bodies:
             if body.joint is not None:
                 self.N[index[body.joint]] = body.N
-        self._functions: dict[tuple[str, ...], ca.Function] = {}
+        self._functions: dict[tuple[str, ...], ca.Function | BufferedFunction] = {}
+        self._site_function, self._dynamics_function = BufferedFunction(functions.sites), BufferedFunction(functions.dynamics)
 
     # ---------------------------------------------------------------- symbolic (CasADi SX)
     def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -212,7 +214,16 @@ class ContactDynamics:
 
     def sites(self, q: np.ndarray) -> np.ndarray:
         """The 14 site values at q."""
-        return np.array(self.functions.sites(q, np.zeros(self.biped.n_q))[0]).ravel()
+        return self.site_values(q, np.zeros(self.biped.n_q))[0]
+
+    def site_values(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(s, J_s, J_s' q') at a state (fresh arrays)."""
+        s, J, b = self._site_function(q, dq)
+        return s.ravel(), J, b.ravel()
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q)."""
+        return self._dynamics_function(q, np.zeros(self.biped.n_q))[0]
 
     def reactions(self, contacts: tuple[str, str], x: np.ndarray) -> dict[str, FootContact]:
         """Each foot's ground reaction (F_x, F_z, centre of pressure) at a state (they do not
@@ -228,16 +239,17 @@ class ContactDynamics:
         if key not in self._functions:
             qs, ls = ca.SX.sym("q", self.biped.n_q), ca.SX.sym("lam", len(constraint_rows(contacts)))
             s = self.functions.sites(qs, ca.SX.zeros(self.biped.n_q))[0]
-            self._functions[key] = ca.Function(f"feet_{'_'.join(contacts)}", [qs, ls], [self._feet_sx(contacts, s, ls)])
-        return np.array(self._functions[key](q, lam)).ravel()
+            self._functions[key] = BufferedFunction(ca.Function(f"feet_{'_'.join(contacts)}", [qs, ls],
+                                                                [self._feet_sx(contacts, s, ls)]))
+        return self._functions[key](q, lam)[0].ravel()
 
     def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray,
                M: np.ndarray | None = None, Js: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(q'+, Lambda): the rigid impact map onto a contact set (module docstring); M(q) and the
         sites' Jacobian J_s(q) may be passed when known."""
         n = self.biped.n_q
-        M = np.array(self.functions.dynamics(q, dq_minus)[0]) if M is None else M
-        Js = np.array(self.functions.sites(q, dq_minus)[1]) if Js is None else Js
+        M = self.mass_matrix(q) if M is None else M
+        Js = self.site_values(q, dq_minus)[1] if Js is None else Js
         Jc = Js[list(constraint_rows(contacts)), :]
         k = Jc.shape[0]
         K = np.block([[M, Jc.T], [Jc, np.zeros((k, k))]])

@@ -9,7 +9,8 @@ C source comes from CasADi's code generator, is compiled with the system compile
 the derivations folder. A cached library is content-addressed by its source, not trusted:
 :func:`native_function` evaluates it once at a fixed pseudo-random input against CasADi's virtual
 machine and recompiles it if they differ (:data:`CHECK_TOLERANCE`), so a corrupted or replaced
-file cannot change results silently.
+file cannot change results silently. :class:`BufferedFunction` calls a function in the virtual
+machine on the same kind of buffers (no compiler; the same numbers as a plain call).
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import numpy as np
 
 from hybridwalk.errors import ArtifactError
 
-__all__ = ["CHECK_TOLERANCE", "cache_directory", "compile_function", "NativeFunction", "native_function"]
+__all__ = ["CHECK_TOLERANCE", "BufferedFunction", "cache_directory", "compile_function", "NativeFunction",
+           "native_function"]
 
 #: Relative agreement (to the output's largest magnitude, at least 1) a loaded library must show
 #: with the virtual machine at the check input (the compiled C rounds differently, ~1e-15).
@@ -82,13 +84,12 @@ def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...]
         return lib, partial
 
 
-class NativeFunction:
-    """A compiled CasADi function called through ctypes on preallocated numpy buffers: the same
-    numbers as ``f``, without CasADi's per-call conversions of arguments and results (about 10x
-    less overhead). Inputs and outputs must be dense; each call returns the outputs as fresh arrays
-    of their shapes."""
+class _Buffers:
+    """A CasADi function evaluated on preallocated numpy buffers (inputs and outputs must be
+    dense); each call returns the outputs as fresh arrays of their shapes, :meth:`call_views` as
+    views of the buffers. Subclasses say how it is evaluated (``_evaluate``)."""
 
-    def __init__(self, f: ca.Function, library: Path):
+    def __init__(self, f: ca.Function):
         for i in range(f.n_in()):
             if not f.sparsity_in(i).is_dense():
                 raise ArtifactError(f"{f.name()}: input {i} is not dense")
@@ -96,14 +97,54 @@ class NativeFunction:
             if not f.sparsity_out(i).is_dense():
                 raise ArtifactError(f"{f.name()}: output {i} is not dense")
         self.name = f.name()
+        self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        self._views = [o.reshape(f.size_out(i), order="F") for i, o in enumerate(self._out)]
+
+    def _evaluate(self) -> None:
+        raise NotImplementedError
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        return [o.copy() for o in self.call_views(*args)]
+
+    def call_views(self, *args) -> list[np.ndarray]:
+        """Like a call, but the outputs are views of the function's own buffers, overwritten by
+        its next call (copy what is kept)."""
+        for buf, a in zip(self._in, args, strict=True):
+            buf[:] = a if isinstance(a, np.ndarray) and a.ndim == 1 else np.ravel(a, order="F")
+        self._evaluate()
+        return self._views
+
+
+class BufferedFunction(_Buffers):
+    """A CasADi function in its virtual machine, called on preallocated numpy buffers
+    (``Function.buffer``): the same numbers as ``f(...)``, without the conversions of arguments
+    and results (a 14-site Jacobian in ~3 us instead of ~130 us)."""
+
+    def __init__(self, f: ca.Function):
+        super().__init__(f)
+        self._buffer, self._eval = f.buffer()
+        for i, a in enumerate(self._in):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, o in enumerate(self._out):
+            self._buffer.set_res(i, memoryview(o))
+
+    def _evaluate(self) -> None:
+        self._eval()
+
+
+class NativeFunction(_Buffers):
+    """A compiled CasADi function called through ctypes on preallocated numpy buffers: the same
+    numbers as ``f``, without CasADi's per-call conversions of arguments and results (about 10x
+    less overhead)."""
+
+    def __init__(self, f: ca.Function, library: Path):
+        super().__init__(f)
         self._lib = ctypes.CDLL(str(library))
         self._call = getattr(self._lib, self.name)
         sizes = [ctypes.c_longlong() for _ in range(4)]
         getattr(self._lib, f"{self.name}_work")(*(ctypes.byref(v) for v in sizes))
         n_arg, n_res, n_iw, n_w = (max(1, v.value) for v in sizes)
-        self._in = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-        self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-        self._views = [o.reshape(f.size_out(i), order="F") for i, o in enumerate(self._out)]
         self._iw = np.zeros(n_iw, dtype=np.int64)
         self._w = np.zeros(n_w)
         ptr = ctypes.c_void_p
@@ -114,17 +155,9 @@ class NativeFunction:
         self._ptrs = (ctypes.cast(self._arg, ptr), ctypes.cast(self._res, ptr), ptr(self._iw.ctypes.data),
                       ptr(self._w.ctypes.data))
 
-    def __call__(self, *args) -> list[np.ndarray]:
-        return [o.copy() for o in self.call_views(*args)]
-
-    def call_views(self, *args) -> list[np.ndarray]:
-        """Like a call, but the outputs are views of the function's own buffers, overwritten by
-        its next call (copy what is kept)."""
-        for buf, a in zip(self._in, args, strict=True):
-            buf[:] = a if isinstance(a, np.ndarray) and a.ndim == 1 else np.ravel(a, order="F")
+    def _evaluate(self) -> None:
         if self._call(*self._ptrs, 0) != 0:
             raise ArtifactError(f"{self.name}: the compiled function failed")
-        return self._views
 
 
 def _agrees(native: NativeFunction, f: ca.Function) -> bool:

@@ -50,7 +50,7 @@ import numpy as np
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, site_index
 from hybridwalk.walk.contact import (CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows)
-from hybridwalk.walk.jit import native_function
+from hybridwalk.walk.jit import BufferedFunction, native_function
 from hybridwalk.walk.physical import CONTACT_STATES, FootContact, PlantSample
 
 if TYPE_CHECKING:
@@ -112,7 +112,7 @@ class RigidContactPlant:
         self.dynamics = ContactDynamics(functions, options.baumgarte)
         self._n, self._m = self.biped.n_q, len(self.biped.joints)
         self._periods: dict[tuple[tuple[str, str], int], Callable] = {}
-        self._impulse_checks: dict[tuple[str, str], ca.Function] = {}
+        self._impulse_checks: dict[tuple[str, str], BufferedFunction] = {}
         self._sole_rows = [site_index(side, f"{p}_{a}") for side in SIDES for p in ("heel", "toe") for a in "xz"]
         self._sole_z = [site_index(side, f"{p}_z") for side in SIDES for p in ("heel", "toe")]
         # a first state with the base lifted clear of the ground (every body's offset summed): no
@@ -165,7 +165,7 @@ class RigidContactPlant:
             if self.options.compiled:
                 self._periods[contacts, k] = native_function(fun).call_views
             else:
-                self._periods[contacts, k] = lambda *a, fun=fun: [np.array(v) for v in fun(*a)]
+                self._periods[contacts, k] = BufferedFunction(fun).call_views
         return self._periods[contacts, k]
 
     def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX) -> ca.SX:
@@ -214,8 +214,8 @@ class RigidContactPlant:
         a reported violation)."""
         n, m = self._n, self._m
         s = self.dynamics.sites(self.q)
-        J, b = self._site_values(self.q, self.dq)
-        M = np.array(self.dynamics.functions.dynamics(self.q, self.dq)[0]) if kind == "impact" else None
+        _, J, b = self.dynamics.site_values(self.q, self.dq)
+        M = self.dynamics.mass_matrix(self.q) if kind == "impact" else None
         v = J @ self.dq
         z_tol, v_tol = GROUND_TOLERANCE
         on_ground = [HELD_POINTS[state] | {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= z_tol
@@ -259,10 +259,10 @@ class RigidContactPlant:
         """The pull (:meth:`_checks_sx`) of an impact's impulses lam at the sites s."""
         if contacts not in self._impulse_checks:
             feet, soles = ca.SX.sym("feet", 6), ca.SX.sym("soles", 12)
-            self._impulse_checks[contacts] = ca.Function(f"rigid_checks_{'_'.join(contacts)}", [feet, soles],
-                                                         [self._checks_sx(contacts, feet, soles)[0]])
+            self._impulse_checks[contacts] = BufferedFunction(ca.Function(
+                f"rigid_checks_{'_'.join(contacts)}", [feet, soles], [self._checks_sx(contacts, feet, soles)[0]]))
         soles = np.concatenate([s[self._sole_rows], np.zeros(4)])
-        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles))
+        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles)[0][0, 0])
 
     def _project(self) -> None:
         """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
@@ -274,8 +274,8 @@ class RigidContactPlant:
             r = self.dynamics.sites(self.q)[rows] - self._anchor[rows]
             if np.abs(r).max() < 1e-12:
                 return
-            M = np.array(self.dynamics.functions.dynamics(self.q, self.dq)[0])
-            Jc = self._site_values(self.q, self.dq)[0][rows]
+            M = self.dynamics.mass_matrix(self.q)
+            Jc = self.dynamics.site_values(self.q, self.dq)[1][rows]
             MiJt = np.linalg.solve(M, Jc.T)
             self.x[:self._n] -= MiJt @ np.linalg.solve(Jc @ MiJt, r)
 
@@ -302,11 +302,6 @@ class RigidContactPlant:
             n0 = self._n + self._m
             self.x[n0:n0 + self._n] = self.dynamics.impact(contacts, self.q, self.dq)[0]
         self._feet = None
-
-    def _site_values(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J_s, J_s' q') at a state."""
-        _, J, b = self.dynamics.functions.sites(q, dq)
-        return np.array(J), np.array(b).ravel()
 
     def _friction(self, flags) -> None:
         """Friction report at one accepted substep's start (flags: each foot's |F_x| > mu F_z, from
