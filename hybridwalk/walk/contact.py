@@ -53,7 +53,7 @@ if TYPE_CHECKING:  # the functions come from the derivation stage; the runtime n
     from hybridwalk.derivation.floating import FloatingFunctions
 
 __all__ = ["CONTACT_SITES", "Baumgarte", "ContactDynamics", "cholesky_solve", "constraint_rows", "feet_contacts",
-           "violations"]
+           "tangential_rows", "violations"]
 
 #: The sites a contact state holds.
 CONTACT_SITES = {"flat": ("ankle_x", "ankle_z", "foot_angle"), "heel": ("heel_x", "heel_z"),
@@ -103,6 +103,17 @@ def cholesky_solve(A: ca.SX, B: ca.SX) -> ca.SX:
     return ca.horzcat(*cols)
 
 
+def tangential_rows(contacts: tuple[str, str]) -> list[tuple[int, int]]:
+    """(foot, row) of each held foot's tangential constraint (ankle x of a flat foot, the edge's x)
+    among :func:`constraint_rows`; its normal constraint (ankle z, the edge's z) is the next row."""
+    out, at = [], 0
+    for i, state in enumerate(contacts):
+        if state != "air":
+            out.append((i, at))
+        at += len(CONTACT_SITES[state])
+    return out
+
+
 def feet_contacts(contacts: tuple[str, str], feet: np.ndarray) -> dict[str, FootContact]:
     """The FootContact of each foot from a ``feet`` vector (F_x, F_z, cop per foot)."""
     return {side: FootContact(state, float(feet[3 * i]), float(feet[3 * i + 1]),
@@ -148,9 +159,11 @@ class ContactDynamics:
         self._site_function, self._dynamics_function = BufferedFunction(functions.sites), BufferedFunction(functions.dynamics)
 
     # ---------------------------------------------------------------- symbolic (CasADi SX)
-    def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX,
+                slide: ca.SX | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
         """(x', lambda, feet) for the contact set, in SX (module docstring); feet = (F_x, F_z, cop)
-        of the left foot, then the right (zeros and cop = nan for a foot in the air)."""
+        of the left foot, then the right (zeros and cop = nan for a foot in the air). ``slide`` (2):
+        per foot, 0 for a sticking foot, else mu sign(v) of a sliding one (module docstring)."""
         n, m = self.biped.n_q, len(self.biped.joints)
         q, theta, dq, dtheta = x[:n], x[n:n + m], x[n + m:2 * n + m], x[2 * n + m:]
         M, h, _ = self.functions.dynamics(q, dq)
@@ -170,9 +183,35 @@ class ContactDynamics:
             rhs = rhs - bt ** 2 * (s[rows] - s_star[rows])
         # the KKT system by its Schur complement: Y = M^-1 [tau - h, J^T], (J M^-1 J^T) lambda = rhs - J Y_0
         Y = cholesky_solve(M, ca.horzcat(tau - h, Jc.T))
-        lam = cholesky_solve(ca.mtimes(Jc, Y[:, 1:]), rhs - ca.mtimes(Jc, Y[:, 0]))
+        held = tangential_rows(contacts)
+        tangents = ca.DM.zeros(len(rows), len(held))
+        for c, (_, t) in enumerate(held):
+            tangents[t, c] = 1.0
+        Z = cholesky_solve(ca.mtimes(Jc, Y[:, 1:]), ca.horzcat(rhs - ca.mtimes(Jc, Y[:, 0]), tangents))
+        lam = Z[:, 0] if slide is None else self._sliding_sx(held, Z[:, 0], Z[:, 1:], slide)
         ddq = Y[:, 0] + ca.mtimes(Y[:, 1:], lam)
         return ca.vertcat(dq, dtheta, ddq, ddtheta), lam, self._feet_sx(contacts, s, lam)
+
+    @staticmethod
+    def _sliding_sx(held: list[tuple[int, int]], lam0: ca.SX, B: ca.SX, slide: ca.SX) -> ca.SX:
+        """The multipliers with the sliding feet's tangential rows released (module docstring):
+        lambda = lambda_0 + B eps, B = (J M^-1 J^T)^-1 E_t, with eps_i = 0 for a sticking foot (its
+        row kept: then lambda = lambda_0 to the last bit) and lambda_t + c lambda_z = 0 for a sliding
+        one (c = slide_i), solved by Cramer's rule (at most 2 x 2); then lambda_t = -c lambda_z."""
+        on = [slide[i] != 0 for i, _ in held]
+        G = [[ca.if_else(on[a], B[t, b] + slide[i] * B[t + 1, b], 1.0 if a == b else 0.0) for b in range(len(held))]
+             for a, (i, t) in enumerate(held)]
+        g = [ca.if_else(on[a], -(lam0[t] + slide[i] * lam0[t + 1]), 0.0) for a, (i, t) in enumerate(held)]
+        if len(held) == 1:
+            eps = [g[0] / G[0][0]]
+        else:
+            det = G[0][0] * G[1][1] - G[0][1] * G[1][0]
+            eps = [(g[0] * G[1][1] - G[0][1] * g[1]) / det, (G[0][0] * g[1] - G[1][0] * g[0]) / det]
+        lam = lam0 + ca.mtimes(B, ca.vertcat(*eps))
+        out = [lam[r] for r in range(lam.numel())]
+        for a, (i, t) in enumerate(held):
+            out[t] = ca.if_else(on[a], -slide[i] * lam[t + 1], lam[t])
+        return ca.vertcat(*out)
 
     @staticmethod
     def _feet_sx(contacts: tuple[str, str], s: ca.SX, lam: ca.SX) -> ca.SX:
@@ -193,23 +232,26 @@ class ContactDynamics:
         return ca.vertcat(*out)
 
     def function(self, contacts: tuple[str, str]) -> ca.Function:
-        """``f(x, u, s_star) -> (xdot, lambda, feet)`` for the contact set (cached)."""
+        """``f(x, u, s_star, slide) -> (xdot, lambda, feet)`` for the contact set (cached)."""
         contacts = tuple(contacts)
         if contacts not in self._functions:
             n = 2 * (self.biped.n_q + len(self.biped.joints))
             x, u, s_star = ca.SX.sym("x", n), ca.SX.sym("u", len(self.biped.joints)), ca.SX.sym("s_star", 14)
-            xdot, lam, feet = self.xdot_sx(contacts, x, u, s_star)
-            self._functions[contacts] = ca.Function(f"contact_{'_'.join(contacts)}", [x, u, s_star], [xdot, lam, feet],
-                                                    ["x", "u", "s_star"], ["xdot", "lambda", "feet"])
+            slide = ca.SX.sym("slide", len(SIDES))
+            xdot, lam, feet = self.xdot_sx(contacts, x, u, s_star, slide)
+            self._functions[contacts] = ca.Function(f"contact_{'_'.join(contacts)}", [x, u, s_star, slide],
+                                                    [xdot, lam, feet], ["x", "u", "s_star", "slide"],
+                                                    ["xdot", "lambda", "feet"])
         return self._functions[contacts]
 
     # ---------------------------------------------------------------- numeric
-    def solve(self, contacts: tuple[str, str], x: np.ndarray, u: np.ndarray,
-              s_star: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(x', lambda) at a state (numbers); s_star defaults to the current sites."""
+    def solve(self, contacts: tuple[str, str], x: np.ndarray, u: np.ndarray, s_star: np.ndarray | None = None,
+              slide: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(x', lambda) at a state (numbers); s_star defaults to the current sites, slide (mu
+        sign(v) per sliding foot, 0 sticking) to every foot sticking."""
         if s_star is None:
             s_star = self.sites(x[:self.biped.n_q])
-        xdot, lam, _ = self.function(contacts)(x, u, s_star)
+        xdot, lam, _ = self.function(contacts)(x, u, s_star, np.zeros(len(SIDES)) if slide is None else slide)
         return np.array(xdot).ravel(), np.array(lam).ravel()
 
     def sites(self, q: np.ndarray) -> np.ndarray:
@@ -225,11 +267,14 @@ class ContactDynamics:
         """M(q)."""
         return self._dynamics_function(q, np.zeros(self.biped.n_q))[0]
 
-    def reactions(self, contacts: tuple[str, str], x: np.ndarray) -> dict[str, FootContact]:
+    def reactions(self, contacts: tuple[str, str], x: np.ndarray,
+                  slide: np.ndarray | None = None) -> dict[str, FootContact]:
         """Each foot's ground reaction (F_x, F_z, centre of pressure) at a state (they do not
-        depend on the voltages, nor, without Baumgarte's position term, on the anchors)."""
+        depend on the voltages, nor, without Baumgarte's position term, on the anchors); slide as
+        in :meth:`solve`."""
         n = self.biped.n_q
-        _, _, feet = self.function(contacts)(x, np.zeros(len(self.biped.joints)), self.sites(x[:n]))
+        _, _, feet = self.function(contacts)(x, np.zeros(len(self.biped.joints)), self.sites(x[:n]),
+                                             np.zeros(len(SIDES)) if slide is None else slide)
         return feet_contacts(contacts, np.array(feet).ravel())
 
     def feet(self, contacts: tuple[str, str], q: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -243,15 +288,24 @@ class ContactDynamics:
                                                                 [self._feet_sx(contacts, s, ls)]))
         return self._functions[key](q, lam)[0].ravel()
 
-    def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray,
-               M: np.ndarray | None = None, Js: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray, M: np.ndarray | None = None,
+               Js: np.ndarray | None = None, slide: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(q'+, Lambda): the rigid impact map onto a contact set (module docstring); M(q) and the
-        sites' Jacobian J_s(q) may be passed when known."""
+        sites' Jacobian J_s(q) may be passed when known; ``slide`` (per foot mu sign(v), 0: sticking)
+        releases the sliding feet's tangential rows for the sliding impulse Lambda_t = -c Lambda_z
+        (the non-symmetric system of the module docstring)."""
         n = self.biped.n_q
         M = self.mass_matrix(q) if M is None else M
         Js = self.site_values(q, dq_minus)[1] if Js is None else Js
         Jc = Js[list(constraint_rows(contacts)), :]
         k = Jc.shape[0]
-        K = np.block([[M, Jc.T], [Jc, np.zeros((k, k))]])
-        sol = np.linalg.solve(K, np.concatenate([M @ dq_minus, np.zeros(k)]))
-        return sol[:n], -sol[n:]
+        if slide is None or not np.any(slide):
+            K = np.block([[M, Jc.T], [Jc, np.zeros((k, k))]])
+            sol = np.linalg.solve(K, np.concatenate([M @ dq_minus, np.zeros(k)]))
+            return sol[:n], -sol[n:]
+        A, E = Jc.copy(), np.zeros((k, k))
+        for i, t in tangential_rows(contacts):
+            if slide[i]:
+                A[t], E[t, t], E[t, t + 1] = 0.0, 1.0, slide[i]
+        sol = np.linalg.solve(np.block([[M, -Jc.T], [A, E]]), np.concatenate([M @ dq_minus, np.zeros(k)]))
+        return sol[:n], sol[n:]

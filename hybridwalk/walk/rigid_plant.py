@@ -49,7 +49,7 @@ import numpy as np
 
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, site_index
-from hybridwalk.walk.contact import (CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows)
+from hybridwalk.walk.contact import CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows, tangential_rows
 from hybridwalk.walk.jit import BufferedFunction, native_function
 from hybridwalk.walk.physical import CONTACT_STATES, FootContact, PlantSample
 
@@ -134,47 +134,55 @@ class RigidContactPlant:
 
     # ---------------------------------------------------------------- the integrator
     def _period(self, contacts: tuple[str, str], k: int) -> Callable[..., list[np.ndarray]]:
-        """``f(x, u, s_star) -> [X, feet, soles, xdot, checks]`` (arrays): k RK4 substeps with the
-        set held; X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per
-        foot, then the heels' and toes' z'; 12 x k+1), x' (30 x k+1) and the checks (3 x k+1: the
+        """``f(x, u, s_star, slide) -> [X, feet, soles, xdot, checks]`` (arrays): k RK4 substeps
+        with the set (and which feet slide, ``slide`` as in :meth:`ContactDynamics.xdot_sx`) held;
+        X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per foot, then
+        the heels' and toes' z'; 12 x k+1), x' (30 x k+1) and the checks (6 x k+1: the
         :meth:`_checks_sx`) at the start state and after each. Compiled functions are views of
         their buffers, valid until their next call."""
         if (contacts, k) not in self._periods:
             f = self.dynamics.function(contacts)
             x0, u, s_star = ca.SX.sym("x", self.x.size), ca.SX.sym("u", self._m), ca.SX.sym("s_star", 14)
+            slide = ca.SX.sym("slide", len(SIDES))
             h = self.options.substep
+            tangents = [site_index(side, CONTACT_SITES[state][0]) for side, state in zip(SIDES, contacts)
+                        if state != "air"]
             x, states, feet, soles, rates, checks = x0, [], [], [], [], []
             for j in range(k + 1):
-                k1, _, r = f(x, u, s_star)
+                k1, _, r = f(x, u, s_star, slide)
                 feet.append(r)
                 rates.append(k1)
                 site, Js, _ = self.dynamics.functions.sites(x[:self._n], x[self._n + self._m:2 * self._n + self._m])
-                rate = ca.mtimes(Js[self._sole_z, :], x[self._n + self._m:2 * self._n + self._m])
-                soles.append(ca.vertcat(site[self._sole_rows], rate))
-                checks.append(self._checks_sx(contacts, r, soles[-1]))
+                rate = ca.mtimes(Js[self._sole_z + tangents, :], x[self._n + self._m:2 * self._n + self._m])
+                soles.append(ca.vertcat(site[self._sole_rows], rate[:len(self._sole_z)]))
+                checks.append(self._checks_sx(contacts, r, soles[-1], slide, rate[len(self._sole_z):]))
                 if j == k:
                     break
-                k2 = f(x + h / 2 * k1, u, s_star)[0]
-                k3 = f(x + h / 2 * k2, u, s_star)[0]
-                k4 = f(x + h * k3, u, s_star)[0]
+                k2 = f(x + h / 2 * k1, u, s_star, slide)[0]
+                k3 = f(x + h / 2 * k2, u, s_star, slide)[0]
+                k4 = f(x + h * k3, u, s_star, slide)[0]
                 x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
                 states.append(x)
-            fun = ca.Function(f"rigid_period_{'_'.join(contacts)}_{k}", [x0, u, s_star],
+            fun = ca.Function(f"rigid_period_{'_'.join(contacts)}_{k}", [x0, u, s_star, slide],
                               [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles), ca.horzcat(*rates),
-                               ca.horzcat(*checks)], ["x", "u", "s_star"], ["X", "feet", "soles", "xdot", "checks"])
+                               ca.horzcat(*checks)], ["x", "u", "s_star", "slide"],
+                              ["X", "feet", "soles", "xdot", "checks"])
             if self.options.compiled:
                 self._periods[contacts, k] = native_function(fun).call_views
             else:
                 self._periods[contacts, k] = BufferedFunction(fun).call_views
         return self._periods[contacts, k]
 
-    def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX) -> ca.SX:
-        """At one state of a period (its ``feet`` and ``soles`` columns): (pull, landed, friction
-        left, friction right). pull: the pull at the held sole points per unit mass (a flat foot's
-        F_z split between its heel and toe by its centre of pressure, an edge's F_z); landed: 1 if a
-        sole point its foot does not hold is on the ground (z <= 0) moving down (z' < 0); friction:
-        1 if a held foot's |F_x| > mu F_z."""
-        pull, landed, friction = ca.SX(0.0), ca.SX(0.0), []
+    def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX, slide: ca.SX, slip: ca.SX) -> ca.SX:
+        """At one state of a period (its ``feet`` and ``soles`` columns, ``slip``: the held feet's
+        tangential rates): (pull, landed, friction left, friction right, slip velocity left, right).
+        pull: the pull at the held sole points per unit mass (a flat foot's F_z split between its
+        heel and toe by its centre of pressure, an edge's F_z); landed: 1 if a sole point its foot
+        does not hold is on the ground (z <= 0) moving down (z' < 0); friction: 1 if a sticking
+        foot's |F_x| > mu F_z (it starts to slide) or a sliding foot's slip velocity v has reached
+        0 (sign(v) != its slide's: it may stick); slip velocity: v of a held foot (ankle x' of a
+        flat one, the edge's x'), 0 in the air."""
+        pull, landed, friction, velocity, at = ca.SX(0.0), ca.SX(0.0), [], [], 0
         for i, state in enumerate(contacts):
             Fx, Fz, cop = feet[3 * i], feet[3 * i + 1], feet[3 * i + 2]
             if state == "flat":
@@ -186,8 +194,14 @@ class RigidContactPlant:
             for j, p in enumerate(("heel", "toe")):
                 if p not in HELD_POINTS[state]:
                     landed = ca.logic_or(landed, ca.logic_and(soles[4 * i + 2 * j + 1] <= 0.0, soles[8 + 2 * i + j] < 0.0))
-            friction.append(ca.SX(0.0) if state == "air" else ca.fabs(Fx) > self.options.mu * Fz)
-        return ca.vertcat(pull / self.biped.mass, landed, *friction)
+            if state == "air":
+                friction.append(ca.SX(0.0))
+                velocity.append(ca.SX(0.0))
+                continue
+            friction.append(ca.if_else(slide[i] != 0, slide[i] * slip[at] <= 0.0, ca.fabs(Fx) > self.options.mu * Fz))
+            velocity.append(slip[at])
+            at += 1
+        return ca.vertcat(pull / self.biped.mass, landed, *friction, *velocity)
 
     def prepare(self, k: int = 1) -> None:
         """Build (and compile) the period of every contact set for k substeps now, not when a set
@@ -228,22 +242,53 @@ class RigidContactPlant:
         candidates = self._candidates(on_ground)
         best = None
         for cand in candidates:
+            slide = self._slide_for(cand)
             if kind == "settle":
-                _, _, _, xdot, checks = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s))
+                _, _, _, xdot, checks = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s), slide)
                 pull, rates = float(checks[0, 0]), J @ xdot[n + m:2 * n + m, 0] + b
             else:
-                dq_plus, lam = self.dynamics.impact(cand, self.q, self.dq, M, J)
+                dq_plus, lam, slide = self._impact(cand, M, J)
                 pull, rates = self._impulse_pull(cand, lam, s), J @ dq_plus
             miss = self._complementarity_miss(cand, on_ground, pull, rates)
             if best is None or miss < best[0] - 1e-15:
-                best = (miss, cand)
+                best = (miss, cand, slide)
             if miss <= tol:
                 break
-        miss, cand = best
+        miss, cand, slide = best
         if miss > tol:
             self.violations.append(ContactEvent(self.t, "both", f"unresolved_{kind}"))
-        self._apply(cand, kind, s)
+        self._apply(cand, kind, s, slide)
         return miss <= tol
+
+    def _slide_for(self, contacts: tuple[str, str]) -> np.ndarray:
+        """The slide of each foot under a new set of forces: kept for a foot on the ground (its
+        tangential velocity does not change when it turns about an edge), 0 in the air."""
+        return np.array([c if state != "air" else 0.0 for c, state in zip(self._slide, contacts)])
+
+    def _impact(self, contacts: tuple[str, str], M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                                          np.ndarray]:
+        """(q'+, Lambda, slide) of an impact onto a set: the rigid (sticking) impact map, and for a
+        foot whose sticking impulse leaves the cone (|Lambda_x| > mu Lambda_z, Lambda_z > 0) the
+        sliding impulse Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the
+        impact, the foot then sliding, unless that impulse would reverse the velocity (sign(v+) !=
+        sign(v-): the foot stops within the impact, and the sticking impulse is kept)."""
+        mu, slide, tried = self.options.mu, np.zeros(len(SIDES)), set()
+        dq_plus, lam = self.dynamics.impact(contacts, self.q, self.dq, M, J)
+        for _ in range(len(SIDES)):
+            over = [(i, t) for i, t in tangential_rows(contacts)
+                    if i not in tried and lam[t + 1] > 0.0 and abs(lam[t]) > mu * lam[t + 1]]
+            if not over:
+                break
+            i, t = over[0]
+            tried.add(i)
+            row = J[site_index(SIDES[i], CONTACT_SITES[contacts[i]][0])]
+            v = row @ self.dq
+            trial = slide.copy()
+            trial[i] = mu * (math.copysign(1.0, v) if v != 0.0 else -math.copysign(1.0, lam[t]))
+            dq_slide, lam_slide = self.dynamics.impact(contacts, self.q, self.dq, M, J, trial)
+            if trial[i] * (row @ dq_slide) > 0.0:
+                slide, dq_plus, lam = trial, dq_slide, lam_slide
+        return dq_plus, lam, slide
 
     def _complementarity_miss(self, contacts, on_ground, pull: float, rates: np.ndarray) -> float:
         """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
@@ -258,16 +303,22 @@ class RigidContactPlant:
     def _impulse_pull(self, contacts: tuple[str, str], lam: np.ndarray, s: np.ndarray) -> float:
         """The pull (:meth:`_checks_sx`) of an impact's impulses lam at the sites s."""
         if contacts not in self._impulse_checks:
-            feet, soles = ca.SX.sym("feet", 6), ca.SX.sym("soles", 12)
+            feet, soles, slide = ca.SX.sym("feet", 6), ca.SX.sym("soles", 12), ca.SX.sym("slide", len(SIDES))
+            slip = ca.SX.sym("slip", len(tangential_rows(contacts)))
             self._impulse_checks[contacts] = BufferedFunction(ca.Function(
-                f"rigid_checks_{'_'.join(contacts)}", [feet, soles], [self._checks_sx(contacts, feet, soles)[0]]))
+                f"rigid_checks_{'_'.join(contacts)}", [feet, soles, slide, slip],
+                [self._checks_sx(contacts, feet, soles, slide, slip)[0]]))
         soles = np.concatenate([s[self._sole_rows], np.zeros(4)])
-        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles)[0][0, 0])
+        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles, np.zeros(2),
+                                                    np.zeros(len(tangential_rows(contacts))))[0][0, 0])
 
     def _project(self) -> None:
         """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
         dq = -M^-1 J^T (J M^-1 J^T)^-1 (s - s*)): the sinking of a touchdown detected a substep late."""
         rows = list(constraint_rows(self.contacts))
+        for i, t in reversed(tangential_rows(self.contacts)):
+            if self._slide[i]:  # a sliding foot's x is free
+                del rows[t]
         if not rows:
             return
         for _ in range(3):
@@ -289,9 +340,11 @@ class RigidContactPlant:
                 anchor[k] = ground.get(site, s[k])
         return anchor
 
-    def _apply(self, contacts: tuple[str, str], kind: str, s: np.ndarray) -> None:
-        """Make ``contacts`` the set (anchors, events); an impact projects q and maps the rates."""
+    def _apply(self, contacts: tuple[str, str], kind: str, s: np.ndarray, slide: np.ndarray) -> None:
+        """Make ``contacts`` the set with these feet sliding (anchors, events); an impact projects q
+        and maps the rates."""
         self._anchor = self._anchors_for(contacts, s)
+        self._slide = slide
         for side, old, new in zip(SIDES, self.contacts, contacts):
             if new != old:
                 event = "lift_off" if new == "air" else f"rotate_{new}" if old == "flat" else f"touchdown_{new}"
@@ -300,18 +353,58 @@ class RigidContactPlant:
         if kind == "impact":
             self._project()
             n0 = self._n + self._m
-            self.x[n0:n0 + self._n] = self.dynamics.impact(contacts, self.q, self.dq)[0]
+            self.x[n0:n0 + self._n] = self.dynamics.impact(contacts, self.q, self.dq, slide=self._slide)[0]
         self._feet = None
 
-    def _friction(self, flags) -> None:
-        """Friction report at one accepted substep's start (flags: each foot's |F_x| > mu F_z, from
-        the period's checks; the feet stay stuck)."""
-        for side, flag in zip(SIDES, flags):
-            slip = bool(flag)
-            if slip and not self._slipping[side]:
-                self.violations.append(ContactEvent(self.t, side, "friction"))
-            self._slipping[side] = slip
-        self._slipping_now = tuple(float(self._slipping[side]) for side in SIDES)
+    def _settle(self) -> bool:
+        """Make the contact set and the stick-slip hold at this instant (module docstring): while
+        a held point pulls, :meth:`_resolve` ("settle"); while a foot's friction check is set,
+        :meth:`_stick_slip` (one foot at a time); at most 6 rounds. False if a contact problem
+        was left unresolved. The next substep's friction checks at this instant are skipped."""
+        resolved = True
+        for _ in range(6):
+            _, feet, _, _, checks = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)
+            c = checks[:, 0].tolist()
+            if c[0] > COMPLEMENTARITY_TOLERANCE["settle"]:
+                resolved = self._resolve("settle")
+                if not resolved:
+                    break
+                continue
+            flags = c[2:2 + len(SIDES)]
+            if not any(flags) or not self._stick_slip(flags.index(1.0), float(feet[3 * flags.index(1.0), 0]),
+                                                      c[2 + len(SIDES) + flags.index(1.0)]):
+                break
+        self._feet = None
+        self._friction_fresh = True
+        return resolved
+
+    def _stick_slip(self, i: int, F_x: float, v: float) -> bool:
+        """The stick-slip change of foot i whose friction check is set (F_x: its reaction, v: its
+        slip velocity): a sticking foot (|F_x| > mu F_z) slides against its sticking force (slide =
+        -mu sign(F_x), ``slip_start``); a sliding foot whose slip velocity reached 0 sticks if its
+        sticking reaction is inside the cone (``stick``: its x anchored where it is, the slip
+        velocity the substep left removed by the impact map), else slides the way that reaction
+        fails (``slip_start`` if that is the other way). False if nothing changed."""
+        mu, side = self.options.mu, SIDES[i]
+        site = site_index(side, CONTACT_SITES[self.contacts[i]][0])
+        if self._slide[i]:
+            trial, anchor = self._slide.copy(), self._anchor.copy()
+            trial[i], anchor[site] = 0.0, self.dynamics.sites(self.q)[site]
+            stuck = self._period(self.contacts, 1)(self.x, self._u, anchor, trial)[1][:, 0]
+            F_x = float(stuck[3 * i])
+            if abs(F_x) <= mu * stuck[3 * i + 1]:
+                self._slide, self._anchor = trial, anchor
+                n0 = self._n + self._m
+                self.x[n0:n0 + self._n] = self.dynamics.impact(self.contacts, self.q, self.dq, slide=trial)[0]
+                self.events.append(ContactEvent(self.t, side, "stick"))
+                return True
+        slide = self._slide.copy()
+        slide[i] = -mu * (math.copysign(1.0, F_x) if F_x != 0.0 else math.copysign(1.0, -v))
+        if slide[i] == self._slide[i]:  # at v = 0 still pushed the way it slides: it goes on
+            return False
+        self._slide = slide
+        self.events.append(ContactEvent(self.t, side, "slip_start"))
+        return True
 
     # ---------------------------------------------------------------- PhysicalPlant
     def reset(self, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, t: float = 0.0) -> None:
@@ -322,22 +415,23 @@ class RigidContactPlant:
         self.t = float(t)
         self.events: list[ContactEvent] = []
         self.violations: list[ContactEvent] = []
-        self._slipping = {side: False for side in SIDES}
-        self._slipping_now = (0.0, 0.0)  # the friction checks' flags that _slipping says
+        self._slide = np.zeros(len(SIDES))  # per foot: 0 sticking (or in the air), mu sign(v) sliding
+        self._friction_fresh = False  # stick-slip settled at this instant (_settle)
         self._u = np.zeros(self._m)
         self._anchor = np.zeros(14)
         self._feet: list[float] | None = None
-        self._pull_now = 0.0
+        self._pull_now, self._friction_now = 0.0, False
         s = self.dynamics.sites(self.q)
         start = []
         for side in SIDES:
             down = {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= self.options.touch_tolerance}
             start.append("flat" if len(down) == 2 else (down.pop() if down else "air"))
         self.contacts = ("air", "air")
-        self._apply(tuple(start), "settle", s)  # type: ignore[arg-type]
+        self._apply(tuple(start), "settle", s, self._slide)  # type: ignore[arg-type]
         if any(c != "air" for c in self.contacts):
             self._resolve("impact")
             self._resolve("settle")
+            self._settle()
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance dt (rounded to a whole number of substeps, at least one) with the voltages u held."""
@@ -345,15 +439,17 @@ class RigidContactPlant:
         h, tol = self.options.substep, COMPLEMENTARITY_TOLERANCE["settle"]
         left, force = max(1, int(round(dt / h))), False
         while left > 0:
-            X, feet, soles, _, checks = self._period(self.contacts, left)(self.x, self._u, self._anchor)
-            pull, landed, friction_left, friction_right = checks.tolist()
+            X, feet, soles, _, checks = self._period(self.contacts, left)(self.x, self._u, self._anchor, self._slide)
+            pull, landed, friction_left, friction_right = checks.tolist()[:4]
             done, event = left, None
             for j in range(left):
                 if not (force and j == 0) and pull[j] > tol:
                     done, event = j, "settle"
                     break
-                if (friction_left[j], friction_right[j]) != self._slipping_now:
-                    self._friction((friction_left[j], friction_right[j]))
+                if (friction_left[j] or friction_right[j]) and not (j == 0 and self._friction_fresh):
+                    done, event = j, "friction"
+                    break
+                self._friction_fresh = False
                 self.t += h
                 if landed[j + 1]:
                     done, event = j + 1, "impact"
@@ -361,25 +457,23 @@ class RigidContactPlant:
             if done:
                 self.x = X[:, done - 1].copy()
                 self._feet = feet[:, done].tolist() if event is None else None
-                self._pull_now = pull[done]
+                self._pull_now, self._friction_now = pull[done], bool(friction_left[done] or friction_right[done])
             left -= done
-            force = False
-            if event == "settle":  # no consistent set: integrate one substep with this one
-                force = not self._resolve("settle")
-            elif event == "impact":  # the impulses, then the forces of the points left at rest on the ground
+            if event == "impact":  # the impulses, then the forces of the points left at rest on the ground
                 self._resolve("impact")
                 self._resolve("settle")
-        if self._feet is not None and self._pull_now > tol:
-            self._resolve("settle")  # the next substep's check, at the same instant: samples see the settled set
+            # no consistent set: integrate one substep with this one
+            force = event is not None and not self._settle()
+        if self._feet is not None and (self._pull_now > tol or self._friction_now):
+            self._settle()  # the next substep's checks, at the same instant: samples see the settled set
 
     def sample(self) -> PlantSample:
         """The state and the reactions of the current contact set (they do not depend on u)."""
         n, m = self._n, self._m
         if self._feet is None:
-            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor)[1][:, 0].tolist()
-        f, (left, right) = self._feet, self.contacts
+            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)[1][:, 0].tolist()
+        f, (left, right), slide = self._feet, self.contacts, self._slide
         x = self.x.copy()
         return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:],
-                           FootContact(left, f[0], f[1], f[2] if left != "air" else math.nan, self._slipping["left"]),
-                           FootContact(right, f[3], f[4], f[5] if right != "air" else math.nan,
-                                       self._slipping["right"]))
+                           FootContact(left, f[0], f[1], f[2] if left != "air" else math.nan, bool(slide[0])),
+                           FootContact(right, f[3], f[4], f[5] if right != "air" else math.nan, bool(slide[1])))
