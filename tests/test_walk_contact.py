@@ -1,6 +1,7 @@
 """Constrained dynamics, reactions and impacts of the floating biped against independent
 computations: pinocchio.forwardDynamics and impulseDynamics, and a KKT system solved with numpy on
-Pinocchio's M, h and contact Jacobians; a static stance whose reactions must carry the weight with
+Pinocchio's M, h and contact Jacobians, and with sliding feet the non-symmetric KKT system on the
+same; a static stance whose reactions must carry the weight with
 the centre of pressure under the centre of mass; the impact map's sticking and momentum balance
 (angular momentum about a single impact point from Pinocchio's centroidal momentum)."""
 
@@ -15,7 +16,7 @@ import pytest
 from hybridwalk.derivation.floating import floating_functions
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
-from hybridwalk.walk.contact import Baumgarte, ContactDynamics, constraint_rows, violations
+from hybridwalk.walk.contact import Baumgarte, ContactDynamics, constraint_rows, tangential_rows, violations
 from hybridwalk.walk.physical import FootContact
 
 from pinocchio_biped import pinocchio_biped, pinocchio_sites
@@ -114,6 +115,67 @@ def test_constrained_dynamics_equal_a_kkt_on_pinocchio(biped, dyn, pino, contact
         D = np.array([d.D for d in biped.drives])
         V = np.array([d.V for d in biped.drives])
         np.testing.assert_allclose(xdot[24:], (V * u - D * x[24:] - P * (x[9:15] - x[3:9])) / J, rtol=1e-12)
+
+
+def _sliding_system(biped, pino, contacts, x, slide):
+    """(K, rows kept, the sliding feet's (tangential, normal) rows) of the non-symmetric KKT system
+    of sliding feet, built from Pinocchio's M, h and Jacobians (our coordinate order): unknowns q''
+    and the multipliers of the kept rows; a sliding foot's tangential force -c F_z acts through its
+    tangential row, so the generalised reaction is W lambda_kept, W = J_kept^T - J_t^T C."""
+    model, data, perm, fr = pino
+    q, dq = x[:9], x[15:24]
+    inv = np.argsort(perm)
+    M = pin.crba(model, data, q[perm])
+    M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(inv, inv)]
+    h = pin.rnea(model, data, q[perm], dq[perm], np.zeros(9))[inv]
+    _, J, b = pinocchio_sites(model, data, fr, q[perm], dq[perm])
+    J = J[:, inv]
+    rows = [7 * SIDES.index(side) + r for side, st in zip(SIDES, contacts) for r in ROWS[st]]
+    sliding = {}
+    at = 0
+    for side, st in zip(SIDES, contacts):  # counted here: tangential then normal row of each held foot
+        if st != "air" and slide[SIDES.index(side)]:
+            sliding[rows[at]] = (rows[at + 1], slide[SIDES.index(side)])
+        at += len(ROWS[st])
+    kept = [r for r in rows if r not in sliding]
+    W = J[kept].T.copy()
+    for t, (z, c) in sliding.items():
+        W[:, kept.index(z)] -= c * J[t]
+    K = np.block([[M, -W], [J[kept], np.zeros((len(kept), len(kept)))]])
+    return K, M, h, b, rows, kept, sliding
+
+
+@pytest.mark.parametrize("contacts, slide", [(("flat", "flat"), (0.5, 0.0)), (("flat", "flat"), (0.3, -0.6)),
+                                             (("toe", "heel"), (0.0, -0.7)), (("heel", "air"), (0.4, 0.0)),
+                                             (("flat", "toe"), (-0.2, 0.8))])
+def test_sliding_dynamics_and_impacts_equal_a_nonsymmetric_kkt_on_pinocchio(biped, dyn, pino, contacts, slide):
+    """A sliding foot's tangential row released, F_x = -c F_z (c = mu sign(v)) through it: q'',
+    lambda against np.linalg.solve of the non-symmetric KKT system on Pinocchio's M, h and
+    Jacobians; the sliding impact against the same system with the impulses (J_kept q'+ = 0)."""
+    slide = np.array(slide)
+    P, N = _drives(biped)
+    rng = np.random.default_rng(int(10 * abs(slide).sum()) + len(contacts[0]))
+    for _ in range(3):
+        x = np.concatenate([rng.uniform(-0.8, 0.8, 15), rng.uniform(-2, 2, 15)])
+        q, theta, dq = x[:9], x[9:15], x[15:24]
+        K, M, h, b, rows, kept, sliding = _sliding_system(biped, pino, contacts, x, slide)
+        tau = np.concatenate([np.zeros(3), P * (theta - q[3:]) - N * dq[3:]])
+        sol = np.linalg.solve(K, np.concatenate([tau - h, -b[kept]]))
+        lam_p = {r: sol[9 + kept.index(r)] for r in kept}
+        lam_p.update({t: -c * lam_p[z] for t, (z, c) in sliding.items()})
+        xdot, lam = dyn.solve(contacts, x, np.zeros(6), slide=slide)
+        np.testing.assert_allclose(xdot[15:24], sol[:9], atol=1e-9 * max(1, np.abs(sol[:9]).max()), rtol=0)
+        want = np.array([lam_p[r] for r in rows])
+        np.testing.assert_allclose(lam, want, atol=1e-9 * max(1, np.abs(want).max()), rtol=0)
+        for i, t in tangential_rows(contacts):  # the sliding force is on the cone, exactly
+            if slide[i]:
+                assert lam[t] == -slide[i] * lam[t + 1]
+        sol = np.linalg.solve(K, np.concatenate([M @ dq, np.zeros(len(kept))]))
+        dq_plus, Lam = dyn.impact(contacts, q, dq, slide=slide)
+        np.testing.assert_allclose(dq_plus, sol[:9], atol=1e-10 * max(1, np.abs(sol[:9]).max()), rtol=0)
+        Lam_p = {r: sol[9 + kept.index(r)] for r in kept}
+        Lam_p.update({t: -c * Lam_p[z] for t, (z, c) in sliding.items()})
+        np.testing.assert_allclose(Lam, [Lam_p[r] for r in rows], atol=1e-9, rtol=0)
 
 
 def _standing(biped, hip_l=-0.3, knee_l=0.5, hip_r=0.2):

@@ -14,7 +14,8 @@ import pytest
 from hybridwalk.derivation.floating import floating_functions
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
-from hybridwalk.walk.contact import constraint_rows
+from hybridwalk.walk.contact import CONTACT_SITES, constraint_rows
+from hybridwalk.walk.physical import CONTACT_STATES
 from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
 
 from test_walk_contact import _standing
@@ -154,10 +155,67 @@ def test_a_pitched_drop_lands_on_the_heels_first(biped):
     assert lowest > -1e-6
 
 
-def test_slipping_is_reported_not_simulated(biped):
-    plant, samples, _ = _drop(biped, 0.0, mu=0.01, duration=0.1)
-    assert any(v.event == "friction" for v in plant.violations)
-    assert any(s.left.slipping or s.right.slipping for s in samples)
+def _slip_velocity(plant, sample, side):
+    """The tangential velocity of a held foot (ankle x' flat, the edge's x' on an edge)."""
+    state = getattr(sample, side).state
+    J = plant.dynamics.site_values(sample.q, sample.dq)[1]
+    return J[site_index(side, CONTACT_SITES[state][0])] @ sample.dq
+
+
+def test_on_a_slippery_floor_a_foot_slides_against_its_motion_and_the_energy_falls(biped):
+    """mu = 0.05, the static stance with the drives unpowered (u = 0): a foot slides (slip_start),
+    its friction force is -mu F_z sign(v) (on the cone, against the slip velocity) and the
+    mechanical energy (links, motors, springs) falls at every period; every loaded foot keeps
+    mu F_z - |F_x| >= 0."""
+    mu = 0.05
+    q, theta, _ = _static_stance(biped)
+    fun = floating_functions(biped)
+    plant = RigidContactPlant(fun, RigidPlantOptions(mu=mu))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    energy, slid = [], 0
+    for _ in range(200):
+        s = plant.sample()
+        energy.append(_energy(biped, fun, plant.x))
+        for side in SIDES:
+            c = getattr(s, side)
+            if c.state == "air":
+                continue
+            assert mu * c.F_z - abs(c.F_x) >= -1e-9
+            v = _slip_velocity(plant, s, side)
+            if c.slipping and abs(v) > 1e-5:
+                assert c.F_x == pytest.approx(-mu * c.F_z * math.copysign(1.0, v), rel=1e-12)
+                slid += 1
+            elif not c.slipping:
+                assert abs(v) < 1e-6  # a sticking foot does not move
+        plant.step(np.zeros(6), 0.001)
+    assert slid > 50 and any(e.event == "slip_start" for e in plant.events)
+    assert np.diff(energy).max() < 0.0
+    assert energy[0] - energy[-1] > 0.05  # J
+
+
+def test_a_slide_ends_in_sticking(biped):
+    """The static stance (motors holding it) set down moving forward at 0.2 m/s: the touchdown's
+    sticking impulse would leave the cone (no normal velocity to push against), so the feet slide;
+    friction stops them within a few hundredths of a second, and both stick (``stick``) and stay
+    stuck."""
+    q, theta, u = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped))
+    dq = np.zeros(9)
+    dq[0] = 0.2
+    plant.reset(q, dq, theta, np.zeros(6))
+    first = plant.sample()
+    assert first.left.slipping and first.right.slipping
+    heel0 = [plant.dynamics.sites(plant.q)[site_index(side, "heel_x")] for side in SIDES]
+    for _ in range(100):
+        plant.step(u, 0.001)
+    s = plant.sample()
+    sticks = {e.foot: e.t for e in plant.events if e.event == "stick"}
+    assert set(sticks) == set(SIDES) and max(sticks.values()) < 0.05, plant.events
+    assert not any(e.event == "slip_start" and e.t > min(sticks.values()) for e in plant.events)
+    for side in SIDES:
+        assert not getattr(s, side).slipping and abs(_slip_velocity(plant, s, side)) < 1e-6
+    moved = [plant.dynamics.sites(plant.q)[site_index(side, "heel_x")] - x0 for side, x0 in zip(SIDES, heel0)]
+    assert all(0.0 < d < 0.2 * 0.05 for d in moved), moved  # slid forward, less than v0 times the slide
 
 
 def test_options_are_checked():
@@ -211,3 +269,38 @@ def test_the_plant_builds_for_a_foot_centred_on_the_ankle():
     q = _standing(biped)
     plant.reset(q, np.zeros(9), np.zeros(6), np.zeros(6))
     assert "air" not in plant.contacts and not plant.violations
+
+
+@pytest.mark.slow
+def test_the_default_coman_walk_completes_within_the_friction_cone(coman, biped):
+    """The 10 s COMAN walk (per-leg DS reference, shipped gains, drive limits) on the rigid plant
+    with sliding: it completes; at every sample each loaded foot has mu F_z - |F_x| >= 0, except
+    that a held foot's F_z may be slightly negative at a contact problem left unresolved (then, as
+    it slides, mu F_z - |F_x| = -2 mu |F_z|, tenths of a newton); the sliding samples are on the
+    cone; the summary reports the slipping time, and the walk has some."""
+    from pathlib import Path
+
+    from hybridwalk.model.drives import shipped_drive_limits
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    artifacts = open_artifacts(coman, Path(__file__).resolve().parents[1] / "derivations" / "coman")
+    walk = plan_walk(artifacts, WalkOptions.for_duration(10.0))
+    plant = RigidContactPlant(floating_functions(biped))
+    mu = plant.options.mu
+    r = simulate_physical(artifacts, load_gains(None, coman), walk, plant,
+                          PhysicalOptions(drives=shipped_drive_limits(coman), ds_reference="per_leg", mu=mu))
+    assert r.status == "completed", r.message
+    held = r.contact != CONTACT_STATES.index("air")
+    F_x, F_z = r.force[:, :, 0], r.force[:, :, 1]
+    margin = mu * F_z - np.abs(F_x)
+    assert np.all(margin[held] >= -2 * mu * np.maximum(0.0, -F_z[held]) - 1e-9)
+    assert margin[held].min() > -0.5  # N
+    np.testing.assert_allclose(np.abs(F_x[r.slipping]), mu * np.abs(F_z[r.slipping]), rtol=1e-12, atol=1e-12)
+    feet = summarize_physical(r, walk, biped, coman)["feet"]
+    dt = r.t[1] - r.t[0]
+    for k, side in enumerate(SIDES):
+        assert feet[side]["slipping_seconds"] == pytest.approx(r.slipping[:, k].sum() * dt)
+    assert sum(feet[side]["slipping_seconds"] for side in SIDES) > 0.01

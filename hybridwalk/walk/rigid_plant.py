@@ -358,17 +358,15 @@ class RigidContactPlant:
 
     def _settle(self) -> bool:
         """Make the contact set and the stick-slip hold at this instant (module docstring): while
-        a held point pulls, :meth:`_resolve` ("settle"); while a foot's friction check is set,
-        :meth:`_stick_slip` (one foot at a time); at most 6 rounds. False if a contact problem
-        was left unresolved. The next substep's friction checks at this instant are skipped."""
+        a held point pulls, :meth:`_resolve` ("settle", not again once it failed); while a foot's
+        friction check is set, :meth:`_stick_slip` (one foot at a time); at most 6 rounds. False
+        if a contact problem was left unresolved. The next substep's friction checks at this instant are skipped."""
         resolved = True
         for _ in range(6):
             _, feet, _, _, checks = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)
             c = checks[:, 0].tolist()
-            if c[0] > COMPLEMENTARITY_TOLERANCE["settle"]:
-                resolved = self._resolve("settle")
-                if not resolved:
-                    break
+            if resolved and c[0] > COMPLEMENTARITY_TOLERANCE["settle"]:
+                resolved = self._resolve("settle")  # if not, the stick-slip of the set it took
                 continue
             flags = c[2:2 + len(SIDES)]
             if not any(flags) or not self._stick_slip(flags.index(1.0), float(feet[3 * flags.index(1.0), 0]),
