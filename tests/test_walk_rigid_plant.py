@@ -255,6 +255,42 @@ def test_native_function_equals_casadi(tmp_path):
             np.testing.assert_array_equal(o, np.array(w))
 
 
+def test_a_tampered_cached_library_is_rebuilt_not_used(tmp_path):
+    """A cached library replaced by one of another function with the same name (as a corrupted or
+    planted file would be) is caught by the check against the virtual machine and rebuilt."""
+    import shutil
+
+    import casadi as ca
+    from hybridwalk.walk.jit import native_function
+    a = ca.SX.sym("a", 3)
+    good, bad = (ca.Function("tamper_check", [a], [expr]) for expr in (ca.sin(a) * 2.0, ca.sin(a) * 2.0 + 1e-6))
+    native_function(good, cache=tmp_path / "good")
+    native_function(bad, cache=tmp_path / "bad")
+    (lib,), (planted,) = (tuple((tmp_path / d).glob("*.so")) for d in ("good", "bad"))
+    target = tmp_path / "cache" / lib.name
+    target.parent.mkdir()
+    shutil.copy(planted, target)  # the good function's name in the cache, the bad function's code
+    x = np.array([0.1, -0.4, 0.3])
+    np.testing.assert_array_equal(native_function(good, cache=target.parent)(x)[0].ravel(), np.array(good(x)).ravel())
+    assert target.read_bytes() != planted.read_bytes()  # rebuilt in place
+    assert not list(target.parent.glob(".*.tmp"))
+
+
+def test_buffered_function_equals_a_plain_call():
+    import casadi as ca
+    from hybridwalk.walk.jit import BufferedFunction
+    a, b = ca.SX.sym("a", 4), ca.SX.sym("b", 2)
+    f = ca.Function("buffered_check", [a, b], [ca.horzcat(a * b[0], ca.sin(a) + b[1]), ca.dot(a, a)])
+    g = BufferedFunction(f)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x, y = rng.normal(size=4), rng.normal(size=2)
+        views = g.call_views(x, y)
+        assert [o.shape for o in views] == [(4, 2), (1, 1)]
+        for o, w in zip(views, f(x, y)):
+            np.testing.assert_array_equal(o, np.array(w))
+
+
 def test_the_plant_builds_for_a_foot_centred_on_the_ankle():
     """A foot reaching as far ahead as behind the ankle (COMAN with such a foot): the plant starts
     airborne (no contact to resolve in a straight-leg posture below the ground, where the held
