@@ -295,3 +295,28 @@ def test_violations_name_each_broken_condition():
     assert violations(FootContact("air", 0.0, 0.0, math.nan), -0.07, 0.13, 0.8) == ()
     with pytest.raises(OptionError):
         constraint_rows(("flat", "knee"))
+
+
+def test_friction_impact_sticks_inside_the_cone_and_slides_outside(biped, dyn):
+    """A heel landing steeply sticks (the rigid map: the heel at rest); landing grazing (the same
+    downward speed, a fast backward one), its sticking impulse would leave the cone (|Lambda_x| /
+    Lambda_z 0.76 > mu = 0.7, against 0.65 steeply): it gets the sliding impulse
+    Lambda_x = -mu sign(v-) Lambda_z and slides on the same way, slower."""
+    mu = 0.7
+    q = _standing(biped)
+    q[2] = -0.1  # pitched back: the heels lowest
+    row = {a: site_index("left", f"heel_{a}") for a in "xz"}
+    Js = dyn.site_values(q, np.zeros(9))[1]
+    for v_x, sliding in ((-0.05, False), (-2.0, True)):
+        # the base's rates that give the left heel (v_x, -0.3) with the rest of the robot rigid
+        dq = np.zeros(9)
+        dq[:2] = np.linalg.solve(Js[[row["x"], row["z"]]][:, :2], [v_x, -0.3])
+        dq_plus, Lam, slide = dyn.friction_impact(("heel", "air"), q, dq, mu)
+        assert (slide[0] != 0.0) == sliding and slide[1] == 0.0
+        v_plus = Js[row["x"]] @ dq_plus
+        assert abs(dyn.site_values(q, dq_plus)[1][row["z"]] @ dq_plus) < 1e-12
+        if sliding:
+            assert slide[0] == -mu and Lam[0] == pytest.approx(mu * Lam[1], rel=1e-12) and Lam[1] > 0
+            assert v_x < v_plus < 0.0
+        else:
+            assert abs(v_plus) < 1e-12 and abs(Lam[0]) <= mu * Lam[1]

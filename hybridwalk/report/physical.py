@@ -103,10 +103,11 @@ def physical_blocks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> l
     row("drive limits", lambda w: w["drives"]["limits"]["source"] if "drives" in w else "–")
     row("peak |u| (V)", lambda w: fmt(w["voltage"]["max_abs_V"], 4))
     b.append(Block("table", rows))
-    b.append(Block("p", "Reading the margins: a foot that reaches its friction cone slides on MuJoCo (friction margin 0, "
-                        "counted as slipping), while hybridwalk's rigid plant keeps it stuck and reports by how much "
-                        "the cone is exceeded (a negative friction margin, also counted as slipping): the rigid plant "
-                        "has no sliding contact. MuJoCo's centre of pressure is the force-weighted mean of its contact "
+    b.append(Block("p", "Reading the margins: a foot that reaches its friction cone slides, on MuJoCo and on "
+                        "hybridwalk's rigid plant (Coulomb sliding: the friction force -mu F_z sign(v) against the "
+                        "slip velocity, until the foot sticks again), with a friction margin of 0 while it slides, "
+                        "counted as slipping; on the rigid plant the margin is negative only where a held foot's F_z "
+                        "is (a contact problem left unresolved, tenths of a newton). MuJoCo's centre of pressure is the force-weighted mean of its contact "
                         "points, which lie on the heel and toe spheres (radius MjcfOptions.sole_radius, hybridwalk.walk.mjcf), so "
                         "it can sit up to a radius outside the heel or toe point. The rigid plant's reactions include "
                         "the constraint stabilisation (Baumgarte) forces, so a foot about to lift can show a slightly "

@@ -22,6 +22,17 @@ stabilisation (:class:`Baumgarte`), b = 2 alpha J q' + beta^2 (s(q) - s*), which
 (the ground: z = 0 at a sole point, the sole height at the ankle, angle 0; x where the contact was
 made); alpha = beta = 0 (the default) is the exact index-3 constraint J q'' = -J' q'.
 
+**Sliding** (Coulomb): a sliding foot (``slide`` c = mu sign(v) != 0, v its tangential row's rate)
+has its tangential row (ankle x, or the edge's x) released and the friction force F_x = -c F_z
+acting through that row: M q'' + h = tau + W lambda_n with W = J_n^T - J_t^T C (C picks each
+sliding foot's F_z, times c), J_n q'' = -J_n' q' - b_n: a non-symmetric KKT system. It is solved
+as a correction of the sticking one: with lambda_0 the sticking multipliers and
+B = (J M^-1 J^T)^-1 E_t (E_t the tangential rows' unit vectors, the same Cholesky factors),
+lambda = lambda_0 + B eps solves every kept row exactly for any eps (the released rows' residual),
+and eps is fixed by lambda_t + c lambda_z = 0 for the sliding feet, eps = 0 for the sticking ones
+(a system of at most 2 x 2, by Cramer's rule; a foot sticking contributes exactly 0, so with no
+foot sliding the result is the sticking one to the last bit); then lambda_t = -c lambda_z.
+
 **Reactions** (world frame, on the robot): for a flat foot lambda = (F_x, F_z, M_y) at the ankle
 (M_y about +y, the foot angle's generalised force), and the centre of pressure on the ground
 z = 0 is x_a - (M_y + z_a F_x) / F_z (the force at (cop, 0) has that moment about the ankle
@@ -33,6 +44,8 @@ z = 0 is x_a - (M_y + z_a F_x) / F_z (the force at (cop, 0) has that moment abou
 impulsively on the links, [M J^T; J 0] [q'+; -Lambda] = [M q'-; 0]: J q'+ = 0 (no velocity into
 the ground, nor along it: a rigid, plastic, sticking impact) and M (q'+ - q'-) = J^T Lambda
 (momentum balance); the motors are behind springs, which carry no impulse: theta' is unchanged.
+With sliding feet, their tangential rows J_t q'+ = 0 are replaced by Lambda_t + c Lambda_z = 0
+(the sliding impulse; solved as the non-symmetric system it is).
 """
 
 from __future__ import annotations
@@ -309,3 +322,32 @@ class ContactDynamics:
                 A[t], E[t, t], E[t, t + 1] = 0.0, 1.0, slide[i]
         sol = np.linalg.solve(np.block([[M, -Jc.T], [A, E]]), np.concatenate([M @ dq_minus, np.zeros(k)]))
         return sol[:n], sol[n:]
+
+    def friction_impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray, mu: float,
+                        M: np.ndarray | None = None,
+                        Js: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q'+, Lambda, slide) of an impact with Coulomb friction: the rigid (sticking) map, and for
+        a foot whose sticking impulse leaves the cone (|Lambda_x| > mu Lambda_z, Lambda_z > 0) the
+        sliding impulse Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the
+        impact (slide: mu sign(v-) for it, the foot then sliding), unless that impulse would reverse
+        the velocity (sign(v+) != sign(v-): the foot stops within the impact, the sticking impulse
+        is kept); one foot at a time."""
+        M = self.mass_matrix(q) if M is None else M
+        Js = self.site_values(q, dq_minus)[1] if Js is None else Js
+        slide, tried = np.zeros(len(SIDES)), set()
+        dq_plus, lam = self.impact(contacts, q, dq_minus, M, Js)
+        for _ in range(len(SIDES)):
+            over = [(i, t) for i, t in tangential_rows(contacts)
+                    if i not in tried and lam[t + 1] > 0.0 and abs(lam[t]) > mu * lam[t + 1]]
+            if not over:
+                break
+            i, t = over[0]
+            tried.add(i)
+            row = Js[site_index(SIDES[i], CONTACT_SITES[contacts[i]][0])]
+            v = row @ dq_minus
+            trial = slide.copy()
+            trial[i] = mu * (math.copysign(1.0, v) if v != 0.0 else -math.copysign(1.0, lam[t]))
+            dq_slide, lam_slide = self.impact(contacts, q, dq_minus, M, Js, trial)
+            if trial[i] * (row @ dq_slide) > 0.0:
+                slide, dq_plus, lam = trial, dq_slide, lam_slide
+        return dq_plus, lam, slide

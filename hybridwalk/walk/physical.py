@@ -35,9 +35,9 @@ class FootContact:
     """The ground reaction on one foot, world frame, acting on the robot.
 
     F_x, F_z : N (F_z > 0 pushes the robot up); cop : x of the centre of pressure (m, world; nan
-    when F_z = 0); state : one of CONTACT_STATES; slipping : the friction cone is reached
-    (|F_x| >= mu F_z): on MuJoCo the foot then slides; hybridwalk's rigid plant keeps it stuck and
-    logs the violation (:mod:`hybridwalk.walk.rigid_plant`)."""
+    when F_z = 0); state : one of CONTACT_STATES; slipping : the foot slides, its friction force on
+    the cone (|F_x| = mu F_z): on MuJoCo at the cone within 1e-6, on hybridwalk's rigid plant a
+    foot in its Coulomb sliding state (:mod:`hybridwalk.walk.rigid_plant`)."""
 
     state: str
     F_x: float

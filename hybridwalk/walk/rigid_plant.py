@@ -23,18 +23,41 @@ with most constraints that meets them is taken. It is solved
 
 A set that meets the conditions within ``COMPLEMENTARITY_TOLERANCE`` is taken; if none does, the
 closest is taken and an ``unresolved_settle``/``unresolved_impact`` violation is logged.
-**Friction** is not modelled as sliding: a held foot stays stuck, and |F_x| > mu F_z is logged in
-:attr:`RigidContactPlant.violations` (time, foot, ``friction``) when it starts, and the sample says
-``slipping``. The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to
-their anchors (z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the
-contact was made); the reported reactions include their (small) forces.
+
+**Friction** is Coulomb's, with stick-slip complementarity at substep boundaries like the contact
+changes. A held foot sticks (its tangential row, ankle x or the edge's x, held) while its reaction
+is inside the cone, |F_x| <= mu F_z. When a substep starts with |F_x| > mu F_z the foot slides
+(``slip_start``): the tangential row is released and the friction force F_x = -mu F_z sign(v)
+acts through that row's Jacobian (v: the row's rate, the slip velocity; at the start, v = 0 and
+the slide goes the way the sticking force fails, sign(v) = -sign(F_x)); its normal constraints
+(z, and the foot angle if flat) stay held (the non-symmetric KKT system of
+:mod:`hybridwalk.walk.contact`). A sliding foot keeps its slide when it turns about an edge. When a
+substep starts with the slip velocity at 0 or reversed (sign(v) against the slide's), the foot
+sticks (``stick``) if its sticking reaction there is inside the cone: its x is anchored where it
+is and the slip velocity the substep left (at most mu g h) is removed by the impact map; else it
+slides the way that reaction fails. Impacts: the rigid (sticking) map, unless a foot's impulse
+would leave the cone (|Lambda_x| > mu Lambda_z): that foot then gets the sliding impulse
+Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the impact, and slides on,
+unless that impulse would reverse the velocity (the foot stops within the impact: the sticking
+impulse is kept; :meth:`ContactDynamics.friction_impact`). The sample's ``slipping`` is "sliding". A
+sticking or sliding foot has mu F_z - |F_x| >= 0 at every sample where F_z >= 0 (sliding: = 0); a
+held foot's F_z can only be negative at a contact problem left unresolved (then, as it slides,
+mu F_z - |F_x| = -2 mu |F_z|; tenths of a newton on the COMAN walk).
+
+The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to their anchors
+(z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the contact was made
+or the foot stuck); the reported reactions include their (small) forces.
 
 Integration: classical Runge-Kutta 4 at a fixed substep with the voltages held and the contact set
-fixed within the substep, one CasADi function per contact set and number of substeps (optionally
-compiled and called through ctypes, :func:`hybridwalk.walk.jit.native_function`). One call
-advances a whole control period optimistically, returning the reactions and the sole points at
-every substep; the substeps up to the first at which the set must change are kept, the change is
-made, and the rest of the period is advanced from there (a period without a change costs one call).
+fixed within the substep, one CasADi function per contact set and number of substeps (the
+sliding feet an input of it; optionally compiled and called through ctypes,
+:func:`hybridwalk.walk.jit.native_function`; compiled, every contact set's is built at
+construction, :meth:`RigidContactPlant.prepare`, so no walk compiles inside its loop). One call
+advances a whole control period optimistically, returning the reactions, the sole points and the
+contact checks (pull, landing, friction: :meth:`RigidContactPlant._checks_sx`) at every substep;
+the substeps up to the first at which the set or the stick-slip must change are kept, the change
+is made, and the rest of the period is advanced from there (a period without a change costs one
+call).
 """
 
 from __future__ import annotations
@@ -72,7 +95,7 @@ HELD_POINTS = {"flat": frozenset({"heel", "toe"}), "heel": frozenset({"heel"}), 
 
 @dataclass(frozen=True)
 class RigidPlantOptions:
-    """substep (s): RK4 step; mu: friction coefficient (reported, not enforced); baumgarte: the
+    """substep (s): RK4 step; mu: Coulomb friction coefficient (module docstring); baumgarte: the
     constraint stabilisation (1/s); touch_tolerance (m): at reset, a sole point this close to the
     ground touches it; compiled: compile each contact set's step to machine code (called through
     ctypes)."""
@@ -103,8 +126,9 @@ class ContactEvent:
 class RigidContactPlant:
     """The floating biped on rigid ground (module docstring); a :class:`PhysicalPlant`.
 
-    ``events`` logs the contact changes (lift_off, rotate_*, touchdown_*), ``violations`` the
-    start of each friction violation and every unresolved contact problem (module docstring)."""
+    ``events`` logs the contact changes (lift_off, rotate_*, touchdown_*) and the stick-slip
+    changes (slip_start, stick), ``violations`` every unresolved contact problem (module
+    docstring)."""
 
     def __init__(self, functions: "FloatingFunctions", options: RigidPlantOptions = RigidPlantOptions()):
         self.options = options
@@ -247,7 +271,7 @@ class RigidContactPlant:
                 _, _, _, xdot, checks = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s), slide)
                 pull, rates = float(checks[0, 0]), J @ xdot[n + m:2 * n + m, 0] + b
             else:
-                dq_plus, lam, slide = self._impact(cand, M, J)
+                dq_plus, lam, slide = self.dynamics.friction_impact(cand, self.q, self.dq, self.options.mu, M, J)
                 pull, rates = self._impulse_pull(cand, lam, s), J @ dq_plus
             miss = self._complementarity_miss(cand, on_ground, pull, rates)
             if best is None or miss < best[0] - 1e-15:
@@ -264,31 +288,6 @@ class RigidContactPlant:
         """The slide of each foot under a new set of forces: kept for a foot on the ground (its
         tangential velocity does not change when it turns about an edge), 0 in the air."""
         return np.array([c if state != "air" else 0.0 for c, state in zip(self._slide, contacts)])
-
-    def _impact(self, contacts: tuple[str, str], M: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                                                          np.ndarray]:
-        """(q'+, Lambda, slide) of an impact onto a set: the rigid (sticking) impact map, and for a
-        foot whose sticking impulse leaves the cone (|Lambda_x| > mu Lambda_z, Lambda_z > 0) the
-        sliding impulse Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the
-        impact, the foot then sliding, unless that impulse would reverse the velocity (sign(v+) !=
-        sign(v-): the foot stops within the impact, and the sticking impulse is kept)."""
-        mu, slide, tried = self.options.mu, np.zeros(len(SIDES)), set()
-        dq_plus, lam = self.dynamics.impact(contacts, self.q, self.dq, M, J)
-        for _ in range(len(SIDES)):
-            over = [(i, t) for i, t in tangential_rows(contacts)
-                    if i not in tried and lam[t + 1] > 0.0 and abs(lam[t]) > mu * lam[t + 1]]
-            if not over:
-                break
-            i, t = over[0]
-            tried.add(i)
-            row = J[site_index(SIDES[i], CONTACT_SITES[contacts[i]][0])]
-            v = row @ self.dq
-            trial = slide.copy()
-            trial[i] = mu * (math.copysign(1.0, v) if v != 0.0 else -math.copysign(1.0, lam[t]))
-            dq_slide, lam_slide = self.dynamics.impact(contacts, self.q, self.dq, M, J, trial)
-            if trial[i] * (row @ dq_slide) > 0.0:
-                slide, dq_plus, lam = trial, dq_slide, lam_slide
-        return dq_plus, lam, slide
 
     def _complementarity_miss(self, contacts, on_ground, pull: float, rates: np.ndarray) -> float:
         """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
