@@ -293,13 +293,17 @@ class ContactDynamics:
     def feet(self, contacts: tuple[str, str], q: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """(F_x, F_z, cop) per foot of multipliers lam at q (forces, or impulses with the impulse's
         centre of pressure), by the formula of the module docstring."""
+        return self.feet_function(contacts)(q, lam)[0].ravel()
+
+    def feet_function(self, contacts: tuple[str, str]) -> BufferedFunction:
+        """``(q, lambda) -> feet`` of :meth:`feet` (built once)."""
         key = ("feet", *contacts)
         if key not in self._functions:
             qs, ls = ca.SX.sym("q", self.biped.n_q), ca.SX.sym("lam", len(constraint_rows(contacts)))
             s = self.functions.sites(qs, ca.SX.zeros(self.biped.n_q))[0]
             self._functions[key] = BufferedFunction(ca.Function(f"feet_{'_'.join(contacts)}", [qs, ls],
                                                                 [self._feet_sx(contacts, s, ls)]))
-        return self._functions[key](q, lam)[0].ravel()
+        return self._functions[key]
 
     def impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray, M: np.ndarray | None = None,
                Js: np.ndarray | None = None, slide: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -104,6 +104,17 @@ class _Buffers:
     def _evaluate(self) -> None:
         raise NotImplementedError
 
+    def _rebind(self, i: int) -> None:
+        raise NotImplementedError
+
+    def share(self, i: int, array: np.ndarray) -> None:
+        """Make ``array`` (float64, contiguous, input i's size) input i's buffer: a call given
+        that very array copies nothing (its owner changes it in place, never rebinds it)."""
+        if not (array.dtype == np.float64 and array.flags.c_contiguous and array.size == self._in[i].size):
+            raise ArtifactError(f"{self.name}: input {i} can only share a contiguous float64 array of its size")
+        self._in[i] = array
+        self._rebind(i)
+
     def __call__(self, *args) -> list[np.ndarray]:
         return [o.copy() for o in self.call_views(*args)]
 
@@ -111,7 +122,8 @@ class _Buffers:
         """Like a call, but the outputs are views of the function's own buffers, overwritten by
         its next call (copy what is kept)."""
         for buf, a in zip(self._in, args, strict=True):
-            buf[:] = a if isinstance(a, np.ndarray) and a.ndim == 1 else np.ravel(a, order="F")
+            if a is not buf:
+                buf[:] = a if isinstance(a, np.ndarray) and a.ndim == 1 else np.ravel(a, order="F")
         self._evaluate()
         return self._views
 
@@ -131,6 +143,9 @@ class BufferedFunction(_Buffers):
 
     def _evaluate(self) -> None:
         self._eval()
+
+    def _rebind(self, i: int) -> None:
+        self._buffer.set_arg(i, memoryview(self._in[i]))
 
 
 class NativeFunction(_Buffers):
@@ -154,6 +169,9 @@ class NativeFunction(_Buffers):
         self._call.restype = ctypes.c_int
         self._ptrs = (ctypes.cast(self._arg, ptr), ctypes.cast(self._res, ptr), ptr(self._iw.ctypes.data),
                       ptr(self._w.ctypes.data))
+
+    def _rebind(self, i: int) -> None:
+        self._arg[i] = self._in[i].ctypes.data
 
     def _evaluate(self) -> None:
         if self._call(*self._ptrs, 0) != 0:

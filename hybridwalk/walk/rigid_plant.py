@@ -142,6 +142,7 @@ class RigidContactPlant:
         # a first state with the base lifted clear of the ground (every body's offset summed): no
         # contact to resolve before the caller's reset (at q = 0 the straight legs would stand
         # below the ground in a singular posture)
+        self.x, self._u = np.zeros(2 * (self._n + self._m)), np.zeros(self._m)  # changed in place: the periods share them
         q = np.zeros(self._n)
         q[1] = self.biped.foot.sole_height + sum(abs(b.origin[0]) + abs(b.origin[1]) for b in self.biped.bodies) + 1.0
         self.reset(q, np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
@@ -191,10 +192,10 @@ class RigidContactPlant:
                               [ca.horzcat(*states), ca.horzcat(*feet), ca.horzcat(*soles), ca.horzcat(*rates),
                                ca.horzcat(*checks)], ["x", "u", "s_star", "slide"],
                               ["X", "feet", "soles", "xdot", "checks"])
-            if self.options.compiled:
-                self._periods[contacts, k] = native_function(fun).call_views
-            else:
-                self._periods[contacts, k] = BufferedFunction(fun).call_views
+            period = native_function(fun) if self.options.compiled else BufferedFunction(fun)
+            period.share(0, self.x)
+            period.share(1, self._u)
+            self._periods[contacts, k] = period.call_views
         return self._periods[contacts, k]
 
     def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX, slide: ca.SX, slip: ca.SX) -> ca.SX:
@@ -229,9 +230,12 @@ class RigidContactPlant:
 
     def prepare(self, k: int = 1) -> None:
         """Build (and compile) the period of every contact set for k substeps now, not when a set
-        first occurs (:meth:`step` needs k = its dt / the substep; k = 1 is the contact problem's)."""
+        first occurs (:meth:`step` needs k = its dt / the substep; k = 1 is the contact problem's),
+        and the impacts' checks."""
         for contacts in itertools.product(CONTACT_STATES, repeat=len(SIDES)):
             self._period(contacts, k)
+            self._impulse_check(contacts)
+            self.dynamics.feet_function(contacts)
 
     # ---------------------------------------------------------------- the contact state machine
     def _candidates(self, on_ground: list[set[str]]) -> list[tuple[str, str]]:
@@ -301,15 +305,19 @@ class RigidContactPlant:
 
     def _impulse_pull(self, contacts: tuple[str, str], lam: np.ndarray, s: np.ndarray) -> float:
         """The pull (:meth:`_checks_sx`) of an impact's impulses lam at the sites s."""
+        soles = np.concatenate([s[self._sole_rows], np.zeros(4)])
+        return float(self._impulse_check(contacts)(self.dynamics.feet(contacts, self.q, lam), soles, np.zeros(2),
+                                                   np.zeros(len(tangential_rows(contacts))))[0][0, 0])
+
+    def _impulse_check(self, contacts: tuple[str, str]) -> BufferedFunction:
+        """``(feet, soles, slide, slip) -> pull`` of :meth:`_checks_sx` (built once)."""
         if contacts not in self._impulse_checks:
             feet, soles, slide = ca.SX.sym("feet", 6), ca.SX.sym("soles", 12), ca.SX.sym("slide", len(SIDES))
             slip = ca.SX.sym("slip", len(tangential_rows(contacts)))
             self._impulse_checks[contacts] = BufferedFunction(ca.Function(
                 f"rigid_checks_{'_'.join(contacts)}", [feet, soles, slide, slip],
                 [self._checks_sx(contacts, feet, soles, slide, slip)[0]]))
-        soles = np.concatenate([s[self._sole_rows], np.zeros(4)])
-        return float(self._impulse_checks[contacts](self.dynamics.feet(contacts, self.q, lam), soles, np.zeros(2),
-                                                    np.zeros(len(tangential_rows(contacts))))[0][0, 0])
+        return self._impulse_checks[contacts]
 
     def _project(self) -> None:
         """Move q (not theta) onto the held sites' anchors, in the metric of M (Newton steps
@@ -408,13 +416,13 @@ class RigidContactPlant:
         """Start here; sole points within ``touch_tolerance`` of the ground touch it (logged as
         touchdowns at t), q is projected onto them and the rates made consistent by the impact map
         (identity if they are)."""
-        self.x = np.concatenate([q, theta, dq, dtheta]).astype(float)
+        self.x[:] = np.concatenate([q, theta, dq, dtheta])
         self.t = float(t)
         self.events: list[ContactEvent] = []
         self.violations: list[ContactEvent] = []
         self._slide = np.zeros(len(SIDES))  # per foot: 0 sticking (or in the air), mu sign(v) sliding
         self._friction_fresh = False  # stick-slip settled at this instant (_settle)
-        self._u = np.zeros(self._m)
+        self._u[:] = 0.0
         self._anchor = np.zeros(14)
         self._feet: list[float] | None = None
         self._pull_now, self._friction_now = 0.0, False
@@ -432,7 +440,7 @@ class RigidContactPlant:
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance dt (rounded to a whole number of substeps, at least one) with the voltages u held."""
-        self._u = np.asarray(u, dtype=float)
+        self._u[:] = u
         h, tol = self.options.substep, COMPLEMENTARITY_TOLERANCE["settle"]
         left, force = max(1, int(round(dt / h))), False
         while left > 0:
@@ -452,7 +460,7 @@ class RigidContactPlant:
                     done, event = j + 1, "impact"
                     break
             if done:
-                self.x = X[:, done - 1].copy()
+                self.x[:] = X[:, done - 1]
                 self._feet = feet[:, done].tolist() if event is None else None
                 self._pull_now, self._friction_now = pull[done], bool(friction_left[done] or friction_right[done])
             left -= done
