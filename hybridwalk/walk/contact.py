@@ -316,15 +316,17 @@ class ContactDynamics:
         Js = self.site_values(q, dq_minus)[1] if Js is None else Js
         Jc = Js[list(constraint_rows(contacts)), :]
         k = Jc.shape[0]
+        K, rhs = np.zeros((n + k, n + k)), np.zeros(n + k)
+        K[:n, :n], rhs[:n] = M, M @ dq_minus
         if slide is None or not np.any(slide):
-            K = np.block([[M, Jc.T], [Jc, np.zeros((k, k))]])
-            sol = np.linalg.solve(K, np.concatenate([M @ dq_minus, np.zeros(k)]))
+            K[:n, n:], K[n:, :n] = Jc.T, Jc
+            sol = np.linalg.solve(K, rhs)
             return sol[:n], -sol[n:]
-        A, E = Jc.copy(), np.zeros((k, k))
+        K[:n, n:], K[n:, :n] = -Jc.T, Jc
         for i, t in tangential_rows(contacts):
             if slide[i]:
-                A[t], E[t, t], E[t, t + 1] = 0.0, 1.0, slide[i]
-        sol = np.linalg.solve(np.block([[M, -Jc.T], [A, E]]), np.concatenate([M @ dq_minus, np.zeros(k)]))
+                K[n + t, :n], K[n + t, n + t], K[n + t, n + t + 1] = 0.0, 1.0, slide[i]
+        sol = np.linalg.solve(K, rhs)
         return sol[:n], sol[n:]
 
     def friction_impact(self, contacts: tuple[str, str], q: np.ndarray, dq_minus: np.ndarray, mu: float,
