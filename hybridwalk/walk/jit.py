@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.errors import ArtifactError
+from hybridwalk.walk.artifacts import FunctionBuffer
 
 __all__ = ["CHECK_TOLERANCE", "BufferedFunction", "cache_directory", "compile_function", "NativeFunction",
            "native_function"]
@@ -129,23 +130,23 @@ class _Buffers:
 
 
 class BufferedFunction(_Buffers):
-    """A CasADi function in its virtual machine, called on preallocated numpy buffers
-    (``Function.buffer``): the same numbers as ``f(...)``, without the conversions of arguments
-    and results (a 14-site Jacobian in ~3 us instead of ~130 us)."""
+    """A CasADi function in its virtual machine on preallocated numpy buffers
+    (:class:`hybridwalk.walk.artifacts.FunctionBuffer`), with the calls of :class:`_Buffers`: the
+    same numbers as ``f(...)``, without the conversions of arguments and results (a 14-site
+    Jacobian in ~3 us instead of ~130 us)."""
 
     def __init__(self, f: ca.Function):
         super().__init__(f)
-        self._buffer, self._eval = f.buffer()
-        for i, a in enumerate(self._in):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, o in enumerate(self._out):
-            self._buffer.set_res(i, memoryview(o))
-
-    def _evaluate(self) -> None:
-        self._eval()
+        self._f = f
+        self._rebind(0)
 
     def _rebind(self, i: int) -> None:
-        self._buffer.set_arg(i, memoryview(self._in[i]))
+        self._buffer = FunctionBuffer(self._f, self._in)
+        self._out = self._buffer.res
+        self._views = [o.reshape(self._f.size_out(j), order="F") for j, o in enumerate(self._out)]
+
+    def _evaluate(self) -> None:
+        self._buffer()
 
 
 class NativeFunction(_Buffers):
