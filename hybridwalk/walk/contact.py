@@ -169,7 +169,8 @@ class ContactDynamics:
             if body.joint is not None:
                 self.N[index[body.joint]] = body.N
         self._functions: dict[tuple[str, ...], ca.Function | BufferedFunction] = {}
-        self._site_function, self._dynamics_function = BufferedFunction(functions.sites), BufferedFunction(functions.dynamics)
+        self._site_function = BufferedFunction(functions.sites)
+        self._dynamics_function = BufferedFunction(functions.dynamics)
 
     # ---------------------------------------------------------------- symbolic (CasADi SX)
     def xdot_sx(self, contacts: tuple[str, str], x: ca.SX, u: ca.SX, s_star: ca.SX,

@@ -142,7 +142,8 @@ class RigidContactPlant:
         # a first state with the base lifted clear of the ground (every body's offset summed): no
         # contact to resolve before the caller's reset (at q = 0 the straight legs would stand
         # below the ground in a singular posture)
-        self.x, self._u = np.zeros(2 * (self._n + self._m)), np.zeros(self._m)  # changed in place: the periods share them
+        # the state and the voltages, only ever changed in place: the periods share them
+        self.x, self._u = np.zeros(2 * (self._n + self._m)), np.zeros(self._m)
         q = np.zeros(self._n)
         q[1] = self.biped.foot.sole_height + sum(abs(b.origin[0]) + abs(b.origin[1]) for b in self.biped.bodies) + 1.0
         self.reset(q, np.zeros(self._n), np.zeros(self._m), np.zeros(self._m))
@@ -163,8 +164,8 @@ class RigidContactPlant:
         with the set (and which feet slide, ``slide`` as in :meth:`ContactDynamics.xdot_sx`) held;
         X (30 x k) the states after each, feet (6 x k+1), soles (heel x, z, toe x, z per foot, then
         the heels' and toes' z'; 12 x k+1), x' (30 x k+1) and the checks (6 x k+1: the
-        :meth:`_checks_sx`) at the start state and after each. Compiled functions are views of
-        their buffers, valid until their next call."""
+        :meth:`_checks_sx`) at the start state and after each: views of the function's buffers,
+        valid until its next call. Its x and u buffers are the plant's own (shared: no copy)."""
         if (contacts, k) not in self._periods:
             f = self.dynamics.function(contacts)
             x0, u, s_star = ca.SX.sym("x", self.x.size), ca.SX.sym("u", self._m), ca.SX.sym("s_star", 14)
@@ -218,7 +219,8 @@ class RigidContactPlant:
                 pull = pull + ca.fmax(0.0, -Fz)
             for j, p in enumerate(("heel", "toe")):
                 if p not in HELD_POINTS[state]:
-                    landed = ca.logic_or(landed, ca.logic_and(soles[4 * i + 2 * j + 1] <= 0.0, soles[8 + 2 * i + j] < 0.0))
+                    down = ca.logic_and(soles[4 * i + 2 * j + 1] <= 0.0, soles[8 + 2 * i + j] < 0.0)
+                    landed = ca.logic_or(landed, down)
             if state == "air":
                 friction.append(ca.SX(0.0))
                 velocity.append(ca.SX(0.0))
@@ -367,17 +369,17 @@ class RigidContactPlant:
         """Make the contact set and the stick-slip hold at this instant (module docstring): while
         a held point pulls, :meth:`_resolve` ("settle", not again once it failed); while a foot's
         friction check is set, :meth:`_stick_slip` (one foot at a time); at most 6 rounds. False
-        if a contact problem was left unresolved. The next substep's friction checks at this instant are skipped."""
-        resolved = True
+        if a contact problem was left unresolved. The next substep's friction checks at this
+        instant are skipped."""
+        resolved, n = True, len(SIDES)
         for _ in range(6):
             _, feet, _, _, checks = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)
             c = checks[:, 0].tolist()
             if resolved and c[0] > COMPLEMENTARITY_TOLERANCE["settle"]:
                 resolved = self._resolve("settle")  # if not, the stick-slip of the set it took
                 continue
-            flags = c[2:2 + len(SIDES)]
-            if not any(flags) or not self._stick_slip(flags.index(1.0), float(feet[3 * flags.index(1.0), 0]),
-                                                      c[2 + len(SIDES) + flags.index(1.0)]):
+            i = next((i for i in range(n) if c[2 + i]), None)
+            if i is None or not self._stick_slip(i, float(feet[3 * i, 0]), c[2 + n + i]):
                 break
         self._feet = None
         self._friction_fresh = True
