@@ -16,7 +16,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
 from hybridwalk.walk.contact import CONTACT_SITES, constraint_rows
 from hybridwalk.walk.physical import CONTACT_STATES
-from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
+from hybridwalk.walk.rigid_plant import HELD_POINTS, RigidContactPlant, RigidPlantOptions
 
 from test_walk_contact import _standing
 
@@ -110,13 +110,16 @@ def _drop(biped, pitch: float, mu: float = 0.8, duration: float = 0.5):
     q[2] += pitch
     plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(mu=mu))
     plant.reset(q, np.zeros(9), theta, np.zeros(6))
-    samples, lowest = [], 0.0
+    samples, lowest = [], {"held": 0.0, "released": 0.0}
     for _ in range(int(round(duration / 0.001))):
         s = plant.sample()
         samples.append(s)
         plant.step(u0 + 20.0 * (theta - s.theta) - 2.0 * s.dtheta, 0.001)
         sites = plant.dynamics.sites(plant.q)
-        lowest = min(lowest, *(sites[site_index(side, f"{p}_z")] for side in SIDES for p in ("heel", "toe")))
+        for side, state in zip(SIDES, plant.contacts):
+            for p in ("heel", "toe"):
+                kind = "held" if p in HELD_POINTS[state] else "released"
+                lowest[kind] = min(lowest[kind], sites[site_index(side, f"{p}_z")])
     return plant, samples, lowest
 
 
@@ -127,7 +130,10 @@ def test_a_drop_lands_on_the_soles_with_viable_reactions(biped):
     first = plant.events[0]
     # free fall of 1 cm takes sqrt(2 h / g) = 45 ms (the legs move a little in flight)
     assert first.event.startswith("touchdown") and abs(first.t - math.sqrt(2 * 0.01 / biped.gravity)) < 0.005
-    assert lowest > -1e-6  # every touchdown is projected onto the ground; the held points stay there
+    # every touchdown is projected onto the ground and the held points stay there; a released point
+    # is at most its speed times the substep below it (a point that reached the ground within the
+    # substep its foot's other point landed in, and leaves it: 3 um at 3 mm/s)
+    assert lowest["held"] > -1e-6 and lowest["released"] > -1e-5
     for s in samples:
         for side in SIDES:
             c = getattr(s, side)
@@ -152,7 +158,7 @@ def test_a_pitched_drop_lands_on_the_heels_first(biped):
     first = [e for e in plant.events if e.event.startswith("touchdown")][:1]
     assert first and first[0].event == "touchdown_heel"
     assert any(e.event == "touchdown_flat" for e in plant.events)
-    assert lowest > -1e-6
+    assert lowest["held"] > -1e-6 and lowest["released"] > -1e-5
 
 
 def _slip_velocity(plant, sample, side):
@@ -312,7 +318,7 @@ def test_the_default_coman_walk_completes_within_the_friction_cone(coman, biped)
     """The 10 s COMAN walk (per-leg DS reference, shipped gains, drive limits) on the rigid plant
     with sliding: it completes; at every sample each loaded foot has mu F_z - |F_x| >= 0, except
     that a held foot's F_z may be slightly negative at a contact problem left unresolved (then, as
-    it slides, mu F_z - |F_x| = -2 mu |F_z|, tenths of a newton); the sliding samples are on the
+    it slides, mu F_z - |F_x| = -2 mu |F_z|, hundredths of a newton); the sliding samples are on the
     cone; the summary reports the slipping time, and the walk has some."""
     from pathlib import Path
 

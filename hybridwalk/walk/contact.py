@@ -334,7 +334,7 @@ class ContactDynamics:
                         M: np.ndarray | None = None,
                         Js: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q'+, Lambda, slide) of an impact with Coulomb friction: the rigid (sticking) map, and for
-        a foot whose sticking impulse leaves the cone (|Lambda_x| > mu Lambda_z, Lambda_z > 0) the
+        a foot whose sticking impulse leaves the cone (|Lambda_x| > mu Lambda_z: also a pull) the
         sliding impulse Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the
         impact (slide: mu sign(v-) for it, the foot then sliding), unless that impulse would reverse
         the velocity (sign(v+) != sign(v-): the foot stops within the impact, the sticking impulse
@@ -344,8 +344,7 @@ class ContactDynamics:
         slide, tried = np.zeros(len(SIDES)), set()
         dq_plus, lam = self.impact(contacts, q, dq_minus, M, Js)
         for _ in range(len(SIDES)):
-            over = [(i, t) for i, t in tangential_rows(contacts)
-                    if i not in tried and lam[t + 1] > 0.0 and abs(lam[t]) > mu * lam[t + 1]]
+            over = [(i, t) for i, t in tangential_rows(contacts) if i not in tried and abs(lam[t]) > mu * lam[t + 1]]
             if not over:
                 break
             i, t = over[0]

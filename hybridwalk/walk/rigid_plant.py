@@ -42,7 +42,7 @@ unless that impulse would reverse the velocity (the foot stops within the impact
 impulse is kept; :meth:`ContactDynamics.friction_impact`). The sample's ``slipping`` is "sliding". A
 sticking or sliding foot has mu F_z - |F_x| >= 0 at every sample where F_z >= 0 (sliding: = 0); a
 held foot's F_z can only be negative at a contact problem left unresolved (then, as it slides,
-mu F_z - |F_x| = -2 mu |F_z|; tenths of a newton on the COMAN walk).
+mu F_z - |F_x| = -2 mu |F_z|; -0.025 N on the COMAN walk).
 
 The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to their anchors
 (z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the contact was made
@@ -263,7 +263,7 @@ class RigidContactPlant:
         v = J @ self.dq
         z_tol, v_tol = GROUND_TOLERANCE
         on_ground = [HELD_POINTS[state] | {p for p in ("heel", "toe") if s[site_index(side, f"{p}_z")] <= z_tol
-                                           and (kind == "impact" or v[site_index(side, f"{p}_z")] <= v_tol)}
+                                           and (kind == "impact" or abs(v[site_index(side, f"{p}_z")]) <= v_tol)}
                      for side, state in zip(SIDES, self.contacts)]
         v_held = max((abs(v[site_index(side, f"{p}_z")]) for side, state in zip(SIDES, self.contacts)
                       for p in HELD_POINTS[state]), default=0.0)
