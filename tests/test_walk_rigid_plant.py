@@ -346,3 +346,23 @@ def test_the_default_coman_walk_completes_within_the_friction_cone(coman, biped)
     for k, side in enumerate(SIDES):
         assert feet[side]["slipping_seconds"] == pytest.approx(r.slipping[:, k].sum() * dt)
     assert sum(feet[side]["slipping_seconds"] for side in SIDES) > 0.01
+
+
+def test_sample_into_writes_the_sample_in_place(biped):
+    """sample_into: the state [q; theta; q'; theta'] and each foot's (F_x, F_z, cop, state index,
+    slipping) are sample()'s numbers, a sliding foot's too."""
+    q, theta, _ = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(mu=0.05))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    state, feet = np.zeros(30), np.zeros((2, 5))
+    seen = set()
+    for k in range(120):
+        u = np.zeros(6) if k < 60 else np.full(6, 3.0)
+        s, t = plant.sample(), plant.sample_into(state, feet)
+        assert t == s.t
+        np.testing.assert_array_equal(state, np.concatenate([s.q, s.theta, s.dq, s.dtheta]))
+        for row, c in zip(feet, (s.left, s.right)):
+            np.testing.assert_array_equal(row, [c.F_x, c.F_z, c.cop, CONTACT_STATES.index(c.state), c.slipping])
+            seen.add((c.state, c.slipping))
+        plant.step(u, 0.001)
+    assert ("flat", True) in seen

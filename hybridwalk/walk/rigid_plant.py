@@ -474,13 +474,28 @@ class RigidContactPlant:
         if self._feet is not None and (self._pull_now > tol or self._friction_now):
             self._settle()  # the next substep's checks, at the same instant: samples see the settled set
 
+    def _feet_now(self) -> list[float]:
+        """(F_x, F_z, cop) per foot of the current set at this instant (0, 0, nan in the air:
+        :meth:`ContactDynamics.xdot_sx`)."""
+        if self._feet is None:
+            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)[1][:, 0].tolist()
+        return self._feet
+
     def sample(self) -> PlantSample:
         """The state and the reactions of the current contact set (they do not depend on u)."""
         n, m = self._n, self._m
-        if self._feet is None:
-            self._feet = self._period(self.contacts, 1)(self.x, self._u, self._anchor, self._slide)[1][:, 0].tolist()
-        f, (left, right), slide = self._feet, self.contacts, self._slide
+        f, (left, right), slide = self._feet_now(), self.contacts, self._slide
         x = self.x.copy()
         return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:],
-                           FootContact(left, f[0], f[1], f[2] if left != "air" else math.nan, bool(slide[0])),
-                           FootContact(right, f[3], f[4], f[5] if right != "air" else math.nan, bool(slide[1])))
+                           FootContact(left, f[0], f[1], f[2], bool(slide[0])),
+                           FootContact(right, f[3], f[4], f[5], bool(slide[1])))
+
+    def sample_into(self, state: np.ndarray, feet: np.ndarray) -> float:
+        """:meth:`sample` in place: the state [q; theta; q'; theta'] into ``state``, each foot's
+        (F_x, F_z, cop, index of its state in CONTACT_STATES, slipping 0/1) into a row of ``feet``
+        (2 x 5); returns t."""
+        f = self._feet_now()
+        state[:] = self.x
+        for i, contact in enumerate(self.contacts):
+            feet[i] = (f[3 * i], f[3 * i + 1], f[3 * i + 2], CONTACT_STATES.index(contact), float(self._slide[i] != 0.0))
+        return self.t
