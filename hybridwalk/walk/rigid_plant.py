@@ -272,7 +272,9 @@ class RigidContactPlant:
         candidates = self._candidates(on_ground)
         best = None
         for cand in candidates:
-            slide = self._slide_for(cand)
+            # a foot on the ground keeps its slide (its tangential velocity does not change when it
+            # turns about an edge); the impacts decide theirs
+            slide = np.where(np.array(cand) == "air", 0.0, self._slide)
             if kind == "settle":
                 _, _, _, xdot, checks = self._period(cand, 1)(self.x, self._u, self._anchors_for(cand, s), slide)
                 pull, rates = float(checks[0, 0]), J @ xdot[n + m:2 * n + m, 0] + b
@@ -289,11 +291,6 @@ class RigidContactPlant:
             self.violations.append(ContactEvent(self.t, "both", f"unresolved_{kind}"))
         self._apply(cand, kind, s, slide)
         return miss <= tol
-
-    def _slide_for(self, contacts: tuple[str, str]) -> np.ndarray:
-        """The slide of each foot under a new set of forces: kept for a foot on the ground (its
-        tangential velocity does not change when it turns about an edge), 0 in the air."""
-        return np.array([c if state != "air" else 0.0 for c, state in zip(self._slide, contacts)])
 
     def _complementarity_miss(self, contacts, on_ground, pull: float, rates: np.ndarray) -> float:
         """How far a candidate set is from the complementarity conditions, per unit mass (m/s for
