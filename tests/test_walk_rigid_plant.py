@@ -14,8 +14,9 @@ import pytest
 from hybridwalk.derivation.floating import floating_functions
 from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
-from hybridwalk.walk.contact import constraint_rows
-from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
+from hybridwalk.walk.contact import CONTACT_SITES, constraint_rows
+from hybridwalk.walk.physical import CONTACT_STATES
+from hybridwalk.walk.rigid_plant import HELD_POINTS, RigidContactPlant, RigidPlantOptions
 
 from test_walk_contact import _standing
 
@@ -109,13 +110,16 @@ def _drop(biped, pitch: float, mu: float = 0.8, duration: float = 0.5):
     q[2] += pitch
     plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(mu=mu))
     plant.reset(q, np.zeros(9), theta, np.zeros(6))
-    samples, lowest = [], 0.0
+    samples, lowest = [], {"held": 0.0, "released": 0.0}
     for _ in range(int(round(duration / 0.001))):
         s = plant.sample()
         samples.append(s)
         plant.step(u0 + 20.0 * (theta - s.theta) - 2.0 * s.dtheta, 0.001)
         sites = plant.dynamics.sites(plant.q)
-        lowest = min(lowest, *(sites[site_index(side, f"{p}_z")] for side in SIDES for p in ("heel", "toe")))
+        for side, state in zip(SIDES, plant.contacts):
+            for p in ("heel", "toe"):
+                kind = "held" if p in HELD_POINTS[state] else "released"
+                lowest[kind] = min(lowest[kind], sites[site_index(side, f"{p}_z")])
     return plant, samples, lowest
 
 
@@ -126,7 +130,10 @@ def test_a_drop_lands_on_the_soles_with_viable_reactions(biped):
     first = plant.events[0]
     # free fall of 1 cm takes sqrt(2 h / g) = 45 ms (the legs move a little in flight)
     assert first.event.startswith("touchdown") and abs(first.t - math.sqrt(2 * 0.01 / biped.gravity)) < 0.005
-    assert lowest > -1e-6  # every touchdown is projected onto the ground; the held points stay there
+    # every touchdown is projected onto the ground and the held points stay there; a released point
+    # is at most its speed times the substep below it (a point that reached the ground within the
+    # substep its foot's other point landed in, and leaves it: 3 um at 3 mm/s)
+    assert lowest["held"] > -1e-6 and lowest["released"] > -1e-5
     for s in samples:
         for side in SIDES:
             c = getattr(s, side)
@@ -151,13 +158,70 @@ def test_a_pitched_drop_lands_on_the_heels_first(biped):
     first = [e for e in plant.events if e.event.startswith("touchdown")][:1]
     assert first and first[0].event == "touchdown_heel"
     assert any(e.event == "touchdown_flat" for e in plant.events)
-    assert lowest > -1e-6
+    assert lowest["held"] > -1e-6 and lowest["released"] > -1e-5
 
 
-def test_slipping_is_reported_not_simulated(biped):
-    plant, samples, _ = _drop(biped, 0.0, mu=0.01, duration=0.1)
-    assert any(v.event == "friction" for v in plant.violations)
-    assert any(s.left.slipping or s.right.slipping for s in samples)
+def _slip_velocity(plant, sample, side):
+    """The tangential velocity of a held foot (ankle x' flat, the edge's x' on an edge)."""
+    state = getattr(sample, side).state
+    J = plant.dynamics.site_values(sample.q, sample.dq)[1]
+    return J[site_index(side, CONTACT_SITES[state][0])] @ sample.dq
+
+
+def test_on_a_slippery_floor_a_foot_slides_against_its_motion_and_the_energy_falls(biped):
+    """mu = 0.05, the static stance with the drives unpowered (u = 0): a foot slides (slip_start),
+    its friction force is -mu F_z sign(v) (on the cone, against the slip velocity) and the
+    mechanical energy (links, motors, springs) falls at every period; every loaded foot keeps
+    mu F_z - |F_x| >= 0."""
+    mu = 0.05
+    q, theta, _ = _static_stance(biped)
+    fun = floating_functions(biped)
+    plant = RigidContactPlant(fun, RigidPlantOptions(mu=mu))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    energy, slid = [], 0
+    for _ in range(200):
+        s = plant.sample()
+        energy.append(_energy(biped, fun, plant.x))
+        for side in SIDES:
+            c = getattr(s, side)
+            if c.state == "air":
+                continue
+            assert mu * c.F_z - abs(c.F_x) >= -1e-9
+            v = _slip_velocity(plant, s, side)
+            if c.slipping and abs(v) > 1e-5:
+                assert c.F_x == pytest.approx(-mu * c.F_z * math.copysign(1.0, v), rel=1e-12)
+                slid += 1
+            elif not c.slipping:
+                assert abs(v) < 1e-6  # a sticking foot does not move
+        plant.step(np.zeros(6), 0.001)
+    assert slid > 50 and any(e.event == "slip_start" for e in plant.events)
+    assert np.diff(energy).max() < 0.0
+    assert energy[0] - energy[-1] > 0.05  # J
+
+
+def test_a_slide_ends_in_sticking(biped):
+    """The static stance (motors holding it) set down moving forward at 0.2 m/s: the touchdown's
+    sticking impulse would leave the cone (no normal velocity to push against), so the feet slide;
+    friction stops them within a few hundredths of a second, and both stick (``stick``) and stay
+    stuck."""
+    q, theta, u = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped))
+    dq = np.zeros(9)
+    dq[0] = 0.2
+    plant.reset(q, dq, theta, np.zeros(6))
+    first = plant.sample()
+    assert first.left.slipping and first.right.slipping
+    heel0 = [plant.dynamics.sites(plant.q)[site_index(side, "heel_x")] for side in SIDES]
+    for _ in range(100):
+        plant.step(u, 0.001)
+    s = plant.sample()
+    sticks = {e.foot: e.t for e in plant.events if e.event == "stick"}
+    assert set(sticks) == set(SIDES) and max(sticks.values()) < 0.05, plant.events
+    assert not any(e.event == "slip_start" and e.t > min(sticks.values()) for e in plant.events)
+    for side in SIDES:
+        assert not getattr(s, side).slipping and abs(_slip_velocity(plant, s, side)) < 1e-6
+    moved = [plant.dynamics.sites(plant.q)[site_index(side, "heel_x")] - x0 for side, x0 in zip(SIDES, heel0)]
+    assert all(0.0 < d < 0.2 * 0.05 for d in moved), moved  # slid forward, less than v0 times the slide
 
 
 def test_options_are_checked():
@@ -197,6 +261,42 @@ def test_native_function_equals_casadi(tmp_path):
             np.testing.assert_array_equal(o, np.array(w))
 
 
+def test_a_tampered_cached_library_is_rebuilt_not_used(tmp_path):
+    """A cached library replaced by one of another function with the same name (as a corrupted or
+    planted file would be) is caught by the check against the virtual machine and rebuilt."""
+    import shutil
+
+    import casadi as ca
+    from hybridwalk.walk.jit import native_function
+    a = ca.SX.sym("a", 3)
+    good, bad = (ca.Function("tamper_check", [a], [expr]) for expr in (ca.sin(a) * 2.0, ca.sin(a) * 2.0 + 1e-6))
+    native_function(good, cache=tmp_path / "good")
+    native_function(bad, cache=tmp_path / "bad")
+    (lib,), (planted,) = (tuple((tmp_path / d).glob("*.so")) for d in ("good", "bad"))
+    target = tmp_path / "cache" / lib.name
+    target.parent.mkdir()
+    shutil.copy(planted, target)  # the good function's name in the cache, the bad function's code
+    x = np.array([0.1, -0.4, 0.3])
+    np.testing.assert_array_equal(native_function(good, cache=target.parent)(x)[0].ravel(), np.array(good(x)).ravel())
+    assert target.read_bytes() != planted.read_bytes()  # rebuilt in place
+    assert not list(target.parent.glob(".*.tmp"))
+
+
+def test_buffered_function_equals_a_plain_call():
+    import casadi as ca
+    from hybridwalk.walk.jit import BufferedFunction
+    a, b = ca.SX.sym("a", 4), ca.SX.sym("b", 2)
+    f = ca.Function("buffered_check", [a, b], [ca.horzcat(a * b[0], ca.sin(a) + b[1]), ca.dot(a, a)])
+    g = BufferedFunction(f)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x, y = rng.normal(size=4), rng.normal(size=2)
+        views = g.call_views(x, y)
+        assert [o.shape for o in views] == [(4, 2), (1, 1)]
+        for o, w in zip(views, f(x, y)):
+            np.testing.assert_array_equal(o, np.array(w))
+
+
 def test_the_plant_builds_for_a_foot_centred_on_the_ankle():
     """A foot reaching as far ahead as behind the ankle (COMAN with such a foot): the plant starts
     airborne (no contact to resolve in a straight-leg posture below the ground, where the held
@@ -211,3 +311,58 @@ def test_the_plant_builds_for_a_foot_centred_on_the_ankle():
     q = _standing(biped)
     plant.reset(q, np.zeros(9), np.zeros(6), np.zeros(6))
     assert "air" not in plant.contacts and not plant.violations
+
+
+@pytest.mark.slow
+def test_the_default_coman_walk_completes_within_the_friction_cone(coman, biped):
+    """The 10 s COMAN walk (per-leg DS reference, shipped gains, drive limits) on the rigid plant
+    with sliding: it completes; at every sample each loaded foot has mu F_z - |F_x| >= 0, except
+    that a held foot's F_z may be slightly negative at a contact problem left unresolved (then, as
+    it slides, mu F_z - |F_x| = -2 mu |F_z|, hundredths of a newton); the sliding samples are on the
+    cone; the summary reports the slipping time, and the walk has some."""
+    from pathlib import Path
+
+    from hybridwalk.model.drives import shipped_drive_limits
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.walk.artifacts import open_artifacts
+    from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+
+    artifacts = open_artifacts(coman, Path(__file__).resolve().parents[1] / "derivations" / "coman")
+    walk = plan_walk(artifacts, WalkOptions.for_duration(10.0))
+    plant = RigidContactPlant(floating_functions(biped))
+    mu = plant.options.mu
+    r = simulate_physical(artifacts, load_gains(None, coman), walk, plant,
+                          PhysicalOptions(drives=shipped_drive_limits(coman), ds_reference="per_leg", mu=mu))
+    assert r.status == "completed", r.message
+    held = r.contact != CONTACT_STATES.index("air")
+    F_x, F_z = r.force[:, :, 0], r.force[:, :, 1]
+    margin = mu * F_z - np.abs(F_x)
+    assert np.all(margin[held] >= -2 * mu * np.maximum(0.0, -F_z[held]) - 1e-9)
+    assert margin[held].min() > -0.5  # N
+    np.testing.assert_allclose(np.abs(F_x[r.slipping]), mu * np.abs(F_z[r.slipping]), rtol=1e-12, atol=1e-12)
+    feet = summarize_physical(r, walk, biped, coman)["feet"]
+    dt = r.t[1] - r.t[0]
+    for k, side in enumerate(SIDES):
+        assert feet[side]["slipping_seconds"] == pytest.approx(r.slipping[:, k].sum() * dt)
+    assert sum(feet[side]["slipping_seconds"] for side in SIDES) > 0.01
+
+
+def test_sample_into_writes_the_sample_in_place(biped):
+    """sample_into: the state [q; theta; q'; theta'] and each foot's (F_x, F_z, cop, state index,
+    slipping) are sample()'s numbers, a sliding foot's too."""
+    q, theta, _ = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped), RigidPlantOptions(mu=0.05))
+    plant.reset(q, np.zeros(9), theta, np.zeros(6))
+    state, feet = np.zeros(30), np.zeros((2, 5))
+    seen = set()
+    for k in range(120):
+        u = np.zeros(6) if k < 60 else np.full(6, 3.0)
+        s, t = plant.sample(), plant.sample_into(state, feet)
+        assert t == s.t
+        np.testing.assert_array_equal(state, np.concatenate([s.q, s.theta, s.dq, s.dtheta]))
+        for row, c in zip(feet, (s.left, s.right)):
+            np.testing.assert_array_equal(row, [c.F_x, c.F_z, c.cop, CONTACT_STATES.index(c.state), c.slipping])
+            seen.add((c.state, c.slipping))
+        plant.step(u, 0.001)
+    assert ("flat", True) in seen
