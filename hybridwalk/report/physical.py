@@ -137,12 +137,11 @@ def physical_blocks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> l
                         "hybridwalk's rigid plant (Coulomb sliding: the friction force -mu F_z sign(v) against the "
                         "slip velocity, until the foot sticks again), with a friction margin of 0 while it slides, "
                         "counted as slipping; on the rigid plant the margin is negative only where a held foot's F_z "
-                        "is (a contact problem left unresolved, hundredths of a newton). MuJoCo's centre of pressure "
+                        "is (a contact problem left unresolved). MuJoCo's centre of pressure "
                         "is the force-weighted mean of its contact points, which lie on the heel and toe spheres (radius MjcfOptions.sole_radius, hybridwalk.walk.mjcf), so "
                         "it can sit up to a radius outside the heel or toe point. The rigid plant's reactions include "
                         "the constraint stabilisation (Baumgarte) forces, so a foot about to lift can show a slightly "
-                        "negative F_z (tenths of a newton, at light heel or toe contacts) at the sample before its "
-                        "contact is released."))
+                        "negative F_z (the table's lowest loaded F_z) at the sample before its contact is released."))
     by_reference: dict[str, list[dict]] = {}
     for s in summaries:
         by_reference.setdefault(s["ds_reference"], []).append(s)
