@@ -94,6 +94,11 @@ def test_a_short_mujoco_walk_stands_then_steps_on_its_left_foot(coman, biped, ar
     assert end["since_s"] == result.switches[-1][0] == s["segments"][-1]["start"]
     assert [end["F_filtered_N"][f] for f in ("left", "right")] == result.F_filtered[-1].tolist()
     assert end["contact"]["left"] == "flat" and end["F_filtered_N"]["left"] > s["fsm"]["F_low_N"]
+    # how near the joints come to their range ends (MuJoCo's end stops): the closest, per joint
+    for b in (b for b in biped.bodies if b.joint is not None):
+        q = result.q[:, 3 + biped.joints.index(b.joint)]
+        assert s["joint_range_margin_min_rad"][b.joint] == min(q.min() - b.limits[0], b.limits[1] - q.max())
+    assert min(s["joint_range_margin_min_rad"].values()) > 0
     json.dumps(s, allow_nan=False)
     assert "modes: DS LSS" in physical_summary_text(s, "here")
     # the configurations it visits per mode (the certificate's walk boxes): every sample in its box

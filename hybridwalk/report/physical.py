@@ -129,6 +129,8 @@ def physical_blocks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> l
     row("centre of pressure to toe, min (m)", lambda w: fmt(_margin(w, "cop_to_toe_min_m"), 3) if "feet" in w else "–")
     row("slipping (s, left / right)", lambda w: " / ".join(fmt(w["feet"][s]["slipping_seconds"], 3) for s in
                                                            ("left", "right")) if "feet" in w else "–")
+    row("joint range margin min (rad)", lambda w: fmt(min(w["joint_range_margin_min_rad"].values()), 3)
+        if "joint_range_margin_min_rad" in w else "–")
     row("time saturated, any drive (s)", lambda w: fmt(w["drives"]["saturated_s_any"], 4) if "drives" in w else "–")
     row("drive limits", lambda w: w["drives"]["limits"]["source"] if "drives" in w else "–")
     row("peak |u| (V)", lambda w: fmt(w["voltage"]["max_abs_V"], 4))

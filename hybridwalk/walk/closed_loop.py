@@ -342,6 +342,7 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, m
                         "rms_x": float(np.sqrt(np.mean((com[:, 0] - com_ref[:, 0]) ** 2)))},
         "trunk_pitch_max_abs_rad": float(np.abs(result.q[:, 2]).max()),
         "end": _end_record(result),
+        "joint_range_margin_min_rad": _range_margins(result, biped),
         "feet": feet,
         "voltage": {"max_abs_V": float(np.abs(result.u).max()), "u_max_V": max(result.options.limits(model).voltage),
                     "saturated_fraction": float(np.mean(result.u != result.u_raw))},
@@ -352,6 +353,15 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, m
         "pre_roll": result.pre_roll,
         "ds_reference": result.options.ds_reference,
     }
+
+
+def _range_margins(result: PhysicalResult, biped: PlanarBiped) -> dict[str, float]:
+    """Per joint, the closest the walk's q comes to an end of the joint's range (rad; negative:
+    past it). MuJoCo's MJCF has the ranges as end stops, the rigid plant has none."""
+    limits = {b.joint: b.limits for b in biped.bodies if b.joint is not None}
+    q = result.q[:, 3:]
+    return {j: float(min((q[:, i] - limits[j][0]).min(), (limits[j][1] - q[:, i]).min()))
+            for i, j in enumerate(biped.joints)}
 
 
 def _end_record(result: PhysicalResult) -> dict:
