@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -267,6 +268,22 @@ def test_flat_impact_leaves_no_velocity_into_the_ground(biped, dyn):
         for name in ("heel", "toe"):
             for ax in ("x", "z"):
                 assert abs(Js[site_index(side, f"{name}_{ax}")] @ dq_plus) < 1e-12
+
+
+def test_site_rates_are_the_sites_time_derivatives(biped, dyn):
+    """site_rates_sx: s' and s'' of the chosen rows are the first and second time derivatives of
+    s(q(t)) along q(t) = q + t q' + t^2/2 q'' (central differences of the site values)."""
+    rng = np.random.default_rng(11)
+    x = np.concatenate([_standing(biped), rng.uniform(-0.5, 0.5, 6), rng.uniform(-1, 1, 15)])
+    ddq, rows = rng.uniform(-5, 5, 9), [site_index("left", "heel_x"), site_index("right", "ankle_x")]
+    xs, a = ca.SX.sym("x", 30), ca.SX.sym("a", 9)
+    out = ca.Function("rates", [xs, a], list(dyn.site_rates_sx(xs, a, rows)))(x, ddq)
+    s, rate, acc = (np.array(v).ravel() for v in out)
+    q, dq, eps = x[:9], x[15:24], 1e-4
+    at = {t: dyn.sites(q + t * dq + t * t / 2 * ddq) for t in (-eps, 0.0, eps)}
+    np.testing.assert_allclose(s, at[0.0], atol=1e-14)
+    np.testing.assert_allclose(rate, ((at[eps] - at[-eps]) / (2 * eps))[rows], atol=1e-7)
+    np.testing.assert_allclose(acc, ((at[eps] - 2 * at[0.0] + at[-eps]) / eps ** 2)[rows], atol=1e-5)
 
 
 def test_baumgarte_term_is_the_documented_one(biped):

@@ -206,6 +206,14 @@ class ContactDynamics:
         ddq = Y[:, 0] + ca.mtimes(Y[:, 1:], lam)
         return ca.vertcat(dq, dtheta, ddq, ddtheta), lam, self._feet_sx(contacts, s, lam)
 
+    def site_rates_sx(self, x: ca.SX, ddq: ca.SX, rows: list[int]) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """(s, s', s'') in SX at a state x with accelerations q'': the 14 sites, and the rates
+        J_s q' and accelerations J_s q'' + J_s' q' of the site rows ``rows``."""
+        n, m = self.biped.n_q, len(self.biped.joints)
+        dq = x[n + m:2 * n + m]
+        s, Js, Jdq = self.functions.sites(x[:n], dq)
+        return s, ca.mtimes(Js[rows, :], dq), ca.mtimes(Js[rows, :], ddq) + Jdq[rows]
+
     @staticmethod
     def _sliding_sx(held: list[tuple[int, int]], lam0: ca.SX, B: ca.SX, slide: ca.SX) -> ca.SX:
         """The multipliers with the sliding feet's tangential rows released (module docstring):
