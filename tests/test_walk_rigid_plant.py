@@ -16,7 +16,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, frames, planar_biped, site_index, world_point
 from hybridwalk.walk.contact import CONTACT_SITES, constraint_rows
 from hybridwalk.walk.physical import CONTACT_STATES
-from hybridwalk.walk.rigid_plant import HELD_POINTS, RigidContactPlant, RigidPlantOptions
+from hybridwalk.walk.rigid_plant import COMPLEMENTARITY_TOLERANCE, HELD_POINTS, RigidContactPlant, RigidPlantOptions
 
 from test_walk_contact import _standing
 
@@ -141,8 +141,10 @@ def test_a_drop_lands_on_the_soles_with_viable_reactions(biped):
                 continue
             assert c.F_z > 0
             sole = plant.dynamics.sites(s.q)
-            if c.state == "flat":
-                assert sole[site_index(side, "heel_x")] - 1e-9 <= c.cop <= sole[site_index(side, "toe_x")] + 1e-9
+            if c.state == "flat":  # the cop on the sole, up to the pull the plant tolerates (per unit mass)
+                heel, toe = sole[site_index(side, "heel_x")], sole[site_index(side, "toe_x")]
+                share = (c.cop - heel) / (toe - heel)
+                assert max(-share, share - 1.0, 0.0) * c.F_z / biped.mass <= COMPLEMENTARITY_TOLERANCE["settle"]
             else:  # an edge contact's centre of pressure is its edge
                 assert c.cop == pytest.approx(sole[site_index(side, f"{c.state}_x")], abs=1e-12)
     final = samples[-1]
@@ -222,6 +224,31 @@ def test_a_slide_ends_in_sticking(biped):
         assert not getattr(s, side).slipping and abs(_slip_velocity(plant, s, side)) < 1e-6
     moved = [plant.dynamics.sites(plant.q)[site_index(side, "heel_x")] - x0 for side, x0 in zip(SIDES, heel0)]
     assert all(0.0 < d < 0.2 * 0.05 for d in moved), moved  # slid forward, less than v0 times the slide
+
+
+def test_a_slide_that_stops_within_the_substep_sticks_at_once(biped):
+    """The same stance set down at 10 um/s: the touchdown still takes the sliding impulses (they scale
+    with the velocity), but friction would stop the feet within about 10 um/s / (mu g) = 1.3 us, far
+    inside the substep, so they stick at the touchdown instant (``stick`` at t = 0): the sample
+    reports the sticking reactions (the sliding ones differ by tens of newtons: F_x -49.7 N against
+    +2.2 N on the left foot) and no slip velocity; a slide held for the substep instead reverses."""
+    q, theta, u = _static_stance(biped)
+    plant = RigidContactPlant(floating_functions(biped))
+    dq = np.zeros(9)
+    dq[0] = 1e-5
+    plant.reset(q, dq, theta, np.zeros(6))
+    s = plant.sample()
+    assert {e.foot for e in plant.events if e.event == "stick" and e.t == 0.0} == set(SIDES), plant.events
+    sticking = plant.dynamics.reactions(plant.contacts, plant.x)
+    sliding = plant.dynamics.reactions(plant.contacts, plant.x, np.full(2, plant.options.mu))
+    for side in SIDES:
+        c = getattr(s, side)
+        assert not c.slipping and abs(_slip_velocity(plant, s, side)) < 1e-12
+        assert (c.F_x, c.F_z) == pytest.approx((sticking[side].F_x, sticking[side].F_z), abs=1e-9)
+        assert abs(sliding[side].F_x - c.F_x) > 10.0  # N: what a sample of the slide would report
+    for _ in range(20):
+        plant.step(u, 0.001)
+        assert not any(e.event == "slip_start" for e in plant.events)
 
 
 def test_options_are_checked():
@@ -346,6 +373,10 @@ def test_the_default_coman_walk_completes_within_the_friction_cone(coman, biped)
     for k, side in enumerate(SIDES):
         assert feet[side]["slipping_seconds"] == pytest.approx(r.slipping[:, k].sum() * dt)
     assert sum(feet[side]["slipping_seconds"] for side in SIDES) > 0.01
+    # no slide held past its stop: a sample's sliding reaction holds while the foot slides (module
+    # docstring); held for a substep after an impact, one reported 500.7 N = 2.9 m g at 1.534 s.
+    # MuJoCo's peak on this walk is 195 N = 1.13 m g
+    assert F_z.max() < 1.25 * biped.mass * biped.gravity
 
 
 def test_sample_into_writes_the_sample_in_place(biped):

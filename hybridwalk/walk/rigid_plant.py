@@ -32,17 +32,21 @@ acts through that row's Jacobian (v: the row's rate, the slip velocity; at the s
 the slide goes the way the sticking force fails, sign(v) = -sign(F_x)); its normal constraints
 (z, and the foot angle if flat) stay held (the non-symmetric KKT system of
 :mod:`hybridwalk.walk.contact`). A sliding foot keeps its slide when it turns about an edge. When a
-substep starts with the slip velocity at 0 or reversed (sign(v) against the slide's), the foot
-sticks (``stick``) if its sticking reaction there is inside the cone: its x is anchored where it
-is and the slip velocity the substep left (at most mu g h) is removed by the impact map; else it
-slides the way that reaction fails. Impacts: the rigid (sticking) map, unless a foot's impulse
+substep starts with the slip velocity at 0 or reversed, or reaching 0 within the substep (sign(v),
+or of v + h v' with v' the slip acceleration under the slide, against the slide's), the foot sticks
+(``stick``) if its sticking reaction there is inside the cone: its x is anchored where it is and the
+slip velocity left (at most |v'| h) is removed by the impact map; else it slides the way that
+reaction fails. The look-ahead keeps a slide from being held past its stop: a sliding reaction can
+be several times the sticking one, and an impact can leave a foot that was at rest sliding at um/s,
+which v' ~ 100 m/s^2 stops within microseconds (held for the substep on the COMAN walk, such a slide
+reported F_z = 500.7 N on the 173 N robot, 104.9 N sticking, and reversed to 0.19 m/s). Impacts: the rigid (sticking) map, unless a foot's impulse
 would leave the cone (|Lambda_x| > mu Lambda_z): that foot then gets the sliding impulse
 Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the impact, and slides on,
 unless that impulse would reverse the velocity (the foot stops within the impact: the sticking
 impulse is kept; :meth:`ContactDynamics.friction_impact`). The sample's ``slipping`` is "sliding". A
 sticking or sliding foot has mu F_z - |F_x| >= 0 at every sample where F_z >= 0 (sliding: = 0); a
 held foot's F_z can only be negative at a contact problem left unresolved (then, as it slides,
-mu F_z - |F_x| = -2 mu |F_z|; -0.025 N on the COMAN walk).
+mu F_z - |F_x| = -2 mu |F_z|; -0.027 N on the COMAN walk).
 
 The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to their anchors
 (z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the contact was made
@@ -178,10 +182,11 @@ class RigidContactPlant:
                 k1, _, r = f(x, u, s_star, slide)
                 feet.append(r)
                 rates.append(k1)
-                site, Js, _ = self.dynamics.functions.sites(x[:self._n], x[self._n + self._m:2 * self._n + self._m])
-                rate = ca.mtimes(Js[self._sole_z + tangents, :], x[self._n + self._m:2 * self._n + self._m])
+                site, rate, acc = self.dynamics.site_rates_sx(x, k1[self._n + self._m:2 * self._n + self._m],
+                                                              self._sole_z + tangents)
                 soles.append(ca.vertcat(site[self._sole_rows], rate[:len(self._sole_z)]))
-                checks.append(self._checks_sx(contacts, r, soles[-1], slide, rate[len(self._sole_z):]))
+                v = rate[len(self._sole_z):]  # the slip velocities, and one substep on (Euler): v + h v'
+                checks.append(self._checks_sx(contacts, r, soles[-1], slide, v, v + h * acc[len(self._sole_z):]))
                 if j == k:
                     break
                 k2 = f(x + h / 2 * k1, u, s_star, slide)[0]
@@ -199,14 +204,17 @@ class RigidContactPlant:
             self._periods[contacts, k] = period.call_views
         return self._periods[contacts, k]
 
-    def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX, slide: ca.SX, slip: ca.SX) -> ca.SX:
+    def _checks_sx(self, contacts: tuple[str, str], feet: ca.SX, soles: ca.SX, slide: ca.SX, slip: ca.SX,
+                   ahead: ca.SX) -> ca.SX:
         """At one state of a period (its ``feet`` and ``soles`` columns, ``slip``: the held feet's
-        tangential rates): (pull, landed, friction left, friction right, slip velocity left, right).
+        tangential rates, ``ahead``: the same one substep on, v + h v'): (pull, landed, friction left,
+        friction right, slip velocity left, right).
         pull: the pull at the held sole points per unit mass (a flat foot's F_z split between its
         heel and toe by its centre of pressure, an edge's F_z); landed: 1 if a sole point its foot
         does not hold is on the ground (z <= 0) moving down (z' < 0); friction: 1 if a sticking
         foot's |F_x| > mu F_z (it starts to slide) or a sliding foot's slip velocity v has reached
-        0 (sign(v) != its slide's: it may stick); slip velocity: v of a held foot (ankle x' of a
+        0 or reaches it within the substep (sign(v) or sign(v + h v') != its slide's: it may
+        stick); slip velocity: v of a held foot (ankle x' of a
         flat one, the edge's x'), 0 in the air."""
         pull, landed, friction, velocity, at = ca.SX(0.0), ca.SX(0.0), [], [], 0
         for i, state in enumerate(contacts):
@@ -225,7 +233,8 @@ class RigidContactPlant:
                 friction.append(ca.SX(0.0))
                 velocity.append(ca.SX(0.0))
                 continue
-            friction.append(ca.if_else(slide[i] != 0, slide[i] * slip[at] <= 0.0, ca.fabs(Fx) > self.options.mu * Fz))
+            stops = ca.fmin(slide[i] * slip[at], slide[i] * ahead[at]) <= 0.0
+            friction.append(ca.if_else(slide[i] != 0, stops, ca.fabs(Fx) > self.options.mu * Fz))
             velocity.append(slip[at])
             at += 1
         return ca.vertcat(pull / self.biped.mass, landed, *friction, *velocity)
@@ -240,13 +249,6 @@ class RigidContactPlant:
             self.dynamics.feet_function(contacts)
 
     # ---------------------------------------------------------------- the contact state machine
-    def _candidates(self, on_ground: list[set[str]]) -> list[tuple[str, str]]:
-        """The contact sets the points on the ground allow, most constraints first."""
-        per = []
-        for points in on_ground:
-            per.append(["flat", "heel", "toe", "air"] if points == {"heel", "toe"} else sorted(points) + ["air"])
-        return [(a, b) for a in per[0] for b in per[1]]
-
     def _resolve(self, kind: str) -> bool:
         """The contact set that solves the contact complementarity problem at this instant, by
         enumeration (``kind`` "settle": forces and accelerations; "impact": impulses and post-impact
@@ -269,9 +271,9 @@ class RigidContactPlant:
                       for p in HELD_POINTS[state]), default=0.0)
         # what the held points' stabilisation velocities alone cause counts as 0
         tol = COMPLEMENTARITY_TOLERANCE[kind] + (v_held if kind == "impact" else 0.0)
-        candidates = self._candidates(on_ground)
-        best = None
-        for cand in candidates:
+        best = None  # the contact sets the points on the ground allow, most constraints first
+        for cand in itertools.product(*(["flat", "heel", "toe", "air"] if points == {"heel", "toe"}
+                                        else sorted(points) + ["air"] for points in on_ground)):
             # a foot on the ground keeps its slide (its tangential velocity does not change when it
             # turns about an edge); the impacts decide theirs
             slide = np.where(np.array(cand) == "air", 0.0, self._slide)
@@ -315,7 +317,7 @@ class RigidContactPlant:
             slip = ca.SX.sym("slip", len(tangential_rows(contacts)))
             self._impulse_checks[contacts] = BufferedFunction(ca.Function(
                 f"rigid_checks_{'_'.join(contacts)}", [feet, soles, slide, slip],
-                [self._checks_sx(contacts, feet, soles, slide, slip)[0]]))
+                [self._checks_sx(contacts, feet, soles, slide, slip, slip)[0]]))
         return self._impulse_checks[contacts]
 
     def _project(self) -> None:
@@ -385,10 +387,10 @@ class RigidContactPlant:
     def _stick_slip(self, i: int, F_x: float, v: float) -> bool:
         """The stick-slip change of foot i whose friction check is set (F_x: its reaction, v: its
         slip velocity): a sticking foot (|F_x| > mu F_z) slides against its sticking force (slide =
-        -mu sign(F_x), ``slip_start``); a sliding foot whose slip velocity reached 0 sticks if its
-        sticking reaction is inside the cone (``stick``: its x anchored where it is, the slip
-        velocity the substep left removed by the impact map), else slides the way that reaction
-        fails (``slip_start`` if that is the other way). False if nothing changed."""
+        -mu sign(F_x), ``slip_start``); a sliding foot whose slip velocity reached 0 or reaches it
+        within the substep sticks if its sticking reaction is inside the cone (``stick``: its x
+        anchored where it is, the slip velocity left removed by the impact map), else slides the
+        way that reaction fails (``slip_start`` if that is the other way). False if nothing changed."""
         mu, side = self.options.mu, SIDES[i]
         site = site_index(side, CONTACT_SITES[self.contacts[i]][0])
         if self._slide[i]:
