@@ -38,15 +38,15 @@ or of v + h v' with v' the slip acceleration under the slide, against the slide'
 slip velocity left (at most |v'| h) is removed by the impact map; else it slides the way that
 reaction fails. The look-ahead keeps a slide from being held past its stop: a sliding reaction can
 be several times the sticking one, and an impact can leave a foot that was at rest sliding at um/s,
-which v' ~ 100 m/s^2 stops within microseconds (held for the substep on the COMAN walk, such a slide
-reported F_z = 500.7 N on the 173 N robot, 104.9 N sticking, and reversed to 0.19 m/s). Impacts: the rigid (sticking) map, unless a foot's impulse
-would leave the cone (|Lambda_x| > mu Lambda_z): that foot then gets the sliding impulse
-Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the impact, and slides on,
-unless that impulse would reverse the velocity (the foot stops within the impact: the sticking
-impulse is kept; :meth:`ContactDynamics.friction_impact`). The sample's ``slipping`` is "sliding". A
-sticking or sliding foot has mu F_z - |F_x| >= 0 at every sample where F_z >= 0 (sliding: = 0); a
-held foot's F_z can only be negative at a contact problem left unresolved (then, as it slides,
-mu F_z - |F_x| = -2 mu |F_z|; -0.027 N on the COMAN walk).
+which v' ~ 100 m/s^2 stops within microseconds (held for the substep, one reported F_z = 500.7 N on
+the COMAN walk, 104.9 N sticking, and reversed to 0.19 m/s). Impacts: the rigid (sticking) map,
+unless a foot's impulse would leave the cone (|Lambda_x| > mu Lambda_z): that foot then gets the
+sliding impulse Lambda_x = -mu sign(v-) Lambda_z against its tangential velocity before the impact,
+and slides on, unless that impulse would reverse the velocity (the foot stops within the impact: the
+sticking impulse is kept; :meth:`ContactDynamics.friction_impact`). The sample's ``slipping`` is
+"sliding". A sticking or sliding foot has mu F_z - |F_x| >= 0 at every sample where F_z >= 0
+(sliding: = 0); a held foot's F_z can only be negative at a contact problem left unresolved (then,
+as it slides, mu F_z - |F_x| = -2 mu |F_z|; -0.027 N on the COMAN walk).
 
 The Baumgarte terms (:class:`RigidPlantOptions` ``baumgarte``) pull held sites back to their anchors
 (z = 0 at a sole point, the sole height and angle 0 for a flat foot; x where the contact was made
