@@ -70,12 +70,13 @@ def test_a_walk_that_ends_in_another_mode_than_the_plan_says_how():
     chain = _summary(sequence=("ds", "lss", "ds", "rss", "ds"))
     text = ending(_ended(), chain)
     assert text.startswith("mujoco, DS reference per_leg ends in RSS, entered at 3.9 s, where the plan ends in DS")
+    assert "the left foot is flat on the ground, the right foot flat on the ground" in text
     assert "F_L = 7.9 N, F_R = 165.3 N" in text
     assert "RSS ends when the right foot's force falls below F_low = 103.9 N; it stays at 165.3 N" in text
     assert "with the left foot on the ground too" in text and "The chain plant's walk does end in DS" in text
     # the swing foot still in the air: no reading about the weight on both feet; no chain walk: no comparison
     lifted = ending(_ended(contact=("air", "flat")))
-    assert "stays at 165.3 N." in lifted and "ground too" not in lifted and "chain plant" not in lifted
+    assert "the left foot is in the air" in lifted and "stays at 165.3 N." in lifted and "ground too" not in lifted and "chain plant" not in lifted
     # the walk ends as planned, or did not complete, or its summary predates the end record: nothing to say
     assert ending(_ended(plan=("ds", "lss", "ds", "rss", "rss")) | {"end": _ended()["end"]}) is None
     assert ending(_ended() | {"status": "fell"}) is None

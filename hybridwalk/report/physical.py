@@ -64,6 +64,9 @@ def agreement(a: dict, b: dict) -> tuple[bool, list[str]]:
     return not diffs, diffs
 
 
+_ON = {"flat": "flat on the ground", "heel": "on its heel", "toe": "on its toe", "air": "in the air"}
+
+
 def ending(w: dict, chain: dict | None = None) -> str | None:
     """A sentence on how a completed walk ends when its last mode is not the plan's (None
     otherwise, or for a summary without an ``end`` record); ``chain``: the chain plant's walk."""
@@ -73,7 +76,7 @@ def ending(w: dict, chain: dict | None = None) -> str | None:
     mode, F, contact = end["mode"], end["F_filtered_N"], end["contact"]
     text = (f"{_label(w)} ends in {mode.upper()}, entered at {fmt(end['since_s'], 4)} s, where the plan ends in "
             f"{planned['mode'].upper()} ({fmt(planned['start'], 4)} to {fmt(planned['end'], 4)} s). At its last sample "
-            f"({fmt(end['t_s'], 4)} s) the left foot is {contact['left']}, the right foot {contact['right']}, and the "
+            f"({fmt(end['t_s'], 4)} s) the left foot is {_ON[contact['left']]}, the right foot {_ON[contact['right']]}, and the "
             f"forces the FSM's guards see are F_L = {fmt(F['left'], 4)} N, F_R = {fmt(F['right'], 4)} N.")
     support = SUPPORT[mode]
     if support in F:
