@@ -1,0 +1,16 @@
+"""Stage 7, certified tubes around a nominal trajectory (issue 14): x' = f(t, x) along a nominal
+x_nom(t), over time windows, with the deviation d = x - x_nom(t) kept in a certified ellipsoid.
+
+* :mod:`hybridwalk.tube.nominal`: the systems the tube is about (:class:`~hybridwalk.tube.nominal.IntervalSystem`,
+  evaluated on floats or on intervals) and the nominal trajectory (a cubic Hermite spline);
+* :mod:`hybridwalk.tube.enclosure`: rigorous enclosures of the deviation dynamics over each
+  window's box, d' in {A d + w : A in [A_c - A_r, A_c + A_r], w in [w_c - w_r, w_c + w_r]};
+* :mod:`hybridwalk.tube.blocks`: the matrix inequalities of the tube (one formula for the search
+  and the check);
+* :mod:`hybridwalk.tube.check`: the independent re-check (float, then ball arithmetic);
+* :mod:`hybridwalk.tube.design`: the SDP (cvxpy + Clarabel) that finds the clock-dependent
+  Lyapunov matrices P_k, and the result :class:`~hybridwalk.tube.design.Tube`.
+
+What a certified tube proves is stated in :mod:`hybridwalk.tube.design`: it is about the system
+the enclosures were computed for, over the stated windows, and nothing else.
+"""
