@@ -102,11 +102,16 @@ class Tube:
 
 def _problem(windows: Sequence[WindowEnclosure], decay: float, grouping: Grouping, initial_ellipsoid, initial_box,
              periodic: bool):
+    """The SDP in the unknowns P~_k = s^2 P_k, s the power of 2 nearest the largest box radius (so
+    the unknowns are of order 1; P = P~ / s^2 is exact); returns the problem, the P_k and the
+    multipliers."""
     n, K = windows[0].A_c.shape[0], len(windows)
-    P = [cp.Variable((n, n), symmetric=True) for _ in range(K + 1)]
-    Z = [cp.Variable((n, n), symmetric=True) for _ in range(K + 1)]
+    s2 = float(2.0 ** np.round(np.log2(max(float(np.max(w.radius)) for w in windows)))) ** 2
+    Pt = [cp.Variable((n, n), symmetric=True) for _ in range(K + 1)]
+    Zt = [cp.Variable((n, n), symmetric=True) for _ in range(K + 1)]
+    P = [X / s2 for X in Pt]
     mult, cons = [], []
-    weight = 1.0 / np.max([w.radius for w in windows], axis=0) ** 2
+    weight = s2 / np.max([w.radius for w in windows], axis=0) ** 2
     for k, W in enumerate(windows):
         h = W.t1 - W.t0
         Pdot = (P[k + 1] - P[k]) / h
@@ -114,26 +119,26 @@ def _problem(windows: Sequence[WindowEnclosure], decay: float, grouping: Groupin
         Wg = np.array(group_weights(W.A_r, grouping)).reshape(E.shape[1], n)
         m = {f"{v}_{end}": cp.Variable(size, nonneg=True) for end in ("start", "end")
              for v, size in (("sigma", E.shape[1]), ("mu", F.shape[1]))}
-        scale = np.abs(W.A_c).max() + 1.0 / h + decay
+        scale = (np.abs(W.A_c).max() + 1.0 / h + decay) / s2
         for end, node in (("start", k), ("end", k + 1)):
             sig, mu = m[f"sigma_{end}"], m[f"mu_{end}"]
             blk = flow_block(W.A_c, P[node], Pdot, decay, E, Wg.T @ sig if E.shape[1] else np.zeros(n), sig, F,
                              np.asarray(W.w_c, float).reshape(-1, 1), mu, CVXPY) / scale
             cons.append((blk + blk.T) / 2 << -FLOW_MARGIN * np.eye(blk.shape[0]))
-            cons.append(cp.diag(Z[node]) <= (1 - BOX_MARGIN) * W.radius ** 2)
+            cons.append(cp.diag(Zt[node]) <= (1 - BOX_MARGIN) * W.radius ** 2 / s2)
         mult.append(m)
-    for k in range(K + 1):
-        cons.append(cp.bmat([[P[k], np.eye(n)], [np.eye(n), Z[k]]]) >> 0)
+    for k in range(K + 1):   # [[P~, I], [I, Z~]] >= 0: Z~ >= P~^-1, s^2 diag Z~ bounds the squared half-widths
+        cons.append(cp.bmat([[Pt[k], np.eye(n)], [np.eye(n), Zt[k]]]) >> 0)
     if initial_ellipsoid is not None:
-        S0 = np.asarray(initial_ellipsoid, float)
-        cons.append(S0 - P[0] >> FLOW_MARGIN * np.linalg.norm(S0, 2) * np.eye(n))
+        S0 = s2 * np.asarray(initial_ellipsoid, float)
+        cons.append(S0 - Pt[0] >> FLOW_MARGIN * np.linalg.norm(S0, 2) * np.eye(n))
     if initial_box is not None:
         for signs in np.array(np.meshgrid(*[(-1.0, 1.0)] * n)).reshape(n, -1).T:
-            v = signs * np.asarray(initial_box, float)
-            cons.append(cp.quad_form(v, P[0]) <= 1 - FLOW_MARGIN)
+            v = signs * np.asarray(initial_box, float) / np.sqrt(s2)
+            cons.append(cp.quad_form(v, Pt[0]) <= 1 - FLOW_MARGIN)
     if periodic:
-        cons.append(P[-1] - P[0] >> FLOW_MARGIN * np.eye(n))
-    objective = cp.Minimize(sum(cp.sum(cp.multiply(weight, cp.diag(Zk))) for Zk in Z))
+        cons.append(Pt[-1] - Pt[0] >> FLOW_MARGIN * np.eye(n))
+    objective = cp.Minimize(sum(cp.sum(cp.multiply(weight, cp.diag(Zk))) for Zk in Zt))
     return cp.Problem(objective, cons), P, mult
 
 
@@ -141,7 +146,9 @@ def design_tube(windows: Sequence[WindowEnclosure], *, decays: Sequence[float], 
                 initial_ellipsoid: np.ndarray | None = None, initial_box: np.ndarray | None = None,
                 periodic: bool = False, solvers: tuple[str, ...] = SOLVERS, exact: bool = True) -> Tube:
     """Search the tube (module docstring) over ``decays``; the best (smallest half-widths)
-    verified answer, or the reason there is none."""
+    verified answer, or the reason there is none: "refuted" when the initial set leaves the first
+    box, else "not_found" if a solver reports some decay infeasible, "solver_error" or
+    "check_failed" when every decay ended so, with each decay's outcome in the message."""
     windows = tuple(windows)
     if initial_box is not None and len(initial_box) > 12:
         raise ValueError("initial_box: the vertex test is for n <= 12; use initial_ellipsoid")
@@ -181,9 +188,8 @@ def design_tube(windows: Sequence[WindowEnclosure], *, decays: Sequence[float], 
         if best is None or t.radii.sum() < best.radii.sum():
             best = t
     if best is None:
-        verdicts = [r.split(": ", 1)[1].split(" ")[0] for r in reasons]
-        verdict = "check_failed" if "check_failed" in verdicts else "solver_error" if all(
-            v == "solver_error" for v in verdicts) else "not_found"
+        verdicts = {r.split(": ", 1)[1].split(" ")[0] for r in reasons}   # per decay
+        verdict = "not_found" if "not_found" in verdicts else verdicts.pop() if len(verdicts) == 1 else "check_failed"
         return replace(base, verdict=verdict, message="no tube: " + "; ".join(reasons))
     return _judged(best)
 
