@@ -5,12 +5,15 @@ expressions), the float check (numpy) and the rigorous check (python-flint ``arb
 delta_ij e_i e_j^T, |delta_ij| <= 1, so (A - A_c) d = E q with one scalar q_g per group g and
 q_g^2 <= d^T diag(W_g) d:
 
-* ``"entry"``: one group per nonzero A_r[i, j], q_g = A_r[i,j] delta_ij d_j, W_g = A_r[i,j]^2 e_j;
-* ``"row"``: one group per row i with a nonzero A_r[i, :], q_i = sum_j A_r[i,j] delta_ij d_j and,
-  by Cauchy-Schwarz, q_i^2 <= (sum_j A_r[i,j]) (sum_j A_r[i,j] d_j^2): W_i = rho_i A_r[i, :],
-  rho_i = sum_j A_r[i, j] (fewer multipliers, a little more conservative).
+* ``"entry"``: one group per nonzero A_r[i, j], q_g = delta_ij d_j, E's column A_r[i,j] e_i,
+  W_g = e_j;
+* ``"row"``: one group per row i with a nonzero A_r[i, :], rho_i = sum_j A_r[i, j],
+  q_i = sum_j (A_r[i,j] / rho_i) delta_ij d_j, E's column rho_i e_i and, by Cauchy-Schwarz with
+  weights summing to 1, q_i^2 <= sum_j (A_r[i,j] / rho_i) d_j^2: W_i = A_r[i, :] / rho_i (fewer
+  multipliers, a little more conservative).
 
-E has e_i as the column of a group of row i. The forcing is w = w_c + diag(w_r) v, |v_i| <= 1
+Both are normalised (each W_g sums to 1, the size of the uncertainty is in E): the multipliers
+are then of one order of magnitude, which the solver needs. The forcing is w = w_c + diag(w_r) v, |v_i| <= 1
 (only the components with w_r_i > 0 get a v_i).
 
 **Flow block** (S-procedure, multipliers sigma_g >= 0 for the groups, mu_i >= 0 for the forcing,
@@ -40,7 +43,7 @@ import numpy as np
 from hybridwalk.bounds.exact import arb_blocks, arb_matrix
 
 __all__ = ["Grouping", "Ops", "NUMPY", "CVXPY", "ARB", "groups", "group_weights", "flow_block", "forcing_columns",
-           "group_columns", "as_arb"]
+           "as_arb"]
 
 Grouping = Literal["entry", "row"]
 
@@ -87,22 +90,27 @@ def groups(A_r: np.ndarray, grouping: Grouping) -> list[tuple[int, int | None]]:
     raise ValueError(f"grouping must be 'entry' or 'row', got {grouping!r}")
 
 
-def group_weights(A_r: np.ndarray, grouping: Grouping, number: Callable[[float], Any] = float) -> list[list]:
-    """W_g (as rows of length n) for every group, in ``number`` arithmetic (float, or exact arb
-    balls for the check: the sums then enclose the exact ones)."""
+def group_weights(A_r: np.ndarray, grouping: Grouping, number: Callable[[float], Any] = float) -> tuple[list, list]:
+    """(E, W): the n x G matrix E (as rows) and the weights W_g (as G rows of length n), in
+    ``number`` arithmetic (float, or exact arb balls for the check: the sums then enclose the
+    exact ones). Normalised so that each W_g sums to 1 (module docstring)."""
     n = A_r.shape[1]
-    out = []
-    for i, j in groups(A_r, grouping):
-        row = [number(0.0)] * n
+    gs = groups(A_r, grouping)
+    zero = number(0.0)
+    E = [[zero] * len(gs) for _ in range(n)]
+    W = []
+    for g, (i, j) in enumerate(gs):
+        row = [zero] * n
         if j is not None:
-            a = number(float(A_r[i, j]))
-            row[j] = a * a
+            E[i][g] = number(float(A_r[i, j]))
+            row[j] = number(1.0)
         else:
             entries = [number(float(x)) for x in A_r[i]]
             rho = sum(entries[1:], entries[0])
-            row = [rho * e for e in entries]
-        out.append(row)
-    return out
+            E[i][g] = rho
+            row = [e / rho for e in entries]
+        W.append(row)
+    return E, W
 
 
 def flow_block(A_c, P, Pdot, lam, E, Wsig, sigma, F, w_c, mu, ops: Ops):
@@ -142,15 +150,6 @@ def forcing_columns(w_r: np.ndarray) -> np.ndarray:
     F = np.zeros((len(w_r), len(idx)))
     F[idx, np.arange(len(idx))] = np.asarray(w_r, float)[idx]
     return F
-
-
-def group_columns(A_r: np.ndarray, grouping: Grouping) -> np.ndarray:
-    """E (n x G): e_i for a group of row i."""
-    gs = groups(A_r, grouping)
-    E = np.zeros((A_r.shape[0], len(gs)))
-    for g, (i, _) in enumerate(gs):
-        E[i, g] = 1.0
-    return E
 
 
 def as_arb(x: np.ndarray) -> flint.arb_mat:

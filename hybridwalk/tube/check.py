@@ -32,8 +32,7 @@ import flint
 import numpy as np
 
 from hybridwalk.bounds.exact import ARB_PREC, arb_positive, arb_precision
-from hybridwalk.tube.blocks import (ARB, NUMPY, Grouping, as_arb, flow_block, forcing_columns, group_columns,
-                                    group_weights)
+from hybridwalk.tube.blocks import ARB, NUMPY, Grouping, as_arb, flow_block, forcing_columns, group_weights
 from hybridwalk.tube.enclosure import WindowEnclosure
 
 __all__ = ["FLOAT_MARGIN", "TubeCheck", "tube_blocks", "box_violations", "check_tube"]
@@ -87,8 +86,9 @@ def tube_blocks(windows: Sequence[WindowEnclosure], nodes: Sequence[np.ndarray],
     for k, W in enumerate(windows):
         h = num(W.t1) - num(W.t0)
         Pdot = (P[k + 1] - P[k]) * (num(1.0) / h)
-        E, F = mat(group_columns(W.A_r, grouping)), mat(forcing_columns(W.w_r))
-        weights = group_weights(W.A_r, grouping, num)
+        E, weights = group_weights(W.A_r, grouping, num)
+        E = (flint.arb_mat(E) if E and E[0] else flint.arb_mat(n, 0)) if arb else np.array(E, float).reshape(n, -1)
+        F = mat(forcing_columns(W.w_r))
         for end, node in (("start", k), ("end", k + 1)):
             sig = [num(float(s)) for s in multipliers[k][f"sigma_{end}"]]
             mu = [num(float(s)) for s in multipliers[k][f"mu_{end}"]]

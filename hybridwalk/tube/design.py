@@ -41,7 +41,7 @@ import numpy as np
 
 from hybridwalk.records import as_lists
 from hybridwalk.switched.sdp import SOLVERS, Attempt, exhausted_verdict, first_verified, solve
-from hybridwalk.tube.blocks import CVXPY, Grouping, flow_block, forcing_columns, group_columns, group_weights
+from hybridwalk.tube.blocks import CVXPY, Grouping, flow_block, forcing_columns, group_weights
 from hybridwalk.tube.check import TubeCheck, check_tube
 from hybridwalk.tube.enclosure import WindowEnclosure, enclose_window
 from hybridwalk.tube.nominal import HermiteNominal, IntervalSystem
@@ -115,15 +115,18 @@ def _problem(windows: Sequence[WindowEnclosure], decay: float, grouping: Groupin
     for k, W in enumerate(windows):
         h = W.t1 - W.t0
         Pdot = (P[k + 1] - P[k]) / h
-        E, F = group_columns(W.A_r, grouping), forcing_columns(W.w_r)
-        Wg = np.array(group_weights(W.A_r, grouping)).reshape(E.shape[1], n)
-        m = {f"{v}_{end}": cp.Variable(size, nonneg=True) for end in ("start", "end")
+        E, Wg = group_weights(W.A_r, grouping)
+        E, F = np.array(E, float).reshape(n, -1), forcing_columns(W.w_r)
+        Wg = np.array(Wg, float).reshape(E.shape[1], n)
+        m = {f"{v}_{end}": cp.Variable(size, nonneg=True) if size else np.zeros(0) for end in ("start", "end")
              for v, size in (("sigma", E.shape[1]), ("mu", F.shape[1]))}
-        scale = (np.abs(W.A_c).max() + 1.0 / h + decay) / s2
+        scale = (np.abs(W.A_c).max() + 1.0 / h + decay) / s2   # of the (d, q) rows; the (v, 1) rows are of order lam
+        D = np.concatenate([np.full(n + E.shape[1], scale ** -0.5), np.full(F.shape[1] + 1, max(decay, 1e-9) ** -0.5)])
         for end, node in (("start", k), ("end", k + 1)):
             sig, mu = m[f"sigma_{end}"], m[f"mu_{end}"]
             blk = flow_block(W.A_c, P[node], Pdot, decay, E, Wg.T @ sig if E.shape[1] else np.zeros(n), sig, F,
-                             np.asarray(W.w_c, float).reshape(-1, 1), mu, CVXPY) / scale
+                             np.asarray(W.w_c, float).reshape(-1, 1), mu, CVXPY)
+            blk = cp.multiply(np.outer(D, D), blk)       # D blk D: the same definiteness, rows of one order
             cons.append((blk + blk.T) / 2 << -FLOW_MARGIN * np.eye(blk.shape[0]))
             cons.append(cp.diag(Zt[node]) <= (1 - BOX_MARGIN) * W.radius ** 2 / s2)
         mult.append(m)
