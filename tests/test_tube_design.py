@@ -5,6 +5,7 @@ oscillator whose exact reachable set is known in closed form, a pendulum under P
 from __future__ import annotations
 
 import copy
+import json
 
 import numpy as np
 import pytest
@@ -17,8 +18,9 @@ from tests.tube_systems import Oscillator, Pendulum, rk4
 
 #: The oscillator's initial deviations: the ellipsoid d0^T S0 d0 <= 1 (0.05 m, 0.3 m/s).
 S0 = np.diag([1 / 0.05 ** 2, 1 / 0.3 ** 2])
-#: The measured factor of the oscillator's tube to its exact reachable set is 2.2 (T = 2 s,
-#: 40 windows, lam = 0.05): the defect enclosure (6e-3 m/s^2) and the piecewise-linear P.
+#: The measured factor of the oscillator's tube to its exact reachable set is 2.11 (T = 2 s,
+#: 40 windows, lam = 0.05; 1.09 at t = 0, 1.24 at t = 1 s): the defect enclosure (6e-3 m/s^2)
+#: and the piecewise-linear P.
 OSCILLATOR_FACTOR = 2.5
 
 
@@ -188,8 +190,10 @@ TAMPERINGS = [_flip_P, _scale_P, _zero_sigma, _negative_mu, _shift_A_c, _shrink_
 
 def test_the_untouched_record_rechecks(pendulum):
     pend, nominal, tube = pendulum
-    again = recheck_record(tube.to_record(), pend, nominal, subdivisions=16)
+    record = json.loads(json.dumps(tube.to_record()))     # as certificate.json would hold it
+    again = recheck_record(record, pend, nominal, subdivisions=16)
     assert again.verdict == "certified", again.message
+    assert recheck_record(record).verdict == "certified"   # the matrices alone, without the system
 
 
 @pytest.mark.parametrize("change", TAMPERINGS, ids=lambda f: f.__name__.strip("_"))
