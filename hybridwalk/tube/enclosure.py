@@ -66,10 +66,11 @@ class WindowEnclosure:
     def contains(self, other: "WindowEnclosure") -> bool:
         """Is every (A, w) of ``other`` in this one (same window and radius)? For the re-check:
         a recomputed enclosure must lie inside the stored one."""
-        def inside(c, r, c2, r2):
+        def inside(c, r, c2, r2):   # exact c - r <= c2 - r2 and c2 + r2 <= c + r, from rounded bounds of each side
             lo, hi = Interval.of(c) - r, Interval.of(c) + r
             lo2, hi2 = Interval.of(c2) - r2, Interval.of(c2) + r2
-            return bool(np.all(lo.lo <= lo2.lo) and np.all(hi2.hi <= hi.hi))
+            same = (np.asarray(c) == np.asarray(c2)) & (np.asarray(r2) <= np.asarray(r))   # exact by itself
+            return bool(np.all(same | ((lo.hi <= lo2.lo) & (hi2.hi <= hi.lo))))
         return (self.t0 == other.t0 and self.t1 == other.t1 and np.array_equal(self.radius, other.radius)
                 and inside(self.A_c, self.A_r, other.A_c, other.A_r) and inside(self.w_c, self.w_r, other.w_c, other.w_r))
 
