@@ -15,7 +15,10 @@ Conditions (the names of :attr:`TubeCheck.margins`):
   {d^T S_0 d <= 1}) or v^T P_0 v < 1 at every vertex v of a box;
 * ``periodic`` (optional): P_K - P_0 > 0, the last ellipsoid inside the first.
 
-The float check requires every block's largest eigenvalue below -``margin`` ||block||; the exact
+The float check requires every block's largest eigenvalue below -``margin`` ||block|| after a
+congruence D B D with D the powers of 2 nearest |B_ii|^-1/2 (the same definiteness; the margins
+are those of the balanced block, so rows of very different scale, e.g. the rates' and the
+forcing's, do not hide a definite block behind a relative tolerance); the exact
 check forms every block in ball arithmetic (``arb_mat`` at
 :data:`hybridwalk.bounds.exact.ARB_PREC` bits) from exact balls of the stored floats (group
 weights and Pdot included) and runs LDL^T on the balls
@@ -44,7 +47,8 @@ FLOAT_MARGIN = 1e-11
 @dataclass(frozen=True)
 class TubeCheck:
     """Outcome of :func:`check_tube`: ``ok`` (float, and exact when it ran), the largest
-    eigenvalue of every negative-definite block (``margins``), ``exact`` (None when not run)."""
+    eigenvalue of every negative-definite block after balancing (``margins``), ``exact`` (None
+    when not run)."""
 
     ok: bool
     margins: dict[str, float]
@@ -125,6 +129,8 @@ def check_tube(windows: Sequence[WindowEnclosure], nodes: Sequence[np.ndarray], 
     margins, bad = {}, []
     for name, B in blocks.items():
         B = (B + B.T) / 2
+        d = 2.0 ** -np.round(np.log2(np.sqrt(np.maximum(np.abs(np.diag(B)), 1e-300))))
+        B = d[:, None] * B * d[None, :]     # Jacobi-balanced (powers of 2): the same definiteness
         lam = float(np.linalg.eigvalsh(B).max())
         margins[name] = lam
         if not lam < -margin * max(np.linalg.norm(B, 2), 1e-300):
