@@ -7,8 +7,9 @@ Both runs go to a copy of the committed ``certificates/`` (``make ... OUT=<copy>
 not touched: an *unchanged re-run* (every SDP answer in the cache is re-verified, nothing solved,
 the walks and the parameter box run again). ``--cold`` adds one run into an empty folder (no
 cache, no previous certificate: every SDP solved; minutes). After each run the copy's
-certificate.json, robust.json and report.md must equal the committed ones byte for byte (checked
-before anything is written). Target of the issue: under 60 s. The table goes to
+certificate.json, robust.json and report.md must equal the committed ones byte for byte, the
+output folder's path read as ``certificates`` (checked before anything is written). Targets of
+the issue: cold under 60 s, an unchanged re-run under 15 s. The table goes to
 benchmarks/results/bench_report.md.
 """
 
@@ -46,9 +47,12 @@ def _make(target: str, out: Path, model: str) -> float:
 
 
 def _check_same(out: Path, model: str) -> None:
+    """The run's files equal the committed ones, byte for byte once the output folder's path is
+    read as ``certificates`` (certificate.json names the compared gain file by its path)."""
     for name in SAME:
         committed, produced = ROOT / "certificates" / model / name, out / model / name
-        if committed.exists() and committed.read_bytes() != produced.read_bytes():
+        data = produced.read_bytes().replace(f"{out}/".encode(), b"certificates/")
+        if committed.exists() and committed.read_bytes() != data:
             raise SystemExit(f"{produced} differs from the committed {committed}")
 
 
@@ -82,7 +86,8 @@ def main() -> None:
                      notes=("An unchanged re-run starts from a copy of the committed certificates/ (the SDP cache "
                             "and the previous certificate: every cached answer re-verified, nothing solved; the "
                             "per-mode bounds, the walks and the parameter box computed again). Each run reproduced "
-                            f"{', '.join(SAME)} byte for byte (checked). Target of issue 12: under 60 s.",))])
+                            f"{', '.join(SAME)} byte for byte (checked). Issue 12's targets: a cold make report under 60 s, an "
+                            "unchanged re-run under 15 s.",))])
 
 
 if __name__ == "__main__":
