@@ -1,16 +1,17 @@
 """Benchmark of the switched closed loop: real-time factor of a walk and the time of
 one control step in C, each beside a baseline measured in the same run.
 
-    python benchmarks/bench_sim.py [--duration 10] [--write-gains FILE]
+    python benchmarks/bench_sim.py [--duration 10] [--rounds 5] [--write-gains FILE]
 
 * walk: plan (ZMP preview + IK), then the closed loop with the plant compiled to C
   (hybridwalk.walk.jit; the first run compiles, later runs load the cached library) and, as the
   baseline, in CasADi's virtual machine. Real-time factor = simulated seconds / loop seconds.
 * physical plants (issue 13): the 10 s walk on MuJoCo and on hybridwalk's rigid-contact plant
   (hybridwalk.walk.closed_loop, shipped gains, per-leg DS reference, COMAN's drive limits) beside
-  the chain plant, each after a 0.5 s warm-up run; the real-time factor by wall and by CPU time
-  (on a shared machine the wall figure includes the time other processes take; the target of
-  20x is MuJoCo's);
+  the chain plant, each after a 0.5 s warm-up run, ``--rounds`` runs each with the plants taking
+  turns (this VM's speed varies between consecutive runs by up to 2x): the best and the median
+  real-time factor by wall time and the best by CPU time (the issue's target: 20x for both
+  physical plants);
 * control step: the C step (FSM + gravity compensation + PDD, hybridwalk/c/hw_controller.c on the
   generated C, gcc -O2) timed over 10^6 steps by the driver ``hw_check bench``; baselines: the
   Python runtime's fast path (``ControllerRuntime.update``) and its dataclass API (``step``).
@@ -70,6 +71,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--write-gains", metavar="FILE", help="write the benchmark's gain file and continue")
+    ap.add_argument("--rounds", type=int, default=5, help="runs of each physical plant's walk (best and median)")
     args = ap.parse_args()
     run = Run("bench_sim", ("numpy", "casadi"))
 
@@ -112,20 +114,35 @@ def main() -> int:
     from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
 
     shipped, drives = load_gains(None, model), shipped_drive_limits(model)
-    chain = summarize(simulate(artifacts, shipped, walk, SimOptions(plant=PlantOptions(compile=True), drives=drives,
-                                                                       ds_reference="per_leg")), walk, model)
-    physical_rows = [("chain plant, compiled (baseline)", chain["real_time_factor"], chain["real_time_factor"],
-                      chain["wall_seconds"], chain["status"], len(chain["mode_sequence"]))]
-    for name, factory in PHYSICAL_PLANTS.items():
-        plant = factory(model)
+    options = PhysicalOptions(drives=drives, ds_reference="per_leg")
+    plants = {name: factory(model) for name, factory in PHYSICAL_PLANTS.items()}
+    for plant in plants.values():   # compiles, warms caches
         simulate_physical(artifacts, shipped, walk, plant, PhysicalOptions(drives=drives, ds_reference="per_leg",
-                                                                          t_end=0.5))  # compiles, warms caches
-        r = simulate_physical(artifacts, shipped, walk, plant, PhysicalOptions(drives=drives, ds_reference="per_leg"))
-        ps = summarize_physical(r, walk, plant.biped, model)
-        physical_rows.append((name, ps["real_time_factor"], ps["real_time_factor_cpu"], ps["wall_seconds"],
-                              ps["status"], len(ps["mode_sequence"])))
-        print(f"  {name:10s} real-time factor {ps['real_time_factor']:6.1f} ({ps['real_time_factor_cpu']:.1f} by CPU), "
-              f"{ps['status']}, {len(ps['mode_sequence'])} phases")
+                                                                          t_end=0.5))
+
+    def chain_run() -> tuple[float, float, str, int]:
+        c = summarize(simulate(artifacts, shipped, walk, SimOptions(plant=PlantOptions(compile=True), drives=drives,
+                                                                    ds_reference="per_leg")), walk, model)
+        return c["real_time_factor"], c["real_time_factor"], c["status"], len(c["mode_sequence"])
+
+    def physical_run(name: str) -> tuple[float, float, str, int]:
+        ps = summarize_physical(simulate_physical(artifacts, shipped, walk, plants[name], options), walk,
+                                plants[name].biped, model)
+        return ps["real_time_factor"], ps["real_time_factor_cpu"], ps["status"], len(ps["mode_sequence"])
+
+    # the machine is noisy (a shared VM: one plant's factor varied 13-28x between consecutive runs):
+    # each plant's 10 s walk runs args.rounds times, the plants taking turns; best and median reported
+    labels = {"chain plant, compiled (baseline)": chain_run} | {name: (lambda n=name: physical_run(n)) for name in plants}
+    runs: dict[str, list[tuple[float, float, str, int]]] = {label: [] for label in labels}
+    for _ in range(args.rounds):
+        for label, go in labels.items():
+            runs[label].append(go())
+    physical_rows = []
+    for label, rs in runs.items():
+        rtf, cpu = [r[0] for r in rs], [r[1] for r in rs]
+        physical_rows.append((label, max(rtf), float(np.median(rtf)), max(cpu), rs[-1][2], rs[-1][3]))
+        print(f"  {label:34s} real-time factor best {max(rtf):6.1f}, median {np.median(rtf):6.1f} "
+              f"(best {max(cpu):.1f} by CPU), {rs[-1][2]}, {rs[-1][3]} phases")
 
     fsm = FsmOptions.from_weight(17.65 * 9.81)
     runtime = ControllerRuntime(artifacts, gains, fsm)
@@ -155,10 +172,11 @@ def main() -> int:
         Table("One control step (FSM + gravity compensation + PDD, one sample); ratio: to the C step, same run",
               ("implementation", "time per step", "ratio"), step_rows),
         Table(f"Walk of {walk.options.duration:.2f} s on the physical plants (shipped gains, per-leg DS reference, "
-              "COMAN's drive limits; target: 20x real time); ratio: real-time factor to the chain plant's, same run",
-              ("plant", "real-time factor", "by CPU time", "ratio", "loop", "status", "phases"),
-              [(label, f"{rtf:.1f}", f"{cpu:.1f}", ratio(rtf, physical_rows[0][1]), f"{wall:.2f} s", status, str(n))
-               for label, rtf, cpu, wall, status, n in physical_rows]),
+              f"COMAN's drive limits; target: 20x real time), {args.rounds} runs each, the plants taking turns; "
+              "ratio: best real-time factor to the chain plant's best, same run",
+              ("plant", "real-time factor, best", "median", "by CPU time, best", "ratio", "status", "phases"),
+              [(label, f"{best:.1f}", f"{median:.1f}", f"{cpu:.1f}", ratio(best, physical_rows[0][1]), status, str(n))
+               for label, best, median, cpu, status, n in physical_rows]),
     ])
     return 0
 
