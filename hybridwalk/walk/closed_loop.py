@@ -53,7 +53,8 @@ from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.walk.controller import ControllerRuntime
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.gait import mode_ranges
-from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, PhysicalPlant, sample_of, sampler, state_size
+from hybridwalk.walk.physical import (CONTACT_STATES, FOOT_FIELDS, PhysicalPlant, sample_of, sampler, split_state,
+                                      state_size)
 from hybridwalk.walk.sim import drive_record, phase_record
 from hybridwalk.walk.trajectory import Walk, leg_scale
 
@@ -280,11 +281,11 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     if k_end < 2:
         raise OptionError(f"the physical walk stopped at its start: {message}")
     c = slice(0, k_end)
-    x, f = states[c], feet[c]
+    q, theta, dq, dtheta = (a.copy() for a in split_state(states[c], n_q))
+    f = feet[c]
     mode = np.array([MODE_INDEX[s.mode] for s in fsm_states], dtype=int)
     F_filtered = np.array([(s.F_L, s.F_R) for s in fsm_states], dtype=float)
-    return PhysicalResult(walk.t[c].copy(), mode, x[:, :n_q].copy(), x[:, n_q + n:2 * n_q + n].copy(),
-                          x[:, n_q:n_q + n].copy(), x[:, 2 * n_q + n:].copy(), walk.q[c].copy(), u[c].copy(),
+    return PhysicalResult(walk.t[c].copy(), mode, q, dq, theta, dtheta, walk.q[c].copy(), u[c].copy(),
                           u_raw[c].copy(), f[:, :, :3].copy(), f[:, :, 3].astype(int), f[:, :, 4].astype(bool),
                           F_filtered, tuple(switches), status, message, wall, cpu, setup, pre, fsm, options)
 

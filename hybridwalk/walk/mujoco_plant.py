@@ -38,7 +38,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, PlanarBiped
 from hybridwalk.walk.mjcf import (CONTACT_SENSOR_SIZE, FLOOR, MjcfOptions, biped_mjcf, contact_sensor_name, rotor_name,
                                   sole_geom_name)
-from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, PlantSample, sample_of
+from hybridwalk.walk.physical import CONTACT_STATES, PlantSample, sample_by
 
 __all__ = ["MujocoPlant", "import_mujoco"]
 
@@ -170,6 +170,4 @@ class MujocoPlant:
     def sample(self) -> PlantSample:
         """The state in biped coordinates and each foot's ground reaction (see the module docstring),
         as :meth:`sample_into` writes them."""
-        state, feet = np.empty(2 * self._n_state), np.empty((2, len(FOOT_FIELDS)))
-        t = self.sample_into(state, feet)
-        return sample_of(t, state, feet, self._nq)
+        return sample_by(self.sample_into, self.biped)

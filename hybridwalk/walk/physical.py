@@ -31,7 +31,7 @@ import numpy as np
 from hybridwalk.model.biped import PlanarBiped
 
 __all__ = ["CONTACT_STATES", "FOOT_FIELDS", "FootContact", "PlantSample", "PhysicalPlant", "state_size",
-           "write_sample", "sample_of", "sampler"]
+           "split_state", "write_sample", "sample_of", "sample_by", "sampler"]
 
 #: How a foot touches the ground: flat on it, on its heel or toe edge only, or not at all.
 CONTACT_STATES = ("flat", "heel", "toe", "air")
@@ -109,13 +109,26 @@ def write_sample(s: PlantSample, state: np.ndarray, feet: np.ndarray) -> float:
     return s.t
 
 
+def split_state(state: np.ndarray, n_q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q, theta, q', theta'), views of the in-place state [q; theta; q'; theta'] along its last axis
+    (one sample, or a series of them)."""
+    n_j = (state.shape[-1] - 2 * n_q) // 2
+    q, theta, dq, dtheta = np.split(state, np.cumsum([n_q, n_j, n_q]), axis=-1)
+    return q, theta, dq, dtheta
+
+
 def sample_of(t: float, state: np.ndarray, feet: np.ndarray, n_q: int) -> PlantSample:
     """The :class:`PlantSample` of the in-place arrays (copies; the inverse of :func:`write_sample`)."""
-    n_j = (len(state) - 2 * n_q) // 2
-    q, theta, dq, dtheta = np.split(np.array(state, dtype=float), np.cumsum([n_q, n_j, n_q]))
+    q, theta, dq, dtheta = split_state(np.array(state, dtype=float), n_q)
     left, right = (FootContact(CONTACT_STATES[int(state_index)], F_x, F_z, cop, bool(slipping))
                    for F_x, F_z, cop, state_index, slipping in np.asarray(feet).tolist())
     return PlantSample(float(t), q, dq, theta, dtheta, left, right)
+
+
+def sample_by(sample_into: Callable[[np.ndarray, np.ndarray], float], biped: PlanarBiped) -> PlantSample:
+    """A plant's ``sample()`` from its ``sample_into``: fresh arrays filled, then :func:`sample_of`."""
+    state, feet = np.empty(state_size(biped)), np.empty((2, len(FOOT_FIELDS)))
+    return sample_of(sample_into(state, feet), state, feet, biped.n_q)
 
 
 def sampler(plant: PhysicalPlant) -> Callable[[np.ndarray, np.ndarray], float]:

@@ -78,7 +78,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.biped import SIDES, site_index
 from hybridwalk.walk.contact import CONTACT_SITES, Baumgarte, ContactDynamics, constraint_rows, tangential_rows
 from hybridwalk.walk.jit import BufferedFunction, native_function
-from hybridwalk.walk.physical import CONTACT_STATES, FootContact, PlantSample
+from hybridwalk.walk.physical import CONTACT_STATES, PlantSample, sample_by
 
 if TYPE_CHECKING:
     from hybridwalk.derivation.floating import FloatingFunctions
@@ -481,13 +481,9 @@ class RigidContactPlant:
         return self._feet
 
     def sample(self) -> PlantSample:
-        """The state and the reactions of the current contact set (they do not depend on u)."""
-        n, m = self._n, self._m
-        f, (left, right), slide = self._feet_now(), self.contacts, self._slide
-        x = self.x.copy()
-        return PlantSample(self.t, x[:n], x[n + m:2 * n + m], x[n:n + m], x[2 * n + m:],
-                           FootContact(left, f[0], f[1], f[2], bool(slide[0])),
-                           FootContact(right, f[3], f[4], f[5], bool(slide[1])))
+        """The state and the reactions of the current contact set (they do not depend on u), as
+        :meth:`sample_into` writes them."""
+        return sample_by(self.sample_into, self.biped)
 
     def sample_into(self, state: np.ndarray, feet: np.ndarray) -> float:
         """:meth:`sample` in place: the state [q; theta; q'; theta'] into ``state``, each foot's
