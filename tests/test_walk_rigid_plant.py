@@ -309,6 +309,27 @@ def test_a_tampered_cached_library_is_rebuilt_not_used(tmp_path):
     assert not list(target.parent.glob(".*.tmp"))
 
 
+def test_a_tampered_cached_library_is_not_loaded_by_compile_function_either(tmp_path):
+    """The chain plant's loader (casadi.external) runs the same check: a planted library is rebuilt."""
+    import shutil
+
+    import casadi as ca
+    from hybridwalk.walk.jit import compile_function
+    a = ca.SX.sym("a", 3)
+    good, bad = (ca.Function("tamper_check_ext", [a], [expr]) for expr in (ca.cos(a) * 3.0, ca.cos(a) * 3.0 + 1e-6))
+    compile_function(good, cache=tmp_path / "good")
+    compile_function(bad, cache=tmp_path / "bad")
+    (lib,), (planted,) = (tuple((tmp_path / d).glob("*.so")) for d in ("good", "bad"))
+    target = tmp_path / "cache" / lib.name
+    target.parent.mkdir()
+    shutil.copy(planted, target)
+    x = np.array([0.1, -0.4, 0.3])
+    np.testing.assert_array_equal(np.array(compile_function(good, cache=target.parent)(x)).ravel(),
+                                  np.array(good(x)).ravel())
+    assert target.read_bytes() != planted.read_bytes()
+    assert not list(target.parent.glob(".*.tmp"))
+
+
 def test_buffered_function_equals_a_plain_call():
     import casadi as ca
     from hybridwalk.walk.jit import BufferedFunction

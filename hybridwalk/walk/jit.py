@@ -7,9 +7,9 @@ C source comes from CasADi's code generator, is compiled with the system compile
 ``casadi.external``; an identical function later finds the library in the cache. The cache is
 ``$HYBRIDWALK_CACHE`` or ``$XDG_CACHE_HOME/hybridwalk`` (default ``~/.cache/hybridwalk``), never
 the derivations folder. A cached library is content-addressed by its source, not trusted:
-:func:`native_function` evaluates it once at a fixed pseudo-random input against CasADi's virtual
-machine and recompiles it if they differ (:data:`CHECK_TOLERANCE`), so a corrupted or replaced
-file cannot change results silently. :class:`BufferedFunction` calls a function in the virtual
+:func:`compile_function` and :func:`native_function` evaluate it once at a fixed pseudo-random
+input against CasADi's virtual machine and recompile it if they differ (:data:`CHECK_TOLERANCE`),
+so a corrupted or replaced file cannot change results silently. :class:`BufferedFunction` calls a function in the virtual
 machine on the same kind of buffers (no compiler; the same numbers as a plain call).
 """
 
@@ -22,6 +22,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Any, Callable
 
 import casadi as ca
 import numpy as np
@@ -48,8 +49,11 @@ def cache_directory() -> Path:
 
 def compile_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
                      flags: tuple[str, ...] = ("-O1",)) -> ca.Function:
-    """``f`` compiled to a shared library (cached) and loaded back; same inputs and outputs."""
-    return ca.external(f.name(), str(_library(f, cache, cc, flags)[0]))
+    """``f`` compiled to a shared library (cached) and loaded back; same inputs and outputs. A
+    cached library that does not compute ``f`` is compiled again (:func:`_load_checked`)."""
+    def outputs(g: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+        return [np.array(o, dtype=float) for o in (g(*args) if g.n_out() > 1 else [g(*args)])]
+    return _load_checked(f, cache, cc, flags, lambda lib: ca.external(f.name(), str(lib)), outputs)
 
 
 def _library(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...],
@@ -179,12 +183,10 @@ class NativeFunction(_Buffers):
             raise ArtifactError(f"{self.name}: the compiled function failed")
 
 
-def _agrees(native: NativeFunction, f: ca.Function) -> bool:
-    """Does the library compute ``f``: both at one fixed pseudo-random input (entries in [-0.5, 0.5])
-    within :data:`CHECK_TOLERANCE`, nan where ``f`` has nan?"""
-    rng = np.random.default_rng(20261217)
-    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
-    for got, want in zip(native(*args), f(*args) if f.n_out() > 1 else [f(*args)]):
+def _agrees(outputs: list[np.ndarray], f: ca.Function, args: list[np.ndarray]) -> bool:
+    """Are ``outputs`` those of ``f`` at ``args``, within :data:`CHECK_TOLERANCE`, nan where ``f``
+    has nan?"""
+    for got, want in zip(outputs, f(*args) if f.n_out() > 1 else [f(*args)]):
         want = np.array(want, dtype=float).reshape(got.shape)
         finite = np.isfinite(want)
         scale = max(1.0, float(np.abs(want[finite]).max(initial=0.0)))
@@ -194,20 +196,31 @@ def _agrees(native: NativeFunction, f: ca.Function) -> bool:
     return True
 
 
-def native_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
-                    flags: tuple[str, ...] = ("-O1",)) -> NativeFunction:
-    """``f`` compiled (cached like :func:`compile_function`) and called through ctypes; a cached
-    library that does not compute ``f`` (module docstring) is compiled again, and an error raised
-    if the new one does not either."""
-    native = NativeFunction(f, _library(f, cache, cc, flags)[0])
-    if _agrees(native, f):
-        return native
+def _load_checked(f: ca.Function, cache: Path | None, cc: str, flags: tuple[str, ...],
+                  load: Callable[[Path], Any], outputs: Callable[[Any, list[np.ndarray]], list[np.ndarray]]):
+    """``load`` of ``f``'s cached library (compiled if missing), checked: the loaded function's
+    ``outputs`` at one fixed pseudo-random input (entries in [-0.5, 0.5]) must be ``f``'s
+    (:func:`_agrees`); otherwise the library is compiled again, and an error raised if the new one
+    does not compute ``f`` either."""
+    rng = np.random.default_rng(20261217)
+    args = [rng.uniform(-0.5, 0.5, f.nnz_in(i)) for i in range(f.n_in())]
+    loaded = load(_library(f, cache, cc, flags)[0])
+    if _agrees(outputs(loaded, args), f, args):
+        return loaded
     lib, fresh = _library(f, cache, cc, flags, rebuild=True)
     try:
-        native = NativeFunction(f, fresh)
-        if not _agrees(native, f):
+        loaded = load(fresh)
+        if not _agrees(outputs(loaded, args), f, args):
             raise ArtifactError(f"{f.name()}: the compiled library does not compute the function")
         os.replace(fresh, lib)
     finally:
         fresh.unlink(missing_ok=True)
-    return native
+    return loaded
+
+
+def native_function(f: ca.Function, *, cache: Path | None = None, cc: str = "gcc",
+                    flags: tuple[str, ...] = ("-O1",)) -> NativeFunction:
+    """``f`` compiled (cached like :func:`compile_function`) and called through ctypes; a cached
+    library that does not compute ``f`` (module docstring) is compiled again, and an error raised
+    if the new one does not either (:func:`_load_checked`)."""
+    return _load_checked(f, cache, cc, flags, lambda lib: NativeFunction(f, lib), lambda g, args: g(*args))
