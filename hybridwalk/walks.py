@@ -56,6 +56,16 @@ class WalkRun:
         return self.result.status == "completed"
 
 
+def _check_duration(duration: float) -> None:
+    """A walk's ``duration`` is in (0, :data:`hybridwalk.walk.MAX_DURATION_S`] s (its time series is kept in memory)."""
+    from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
+
+    if not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION_S):
+        raise OptionError(f"duration must be in (0, {MAX_DURATION_S:g}] s (MAX_DURATION_S: the time series is kept in "
+                          f"memory, about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second), "
+                          f"got {duration!r}")
+
+
 def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
                   derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
                   timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None) -> WalkRun:
@@ -67,17 +77,13 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`;
     ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
     from hybridwalk.files import write_directory
-    from hybridwalk.walk import MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
     from hybridwalk.walk.artifacts import open_artifacts
     from hybridwalk.walk.outputs import WALK_FILES, simulation_files
     from hybridwalk.walk.plant import PlantOptions
     from hybridwalk.walk.sim import SimOptions, simulate, summarize
     from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
-    if not (isinstance(duration, (int, float)) and 0 < duration <= MAX_DURATION_S):
-        raise OptionError(f"duration must be in (0, {MAX_DURATION_S:g}] s (MAX_DURATION_S: the time series is kept in "
-                          f"memory, about {SIMULATION_BYTES_PER_SECOND / 1e6:g} MB per simulated second), "
-                          f"got {duration!r}")
+    _check_duration(duration)
     directory = walk_directory(out, model)
     check_replaceable(directory, WALK_FILES)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
@@ -117,7 +123,7 @@ def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant
     the physical plant ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None:
     the 100 V clamp alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
     ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock
-    figures included); ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
+    figures included); ``duration`` and ``walk_fields`` as for :func:`simulate_walk`."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk.artifacts import open_artifacts
     from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
@@ -126,6 +132,7 @@ def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant
 
     if plant not in PHYSICAL_PLANTS:
         raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
+    _check_duration(duration)
     options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp)
     directory = output_path(out, physical_walk_folder(plant, ds_reference), model.name)
     check_replaceable(directory, PHYSICAL_WALK_FILES)
