@@ -25,6 +25,7 @@ the shipped COMAN gains are not there yet; ``--write-gains FILE`` writes them fo
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import subprocess
 import sys
 import tempfile
@@ -117,8 +118,7 @@ def main() -> int:
     options = PhysicalOptions(drives=drives, ds_reference="per_leg")
     plants = {name: factory(model) for name, factory in PHYSICAL_PLANTS.items()}
     for plant in plants.values():   # compiles, warms caches
-        simulate_physical(artifacts, shipped, walk, plant, PhysicalOptions(drives=drives, ds_reference="per_leg",
-                                                                          t_end=0.5))
+        simulate_physical(artifacts, shipped, walk, plant, dataclasses.replace(options, t_end=0.5))
 
     def chain_run() -> tuple[float, float, str, int]:
         c = summarize(simulate(artifacts, shipped, walk, SimOptions(plant=PlantOptions(compile=True), drives=drives,
