@@ -39,7 +39,7 @@ from hybridwalk.errors import ModelError
 from hybridwalk.model.chain import Model
 
 __all__ = [
-    "MODES", "SUPPORT", "Atom", "Transition", "TRANSITIONS", "transition_table", "ResetMap", "reset_map",
+    "MODES", "SUPPORT", "OTHER_SIDE", "Atom", "Transition", "TRANSITIONS", "transition_table", "ResetMap", "reset_map",
     "reset_jump", "leg_indices", "check_walking_model", "embedding", "pseudo_inverse", "double_support_modes",
     "SWITCH_KINDS", "switching_graph", "reset_maps", "state_names",
 ]
@@ -47,6 +47,8 @@ __all__ = [
 #: The modes of the walk (model mode names) and the foot (feet) each one stands on.
 MODES = ("ds", "lss", "rss")
 SUPPORT = {"ds": "both", "lss": "left", "rss": "right"}
+#: The other foot: the swing foot of a single support on the key.
+OTHER_SIDE = {"left": "right", "right": "left"}
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybridwalk.model.modes import SUPPORT
+from hybridwalk.model.modes import OTHER_SIDE, SUPPORT
 from hybridwalk.report.markup import Block, fmt, plt, save_png
 
 __all__ = ["PHASE_TOLERANCE_S", "TRACKING_TOLERANCE_RAD", "physical_blocks", "figure_walks", "agreement", "ending"]
@@ -80,7 +80,7 @@ def ending(w: dict, chain: dict | None = None) -> str | None:
             f"forces the FSM's guards see are F_L = {fmt(F['left'], 4)} N, F_R = {fmt(F['right'], 4)} N.")
     support = SUPPORT[mode]
     if support in F:
-        other = "right" if support == "left" else "left"
+        other = OTHER_SIDE[support]
         text += (f" {mode.upper()} ends when the {support} foot's force falls below F_low = "
                  f"{fmt(w['fsm']['F_low_N'], 4)} N; it stays at {fmt(F[support], 4)} N")
         if contact[other] != "air":

@@ -38,7 +38,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.model.drives import (SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit,
                                      drive_constants)
 from hybridwalk.model.gains import Gains
-from hybridwalk.model.modes import MODES, SUPPORT, reset_jump, reset_map, transition_table
+from hybridwalk.model.modes import MODES, OTHER_SIDE, SUPPORT, reset_jump, reset_map, transition_table
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.plant import Plant, PlantOptions
 from hybridwalk.walk.trajectory import Walk
@@ -211,7 +211,7 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
             rate = float(np.linalg.norm(r.lost @ xbuf[2 * n:3 * n]))
             landing, phys = math.nan, 0.0
             if mode != "ds":  # the swing foot touches down: weld it where it is
-                swing = "right" if SUPPORT[mode] == "left" else "left"
+                swing = OTHER_SIDE[SUPPORT[mode]]
                 feet[side[swing]] = feet[side[SUPPORT[mode]]] + float(y[4])
                 landing = float(y[7])
             if new == "ds":  # the reset into DS coordinates, then the legs the ground allows

@@ -44,7 +44,7 @@ from scipy.linalg import solve, solve_discrete_are
 
 from hybridwalk.walk.artifacts import Artifacts
 from hybridwalk.errors import OptionError
-from hybridwalk.model.modes import leg_indices
+from hybridwalk.model.modes import OTHER_SIDE, leg_indices
 from hybridwalk.model.feet import foot_path, foot_table
 from hybridwalk.walk.kinematics import FootGeometry, WorldKinematics
 
@@ -298,7 +298,7 @@ def _schedule(o: WalkOptions) -> tuple[list, list, list, list]:
     phases.append(("ds", 0.0, t))
     footsteps = [("right", 0.0), ("left", L)]
     for k in range(o.n_steps):
-        swing = "right" if support == "left" else "left"
+        swing = OTHER_SIDE[support]
         last = k == o.n_steps - 1
         x1 = feet[support] + (L / 2 if last else L)  # the last step closes to half a step
         swings.append((swing, t, t + o.t_ss, feet[swing], x1))
