@@ -288,45 +288,36 @@ def test_native_function_equals_casadi(tmp_path):
             np.testing.assert_array_equal(o, np.array(w))
 
 
-def test_a_tampered_cached_library_is_rebuilt_not_used(tmp_path):
+def _native_output(g, x):
+    return g(x)[0].ravel()
+
+
+def _external_output(g, x):
+    return np.array(g(x)).ravel()
+
+
+@pytest.mark.parametrize("loader, output", [("native_function", _native_output),
+                                            ("compile_function", _external_output)])
+def test_a_tampered_cached_library_is_rebuilt_not_used(tmp_path, loader, output):
     """A cached library replaced by one of another function with the same name (as a corrupted or
-    planted file would be) is caught by the check against the virtual machine and rebuilt."""
+    planted file would be) is caught by the check against the virtual machine and rebuilt, by both
+    loaders (ctypes for the rigid plant, casadi.external for the chain plant)."""
     import shutil
 
     import casadi as ca
-    from hybridwalk.walk.jit import native_function
+    from hybridwalk.walk import jit
+    load = getattr(jit, loader)
     a = ca.SX.sym("a", 3)
-    good, bad = (ca.Function("tamper_check", [a], [expr]) for expr in (ca.sin(a) * 2.0, ca.sin(a) * 2.0 + 1e-6))
-    native_function(good, cache=tmp_path / "good")
-    native_function(bad, cache=tmp_path / "bad")
+    good, bad = (ca.Function(f"tamper_check_{loader}", [a], [expr]) for expr in (ca.sin(a) * 2.0, ca.sin(a) * 2.0 + 1e-6))
+    load(good, cache=tmp_path / "good")
+    load(bad, cache=tmp_path / "bad")
     (lib,), (planted,) = (tuple((tmp_path / d).glob("*.so")) for d in ("good", "bad"))
     target = tmp_path / "cache" / lib.name
     target.parent.mkdir()
     shutil.copy(planted, target)  # the good function's name in the cache, the bad function's code
     x = np.array([0.1, -0.4, 0.3])
-    np.testing.assert_array_equal(native_function(good, cache=target.parent)(x)[0].ravel(), np.array(good(x)).ravel())
+    np.testing.assert_array_equal(output(load(good, cache=target.parent), x), np.array(good(x)).ravel())
     assert target.read_bytes() != planted.read_bytes()  # rebuilt in place
-    assert not list(target.parent.glob(".*.tmp"))
-
-
-def test_a_tampered_cached_library_is_not_loaded_by_compile_function_either(tmp_path):
-    """The chain plant's loader (casadi.external) runs the same check: a planted library is rebuilt."""
-    import shutil
-
-    import casadi as ca
-    from hybridwalk.walk.jit import compile_function
-    a = ca.SX.sym("a", 3)
-    good, bad = (ca.Function("tamper_check_ext", [a], [expr]) for expr in (ca.cos(a) * 3.0, ca.cos(a) * 3.0 + 1e-6))
-    compile_function(good, cache=tmp_path / "good")
-    compile_function(bad, cache=tmp_path / "bad")
-    (lib,), (planted,) = (tuple((tmp_path / d).glob("*.so")) for d in ("good", "bad"))
-    target = tmp_path / "cache" / lib.name
-    target.parent.mkdir()
-    shutil.copy(planted, target)
-    x = np.array([0.1, -0.4, 0.3])
-    np.testing.assert_array_equal(np.array(compile_function(good, cache=target.parent)(x)).ravel(),
-                                  np.array(good(x)).ravel())
-    assert target.read_bytes() != planted.read_bytes()
     assert not list(target.parent.glob(".*.tmp"))
 
 
