@@ -102,3 +102,23 @@ def test_lambda_max_below_is_a_sound_threshold_test(rng):
     assert lambda_max_below(A, lam + 1e-9 * scale).all()
     assert not lambda_max_below(A, lam - 1e-9 * scale).any()
     assert not lambda_max_below(A, lam + 1e-9 * scale, err=2e-9 * scale).any()
+
+
+def test_matmul_encloses_every_product_of_members_and_exact_float_products():
+    from fractions import Fraction
+
+    from hybridwalk.bounds.spectral import matmul
+    rng = np.random.default_rng(5)
+    Am, Bm = rng.normal(size=(3, 4, 5)), rng.normal(size=(3, 5, 2))
+    Ar, Br = 0.01 * rng.uniform(size=Am.shape), 0.02 * rng.uniform(size=Bm.shape)
+    A, B = Interval.of(Am - Ar, Am + Ar), Interval.of(Bm - Br, Bm + Br)
+    for left, right in ((A, B), (Am, B), (A, Bm)):
+        C = matmul(left, right)
+        for _ in range(30):
+            a = Am + (Ar * rng.uniform(-1, 1, Am.shape) if isinstance(left, Interval) else 0)
+            b = Bm + (Br * rng.uniform(-1, 1, Bm.shape) if isinstance(right, Interval) else 0)
+            assert np.all(C.lo <= a @ b) and np.all(a @ b <= C.hi)
+    C = matmul(Am[0], Bm[0])                               # floats: the exact rational product inside
+    exact = [[sum(Fraction(Am[0][i, k]) * Fraction(Bm[0][k, j]) for k in range(5)) for j in range(2)] for i in range(4)]
+    assert all(Fraction(C.lo[i, j]) <= exact[i][j] <= Fraction(C.hi[i, j]) for i in range(4) for j in range(2))
+    assert np.max(C.hi - C.lo) < 1e-13

@@ -48,7 +48,7 @@ from hybridwalk.bounds.interval import Interval, down, up
 __all__ = [
     "certify_positive_definite", "cholesky_completes", "lambda_max_below", "lambda_max_upper",
     "lambda_max_upper_point", "lambda_min_lower", "top_eigen_estimate", "gershgorin_upper",
-    "perron_upper", "norm2_upper",
+    "perron_upper", "norm2_upper", "matmul",
 ]
 
 
@@ -121,6 +121,26 @@ def _mm(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     k = A.shape[-1]
     E = up(up((3 * (k + 1) * UNIT_ROUNDOFF) * (np.abs(A) @ np.abs(B))) + k * _ETA)
     return A @ B, E
+
+
+def matmul(A, B) -> Interval:
+    """An enclosure of the exact products A @ B (batched like ``@``) for float or interval A, B, in
+    midpoint-radius form (Rump 1999): with A = <Am, Ar>, B = <Bm, Br>, every product lies in
+    <fl(Am Bm), |Am| Br + Ar |Bm| + Ar Br + E>, E the a-priori error bound of fl(Am Bm)
+    (:func:`_mm`), the radius products rounded up (:func:`_mm_upper`). Exact floats have Ar = 0.
+
+    >>> C = matmul(np.array([[1.0, 2.0]]), Interval.of(np.array([[1.0], [0.0]]), np.array([[1.0], [0.5]])))
+    >>> float(C.lo[0, 0]) <= 1.0 and float(C.hi[0, 0]) >= 2.0
+    True
+    """
+    Am, Ar = A.mid_rad() if isinstance(A, Interval) else (np.asarray(A, float), None)
+    Bm, Br = B.mid_rad() if isinstance(B, Interval) else (np.asarray(B, float), None)
+    C, rad = _mm(Am, Bm)
+    if Br is not None:
+        rad = up(rad + _mm_upper(np.abs(Am), Br))
+    if Ar is not None:
+        rad = up(rad + _mm_upper(Ar, np.abs(Bm) if Br is None else up(np.abs(Bm) + Br)))
+    return Interval(down(C - rad), up(C + rad))
 
 
 def _mm_upper(A: np.ndarray, B: np.ndarray) -> np.ndarray:

@@ -9,7 +9,12 @@ x_nom(t), over time windows, with the deviation d = x - x_nom(t) kept in a certi
   and the check);
 * :mod:`hybridwalk.tube.check`: the independent re-check (float, then ball arithmetic);
 * :mod:`hybridwalk.tube.design`: the SDP (cvxpy + Clarabel) that finds the clock-dependent
-  Lyapunov matrices P_k, and the result :class:`~hybridwalk.tube.design.Tube`.
+  Lyapunov matrices P_k, and the result :class:`~hybridwalk.tube.design.Tube`;
+* :mod:`hybridwalk.tube.closed_loop`: one mode of a robot in closed loop with the paper's
+  controller along a reference, on floats and rigorously on boxes (CasADi programs replayed on
+  intervals, preconditioned solves with the mass matrix);
+* :mod:`hybridwalk.tube.funnel`: the funnel of a Lyapunov-DE metric along a nominal, checked
+  window by window with outward rounding (no SDP: the design is floats, the check decides).
 
 What a certified tube proves is stated in :mod:`hybridwalk.tube.design`: it is about the system
 the enclosures were computed for, over the stated windows, and nothing else.

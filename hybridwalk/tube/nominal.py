@@ -90,24 +90,30 @@ class HermiteNominal:
         t, x = np.asarray(t, float), np.asarray(x, float)
         return HermiteNominal(t, x, np.asarray(system.f(t, x.T), float).T)
 
-    def coefficients(self, k: int) -> tuple[Interval, Interval, Interval, Interval, Interval]:
-        """(a0, a1, a2, a3, h) of window k, enclosed with outward rounding."""
+    def coefficients(self, k) -> tuple[Interval, Interval, Interval, Interval, Interval]:
+        """(a0, a1, a2, a3, h) of window k, enclosed with outward rounding; ``k`` an index or an
+        array of N indices (then a_i is (N, n) and h is (N, 1))."""
+        k = np.asarray(k)
         h = Interval.of(self.t[k + 1]) - self.t[k]
+        if k.ndim:
+            h = Interval(h.lo[:, None], h.hi[:, None])
         x0, x1, m0, m1 = (Interval.of(v) for v in (self.x[k], self.x[k + 1], self.m[k], self.m[k + 1]))
         slope = (x1 - x0) / h
         a2 = (slope * 3.0 - m0 * 2.0 - m1) / h
         a3 = (m0 + m1 - slope * 2.0) / h.square()
         return x0, m0, a2, a3, h
 
-    def over(self, k: int, u0: float, u1: float) -> tuple[Interval, Interval, Interval, Interval]:
-        """(t, p, p', p'') enclosed for t = t_k + u, u in [u0, u1] with 0 <= u0 <= u1."""
+    def over(self, k, u0, u1) -> tuple[Interval, Interval, Interval, Interval]:
+        """(t, p, p', p'') enclosed for t = t_k + u, u in [u0, u1] with 0 <= u0 <= u1; ``k`` an
+        index or an array of N indices (u0, u1 scalars or (N, 1) arrays; then t is (N, 1))."""
         a0, a1, a2, a3, _ = self.coefficients(k)
-        U = Interval.of(max(u0, 0.0), u1)
+        U = Interval.of(np.maximum(u0, 0.0), u1)
         U2 = U.square()
         p = a0 + a1 * U + a2 * U2 + a3 * (U2 * U)
         dp = a1 + a2 * (U * 2.0) + a3 * (U2 * 3.0)
         ddp = a2 * 2.0 + a3 * (U * 6.0)
-        return U + self.t[k], p, dp, ddp
+        tk = self.t[np.asarray(k)]
+        return U + (tk[:, None] if np.ndim(tk) else tk), p, dp, ddp
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """Float values p(t), shape (len(t), n) (for plots and tests)."""

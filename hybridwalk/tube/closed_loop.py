@@ -1,0 +1,263 @@
+"""One mode's closed loop along a reference, on floats and rigorously on boxes (issue 14).
+
+The model is the paper's compliant dynamics, eqs. (1)-(4), in one contact mode (the support foot
+held: the chain of :mod:`hybridwalk.model.modes`), in closed loop with the PDD law with gravity
+compensation at the reference, eqs. (7)-(8) and (11)-(12) (q* = q_d), **without** voltage
+saturation (the caller encloses u over its boxes, :meth:`ModeLoop.voltage`):
+
+    y = (q, delta, q', delta'),  delta = theta - S q (the spring deflections),  q'' = M(q)^-1 b(y),
+    b(y)    = tau_g(q) - N q' - C(q, q') q' + S^T P delta,
+    theta'' = (V u - D theta' - P delta) / J,     delta'' = theta'' - S q'',
+    u       = K1 (S q_d - theta) - K2 theta' - K3 S q' + u_gc(q_d),  theta = S q + delta.
+
+The state is y, not the generated functions' x = (q, theta, q', theta') = (q, S q + delta, ...)
+(:func:`to_deflections`): on a box the spring torque P delta is then the deflection's own
+interval, where P (S q - theta) from independent intervals of q and theta would be wider by the
+ratio of the angle's width to the deflection's (about 80 on COMAN, and the second derivatives a
+thousand times wider than their variation).
+
+M, C, tau_g and u are the generated CasADi functions of the derivation (one source for every
+stage); b, u and theta'' are assembled from them as SX expressions, and their derivatives come
+from CasADi's algorithmic differentiation. Only q'' needs a linear solve, and it is never formed
+symbolically (a symbolic solve replayed on intervals loses everything to dependency: the
+generated ``forward_dynamics`` encloses at width 21 over a box of 1e-8). Instead, with the
+residual r(x, a) = b(x) - M(q) a (q'' is the a with r = 0):
+
+    dq''/dx   = M^-1 G,        G = dr/dx (at a = q''),
+    d2q''/dx_j dx = M^-1 T_j,  T_j = dG/dx_j + (dG/da) Y e_j - (dM/dx_j) Y,  Y = dq''/dx,
+
+(differentiate M Y = G along x_j). On floats the solves are numpy's; on boxes each is the
+preconditioned enclosure :func:`solve_enclosure` (Krawczyk's operator in norm form), and the
+SX programs are replayed on intervals (:class:`hybridwalk.bounds.casadi_interval.IntervalFunction`).
+Everything on boxes contains the exact value for every point of the box.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from hybridwalk.bounds.casadi_interval import IntervalFunction
+from hybridwalk.bounds.interval import Interval, up
+from hybridwalk.bounds.spectral import matmul
+from hybridwalk.tube.nominal import HermiteNominal
+
+__all__ = ["ModeLoop", "solve_enclosure", "lead", "trail", "to_deflections"]
+
+
+def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """y = (q, theta - S q, q', theta' - S q') of states x = (q, theta, q', theta') (..., dim)."""
+    n, m = S.shape[1], S.shape[0]
+    q, theta, dq, dtheta = x[..., :n], x[..., n:n + m], x[..., n + m:2 * n + m], x[..., 2 * n + m:]
+    return np.concatenate([q, theta - q @ S.T, dq, dtheta - dq @ S.T], axis=-1)
+
+
+def lead(X: Interval) -> Interval:
+    """The trailing batch axis of an :class:`IntervalFunction` output (rows, cols, N) moved to the
+    front, (N, rows, cols), for batched matrix products."""
+    return Interval(np.moveaxis(X.lo, -1, 0), np.moveaxis(X.hi, -1, 0))
+
+
+def trail(X: Interval) -> Interval:
+    """The inverse of :func:`lead` for vectors: (N, n) -> (n, N)."""
+    return Interval(np.moveaxis(X.lo, 0, -1), np.moveaxis(X.hi, 0, -1))
+
+
+def solve_enclosure(M: Interval, B: Interval) -> Interval:
+    """An enclosure of {M^-1 B : M in [M], B in [B]} for batches (N, n, n) and (N, n, m).
+
+    With R = mid(M)^-1 (floats, any approximation) and E = I - R [M] (enclosed), if
+    beta = || |E| ||_inf < 1 then every M in [M] is invertible and, for each column b of B,
+    e = M^-1 b - R b satisfies e = E (R b + e), so ||e||_inf <= ||E R b||_inf / (1 - beta):
+    M^-1 B lies in R [B] + [-delta, delta] with delta the column norms of E (R [B]) over
+    (1 - beta), rounded up. Raises ValueError when beta >= 1 (the box is too wide to prove M
+    invertible this way)."""
+    Mm, _ = M.mid_rad()
+    R = np.linalg.inv(Mm)
+    n = Mm.shape[-1]
+    RM = matmul(R, M)
+    eye = np.eye(n)
+    E = Interval(eye - RM.hi, eye - RM.lo)
+    beta = up(np.sum(E.mag(), axis=-1) * (1.0 + 4 * n * 2.0 ** -53)).max(axis=-1)
+    if not np.all(beta < 1.0):
+        raise ValueError(f"solve_enclosure: ||I - R M||_inf reaches {float(beta.max()):.3g} >= 1 over the box "
+                         "(too wide to prove M invertible; use smaller boxes)")
+    X0 = matmul(R, B)
+    delta = up(matmul(E, X0).mag().max(axis=-2) * (1.0 + 4 * n * 2.0 ** -53) / (1.0 - beta)[:, None])
+    delta = up(delta * (1.0 + 2.0 ** -50))
+    return Interval(X0.lo - delta[:, None, :], X0.hi + delta[:, None, :]) + 0.0
+
+
+class ModeLoop:
+    """The closed loop of one mode (module docstring) with the gains ``K1, K2, K3`` of the mode.
+
+    ``artifacts``: the generated functions (:func:`hybridwalk.walk.artifacts.open_artifacts`);
+    ``mode``: a :class:`hybridwalk.model.chain.Mode` (P, J, D, V, N, S); ``reference``: q_d(t) in
+    the mode's coordinates, a :class:`hybridwalk.tube.nominal.HermiteNominal` (the float
+    :meth:`f` only; the box methods take q_d enclosures directly)."""
+
+    def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None) -> None:
+        name = mode.name
+        n, m = len(mode.links), mode.n_drives
+        self.n, self.m, self.dim = n, m, 2 * (n + m)
+        self.reference = reference
+        self.S = np.asarray(mode.S, float)
+        P, J, D, V, N, S = (np.asarray(v, float) for v in (mode.P, mode.J, mode.D, mode.V, mode.N, mode.S))
+        x, a, qd = ca.SX.sym("y", self.dim), ca.SX.sym("a", n), ca.SX.sym("q_d", n)
+        Yv, Rv = ca.SX.sym("Y", n * self.dim), ca.SX.sym("R", n * n)     # column-major
+        Y, R = ca.reshape(Yv, n, self.dim), ca.reshape(Rv, n, n)
+        q, delta, dq, ddelta = x[:n], x[n:n + m], x[n + m:2 * n + m], x[2 * n + m:]
+        theta, dtheta = ca.mtimes(ca.DM(S), q) + delta, ca.mtimes(ca.DM(S), dq) + ddelta
+        MR = ca.mtimes(artifacts.function(name, "mass_matrix")(q), R)
+        b = (artifacts.function(name, "tau_g")(q) - ca.DM(N) * dq
+             - ca.mtimes(artifacts.function(name, "coriolis")(q, dq), dq) + ca.mtimes(ca.DM(S).T, ca.DM(P) * delta))
+        u = artifacts.function(name, "control")(qd, q, theta, dq, dtheta, gains.K1, gains.K2, gains.K3)
+        ddtheta = (ca.DM(V) * u - ca.DM(D) * dtheta - ca.DM(P) * delta) / ca.DM(J)
+        G = ca.jacobian(b - ca.mtimes(MR, a), x)
+        T = (ca.jacobian(ca.vec(G), x) + ca.mtimes(ca.jacobian(ca.vec(G), a), Y)
+             - ca.jacobian(ca.vec(ca.mtimes(MR, Y)), x))
+        self._mb = ca.Function("mb", [x, Rv], [MR, b])
+        self._motor = ca.Function("motor", [x, qd], [ddtheta, ca.jacobian(ddtheta, x), ca.jacobian(ddtheta, qd)])
+        self._G = ca.Function("G", [x, a, Rv], [G])
+        self._T = ca.Function("T", [x, a, Yv, Rv], [T])
+        self._u = ca.Function("u", [x, qd], [u])
+        self._boxes = {k: IntervalFunction(f) for k, f in
+                       (("mb", self._mb), ("motor", self._motor), ("G", self._G), ("T", self._T), ("u", self._u))}
+        self._eye = np.eye(n).reshape(-1, 1, order="F")
+
+    # -- floats -------------------------------------------------------------------------------
+    def _ones(self, x: np.ndarray) -> np.ndarray:
+        """R = I (the float paths solve with M itself) for N columns."""
+        return np.repeat(self._eye, x.shape[1], axis=1)
+
+    def _float(self, key: str, *args: np.ndarray) -> list[np.ndarray]:
+        """The SX function ``key`` on float columns (rows, N): each output as (N, rows, cols)."""
+        N = args[0].shape[1]
+        outs = getattr(self, "_" + key).map(N)(*args)
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        return [np.stack(np.split(np.array(o), N, axis=1)) for o in outs]
+
+    def _qdd_float(self, x: np.ndarray) -> np.ndarray:
+        M, b = self._float("mb", x, self._ones(x))
+        return np.linalg.solve(M, b)[..., 0]                      # (N, n)
+
+    def rhs(self, x, qd):
+        """x' at states x and references q_d: floats (dim,) / (dim, N), or boxes (Interval, (dim, N))."""
+        if isinstance(x, Interval) or isinstance(qd, Interval):
+            return self._rhs_box(x, qd)
+        x2 = np.atleast_2d(np.asarray(x, float).T).T
+        qd2 = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(np.asarray(qd, float).T).T, (self.n, x2.shape[1])))
+        n, m = self.n, self.m
+        ddq = self._qdd_float(x2).T
+        ddtheta = self._float("motor", x2, qd2)[0][..., 0].T
+        out = np.concatenate([x2[n + m:], ddq, ddtheta - self.S @ ddq])
+        return out if np.ndim(x) == 2 else out[:, 0]
+
+    def f(self, t, x):
+        """x' = f(t, x) on floats along the reference (for the nominal trajectory)."""
+        qd = self.reference(np.atleast_1d(t)).T
+        return self.rhs(x, qd if np.ndim(x) == 2 else qd[:, 0])
+
+    def jacobian_float(self, x: np.ndarray) -> np.ndarray:
+        """df/dx at float states x (dim, N): (N, dim, dim)."""
+        n, m = self.n, self.m
+        qdd = self._qdd_float(x)
+        M, _ = self._float("mb", x, self._ones(x))
+        G = self._float("G", x, np.ascontiguousarray(qdd.T), self._ones(x))[0]
+        out = np.zeros((x.shape[1], self.dim, self.dim))
+        out[:, :n + m, n + m:] = np.eye(n + m)
+        Y = np.linalg.solve(M, G)
+        out[:, n + m:2 * n + m] = Y
+        out[:, 2 * n + m:] = self._float("motor", x, np.zeros((n, x.shape[1])))[1] - self.S @ Y
+        return out
+
+    # -- boxes ---------------------------------------------------------------------------------
+    def _preconditioned(self, X: Interval):
+        """(R, [M R], a~, Y~) over the boxes X (dim, N): R = M(mid X)^-1 (floats, (N, n, n)),
+        q'' = R a~ and dq''/dy = R Y~ with a~, Y~ solving (M R) a~ = b, (M R) Y~ = G~ (G~ the
+        y-Jacobian of b - (M R) a~). M R is near the identity over a narrow box, so a~ and Y~ are
+        enclosed about as tightly as b and G~, while q'' and dq''/dy as boxes of their own would
+        lose the correlation of their components (the spring-mass modes) in every later product."""
+        mid = X.mid_rad()[0]
+        R = np.linalg.inv(self._float("mb", mid, self._ones(mid))[0])
+        Rv = Interval.of(np.moveaxis(np.swapaxes(R, 1, 2).reshape(R.shape[0], -1), 0, -1))
+        MR, b = self._boxes["mb"](X, Rv)
+        MR = lead(MR)
+        a = solve_enclosure(MR, lead(b))[..., 0]
+        G = lead(self._boxes["G"](X, trail(a), Rv)[0])
+        return R, Rv, MR, a, solve_enclosure(MR, G)
+
+    def _rhs_box(self, X, QD) -> Interval:
+        X, QD = (v if isinstance(v, Interval) else Interval.of(v) for v in (X, QD))
+        n, m = self.n, self.m
+        R, _, _, a, _ = self._preconditioned(X)
+        qdd = matmul(R, a[..., None])[..., 0]
+        ddtheta = self._boxes["motor"](X, QD)[0][:, 0]
+        return _stack([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
+
+    def jacobian(self, X: Interval) -> Interval:
+        """df/dy over the boxes X (dim, N): (N, dim, dim). It depends on y only (q_d enters f
+        through u alone, :meth:`dfdqd`)."""
+        R, _, _, _, Yt = self._preconditioned(X)
+        return self._assemble(X, matmul(R, Yt))
+
+    def _assemble(self, X: Interval, Y: Interval) -> Interval:
+        n, m = self.n, self.m
+        N = Y.shape[0]
+        lo, hi = np.zeros((N, self.dim, self.dim)), np.zeros((N, self.dim, self.dim))
+        lo[:, :n + m, n + m:] = hi[:, :n + m, n + m:] = np.eye(n + m)
+        lo[:, n + m:2 * n + m], hi[:, n + m:2 * n + m] = Y.lo, Y.hi
+        motor = lead(self._boxes["motor"](X, Interval.of(np.zeros((n, N))))[1]) - matmul(self.S, Y)
+        lo[:, 2 * n + m:], hi[:, 2 * n + m:] = motor.lo, motor.hi
+        return Interval(lo, hi)
+
+    def dfdqd(self, QD):
+        """df/dq_d over boxes of q_d (Interval (n, N)) or at float q_d (n, N): (N, dim, n). Only
+        the theta'' rows are nonzero (u sees q_d through K1 S q_d and u_gc(q_d))."""
+        box = isinstance(QD, Interval)
+        N = QD.shape[1]
+        x0 = np.zeros((self.dim, N))
+        part = lead(self._boxes["motor"](Interval.of(x0), QD)[2]) if box else self._float("motor", x0, QD)[2]
+        lo = np.zeros((N, self.dim, self.n))
+        hi = lo.copy()
+        r = slice(2 * self.n + self.m, None)
+        lo[:, r], hi[:, r] = (part.lo, part.hi) if box else (part, part)
+        return Interval(lo, hi) if box else lo
+
+    def second_factored(self, X: Interval) -> tuple[np.ndarray, Interval]:
+        """(R, Z~) over the boxes X (dim, N): the second derivatives d(df/dy)/dy_j have q'' rows
+        R Z~_j and delta'' rows -S R Z~_j (the other rows of f are affine in y), with R (N, n, n)
+        floats and Z~ (N, dim_j, n, dim) solving (M R) Z~_j = T~_j (module docstring, with q'' =
+        R a~, dq''/dy = R Y~: T~_j = dG~/dy_j + (dG~/da~) Y~ e_j - (d(M R)/dy_j) Y~)."""
+        n, d = self.n, self.dim
+        R, Rv, MR, a, Yt = self._preconditioned(X)
+        N = Yt.shape[0]
+        vec = lambda A: np.moveaxis(np.swapaxes(A, 1, 2).reshape(N, -1), 0, -1)  # noqa: E731  column-major
+        T = lead(self._boxes["T"](X, trail(a), Interval(vec(Yt.lo), vec(Yt.hi)), Rv)[0])   # (N, d*n, d_j)
+        order = lambda A: A.reshape(N, d, n, d).transpose(0, 2, 3, 1).reshape(N, n, d * d)  # noqa: E731
+        Z = solve_enclosure(MR, Interval(order(T.lo), order(T.hi)))                         # (N, n, d_j*d)
+        back = lambda A: A.reshape(N, n, d, d).transpose(0, 2, 1, 3)  # noqa: E731        (N, j, i, l)
+        return R, Interval(back(Z.lo), back(Z.hi))
+
+    def jacobian_and_second(self, X: Interval) -> tuple[Interval, Interval]:
+        """(df/dy (N, dim, dim), d(df/dy)/dy_j (N, dim_j, dim, dim)) over the boxes X, assembled
+        from :meth:`second_factored` (for tests and small uses; the funnel keeps the factors)."""
+        n, m, d = self.n, self.m, self.dim
+        R, Z = self.second_factored(X)
+        RZ = matmul(R[:, None], Z)
+        SRZ = matmul(self.S, RZ)
+        N = R.shape[0]
+        lo, hi = np.zeros((N, d, d, d)), np.zeros((N, d, d, d))
+        lo[:, :, n + m:2 * n + m], hi[:, :, n + m:2 * n + m] = RZ.lo, RZ.hi
+        lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = -SRZ.hi, -SRZ.lo
+        return self.jacobian(X), Interval(lo, hi)
+
+    def voltage(self, X, QD):
+        """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states."""
+        if isinstance(X, Interval) or isinstance(QD, Interval):
+            return self._boxes["u"](X, QD)[0][:, 0]
+        return self._float("u", np.atleast_2d(np.asarray(X, float).T).T, np.atleast_2d(np.asarray(QD, float).T).T)[0][..., 0].T
+
+
+def _stack(parts: list[Interval]) -> Interval:
+    return Interval(np.concatenate([p.lo for p in parts]), np.concatenate([p.hi for p in parts]))

@@ -1,0 +1,336 @@
+"""A funnel along a nominal trajectory: a clock-dependent quadratic metric designed by the
+Lyapunov differential equation and checked rigorously window by window (issue 14).
+
+**Setting.** x' = f(t, x) (a :class:`hybridwalk.tube.closed_loop.ModeLoop` along its reference),
+a nominal x_nom(t) (the cubic Hermite spline :class:`hybridwalk.tube.nominal.HermiteNominal`
+through float samples; its windows are the spline's pieces), the deviation d = x - x_nom(t) in
+scaled coordinates z = T^-1 d (``scaling``: T and T^-1 exact inverses of each other), and
+P(t) = (1 - s) P_k + s P_{k+1} inside window k. With V = z^T P(t) z and rho = sqrt(V):
+
+    z' = J_z z + w,   J_z = T^-1 J T,   w = T^-1 (f(t, x_nom) - x_nom')   (the nominal's defect),
+
+row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theorem).
+
+**What is checked, per window k, rigorously** (outward-rounded intervals, :mod:`hybridwalk.bounds`):
+
+1. *The box.* B_k = hull{x_nom(t) : t in window k} + T {|z_i| <= r_i}, enclosed as
+   x_c + T [-rho_box, rho_box], x_c the float midpoint state, rho_box = r + (the nominal's
+   excursion from x_c in z).
+2. *The rate* (centred form). Over B_k, J_z lies in J_z(x_c) + sum_i delta_i [D_i],
+   |delta_i| <= rho_box_i, [D_i] an enclosure of dJ_z/dz_i over B_k
+   (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.jacobian_and_second`). With W ~ chol(P_e)^-1
+   (any float matrix) at each end e, Weyl's inequality bounds
+   beta_e >= lambda_max(W (Pdot + J_z^T P_e + P_e J_z) W^T) by lambda_max of the centre matrix
+   plus sum_i rho_box_i ||W ([D_i]^T P_e + P_e [D_i]) W^T||_2, and with mu_e <= lambda(W P_e W^T)
+   <= nu_e, Pdot + J_z^T P_e + P_e J_z <= 2 c_e P_e for c_e = beta_e / (2 nu_e) (beta_e <= 0) or
+   beta_e / (2 mu_e). The matrix is affine in t for fixed J_z (P(t) is), so c_k = max(c_e)
+   bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window.
+3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, w at a and b
+   (point enclosures) and w' = (df/dq_d) q_d' + J x_nom' - x_nom'' over [a, b] give
+   |w| <= max(|w(a)|, |w(b)|) + (b - a)/2 |w'|; omega_k >= sqrt(w^T P_e w) at both ends (P(t)
+   is their convex combination), bounded by the smaller of sqrt(|w|^T |P_e| |w|) and
+   sqrt(lambda_max(P_e)) ||w||_2.
+4. *The funnel.* rho' <= c_k rho + omega_k gives rho_{k+1} = e^{c_k h} rho_k + omega_k h
+   e^{max(c_k, 0) h}, and on the window rho <= rho_bar_k = e^{max(c_k,0) h} (rho_k + omega_k h)
+   (all rounded up).
+5. *Containment.* The ellipsoid {z^T P_e z <= rho_bar_k^2} lies in the box |z_i| < r_i at both
+   ends, hence for every t in the window: the half-width rho_bar_k sqrt((P_e^-1)_ii) is bounded
+   by rho_bar_k ||W e_i||_2 / sqrt(mu_e) (P^-1 = W^T (W P W^T)^-1 W).
+
+**Claim** (when every window passes). Every solution of the system that starts at t_0 with
+z^T P_0 z <= rho_0^2 stays in the box of every window (a first exit would contradict 5, by the
+comparison argument of :mod:`hybridwalk.tube.design`) and satisfies z^T P(t) z <= rho_k^2
+bounds along the windows: a tube around x_nom with half-widths ``half_widths`` (in x's own
+coordinates for the link angles). It is about that system over [t_0, t_K] (its model, reference,
+mode) and nothing else.
+
+The metric is designed in floats (:func:`lyapunov_metric`: -P' = (A + lam I)^T P + P (A + lam I)
++ Q backward along A(t) = J_z(x_nom(t))) and is not trusted: only the checks above decide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sl
+
+from hybridwalk.bounds.interval import Interval, down, up
+from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, norm2_upper
+from hybridwalk.records import as_lists
+from hybridwalk.tube.closed_loop import ModeLoop, trail
+from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.verdicts import Verdict
+
+__all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
+           "deflection_scaling", "nominal_along", "refined_nodes", "funnel", "defect_bound"]
+
+_ULP = 2.0 ** -50
+
+
+def _exp_up(x: np.ndarray) -> np.ndarray:
+    return up(np.exp(up(x)) * (1.0 + _ULP))
+
+
+@dataclass(frozen=True)
+class WindowBounds:
+    """Per window k (arrays of length K): the rate bound c_k (1/s), the defect bound omega_k
+    (metric units per s), the half-width factors hw (K, n_x): the half-width of z_i is at most
+    rho_bar_k hw_ki, and the box half-widths r (n_x,) they were computed for."""
+
+    t: np.ndarray
+    rate: np.ndarray
+    defect: np.ndarray
+    half_width: np.ndarray
+    radius: np.ndarray
+
+
+@dataclass(frozen=True)
+class Funnel:
+    """A funnel check's outcome (module docstring). ``rho`` (K+1,) are the proved bounds of
+    sqrt(z^T P z) at the nodes, ``rho_bar`` (K,) over each window, ``half_widths`` (K, n_x) the
+    proved half-widths of z over each window."""
+
+    verdict: Verdict
+    message: str
+    decay: float
+    rho0: float
+    bounds: WindowBounds
+    rho: np.ndarray
+    rho_bar: np.ndarray
+    half_widths: np.ndarray
+    metric: np.ndarray | None = None
+
+    def to_record(self) -> dict[str, Any]:
+        b = self.bounds
+        return {"kind": "funnel", "verdict": self.verdict, "message": self.message, "decay": self.decay,
+                "rho0": self.rho0, "t": as_lists(b.t), "box_radius": as_lists(b.radius),
+                "rate_max": float(b.rate.max()), "defect_max": float(b.defect.max()),
+                "half_width_max": as_lists(self.half_widths.max(axis=0))}
+
+
+def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | None = None,
+                    substeps: int = 20) -> np.ndarray:
+    """P_k (K+1, n, n) from -P' = (A + lam I)^T P + P (A + lam I) + Q integrated backward from the
+    algebraic solution at the last node (A linear between nodes; explicit Euler substeps, a
+    design only: nothing downstream trusts it)."""
+    n = A.shape[-1]
+    Q = np.eye(n) if Q is None else Q
+    shift = decay * np.eye(n)
+    P = sl.solve_continuous_lyapunov((A[-1] + shift).T, -Q)
+    out = [P]
+    for k in range(len(t) - 1, 0, -1):
+        dt = (t[k] - t[k - 1]) / substeps
+        for j in range(substeps):
+            Aj = A[k] + (A[k - 1] - A[k]) * (j / substeps) + shift
+            P = P + dt * (Aj.T @ P + P @ Aj + Q)
+        out.append(0.5 * (P + P.T))
+    return np.array(out[::-1])
+
+
+def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
+    return matmul(matmul(W, X), np.swapaxes(W, -1, -2))
+
+
+def _hull_rows(parts: list[Interval]) -> Interval:
+    return Interval(np.min([p.lo for p in parts], axis=0), np.max([p.hi for p in parts], axis=0))
+
+
+def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray,
+                  Ti: np.ndarray, P: np.ndarray, radius: np.ndarray, windows: np.ndarray,
+                  defect_pieces: int = 1) -> WindowBounds:
+    """Items 1-3 and the factors of 5 of the module docstring for the windows ``windows`` (indices
+    into the nominal's pieces, which must each lie in one piece of ``reference``); the defect on
+    ``defect_pieces`` sub-intervals of each window (:func:`defect_bound`)."""
+    k = np.asarray(windows)
+    n = T.shape[0]
+    if np.count_nonzero(T - np.diag(np.diag(T))) or not np.array_equal(T @ Ti, np.eye(n)):
+        raise ValueError("window_bounds: the scaling T must be diagonal, with T^-1 its exact inverse")
+    radius = np.asarray(radius, float)
+    h = nominal.t[k + 1] - nominal.t[k]
+    tm = nominal.t[k] + h / 2
+    xc = nominal(tm)                                                    # (N, n) float centres
+    pieces = [nominal.over(k, 0.0, 0.5 * h[:, None]), nominal.over(k, 0.5 * h[:, None], up(h)[:, None])]
+    hull = _hull_rows([p for _, p, _, _ in pieces])                     # (N, n)
+    exc = matmul(Ti, trail(hull - xc)).mag()                            # (n, N)
+    rho_box = up(radius[:, None] + exc)
+    X = Interval.of(xc.T) + matmul(T, Interval(-rho_box, rho_box))      # (n, N)
+    Jc = loop.jacobian(Interval.of(xc.T))
+    Jz = matmul(matmul(Ti, Jc), T)
+    R, Z = loop.second_factored(X)                                      # d(J)/dy_j rows: U R Z_j
+    nq, m = loop.n, loop.m
+    U = np.zeros((n, nq))                                               # z rows of q'' and delta''
+    U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
+    U[2 * nq + m:] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
+    live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
+    Pk, Pk1 = P[k], P[k + 1]
+    Pdot = (Interval.of(Pk1) - Pk) / Interval.of(h)[:, None, None]
+    rates, factors = [], []
+    for Pe in (Pk, Pk1):
+        W = np.linalg.inv(np.linalg.cholesky(Pe))
+        PJ = matmul(Pe, Jz)
+        centre = _sym_congruence(W, Pdot + PJ + Interval(np.swapaxes(PJ.lo, 1, 2), np.swapaxes(PJ.hi, 1, 2)))
+        beta = lambda_max_upper(centre)
+        WPUR = matmul(matmul(matmul(W, Pe), U), R)                      # (N, n, nq), nearly a point
+        for i in live:                                                  # dJ_z/dz_i = U R Z_i T T_ii
+            H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])
+            HW = matmul(H, np.swapaxes(W, 1, 2))
+            K = HW + Interval(np.swapaxes(HW.lo, 1, 2), np.swapaxes(HW.hi, 1, 2))
+            beta = up(beta + up(rho_box[i] * norm2_upper(K)))
+        G = _sym_congruence(W, Interval.of(Pe))
+        mu, nu = lambda_min_lower(G), lambda_max_upper(G)
+        if not np.all(mu > 0):
+            raise ValueError("window_bounds: a metric node is not positive definite")
+        rates.append(np.where(beta <= 0, beta / (2 * up(nu)), up(beta / (2 * down(mu)))))
+        col = up(np.sqrt(up(np.sum(up(W * W), axis=1) * (1 + n * 2.0 ** -52))))   # ||W e_i||_2, (N, n)
+        factors.append(up(col / down(np.sqrt(down(mu)))[:, None]))
+    rate = np.maximum(*rates)
+    w = defect_bound(loop, reference, nominal, Ti, k, defect_pieces)                # (n, N)
+    # omega >= sqrt(w^T P_e w) at both ends: the smaller of sqrt(|w|^T |P_e| |w|) and sqrt(lambda_max) ||w||
+    wt = np.abs(w.T)[..., None]                                                    # (N, n, 1)
+    quad = [matmul(np.swapaxes(wt, 1, 2), matmul(np.abs(Pe), wt)).hi[:, 0, 0] for Pe in (Pk, Pk1)]
+    lam_P = np.maximum(lambda_max_upper(Interval.of(Pk)), lambda_max_upper(Interval.of(Pk1)))
+    norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + n * 2.0 ** -52)))))
+    defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
+    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), radius)
+
+
+def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, Ti: np.ndarray,
+                 windows: np.ndarray, pieces: int = 1, batch: int = 4000) -> np.ndarray:
+    """Item 3 of the module docstring: |T^-1 w(t)| (n, N) over each window, the window cut into
+    ``pieces`` equal sub-intervals [a, b]: w at a and b (the spline enclosed at the point, q_d at
+    the same instant) and w' over [a, b], |w| <= max(|w(a)|, |w(b)|) + (b - a)/2 |w'|. The slack
+    is first order in b - a, so ``pieces`` trades time for tightness (the stiff modes of an
+    elastic robot make w' large while w itself stays small)."""
+    k = np.asarray(windows)
+    n = nominal.x.shape[1]
+    h = nominal.t[k + 1] - nominal.t[k]
+    K, j, H = np.repeat(k, pieces), np.tile(np.arange(pieces), len(k)), np.repeat(h, pieces)
+    a = H * j / pieces
+    b = np.where(j == pieces - 1, up(H), H * (j + 1) / pieces)
+    out = np.empty((len(K), n))
+    for s in range(0, len(K), batch):
+        kk, aa, bb = K[s:s + batch], a[s:s + batch], b[s:s + batch]
+        ends = []
+        for u in (aa, bb):
+            _, p, dp, _ = nominal.over(kk, u[:, None], u[:, None])
+            t = nominal.t[kk] + u
+            _, qd, _, _ = reference.over(*_piece(reference, down(t), up(t)))
+            ends.append(matmul(Ti, loop.rhs(trail(p), trail(qd)) - trail(dp)).mag())
+        _, p, dp, ddp = nominal.over(kk, aa[:, None], bb[:, None])
+        _, qd, dqd, _ = reference.over(*_piece(reference, down(nominal.t[kk] + aa), up(nominal.t[kk] + bb)))
+        J = loop.jacobian(trail(p))
+        dw = (matmul(loop.dfdqd(trail(qd)), dqd[..., None])[..., 0] + matmul(J, dp[..., None])[..., 0] - ddp)
+        slack = up(0.5 * up(bb - aa)[None, :] * matmul(Ti, trail(dw)).mag())
+        out[s:s + batch] = up(np.maximum(*ends) + slack).T
+    return out.reshape(len(k), pieces, n).max(axis=1).T
+
+
+def _piece(reference: HermiteNominal, t0: np.ndarray, t1: np.ndarray):
+    """(piece indices, u0, u1) of the time interval [t0, t1] in ``reference``. The windows are
+    built inside pieces (:func:`refined_nodes` shares the reference's nodes), so ends beyond a
+    piece by a few ulps are rounding and are clipped to it; anything more is a ValueError."""
+    t0, t1 = np.asarray(t0, float), np.asarray(t1, float)
+    kr = np.clip(np.searchsorted(reference.t, 0.5 * (t0 + t1), side="right") - 1, 0, len(reference.t) - 2)
+    lo, hi = reference.t[kr], reference.t[kr + 1]
+    slack = 8 * np.spacing(np.maximum(np.abs(lo), np.abs(hi)))
+    if np.any(t1 > hi + slack) or np.any(t0 < lo - slack):
+        raise ValueError("window_bounds: a window straddles two pieces of the reference spline")
+    u0 = np.maximum(down(t0 - lo), 0.0)
+    u1 = np.minimum(up(t1 - lo), up(hi - lo))
+    return kr, u0[:, None], np.maximum(u1, u0)[:, None]
+
+
+def propagate(b: WindowBounds, h: np.ndarray, rho0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rho (K+1,), rho_bar (K,)) of item 4, rounded up."""
+    rho = [float(rho0)]
+    grow = _exp_up(np.maximum(b.rate, 0.0) * h)
+    step = _exp_up(b.rate * h)
+    push = up(up(b.defect * up(h)) * grow)
+    for k in range(len(h)):
+        rho.append(float(up(up(step[k] * rho[-1]) + push[k])))
+    rho = np.array(rho)
+    return rho, up(grow * up(rho[:-1] + up(b.defect * up(h))))
+
+
+def largest_start(b: WindowBounds, h: np.ndarray) -> float:
+    """The largest rho_0 (float, rounded down) for which item 5 can hold: rho_bar_k is affine in
+    rho_0, rho_bar_k = A_k rho_0 + B_k, and hw_k rho_bar_k < r is needed in every window;
+    negative when the defect alone breaks containment."""
+    one, _ = propagate(b, h, 1.0)
+    zero, zero_bar = propagate(b, h, 0.0)
+    _, one_bar = propagate(b, h, 1.0)
+    A = one_bar - zero_bar
+    limit = (b.radius[None, :] / b.half_width - zero_bar[:, None]) / A[:, None]
+    return float(down(np.min(limit) * (1 - 1e-9)))
+
+
+def check_funnel(b: WindowBounds, h: np.ndarray, rho0: float, decay: float) -> Funnel:
+    """Items 4-5 at the start bound ``rho0``: "certified" when every window's ellipsoid lies in its
+    open box, else "not_found" with the first window where it does not."""
+    rho, rho_bar = propagate(b, h, rho0)
+    half = up(rho_bar[:, None] * b.half_width)
+    inside = half < b.radius[None, :]
+    if rho0 > 0 and np.all(inside):
+        return Funnel("certified", f"funnel certified over {len(h)} windows from rho_0 = {rho0:.4g}", decay, rho0, b,
+                      rho, rho_bar, half)
+    k = int(np.argmin(np.all(inside, axis=1))) if rho0 > 0 else 0
+    why = (f"no start set: even rho_0 = 0 leaves the box (window {k}, t = {b.t[k]:.5f} s; the defect and the rate "
+           f"bound {b.rate[k]:.3g} 1/s push the funnel out)" if rho0 <= 0 else
+           f"window {k} (t = {b.t[k]:.5f} s): the funnel leaves the box")
+    return Funnel("not_found", why, decay, rho0, b, rho, rho_bar, half)
+
+
+def deflection_scaling(mode, gains, tau: float = 2.0 ** -7) -> tuple[np.ndarray, np.ndarray]:
+    """(T, T^-1) of z = T^-1 y = (q, s delta, tau q', tau s delta'), s = P / (V K1) per drive
+    (a unit of z in the deflection makes the spring torque the position loop makes from one
+    radian of error) and the rate scale tau (s), each rounded to a power of two so that T and
+    T^-1 are exact inverses."""
+    n = len(mode.links)
+    pow2 = lambda v: 2.0 ** np.round(np.log2(np.asarray(v, float)))  # noqa: E731
+    s = pow2(np.asarray(mode.P, float) / (np.asarray(mode.V, float) * np.asarray(gains.K1, float)))
+    t = float(pow2(tau))
+    Ti = np.diag(np.concatenate([np.ones(n), s, np.full(n, t), t * s]))
+    return np.diag(1.0 / np.diag(Ti)), Ti
+
+
+def nominal_along(loop: ModeLoop, y0: np.ndarray, nodes: np.ndarray) -> HermiteNominal:
+    """The nominal: RK4 of the float closed loop from y0 over ``nodes`` (one step per window; a
+    design only, its defect is enclosed by :func:`window_bounds`), as the Hermite spline with the
+    slopes f(t_k, y_k)."""
+    Y = [np.asarray(y0, float)]
+    for k in range(len(nodes) - 1):
+        t, h, y = nodes[k], nodes[k + 1] - nodes[k], Y[-1]
+        k1 = loop.f(t, y)
+        k2 = loop.f(t + h / 2, y + h / 2 * k1)
+        k3 = loop.f(t + h / 2, y + h / 2 * k2)
+        Y.append(y + h / 6 * (k1 + 2 * k2 + 2 * k3 + loop.f(t + h, y + h * k3)))
+    Y = np.array(Y)
+    return HermiteNominal(nodes, Y, loop.f(nodes, Y.T).T)
+
+
+def refined_nodes(reference: HermiteNominal, first: int, last: int, per_piece: int) -> np.ndarray:
+    """``per_piece`` equal windows in each reference piece first..last-1, sharing the reference's
+    own nodes exactly (so that no window straddles two pieces)."""
+    return np.concatenate([np.linspace(reference.t[j], reference.t[j + 1], per_piece + 1)[:-1]
+                           for j in range(first, last)] + [reference.t[last:last + 1]])
+
+
+def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
+           radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
+           defect_pieces: int = 1) -> Funnel:
+    """The metric of :func:`lyapunov_metric` along ``nominal`` (in z = T^-1 y), every window's
+    bounds (:func:`window_bounds`, ``chunk`` windows at a time), and the funnel check from ``rho0``
+    (default: :func:`largest_start`)."""
+    nodes = nominal.t
+    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
+    P = lyapunov_metric(A, nodes, decay)
+    K = len(nodes) - 1
+    parts = [window_bounds(loop, reference, nominal, T, Ti, P, radius, np.arange(c, min(c + chunk, K)), defect_pieces)
+             for c in range(0, K, chunk)]
+    b = WindowBounds(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "rate", "defect", "half_width")),
+                     np.asarray(radius, float))
+    h = np.diff(nodes)
+    start = largest_start(b, h) if rho0 is None else float(rho0)
+    return replace(check_funnel(b, h, start, decay), metric=P)

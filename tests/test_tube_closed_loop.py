@@ -1,0 +1,99 @@
+"""hybridwalk.tube.closed_loop: COMAN's mode closed loop on floats (against the generated functions
+and finite differences) and on boxes (against samples)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hybridwalk.bounds.interval import Interval
+from hybridwalk.model.gains import load_gains
+from hybridwalk.tube.closed_loop import ModeLoop, solve_enclosure, to_deflections
+
+MODE = "rss"
+
+
+@pytest.fixture(scope="module")
+def setup(coman, coman_artifacts):
+    gains = load_gains(None, coman).mode(MODE)
+    loop = ModeLoop(coman_artifacts, coman.mode(MODE), gains)
+    x, qd = ca.SX.sym("x", 24), ca.SX.sym("qd", 6)
+    u = coman_artifacts.function(MODE, "control")(qd, x[0:6], x[6:12], x[12:18], x[18:24], gains.K1, gains.K2, gains.K3)
+    fx = coman_artifacts.function(MODE, "forward_dynamics")(x, u)
+    generated = ca.Function("F", [x, qd], [fx, ca.jacobian(fx, x), ca.jacobian(fx, qd)])
+    rng = np.random.default_rng(3)
+    q = np.array([0.05, -0.75, 0.45, -0.3, 0.9, -0.35])          # a right-support posture of the walk's range
+    x0 = np.concatenate([q, q + 0.01 * rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)])
+    return loop, generated, x0, q + 0.03
+
+
+def _to_x(y):
+    """x = (q, q + delta, q', q' + delta') (S = I in single support)."""
+    return np.concatenate([y[:6], y[:6] + y[6:12], y[12:18], y[12:18] + y[18:]])
+
+
+def test_the_float_closed_loop_is_the_generated_one_in_deflection_coordinates(setup):
+    loop, generated, x0, qd = setup
+    y0 = to_deflections(x0, np.eye(6))
+    np.testing.assert_allclose(_to_x(y0), x0, atol=1e-15)
+    fx, Jx, Jq = (np.array(v) for v in generated(x0, qd))
+    Tx = np.block([[np.eye(6), np.zeros((6, 18))], [np.eye(6), np.eye(6), np.zeros((6, 12))],
+                   [np.zeros((6, 12)), np.eye(6), np.zeros((6, 6))], [np.zeros((6, 12)), np.eye(6), np.eye(6)]])
+    Ty = np.linalg.inv(Tx)                                          # y = Ty x
+    f = loop.rhs(y0, qd)
+    np.testing.assert_allclose(f, Ty @ fx.ravel(), rtol=1e-12, atol=1e-9 * np.abs(fx).max())
+    J = loop.jacobian_float(y0[:, None])[0]
+    np.testing.assert_allclose(J, Ty @ Jx @ Tx, atol=1e-9 * np.abs(Jx).max())
+    np.testing.assert_allclose(loop.dfdqd(qd[:, None])[0], Ty @ Jq, atol=1e-9 * np.abs(Jq).max())
+
+
+@pytest.mark.parametrize("radius", [1e-4, 1e-3])
+def test_box_enclosures_contain_the_sampled_values(setup, radius):
+    loop, _, x0, qd = setup
+    y0 = to_deflections(x0, np.eye(6))
+    rad = np.concatenate([np.full(12, radius), np.full(12, 50 * radius)])
+    Y = Interval.of((y0 - rad)[:, None], (y0 + rad)[:, None])
+    QD = Interval.of((qd - radius)[:, None], (qd + radius)[:, None])
+    f, (J, D) = loop.rhs(Y, QD), loop.jacobian_and_second(Y)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        y, q = y0 + rad * rng.uniform(-1, 1, 24), qd + radius * rng.uniform(-1, 1, 6)
+        assert np.all(f.lo[:, 0] <= loop.rhs(y, q)) and np.all(loop.rhs(y, q) <= f.hi[:, 0])
+        Jy = loop.jacobian_float(y[:, None])[0]
+        assert np.all(J.lo[0] <= Jy) and np.all(Jy <= J.hi[0])
+    # the second derivatives at the centre, by central differences of the float Jacobian
+    h = 1e-6
+    for j in (0, 4, 7, 15):
+        e = np.zeros(24)
+        e[j] = h
+        fd = (loop.jacobian_float((y0 + e)[:, None])[0] - loop.jacobian_float((y0 - e)[:, None])[0]) / (2 * h)
+        slack = 1e-5 * np.abs(fd).max() + 1e-6
+        assert np.all(D.lo[0, j] - slack <= fd) and np.all(fd <= D.hi[0, j] + slack)
+
+
+def test_the_enclosures_are_first_order_and_tight_at_a_point(setup):
+    """Widths grow linearly with the box (10x the radius: 5-20x the width), and a point box gives
+    the Jacobian to rounding (the funnel's centre matrices)."""
+    loop, _, x0, _ = setup
+    y0 = to_deflections(x0, np.eye(6))
+    widths = []
+    for r in (1e-5, 1e-4):
+        rad = np.concatenate([np.full(12, r), np.full(12, 50 * r)])
+        J = loop.jacobian(Interval.of((y0 - rad)[:, None], (y0 + rad)[:, None]))
+        widths.append(np.abs(J.hi - J.lo)[0].sum(axis=1).max())
+    assert 5 < widths[1] / widths[0] < 20
+    J0 = loop.jacobian(Interval.of(y0[:, None]))
+    assert np.max(J0.hi - J0.lo) < 1e-9 * np.abs(J0.lo).max()
+
+
+def test_solve_enclosure_contains_solutions_and_refuses_wide_boxes():
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(3, 4, 4)) + 4 * np.eye(4)
+    M = Interval.of(A - 0.01, A + 0.01)
+    B = Interval.of(rng.normal(size=(3, 4, 2)))
+    X = solve_enclosure(M, B)
+    for _ in range(20):
+        Ak = A + rng.uniform(-0.01, 0.01, A.shape)
+        sol = np.linalg.solve(Ak, B.lo)
+        assert np.all(X.lo <= sol) and np.all(sol <= X.hi)
+    with pytest.raises(ValueError, match="too wide"):
+        solve_enclosure(Interval.of(A - 3.0, A + 3.0), B)

@@ -1,0 +1,123 @@
+"""hybridwalk.tube.funnel: the Lyapunov-DE metric checked rigorously window by window; a soft
+series-elastic pendulum tracking a sinusoid (certified, and simulated from the boundary of the
+start set), and COMAN's right-support phase (the rate bound against sampled rates)."""
+
+import numpy as np
+import pytest
+
+from hybridwalk.derivation.codegen import generate, write_artifacts
+from hybridwalk.model.chain import model_from_dict
+from hybridwalk.model.gains import ModeGains, load_gains
+from hybridwalk.tube import funnel as fu
+from hybridwalk.tube.closed_loop import ModeLoop
+from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.walk.artifacts import open_artifacts
+
+SOFT = {"format": "hybridwalk-model", "format_version": 1, "name": "softpend", "gravity": 9.81,
+        "description": "A pendulum on a soft series-elastic drive (test model).",
+        "modes": {"ss": {"links": [{"name": "rod", "joint": "pivot", "length": 1.0, "mass": 1.0, "com_along": 0.5,
+                                    "com_across": 0.0, "inertia": 0.02, "limits": [-1.5, 1.5], "N": 0.2}],
+                         "drives": [{"name": "m", "joint": "pivot", "P": 20.0, "J": 0.14, "D": 2.0, "V": 6.0}]}}}
+
+
+@pytest.fixture(scope="module")
+def pendulum(tmp_path_factory):
+    model = model_from_dict(SOFT)
+    folder = tmp_path_factory.mktemp("softpend") / "softpend"
+    write_artifacts(generate(model), folder)
+    mode, gains = model.mode("ss"), ModeGains(np.array([2.0]), np.array([0.3]), np.array([0.3]))
+    t = np.arange(0.0, 0.2 + 1e-9, 0.01)
+    reference = HermiteNominal(t, 0.3 * np.sin(2 * t)[:, None], 0.6 * np.cos(2 * t)[:, None])
+    loop = ModeLoop(open_artifacts(model, folder), mode, gains, reference)
+    T, Ti = fu.deflection_scaling(mode, gains)
+    nominal = fu.nominal_along(loop, np.array([0.0, 0.0, 0.6, 0.0]), fu.refined_nodes(reference, 0, len(t) - 1, 10))
+    return loop, reference, nominal, T, Ti
+
+
+def test_the_soft_pendulum_funnel_is_certified_and_holds_its_simulations(pendulum):
+    loop, reference, nominal, T, Ti = pendulum
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5)
+    assert F.verdict == "certified", F.message
+    assert F.bounds.rate.max() < 0 and np.all(F.half_widths < 0.05)
+    # 16 solutions from the boundary of the start set, RK4 at a tenth of the window
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(4, 16))
+    P0 = F.metric[0]
+    z0 = F.rho0 * v / np.sqrt(np.einsum("in,ij,jn->n", v, P0, v))
+    y = nominal.x[0][:, None] + T @ z0
+    for k in range(len(nominal.t) - 1):
+        t, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / 10
+        for _ in range(10):
+            k1 = loop.f(t, y)
+            k2 = loop.f(t + h / 2, y + h / 2 * k1)
+            k3 = loop.f(t + h / 2, y + h / 2 * k2)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + loop.f(t + h, y + h * k3))
+            t += h
+        z = Ti @ (y - nominal.x[k + 1][:, None])
+        assert np.all(np.abs(z) <= F.half_widths[k][:, None]), k
+        Pk = F.metric[k + 1]
+        assert np.all(np.sqrt(np.einsum("in,ij,jn->n", z, Pk, z)) <= F.rho[k + 1])
+
+
+def test_a_start_set_beyond_the_largest_leaves_the_box_and_a_tiny_box_has_none(pendulum):
+    loop, reference, nominal, T, Ti = pendulum
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5)
+    h = np.diff(nominal.t)
+    assert fu.check_funnel(F.bounds, h, F.rho0, 0.5).verdict == "certified"
+    assert fu.check_funnel(F.bounds, h, 1.02 * F.rho0, 0.5).verdict == "not_found"
+    coarse = fu.nominal_along(loop, nominal.x[0], fu.refined_nodes(reference, 0, len(reference.t) - 1, 1))
+    tiny = fu.funnel(loop, reference, coarse, T, Ti, np.full(4, 1e-7), 0.5)
+    assert tiny.verdict == "not_found" and "no start set" in tiny.message
+
+
+def test_the_rigorous_rate_bounds_the_sampled_rates(pendulum):
+    loop, reference, nominal, T, Ti = pendulum
+    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
+    P = fu.lyapunov_metric(A, nominal.t, 0.5)
+    r = np.full(4, 0.05)
+    k = np.arange(0, 150, 10)
+    b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
+    rng = np.random.default_rng(1)
+    for j, kk in enumerate(k):
+        h = nominal.t[kk + 1] - nominal.t[kk]
+        Pdot = (P[kk + 1] - P[kk]) / h
+        for _ in range(20):
+            y = nominal(np.array([nominal.t[kk] + h * rng.uniform()]))[0] + T @ (r * rng.uniform(-1, 1, 4))
+            Jz = Ti @ loop.jacobian_float(y[:, None])[0] @ T
+            for Pe in (P[kk], P[kk + 1]):
+                L = np.linalg.cholesky(Pe)
+                Li = np.linalg.inv(L)
+                rate = np.linalg.eigvalsh(Li @ (Pdot + Jz.T @ Pe + Pe @ Jz) @ Li.T).max() / 2
+                assert rate <= b.rate[j] + 1e-9
+
+
+def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a_milliradian(coman, coman_artifacts):
+    """COMAN's RSS closed loop along its planned reference, 0.1 ms windows, box 1e-4 in z: the
+    rigorous rate bound is negative (measured -0.05 1/s on 2026-12-17, where sampling gives about
+    -2) and above every sampled rate."""
+    from hybridwalk.walk.gait import default_walk
+    walk = default_walk(coman_artifacts)
+    mode, gains = coman.mode("rss"), load_gains(None, coman).mode("rss")
+    i0 = int(np.searchsorted(walk.t, 5.41 - 1e-9))
+    tr, qr = walk.t[i0 - 2:i0 + 5], walk.reference("rss")[i0 - 2:i0 + 5]
+    reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
+    loop = ModeLoop(coman_artifacts, mode, gains, reference)
+    T, Ti = fu.deflection_scaling(mode, gains)
+    theta = coman_artifacts.function("rss", "theta_d")(qr[2])
+    y0 = np.concatenate([qr[2], np.array(theta).ravel() - qr[2], reference.m[2], np.zeros(6)])
+    nominal = fu.nominal_along(loop, y0, fu.refined_nodes(reference, 2, 4, 10))
+    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
+    P = fu.lyapunov_metric(A, nominal.t, 2.0)
+    r = np.full(24, 1e-4)
+    k = np.array([0, 7, 15])
+    b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
+    assert np.all(b.rate < 0), b.rate
+    rng = np.random.default_rng(2)
+    for j, kk in enumerate(k):
+        h = nominal.t[kk + 1] - nominal.t[kk]
+        Pdot = (P[kk + 1] - P[kk]) / h
+        for _ in range(10):
+            y = nominal(np.array([nominal.t[kk] + h * rng.uniform()]))[0] + T @ (r * rng.uniform(-1, 1, 24))
+            Jz = Ti @ loop.jacobian_float(y[:, None])[0] @ T
+            Li = np.linalg.inv(np.linalg.cholesky(P[kk]))
+            assert np.linalg.eigvalsh(Li @ (Pdot + Jz.T @ P[kk] + P[kk] @ Jz) @ Li.T).max() / 2 <= b.rate[j]
