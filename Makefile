@@ -42,7 +42,11 @@ WALK    = $(HW) simulate $(ON) --out $(OUT) --no-timeseries $(if $(LIMITS),--dri
 # The walks on the physical plants (MuJoCo, hybridwalk's rigid contact) run with both DS references;
 # with the paper's (the legs' average) the robot falls, and the report shows where: the exit status 1
 # of a walk that does not complete is expected there (the '-' lines).
-STAGES = stage-certify $(if $(BOX),stage-robust) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
+# TUBE: the rigorous funnel along 20 ms of the walk's right support (hybridwalk tube, issue 14;
+# default: on for coman, the model whose tube is documented; TUBE= turns it off). Its exit status 1
+# (no funnel) is expected to be possible: tube.json then says why and the report shows it.
+TUBE   ?= $(if $(filter coman,$(NAME)),yes,)
+STAGES = stage-certify $(if $(BOX),stage-robust) $(if $(TUBE),stage-tube) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
          stage-walk-rigid stage-walk-rigid-average
 .PHONY: report-stages stage-derive $(STAGES)
 
@@ -65,6 +69,9 @@ stage-robust: stage-derive
 
 stage-walk: stage-derive
 	$(WALK)
+
+stage-tube: stage-derive
+	-$(HW) tube $(ON) --out $(OUT)
 
 stage-walk-mujoco: stage-derive
 	$(WALK) --plant mujoco --ds-reference per_leg
@@ -104,6 +111,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_campaign.py
 	$(BIN)/python benchmarks/bench_report.py
 	$(BIN)/python benchmarks/study_tube.py
+	$(BIN)/python benchmarks/study_funnel.py
 
 clean-venv:
 	rm -rf $(VENV)

@@ -78,8 +78,7 @@ def main() -> None:
                                   args.defect_pieces)
                  for c in range(0, K, 100)]
         took = time.perf_counter() - start
-        b = fu.WindowBounds(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "rate", "defect",
-                                                                                         "half_width")), radius)
+        b = fu.WindowBounds.joined(parts)
         F = fu.check_funnel(b, h, fu.largest_start(b, h), args.decay)
         print("rho0", F.rho0, "max link half-width", F.half_widths[:, :6].max() if F.rho0 > 0 else None, flush=True)
         sampled = _sampled_rate(loop, nominal, P, T, Ti, radius, probe, rng)

@@ -16,7 +16,7 @@ import math
 import sys
 
 from hybridwalk.commands import (cmd_bound, cmd_campaign, cmd_certify, cmd_derive, cmd_export_urdf, cmd_import_urdf,
-                                 cmd_report, cmd_robust, cmd_simulate, cmd_tune)
+                                 cmd_report, cmd_robust, cmd_simulate, cmd_tube, cmd_tune)
 from hybridwalk.errors import ArtifactError, HybridwalkError
 from hybridwalk.model.chain import builtin_models
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
@@ -181,6 +181,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-timeseries", action="store_true",
                    help="write only the summary, switches and figures (no timeseries.npz / .csv)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("tube", help="the rigorous funnel along a stretch of the walk's single support "
+                       "(issue 14): OUT/<model>/tube.json; exit 1 when it is not certified")
+    _model_arg(p)
+    p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
+    p.add_argument("--derivations", default="derivations", metavar="DIR",
+                   help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")
+    p.add_argument("--out", default="certificates", help="parent folder; OUT/<model>/tube.json (default: certificates)")
+    p.add_argument("--mode", default="rss", help="the single-support mode of the stretch (default: rss)")
+    p.add_argument("--at", type=_number(0, 2, "s", with_low=True), default=0.1, metavar="S",
+                   help="start of the stretch after the middle phase of MODE starts (default: 0.1)")
+    p.add_argument("--duration", type=_number(0, 0.2, "s"), default=0.02, metavar="S",
+                   help="length of the stretch (default: 0.02)")
+    p.add_argument("--radius", type=_number(0, 0.1), default=1e-4, metavar="R",
+                   help="box half-width of every scaled coordinate, in (0, 0.1] (default: 1e-4)")
+    p.add_argument("--decay", type=_number(0, 100, "1/s", with_low=True), default=2.0, metavar="L",
+                   help="decay of the Lyapunov-DE metric (default: 2)")
+    p.add_argument("--per-ms", type=_integer(1, 100), default=10, help="windows per millisecond (default: 10)")
+    p.add_argument("--defect-pieces", type=_integer(1, 1000), default=30,
+                   help="sub-intervals of each window for the defect bound (default: 30)")
+    p.set_defaults(func=cmd_tube)
 
     p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "
                        "sample, on Dask; OUT/campaign/<model>/ (samples.csv, summary.json, certified_fraction.png)")

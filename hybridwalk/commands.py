@@ -21,7 +21,7 @@ from hybridwalk.model.chain import load_model
 from hybridwalk.verdicts import HOLDS
 
 __all__ = ["cmd_derive", "cmd_export_urdf", "cmd_import_urdf", "import_options", "cmd_certify", "cmd_report", "cmd_tune", "cmd_bound",
-           "cmd_robust", "cmd_simulate", "cmd_campaign", "TIMINGS_FILE"]
+           "cmd_robust", "cmd_simulate", "cmd_campaign", "cmd_tube", "TIMINGS_FILE"]
 
 
 def _load(args: argparse.Namespace):
@@ -294,6 +294,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                         timeseries=not args.no_timeseries, drives=drives, gc_ramp=args.gc_ramp, walk_fields=walk)
     print(summary_text(run.summary, str(run.directory)))
     return 0 if run.completed else 1
+
+
+def cmd_tube(args: argparse.Namespace) -> int:
+    """``hybridwalk tube``: the rigorous funnel along a stretch of the walk (:mod:`hybridwalk.tubes`);
+    exit 0 when certified, 1 when not (the record says why)."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.tubes import FunnelOptions, TUBE_FILE, funnel_along_walk, write_funnel
+    from hybridwalk.walk.artifacts import open_artifacts
+
+    check_folder_option(args.out, "--out")
+    model = _load(args)
+    output_path(args.out, model.name, TUBE_FILE)
+    options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
+                            decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces)
+    artifacts = open_artifacts(model, Path(args.derivations) / model.name)
+    start = time.perf_counter()
+    run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options)
+    path = write_funnel(model, run, args.out)
+    r = run.record
+    print(f"{path}: {r['verdict']} over {r['t0']:.3f}-{r['t1']:.3f} s ({r['windows']} windows, "
+          f"{time.perf_counter() - start:.1f} s)\n  {r['claim']}")
+    return 0 if r["verdict"] == "certified" else 1
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:

@@ -357,15 +357,52 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
             if summary is not None:
                 physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
     robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
+    tube = _tube_record(folder, model, cert)
     try:
         files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
-                              physical=physical, robust=robust)
+                              physical=physical, robust=robust, tube=tube, voltage_limit=_voltage_limit(model))
     except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
         raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
                             f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)
+
+
+def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
+    """tube.json beside the certificate, re-checked against the certificate's gains
+    (:func:`hybridwalk.tubes.recheck_funnel`), or None when there is none; a record that does not
+    follow is an :class:`ArtifactError`."""
+    import numpy as np
+
+    from hybridwalk.model.gains import ModeGains
+    from hybridwalk.report.recheck import load_json_record
+    from hybridwalk.tubes import TUBE_FILE, recheck_funnel
+    from hybridwalk.walk.artifacts import open_artifacts
+
+    path = folder / TUBE_FILE
+    if not path.is_file():
+        return None
+    record = load_json_record(path)
+    mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
+    if mode not in cert["modes"]:
+        raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
+    gains = ModeGains(*(np.asarray(cert["modes"][mode]["gains"][k], float) for k in ("K1", "K2", "K3")))
+    why = recheck_funnel(record, model, gains, open_artifacts(model))
+    if why:
+        raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
+    return record
+
+
+def _voltage_limit(model: Model) -> float | None:
+    """The largest shipped drive voltage limit, or None when the model ships none."""
+    from hybridwalk.model.drives import shipped_drive_limits
+    from hybridwalk.errors import HybridwalkError
+
+    try:
+        return max(shipped_drive_limits(model).voltage)
+    except HybridwalkError:
+        return None
 
 
 #: The files of ``hybridwalk robust`` below ``OUT/<model>/``: the study and, with ``--tune``, the robust gains.

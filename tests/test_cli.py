@@ -15,7 +15,7 @@ from hybridwalk.cli import build_parser, main
 from test_files import tree
 
 BAD = Path(__file__).parent / "bad_inputs"
-SUBCOMMANDS = ("derive", "export-urdf", "import-urdf", "certify", "report", "tune", "bound", "robust", "simulate", "campaign")
+SUBCOMMANDS = ("derive", "export-urdf", "import-urdf", "certify", "report", "tune", "bound", "robust", "simulate", "tube", "campaign")
 
 
 def test_the_subcommands_are_the_documented_ones():

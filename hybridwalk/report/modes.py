@@ -172,9 +172,11 @@ def mode_text_blocks(cert: dict) -> list[Block]:
                     "section) and, when certified, the switched certificates (the "
                     "closed loops linearised at one crouch posture, and a gravity LDI with the inertia frozen and "
                     "the Coriolis term dropped). Not proved: that the walking robot tracks its moving reference. No "
-                    "certificate here is about the nonlinear hybrid closed loop along the walk's reference (a "
-                    "certified tube around the gait is hybridwalk's open issue 14), and the walks below, on the mode "
-                    "chains and on the physical plants, are simulations."),
+                    "certificate here is about the nonlinear hybrid closed loop along the walk's reference, with its "
+                    "switching and impacts (a certified tube around the gait is hybridwalk's open issue 14); where "
+                    "this report has a funnel section, that funnel covers a stretch of one single-support phase of "
+                    "the mode chain only. The walks below, on the mode chains and on the physical plants, are "
+                    "simulations."),
         Block("h2", "Verdicts"),
         Block("p", "Theorems 1 and 2 of the paper: the equilibrium (q_d, theta_d, 0, 0) under desired gravity "
                     "compensation is unique and asymptotically stable if (a) lambda_min(T) > alpha and (b) the "

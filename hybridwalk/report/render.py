@@ -13,6 +13,7 @@ from hybridwalk.report.modes import gains_blocks, mode_blocks
 from hybridwalk.report.physical import figure_walks, physical_blocks
 from hybridwalk.report.robust import robust_blocks
 from hybridwalk.report.switched import figure_switched, switched_blocks
+from hybridwalk.report.tube import tube_blocks
 from hybridwalk.report.walk import walk_blocks
 
 __all__ = ["render_report"]
@@ -20,7 +21,8 @@ __all__ = ["render_report"]
 
 def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
                   physical: dict[str, tuple[dict, str]] | None = None,
-                  robust: dict | None = None) -> tuple[list[Block], dict[str, bytes]]:
+                  robust: dict | None = None, tube: dict | None = None,
+                  voltage_limit: float | None = None) -> tuple[list[Block], dict[str, bytes]]:
     """The report as blocks and figures: per mode, over the parameter box (``robust``, a re-checked
     robust.json record), switched (when the certificate has it), the walk (when its summary is
     given), the walks on physical plants (``physical``: folder name -> (summary, folder relative
@@ -31,6 +33,8 @@ def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
     if "switched" in cert:
         figs["switched.png"] = figure_switched(cert)
         b += switched_blocks(cert)
+    if tube is not None:
+        b += tube_blocks(tube, voltage_limit)
     if walk is not None:
         b += walk_blocks(walk, walk_dir)
     if physical:
@@ -41,11 +45,12 @@ def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
 
 
 def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk",
-                  physical: dict[str, tuple[dict, str]] | None = None, robust: dict | None = None) -> dict[str, bytes]:
+                  physical: dict[str, tuple[dict, str]] | None = None, robust: dict | None = None,
+                  tube: dict | None = None, voltage_limit: float | None = None) -> dict[str, bytes]:
     """report.md, report.html and the figures, as file name -> bytes (the walk's figures are
     referenced from ``walk_dir``, relative to the report, when a walk summary is given; likewise
     each physical walk's from its folder)."""
-    blocks, figs = report_blocks(cert, walk, walk_dir, physical, robust)
+    blocks, figs = report_blocks(cert, walk, walk_dir, physical, robust, tube, voltage_limit)
     files = dict(figs)
     files["report.md"] = markdown(blocks).encode()
     files["report.html"] = html_page(blocks, f"hybridwalk certificate: {cert['model']['name']}").encode()

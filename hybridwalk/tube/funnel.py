@@ -18,10 +18,12 @@ row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theo
    excursion from x_c in z).
 2. *The rate* (centred form). Over B_k, J_z lies in J_z(x_c) + sum_i delta_i [D_i],
    |delta_i| <= rho_box_i, [D_i] an enclosure of dJ_z/dz_i over B_k
-   (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.jacobian_and_second`). With W ~ chol(P_e)^-1
-   (any float matrix) at each end e, Weyl's inequality bounds
-   beta_e >= lambda_max(W (Pdot + J_z^T P_e + P_e J_z) W^T) by lambda_max of the centre matrix
-   plus sum_i rho_box_i ||W ([D_i]^T P_e + P_e [D_i]) W^T||_2, and with mu_e <= lambda(W P_e W^T)
+   (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.second_factored`). With W ~ chol(P_e)^-1
+   (any float matrix) at each end e and K_i = W ([D_i]^T P_e + P_e [D_i]) W^T, Weyl's inequality
+   bounds beta_e >= lambda_max(W (Pdot + J_z^T P_e + P_e J_z) W^T) by lambda_max of the centre
+   matrix plus ||sum_i delta_i K_i||_2 <= rho(sum_i rho_box_i |K_i|) (the Perron root of a
+   nonnegative matrix bounds the norm of every matrix it dominates entrywise,
+   :func:`hybridwalk.bounds.spectral.perron_upper`), and with mu_e <= lambda(W P_e W^T)
    <= nu_e, Pdot + J_z^T P_e + P_e J_z <= 2 c_e P_e for c_e = beta_e / (2 nu_e) (beta_e <= 0) or
    beta_e / (2 mu_e). The matrix is affine in t for fixed J_z (P(t) is), so c_k = max(c_e)
    bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window.
@@ -57,14 +59,14 @@ import numpy as np
 import scipy.linalg as sl
 
 from hybridwalk.bounds.interval import Interval, down, up
-from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, norm2_upper
+from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, perron_upper
 from hybridwalk.records import as_lists
 from hybridwalk.tube.closed_loop import ModeLoop, trail
 from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
-           "deflection_scaling", "nominal_along", "refined_nodes", "funnel", "defect_bound"]
+           "deflection_scaling", "nominal_along", "refined_nodes", "funnel", "defect_bound", "reference_piece"]
 
 _ULP = 2.0 ** -50
 
@@ -77,13 +79,21 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 class WindowBounds:
     """Per window k (arrays of length K): the rate bound c_k (1/s), the defect bound omega_k
     (metric units per s), the half-width factors hw (K, n_x): the half-width of z_i is at most
-    rho_bar_k hw_ki, and the box half-widths r (n_x,) they were computed for."""
+    rho_bar_k hw_ki, the largest |u| over the window's box (K, m) (V; eqs. (7), (11)), and the box
+    half-widths r (n_x,) they were computed for."""
 
     t: np.ndarray
     rate: np.ndarray
     defect: np.ndarray
     half_width: np.ndarray
+    voltage: np.ndarray
     radius: np.ndarray
+
+    @staticmethod
+    def joined(parts: list["WindowBounds"]) -> "WindowBounds":
+        """The bounds of consecutive chunks of windows, as one."""
+        return WindowBounds(*(np.concatenate([getattr(p, f) for p in parts])
+                              for f in ("t", "rate", "defect", "half_width", "voltage")), parts[0].radius)
 
 
 @dataclass(frozen=True)
@@ -119,6 +129,7 @@ def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | 
     Q = np.eye(n) if Q is None else Q
     shift = decay * np.eye(n)
     P = sl.solve_continuous_lyapunov((A[-1] + shift).T, -Q)
+    P = 0.5 * (P + P.T)
     out = [P]
     for k in range(len(t) - 1, 0, -1):
         dt = (t[k] - t[k - 1]) / substeps
@@ -173,11 +184,13 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         centre = _sym_congruence(W, Pdot + PJ + Interval(np.swapaxes(PJ.lo, 1, 2), np.swapaxes(PJ.hi, 1, 2)))
         beta = lambda_max_upper(centre)
         WPUR = matmul(matmul(matmul(W, Pe), U), R)                      # (N, n, nq), nearly a point
+        spread = np.zeros((len(k), n, n))                               # sum_i rho_i |K_i|, rounded up
         for i in live:                                                  # dJ_z/dz_i = U R Z_i T T_ii
             H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])
             HW = matmul(H, np.swapaxes(W, 1, 2))
             K = HW + Interval(np.swapaxes(HW.lo, 1, 2), np.swapaxes(HW.hi, 1, 2))
-            beta = up(beta + up(rho_box[i] * norm2_upper(K)))
+            spread = up(spread + up(rho_box[i][:, None, None] * K.mag()))
+        beta = up(beta + perron_upper(spread))                          # ||sum delta_i K_i|| <= rho(spread)
         G = _sym_congruence(W, Interval.of(Pe))
         mu, nu = lambda_min_lower(G), lambda_max_upper(G)
         if not np.all(mu > 0):
@@ -193,7 +206,9 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     lam_P = np.maximum(lambda_max_upper(Interval.of(Pk)), lambda_max_upper(Interval.of(Pk1)))
     norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + n * 2.0 ** -52)))))
     defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
-    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), radius)
+    kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
+    voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
+    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, radius)
 
 
 def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, Ti: np.ndarray,
@@ -216,10 +231,10 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
         for u in (aa, bb):
             _, p, dp, _ = nominal.over(kk, u[:, None], u[:, None])
             t = nominal.t[kk] + u
-            _, qd, _, _ = reference.over(*_piece(reference, down(t), up(t)))
+            _, qd, _, _ = reference.over(*reference_piece(reference, down(t), up(t)))
             ends.append(matmul(Ti, loop.rhs(trail(p), trail(qd)) - trail(dp)).mag())
         _, p, dp, ddp = nominal.over(kk, aa[:, None], bb[:, None])
-        _, qd, dqd, _ = reference.over(*_piece(reference, down(nominal.t[kk] + aa), up(nominal.t[kk] + bb)))
+        _, qd, dqd, _ = reference.over(*reference_piece(reference, down(nominal.t[kk] + aa), up(nominal.t[kk] + bb)))
         J = loop.jacobian(trail(p))
         dw = (matmul(loop.dfdqd(trail(qd)), dqd[..., None])[..., 0] + matmul(J, dp[..., None])[..., 0] - ddp)
         slack = up(0.5 * up(bb - aa)[None, :] * matmul(Ti, trail(dw)).mag())
@@ -227,7 +242,7 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
     return out.reshape(len(k), pieces, n).max(axis=1).T
 
 
-def _piece(reference: HermiteNominal, t0: np.ndarray, t1: np.ndarray):
+def reference_piece(reference: HermiteNominal, t0: np.ndarray, t1: np.ndarray):
     """(piece indices, u0, u1) of the time interval [t0, t1] in ``reference``. The windows are
     built inside pieces (:func:`refined_nodes` shares the reference's nodes), so ends beyond a
     piece by a few ulps are rounding and are clipped to it; anything more is a ValueError."""
@@ -329,8 +344,7 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
     K = len(nodes) - 1
     parts = [window_bounds(loop, reference, nominal, T, Ti, P, radius, np.arange(c, min(c + chunk, K)), defect_pieces)
              for c in range(0, K, chunk)]
-    b = WindowBounds(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("t", "rate", "defect", "half_width")),
-                     np.asarray(radius, float))
+    b = WindowBounds.joined(parts)
     h = np.diff(nodes)
     start = largest_start(b, h) if rho0 is None else float(rho0)
     return replace(check_funnel(b, h, start, decay), metric=P)

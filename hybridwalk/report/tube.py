@@ -1,0 +1,47 @@
+"""The funnel's part of the report (issue 14): a re-checked tube.json record, in words and per joint."""
+
+from __future__ import annotations
+
+from hybridwalk.report.markup import Block, fmt
+
+__all__ = ["tube_blocks"]
+
+
+def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
+    """The funnel along a stretch of the walk (``hybridwalk tube``, re-checked before rendering):
+    the claim, per joint the start set, the funnel, the nominal's lag and the tracking bound
+    beside the chain walk's error, and the scale of what is not covered."""
+    o = tube["options"]
+    b = [Block("h2", "A certified funnel along a stretch of the walk"),
+         Block("p", f"`hybridwalk tube` ({tube['windows']} windows of {fmt(1 / o['per_ms'], 3)} ms, box half-width "
+                     f"{fmt(o['radius'], 3)} in scaled coordinates, metric decay {fmt(o['decay'], 3)} 1/s; "
+                     f"re-checked from tube.json before this report was written): {tube['verdict']}. "
+                     f"{tube['claim']}")]
+    if tube["verdict"] != "certified":
+        return b
+    rows = [["joint", "start half-width (rad)", "funnel half-width (rad)", "nominal lag |q_nom - q_d| (rad)",
+             "tracking bound (rad)", "chain walk's error (rad)"]]
+    for i, name in enumerate(tube["joints"]):
+        rows.append([name, fmt(tube["start_half_width"][i], 3), fmt(tube["half_width_max"][i], 3),
+                     fmt(tube["nominal_lag_max"][i], 4), fmt(tube["tracking_bound_max"][i], 4),
+                     fmt(tube["simulated_error_max"][i], 4)])
+    span = tube["t1"] - tube["t0"]
+    outside = [f"{name} ({fmt(tube['simulated_error_max'][i], 4)} against {fmt(tube['tracking_bound_max'][i], 4)} rad)"
+               for i, name in enumerate(tube["joints"]) if tube["simulated_error_max"][i] > tube["tracking_bound_max"][i]]
+    sampled = ("" if not outside else
+               " The chain walk's own error exceeds the bound at " + ", ".join(outside) + ": its controller holds "
+               "the voltage over each 1 ms sample, which the funnel's model (the continuous law) does not, and "
+               "that difference is larger than the funnel.")
+    volt = max(tube["voltage_max"])
+    limit = "" if voltage_limit is None else f" against the drive limit {fmt(voltage_limit, 3)} V"
+    b += [Block("table", rows),
+          Block("p", f"Reading: the tracking bound is proved only for solutions that start within the start "
+                     f"half-widths of the chain walk's state (at most {fmt(max(tube['start_half_width']), 3)} rad), "
+                     f"over {fmt(1000 * span, 3)} ms of one single-support phase; the largest |u| over the funnel is "
+                     f"{fmt(volt, 3)} V{limit}. The lag of the nominal itself (the closed loop's response to the "
+                     f"moving reference) is the error the walk has; the funnel adds the proved spread around it.{sampled} A "
+                     "certificate for the gait needs the funnel to be wide enough to absorb the switching and the "
+                     f"impacts and to close over a cycle: its rate bound reaches {fmt(tube['rate_max'], 3)} 1/s and "
+                     f"its defect bound {fmt(tube['defect_max'], 3)} per s here, and it is not attempted beyond this "
+                     "stretch (hybridwalk's open issue 14).")]
+    return b

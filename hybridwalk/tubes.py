@@ -1,0 +1,218 @@
+"""Stage 9: the certified funnel along a stretch of the walk (issue 14), ``hybridwalk tube``.
+
+Joins the chain walk (:mod:`hybridwalk.walk.sim`: the paper's switched closed loop on the mode
+chains, which gives the gait's state where the stretch starts), the mode closed loop
+(:class:`hybridwalk.tube.closed_loop.ModeLoop`) and the rigorous funnel
+(:mod:`hybridwalk.tube.funnel`). The stretch lies inside one single-support phase of the default
+walk: ``at`` seconds after the start of its middle phase of ``mode``, for ``duration`` seconds.
+
+**What a certified result proves** (the record's ``claim`` says it in words): for that mode's
+model (the support foot held, the paper's PDD law with gravity compensation at the reference,
+continuous in time, the drive voltage as the law gives it: the record states the largest |u| over
+the funnel against the drive limit, so the funnel is inside the unsaturated region exactly when
+that is below the limit), along the planned reference (the cubic Hermite spline through the walk's
+1 ms samples), every solution that starts in the start ellipsoid around the chain walk's state
+stays in the funnel for the whole stretch. Nothing about the rest of the gait, the switching, the
+impacts, the physical plants' contacts or the controller's 1 kHz sampling.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridwalk.errors import OptionError
+from hybridwalk.bounds.interval import up
+from hybridwalk.files import output_path, write_file
+from hybridwalk.model.chain import Model
+from hybridwalk.model.gains import Gains
+from hybridwalk.model.modes import embedding
+from hybridwalk.records import as_lists
+from hybridwalk.tube import funnel as fu
+from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
+from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.walk.gait import default_walk
+from hybridwalk.walk.sim import simulate
+
+__all__ = ["FunnelOptions", "FunnelRun", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel", "TUBE_FILE"]
+
+TUBE_FILE = "tube.json"
+#: Resource bounds of one run (the windows are 0.1 ms by default: 2000 windows at the largest).
+MAX_DURATION_S = 0.2
+MAX_WINDOWS = 4000
+
+
+@dataclass(frozen=True)
+class FunnelOptions:
+    """The stretch (``mode``, ``at`` s after its middle phase starts, ``duration`` s), the box
+    half-width ``radius`` of every scaled coordinate, the metric's ``decay`` (1/s), windows per
+    millisecond and defect sub-intervals per window (:func:`hybridwalk.tube.funnel.funnel`)."""
+
+    mode: str = "rss"
+    at: float = 0.1
+    duration: float = 0.02
+    radius: float = 1e-4
+    decay: float = 2.0
+    per_ms: int = 10
+    defect_pieces: int = 30
+
+    def __post_init__(self) -> None:
+        checks = [("at", self.at, 0.0, 2.0), ("duration", self.duration, 1e-3, MAX_DURATION_S),
+                  ("radius", self.radius, 1e-9, 0.1), ("decay", self.decay, 0.0, 100.0)]
+        for name, v, lo, hi in checks:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or not lo <= v <= hi:
+                raise OptionError(f"tube: {name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        for name, v, hi in (("per_ms", self.per_ms, 100), ("defect_pieces", self.defect_pieces, 1000)):
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= hi:
+                raise OptionError(f"tube: {name} must be an integer in [1, {hi}], got {v!r}")
+        if round(self.duration * 1000) * self.per_ms > MAX_WINDOWS:
+            raise OptionError(f"tube: {round(self.duration * 1000) * self.per_ms} windows (duration x per_ms) "
+                              f"exceed {MAX_WINDOWS}")
+
+
+@dataclass(frozen=True)
+class FunnelRun:
+    """A funnel along the walk: the check's outcome and the plain record written to tube.json."""
+
+    funnel: fu.Funnel
+    record: dict[str, Any]
+
+
+def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> FunnelRun:
+    """The funnel of the module docstring."""
+    o = options
+    if o.mode not in model.mode_names or model.mode(o.mode).n_drives != len(model.mode(o.mode).links):
+        raise OptionError(f"tube: mode must be a single-support mode of {model.name} "
+                          f"({', '.join(m for m in model.mode_names if m != 'ds')}), got {o.mode!r}")
+    walk = default_walk(artifacts)
+    sim = simulate(artifacts, gains, walk)
+    phases = [s for s in sim.segments() if s[0] == o.mode]
+    if not phases:
+        raise OptionError(f"tube: the default walk has no {o.mode} phase")
+    _, a, b = phases[len(phases) // 2]
+    dt = float(walk.t[1] - walk.t[0])
+    steps = round(o.duration / dt)
+    i0 = int(np.searchsorted(walk.t, a + o.at - 1e-9))
+    if walk.t[i0] + steps * dt > b or i0 < 2 or i0 + steps + 3 > len(walk.t):
+        raise OptionError(f"tube: the stretch {a + o.at:.3f}-{a + o.at + o.duration:.3f} s leaves the {o.mode} phase "
+                          f"{a:.3f}-{b:.3f} s")
+    mode, mg = model.mode(o.mode), gains.mode(o.mode)
+    tr, qr = walk.t[i0 - 2:i0 + steps + 3], walk.reference(o.mode)[i0 - 2:i0 + steps + 3]
+    reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
+    loop = ModeLoop(artifacts, mode, mg, reference)
+    T, Ti = fu.deflection_scaling(mode, mg)
+    k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
+    y0 = to_deflections(sim.x[k_sim] @ np.linalg.pinv(embedding(model, o.mode)).T, np.asarray(mode.S, float))
+    nominal = fu.nominal_along(loop, y0, fu.refined_nodes(reference, 2, 2 + steps, o.per_ms))
+    n = len(mode.links)
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(2 * (n + mode.n_drives), o.radius), o.decay,
+                  defect_pieces=o.defect_pieces)
+    return FunnelRun(F, _record(model, o, F, nominal, reference, sim, k_sim, steps, n))
+
+
+def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNominal, reference: HermiteNominal,
+            sim, k_sim: int, steps: int, n: int) -> dict[str, Any]:
+    """The plain record: verdict, claim, the proved half-widths and tracking bounds per joint, the
+    largest voltage, the simulated errors beside them, and every matrix the check used."""
+    t0, t1 = float(nominal.t[0]), float(nominal.t[-1])
+    K = len(nominal.t) - 1
+    certified = F.verdict == "certified"
+    names = [link.joint for link in model.mode(o.mode).links]
+    rec: dict[str, Any] = {"kind": "funnel_walk", "verdict": F.verdict, "message": F.message, "mode": o.mode,
+                           "t0": t0, "t1": t1, "windows": K, "options": dict(o.__dict__), "joints": names}
+    u = F.bounds.voltage.max(axis=0)
+    rec |= {"rate_max": float(F.bounds.rate.max()), "defect_max": float(F.bounds.defect.max()),
+            "voltage_max": as_lists(u), "rho0": F.rho0}
+    lag = _lag(nominal, reference, n)
+    simulated = np.abs(sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
+                       - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
+    rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated)}
+    if certified:
+        P0inv = np.linalg.inv(F.metric[0])
+        start = F.rho0 * np.sqrt(np.diag(P0inv))[:n]
+        half = F.half_widths.max(axis=0)[:n]
+        track = up(_lag_windows(nominal, reference, n) + F.half_widths[:, :n]).max(axis=0)
+        rec |= {"start_half_width": as_lists(start), "half_width_max": as_lists(half),
+                "tracking_bound_max": as_lists(track)}
+        rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
+                        f"with gravity compensation at the reference, continuous in time, the voltage as the law "
+                        f"gives it, at most {u.max():.3g} V over the funnel), along the planned reference from "
+                        f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
+                        f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
+                        f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch. "
+                        "Not covered: the rest of the gait, the switching, the impacts, the physical plants' "
+                        "contacts, the controller's 1 kHz sampling.")
+    else:
+        rec["claim"] = f"No funnel: {F.message}. Nothing is claimed for this stretch."
+    rec["check"] = {"t": as_lists(nominal.t), "x": as_lists(nominal.x), "m": as_lists(nominal.m),
+                    "reference": {"t": as_lists(reference.t), "x": as_lists(reference.x), "m": as_lists(reference.m)},
+                    "P_upper": [as_lists(P[np.triu_indices(len(P))]) for P in F.metric]}
+    return rec
+
+
+def _lag_windows(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:
+    """max |q_nom(t) - q_d(t)| over each window (K, n), enclosed: the nominal's and the reference's
+    splines over the window (:meth:`hybridwalk.tube.nominal.HermiteNominal.over`), subtracted."""
+    k = np.arange(len(nominal.t) - 1)
+    h = nominal.t[k + 1] - nominal.t[k]
+    _, p, _, _ = nominal.over(k, 0.0, up(h)[:, None])
+    _, qd, _, _ = reference.over(*fu.reference_piece(reference, nominal.t[k], nominal.t[k + 1]))
+    return (p[:, :n] - qd).mag()
+
+
+def _lag(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:
+    """max over the stretch of |q_nom - q_d| per joint (an upper bound)."""
+    return _lag_windows(nominal, reference, n).max(axis=0)
+
+
+def write_funnel(model: Model, run: FunnelRun, out: str | Path) -> Path:
+    """Write ``out/<model>/tube.json`` (atomically)."""
+    return write_file(output_path(out, model.name, TUBE_FILE), tube_bytes(run.record))
+
+
+def tube_bytes(record: dict[str, Any]) -> bytes:
+    """tube.json as written: compact JSON (the check's arrays are most of it), keys sorted, no NaN."""
+    return (json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False) + "\n").encode()
+
+
+def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) -> str:
+    """Re-check a tube.json record from its own data: the nominal, the reference and the metric
+    it stores, the model and gains, every window's bounds recomputed and the funnel propagated
+    from the stored rho_0. "" when the record follows (same verdict, and for a certified one the
+    stored half-widths and tracking bounds are the recomputed ones), else why not. ``mode_gains``:
+    the :class:`hybridwalk.model.gains.ModeGains` of the record's mode the funnel is to be about."""
+    try:
+        o = FunnelOptions(**record["options"])
+        c = record["check"]
+        nominal = HermiteNominal(*(np.asarray(c[k], float) for k in ("t", "x", "m")))
+        ref = c["reference"]
+        reference = HermiteNominal(*(np.asarray(ref[k], float) for k in ("t", "x", "m")))
+        mode, mg = model.mode(o.mode), mode_gains
+        d = 2 * (len(mode.links) + mode.n_drives)
+        P = np.zeros((len(c["P_upper"]), d, d))
+        iu = np.triu_indices(d)
+        for k, upper in enumerate(c["P_upper"]):
+            P[k][iu] = upper
+            P[k] = P[k] + np.triu(P[k], 1).T
+        rho0 = float(record["rho0"])
+    except (KeyError, TypeError, ValueError, IndexError, OptionError) as exc:
+        return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
+    loop = ModeLoop(artifacts, mode, mg, reference)
+    T, Ti = fu.deflection_scaling(mode, mg)
+    K = len(nominal.t) - 1
+    parts = [fu.window_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), np.arange(s, min(s + 100, K)),
+                              o.defect_pieces) for s in range(0, K, 100)]
+    F = fu.check_funnel(fu.WindowBounds.joined(parts), np.diff(nominal.t), rho0, o.decay)
+    if F.verdict != record["verdict"]:
+        return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"
+    n = len(mode.links)
+    if F.verdict == "certified":
+        track = up(_lag_windows(nominal, reference, n) + F.half_widths[:, :n]).max(axis=0)
+        if not (np.array_equal(F.half_widths.max(axis=0)[:n], np.asarray(record["half_width_max"], float))
+                and np.array_equal(track, np.asarray(record["tracking_bound_max"], float))):
+            return "the recomputed half-widths or tracking bounds differ from the record's"
+    return ""

@@ -1,0 +1,24 @@
+"""hybridwalk.report.tube: the funnel's section says what tube.json proves, and no more."""
+
+from hybridwalk.report.markup import markdown
+from hybridwalk.report.tube import tube_blocks
+
+RECORD = {"verdict": "certified", "windows": 20, "options": {"per_ms": 10, "radius": 1e-4, "decay": 2.0},
+          "claim": "For the RSS mode model ... Not covered: the rest of the gait.", "joints": ["a", "b"],
+          "start_half_width": [1e-5, 2e-5], "half_width_max": [1.1e-5, 2.2e-5], "nominal_lag_max": [0.01, 0.3],
+          "tracking_bound_max": [0.010011, 0.300022], "simulated_error_max": [0.0101, 0.3], "t0": 5.4, "t1": 5.402,
+          "voltage_max": [3.0, 9.0], "rate_max": -0.4, "defect_max": 3e-5}
+
+
+def test_a_certified_record_gives_the_claim_the_table_and_where_the_sampled_walk_leaves_it():
+    text = markdown(tube_blocks(RECORD, 24.0))
+    assert "certified. For the RSS mode model ... Not covered: the rest of the gait." in text
+    assert "| a | 1e-05 | 1.1e-05 | 0.01 | 0.01001 | 0.0101 |" in text
+    assert "exceeds the bound at a (0.0101 against 0.01001 rad)" in text and " b (" not in text
+    assert "over 2 ms of one single-support phase" in text and "9 V against the drive limit 24 V" in text
+
+
+def test_a_record_without_a_funnel_gives_its_reason_and_no_table():
+    rec = dict(RECORD, verdict="not_found", claim="No funnel: window 3 leaves the box. Nothing is claimed for this stretch.")
+    text = markdown(tube_blocks(rec))
+    assert "not_found. No funnel: window 3 leaves the box. Nothing is claimed" in text and "| joint |" not in text

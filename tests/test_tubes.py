@@ -1,0 +1,101 @@
+"""hybridwalk.tubes and ``hybridwalk tube``: the funnel along 2 ms of COMAN's right support, its
+record, its re-check (a tampered record is caught) and hostile options (one line, exit 2)."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from hybridwalk.cli import main
+from hybridwalk.errors import OptionError
+from hybridwalk.model.gains import load_gains
+from hybridwalk.tubes import FunnelOptions, funnel_along_walk, recheck_funnel, tube_bytes, write_funnel
+
+SHORT = FunnelOptions(duration=0.002, defect_pieces=10)
+
+
+@pytest.fixture(scope="module")
+def run(coman, coman_artifacts):
+    return funnel_along_walk(coman, load_gains(None, coman), coman_artifacts, SHORT)
+
+
+def test_two_milliseconds_of_right_support_are_certified_and_say_what_they_cover(run):
+    r = run.record
+    assert r["verdict"] == "certified", r["message"]
+    assert r["windows"] == 20 and r["mode"] == "rss" and abs(r["t1"] - r["t0"] - 0.002) < 1e-12
+    assert "Not covered: the rest of the gait, the switching, the impacts" in r["claim"]
+    half, start = np.array(r["half_width_max"]), np.array(r["start_half_width"])
+    assert np.all(0 < start) and np.all(start <= half) and np.all(half < 1e-4)      # inside the box r = 1e-4
+    track, sim = np.array(r["tracking_bound_max"]), np.array(r["simulated_error_max"])
+    assert np.all(track >= np.array(r["nominal_lag_max"])) and np.all(track < sim + 1e-3)
+    assert max(r["voltage_max"]) < 24.0
+
+
+def test_the_record_rechecks_and_tampering_is_caught(run, coman, coman_artifacts):
+    gains = load_gains(None, coman).mode("rss")
+    rec = json.loads(tube_bytes(run.record))
+    assert recheck_funnel(rec, coman, gains, coman_artifacts) == ""
+    bigger = copy.deepcopy(rec)
+    bigger["rho0"] *= 50
+    assert "recomputed verdict is not_found" in recheck_funnel(bigger, coman, gains, coman_artifacts)
+    smaller = copy.deepcopy(rec)
+    smaller["half_width_max"][4] /= 2
+    assert "half-widths or tracking bounds differ" in recheck_funnel(smaller, coman, gains, coman_artifacts)
+    broken = copy.deepcopy(rec)
+    del broken["check"]["P_upper"]
+    assert "malformed" in recheck_funnel(broken, coman, gains, coman_artifacts)
+
+
+def test_write_funnel_writes_the_record_under_out(run, coman, tmp_path):
+    path = write_funnel(coman, run, tmp_path)
+    assert path == tmp_path / "coman" / "tube.json" and json.loads(path.read_text()) == json.loads(tube_bytes(run.record))
+
+
+@pytest.mark.parametrize("field, value", [("duration", 0.5), ("radius", float("nan")), ("per_ms", 0), ("defect_pieces", 2.5),
+                                          ("decay", -1.0)])
+def test_options_out_of_range_are_refused(field, value):
+    with pytest.raises(OptionError, match=field):
+        FunnelOptions(**{field: value})
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--mode", "ds"], "tube: mode must be a single-support mode of coman (rss, lss), got 'ds'"),
+    (["--at", "1.5"], "leaves the rss phase"),
+    (["--radius", "0"], "argument --radius: must be a finite number in (0, 0.1], got '0'"),
+])
+def test_hostile_options_get_one_line_and_exit_2(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) if argv[0] == "--radius" else _no_exit() as info:
+        code = main(["tube", "--out", str(tmp_path), "--derivations", str(ROOT / "derivations"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert (info.value.code if info is not None and hasattr(info, "value") else code) == 2
+    assert not any(tmp_path.iterdir())
+
+
+class _no_exit:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_the_report_rechecks_tube_json_and_refuses_a_tampered_one(run, coman, tmp_path, capsys, monkeypatch):
+    import shutil
+    monkeypatch.chdir(ROOT)                        # the report opens derivations/<model> to re-check
+    out = tmp_path / "out"
+    shutil.copytree(ROOT / "certificates" / "coman", out / "coman", ignore=shutil.ignore_patterns("*.png", "report.*"))
+    write_funnel(coman, run, out)
+    assert main(["report", "--out", str(out)]) == 0
+    assert "## A certified funnel along a stretch of the walk" in (out / "coman" / "report.md").read_text()
+    rec = json.loads((out / "coman" / "tube.json").read_text())
+    rec["rho0"] *= 50
+    (out / "coman" / "tube.json").write_bytes(tube_bytes(rec))
+    capsys.readouterr()
+    assert main(["report", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tube.json: the recomputed verdict is not_found" in err[0]
