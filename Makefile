@@ -42,6 +42,27 @@ WALK    = $(HW) simulate $(ON) --out $(OUT) --no-timeseries $(if $(LIMITS),--dri
 # The walks on the physical plants (MuJoCo, hybridwalk's rigid contact) run with both DS references;
 # with the paper's (the legs' average) the robot falls, and the report shows where: the exit status 1
 # of a walk that does not complete is expected there (the '-' lines).
+#
+# Skipped on an unchanged tree (issue 12): derive, the switched tuning, the parameter box, the five
+# walks and the report are deterministic functions of their inputs. Each runs through
+# hybridwalk/stamps.py, which skips it (one 'skipped ...' line, the recorded exit status) only
+# when its stamp OUT/.stamps/<model>-<stage>.json holds the digest of every input (the command
+# line, the hybridwalk package's source and data, pyproject.toml, Python and the installed
+# distributions, HYBRIDWALK_* variables, the model/gain/limits/box files, derivations/<model> and
+# the files the stage reads from OUT) AND of every output as they are now: any changed input
+# re-runs the stage, and a deleted or tampered output (a summary.json edited by hand) is
+# regenerated, never trusted. certify is never skipped: it re-verifies every cached SDP answer
+# (float and exact) on every run. SKIP=no runs every stage (stamps neither read nor written).
+SKIP   ?= yes
+STAMP_DIR = $(OUT)/.stamps
+INPUTS  = $(wildcard $(MODEL) $(GAINS) $(LIMITS) $(BOX)) derivations/$(NAME)
+# $(call stamped,stage,inputs,outputs[,a non-zero exit status that is a result]): the prefix of a stamped command.
+stamped = $(if $(filter no,$(SKIP)),,$(BIN)/python hybridwalk/stamps.py --stamp $(STAMP_DIR)/$(NAME)-$(1).json \
+          --inputs $(2) --outputs $(3) $(if $(4),--record-status $(4)) --)
+# The walks' output folders (OUT/walk/<model>, OUT/walk-<plant>-<ds reference>/<model>).
+walk_out = $(OUT)/walk$(if $(1),-$(1)-$(2))/$(NAME)
+WALK_STAMPED = $(call stamped,walk$(if $(1),-$(1)-$(2)),$(INPUTS),$(call walk_out,$(1),$(2)),$(3)) $(WALK) \
+               $(if $(1),--plant $(1) --ds-reference $(2))
 STAGES = stage-certify $(if $(BOX),stage-robust) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
          stage-walk-rigid stage-walk-rigid-average
 .PHONY: report-stages stage-derive $(STAGES)
@@ -49,34 +70,42 @@ STAGES = stage-certify $(if $(BOX),stage-robust) stage-walk stage-walk-mujoco st
 report: $(VENV)/.installed
 	@$(MAKE) --no-print-directory -j2 --output-sync=line report-stages
 
+# The report reads the certificate folder and the walks' folders, and writes into the first: its
+# stamp's inputs hold that folder but its own report.md, report.html and PNGs; its outputs the whole
+# folder (neither holds certify's timings.json side file, written anew by every certify).
 report-stages: $(STAGES)
-	$(HW) report --model $(MODEL) --out $(OUT)
+	$(call stamped,report,$(INPUTS) $(OUT)/$(NAME) $(foreach w,walk walk-mujoco-per_leg walk-mujoco-average \
+	  walk-rigid-per_leg walk-rigid-average,$(OUT)/$(w)/$(NAME)),$(OUT)/$(NAME) --exclude timings.json \
+	  --not-inputs report.md report.html '*.png') \
+	  $(HW) report --model $(MODEL) --out $(OUT)
 
 stage-derive:
-	$(HW) derive --model $(MODEL) --out derivations
+	$(call stamped,derive,$(wildcard $(MODEL)),derivations/$(NAME)) $(HW) derive --model $(MODEL) --out derivations
 
 stage-certify: stage-derive
-	$(HW) tune $(ON) --switched -o $(OUT)/$(NAME)/gains-switched.toml --cache $(OUT)/sdp-cache
+	$(call stamped,tune,$(INPUTS),$(OUT)/$(NAME)/gains-switched.toml) \
+	  $(HW) tune $(ON) --switched -o $(OUT)/$(NAME)/gains-switched.toml --cache $(OUT)/sdp-cache
 	$(HW) certify $(ON) --out $(OUT) --switched --robust-dwell 4 --cache $(OUT)/sdp-cache \
 		--compare-gains $(OUT)/$(NAME)/gains-switched.toml
 
 stage-robust: stage-derive
-	$(HW) robust $(ON) --parameter-box $(BOX) --tune --out $(OUT)
+	$(call stamped,robust,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,robust.json gains-robust.toml)) \
+	  $(HW) robust $(ON) --parameter-box $(BOX) --tune --out $(OUT)
 
 stage-walk: stage-derive
-	$(WALK)
+	$(call WALK_STAMPED)
 
 stage-walk-mujoco: stage-derive
-	$(WALK) --plant mujoco --ds-reference per_leg
+	$(call WALK_STAMPED,mujoco,per_leg)
 
 stage-walk-mujoco-average: stage-derive
-	-$(WALK) --plant mujoco --ds-reference average
+	-$(call WALK_STAMPED,mujoco,average,1)
 
 stage-walk-rigid: stage-derive
-	$(WALK) --plant rigid --ds-reference per_leg
+	$(call WALK_STAMPED,rigid,per_leg)
 
 stage-walk-rigid-average: stage-derive
-	-$(WALK) --plant rigid --ds-reference average
+	-$(call WALK_STAMPED,rigid,average,1)
 
 test: $(VENV)/.installed
 	$(BIN)/hybridwalk derive --check

@@ -1,0 +1,118 @@
+"""hybridwalk/stamps.py: a stamped stage is skipped only while every input and every output is the
+one recorded; a tampered or deleted output is regenerated, a changed input re-runs the stage."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hybridwalk import stamps
+
+STAMPS_SCRIPT = Path(stamps.__file__)
+
+
+@pytest.fixture
+def stage(tmp_path):
+    """A deterministic stage: reads in/model.txt, writes out/summary.json (its content upper-cased)
+    and appends one line to runs.log each time it actually runs."""
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "model.txt").write_text("alpha 1\n")
+    script = tmp_path / "stage.py"
+    script.write_text(
+        "import json, pathlib, sys\n"
+        "root = pathlib.Path(sys.argv[1])\n"
+        "(root / 'out').mkdir(exist_ok=True)\n"
+        "text = (root / 'in' / 'model.txt').read_text()\n"
+        "(root / 'out' / 'summary.json').write_text(json.dumps({'model': text.upper()}))\n"
+        "with (root / 'runs.log').open('a') as f: f.write('run\\n')\n"
+        "sys.exit(int(sys.argv[2]) if len(sys.argv) > 2 else 0)\n")
+
+    def run(*extra: str, status: tuple[int, ...] = ()) -> int:
+        return stamps.run_stamped(tmp_path / ".stamps" / "stage.json", [sys.executable, str(script), str(tmp_path), *extra],
+                                  [tmp_path / "in"], [tmp_path / "out"], record_status=status)
+
+    def runs() -> int:
+        return len((tmp_path / "runs.log").read_text().splitlines())
+
+    return tmp_path, run, runs
+
+
+def test_unchanged_stage_is_skipped_and_its_outputs_kept(stage):
+    root, run, runs = stage
+    assert run() == 0 and runs() == 1
+    assert run() == 0 and runs() == 1                       # skipped: nothing changed
+    assert json.loads((root / "out" / "summary.json").read_text()) == {"model": "ALPHA 1\n"}
+
+
+def test_tampered_output_is_regenerated(stage):
+    root, run, runs = stage
+    run()
+    summary = root / "out" / "summary.json"
+    summary.write_text(json.dumps({"model": "FORGED"}))       # an output edited by hand
+    assert run() == 0 and runs() == 2
+    assert json.loads(summary.read_text()) == {"model": "ALPHA 1\n"}
+    (root / "out" / "planted.png").write_text("x")          # a file planted among the outputs
+    run()
+    assert runs() == 3
+    summary.unlink()                                         # a deleted output
+    run()
+    assert runs() == 4 and summary.is_file()
+    run()
+    assert runs() == 4                                       # and then skipped again
+
+
+def test_changed_input_reruns_the_stage(stage):
+    root, run, runs = stage
+    run()
+    (root / "in" / "model.txt").write_text("alpha 2\n")
+    run()
+    assert runs() == 2
+    assert json.loads((root / "out" / "summary.json").read_text()) == {"model": "ALPHA 2\n"}
+    (root / "in" / "new-gains.toml").write_text("")          # a new file in an input folder
+    run()
+    assert runs() == 3
+
+
+def test_changed_command_reruns_the_stage(stage):
+    root, run, runs = stage
+    run()
+    run("0")                                                 # another command line
+    assert runs() == 2
+
+
+def test_failed_run_leaves_no_stamp_and_a_recorded_status_is_replayed(stage):
+    root, run, runs = stage
+    assert run("3") == 3
+    assert not (root / ".stamps" / "stage.json").exists()
+    assert run("3") == 3 and runs() == 2                     # not recorded: runs again
+    assert run("1", status=(1,)) == 1 and runs() == 3
+    assert run("1", status=(1,)) == 1 and runs() == 3        # recorded: skipped, exit status 1 replayed
+
+
+def test_changed_package_source_changes_the_input_digest(tmp_path, monkeypatch):
+    """Every stage's inputs hold the package's source: a copy with one module edited has another digest,
+    an identical copy elsewhere the same one."""
+    import shutil
+
+    copy = tmp_path / "hybridwalk"
+    shutil.copytree(stamps.PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy2(stamps.PACKAGE.parent / "pyproject.toml", tmp_path / "pyproject.toml")
+    before = stamps.input_digest(["hybridwalk", "derive"], [])
+    monkeypatch.setattr(stamps, "PACKAGE", copy)
+    assert stamps.input_digest(["hybridwalk", "derive"], []) == before
+    (copy / "version.py").write_text((copy / "version.py").read_text() + "\n# edited\n")
+    assert stamps.input_digest(["hybridwalk", "derive"], []) != before
+
+
+def test_script_runs_stdlib_only_and_skips(tmp_path):
+    """The Makefile runs the module as a script: a second call with nothing changed says it skipped."""
+    out = tmp_path / "out.txt"
+    cmd = [sys.executable, str(STAMPS_SCRIPT), "--stamp", str(tmp_path / "s.json"), "--outputs", str(out), "--",
+           sys.executable, "-c", f"open({str(out)!r}, 'w').write('x')"]
+    first = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    second = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    assert "skipped" not in first.stdout and "skipped" in second.stdout
