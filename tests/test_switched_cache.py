@@ -107,3 +107,18 @@ def test_keys_do_not_depend_on_the_process(tmp_path):
     keys = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
             for _ in range(2)}
     assert len(keys) == 1 and len(keys.pop().strip()) == 64
+
+
+def test_hits_only_refuses_to_solve_a_miss_and_returns_a_hit():
+    import pytest
+
+    cache = C.SolveCache()
+    with C.using(cache):
+        X, p = _problem()
+        with C.hits_only(), pytest.raises(C.CacheMiss):
+            solve(p, "CLARABEL")
+        assert X.value is None and not C.solving_refused()
+        assert solve(_problem()[1], "CLARABEL") == "solved"      # solved and kept
+        X, p = _problem()
+        with C.hits_only():
+            assert solve(p, "CLARABEL") == "solved" and X.value is not None

@@ -262,3 +262,56 @@ def test_a_run_hinted_by_its_own_answers_writes_the_same_record(coman, coman_der
                               compare=compare, hints=hints)
     assert hinted.to_record() == rec
     assert sum("uniform dwell time " in line and " s" in line for line in lines) <= 2
+
+
+@pytest.mark.slow
+def test_robust_checks_of_an_unchanged_rerun_are_re_verified_in_this_process(tmp_path):
+    """With every answer cached, the robust tasks are re-verified here (no worker process, nothing
+    solved) to the same records; a task with an answer missing alone goes to the workers."""
+    import dataclasses
+
+    from conftest import UNSTABLE_PAIR
+    from hybridwalk.switched import cache as C
+    from hybridwalk.switched.certificate import _robust
+    from hybridwalk.switched.dwell import dwell_time
+    from hybridwalk.switched.error_dynamics import SwitchedOptions
+    from hybridwalk.switched.systems import SwitchedSystem
+
+    T = dwell_time(UNSTABLE_PAIR, mode_dependent=False).dwell["a"]
+    unc = {m: (0.05 * np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])) for m in ("a", "b")}
+    sys_u = SwitchedSystem(UNSTABLE_PAIR.A, UNSTABLE_PAIR.resets, unc)
+    tasks = {("certified", "wide"): (sys_u, {"a": 0.5 * T, "b": 0.5 * T}), ("compared", "wide"): (sys_u, {"a": 3 * T, "b": 3 * T})}
+    options = SwitchedOptions(robust_segments=4, robust_tol=0.2, workers=2)
+
+    def run(folder):
+        said: list[str] = []
+        cache = C.SolveCache(folder)
+        with C.using(cache):
+            out = _robust(tasks, ("b",), options, said.append)
+        return out, cache, said
+
+    cold, c0, said0 = run(None)
+    assert any("to solve" in s and "in 2 processes" in s for s in said0)
+    for name, data in c0.files().items():
+        (tmp_path / name).write_bytes(data)
+    warm, c1, said1 = run(tmp_path)
+    assert not any("to solve" in s for s in said1)
+    assert (c1.misses, c1.rejected) == (0, 0) and c1.hits >= len(c0.used) and sorted(c1.used) == sorted(c0.used)
+
+    def records(out):
+        return {t: [None if x is None else dataclasses.replace(x, history=()).to_record()
+                    for x in (out[t].at_gait, out[t].ds_dwell)] for t in tasks}
+
+    assert list(warm) == list(tasks) and records(warm) == records(cold)
+    used = {}
+    for t in tasks:                                   # the answers each task uses
+        with C.using(C.SolveCache(tmp_path)) as probe:
+            _robust({t: tasks[t]}, ("b",), options, lambda _m: None)
+        used[t] = set(probe.used)
+    only_compared = used[("compared", "wide")] - used[("certified", "wide")]
+    assert only_compared
+    for key in only_compared:
+        (tmp_path / f"{key}.json").unlink()
+    partial, c2, said2 = run(tmp_path)
+    assert [s for s in said2 if "to solve" in s] == ["switched: robust dwell checks to solve: compared gains over the wide"]
+    assert records(partial) == records(cold) and c2.misses > 0 and list(partial) == list(tasks)

@@ -49,7 +49,7 @@ from cvxpy.constraints.constraint import Constraint
 from hybridwalk.version import __version__
 
 __all__ = ["CACHE_FORMAT", "MAX_ENTRY_BYTES", "MAX_ENTRIES", "ENTRY_NAME", "SolveCache", "using", "current",
-           "fresh_if_rejected", "problem_key"]
+           "fresh_if_rejected", "problem_key", "CacheMiss", "hits_only", "solving_refused"]
 
 #: Changes when the key or the entry layout changes (old entries are then misses).
 CACHE_FORMAT = "hybridwalk-sdp-cache-2"
@@ -240,6 +240,31 @@ class SolveCache:
 
     def summary(self) -> str:
         return f"{self.hits} cached answers re-verified, {self.misses} solved, {self.rejected} rejected and re-solved"
+
+
+class CacheMiss(Exception):
+    """Raised by :func:`hybridwalk.switched.sdp.solve` inside :func:`hits_only` for a problem the
+    cache does not hold (or whose cached answer was rejected): the caller solves it elsewhere."""
+
+
+_HITS_ONLY: contextvars.ContextVar[bool] = contextvars.ContextVar("hybridwalk_sdp_hits_only", default=False)
+
+
+@contextlib.contextmanager
+def hits_only() -> Iterator[None]:
+    """Run a block that may only re-verify cached answers: a problem that would have to be solved
+    raises :class:`CacheMiss` instead (the robust dwell checks of an unchanged re-run are
+    re-verified in the calling process; a miss sends the task to a worker process, solved there)."""
+    token = _HITS_ONLY.set(True)
+    try:
+        yield
+    finally:
+        _HITS_ONLY.reset(token)
+
+
+def solving_refused() -> bool:
+    """Whether the caller is inside :func:`hits_only`."""
+    return _HITS_ONLY.get()
 
 
 @contextlib.contextmanager

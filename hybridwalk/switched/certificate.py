@@ -63,7 +63,7 @@ from hybridwalk.model.modes import double_support_modes, state_names, switching_
 from hybridwalk.per_mode.regulation import ClosedLoop
 from hybridwalk.bounds.exact import ARB_PREC
 from hybridwalk.switched import peak, tracking
-from hybridwalk.switched.cache import SolveCache, using
+from hybridwalk.switched.cache import CacheMiss, SolveCache, hits_only, using
 from hybridwalk.switched.cache import current as current_cache
 from hybridwalk.switched.check import FLOAT_MARGIN, verify
 from hybridwalk.switched.dual import common_infeasibility
@@ -273,30 +273,49 @@ def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tupl
             options: SwitchedOptions, say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
     """The robust dwell checks of independent tasks ((gains, box) -> (system, stays)), in
     ``options.workers`` processes when there are several (single-threaded Clarabel each); the
-    SDP cache in use is handed to each worker and their answers merged back. No task runs without ``options.robust_segments`` (an empty result)."""
+    SDP cache in use is handed to each worker and their answers merged back. With a cache, each
+    task is first tried in this process on cached answers alone (each re-verified float and exact
+    as a fresh one); only the tasks that have something to solve go to the workers. No task runs without ``options.robust_segments`` (an empty result)."""
     if options.robust_segments <= 0:
         return {}
     hints = hints or {}
     cache = current_cache()
-    workers = min(options.workers, len(tasks))
     say(f"switched: robust dwell checks ({options.robust_segments} segments): "
-        + ", ".join(f"{g} gains over the {b.replace('_', ' ')}" for g, b in tasks)
-        + (f", in {workers} processes" if workers > 1 else ""))
-    if workers <= 1:
-        return {t: _robust_box(t[1], system, stays, ds, options, cache, _task_hint(t, hints))[0]
-                for t, (system, stays) in tasks.items()}
+        + ", ".join(f"{g} gains over the {b.replace('_', ' ')}" for g, b in tasks))
     done = {}
+    if cache is not None:
+        # first in this process, re-verifying cached answers only (an unchanged re-run: no worker
+        # process started); a task with a problem to solve is left to the workers (CacheMiss), its
+        # partial work discarded (a copy of the cache, merged back only when the task completed)
+        for t, (system, stays) in tasks.items():
+            child = cache.child()
+            try:
+                with hits_only():
+                    done[t] = _robust_box(t[1], system, stays, ds, options, child, _task_hint(t, hints))[0]
+            except CacheMiss:
+                continue
+            cache.merge(child)
+    rest = {t: v for t, v in tasks.items() if t not in done}
+    workers = min(options.workers, len(rest))
+    if rest:
+        say("switched: robust dwell checks to solve: " + ", ".join(f"{g} gains over the {b.replace('_', ' ')}"
+                                                                   for g, b in rest)
+            + (f", in {workers} processes" if workers > 1 else ""))
+    if workers <= 1:
+        done.update({t: _robust_box(t[1], system, stays, ds, options, cache, _task_hint(t, hints))[0]
+                     for t, (system, stays) in rest.items()})
+        return {t: done[t] for t in tasks}
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
         # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
         # longest tasks start first; the results do not depend on the order)
-        order = sorted(tasks, key=lambda t: t[1] != "joint_box")
-        futures = {t: pool.submit(_robust_box, t[1], *tasks[t], ds, options, cache and cache.child(),
+        order = sorted(rest, key=lambda t: t[1] != "joint_box")
+        futures = {t: pool.submit(_robust_box, t[1], *rest[t], ds, options, cache and cache.child(),
                                   _task_hint(t, hints)) for t in order}
-        for t in tasks:
+        for t in rest:
             done[t], used = futures[t].result()
             if cache is not None:
                 cache.merge(used)
-    return done
+    return {t: done[t] for t in tasks}
 
 
 def _robust_of(done: dict[Task, RobustBox], gains: str, options: SwitchedOptions) -> RobustDwell:

@@ -34,7 +34,7 @@ from cvxpy.reductions.solution import Solution
 
 from hybridwalk.switched.blocks import flow_conditions, lyapunov_block
 from hybridwalk.switched.cache import current as current_cache
-from hybridwalk.switched.cache import fresh_if_rejected, problem_key
+from hybridwalk.switched.cache import CacheMiss, fresh_if_rejected, problem_key, solving_refused
 from hybridwalk.switched.systems import SwitchedSystem, Symmetry
 from hybridwalk.verdicts import Verdict
 
@@ -84,7 +84,9 @@ def solve(problem: cp.Problem, solver: str) -> SolverStatus:
 
     With a :class:`hybridwalk.switched.cache.SolveCache` in use, the problem is looked up first
     (:func:`hybridwalk.switched.cache.problem_key`, before cvxpy compiles it): a hit sets the
-    variables (re-verified by the caller like a fresh answer), a miss is compiled, solved and kept."""
+    variables (re-verified by the caller like a fresh answer), a miss is compiled, solved and kept
+    (inside :func:`hybridwalk.switched.cache.hits_only` a miss raises
+    :class:`hybridwalk.switched.cache.CacheMiss` instead)."""
     _check_solvers((solver,))
     cache = current_cache()
     const = cp.SCS if solver == "SCS" else cp.CLARABEL
@@ -103,6 +105,8 @@ def solve(problem: cp.Problem, solver: str) -> SolverStatus:
                     problem.unpack(Solution(status, 0.0, primal if status in cp.settings.SOLUTION_PRESENT else {},
                                             {}, {}))
                     return _FROM_CVXPY.get(problem.status, "solver_error")
+            if solving_refused():
+                raise CacheMiss(key)
             data, chain, inverse = problem.get_problem_data(const)
             raw = chain.solve_via_data(problem, data, False, False, options)
             problem.unpack_results(raw, chain, inverse)
