@@ -81,3 +81,19 @@ def test_regulation_record(pendulum):
     assert len(rec["t"]) == len(rec["error_norm"][0]) == 61          # every second of 121 samples
     assert rec["final_error_max"] == float(reg.final_error.max())
     assert json.loads(json.dumps(rec)) == rec
+
+
+def test_prepared_runs_on_another_thread_give_the_same_numbers(pendulum):
+    """regulation_runs builds here and integrates wherever the returned function is called (certify_modes
+    runs it on a second thread beside the alpha bounds): the same record as simulate_regulation."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hybridwalk.per_mode.regulation import regulation_runs
+
+    model, d, loop = pendulum
+    g = ModeGains(np.array([20.0]), np.array([1.0]), np.array([0.5]))
+    direct = simulate_regulation(loop, g, np.array([0.2]), runs=3, duration=3.0, seed=4)
+    with ThreadPoolExecutor(1) as pool:
+        threaded = pool.submit(regulation_runs(loop, g, np.array([0.2]), runs=3, duration=3.0, seed=4)).result()
+    assert threaded.to_record() == direct.to_record()
+    np.testing.assert_array_equal(threaded.error_norm, direct.error_norm)

@@ -34,7 +34,8 @@ bounds, (a') and regulation runs are those of its source and are taken over, not
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Literal
 
 import numpy as np
@@ -47,14 +48,14 @@ from hybridwalk.model.chain import Mode, Model
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.postures import nominal_postures
 from hybridwalk.per_mode.regulation import (ClosedLoop, EquilibriumResidual, Regulation, equilibrium_residual,
-                                            simulate_regulation)
+                                            regulation_runs)
 from hybridwalk.per_mode.theorems import (Margins, dissipation_matrix, stiffness_matrix, theorem_margins,
                                           uniform_K1_for_lambda)
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem", "theorem_of",
            "BoxCertificate", "ModeCertificate", "RecoveredGain", "PaperReading", "PerModeCertificate",
-           "alpha_run", "condition_a_prime", "regulation_run", "certify_modes"]
+           "alpha_run", "condition_a_prime", "regulation_run", "regulation_prepared", "certify_modes"]
 
 BOXES = ("torus", "limits")
 #: The box of the configurations the simulated walk visits (present when a walk was simulated).
@@ -303,8 +304,15 @@ def condition_a_prime(d: Derivation, T: np.ndarray, box: str | np.ndarray, optio
 
 def regulation_run(loop: ClosedLoop, g: ModeGains, q_d: np.ndarray, options: CertifyOptions) -> Regulation:
     """The simulated regulation runs to ``q_d`` with the options' runs, duration and tolerance."""
-    return simulate_regulation(loop, g, q_d, runs=options.regulation_runs, duration=options.regulation_duration,
-                               tolerance=options.regulation_tolerance, seed=options.seed)
+    return regulation_prepared(loop, g, q_d, options)()
+
+
+def regulation_prepared(loop: ClosedLoop, g: ModeGains, q_d: np.ndarray,
+                        options: CertifyOptions) -> Callable[[], Regulation]:
+    """:func:`regulation_run` in two steps (:func:`hybridwalk.per_mode.regulation.regulation_runs`):
+    built here, integrated by the returned function (on any thread)."""
+    return regulation_runs(loop, g, q_d, runs=options.regulation_runs, duration=options.regulation_duration,
+                           tolerance=options.regulation_tolerance, seed=options.seed)
 
 
 #: What a mirror mode takes over from its source's computation (``reused_from_source``).
@@ -332,46 +340,62 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
     ``walk_source`` says which simulated walk the walk boxes were read off (recorded).
     """
     modes: dict[str, ModeCertificate] = {}
-    for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
-        d = derivations[mode.name]
-        g = gains.mode(mode.name)
-        T = stiffness_matrix(mode, g.K1)
-        margins = theorem_margins(mode, g.K1, g.K2, g.K3)
-        postures = nominal_postures(model, mode.name)
-        src = modes.get(mode.mirror_of) if reuse_mirrors and mode.mirror_of else None
-        same_gains = src is not None and all(np.array_equal(getattr(g, k), getattr(src.gains, k))
-                                             for k in ("K1", "K2", "K3"))
-        reused = set()
-        per_box = {}
-        regions: dict[str, str | np.ndarray] = {box: box for box in BOXES}
-        if walk_boxes is not None and mode.name in walk_boxes:
-            regions[WALK_BOX] = walk_boxes[mode.name]
-        for box, region in regions.items():
-            if src is not None and box in BOXES:
-                alpha = src.boxes[box].alpha
-                reused.add("alpha")
-            else:
-                alpha = alpha_run(d, region, options, progress)
-            if same_gains and box in BOXES:
-                ap = src.boxes[box].condition_a_prime
-                reused.add("condition_a_prime")
-            else:
-                ap = condition_a_prime(d, T, region, options, progress)
-            a = condition_a(margins.lambda_min_T, alpha.bound)
-            per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b),
-                                          walk_source if box == WALK_BOX else None)
-        loop = loops[mode.name]
-        if same_gains and np.array_equal(postures[1], src.regulation.q_d):
-            regulation = src.regulation
-            reused.add("regulation")
+    # The regulation runs are integrated on a second thread while this one bounds alpha and (a')
+    # (CasADi releases the GIL; each run built here, integrated there; the same numbers).
+    with ThreadPoolExecutor(1, thread_name_prefix="regulation") as pool:
+        regulation: dict[str, Future[Regulation]] = {}
+        for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
+            modes[mode.name] = _mode_certificate(model, mode, derivations, loops, gains, options, progress, modes,
+                                                 regulation, pool, reuse_mirrors, walk_boxes, walk_source)
+        paper = _paper_reading(model, modes, derivations, options, walk_boxes)
+        modes = {m.name: replace(modes[m.name], regulation=regulation[m.name].result()) for m in model.modes}
+    return PerModeCertificate(modes, paper)  # the model's order
+
+
+def _mode_certificate(model: Model, mode: Mode, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
+                      gains: Gains, options: CertifyOptions, progress, modes: dict[str, ModeCertificate],
+                      regulation: dict[str, Future[Regulation]], pool: ThreadPoolExecutor, reuse_mirrors: bool,
+                      walk_boxes: dict[str, np.ndarray] | None, walk_source: str) -> ModeCertificate:
+    """One mode's certificate (see :func:`certify_modes`), its regulation runs submitted to ``pool``
+    (``regulation[mode]``, its source's future when taken over) and left out (None) until they end
+    (:func:`certify_modes` puts them in)."""
+    d = derivations[mode.name]
+    g = gains.mode(mode.name)
+    T = stiffness_matrix(mode, g.K1)
+    margins = theorem_margins(mode, g.K1, g.K2, g.K3)
+    postures = nominal_postures(model, mode.name)
+    src = modes.get(mode.mirror_of) if reuse_mirrors and mode.mirror_of else None
+    same_gains = src is not None and all(np.array_equal(getattr(g, k), getattr(src.gains, k))
+                                         for k in ("K1", "K2", "K3"))
+    reused = set()
+    loop = loops[mode.name]   # its regulation runs first: they go on while alpha and (a') are bounded
+    if same_gains and np.array_equal(postures[1], nominal_postures(model, src.mode.name)[1]):
+        regulation[mode.name] = regulation[src.mode.name]
+        reused.add("regulation")
+    else:
+        regulation[mode.name] = pool.submit(regulation_prepared(loop, g, postures[1], options))
+    per_box = {}
+    regions: dict[str, str | np.ndarray] = {box: box for box in BOXES}
+    if walk_boxes is not None and mode.name in walk_boxes:
+        regions[WALK_BOX] = walk_boxes[mode.name]
+    for box, region in regions.items():
+        if src is not None and box in BOXES:
+            alpha = src.boxes[box].alpha
+            reused.add("alpha")
         else:
-            regulation = regulation_run(loop, g, postures[1], options)
-        modes[mode.name] = ModeCertificate(
-            mode, g, T, dissipation_matrix(mode, g.K2, g.K3), margins, per_box,
-            tuple(equilibrium_residual(loop, g, q) for q in postures), regulation,
-            tuple(k for k in REUSABLE if k in reused) if mode.mirror_of and reuse_mirrors else None)
-    modes = {m.name: modes[m.name] for m in model.modes}  # the model's order
-    return PerModeCertificate(modes, _paper_reading(model, modes, derivations, options, walk_boxes))
+            alpha = alpha_run(d, region, options, progress)
+        if same_gains and box in BOXES:
+            ap = src.boxes[box].condition_a_prime
+            reused.add("condition_a_prime")
+        else:
+            ap = condition_a_prime(d, T, region, options, progress)
+        a = condition_a(margins.lambda_min_T, alpha.bound)
+        per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b),
+                                      walk_source if box == WALK_BOX else None)
+    return ModeCertificate(
+        mode, g, T, dissipation_matrix(mode, g.K2, g.K3), margins, per_box,
+        tuple(equilibrium_residual(loop, g, q) for q in postures), None,
+        tuple(k for k in REUSABLE if k in reused) if mode.mirror_of and reuse_mirrors else None)
 
 
 def walk_box(visited: np.ndarray, margin: float) -> np.ndarray:

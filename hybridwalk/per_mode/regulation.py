@@ -10,6 +10,7 @@ closed loop by integration, independently of the Lyapunov argument.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -26,7 +27,7 @@ from hybridwalk.verdicts import Verdict
 #: Error norms are capped here; a run that reaches the cap (or whose integration fails) diverged.
 DIVERGED = 1e6
 
-__all__ = ["ClosedLoop", "closed_loop", "derive_closed_loops", "equilibrium", "EquilibriumResidual",
+__all__ = ["ClosedLoop", "closed_loop", "derive_closed_loops", "equilibrium", "EquilibriumResidual", "regulation_runs",
            "equilibrium_residual", "Regulation", "simulate_regulation"]
 
 
@@ -160,6 +161,18 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
     rad/s. Converged (verdict "numerical") when every run ends within ``tolerance`` of the
     equilibrium, else verdict "not_found".
     """
+    return regulation_runs(loop, gains, q_d, runs=runs, duration=duration, samples=samples, spread=spread,
+                           rate_spread=rate_spread, tolerance=tolerance, seed=seed)()
+
+
+def regulation_runs(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, runs: int = 20,
+                    duration: float = 6.0, samples: int = 121, spread: float = 0.3,
+                    rate_spread: float = 0.5, tolerance: float = 1e-3, seed: int = 0) -> Callable[[], Regulation]:
+    """:func:`simulate_regulation` in two steps: this call builds the integrator and draws the
+    initial states (CasADi's symbolic objects are built here, in the caller's thread); the
+    returned function integrates the runs and returns the :class:`Regulation`. It only evaluates
+    CasADi functions (which release the GIL), so it may run on another thread while this one goes
+    on (:func:`hybridwalk.per_mode.modes.certify_modes` does); the numbers are the same."""
     mode = loop.mode
     rng = np.random.default_rng(seed)
     j, n = mode.n_joints, mode.n_drives
@@ -167,7 +180,6 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
     t_eval = np.linspace(0.0, duration, samples)
     integrate = _integrator(loop, t_eval)
     params = np.concatenate([q_d, gains.K1, gains.K2, gains.K3])
-    errors, initial, final = [], [], []
     lim = mode.limits
     starts = []
     for _ in range(runs):
@@ -175,27 +187,38 @@ def simulate_regulation(loop: ClosedLoop, gains: ModeGains, q_d: np.ndarray, *, 
         th0 = x_eq[j:j + n] + rng.uniform(-spread, spread, n)
         rates = rng.uniform(-rate_spread, rate_spread, j + n)
         starts.append(np.concatenate([q0, th0, rates]))
-    try:   # every run at once, on REGULATION_THREADS threads (the same numbers as one by one)
+    try:
         batch = integrate.map(runs, "thread", REGULATION_THREADS)
-        out = np.asarray(batch(np.column_stack(starts), np.tile(params[:, None], (1, runs)), *(
-            np.zeros((integrate.size1_in(i), runs * integrate.size2_in(i))) for i in range(2, integrate.n_in())))[0])
-        trajs = [out[:, r * (samples - 1):(r + 1) * (samples - 1)].T for r in range(runs)]
-    except RuntimeError:   # some run made the integrator give up: integrate them one by one
-        trajs = [None] * runs
-    for x0, traj in zip(starts, trajs):
-        if traj is None:
-            try:
-                traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
-            except RuntimeError:  # the integrator gave up: the run diverged (or is too stiff to follow)
-                traj = np.full((samples - 1, x0.size), np.inf)
-        traj = np.vstack([x0, traj])
-        e = np.minimum(np.nan_to_num(np.linalg.norm(traj - x_eq, axis=1), nan=DIVERGED), DIVERGED)
-        errors.append(e)
-        initial.append(e[0])
-        final.append(e[-1])
-    final = np.array(final)
-    return Regulation(mode.name, np.asarray(q_d, float), t_eval, np.array(errors), np.array(initial), final,
-                      "numerical" if np.all(final < tolerance) else "not_found", tolerance)
+    except RuntimeError:
+        batch = None
+    extra = [np.zeros((integrate.size1_in(i), runs * integrate.size2_in(i))) for i in range(2, integrate.n_in())]
+    x0s, ps = np.column_stack(starts), np.tile(params[:, None], (1, runs))
+
+    def run() -> Regulation:
+        try:   # every run at once, on REGULATION_THREADS threads (the same numbers as one by one)
+            if batch is None:
+                raise RuntimeError("no batch")
+            out = np.asarray(batch(x0s, ps, *extra)[0])
+            trajs = [out[:, r * (samples - 1):(r + 1) * (samples - 1)].T for r in range(runs)]
+        except RuntimeError:   # some run made the integrator give up: integrate them one by one
+            trajs = [None] * runs
+        errors, initial, final = [], [], []
+        for x0, traj in zip(starts, trajs):
+            if traj is None:
+                try:
+                    traj = np.asarray(integrate(x0=x0, p=params)["xf"]).T  # (samples - 1, n_state)
+                except RuntimeError:  # the integrator gave up: the run diverged (or is too stiff to follow)
+                    traj = np.full((samples - 1, x0.size), np.inf)
+            traj = np.vstack([x0, traj])
+            e = np.minimum(np.nan_to_num(np.linalg.norm(traj - x_eq, axis=1), nan=DIVERGED), DIVERGED)
+            errors.append(e)
+            initial.append(e[0])
+            final.append(e[-1])
+        final = np.array(final)
+        return Regulation(mode.name, np.asarray(q_d, float), t_eval, np.array(errors), np.array(initial), final,
+                          "numerical" if np.all(final < tolerance) else "not_found", tolerance)
+
+    return run
 
 
 def derive_closed_loops(model: Model) -> tuple[dict[str, Derivation], dict[str, ClosedLoop]]:
