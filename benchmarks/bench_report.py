@@ -1,15 +1,20 @@
-"""Benchmark of ``make report`` (the main job, issue 12): its stages two at a time (``make report``,
-``make -j2``) against the same stages one at a time (``make report-stages``), in the same run.
+"""Benchmark of ``make report`` (the main job, issue 12): an unchanged re-run, its stages two at a
+time (what ``make report`` runs, ``-j2``) and one at a time, against the same stages all run
+(``SKIP=no``: no stage skipped by its stamp, the re-run before stamps), in the same run.
 
-    python benchmarks/bench_report.py [--cold] [--model coman]
+    python benchmarks/bench_report.py [--cold] [--model coman] [--venv DIR]
 
-Both runs go to a copy of the committed ``certificates/`` (``make ... OUT=<copy>``), so the tree is
-not touched: an *unchanged re-run* (every SDP answer in the cache is re-verified, nothing solved,
-the walks and the parameter box run again). ``--cold`` adds one run into an empty folder (no
-cache, no previous certificate: every SDP solved; minutes). After each run the copy's
-certificate.json, robust.json and report.md must equal the committed ones byte for byte, the
-output folder's path read as ``certificates`` (checked before anything is written). Targets of
-the issue: cold under 60 s, an unchanged re-run under 15 s. The table goes to
+Every run is in a copy of the checkout (its files as they are now, without .git), so the tree is
+not touched: ``make report-stages`` there (``make report`` without its install step) with the
+output folder ``certificates`` as in the checkout, the copy's package first on PYTHONPATH and the
+programs of ``--venv`` (default: the checkout's .venv). First one run from the committed state
+(the stages whose committed stamp still matches are skipped); then the *unchanged re-runs*: every
+SDP answer of certify re-verified from the cache (float and exact), nothing solved; derive, the
+switched tuning, the parameter box, the walks and the report skipped by their stamps
+(hybridwalk/stamps.py: the digest of every input and output unchanged). ``--cold`` adds one run
+into an empty certificates/ (no cache, no stamp: every SDP solved; minutes). After each run the
+copy's certificate.json, robust.json and report.md must equal the checkout's byte for byte.
+Targets of the issue: cold under 60 s, an unchanged re-run under 15 s. The table goes to
 benchmarks/results/bench_report.md.
 """
 
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -31,63 +37,82 @@ from _results import Run, Table, ratio  # noqa: E402
 
 #: The files a run must reproduce byte for byte (relative to the output folder, per model).
 SAME = ("certificate.json", "robust.json", "report.md")
+#: Left out of the copy of the checkout.
+NOT_COPIED = (".git", ".venv", "_build", "__pycache__", ".pytest_cache", "*.egg-info")
 
 
-def _make(target: str, out: Path, model: str) -> float:
-    """Wall seconds of ``make <target> OUT=out MODEL=model`` in the checkout (its output to a log)."""
-    log = out.parent / f"{out.name}.log"
-    t0 = time.perf_counter()
+def _make(tree: Path, venv: Path, model: str, *, parallel: bool, skip: bool, log: Path) -> tuple[float, float]:
+    """Wall seconds and CPU seconds (user + system, of every process it ran) of
+    ``make report-stages`` in ``tree`` (its output to ``log``)."""
+    cmd = ["make", "--no-print-directory", *(["-j2", "--output-sync=line"] if parallel else []), "report-stages",
+           f"VENV={venv}", f"MODEL={model}", f"SKIP={'yes' if skip else 'no'}"]
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    t0, cpu0 = time.perf_counter(), _children_cpu()
     with log.open("w") as f:
-        done = subprocess.run(["make", "--no-print-directory", target, f"OUT={out}", f"MODEL={model}"], cwd=ROOT,
-                              stdout=f, stderr=subprocess.STDOUT)
-    seconds = time.perf_counter() - t0
+        done = subprocess.run(cmd, cwd=tree, env=env, stdout=f, stderr=subprocess.STDOUT)
+    seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     if done.returncode:
-        raise SystemExit(f"make {target} failed (exit {done.returncode}); its output: {log}")
-    return seconds
+        raise SystemExit(f"make report-stages failed (exit {done.returncode}); its output: {log}")
+    return seconds, cpu
 
 
-def _check_same(out: Path, model: str) -> None:
-    """The run's files equal the committed ones, byte for byte once the output folder's path is
-    read as ``certificates`` (certificate.json names the compared gain file by its path)."""
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _check_same(tree: Path, model: str) -> None:
+    """The run's files equal the checkout's, byte for byte."""
     for name in SAME:
-        committed, produced = ROOT / "certificates" / model / name, out / model / name
-        data = produced.read_bytes().replace(f"{out}/".encode(), b"certificates/")
-        if committed.exists() and committed.read_bytes() != data:
-            raise SystemExit(f"{produced} differs from the committed {committed}")
+        committed, produced = ROOT / "certificates" / model / name, tree / "certificates" / model / name
+        if committed.exists() and committed.read_bytes() != produced.read_bytes():
+            raise SystemExit(f"{produced} differs from the checkout's {committed}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cold", action="store_true", help="also one run into an empty folder (every SDP solved)")
+    ap.add_argument("--cold", action="store_true", help="also one run into an empty certificates/ (every SDP solved)")
     ap.add_argument("--model", default="coman")
+    ap.add_argument("--venv", type=Path, default=ROOT / ".venv", help="the virtual environment whose programs run")
     args = ap.parse_args()
+    venv = args.venv.resolve()
     run = Run("bench_report", ("numpy", "cvxpy", "clarabel", "mujoco"))
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-report-") as tmp:
-        runs = [("make report (stages two at a time, -j2)", "report", True),
-                ("make report-stages (one at a time; baseline)", "report-stages", True)]
-        if args.cold:
-            runs.append(("make report, cold (empty folder)", "report", False))
-        for k, (label, target, warm) in enumerate(runs):
-            out = Path(tmp) / f"out{k}"
-            if warm:
-                shutil.copytree(ROOT / "certificates", out, symlinks=True)
-            else:
-                out.mkdir()
-            seconds = _make(target, out, args.model)
-            _check_same(out, args.model)
-            rows.append((label, seconds, "unchanged re-run" if warm else "cold"))
+        tree = Path(tmp) / "tree"
+        shutil.copytree(ROOT, tree, symlinks=True, ignore=shutil.ignore_patterns(*NOT_COPIED))
+        runs = [("first run from the committed tree (stamps as committed)", "first", True, True),
+                ("make report (unchanged re-run, stages two at a time, -j2)", "unchanged re-run", True, True),
+                ("make report-stages (unchanged re-run, one at a time)", "unchanged re-run", False, True),
+                ("make report SKIP=no (unchanged re-run, every stage run, -j2; baseline)", "every stage run", True,
+                 False)]
+        for k, (label, kind, parallel, skip) in enumerate(runs):
+            seconds, cpu = _make(tree, venv, args.model, parallel=parallel, skip=skip, log=Path(tmp) / f"run{k}.log")
+            _check_same(tree, args.model)
+            rows.append((label, kind, seconds, cpu))
             print(f"{label}: {seconds:.1f} s", flush=True)
-    base = rows[1][1]
-    run.write([Table(f"`make report MODEL={args.model}` ({os.cpu_count()} logical cores); ratio: to the stages one at "
-                     "a time, same run",
-                     ("run", "kind", "wall time", "ratio"),
-                     [(label, kind, f"{t:.1f} s", ratio(t, base)) for label, t, kind in rows],
-                     notes=("An unchanged re-run starts from a copy of the committed certificates/ (the SDP cache "
-                            "and the previous certificate: every cached answer re-verified, nothing solved; the "
-                            "per-mode bounds, the walks and the parameter box computed again). Each run reproduced "
-                            f"{', '.join(SAME)} byte for byte (checked). Issue 12's targets: a cold make report under 60 s, an "
-                            "unchanged re-run under 15 s.",))])
+        if args.cold:
+            shutil.rmtree(tree / "certificates")
+            (tree / "certificates").mkdir()
+            label = "make report, cold (empty certificates/)"
+            seconds, cpu = _make(tree, venv, args.model, parallel=True, skip=True, log=Path(tmp) / "cold.log")
+            _check_same(tree, args.model)
+            rows.append((label, "cold", seconds, cpu))
+            print(f"{label}: {seconds:.1f} s", flush=True)
+    base = rows[3][2]
+    run.write([Table(f"`make report MODEL={args.model}` ({os.cpu_count()} logical cores); ratio: to every stage run "
+                     "(SKIP=no, -j2), same run",
+                     ("run", "kind", "wall time", "ratio", "CPU time (user + system)"),
+                     [(label, kind, f"{t:.1f} s", ratio(t, base), f"{c:.1f} s") for label, kind, t, c in rows],
+                     notes=("Each run is in a copy of the checkout, output folder certificates/ as committed. An "
+                            "unchanged re-run follows a run with nothing changed: certify re-verifies every cached "
+                            "SDP answer (float and exact, nothing solved) and computes the per-mode bounds and "
+                            "the tracking bound again; derive, the switched tuning, the parameter box, the five "
+                            "walks and the report are skipped by their stamps (the digests of every input and "
+                            "output unchanged; SKIP=no runs them). The CPU time is of every process the run started (on "
+                            "a shared machine it moves less than the wall time). Each run reproduced "
+                            f"{', '.join(SAME)} byte for byte (checked). Issue 12's targets: a cold make report "
+                            "under 60 s, an unchanged re-run under 15 s.",))])
 
 
 if __name__ == "__main__":
