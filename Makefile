@@ -1,6 +1,7 @@
 # hybridwalk: the two quick-start commands, each doing its own set-up.
 #   make report   the main job: COMAN derivations, certificate and report (certificates/coman/);
-#                 make report MODEL=g1 (or a model file) for another robot
+#                 make report MODEL=g1 (or a model file) for another robot; on an unchanged tree
+#                 only certify runs (every other stage skipped by its stamp, see below; SKIP=no: all)
 #   make test     install with the test extra, check the committed derivations, run the tests
 #   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 #   make bench    install with the bench extra, run benchmarks/*.py; each writes its section of the

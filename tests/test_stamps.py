@@ -116,3 +116,29 @@ def test_script_runs_stdlib_only_and_skips(tmp_path):
     first = subprocess.run(cmd, capture_output=True, text=True, check=True)
     second = subprocess.run(cmd, capture_output=True, text=True, check=True)
     assert "skipped" not in first.stdout and "skipped" in second.stdout
+
+
+def _dry_run(*variables: str) -> list[str]:
+    """The commands ``make report-stages`` would run (``make -n``), continuation lines joined."""
+    root = STAMPS_SCRIPT.parents[1]
+    out = subprocess.run(["make", "-n", "--no-print-directory", "report-stages", "VENV=/nonexistent-venv",
+                          "OUT=/tmp/out-x", *variables], cwd=root, capture_output=True, text=True, check=True).stdout
+    return [line for line in out.replace("\\\n", " ").splitlines() if line.strip()]
+
+
+def test_makefile_stamps_every_deterministic_stage_and_never_certify():
+    lines = _dry_run()
+    certify = [line for line in lines if " certify " in line]
+    assert len(certify) == 1 and "stamps.py" not in certify[0]
+    stamped = [line for line in lines if "stamps.py" in line]
+    for program in (" derive ", " tune ", " robust ", " report "):
+        assert sum(program in line for line in stamped) == 1, program
+    walks = [line for line in stamped if " simulate " in line]
+    assert len(walks) == 5 and len({line.split("--outputs")[1].split()[0] for line in walks}) == 5
+    assert sum("--record-status 1" in line for line in walks) == 2      # the two average-reference walks
+    report = next(line for line in stamped if " report " in line)
+    inputs = report.split("--inputs")[1].split("--outputs")[0].split()
+    assert {"derivations/coman", "/tmp/out-x/coman", "/tmp/out-x/walk/coman",
+            "/tmp/out-x/walk-rigid-average/coman"} <= set(inputs)            # what the report reads
+    assert all("--stamp /tmp/out-x/.stamps/coman-" in line for line in stamped)
+    assert not any("stamps.py" in line for line in _dry_run("SKIP=no"))
