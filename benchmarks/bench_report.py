@@ -41,9 +41,9 @@ SAME = ("certificate.json", "robust.json", "report.md")
 NOT_COPIED = (".git", ".venv", "_build", "__pycache__", ".pytest_cache", "*.egg-info")
 
 
-def _make(tree: Path, venv: Path, model: str, *, parallel: bool, skip: bool, log: Path) -> tuple[float, float]:
-    """Wall seconds and CPU seconds (user + system, of every process it ran) of
-    ``make report-stages`` in ``tree`` (its output to ``log``)."""
+def _make(tree: Path, venv: Path, model: str, *, parallel: bool, skip: bool, log: Path) -> tuple[float, float, str]:
+    """Wall seconds, CPU seconds (user + system, of every process it ran) and the number of stages
+    skipped by their stamps of ``make report-stages`` in ``tree`` (its output to ``log``)."""
     cmd = ["make", "--no-print-directory", *(["-j2", "--output-sync=line"] if parallel else []), "report-stages",
            f"VENV={venv}", f"MODEL={model}", f"SKIP={'yes' if skip else 'no'}"]
     env = dict(os.environ, PYTHONPATH=str(tree))
@@ -53,7 +53,10 @@ def _make(tree: Path, venv: Path, model: str, *, parallel: bool, skip: bool, log
     seconds, cpu = time.perf_counter() - t0, _children_cpu() - cpu0
     if done.returncode:
         raise SystemExit(f"make report-stages failed (exit {done.returncode}); its output: {log}")
-    return seconds, cpu
+    lines = log.read_text().splitlines()
+    skipped = sum(line.startswith("skipped (") for line in lines)
+    stamped = sum("hybridwalk/stamps.py --stamp" in line for line in lines)   # make echoes each stamped stage
+    return seconds, cpu, f"{skipped} of {stamped}"
 
 
 def _children_cpu() -> float:
@@ -87,23 +90,25 @@ def main() -> None:
                 ("make report SKIP=no (unchanged re-run, every stage run, -j2; baseline)", "every stage run", True,
                  False)]
         for k, (label, kind, parallel, skip) in enumerate(runs):
-            seconds, cpu = _make(tree, venv, args.model, parallel=parallel, skip=skip, log=Path(tmp) / f"run{k}.log")
+            seconds, cpu, skipped = _make(tree, venv, args.model, parallel=parallel, skip=skip,
+                                          log=Path(tmp) / f"run{k}.log")
             _check_same(tree, args.model)
-            rows.append((label, kind, seconds, cpu))
-            print(f"{label}: {seconds:.1f} s", flush=True)
+            rows.append((label, kind, seconds, cpu, skipped))
+            print(f"{label}: {seconds:.1f} s, CPU {cpu:.1f} s, stages skipped {skipped}", flush=True)
         if args.cold:
             shutil.rmtree(tree / "certificates")
             (tree / "certificates").mkdir()
             label = "make report, cold (empty certificates/)"
-            seconds, cpu = _make(tree, venv, args.model, parallel=True, skip=True, log=Path(tmp) / "cold.log")
+            seconds, cpu, skipped = _make(tree, venv, args.model, parallel=True, skip=True, log=Path(tmp) / "cold.log")
             _check_same(tree, args.model)
-            rows.append((label, "cold", seconds, cpu))
+            rows.append((label, "cold", seconds, cpu, skipped))
             print(f"{label}: {seconds:.1f} s", flush=True)
     base = rows[3][2]
     run.write([Table(f"`make report MODEL={args.model}` ({os.cpu_count()} logical cores); ratio: to every stage run "
                      "(SKIP=no, -j2), same run",
-                     ("run", "kind", "wall time", "ratio", "CPU time (user + system)"),
-                     [(label, kind, f"{t:.1f} s", ratio(t, base), f"{c:.1f} s") for label, kind, t, c in rows],
+                     ("run", "kind", "wall time", "ratio", "CPU time (user + system)", "stages skipped"),
+                     [(label, kind, f"{t:.1f} s", ratio(t, base), f"{c:.1f} s", n)
+                      for label, kind, t, c, n in rows],
                      notes=("Each run is in a copy of the checkout, output folder certificates/ as committed. An "
                             "unchanged re-run follows a run with nothing changed: certify re-verifies every cached "
                             "SDP answer (float and exact, nothing solved) and computes the per-mode bounds and "
