@@ -38,7 +38,7 @@ from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
-__all__ = ["FunnelOptions", "FunnelRun", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel", "TUBE_FILE"]
+__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel", "TUBE_FILE"]
 
 TUBE_FILE = "tube.json"
 #: Resource bounds of one run (the windows are 0.1 ms by default: 2000 windows at the largest).
@@ -82,8 +82,25 @@ class FunnelRun:
     record: dict[str, Any]
 
 
-def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> FunnelRun:
-    """The funnel of the module docstring."""
+@dataclass(frozen=True)
+class Stretch:
+    """The pieces of a funnel along the walk: the closed loop, the reference and the nominal
+    splines, the scaling (T, T^-1), and the chain walk with the index of its sample at the start."""
+
+    loop: ModeLoop
+    reference: HermiteNominal
+    nominal: HermiteNominal
+    T: np.ndarray
+    Ti: np.ndarray
+    sim: Any
+    k_sim: int
+    steps: int
+
+
+def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> Stretch:
+    """The stretch of the module docstring: the default walk simulated on the mode chains, its
+    state ``at`` s into the middle phase of ``mode``, the reference spline through the walk's 1 ms
+    samples there, and the nominal from that state (one RK4 step per window)."""
     o = options
     if o.mode not in model.mode_names or model.mode(o.mode).n_drives != len(model.mode(o.mode).links):
         raise OptionError(f"tube: mode must be a single-support mode of {model.name} "
@@ -108,10 +125,18 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
     k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
     y0 = to_deflections(sim.x[k_sim] @ np.linalg.pinv(embedding(model, o.mode)).T, np.asarray(mode.S, float))
     nominal = fu.nominal_along(loop, y0, fu.refined_nodes(reference, 2, 2 + steps, o.per_ms))
+    return Stretch(loop, reference, nominal, T, Ti, sim, k_sim, steps)
+
+
+def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> FunnelRun:
+    """The funnel of the module docstring along :func:`walk_stretch`."""
+    o = options
+    st = walk_stretch(model, gains, artifacts, o)
+    mode = model.mode(o.mode)
     n = len(mode.links)
-    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(2 * (n + mode.n_drives), o.radius), o.decay,
+    F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius), o.decay,
                   defect_pieces=o.defect_pieces)
-    return FunnelRun(F, _record(model, o, F, nominal, reference, sim, k_sim, steps, n))
+    return FunnelRun(F, _record(model, o, F, st.nominal, st.reference, st.sim, st.k_sim, st.steps, n))
 
 
 def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNominal, reference: HermiteNominal,
@@ -203,10 +228,8 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) 
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     loop = ModeLoop(artifacts, mode, mg, reference)
     T, Ti = fu.deflection_scaling(mode, mg)
-    K = len(nominal.t) - 1
-    parts = [fu.window_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), np.arange(s, min(s + 100, K)),
-                              o.defect_pieces) for s in range(0, K, 100)]
-    F = fu.check_funnel(fu.WindowBounds.joined(parts), np.diff(nominal.t), rho0, o.decay)
+    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces)
+    F = fu.check_funnel(b, np.diff(nominal.t), rho0, o.decay)
     if F.verdict != record["verdict"]:
         return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"
     n = len(mode.links)

@@ -72,23 +72,11 @@ def test_a_start_set_beyond_the_largest_leaves_the_box_and_a_tiny_box_has_none(p
 
 def test_the_rigorous_rate_bounds_the_sampled_rates(pendulum):
     loop, reference, nominal, T, Ti = pendulum
-    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
-    P = fu.lyapunov_metric(A, nominal.t, 0.5)
+    P = fu.metric_along(loop, nominal, T, Ti, 0.5)
     r = np.full(4, 0.05)
     k = np.arange(0, 150, 10)
     b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
-    rng = np.random.default_rng(1)
-    for j, kk in enumerate(k):
-        h = nominal.t[kk + 1] - nominal.t[kk]
-        Pdot = (P[kk + 1] - P[kk]) / h
-        for _ in range(20):
-            y = nominal(np.array([nominal.t[kk] + h * rng.uniform()]))[0] + T @ (r * rng.uniform(-1, 1, 4))
-            Jz = Ti @ loop.jacobian_float(y[:, None])[0] @ T
-            for Pe in (P[kk], P[kk + 1]):
-                L = np.linalg.cholesky(Pe)
-                Li = np.linalg.inv(L)
-                rate = np.linalg.eigvalsh(Li @ (Pdot + Jz.T @ Pe + Pe @ Jz) @ Li.T).max() / 2
-                assert rate <= b.rate[j] + 1e-9
+    assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, r, k, 20, np.random.default_rng(1)) <= b.rate + 1e-12)
 
 
 def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a_milliradian(coman, coman_artifacts):
@@ -106,18 +94,9 @@ def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a
     theta = coman_artifacts.function("rss", "theta_d")(qr[2])
     y0 = np.concatenate([qr[2], np.array(theta).ravel() - qr[2], reference.m[2], np.zeros(6)])
     nominal = fu.nominal_along(loop, y0, fu.refined_nodes(reference, 2, 4, 10))
-    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
-    P = fu.lyapunov_metric(A, nominal.t, 2.0)
+    P = fu.metric_along(loop, nominal, T, Ti, 2.0)
     r = np.full(24, 1e-4)
     k = np.array([0, 7, 15])
     b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
     assert np.all(b.rate < 0), b.rate
-    rng = np.random.default_rng(2)
-    for j, kk in enumerate(k):
-        h = nominal.t[kk + 1] - nominal.t[kk]
-        Pdot = (P[kk + 1] - P[kk]) / h
-        for _ in range(10):
-            y = nominal(np.array([nominal.t[kk] + h * rng.uniform()]))[0] + T @ (r * rng.uniform(-1, 1, 24))
-            Jz = Ti @ loop.jacobian_float(y[:, None])[0] @ T
-            Li = np.linalg.inv(np.linalg.cholesky(P[kk]))
-            assert np.linalg.eigvalsh(Li @ (Pdot + Jz.T @ P[kk] + P[kk] @ Jz) @ Li.T).max() / 2 <= b.rate[j]
+    assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, r, k, 10, np.random.default_rng(2)) <= b.rate)

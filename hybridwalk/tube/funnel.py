@@ -66,7 +66,8 @@ from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
-           "deflection_scaling", "nominal_along", "refined_nodes", "funnel", "defect_bound", "reference_piece"]
+           "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
+           "sampled_rate"]
 
 _ULP = 2.0 ** -50
 
@@ -332,19 +333,48 @@ def refined_nodes(reference: HermiteNominal, first: int, last: int, per_piece: i
                            for j in range(first, last)] + [reference.t[last:last + 1]])
 
 
+def metric_along(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, decay: float) -> np.ndarray:
+    """:func:`lyapunov_metric` along the nominal's Jacobians in z = T^-1 y, at its nodes."""
+    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
+    return lyapunov_metric(A, nominal.t, decay)
+
+
+def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
+                   P: np.ndarray, radius: np.ndarray, defect_pieces: int = 1, chunk: int = 100) -> WindowBounds:
+    """:func:`window_bounds` of every window of the nominal, ``chunk`` windows at a time."""
+    K = len(nominal.t) - 1
+    return WindowBounds.joined([window_bounds(loop, reference, nominal, T, Ti, P, radius,
+                                              np.arange(c, min(c + chunk, K)), defect_pieces)
+                                for c in range(0, K, chunk)])
+
+
 def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
            radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
            defect_pieces: int = 1) -> Funnel:
-    """The metric of :func:`lyapunov_metric` along ``nominal`` (in z = T^-1 y), every window's
-    bounds (:func:`window_bounds`, ``chunk`` windows at a time), and the funnel check from ``rho0``
-    (default: :func:`largest_start`)."""
-    nodes = nominal.t
-    A = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T), T)
-    P = lyapunov_metric(A, nodes, decay)
-    K = len(nodes) - 1
-    parts = [window_bounds(loop, reference, nominal, T, Ti, P, radius, np.arange(c, min(c + chunk, K)), defect_pieces)
-             for c in range(0, K, chunk)]
-    b = WindowBounds.joined(parts)
-    h = np.diff(nodes)
+    """The metric of :func:`metric_along`, every window's bounds (:func:`stretch_bounds`), and the
+    funnel check from ``rho0`` (default: :func:`largest_start`)."""
+    P = metric_along(loop, nominal, T, Ti, decay)
+    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk)
+    h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)
     return replace(check_funnel(b, h, start, decay), metric=P)
+
+
+def sampled_rate(loop: ModeLoop, nominal: HermiteNominal, P: np.ndarray, T: np.ndarray, Ti: np.ndarray,
+                 radius: np.ndarray, windows: np.ndarray, samples: int, rng: np.random.Generator) -> np.ndarray:
+    """The rate of item 2 at ``samples`` random points of each window's box (random times, both
+    ends' metrics; floats): a lower estimate of the worst rate, to compare a bound with (not
+    rigorous, never used by a check)."""
+    out = []
+    for k in windows:
+        h = nominal.t[k + 1] - nominal.t[k]
+        Pdot = (P[k + 1] - P[k]) / h
+        worst = -np.inf
+        for _ in range(samples):
+            y = nominal(np.array([nominal.t[k] + h * rng.uniform()]))[0] + T @ (radius * rng.uniform(-1, 1, len(radius)))
+            Jz = Ti @ loop.jacobian_float(y[:, None])[0] @ T
+            for Pe in (P[k], P[k + 1]):
+                Li = np.linalg.inv(np.linalg.cholesky(Pe))
+                worst = max(worst, np.linalg.eigvalsh(Li @ (Pdot + Jz.T @ Pe + Pe @ Jz) @ Li.T).max() / 2)
+        out.append(worst)
+    return np.array(out)
