@@ -2,7 +2,7 @@
 what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-5,3e-5,1e-4,3e-4]
-                                      [--decay 2] [--defect-pieces 30]
+                                      [--decay 2] [--defect-pieces 30] [--phase]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
@@ -19,11 +19,19 @@ backward Lyapunov DE with decay ``--decay``. For each box half-width r (every sc
   set and its largest link-angle half-width, and the steady-state gap: the defect bound times the
   half-width factor over -c, divided by r (the funnel's equilibrium against the box; below 1 the
   funnel would close for a stretch of any length, with a contracting c).
+
+Then the same stretch's funnel (box 1e-4) for each gain set: the shipped gains, the committed
+retuned (switched) and robust gains, and the shipped gains with K1 the uniform value that gives
+the paper's Table II lambda_min(T) (K2 and K3 are not implied by the paper); and with ``--phase``
+the funnel over nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms
+before it ends), in 2 processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
@@ -37,7 +45,7 @@ from _results import Run, Table  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
 from hybridwalk.tube import funnel as fu  # noqa: E402
-from hybridwalk.tubes import FunnelOptions, walk_stretch  # noqa: E402
+from hybridwalk.tubes import FunnelOptions, funnel_along_walk, walk_stretch  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 
 
@@ -49,6 +57,8 @@ def main() -> None:
     ap.add_argument("--radii", default="1e-5,3e-5,1e-4,3e-4")
     ap.add_argument("--decay", type=float, default=2.0)
     ap.add_argument("--defect-pieces", type=int, default=30)
+    ap.add_argument("--phase", action="store_true",
+                    help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-20 minutes)")
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
@@ -76,7 +86,14 @@ def main() -> None:
         rows.append((f"{r:g}", f"{c:+.3g}", f"{sampled:+.3g}", f"{float(b.defect.max()):.3g}", f"{true_defect:.3g}",
                      f"{float(b.half_width.max()):.3g}", F.verdict, start, gap, f"{1e3 * took / K:.1f}"))
         print(rows[-1], flush=True)
-    run.write([Table(f"COMAN RSS, {nominal.t[0]:.3f}-{nominal.t[-1]:.3f} s of the default walk, from the chain walk's state: "
+    tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, options)]
+    if args.phase:
+        tables.append(phase_table(model, artifacts, options, st))
+    run.write(tables)
+
+
+def scan_table(args, nominal, K: int, rows) -> Table:
+    return (Table(f"COMAN RSS, {nominal.t[0]:.3f}-{nominal.t[-1]:.3f} s of the default walk, from the chain walk's state: "
                      f"{K} windows of {1 / args.per_ms:g} ms, decay {args.decay:g} 1/s (rigorous bounds against "
                      "sampled values)",
                      ("box half-width r (z)", "rate bound c (1/s)", "sampled rate (1/s)", "defect bound (metric/s)",
@@ -86,7 +103,70 @@ def main() -> None:
                      rows, notes=("The rate bound is the centred form with the preconditioned second derivatives "
                                   "(hybridwalk.tube.closed_loop); the defect bound is first order in the window "
                                   "(|w| <= (h/2) |w'| over the window). A funnel needs c < 0 and a gap below 1. "
-                                  "Nothing here is a certificate for COMAN's walk (issue 14).",))])
+                                  "Nothing here is a certificate for COMAN's walk (issue 14).",)))
+
+
+def _gain_sets(model):
+    """(label, gains): the shipped gains, the committed retuned and robust ones, and the shipped
+    ones with K1 the uniform value that gives Table II's lambda_min(T) (the committed
+    certificate's ``paper.recovered``; K2 and K3 are not implied by the paper)."""
+    shipped = load_gains(None, model)
+    sets = [("shipped", shipped)]
+    for label, name in (("retuned for the switched certificate", "gains-switched.toml"),
+                        ("robust over the parameter box", "gains-robust.toml")):
+        path = ROOT / "certificates" / "coman" / name
+        if path.is_file():
+            sets.append((label, load_gains(path, model)))
+    cert = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
+    modes = dict(shipped.modes)
+    for key, r in cert["paper"]["recovered"].items():
+        for m in (("rss", "lss") if key == "ss" else ("ds",)):
+            g = modes[m]
+            modes[m] = dataclasses.replace(g, K1=np.full_like(g.K1, r["uniform_K1"]))
+    sets.append(("K1 implied by Table II (K2, K3 shipped)", dataclasses.replace(shipped, modes=modes)))
+    return sets
+
+
+def gains_table(model, artifacts, options) -> Table:
+    """The same stretch's funnel for each gain set of :func:`_gain_sets`."""
+    rows = []
+    for label, gains in _gain_sets(model):
+        r = funnel_along_walk(model, gains, artifacts, options).record
+        ok = r["verdict"] == "certified"
+        rows.append((label, r["verdict"], f"{max(r['start_half_width']):.3g}" if ok else "-",
+                     f"{max(r['half_width_max']):.3g}" if ok else "-",
+                     f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
+                     f"{max(r['voltage_max']):.3g}", f"{r['rate_max']:+.3g}"))
+        print(rows[-1], flush=True)
+    return Table(f"The funnel over the same stretch for each gain set (box {options.radius:g}, "
+                 f"{options.per_ms} windows per ms, {options.defect_pieces} defect pieces)",
+                 ("gains", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
+                  "largest tracking bound (rad)", "chain walk's largest error (rad)", "largest |u| over the funnel (V)",
+                  "rate bound (1/s)"), rows,
+                 notes=("Each row: hybridwalk.tubes.funnel_along_walk with those gains (the chain walk simulated "
+                        "with them too). The tracking bound holds for solutions starting in the start set only.",))
+
+
+def phase_table(model, artifacts, options, short) -> Table:
+    """The funnel from 2 ms after the middle right-support phase starts to 10 ms before it ends."""
+    _, a, b = [s for s in short.sim.segments() if s[0] == "rss"][len([s for s in short.sim.segments()
+                                                                       if s[0] == "rss"]) // 2]
+    ms = int((b - a - 0.012) * 1000)
+    o = dataclasses.replace(options, at=0.002, duration=ms / 1000)
+    start = time.perf_counter()
+    r = funnel_along_walk(model, load_gains(None, model), artifacts, o, workers=2).record
+    took = time.perf_counter() - start
+    ok = r["verdict"] == "certified"
+    row = (f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
+           f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
+           f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
+           f"{r['rate_max']:+.3g}", f"{max(r['voltage_max']):.3g}", f"{took:.0f}")
+    print(row, flush=True)
+    return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",
+                 ("stretch (s)", "windows", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
+                  "largest tracking bound (rad)", "chain walk's largest error (rad)", "rate bound (1/s)",
+                  "largest |u| (V)", "time (s)"), [row],
+                 notes=(r["claim"],))
 
 
 def _sampled_defect(loop, nominal, P, Ti, probe, rng) -> float:

@@ -192,8 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", default="rss", help="the single-support mode of the stretch (default: rss)")
     p.add_argument("--at", type=_number(0, 2, "s", with_low=True), default=0.1, metavar="S",
                    help="start of the stretch after the middle phase of MODE starts (default: 0.1)")
-    p.add_argument("--duration", type=_number(0, 0.2, "s"), default=0.02, metavar="S",
-                   help="length of the stretch (default: 0.02)")
+    p.add_argument("--duration", type=_number(0, 1.2, "s"), default=0.02, metavar="S",
+                   help="length of the stretch, within the phase (default: 0.02; about 1 s of bounds per ms of "
+                        "stretch on one core)")
     p.add_argument("--radius", type=_number(0, 0.1), default=1e-4, metavar="R",
                    help="box half-width of every scaled coordinate, in (0, 0.1] (default: 1e-4)")
     p.add_argument("--decay", type=_number(0, 100, "1/s", with_low=True), default=2.0, metavar="L",
@@ -201,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-ms", type=_integer(1, 100), default=10, help="windows per millisecond (default: 10)")
     p.add_argument("--defect-pieces", type=_integer(1, 1000), default=30,
                    help="sub-intervals of each window for the defect bound (default: 30)")
+    p.add_argument("--workers", type=_integer(1, 16), default=1,
+                   help="processes for the windows' bounds (the result does not depend on it; default 1)")
     p.set_defaults(func=cmd_tube)
 
     p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "

@@ -310,7 +310,7 @@ def cmd_tube(args: argparse.Namespace) -> int:
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     start = time.perf_counter()
-    run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options)
+    run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options, workers=args.workers)
     path = write_funnel(model, run, args.out)
     r = run.record
     print(f"{path}: {r['verdict']} over {r['t0']:.3f}-{r['t1']:.3f} s ({r['windows']} windows, "

@@ -41,9 +41,10 @@ from hybridwalk.walk.sim import simulate
 __all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel", "TUBE_FILE"]
 
 TUBE_FILE = "tube.json"
-#: Resource bounds of one run (the windows are 0.1 ms by default: 2000 windows at the largest).
-MAX_DURATION_S = 0.2
-MAX_WINDOWS = 4000
+#: Resource bounds of one run (0.1 ms windows by default: a whole single-support phase of COMAN's
+#: walk, about 1.1 s, is about 11000 windows and 10-20 minutes on 2 cores; memory is per chunk).
+MAX_DURATION_S = 1.2
+MAX_WINDOWS = 12000
 
 
 @dataclass(frozen=True)
@@ -128,14 +129,16 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     return Stretch(loop, reference, nominal, T, Ti, sim, k_sim, steps)
 
 
-def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> FunnelRun:
-    """The funnel of the module docstring along :func:`walk_stretch`."""
+def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions(), *,
+                      workers: int = 1) -> FunnelRun:
+    """The funnel of the module docstring along :func:`walk_stretch`, its windows' bounds in
+    ``workers`` processes (the result does not depend on it)."""
     o = options
     st = walk_stretch(model, gains, artifacts, o)
     mode = model.mode(o.mode)
     n = len(mode.links)
     F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius), o.decay,
-                  defect_pieces=o.defect_pieces)
+                  defect_pieces=o.defect_pieces, workers=workers)
     return FunnelRun(F, _record(model, o, F, st.nominal, st.reference, st.sim, st.k_sim, st.steps, n))
 
 
@@ -153,16 +156,18 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     rec |= {"rate_max": float(F.bounds.rate.max()), "defect_max": float(F.bounds.defect.max()),
             "voltage_max": as_lists(u), "rho0": F.rho0}
     lag = _lag(nominal, reference, n)
-    simulated = np.abs(sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
-                       - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
-    rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated)}
+    q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
+    simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
+    t_sim = sim.t[k_sim:k_sim + steps + 1]
+    rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
+            "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n]))}
     if certified:
         P0inv = np.linalg.inv(F.metric[0])
         start = F.rho0 * np.sqrt(np.diag(P0inv))[:n]
         half = F.half_widths.max(axis=0)[:n]
         track = up(_lag_windows(nominal, reference, n) + F.half_widths[:, :n]).max(axis=0)
         rec |= {"start_half_width": as_lists(start), "half_width_max": as_lists(half),
-                "tracking_bound_max": as_lists(track)}
+                "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
         rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
                         f"with gravity compensation at the reference, continuous in time, the voltage as the law "
                         f"gives it, at most {u.max():.3g} V over the funnel), along the planned reference from "
@@ -236,6 +241,7 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) 
     if F.verdict == "certified":
         track = up(_lag_windows(nominal, reference, n) + F.half_widths[:, :n]).max(axis=0)
         if not (np.array_equal(F.half_widths.max(axis=0)[:n], np.asarray(record["half_width_max"], float))
+                and np.array_equal(F.half_widths[:, :n], np.asarray(record["half_width_windows"], float))
                 and np.array_equal(track, np.asarray(record["tracking_bound_max"], float))):
             return "the recomputed half-widths or tracking bounds differ from the record's"
     return ""

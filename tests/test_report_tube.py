@@ -1,7 +1,7 @@
 """hybridwalk.report.tube: the funnel's section says what tube.json proves, and no more."""
 
 from hybridwalk.report.markup import markdown
-from hybridwalk.report.tube import tube_blocks
+from hybridwalk.report.tube import figure_funnel, tube_blocks
 
 RECORD = {"verdict": "certified", "windows": 20, "options": {"per_ms": 10, "radius": 1e-4, "decay": 2.0},
           "claim": "For the RSS mode model ... Not covered: the rest of the gait.", "joints": ["a", "b"],
@@ -22,3 +22,10 @@ def test_a_record_without_a_funnel_gives_its_reason_and_no_table():
     rec = dict(RECORD, verdict="not_found", claim="No funnel: window 3 leaves the box. Nothing is claimed for this stretch.")
     text = markdown(tube_blocks(rec))
     assert "not_found. No funnel: window 3 leaves the box. Nothing is claimed" in text and "| joint |" not in text
+
+
+def test_the_funnel_figure_is_a_png_of_the_record():
+    rec = dict(RECORD, check={"t": [5.4, 5.401, 5.402]}, half_width_windows=[[1e-5, 2e-5], [1.1e-5, 2.2e-5]],
+               simulated_t=[5.4, 5.401, 5.402], simulated_deviation=[[0.0, 0.0], [1e-4, 2e-6], [3e-4, 1e-5]])
+    png = figure_funnel(rec)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and png == figure_funnel(rec)     # deterministic

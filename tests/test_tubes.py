@@ -55,7 +55,7 @@ def test_write_funnel_writes_the_record_under_out(run, coman, tmp_path):
     assert path == tmp_path / "coman" / "tube.json" and json.loads(path.read_text()) == json.loads(tube_bytes(run.record))
 
 
-@pytest.mark.parametrize("field, value", [("duration", 0.5), ("radius", float("nan")), ("per_ms", 0), ("defect_pieces", 2.5),
+@pytest.mark.parametrize("field, value", [("duration", 1.5), ("radius", float("nan")), ("per_ms", 0), ("defect_pieces", 2.5),
                                           ("decay", -1.0)])
 def test_options_out_of_range_are_refused(field, value):
     with pytest.raises(OptionError, match=field):

@@ -13,7 +13,7 @@ from hybridwalk.report.modes import gains_blocks, mode_blocks
 from hybridwalk.report.physical import figure_walks, physical_blocks
 from hybridwalk.report.robust import robust_blocks
 from hybridwalk.report.switched import figure_switched, switched_blocks
-from hybridwalk.report.tube import tube_blocks
+from hybridwalk.report.tube import figure_funnel, tube_blocks
 from hybridwalk.report.walk import walk_blocks
 
 __all__ = ["render_report"]
@@ -34,6 +34,8 @@ def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
         figs["switched.png"] = figure_switched(cert)
         b += switched_blocks(cert)
     if tube is not None:
+        if tube["verdict"] == "certified":
+            figs["funnel.png"] = figure_funnel(tube)
         b += tube_blocks(tube, voltage_limit)
     if walk is not None:
         b += walk_blocks(walk, walk_dir)

@@ -2,9 +2,31 @@
 
 from __future__ import annotations
 
-from hybridwalk.report.markup import Block, fmt
+import numpy as np
 
-__all__ = ["tube_blocks"]
+from hybridwalk.report.markup import Block, fmt, plt, save_png
+
+__all__ = ["tube_blocks", "figure_funnel"]
+
+
+def figure_funnel(tube: dict) -> bytes:
+    """Per joint: the funnel's proved half-width over each window (a step line) and the chain walk's
+    distance from the funnel's centre at its 1 ms samples, on a log scale."""
+    t = np.asarray(tube["check"]["t"], float)
+    hw = np.asarray(tube["half_width_windows"], float)
+    ts, dev = np.asarray(tube["simulated_t"], float), np.asarray(tube["simulated_deviation"], float)
+    fig, axes = plt.subplots(1, len(tube["joints"]), figsize=(12, 2.8), sharey=True)
+    for i, (ax, name) in enumerate(zip(axes, tube["joints"])):
+        ax.step(1e3 * (t[:-1] - t[0]), hw[:, i], where="post", color="tab:green", label="funnel half-width (proved)")
+        ax.semilogy(1e3 * (ts - t[0]), np.maximum(dev[:, i], 1e-12), "x", color="tab:red", ms=4,
+                    label="chain walk (1 kHz sampled law)")
+        ax.set_title(name, fontsize=8)
+        ax.set_xlabel(f"ms after {t[0]:.3f} s", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("|q - q_nom| (rad)", fontsize=8)
+    axes[0].legend(fontsize=6, loc="lower right")
+    fig.tight_layout()
+    return save_png(fig)
 
 
 def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
@@ -35,6 +57,8 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
     volt = max(tube["voltage_max"])
     limit = "" if voltage_limit is None else f" against the drive limit {fmt(voltage_limit, 3)} V"
     b += [Block("table", rows),
+          Block("figure", ("funnel.png", "The funnel's half-width per joint (proved, over each window) and the "
+                                         "chain walk's distance from the funnel's centre")),
           Block("p", f"Reading: the tracking bound is proved only for solutions that start within the start "
                      f"half-widths of the chain walk's state (at most {fmt(max(tube['start_half_width']), 3)} rad), "
                      f"over {fmt(1000 * span, 3)} ms of one single-support phase; the largest |u| over the funnel is "

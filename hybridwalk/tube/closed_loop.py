@@ -98,6 +98,7 @@ class ModeLoop:
 
     def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None) -> None:
         name = mode.name
+        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference)
         n, m = len(mode.links), mode.n_drives
         self.n, self.m, self.dim = n, m, 2 * (n + m)
         self.reference = reference
@@ -124,6 +125,11 @@ class ModeLoop:
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("G", self._G), ("T", self._T), ("u", self._u))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
+
+    def __reduce__(self):
+        """Pickled as what it is made of (the CasADi programs are rebuilt from the generated files,
+        re-checked against their manifest), for worker processes."""
+        return (_rebuilt_loop, self._made_of)
 
     # -- floats -------------------------------------------------------------------------------
     def _ones(self, x: np.ndarray) -> np.ndarray:
@@ -257,6 +263,11 @@ class ModeLoop:
         if isinstance(X, Interval) or isinstance(QD, Interval):
             return self._boxes["u"](X, QD)[0][:, 0]
         return self._float("u", np.atleast_2d(np.asarray(X, float).T).T, np.atleast_2d(np.asarray(QD, float).T).T)[0][..., 0].T
+
+
+def _rebuilt_loop(model, directory, mode, gains, reference) -> ModeLoop:
+    from hybridwalk.walk.artifacts import open_artifacts
+    return ModeLoop(open_artifacts(model, directory), mode, gains, reference)
 
 
 def _stack(parts: list[Interval]) -> Interval:

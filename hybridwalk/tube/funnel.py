@@ -340,21 +340,44 @@ def metric_along(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.
 
 
 def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
-                   P: np.ndarray, radius: np.ndarray, defect_pieces: int = 1, chunk: int = 100) -> WindowBounds:
-    """:func:`window_bounds` of every window of the nominal, ``chunk`` windows at a time."""
+                   P: np.ndarray, radius: np.ndarray, defect_pieces: int = 1, chunk: int = 100,
+                   workers: int = 1) -> WindowBounds:
+    """:func:`window_bounds` of every window of the nominal, ``chunk`` windows at a time, in
+    ``workers`` processes (each window's bounds depend on that window alone: the result is the
+    same for any number of workers)."""
     K = len(nominal.t) - 1
-    return WindowBounds.joined([window_bounds(loop, reference, nominal, T, Ti, P, radius,
-                                              np.arange(c, min(c + chunk, K)), defect_pieces)
-                                for c in range(0, K, chunk)])
+    chunks = [np.arange(c, min(c + chunk, K)) for c in range(0, K, chunk)]
+    args = (loop, reference, nominal, T, Ti, P, radius)
+    if workers <= 1 or len(chunks) == 1:
+        return WindowBounds.joined([window_bounds(*args, k, defect_pieces) for k in chunks])
+    import concurrent.futures
+    import multiprocessing
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                                initializer=_hold, initargs=(args + (defect_pieces,),)) as pool:
+        return WindowBounds.joined(list(pool.map(_held_bounds, chunks)))
+
+
+_HELD: tuple = ()
+
+
+def _hold(args: tuple) -> None:
+    """A worker process's arguments of :func:`window_bounds`, unpickled once (the loop rebuilt once)."""
+    global _HELD
+    _HELD = args
+
+
+def _held_bounds(k: np.ndarray) -> WindowBounds:
+    *args, pieces = _HELD
+    return window_bounds(*args, k, pieces)
 
 
 def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
            radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
-           defect_pieces: int = 1) -> Funnel:
+           defect_pieces: int = 1, workers: int = 1) -> Funnel:
     """The metric of :func:`metric_along`, every window's bounds (:func:`stretch_bounds`), and the
     funnel check from ``rho0`` (default: :func:`largest_start`)."""
     P = metric_along(loop, nominal, T, Ti, decay)
-    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk)
+    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers)
     h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)
     return replace(check_funnel(b, h, start, decay), metric=P)
