@@ -141,7 +141,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_campaign.py
 	$(BIN)/python benchmarks/bench_report.py
 	$(BIN)/python benchmarks/study_tube.py
-	$(BIN)/python benchmarks/study_funnel.py
+	$(BIN)/python benchmarks/study_funnel.py --phase
 
 clean-venv:
 	rm -rf $(VENV)

@@ -77,9 +77,10 @@ class FunnelOptions:
 
 @dataclass(frozen=True)
 class FunnelRun:
-    """A funnel along the walk: the check's outcome and the plain record written to tube.json."""
+    """A funnel along the walk: the check's outcome (None when no metric could be designed) and the
+    plain record written to tube.json."""
 
-    funnel: fu.Funnel
+    funnel: fu.Funnel | None
     record: dict[str, Any]
 
 
@@ -137,8 +138,15 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
     st = walk_stretch(model, gains, artifacts, o)
     mode = model.mode(o.mode)
     n = len(mode.links)
-    F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius), o.decay,
-                  defect_pieces=o.defect_pieces, workers=workers)
+    try:
+        F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius),
+                      o.decay, defect_pieces=o.defect_pieces, workers=workers)
+    except ValueError as exc:                     # no metric: nothing to check, nothing claimed
+        t0, t1 = float(st.nominal.t[0]), float(st.nominal.t[-1])
+        return FunnelRun(None, {"kind": "funnel_walk", "verdict": "not_found", "message": str(exc), "mode": o.mode,
+                                "t0": t0, "t1": t1, "windows": len(st.nominal.t) - 1, "options": dict(o.__dict__),
+                                "joints": [link.joint for link in mode.links],
+                                "claim": f"No funnel: {exc}. Nothing is claimed for this stretch."})
     return FunnelRun(F, _record(model, o, F, st.nominal, st.reference, st.sim, st.k_sim, st.steps, n))
 
 
@@ -151,10 +159,12 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     certified = F.verdict == "certified"
     names = [link.joint for link in model.mode(o.mode).links]
     rec: dict[str, Any] = {"kind": "funnel_walk", "verdict": F.verdict, "message": F.message, "mode": o.mode,
+                           "decay_used": F.decay,
                            "t0": t0, "t1": t1, "windows": K, "options": dict(o.__dict__), "joints": names}
     u = F.bounds.voltage.max(axis=0)
     rec |= {"rate_max": float(F.bounds.rate.max()), "defect_max": float(F.bounds.defect.max()),
-            "voltage_max": as_lists(u), "rho0": F.rho0}
+            "voltage_max": as_lists(u), "rho0": F.rho0, "normal_force_min": float(F.bounds.normal_force.min()),
+            "friction_needed_max": float(F.bounds.friction.max())}
     lag = _lag(nominal, reference, n)
     q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
@@ -170,7 +180,9 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                 "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
         rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
                         f"with gravity compensation at the reference, continuous in time, the voltage as the law "
-                        f"gives it, at most {u.max():.3g} V over the funnel), along the planned reference from "
+                        f"gives it, at most {u.max():.3g} V over the funnel; the support foot's normal force at "
+                        f"least {F.bounds.normal_force.min():.4g} N and |F_x| / F_z at most "
+                        f"{F.bounds.friction.max():.3g} over the funnel), along the planned reference from "
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch. "
@@ -213,8 +225,11 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) 
     """Re-check a tube.json record from its own data: the nominal, the reference and the metric
     it stores, the model and gains, every window's bounds recomputed and the funnel propagated
     from the stored rho_0. "" when the record follows (same verdict, and for a certified one the
-    stored half-widths and tracking bounds are the recomputed ones), else why not. ``mode_gains``:
+    stored half-widths and tracking bounds are the recomputed ones), else why not. A record that
+    certifies nothing claims nothing and is not re-checked. ``mode_gains``:
     the :class:`hybridwalk.model.gains.ModeGains` of the record's mode the funnel is to be about."""
+    if record.get("verdict") != "certified":
+        return ""
     try:
         o = FunnelOptions(**record["options"])
         c = record["check"]
@@ -228,13 +243,13 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) 
         for k, upper in enumerate(c["P_upper"]):
             P[k][iu] = upper
             P[k] = P[k] + np.triu(P[k], 1).T
-        rho0 = float(record["rho0"])
+        rho0, decay = float(record["rho0"]), float(record["decay_used"])
     except (KeyError, TypeError, ValueError, IndexError, OptionError) as exc:
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     loop = ModeLoop(artifacts, mode, mg, reference)
     T, Ti = fu.deflection_scaling(mode, mg)
     b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces)
-    F = fu.check_funnel(b, np.diff(nominal.t), rho0, o.decay)
+    F = fu.check_funnel(b, np.diff(nominal.t), rho0, decay)
     if F.verdict != record["verdict"]:
         return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"
     n = len(mode.links)

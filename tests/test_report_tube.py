@@ -7,7 +7,8 @@ RECORD = {"verdict": "certified", "windows": 20, "options": {"per_ms": 10, "radi
           "claim": "For the RSS mode model ... Not covered: the rest of the gait.", "joints": ["a", "b"],
           "start_half_width": [1e-5, 2e-5], "half_width_max": [1.1e-5, 2.2e-5], "nominal_lag_max": [0.01, 0.3],
           "tracking_bound_max": [0.010011, 0.300022], "simulated_error_max": [0.0101, 0.3], "t0": 5.4, "t1": 5.402,
-          "voltage_max": [3.0, 9.0], "rate_max": -0.4, "defect_max": 3e-5}
+          "voltage_max": [3.0, 9.0], "rate_max": -0.4, "defect_max": 3e-5,
+          "normal_force_min": 150.0, "friction_needed_max": 0.2}
 
 
 def test_a_certified_record_gives_the_claim_the_table_and_where_the_sampled_walk_leaves_it():
@@ -16,6 +17,7 @@ def test_a_certified_record_gives_the_claim_the_table_and_where_the_sampled_walk
     assert "| a | 1e-05 | 1.1e-05 | 0.01 | 0.01001 | 0.0101 |" in text
     assert "exceeds the bound at a (0.0101 against 0.01001 rad)" in text and " b (" not in text
     assert "over 2 ms of one single-support phase" in text and "9 V against the drive limit 24 V" in text
+    assert "normal force stays at or above 150 N and needs a friction coefficient of at most 0.2" in text
 
 
 def test_a_record_without_a_funnel_gives_its_reason_and_no_table():

@@ -97,3 +97,32 @@ def test_solve_enclosure_contains_solutions_and_refuses_wide_boxes():
         assert np.all(X.lo <= sol) and np.all(sol <= X.hi)
     with pytest.raises(ValueError, match="too wide"):
         solve_enclosure(Interval.of(A - 3.0, A + 3.0), B)
+
+
+def test_the_support_force_is_newtons_law_by_finite_differences_and_encloses_samples(setup, coman, coman_artifacts):
+    loop, _, x0, qd = setup
+    y0 = to_deflections(x0, np.eye(6))
+    com = coman_artifacts.function(MODE, "com_position")
+    f = lambda y: loop.rhs(y, qd)  # noqa: E731
+    h = 1e-4
+
+    def step(y, dt):                                   # RK4, the reference frozen (q_d does not enter q'')
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + f(y + dt * k3))
+
+    c = [np.array(com(y[:6])).ravel() for y in (step(y0, -h), y0, step(y0, h))]
+    acc = (c[2] - 2 * c[1] + c[0]) / h ** 2
+    links = coman.mode(MODE).links
+    m_chain = sum(link.mass for link in links)
+    expected = m_chain * acc + np.array([0.0, (m_chain + links[-1].mass) * coman.gravity])
+    F = loop.support_force(Interval.of(y0[:, None]))
+    np.testing.assert_allclose(0.5 * (F.lo + F.hi)[:, 0], expected, rtol=1e-4, atol=1e-3)
+    rad = np.concatenate([np.full(12, 1e-4), np.full(12, 5e-3)])
+    box = loop.support_force(Interval.of((y0 - rad)[:, None], (y0 + rad)[:, None]))
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        y = y0 + rad * rng.uniform(-1, 1, 24)
+        Fy = loop.support_force(Interval.of(y[:, None]))
+        assert np.all(box.lo <= Fy.lo) and np.all(Fy.hi <= box.hi)

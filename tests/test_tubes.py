@@ -99,3 +99,13 @@ def test_the_report_rechecks_tube_json_and_refuses_a_tampered_one(run, coman, tm
     assert main(["report", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "tube.json: the recomputed verdict is not_found" in err[0]
+
+
+def test_gains_that_do_not_contract_at_the_decay_get_a_smaller_one_or_an_honest_no(coman, coman_artifacts):
+    """The robust gains' slowest decay (about 1.6 1/s) is below the default metric decay 2: the
+    metric is redesigned at a smaller decay, and the record says which."""
+    gains = load_gains(ROOT / "certificates" / "coman" / "gains-robust.toml", coman)
+    r = funnel_along_walk(coman, gains, coman_artifacts, SHORT).record
+    assert r["verdict"] in ("certified", "not_found") and "claim" in r
+    if r["verdict"] == "certified":
+        assert r["decay_used"] < SHORT.decay

@@ -122,8 +122,18 @@ class ModeLoop:
         self._G = ca.Function("G", [x, a, Rv], [G])
         self._T = ca.Function("T", [x, a, Yv, Rv], [T])
         self._u = ca.Function("u", [x, qd], [u])
+        # the support foot's reaction in single support (Newton for the whole robot, the held foot
+        # at rest: F = m_chain c'' - m_total g, as the chain plant's force model,
+        # hybridwalk.walk.plant), with q'' = R a~ kept in the preconditioned form
+        Jc = ca.jacobian(artifacts.function(name, "com_position")(q), q)
+        acc = ca.mtimes(ca.mtimes(Jc, R), a) + ca.mtimes(ca.jacobian(ca.mtimes(Jc, dq), q), dq)
+        m_chain = float(sum(link.mass for link in mode.links))
+        m_total = m_chain + float(mode.links[-1].mass)                 # the held foot: the same body as the swing one
+        force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + m_total * float(artifacts.model.gravity))
+        self._force = ca.Function("force", [x, a, Rv], [force])
         self._boxes = {k: IntervalFunction(f) for k, f in
-                       (("mb", self._mb), ("motor", self._motor), ("G", self._G), ("T", self._T), ("u", self._u))}
+                       (("mb", self._mb), ("motor", self._motor), ("G", self._G), ("T", self._T), ("u", self._u),
+                        ("force", self._force))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -257,6 +267,13 @@ class ModeLoop:
         lo[:, :, n + m:2 * n + m], hi[:, :, n + m:2 * n + m] = RZ.lo, RZ.hi
         lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = -SRZ.hi, -SRZ.lo
         return self.jacobian(X), Interval(lo, hi)
+
+    def support_force(self, X: Interval) -> Interval:
+        """(F_x, F_z) of the ground on the held foot over the boxes X (dim, N), single support:
+        F = m_chain c'' + (0, m_total g) with c the chain's centre of mass (``com_position``, the
+        base joint at the origin) and c'' = J_c q'' + (dJ_c/dt) q'; shape (2, N)."""
+        R, Rv, _, a, _ = self._preconditioned(X)
+        return self._boxes["force"](X, trail(a), Rv)[0][:, 0]
 
     def voltage(self, X, QD):
         """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states."""

@@ -80,21 +80,26 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 class WindowBounds:
     """Per window k (arrays of length K): the rate bound c_k (1/s), the defect bound omega_k
     (metric units per s), the half-width factors hw (K, n_x): the half-width of z_i is at most
-    rho_bar_k hw_ki, the largest |u| over the window's box (K, m) (V; eqs. (7), (11)), and the box
-    half-widths r (n_x,) they were computed for."""
+    rho_bar_k hw_ki, the largest |u| over the window's box (K, m) (V; eqs. (7), (11)), the support
+    foot's smallest normal force F_z (N) and largest |F_x| / F_z over the box (K,)
+    (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_force`), and the box half-widths r (n_x,)
+    they were computed for."""
 
     t: np.ndarray
     rate: np.ndarray
     defect: np.ndarray
     half_width: np.ndarray
     voltage: np.ndarray
+    normal_force: np.ndarray
+    friction: np.ndarray
     radius: np.ndarray
 
     @staticmethod
     def joined(parts: list["WindowBounds"]) -> "WindowBounds":
         """The bounds of consecutive chunks of windows, as one."""
         return WindowBounds(*(np.concatenate([getattr(p, f) for p in parts])
-                              for f in ("t", "rate", "defect", "half_width", "voltage")), parts[0].radius)
+                              for f in ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction")),
+                            parts[0].radius)
 
 
 @dataclass(frozen=True)
@@ -209,7 +214,10 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
     voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
-    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, radius)
+    F = loop.support_force(X)
+    with np.errstate(divide="ignore"):
+        friction = np.where(F.lo[1] > 0, up(F.mag()[0] / np.maximum(down(F.lo[1]), 1e-300)), np.inf)
+    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, F.lo[1], friction, radius)
 
 
 def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, Ti: np.ndarray,
@@ -375,8 +383,17 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
            radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
            defect_pieces: int = 1, workers: int = 1) -> Funnel:
     """The metric of :func:`metric_along`, every window's bounds (:func:`stretch_bounds`), and the
-    funnel check from ``rho0`` (default: :func:`largest_start`)."""
-    P = metric_along(loop, nominal, T, Ti, decay)
+    funnel check from ``rho0`` (default: :func:`largest_start`). When the closed loop does not
+    contract at ``decay`` along the nominal, the backward Lyapunov DE leaves the positive definite
+    matrices: the decay is halved (at most three times; the Funnel's ``decay`` is the one used),
+    then ValueError."""
+    for _ in range(4):
+        P = metric_along(loop, nominal, T, Ti, decay)
+        if all(np.all(np.linalg.eigvalsh(Pk) > 0) for Pk in P):
+            break
+        decay /= 2
+    else:
+        raise ValueError(f"the Lyapunov-DE metric is not positive definite along the nominal even at decay {decay:g} 1/s")
     b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers)
     h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)
