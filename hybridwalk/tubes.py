@@ -56,7 +56,7 @@ class FunnelOptions:
     mode: str = "rss"
     at: float = 0.1
     duration: float = 0.02
-    radius: float = 1e-4
+    radius: float = 3e-4
     decay: float = 2.0
     per_ms: int = 10
     defect_pieces: int = 30
@@ -164,7 +164,9 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     u = F.bounds.voltage.max(axis=0)
     rec |= {"rate_max": float(F.bounds.rate.max()), "defect_max": float(F.bounds.defect.max()),
             "voltage_max": as_lists(u), "rho0": F.rho0, "normal_force_min": float(F.bounds.normal_force.min()),
-            "friction_needed_max": float(F.bounds.friction.max())}
+            "friction_needed_max": _finite(F.bounds.friction.max())}
+    for key in ("rate_max", "defect_max"):
+        rec[key] = _finite(rec[key])
     lag = _lag(nominal, reference, n)
     q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
@@ -180,9 +182,8 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                 "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
         rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
                         f"with gravity compensation at the reference, continuous in time, the voltage as the law "
-                        f"gives it, at most {u.max():.3g} V over the funnel; the support foot's normal force at "
-                        f"least {F.bounds.normal_force.min():.4g} N and |F_x| / F_z at most "
-                        f"{F.bounds.friction.max():.3g} over the funnel), along the planned reference from "
+                        f"gives it, at most {u.max():.3g} V over the funnel; {_contact(F.bounds)}), along the "
+                        "planned reference from "
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch. "
@@ -194,6 +195,20 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                     "reference": {"t": as_lists(reference.t), "x": as_lists(reference.x), "m": as_lists(reference.m)},
                     "P_upper": [as_lists(P[np.triu_indices(len(P))]) for P in F.metric]}
     return rec
+
+
+def _finite(x: float) -> float | None:
+    """A float for the record, None for an unbounded one (JSON has no infinity)."""
+    return float(x) if np.isfinite(x) else None
+
+
+def _contact(b: fu.WindowBounds) -> str:
+    """The support foot's reaction over the funnel, in words."""
+    fz = float(b.normal_force.min())
+    if fz <= 0:
+        return (f"the support foot's normal force is not proved positive over the funnel (its lower bound is "
+                f"{fz:.4g} N): the held foot is an assumption there")
+    return f"the support foot's normal force at least {fz:.4g} N and |F_x| / F_z at most {float(b.friction.max()):.3g}"
 
 
 def _lag_windows(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:

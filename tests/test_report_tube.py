@@ -31,3 +31,9 @@ def test_the_funnel_figure_is_a_png_of_the_record():
                simulated_t=[5.4, 5.401, 5.402], simulated_deviation=[[0.0, 0.0], [1e-4, 2e-6], [3e-4, 1e-5]])
     png = figure_funnel(rec)
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and png == figure_funnel(rec)     # deterministic
+
+
+def test_a_funnel_whose_normal_force_may_vanish_says_so():
+    rec = dict(RECORD, normal_force_min=-94.0, friction_needed_max=None)
+    text = markdown(tube_blocks(rec))
+    assert "normal force is not proved positive over the funnel (lower bound -94 N)" in text

@@ -29,7 +29,7 @@ def test_two_milliseconds_of_right_support_are_certified_and_say_what_they_cover
     assert r["windows"] == 20 and r["mode"] == "rss" and abs(r["t1"] - r["t0"] - 0.002) < 1e-12
     assert "Not covered: the rest of the gait, the switching, the impacts" in r["claim"]
     half, start = np.array(r["half_width_max"]), np.array(r["start_half_width"])
-    assert np.all(0 < start) and np.all(start <= half) and np.all(half < 1e-4)      # inside the box r = 1e-4
+    assert np.all(0 < start) and np.all(start <= half) and np.all(half < SHORT.radius)      # inside the box
     track, sim = np.array(r["tracking_bound_max"]), np.array(r["simulated_error_max"])
     assert np.all(track >= np.array(r["nominal_lag_max"])) and np.all(track < sim + 1e-3)
     assert max(r["voltage_max"]) < 24.0

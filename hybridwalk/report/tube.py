@@ -36,7 +36,7 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
     o = tube["options"]
     b = [Block("h2", "A certified funnel along a stretch of the walk"),
          Block("p", f"`hybridwalk tube` ({tube['windows']} windows of {fmt(1 / o['per_ms'], 3)} ms, box half-width "
-                     f"{fmt(o['radius'], 3)} in scaled coordinates, metric decay {fmt(o['decay'], 3)} 1/s; "
+                     f"{fmt(o['radius'], 3)} in scaled coordinates, metric decay {fmt(tube.get('decay_used', o['decay']), 3)} 1/s; "
                      f"re-checked from tube.json before this report was written): {tube['verdict']}. "
                      f"{tube['claim']}")]
     if tube["verdict"] != "certified":
@@ -48,6 +48,11 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
                      fmt(tube["nominal_lag_max"][i], 4), fmt(tube["tracking_bound_max"][i], 4),
                      fmt(tube["simulated_error_max"][i], 4)])
     span = tube["t1"] - tube["t0"]
+    contact = (f"The support foot's normal force stays at or above {fmt(tube['normal_force_min'], 4)} N and needs a "
+               f"friction coefficient of at most {fmt(tube['friction_needed_max'], 3)} over the funnel"
+               if tube["friction_needed_max"] is not None and tube["normal_force_min"] > 0 else
+               f"The support foot's normal force is not proved positive over the funnel (lower bound "
+               f"{fmt(tube['normal_force_min'], 4)} N)")
     outside = [f"{name} ({fmt(tube['simulated_error_max'][i], 4)} against {fmt(tube['tracking_bound_max'][i], 4)} rad)"
                for i, name in enumerate(tube["joints"]) if tube["simulated_error_max"][i] > tube["tracking_bound_max"][i]]
     sampled = ("" if not outside else
@@ -62,10 +67,8 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
           Block("p", f"Reading: the tracking bound is proved only for solutions that start within the start "
                      f"half-widths of the chain walk's state (at most {fmt(max(tube['start_half_width']), 3)} rad), "
                      f"over {fmt(1000 * span, 3)} ms of one single-support phase; the largest |u| over the funnel is "
-                     f"{fmt(volt, 3)} V{limit}. The support foot's normal force stays at or above "
-                     f"{fmt(tube['normal_force_min'], 4)} N and needs a friction coefficient of at most "
-                     f"{fmt(tube['friction_needed_max'], 3)} over the funnel (Newton for the whole robot); the centre "
-                     "of pressure is not enclosed, so that the held foot does not tip is an assumption of the model. "
+                     f"{fmt(volt, 3)} V{limit}. {contact} (Newton for the whole robot); the centre of pressure is "
+                     "not enclosed, so that the held foot does not tip is an assumption of the model. "
                      "The lag of the nominal itself (the closed loop's response to the "
                      f"moving reference) is the error the walk has; the funnel adds the proved spread around it.{sampled} A "
                      "certificate for the gait needs the funnel to be wide enough to absorb the switching and the "

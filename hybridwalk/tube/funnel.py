@@ -286,8 +286,10 @@ def largest_start(b: WindowBounds, h: np.ndarray) -> float:
     zero, zero_bar = propagate(b, h, 0.0)
     _, one_bar = propagate(b, h, 1.0)
     A = one_bar - zero_bar
-    limit = (b.radius[None, :] / b.half_width - zero_bar[:, None]) / A[:, None]
-    return float(down(np.min(limit) * (1 - 1e-9)))
+    with np.errstate(invalid="ignore", over="ignore"):
+        limit = (b.radius[None, :] / b.half_width - zero_bar[:, None]) / A[:, None]
+    best = float(down(np.min(limit) * (1 - 1e-9)))
+    return best if np.isfinite(best) else -1.0          # an infinite growth bound: no start set
 
 
 def check_funnel(b: WindowBounds, h: np.ndarray, rho0: float, decay: float) -> Funnel:
