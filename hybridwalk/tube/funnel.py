@@ -229,26 +229,27 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
     elastic robot make w' large while w itself stays small)."""
     k = np.asarray(windows)
     n = nominal.x.shape[1]
-    h = nominal.t[k + 1] - nominal.t[k]
-    K, j, H = np.repeat(k, pieces), np.tile(np.arange(pieces), len(k)), np.repeat(h, pieces)
-    a = H * j / pieces
-    b = np.where(j == pieces - 1, up(H), H * (j + 1) / pieces)
-    out = np.empty((len(K), n))
-    for s in range(0, len(K), batch):
-        kk, aa, bb = K[s:s + batch], a[s:s + batch], b[s:s + batch]
-        ends = []
-        for u in (aa, bb):
-            _, p, dp, _ = nominal.over(kk, u[:, None], u[:, None])
-            t = nominal.t[kk] + u
-            _, qd, _, _ = reference.over(*reference_piece(reference, down(t), up(t)))
-            ends.append(matmul(Ti, loop.rhs(trail(p), trail(qd)) - trail(dp)).mag())
+    per = max(1, batch // pieces)                       # windows per batch
+    out = np.empty((len(k), n))
+    for s in range(0, len(k), per):
+        kw = k[s:s + per]
+        h = nominal.t[kw + 1] - nominal.t[kw]
+        U = h[:, None] * np.arange(pieces + 1)[None, :] / pieces       # the sub-nodes, shared by neighbours
+        U[:, -1] = up(h)
+        KK, UU = np.repeat(kw, pieces + 1), U.ravel()
+        _, p, dp, _ = nominal.over(KK, UU[:, None], UU[:, None])
+        t = nominal.t[KK] + UU
+        _, qd, _, _ = reference.over(*reference_piece(reference, down(t), up(t)))
+        w = matmul(Ti, loop.rhs(trail(p), trail(qd)) - trail(dp)).mag().T.reshape(len(kw), pieces + 1, n)
+        ends = np.maximum(w[:, :-1], w[:, 1:])                          # (windows, pieces, n)
+        kk, aa, bb = np.repeat(kw, pieces), U[:, :-1].ravel(), U[:, 1:].ravel()
         _, p, dp, ddp = nominal.over(kk, aa[:, None], bb[:, None])
         _, qd, dqd, _ = reference.over(*reference_piece(reference, down(nominal.t[kk] + aa), up(nominal.t[kk] + bb)))
         J = loop.jacobian(trail(p))
         dw = (matmul(loop.dfdqd(trail(qd)), dqd[..., None])[..., 0] + matmul(J, dp[..., None])[..., 0] - ddp)
-        slack = up(0.5 * up(bb - aa)[None, :] * matmul(Ti, trail(dw)).mag())
-        out[s:s + batch] = up(np.maximum(*ends) + slack).T
-    return out.reshape(len(k), pieces, n).max(axis=1).T
+        slack = up(0.5 * up(bb - aa)[None, :] * matmul(Ti, trail(dw)).mag()).T.reshape(len(kw), pieces, n)
+        out[s:s + per] = up(ends + slack).max(axis=1)
+    return out.T
 
 
 def reference_piece(reference: HermiteNominal, t0: np.ndarray, t1: np.ndarray):
