@@ -190,6 +190,8 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                         "Not covered: the rest of the gait, the switching, the impacts, the physical plants' "
                         "contacts, the controller's 1 kHz sampling.")
     else:
+        L, _ = fu.longest_prefix(F.bounds, np.diff(nominal.t))
+        rec["longest_funnel_windows"] = L
         rec["claim"] = f"No funnel: {F.message}. Nothing is claimed for this stretch."
     rec["check"] = {"t": as_lists(nominal.t), "x": as_lists(nominal.x), "m": as_lists(nominal.m),
                     "reference": {"t": as_lists(reference.t), "x": as_lists(reference.x), "m": as_lists(reference.m)},

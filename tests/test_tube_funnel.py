@@ -100,3 +100,25 @@ def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a
     b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
     assert np.all(b.rate < 0), b.rate
     assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, r, k, 10, np.random.default_rng(2)) <= b.rate)
+
+
+def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pendulum):
+    """The same bounds with a defect that grows after the middle: no start set over the whole
+    stretch, and the longest prefix that has one is found and is itself certified."""
+    import dataclasses
+    loop, reference, nominal, T, Ti = pendulum
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5)
+    h = np.diff(nominal.t)
+    defect = F.bounds.defect.copy()
+    defect[len(h) // 2:] *= 1e4
+    b = dataclasses.replace(F.bounds, defect=defect)
+    whole = fu.check_funnel(b, h, fu.largest_start(b, h), 0.5)
+    assert whole.verdict == "not_found" and "the longest stretch from the start with a funnel is" in whole.message
+    L, start = fu.longest_prefix(b, h)
+    assert 0 < L < len(h) and start > 0
+    cut = dataclasses.replace(b, **{f: getattr(b, f)[:L] for f in ("t", "rate", "defect", "half_width", "voltage",
+                                                                  "normal_force", "friction")})
+    assert fu.check_funnel(cut, h[:L], start, 0.5).verdict == "certified"
+    longer = dataclasses.replace(b, **{f: getattr(b, f)[:L + 1] for f in ("t", "rate", "defect", "half_width",
+                                                                         "voltage", "normal_force", "friction")})
+    assert fu.largest_start(longer, h[:L + 1]) <= 0

@@ -67,7 +67,7 @@ from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
            "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
-           "sampled_rate"]
+           "sampled_rate", "longest_prefix"]
 
 _ULP = 2.0 ** -50
 
@@ -295,18 +295,43 @@ def largest_start(b: WindowBounds, h: np.ndarray) -> float:
 
 def check_funnel(b: WindowBounds, h: np.ndarray, rho0: float, decay: float) -> Funnel:
     """Items 4-5 at the start bound ``rho0``: "certified" when every window's ellipsoid lies in its
-    open box, else "not_found" with the first window where it does not."""
+    open box, else "not_found" with the first window where it does not; without a start set at
+    all, the message gives the longest stretch from the start that has one
+    (:func:`longest_prefix`: by how much the stretch is too long)."""
     rho, rho_bar = propagate(b, h, rho0)
     half = up(rho_bar[:, None] * b.half_width)
     inside = half < b.radius[None, :]
     if rho0 > 0 and np.all(inside):
         return Funnel("certified", f"funnel certified over {len(h)} windows from rho_0 = {rho0:.4g}", decay, rho0, b,
                       rho, rho_bar, half)
-    k = int(np.argmin(np.all(inside, axis=1))) if rho0 > 0 else 0
-    why = (f"no start set: even rho_0 = 0 leaves the box (window {k}, t = {b.t[k]:.5f} s; the defect and the rate "
-           f"bound {b.rate[k]:.3g} 1/s push the funnel out)" if rho0 <= 0 else
-           f"window {k} (t = {b.t[k]:.5f} s): the funnel leaves the box")
+    if rho0 > 0:
+        k = int(np.argmin(np.all(inside, axis=1)))
+        return Funnel("not_found", f"window {k} (t = {b.t[k]:.5f} s): the funnel leaves the box", decay, rho0, b,
+                      rho, rho_bar, half)
+    L, start = longest_prefix(b, h)
+    out = int(np.argmax(np.any(up(propagate(b, h, 0.0)[1][:, None] * b.half_width) >= b.radius[None, :], axis=1)))
+    why = (f"no start set: even rho_0 = 0 leaves the box in window {out} (t = {b.t[out]:.5f} s; the defect and the "
+           f"rate bounds up to {float(b.rate.max()):.3g} 1/s push the funnel out)")
+    if L:
+        why += (f"; the longest stretch from the start with a funnel is {L} windows, to t = {b.t[L - 1] + h[L - 1]:.5f} s "
+                f"(from rho_0 = {start:.4g})")
     return Funnel("not_found", why, decay, rho0, b, rho, rho_bar, half)
+
+
+def longest_prefix(b: WindowBounds, h: np.ndarray) -> tuple[int, float]:
+    """(L, rho_0): the most windows from the start whose funnel has a start set (a shorter
+    stretch has fewer conditions, so the length is found by bisection), and that set's
+    :func:`largest_start`; (0, 0.0) when not even the first window has one."""
+    cut = lambda L: WindowBounds(b.t[:L], b.rate[:L], b.defect[:L], b.half_width[:L], b.voltage[:L],  # noqa: E731
+                                 b.normal_force[:L], b.friction[:L], b.radius)
+    lo, hi = 0, len(h)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if largest_start(cut(mid), h[:mid]) > 0:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo, (largest_start(cut(lo), h[:lo]) if lo else 0.0)
 
 
 def deflection_scaling(mode, gains, tau: float = 2.0 ** -7) -> tuple[np.ndarray, np.ndarray]:
