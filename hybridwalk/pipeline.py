@@ -388,7 +388,7 @@ def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
     if mode not in cert["modes"]:
         raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
     gains = ModeGains(*(np.asarray(cert["modes"][mode]["gains"][k], float) for k in ("K1", "K2", "K3")))
-    why = recheck_funnel(record, model, gains, open_artifacts(model))
+    why = recheck_funnel(record, model, gains, open_artifacts(model), workers=min(2, os.cpu_count() or 1))
     if why:
         raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
     return record

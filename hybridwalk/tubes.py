@@ -238,13 +238,14 @@ def tube_bytes(record: dict[str, Any]) -> bytes:
     return (json.dumps(record, separators=(",", ":"), sort_keys=True, allow_nan=False) + "\n").encode()
 
 
-def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) -> str:
+def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, workers: int = 1) -> str:
     """Re-check a tube.json record from its own data: the nominal, the reference and the metric
     it stores, the model and gains, every window's bounds recomputed and the funnel propagated
     from the stored rho_0. "" when the record follows (same verdict, and for a certified one the
     stored half-widths and tracking bounds are the recomputed ones), else why not. A record that
     certifies nothing claims nothing and is not re-checked. ``mode_gains``:
-    the :class:`hybridwalk.model.gains.ModeGains` of the record's mode the funnel is to be about."""
+    the :class:`hybridwalk.model.gains.ModeGains` of the record's mode the funnel is to be about;
+    ``workers``: processes for the windows' bounds."""
     if record.get("verdict") != "certified":
         return ""
     try:
@@ -265,7 +266,7 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts) 
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     loop = ModeLoop(artifacts, mode, mg, reference)
     T, Ti = fu.deflection_scaling(mode, mg)
-    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces)
+    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces, workers=workers)
     F = fu.check_funnel(b, np.diff(nominal.t), rho0, decay)
     if F.verdict != record["verdict"]:
         return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"
