@@ -8,13 +8,9 @@ import io
 from dataclasses import dataclass
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-__all__ = ["Block", "fmt", "save_png", "grouped_bars", "markdown", "html_page"]
+__all__ = ["Block", "fmt", "pyplot", "save_png", "grouped_bars", "markdown", "html_page"]
 
 _PNG = {"format": "png", "dpi": 110, "metadata": {"Software": None}}
 
@@ -33,10 +29,22 @@ def fmt(x: Any, digits: int = 6) -> str:
     return str(x)
 
 
+def pyplot():
+    """matplotlib.pyplot on the Agg backend, imported on first use: a command that only composes
+    text (``hybridwalk certify`` prints its summary with this package's sentences) does not pay
+    for matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def save_png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, **_PNG)
-    plt.close(fig)
+    pyplot().close(fig)
     return buf.getvalue()
 
 

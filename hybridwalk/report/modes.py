@@ -7,13 +7,9 @@ sentences are composed here, from those records only (:func:`theorem_reasons` is
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from hybridwalk.report.markup import Block, fmt, grouped_bars, save_png
+from hybridwalk.report.markup import Block, fmt, grouped_bars, pyplot, save_png
 
 __all__ = ["a_prime_text", "condition_a_text", "condition_a_reason", "theorem_verdict", "theorem_reasons",
            "figure_alpha", "figure_margins", "figure_regulation", "mode_blocks", "mode_text_blocks", "gains_blocks"]
@@ -78,6 +74,7 @@ def theorem_reasons(m: dict, box: str) -> list[str]:
 def figure_alpha(cert: dict) -> bytes:
     """Left: boxes still open against boxes processed (the branch and bound has certified the
     bound when none is open). Right: the certified interval [lower, upper] of alpha per mode/box."""
+    plt = pyplot()
     modes = cert["modes"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     ax = axes[0]
@@ -111,6 +108,7 @@ def figure_alpha(cert: dict) -> bytes:
 
 
 def figure_margins(cert: dict) -> bytes:
+    plt = pyplot()
     modes = cert["modes"]
     names = list(modes)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
@@ -132,6 +130,7 @@ def figure_margins(cert: dict) -> bytes:
 
 
 def figure_regulation(cert: dict) -> bytes:
+    plt = pyplot()
     modes = cert["modes"]
     fig, axes = plt.subplots(1, len(modes), figsize=(3.4 * len(modes), 3.2), sharey=True)
     axes = np.atleast_1d(axes)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybridwalk.model.modes import OTHER_SIDE, SUPPORT
-from hybridwalk.report.markup import Block, fmt, plt, save_png
+from hybridwalk.report.markup import Block, fmt, pyplot, save_png
 
 __all__ = ["PHASE_TOLERANCE_S", "TRACKING_TOLERANCE_RAD", "physical_blocks", "figure_walks", "agreement", "ending"]
 
@@ -169,6 +169,7 @@ def physical_blocks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> l
 
 def figure_walks(walks: dict[str, tuple[dict, str]], chain: dict | None) -> bytes:
     """The mode timeline (from each summary's ``segments``) of the plan and of every walk."""
+    plt = pyplot()
     rows = []
     first = chain if chain is not None else next(iter(walks.values()))[0]
     rows.append(("plan", first["planned_phases"], None))

@@ -5,13 +5,9 @@ one-line summaries ``hybridwalk certify`` prints."""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from hybridwalk.report.markup import Block, fmt, save_png
+from hybridwalk.report.markup import Block, fmt, pyplot, save_png
 from hybridwalk.verdicts import HOLDS
 
 __all__ = ["CLAIMS", "figure_switched", "switched_blocks", "retune_blocks", "infeasibility_note", "graph_note",
@@ -185,6 +181,7 @@ def _row_text(row: dict) -> tuple[str, str]:
 def figure_switched(cert: dict) -> bytes:
     """Left: certified dwell times (and the trials that decide each search) against the gait's phase
     durations. Right: tracking-error bounds per physical joint."""
+    plt = pyplot()
     sw = cert["switched"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     ax = axes[0]

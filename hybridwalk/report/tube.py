@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybridwalk.report.markup import Block, fmt, plt, save_png
+from hybridwalk.report.markup import Block, fmt, pyplot, save_png
 
 __all__ = ["tube_blocks", "figure_funnel"]
 
@@ -12,6 +12,7 @@ __all__ = ["tube_blocks", "figure_funnel"]
 def figure_funnel(tube: dict) -> bytes:
     """Per joint: the funnel's proved half-width over each window (a step line) and the chain walk's
     distance from the funnel's centre at its 1 ms samples, on a log scale."""
+    plt = pyplot()
     t = np.asarray(tube["check"]["t"], float)
     hw = np.asarray(tube["half_width_windows"], float)
     ts, dev = np.asarray(tube["simulated_t"], float), np.asarray(tube["simulated_deviation"], float)
