@@ -149,8 +149,8 @@ def gains_table(model, artifacts, options) -> Table:
 
 def phase_table(model, artifacts, options, short) -> Table:
     """The funnel from 2 ms after the middle right-support phase starts to 10 ms before it ends."""
-    _, a, b = [s for s in short.sim.segments() if s[0] == "rss"][len([s for s in short.sim.segments()
-                                                                       if s[0] == "rss"]) // 2]
+    phases = [s for s in short.sim.segments() if s[0] == "rss"]
+    _, a, b = phases[len(phases) // 2]                  # the phase walk_stretch takes
     ms = int((b - a - 0.012) * 1000)
     o = dataclasses.replace(options, at=0.002, duration=ms / 1000)
     start = time.perf_counter()

@@ -167,7 +167,8 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
             "friction_needed_max": _finite(F.bounds.friction.max())}
     for key in ("rate_max", "defect_max"):
         rec[key] = _finite(rec[key])
-    lag = _lag(nominal, reference, n)
+    lag_windows = _lag_windows(nominal, reference, n)
+    lag = lag_windows.max(axis=0)
     q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
@@ -177,7 +178,7 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
         P0inv = np.linalg.inv(F.metric[0])
         start = F.rho0 * np.sqrt(np.diag(P0inv))[:n]
         half = F.half_widths.max(axis=0)[:n]
-        track = up(_lag_windows(nominal, reference, n) + F.half_widths[:, :n]).max(axis=0)
+        track = up(lag_windows + F.half_widths[:, :n]).max(axis=0)
         rec |= {"start_half_width": as_lists(start), "half_width_max": as_lists(half),
                 "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
         rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
@@ -221,11 +222,6 @@ def _lag_windows(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> 
     _, p, _, _ = nominal.over(k, 0.0, up(h)[:, None])
     _, qd, _, _ = reference.over(*fu.reference_piece(reference, nominal.t[k], nominal.t[k + 1]))
     return (p[:, :n] - qd).mag()
-
-
-def _lag(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:
-    """max over the stretch of |q_nom - q_d| per joint (an upper bound)."""
-    return _lag_windows(nominal, reference, n).max(axis=0)
 
 
 def write_funnel(model: Model, run: FunnelRun, out: str | Path) -> Path:

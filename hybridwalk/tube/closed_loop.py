@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.bounds.casadi_interval import IntervalFunction
-from hybridwalk.bounds.interval import Interval, up
+from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import matmul
 from hybridwalk.tube.nominal import HermiteNominal
 
@@ -85,7 +85,7 @@ def solve_enclosure(M: Interval, B: Interval) -> Interval:
     X0 = matmul(R, B)
     delta = up(matmul(E, X0).mag().max(axis=-2) * (1.0 + 4 * n * 2.0 ** -53) / (1.0 - beta)[:, None])
     delta = up(delta * (1.0 + 2.0 ** -50))
-    return Interval(X0.lo - delta[:, None, :], X0.hi + delta[:, None, :]) + 0.0
+    return Interval(down(X0.lo - delta[:, None, :]), up(X0.hi + delta[:, None, :]))
 
 
 class ModeLoop:
@@ -188,25 +188,32 @@ class ModeLoop:
         return out
 
     # -- boxes ---------------------------------------------------------------------------------
-    def _preconditioned(self, X: Interval):
-        """(R, [M R], a~, Y~) over the boxes X (dim, N): R = M(mid X)^-1 (floats, (N, n, n)),
-        q'' = R a~ and dq''/dy = R Y~ with a~, Y~ solving (M R) a~ = b, (M R) Y~ = G~ (G~ the
-        y-Jacobian of b - (M R) a~). M R is near the identity over a narrow box, so a~ and Y~ are
-        enclosed about as tightly as b and G~, while q'' and dq''/dy as boxes of their own would
-        lose the correlation of their components (the spring-mass modes) in every later product."""
+    def _accelerations(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval]:
+        """(R, R as the programs' input, [M R], a~) over the boxes X (dim, N): R = M(mid X)^-1
+        (floats, (N, n, n)) and q'' = R a~ with a~ solving (M R) a~ = b. M R is near the identity
+        over a narrow box, so a~ is enclosed about as tightly as b, while q'' as a box of its own
+        would lose the correlation of its components (the spring-mass modes) in every later
+        product."""
         mid = X.mid_rad()[0]
         R = np.linalg.inv(self._float("mb", mid, self._ones(mid))[0])
         Rv = Interval.of(np.moveaxis(np.swapaxes(R, 1, 2).reshape(R.shape[0], -1), 0, -1))
         MR, b = self._boxes["mb"](X, Rv)
         MR = lead(MR)
-        a = solve_enclosure(MR, lead(b))[..., 0]
+        return R, Rv, MR, solve_enclosure(MR, lead(b))[..., 0]
+
+    def preconditioned(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval, Interval]:
+        """(R, R as the programs' input, [M R], a~, Y~) over the boxes X: :meth:`_accelerations`
+        and dq''/dy = R Y~ with (M R) Y~ = G~ (G~ the y-Jacobian of b - (M R) a~), enclosed as
+        tightly as G~. One evaluation serves :meth:`second_factored` and :meth:`support_force`
+        over the same boxes (``pre=``)."""
+        R, Rv, MR, a = self._accelerations(X)
         G = lead(self._boxes["G"](X, trail(a), Rv)[0])
         return R, Rv, MR, a, solve_enclosure(MR, G)
 
     def _rhs_box(self, X, QD) -> Interval:
         X, QD = (v if isinstance(v, Interval) else Interval.of(v) for v in (X, QD))
         n, m = self.n, self.m
-        R, _, _, a, _ = self._preconditioned(X)
+        R, _, _, a = self._accelerations(X)
         qdd = matmul(R, a[..., None])[..., 0]
         ddtheta = self._boxes["motor"](X, QD)[0][:, 0]
         return _stack([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
@@ -214,7 +221,7 @@ class ModeLoop:
     def jacobian(self, X: Interval) -> Interval:
         """df/dy over the boxes X (dim, N): (N, dim, dim). It depends on y only (q_d enters f
         through u alone, :meth:`dfdqd`)."""
-        R, _, _, _, Yt = self._preconditioned(X)
+        R, _, _, _, Yt = self.preconditioned(X)
         return self._assemble(X, matmul(R, Yt))
 
     def _assemble(self, X: Interval, Y: Interval) -> Interval:
@@ -240,13 +247,14 @@ class ModeLoop:
         lo[:, r], hi[:, r] = (part.lo, part.hi) if box else (part, part)
         return Interval(lo, hi) if box else lo
 
-    def second_factored(self, X: Interval) -> tuple[np.ndarray, Interval]:
+    def second_factored(self, X: Interval, pre: tuple | None = None) -> tuple[np.ndarray, Interval]:
         """(R, Z~) over the boxes X (dim, N): the second derivatives d(df/dy)/dy_j have q'' rows
         R Z~_j and delta'' rows -S R Z~_j (the other rows of f are affine in y), with R (N, n, n)
         floats and Z~ (N, dim_j, n, dim) solving (M R) Z~_j = T~_j (module docstring, with q'' =
-        R a~, dq''/dy = R Y~: T~_j = dG~/dy_j + (dG~/da~) Y~ e_j - (d(M R)/dy_j) Y~)."""
+        R a~, dq''/dy = R Y~: T~_j = dG~/dy_j + (dG~/da~) Y~ e_j - (d(M R)/dy_j) Y~); ``pre``:
+        :meth:`preconditioned` of the same boxes, when already at hand."""
         n, d = self.n, self.dim
-        R, Rv, MR, a, Yt = self._preconditioned(X)
+        R, Rv, MR, a, Yt = self.preconditioned(X) if pre is None else pre
         N = Yt.shape[0]
         vec = lambda A: np.moveaxis(np.swapaxes(A, 1, 2).reshape(N, -1), 0, -1)  # noqa: E731  column-major
         T = lead(self._boxes["T"](X, trail(a), Interval(vec(Yt.lo), vec(Yt.hi)), Rv)[0])   # (N, d*n, d_j)
@@ -259,20 +267,22 @@ class ModeLoop:
         """(df/dy (N, dim, dim), d(df/dy)/dy_j (N, dim_j, dim, dim)) over the boxes X, assembled
         from :meth:`second_factored` (for tests and small uses; the funnel keeps the factors)."""
         n, m, d = self.n, self.m, self.dim
-        R, Z = self.second_factored(X)
+        pre = self.preconditioned(X)
+        R, Z = self.second_factored(X, pre)
         RZ = matmul(R[:, None], Z)
         SRZ = matmul(self.S, RZ)
         N = R.shape[0]
         lo, hi = np.zeros((N, d, d, d)), np.zeros((N, d, d, d))
         lo[:, :, n + m:2 * n + m], hi[:, :, n + m:2 * n + m] = RZ.lo, RZ.hi
         lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = -SRZ.hi, -SRZ.lo
-        return self.jacobian(X), Interval(lo, hi)
+        return self._assemble(X, matmul(R, pre[4])), Interval(lo, hi)
 
-    def support_force(self, X: Interval) -> Interval:
+    def support_force(self, X: Interval, pre: tuple | None = None) -> Interval:
         """(F_x, F_z) of the ground on the held foot over the boxes X (dim, N), single support:
         F = m_chain c'' + (0, m_total g) with c the chain's centre of mass (``com_position``, the
-        base joint at the origin) and c'' = J_c q'' + (dJ_c/dt) q'; shape (2, N)."""
-        R, Rv, _, a, _ = self._preconditioned(X)
+        base joint at the origin) and c'' = J_c q'' + (dJ_c/dt) q'; shape (2, N). ``pre``:
+        :meth:`preconditioned` (or :meth:`_accelerations`) of the same boxes, when at hand."""
+        _, Rv, _, a = (self._accelerations(X) if pre is None else pre)[:4]
         return self._boxes["force"](X, trail(a), Rv)[0][:, 0]
 
     def voltage(self, X, QD):

@@ -62,6 +62,7 @@ from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, perron_upper
 from hybridwalk.records import as_lists
 from hybridwalk.tube.closed_loop import ModeLoop, trail
+from hybridwalk.tube.enclosure import hull
 from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.verdicts import Verdict
 
@@ -146,12 +147,13 @@ def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | 
     return np.array(out[::-1])
 
 
+def _transposed(X: Interval) -> Interval:
+    """X^T for a batch of interval matrices (N, n, n)."""
+    return Interval(np.swapaxes(X.lo, 1, 2), np.swapaxes(X.hi, 1, 2))
+
+
 def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
     return matmul(matmul(W, X), np.swapaxes(W, -1, -2))
-
-
-def _hull_rows(parts: list[Interval]) -> Interval:
-    return Interval(np.min([p.lo for p in parts], axis=0), np.max([p.hi for p in parts], axis=0))
 
 
 def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray,
@@ -169,13 +171,14 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     tm = nominal.t[k] + h / 2
     xc = nominal(tm)                                                    # (N, n) float centres
     pieces = [nominal.over(k, 0.0, 0.5 * h[:, None]), nominal.over(k, 0.5 * h[:, None], up(h)[:, None])]
-    hull = _hull_rows([p for _, p, _, _ in pieces])                     # (N, n)
-    exc = matmul(Ti, trail(hull - xc)).mag()                            # (n, N)
+    box = hull([p for _, p, _, _ in pieces])                     # (N, n)
+    exc = matmul(Ti, trail(box - xc)).mag()                            # (n, N)
     rho_box = up(radius[:, None] + exc)
     X = Interval.of(xc.T) + matmul(T, Interval(-rho_box, rho_box))      # (n, N)
     Jc = loop.jacobian(Interval.of(xc.T))
     Jz = matmul(matmul(Ti, Jc), T)
-    R, Z = loop.second_factored(X)                                      # d(J)/dy_j rows: U R Z_j
+    pre = loop.preconditioned(X)
+    R, Z = loop.second_factored(X, pre)                                 # d(J)/dy_j rows: U R Z_j
     nq, m = loop.n, loop.m
     U = np.zeros((n, nq))                                               # z rows of q'' and delta''
     U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
@@ -187,14 +190,14 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     for Pe in (Pk, Pk1):
         W = np.linalg.inv(np.linalg.cholesky(Pe))
         PJ = matmul(Pe, Jz)
-        centre = _sym_congruence(W, Pdot + PJ + Interval(np.swapaxes(PJ.lo, 1, 2), np.swapaxes(PJ.hi, 1, 2)))
+        centre = _sym_congruence(W, Pdot + PJ + _transposed(PJ))
         beta = lambda_max_upper(centre)
         WPUR = matmul(matmul(matmul(W, Pe), U), R)                      # (N, n, nq), nearly a point
         spread = np.zeros((len(k), n, n))                               # sum_i rho_i |K_i|, rounded up
         for i in live:                                                  # dJ_z/dz_i = U R Z_i T T_ii
             H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])
             HW = matmul(H, np.swapaxes(W, 1, 2))
-            K = HW + Interval(np.swapaxes(HW.lo, 1, 2), np.swapaxes(HW.hi, 1, 2))
+            K = HW + _transposed(HW)
             spread = up(spread + up(rho_box[i][:, None, None] * K.mag()))
         beta = up(beta + perron_upper(spread))                          # ||sum delta_i K_i|| <= rho(spread)
         G = _sym_congruence(W, Interval.of(Pe))
@@ -214,7 +217,7 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
     voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
-    F = loop.support_force(X)
+    F = loop.support_force(X, pre)
     with np.errstate(divide="ignore"):
         friction = np.where(F.lo[1] > 0, up(F.mag()[0] / np.maximum(down(F.lo[1]), 1e-300)), np.inf)
     return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, F.lo[1], friction, radius)
