@@ -67,7 +67,7 @@ WALK_STAMPED = $(call stamped,walk$(if $(1),-$(1)-$(2)),$(INPUTS),$(call walk_ou
 # TUBE: the rigorous funnel along 20 ms of the walk's right support (hybridwalk tube, issue 14;
 # default: on for coman, the model whose tube is documented; TUBE= turns it off). Its exit status 1
 # (no funnel) is possible: tube.json then says why and the report shows it. Longer stretches
-# (--duration, up to 1.2 s) are a command away; their tube.json grows by about 7 kB per window.
+# (--duration, up to 1.2 s) are a command away; their tube.json grows by about 8.5 kB per window.
 TUBE   ?= $(if $(filter coman,$(NAME)),yes,)
 STAGES = stage-certify $(if $(BOX),stage-robust) $(if $(TUBE),stage-tube) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
          stage-walk-rigid stage-walk-rigid-average

@@ -2,7 +2,7 @@
 what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-5,3e-5,1e-4,3e-4]
-                                      [--decay 2] [--defect-pieces 30] [--phase]
+                                      [--decay 2] [--defect-pieces 4] [--phase]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
@@ -56,7 +56,7 @@ def main() -> None:
     ap.add_argument("--per-ms", type=int, default=10)
     ap.add_argument("--radii", default="1e-5,3e-5,1e-4,3e-4")
     ap.add_argument("--decay", type=float, default=2.0)
-    ap.add_argument("--defect-pieces", type=int, default=30)
+    ap.add_argument("--defect-pieces", type=int, default=4)
     ap.add_argument("--phase", action="store_true",
                     help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-20 minutes)")
     args = ap.parse_args()

@@ -200,8 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--decay", type=_number(0, 100, "1/s", with_low=True), default=2.0, metavar="L",
                    help="decay of the Lyapunov-DE metric (default: 2)")
     p.add_argument("--per-ms", type=_integer(1, 100), default=10, help="windows per millisecond (default: 10)")
-    p.add_argument("--defect-pieces", type=_integer(1, 1000), default=30,
-                   help="sub-intervals of each window for the defect bound (default: 30)")
+    p.add_argument("--defect-pieces", type=_integer(1, 1000), default=4,
+                   help="sub-intervals of each window for the defect bound (default: 4)")
+    p.add_argument("--law", choices=("sampled", "continuous"), default="sampled",
+                   help="the controller: sampled at the walk's 1 ms control instants with the voltage held "
+                        "between (as the walk's), or continuous in time (default: sampled)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
                    help="processes for the windows' bounds (the result does not depend on it; default 1)")
     p.set_defaults(func=cmd_tube)

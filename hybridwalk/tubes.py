@@ -8,16 +8,20 @@ walk: ``at`` seconds after the start of its middle phase of ``mode``, for ``dura
 
 **What a certified result proves** (the record's ``claim`` says it in words): for that mode's
 model (the support foot held, the paper's PDD law with gravity compensation at the reference,
-continuous in time, the drive voltage as the law gives it: the record states the largest |u| over
-the funnel against the drive limit, so the funnel is inside the unsaturated region exactly when
-that is below the limit), along the planned reference (the cubic Hermite spline through the walk's
-1 ms samples), every solution that starts in the start ellipsoid around the chain walk's state
-stays in the funnel for the whole stretch. Nothing about the rest of the gait, the switching, the
-impacts, the physical plants' contacts or the controller's 1 kHz sampling.
+evaluated at the walk's 1 ms control instants with the voltage held in between as the walk's
+controller does (``law="sampled"``, :mod:`hybridwalk.tube.sampled`), or at every instant
+(``law="continuous"``), the drive voltage as the law gives it: the record states the largest |u|
+over the funnel against the drive limit, so the funnel is inside the unsaturated region exactly
+when that is below the limit), along the planned reference (the cubic Hermite spline through the
+walk's 1 ms samples), every solution that starts in the start ellipsoid around the chain walk's
+state stays in the funnel for the whole stretch. Nothing about the rest of the gait, the
+switching, the impacts or the physical plants' contacts (nor, for the continuous law, the
+controller's sampling).
 """
 
 from __future__ import annotations
 
+import base64
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,23 +39,30 @@ from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.sampled import SampledLaw, held_nominal, held_voltages, law_matrix, start_metric
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
-__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel", "TUBE_FILE"]
+__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
+           "pack_upper", "unpack_upper", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
 #: Resource bounds of one run (0.1 ms windows by default: a whole single-support phase of COMAN's
 #: walk, about 1.1 s, is about 11000 windows and 10-20 minutes on 2 cores; memory is per chunk).
 MAX_DURATION_S = 1.2
 MAX_WINDOWS = 12000
+#: The control laws a funnel can be about (FunnelOptions.law).
+LAWS = ("sampled", "continuous")
 
 
 @dataclass(frozen=True)
 class FunnelOptions:
     """The stretch (``mode``, ``at`` s after its middle phase starts, ``duration`` s), the box
     half-width ``radius`` of every scaled coordinate, the metric's ``decay`` (1/s), windows per
-    millisecond and defect sub-intervals per window (:func:`hybridwalk.tube.funnel.funnel`)."""
+    millisecond and defect sub-intervals per window (:func:`hybridwalk.tube.funnel.funnel`), and
+    the control ``law``: "sampled" (the walk's controller: the PDD law at the 1 ms samples, its
+    voltage held in between, :mod:`hybridwalk.tube.sampled`) or "continuous" (the law at every
+    instant)."""
 
     mode: str = "rss"
     at: float = 0.1
@@ -59,9 +70,12 @@ class FunnelOptions:
     radius: float = 3e-4
     decay: float = 2.0
     per_ms: int = 10
-    defect_pieces: int = 30
+    defect_pieces: int = 4
+    law: str = "sampled"
 
     def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise OptionError(f"tube: law must be one of {', '.join(LAWS)}, got {self.law!r}")
         checks = [("at", self.at, 0.0, 2.0), ("duration", self.duration, 1e-3, MAX_DURATION_S),
                   ("radius", self.radius, 1e-9, 0.1), ("decay", self.decay, 0.0, 100.0)]
         for name, v, lo, hi in checks:
@@ -87,7 +101,8 @@ class FunnelRun:
 @dataclass(frozen=True)
 class Stretch:
     """The pieces of a funnel along the walk: the closed loop, the reference and the nominal
-    splines, the scaling (T, T^-1), and the chain walk with the index of its sample at the start."""
+    splines, the scaling (T, T^-1), the chain walk with the index of its sample at the start, and
+    for the sampled law its sample nodes (None: the continuous law)."""
 
     loop: ModeLoop
     reference: HermiteNominal
@@ -97,6 +112,7 @@ class Stretch:
     sim: Any
     k_sim: int
     steps: int
+    samples: np.ndarray | None = None
 
 
 def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> Stretch:
@@ -126,8 +142,12 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     T, Ti = fu.deflection_scaling(mode, mg)
     k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
     y0 = to_deflections(sim.x[k_sim] @ np.linalg.pinv(embedding(model, o.mode)).T, np.asarray(mode.S, float))
-    nominal = fu.nominal_along(loop, y0, fu.refined_nodes(reference, 2, 2 + steps, o.per_ms))
-    return Stretch(loop, reference, nominal, T, Ti, sim, k_sim, steps)
+    nodes = fu.refined_nodes(reference, 2, 2 + steps, o.per_ms)
+    if o.law == "continuous":
+        return Stretch(loop, reference, fu.nominal_along(loop, y0, nodes), T, Ti, sim, k_sim, steps)
+    samples = np.isin(nodes, reference.t)                          # the walk's 1 ms control instants
+    return Stretch(loop, reference, held_nominal(loop, reference, y0, nodes, samples), T, Ti, sim, k_sim, steps,
+                   samples)
 
 
 def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions(), *,
@@ -140,7 +160,7 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
     n = len(mode.links)
     try:
         F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius),
-                      o.decay, defect_pieces=o.defect_pieces, workers=workers)
+                      o.decay, defect_pieces=o.defect_pieces, workers=workers, samples=st.samples)
     except ValueError as exc:                     # no metric: nothing to check, nothing claimed
         t0, t1 = float(st.nominal.t[0]), float(st.nominal.t[-1])
         return FunnelRun(None, {"kind": "funnel_walk", "verdict": "not_found", "message": str(exc), "mode": o.mode,
@@ -174,30 +194,68 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     t_sim = sim.t[k_sim:k_sim + steps + 1]
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
             "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n]))}
+    law = ("the paper's PDD law with gravity compensation at the reference, " +
+           ("evaluated at the walk's 1 ms control instants and held in between (as the walk's controller)"
+            if o.law == "sampled" else "continuous in time"))
     if certified:
-        P0inv = np.linalg.inv(F.metric[0])
-        start = F.rho0 * np.sqrt(np.diag(P0inv))[:n]
+        P0 = F.metric[0] if F.law is None else start_metric(F.metric[0])
+        start = F.rho0 * np.sqrt(np.diag(np.linalg.inv(P0)))[:n]
         half = F.half_widths.max(axis=0)[:n]
         track = up(lag_windows + F.half_widths[:, :n]).max(axis=0)
         rec |= {"start_half_width": as_lists(start), "half_width_max": as_lists(half),
                 "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
-        rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; the paper's PDD law "
-                        f"with gravity compensation at the reference, continuous in time, the voltage as the law "
-                        f"gives it, at most {u.max():.3g} V over the funnel; {_contact(F.bounds)}), along the "
+        rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; {law}, the voltage "
+                        f"as the law gives it, at most {u.max():.3g} V over the funnel; {_contact(F.bounds)}), along the "
                         "planned reference from "
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch. "
                         "Not covered: the rest of the gait, the switching, the impacts, the physical plants' "
-                        "contacts, the controller's 1 kHz sampling.")
+                        "contacts" + (", the controller's 1 kHz sampling." if o.law == "continuous" else "."))
     else:
         L, _ = fu.longest_prefix(F.bounds, np.diff(nominal.t))
         rec["longest_funnel_windows"] = L
         rec["claim"] = f"No funnel: {F.message}. Nothing is claimed for this stretch."
     rec["check"] = {"t": as_lists(nominal.t), "x": as_lists(nominal.x), "m": as_lists(nominal.m),
+                    "m_end": as_lists(nominal.m_end),
                     "reference": {"t": as_lists(reference.t), "x": as_lists(reference.x), "m": as_lists(reference.m)},
-                    "P_upper": [as_lists(P[np.triu_indices(len(P))]) for P in F.metric]}
+                    "P_upper_f32_base64": pack_upper(F.metric)}
+    if F.law is not None:
+        rec["check"]["P_end_upper_f32_base64"] = pack_upper(F.law.P_end[_jumps(F.law.samples)])
     return rec
+
+
+def _jumps(samples: np.ndarray) -> np.ndarray:
+    """The nodes where the sampled law's metric jumps: the sample nodes but the first and last."""
+    k = np.flatnonzero(samples)
+    return k[(k > 0) & (k < len(samples) - 1)]
+
+
+def pack_upper(P: np.ndarray) -> str:
+    """The upper triangles (row by row) of matrices (N, d, d) whose entries are float32 values
+    (:func:`hybridwalk.tube.funnel.funnel` rounds its metric so), as base64 of little-endian
+    float32: exact, and a quarter of the decimal text. numpy alone reads it back
+    (:func:`unpack_upper`)."""
+    iu = np.triu_indices(P.shape[-1])
+    upper = np.asarray(P, float)[:, iu[0], iu[1]]
+    packed = upper.astype("<f4")
+    if not np.array_equal(packed.astype(float), upper):
+        raise ValueError("pack_upper: the matrices are not float32 values")
+    return base64.b64encode(packed.tobytes()).decode("ascii")
+
+
+def unpack_upper(text: str, d: int) -> np.ndarray:
+    """The symmetric matrices (N, d, d) of :func:`pack_upper`; ValueError when the text is not
+    whole matrices of that size."""
+    raw = base64.b64decode(text.encode("ascii"), validate=True)
+    m = d * (d + 1) // 2
+    if len(raw) % (4 * m):
+        raise ValueError(f"not whole {d} x {d} upper triangles")
+    upper = np.frombuffer(raw, "<f4").astype(float).reshape(-1, m)
+    P = np.zeros((len(upper), d, d))
+    iu = np.triu_indices(d)
+    P[:, iu[0], iu[1]] = upper
+    return P + np.triu(P, 1).swapaxes(1, 2)
 
 
 def _finite(x: float) -> float | None:
@@ -247,22 +305,27 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
     try:
         o = FunnelOptions(**record["options"])
         c = record["check"]
-        nominal = HermiteNominal(*(np.asarray(c[k], float) for k in ("t", "x", "m")))
+        nominal = HermiteNominal(*(np.asarray(c[k], float) for k in ("t", "x", "m", "m_end")))
         ref = c["reference"]
         reference = HermiteNominal(*(np.asarray(ref[k], float) for k in ("t", "x", "m")))
         mode, mg = model.mode(o.mode), mode_gains
         d = 2 * (len(mode.links) + mode.n_drives)
-        P = np.zeros((len(c["P_upper"]), d, d))
-        iu = np.triu_indices(d)
-        for k, upper in enumerate(c["P_upper"]):
-            P[k][iu] = upper
-            P[k] = P[k] + np.triu(P[k], 1).T
+        samples = np.isin(nominal.t, reference.t) if o.law == "sampled" else None
+        P = unpack_upper(c["P_upper_f32_base64"], d if samples is None else 2 * d)
+        if len(P) != len(nominal.t):
+            raise ValueError(f"{len(P)} metric nodes for {len(nominal.t)} nodes")
+        if samples is not None:
+            P_end, jumps = P.copy(), _jumps(samples)
+            P_end[jumps] = unpack_upper(c["P_end_upper_f32_base64"], 2 * d)[:len(jumps)]
         rho0, decay = float(record["rho0"]), float(record["decay_used"])
     except (KeyError, TypeError, ValueError, IndexError, OptionError) as exc:
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     loop = ModeLoop(artifacts, mode, mg, reference)
     T, Ti = fu.deflection_scaling(mode, mg)
-    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces, workers=workers)
+    law = None if samples is None else SampledLaw(samples, P_end, held_voltages(loop, reference, nominal, samples),
+                                                  law_matrix(loop, T, Ti))
+    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces, workers=workers,
+                          law=law)
     F = fu.check_funnel(b, np.diff(nominal.t), rho0, decay)
     if F.verdict != record["verdict"]:
         return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"

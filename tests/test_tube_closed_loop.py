@@ -85,6 +85,48 @@ def test_the_enclosures_are_first_order_and_tight_at_a_point(setup):
     assert np.max(J0.hi - J0.lo) < 1e-9 * np.abs(J0.lo).max()
 
 
+def test_the_reference_second_derivative_is_finite_differences_of_dfdqd_and_encloses_samples(setup):
+    """(d2f/dq_d2)[v, v] (the defect's w'' term of the gravity compensation u_gc(q_d)) against
+    central differences of the float df/dq_d along v, at a point and over a box."""
+    loop, _, _, qd = setup
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=6)
+    h = 1e-5
+    fd = (loop.dfdqd((qd + h * v)[:, None])[0] - loop.dfdqd((qd - h * v)[:, None])[0]) / (2 * h) @ v
+    at = loop.dfdqd2(Interval.of(qd[:, None]), Interval.of(v[:, None]))
+    assert np.abs(fd).max() > 1.0                                    # gravity compensation is not linear in q_d
+    np.testing.assert_allclose(at.lo[:, 0], fd, atol=1e-6 * np.abs(fd).max())
+    np.testing.assert_allclose(at.hi[:, 0], fd, atol=1e-6 * np.abs(fd).max())
+    r = 1e-3
+    box = loop.dfdqd2(Interval.of((qd - r)[:, None], (qd + r)[:, None]), Interval.of((v - r)[:, None], (v + r)[:, None]))
+    for _ in range(20):
+        q, w = qd + r * rng.uniform(-1, 1, 6), v + r * rng.uniform(-1, 1, 6)
+        val = (loop.dfdqd((q + h * w)[:, None])[0] - loop.dfdqd((q - h * w)[:, None])[0]) / (2 * h) @ w
+        slack = 1e-6 * np.abs(val).max()
+        assert np.all(box.lo[:, 0] - slack <= val) and np.all(val <= box.hi[:, 0] + slack)
+
+
+def test_the_held_voltage_loop_is_the_closed_loop_at_the_law_and_its_jacobian_lacks_b_l(setup):
+    """Under the voltage the law gives at y, the held-voltage right-hand side is the closed loop's;
+    u is affine in y with the constant L (finite differences), and df/dy = J0 + B L (the sampled
+    law's split, hybridwalk.tube.sampled)."""
+    loop, _, x0, qd = setup
+    y0 = to_deflections(x0, np.eye(6))
+    u = np.ravel(loop.voltage(y0, qd))
+    np.testing.assert_allclose(loop.rhs_held(y0, u), loop.rhs(y0, qd), rtol=1e-13, atol=1e-9)
+    h, rng = 1e-3, np.random.default_rng(4)
+    for _ in range(3):
+        d = rng.normal(size=24)
+        du = (np.ravel(loop.voltage(y0 + h * d, qd)) - np.ravel(loop.voltage(y0 - h * d, qd))) / (2 * h)
+        np.testing.assert_allclose(du, loop.L @ d, rtol=1e-9, atol=1e-9)
+    J = loop.jacobian_float(y0[:, None])[0]
+    J0 = loop.held_jacobian(Interval.of(y0[:, None]))
+    slack = 1e-9 * np.abs(J).max()
+    assert np.all(J0.lo[0] - slack <= J - loop.B @ loop.L) and np.all(J - loop.B @ loop.L <= J0.hi[0] + slack)
+    box = loop.rhs_held(Interval.of(y0[:, None]), Interval.of(u[:, None]))
+    assert np.all(box.lo[:, 0] <= loop.rhs_held(y0, u) + slack) and np.all(loop.rhs_held(y0, u) - slack <= box.hi[:, 0])
+
+
 def test_solve_enclosure_contains_solutions_and_refuses_wide_boxes():
     rng = np.random.default_rng(2)
     A = rng.normal(size=(3, 4, 4)) + 4 * np.eye(4)

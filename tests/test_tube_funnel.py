@@ -5,33 +5,15 @@ start set), and COMAN's right-support phase (the rate bound against sampled rate
 import numpy as np
 import pytest
 
-from hybridwalk.derivation.codegen import generate, write_artifacts
-from hybridwalk.model.chain import model_from_dict
-from hybridwalk.model.gains import ModeGains, load_gains
+from hybridwalk.model.gains import load_gains
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.nominal import HermiteNominal
-from hybridwalk.walk.artifacts import open_artifacts
-
-SOFT = {"format": "hybridwalk-model", "format_version": 1, "name": "softpend", "gravity": 9.81,
-        "description": "A pendulum on a soft series-elastic drive (test model).",
-        "modes": {"ss": {"links": [{"name": "rod", "joint": "pivot", "length": 1.0, "mass": 1.0, "com_along": 0.5,
-                                    "com_across": 0.0, "inertia": 0.02, "limits": [-1.5, 1.5], "N": 0.2}],
-                         "drives": [{"name": "m", "joint": "pivot", "P": 20.0, "J": 0.14, "D": 2.0, "V": 6.0}]}}}
-
+from tests.tube_systems import soft_pendulum
 
 @pytest.fixture(scope="module")
 def pendulum(tmp_path_factory):
-    model = model_from_dict(SOFT)
-    folder = tmp_path_factory.mktemp("softpend") / "softpend"
-    write_artifacts(generate(model), folder)
-    mode, gains = model.mode("ss"), ModeGains(np.array([2.0]), np.array([0.3]), np.array([0.3]))
-    t = np.arange(0.0, 0.2 + 1e-9, 0.01)
-    reference = HermiteNominal(t, 0.3 * np.sin(2 * t)[:, None], 0.6 * np.cos(2 * t)[:, None])
-    loop = ModeLoop(open_artifacts(model, folder), mode, gains, reference)
-    T, Ti = fu.deflection_scaling(mode, gains)
-    nominal = fu.nominal_along(loop, np.array([0.0, 0.0, 0.6, 0.0]), fu.refined_nodes(reference, 0, len(t) - 1, 10))
-    return loop, reference, nominal, T, Ti
+    return soft_pendulum(tmp_path_factory.mktemp("softpend"))
 
 
 def test_the_soft_pendulum_funnel_is_certified_and_holds_its_simulations(pendulum):
@@ -110,7 +92,7 @@ def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pen
     F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5)
     h = np.diff(nominal.t)
     defect = F.bounds.defect.copy()
-    defect[len(h) // 2:] *= 1e4
+    defect[len(h) // 2:] = 100 * 0.05 / (F.bounds.half_width.max() * h.sum())   # leaves the box in a hundredth of the stretch
     b = dataclasses.replace(F.bounds, defect=defect)
     whole = fu.check_funnel(b, h, fu.largest_start(b, h), 0.5)
     assert whole.verdict == "not_found" and "the longest stretch from the start with a funnel is" in whole.message
@@ -122,3 +104,4 @@ def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pen
     longer = dataclasses.replace(b, **{f: getattr(b, f)[:L + 1] for f in ("t", "rate", "defect", "half_width",
                                                                          "voltage", "normal_force", "friction")})
     assert fu.largest_start(longer, h[:L + 1]) <= 0
+

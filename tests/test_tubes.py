@@ -13,9 +13,10 @@ from conftest import ROOT
 from hybridwalk.cli import main
 from hybridwalk.errors import OptionError
 from hybridwalk.model.gains import load_gains
-from hybridwalk.tubes import FunnelOptions, funnel_along_walk, recheck_funnel, tube_bytes, write_funnel
+from hybridwalk.tubes import (FunnelOptions, funnel_along_walk, pack_upper, recheck_funnel, tube_bytes, unpack_upper,
+                              write_funnel)
 
-SHORT = FunnelOptions(duration=0.002, defect_pieces=10)
+SHORT = FunnelOptions(duration=0.002)
 
 
 @pytest.fixture(scope="module")
@@ -28,11 +29,26 @@ def test_two_milliseconds_of_right_support_are_certified_and_say_what_they_cover
     assert r["verdict"] == "certified", r["message"]
     assert r["windows"] == 20 and r["mode"] == "rss" and abs(r["t1"] - r["t0"] - 0.002) < 1e-12
     assert "Not covered: the rest of the gait, the switching, the impacts" in r["claim"]
+    assert "evaluated at the walk's 1 ms control instants and held in between" in r["claim"]
+    assert "1 kHz" not in r["claim"]                                  # the sampling is covered
     half, start = np.array(r["half_width_max"]), np.array(r["start_half_width"])
     assert np.all(0 < start) and np.all(start <= half) and np.all(half < SHORT.radius)      # inside the box
     track, sim = np.array(r["tracking_bound_max"]), np.array(r["simulated_error_max"])
     assert np.all(track >= np.array(r["nominal_lag_max"])) and np.all(track < sim + 1e-3)
     assert max(r["voltage_max"]) < 24.0
+    # the chain walk (the same sampled law, RK4 on the mode chain) inside the proved funnel at each
+    # of its 1 ms samples: its distance from the nominal against the window's proved half-width
+    dev, hw = np.array(r["simulated_deviation"]), np.array(r["half_width_windows"])
+    windows = np.minimum(np.arange(len(dev)) * SHORT.per_ms, len(hw) - 1)
+    assert np.all(dev <= hw[windows]) and dev.max() < 0.01 * hw.min()
+
+
+def test_the_continuous_law_is_an_option_and_says_the_sampling_is_not_covered(coman, coman_artifacts):
+    r = funnel_along_walk(coman, load_gains(None, coman), coman_artifacts,
+                          FunnelOptions(duration=0.001, law="continuous")).record
+    assert r["verdict"] == "certified", r["message"]
+    assert "continuous in time" in r["claim"] and r["claim"].endswith("the controller's 1 kHz sampling.")
+    assert "P_end_upper_f32_base64" not in r["check"]
 
 
 def test_the_record_rechecks_and_tampering_is_caught(run, coman, coman_artifacts):
@@ -46,8 +62,15 @@ def test_the_record_rechecks_and_tampering_is_caught(run, coman, coman_artifacts
     smaller["half_width_max"][4] /= 2
     assert "half-widths or tracking bounds differ" in recheck_funnel(smaller, coman, gains, coman_artifacts)
     broken = copy.deepcopy(rec)
-    del broken["check"]["P_upper"]
+    del broken["check"]["P_upper_f32_base64"]
     assert "malformed" in recheck_funnel(broken, coman, gains, coman_artifacts)
+    short = copy.deepcopy(rec)                                        # a metric node missing
+    short["check"]["P_end_upper_f32_base64"] = short["check"]["P_end_upper_f32_base64"][:-8]
+    assert "malformed" in recheck_funnel(short, coman, gains, coman_artifacts)
+    scaled = copy.deepcopy(rec)                                       # the metric before the samples halved
+    P_end = unpack_upper(scaled["check"]["P_end_upper_f32_base64"], 48)
+    scaled["check"]["P_end_upper_f32_base64"] = pack_upper(P_end / 2)
+    assert recheck_funnel(scaled, coman, gains, coman_artifacts) != ""
 
 
 def test_write_funnel_writes_the_record_under_out(run, coman, tmp_path):
@@ -103,9 +126,20 @@ def test_the_report_rechecks_tube_json_and_refuses_a_tampered_one(run, coman, tm
 
 def test_gains_that_do_not_contract_at_the_decay_get_a_smaller_one_or_an_honest_no(coman, coman_artifacts):
     """The robust gains' slowest decay (about 1.6 1/s) is below the default metric decay 2: the
-    metric is redesigned at a smaller decay, and the record says which."""
+    continuous law's metric is redesigned at a smaller decay, and the record says which (the
+    sampled law's metric, with its jumps, stays positive definite at the default)."""
+    import dataclasses
     gains = load_gains(ROOT / "certificates" / "coman" / "gains-robust.toml", coman)
-    r = funnel_along_walk(coman, gains, coman_artifacts, SHORT).record
+    r = funnel_along_walk(coman, gains, coman_artifacts, dataclasses.replace(SHORT, law="continuous")).record
     assert r["verdict"] in ("certified", "not_found") and "claim" in r
     if r["verdict"] == "certified":
         assert r["decay_used"] < SHORT.decay
+
+
+def test_the_command_line_defaults_are_the_options_defaults():
+    """`hybridwalk tube` without options checks FunnelOptions() (one set of defaults)."""
+    from hybridwalk.cli import build_parser
+    args = build_parser().parse_args(["tube", "--out", "x"])
+    o = FunnelOptions()
+    assert (args.mode, args.at, args.duration, args.radius, args.decay, args.per_ms, args.defect_pieces, args.law) == \
+        (o.mode, o.at, o.duration, o.radius, o.decay, o.per_ms, o.defect_pieces, o.law)

@@ -92,3 +92,37 @@ def rk4(system, t: np.ndarray, x0: np.ndarray, substeps: int = 10) -> np.ndarray
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out.append(x)
     return np.array(out)
+
+
+SOFT = {"format": "hybridwalk-model", "format_version": 1, "name": "softpend", "gravity": 9.81,
+        "description": "A pendulum on a soft series-elastic drive (test model).",
+        "modes": {"ss": {"links": [{"name": "rod", "joint": "pivot", "length": 1.0, "mass": 1.0, "com_along": 0.5,
+                                    "com_across": 0.0, "inertia": 0.02, "limits": [-1.5, 1.5], "N": 0.2}],
+                         "drives": [{"name": "m", "joint": "pivot", "P": 20.0, "J": 0.14, "D": 2.0, "V": 6.0}]}}}
+
+
+def soft_pendulum(folder, law: str = "continuous"):
+    """(loop, reference, nominal, T, Ti) of the soft series-elastic pendulum tracking 0.3 sin(2 t)
+    over 0.2 s: the ModeLoop from its generated functions (written under ``folder``), 0.01 s
+    reference pieces of 10 windows; the nominal of the continuous law, or with law="sampled" of
+    the law sampled at the reference's nodes (then a sixth item: the sample nodes)."""
+    from hybridwalk.derivation.codegen import generate, write_artifacts
+    from hybridwalk.model.chain import model_from_dict
+    from hybridwalk.model.gains import ModeGains
+    from hybridwalk.tube import funnel as fu
+    from hybridwalk.tube.closed_loop import ModeLoop
+    from hybridwalk.tube.nominal import HermiteNominal
+    from hybridwalk.tube.sampled import held_nominal
+    from hybridwalk.walk.artifacts import open_artifacts
+    model = model_from_dict(SOFT)
+    write_artifacts(generate(model), folder / "softpend")
+    mode, gains = model.mode("ss"), ModeGains(np.array([2.0]), np.array([0.3]), np.array([0.3]))
+    t = np.arange(0.0, 0.2 + 1e-9, 0.01)
+    reference = HermiteNominal(t, 0.3 * np.sin(2 * t)[:, None], 0.6 * np.cos(2 * t)[:, None])
+    loop = ModeLoop(open_artifacts(model, folder / "softpend"), mode, gains, reference)
+    T, Ti = fu.deflection_scaling(mode, gains)
+    nodes, y0 = fu.refined_nodes(reference, 0, len(t) - 1, 10), np.array([0.0, 0.0, 0.6, 0.0])
+    if law == "continuous":
+        return loop, reference, fu.nominal_along(loop, y0, nodes), T, Ti
+    samples = np.isin(nodes, reference.t)
+    return loop, reference, held_nominal(loop, reference, y0, nodes, samples), T, Ti, samples

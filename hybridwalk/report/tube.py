@@ -56,10 +56,19 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
                f"{fmt(tube['normal_force_min'], 4)} N)")
     outside = [f"{name} ({fmt(tube['simulated_error_max'][i], 4)} against {fmt(tube['tracking_bound_max'][i], 4)} rad)"
                for i, name in enumerate(tube["joints"]) if tube["simulated_error_max"][i] > tube["tracking_bound_max"][i]]
-    sampled = ("" if not outside else
-               " The chain walk's own error exceeds the bound at " + ", ".join(outside) + ": its controller holds "
-               "the voltage over each 1 ms sample, which the funnel's model (the continuous law) does not, and "
-               "that difference is larger than the funnel.")
+    if o.get("law", "continuous") == "continuous":
+        sampled = ("" if not outside else
+                   " The chain walk's own error exceeds the bound at " + ", ".join(outside) + ": its controller holds "
+                   "the voltage over each 1 ms sample, which the funnel's model (the continuous law) does not, and "
+                   "that difference is larger than the funnel.")
+    else:
+        dev, hw = np.asarray(tube["simulated_deviation"]), np.asarray(tube["half_width_windows"])
+        at = np.minimum(np.arange(len(dev)) * o["per_ms"], len(hw) - 1)
+        inside = int(np.sum(np.all(dev <= hw[at], axis=1)))
+        sampled = (f" The chain walk (the same sampled law on the mode chain, the walk's RK4) is inside the proved "
+                   f"funnel at {inside} of its {len(dev)} samples in the stretch (largest distance from the funnel's "
+                   f"centre {fmt(float(dev.max()), 3)} rad, smallest proved half-width {fmt(float(hw.min()), 3)} rad)"
+                   " (a simulation beside the proof, not part of it).")
     volt = max(tube["voltage_max"])
     limit = "" if voltage_limit is None else f" against the drive limit {fmt(voltage_limit, 3)} V"
     b += [Block("table", rows),

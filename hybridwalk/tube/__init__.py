@@ -14,7 +14,13 @@ x_nom(t), over time windows, with the deviation d = x - x_nom(t) kept in a certi
   controller along a reference, on floats and rigorously on boxes (CasADi programs replayed on
   intervals, preconditioned solves with the mass matrix);
 * :mod:`hybridwalk.tube.funnel`: the funnel of a Lyapunov-DE metric along a nominal, checked
-  window by window with outward rounding (no SDP: the design is floats, the check decides).
+  window by window with outward rounding (no SDP: the design is floats, the check decides);
+* :mod:`hybridwalk.tube.defect`: the nominal's defect over each window (Taylor's theorem, second
+  order in the sub-interval);
+* :mod:`hybridwalk.tube.metric`: the metric design, the backward Lyapunov differential equation
+  (with jumps at the samples of a sampled law);
+* :mod:`hybridwalk.tube.sampled`: the controller's 1 kHz sampling (the voltage held between
+  samples): the held nominal, the state augmented by the held sample, the reset factors.
 
 What a certified tube proves is stated in :mod:`hybridwalk.tube.design`: it is about the system
 the enclosures were computed for, over the stated windows, and nothing else.

@@ -42,7 +42,7 @@ from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import matmul
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["ModeLoop", "solve_enclosure", "lead", "trail", "to_deflections"]
+__all__ = ["ModeLoop", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
 
 
 def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -61,6 +61,11 @@ def lead(X: Interval) -> Interval:
 def trail(X: Interval) -> Interval:
     """The inverse of :func:`lead` for vectors: (N, n) -> (n, N)."""
     return Interval(np.moveaxis(X.lo, 0, -1), np.moveaxis(X.hi, 0, -1))
+
+
+def transposed(X: Interval) -> Interval:
+    """X^T for a batch of interval matrices (N, r, c) -> (N, c, r)."""
+    return Interval(np.swapaxes(X.lo, 1, 2), np.swapaxes(X.hi, 1, 2))
 
 
 def solve_enclosure(M: Interval, B: Interval) -> Interval:
@@ -119,9 +124,25 @@ class ModeLoop:
              - ca.jacobian(ca.vec(ca.mtimes(MR, Y)), x))
         self._mb = ca.Function("mb", [x, Rv], [MR, b])
         self._motor = ca.Function("motor", [x, qd], [ddtheta, ca.jacobian(ddtheta, x), ca.jacobian(ddtheta, qd)])
+        v = ca.SX.sym("v", n)                                           # d2 theta''/dq_d2 [v, v]
+        self._motor2 = ca.Function("motor2", [x, qd, v],
+                                   [ca.mtimes(ca.jacobian(ca.mtimes(ca.jacobian(ddtheta, qd), v), qd), v)])
         self._G = ca.Function("G", [x, a, Rv], [G])
         self._T = ca.Function("T", [x, a, Yv, Rv], [T])
         self._u = ca.Function("u", [x, qd], [u])
+        # the sampled law between samples: theta'' under a held voltage, and u = L y + u(0, q_d)
+        # affine in y (eqs. (7), (11)), so that u(y) - u(y_nom) = L (y - y_nom) exactly
+        uh = ca.SX.sym("u", m)
+        self._held = ca.Function("held", [x, uh], [(ca.DM(V) * uh - ca.DM(D) * dtheta - ca.DM(P) * delta) / ca.DM(J)])
+        du = ca.jacobian(u, x)
+        if ca.depends_on(du, ca.vertcat(x, qd)):
+            raise ValueError(f"ModeLoop: the control law of mode {name} is not affine in the state")
+        self.L = np.array(ca.Function("L", [x, qd], [du])(np.zeros(self.dim), np.zeros(n)))   # (m, dim)
+        self.B = np.zeros((self.dim, m))                                 # d f / d u: the delta'' rows, V / J
+        self.B[2 * n + m:] = np.diag(V / J)
+        Bi = Interval.of(V) / Interval.of(J)                            # the exact V / J, enclosed
+        self.B_box = Interval(np.zeros((self.dim, m)), np.zeros((self.dim, m)))
+        self.B_box.lo[2 * n + m:], self.B_box.hi[2 * n + m:] = np.diag(Bi.lo), np.diag(Bi.hi)
         # the support foot's reaction in single support (Newton for the whole robot, the held foot
         # at rest: F = m_chain c'' - m_total g, as the chain plant's force model,
         # hybridwalk.walk.plant), with q'' = R a~ kept in the preconditioned form
@@ -132,7 +153,7 @@ class ModeLoop:
         force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + m_total * float(artifacts.model.gravity))
         self._force = ca.Function("force", [x, a, Rv], [force])
         self._boxes = {k: IntervalFunction(f) for k, f in
-                       (("mb", self._mb), ("motor", self._motor), ("G", self._G), ("T", self._T), ("u", self._u),
+                       (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
                         ("force", self._force))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
@@ -159,13 +180,27 @@ class ModeLoop:
 
     def rhs(self, x, qd):
         """x' at states x and references q_d: floats (dim,) / (dim, N), or boxes (Interval, (dim, N))."""
-        if isinstance(x, Interval) or isinstance(qd, Interval):
-            return self._rhs_box(x, qd)
-        x2 = np.atleast_2d(np.asarray(x, float).T).T
-        qd2 = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(np.asarray(qd, float).T).T, (self.n, x2.shape[1])))
+        return self._rhs(x, qd, "motor")
+
+    def rhs_held(self, x, u):
+        """x' at states x under held voltages u (m,) / (m, N) (the sampled law between two
+        samples): floats, or boxes (Interval)."""
+        return self._rhs(x, u, "held")
+
+    def _rhs(self, x, v, key: str):
+        """x' with theta'' from the program ``key`` of (x, v): "motor" (v = q_d) or "held" (v = u)."""
         n, m = self.n, self.m
+        if isinstance(x, Interval) or isinstance(v, Interval):
+            X, V = (a if isinstance(a, Interval) else Interval.of(a) for a in (x, v))
+            R, _, _, a = self._accelerations(X)
+            qdd = matmul(R, a[..., None])[..., 0]
+            ddtheta = self._boxes[key](X, V)[0][:, 0]
+            return _stack([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
+        x2 = np.atleast_2d(np.asarray(x, float).T).T
+        v2 = np.atleast_2d(np.asarray(v, float).T).T
+        v2 = np.ascontiguousarray(np.broadcast_to(v2, (v2.shape[0], x2.shape[1])))
         ddq = self._qdd_float(x2).T
-        ddtheta = self._float("motor", x2, qd2)[0][..., 0].T
+        ddtheta = self._float(key, x2, v2)[0][..., 0].T
         out = np.concatenate([x2[n + m:], ddq, ddtheta - self.S @ ddq])
         return out if np.ndim(x) == 2 else out[:, 0]
 
@@ -210,19 +245,16 @@ class ModeLoop:
         G = lead(self._boxes["G"](X, trail(a), Rv)[0])
         return R, Rv, MR, a, solve_enclosure(MR, G)
 
-    def _rhs_box(self, X, QD) -> Interval:
-        X, QD = (v if isinstance(v, Interval) else Interval.of(v) for v in (X, QD))
-        n, m = self.n, self.m
-        R, _, _, a = self._accelerations(X)
-        qdd = matmul(R, a[..., None])[..., 0]
-        ddtheta = self._boxes["motor"](X, QD)[0][:, 0]
-        return _stack([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
-
-    def jacobian(self, X: Interval) -> Interval:
+    def jacobian(self, X: Interval, pre: tuple | None = None) -> Interval:
         """df/dy over the boxes X (dim, N): (N, dim, dim). It depends on y only (q_d enters f
-        through u alone, :meth:`dfdqd`)."""
-        R, _, _, _, Yt = self.preconditioned(X)
+        through u alone, :meth:`dfdqd`); ``pre``: :meth:`preconditioned` of the same boxes."""
+        R, _, _, _, Yt = self.preconditioned(X) if pre is None else pre
         return self._assemble(X, matmul(R, Yt))
+
+    def held_jacobian(self, X: Interval, pre: tuple | None = None) -> Interval:
+        """df/dy under a held voltage (the sampled law between samples) over the boxes X:
+        :meth:`jacobian` minus B L, the law's own part (N, dim, dim)."""
+        return self.jacobian(X, pre) - matmul(self.B_box, self.L)
 
     def _assemble(self, X: Interval, Y: Interval) -> Interval:
         n, m = self.n, self.m
@@ -246,6 +278,14 @@ class ModeLoop:
         r = slice(2 * self.n + self.m, None)
         lo[:, r], hi[:, r] = (part.lo, part.hi) if box else (part, part)
         return Interval(lo, hi) if box else lo
+
+    def dfdqd2(self, QD: Interval, V: Interval) -> Interval:
+        """(d2 f/dq_d2)[v, v] over boxes of q_d and v (Interval (n, N)): (dim, N), nonzero in the
+        theta'' rows only (u_gc(q_d) is the one term of f nonlinear in q_d)."""
+        N = QD.shape[1]
+        part = self._boxes["motor2"](Interval.of(np.zeros((self.dim, N))), QD, V)[0][:, 0]
+        zero = np.zeros((2 * self.n + self.m, N))
+        return _stack([Interval.of(zero), part])
 
     def second_factored(self, X: Interval, pre: tuple | None = None) -> tuple[np.ndarray, Interval]:
         """(R, Z~) over the boxes X (dim, N): the second derivatives d(df/dy)/dy_j have q'' rows

@@ -27,9 +27,10 @@ row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theo
    <= nu_e, Pdot + J_z^T P_e + P_e J_z <= 2 c_e P_e for c_e = beta_e / (2 nu_e) (beta_e <= 0) or
    beta_e / (2 mu_e). The matrix is affine in t for fixed J_z (P(t) is), so c_k = max(c_e)
    bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window.
-3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, w at a and b
-   (point enclosures) and w' = (df/dq_d) q_d' + J x_nom' - x_nom'' over [a, b] give
-   |w| <= max(|w(a)|, |w(b)|) + (b - a)/2 |w'|; omega_k >= sqrt(w^T P_e w) at both ends (P(t)
+3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, Taylor's theorem
+   about the midpoint c: w(c) and w'(c) = J x_nom' + (df/dq_d) q_d' - x_nom'' at the point and
+   w'' over [a, b] give |w| <= |w(c)| + e |w'(c)| + e^2/2 |w''| (e the half-length; the slack is
+   of second order in b - a); omega_k >= sqrt(w^T P_e w) at both ends (P(t)
    is their convex combination), bounded by the smaller of sqrt(|w|^T |P_e| |w|) and
    sqrt(lambda_max(P_e)) ||w||_2.
 4. *The funnel.* rho' <= c_k rho + omega_k gives rho_{k+1} = e^{c_k h} rho_k + omega_k h
@@ -56,14 +57,16 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sl
 
 from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, perron_upper
 from hybridwalk.records import as_lists
-from hybridwalk.tube.closed_loop import ModeLoop, trail
+from hybridwalk.tube.closed_loop import ModeLoop, trail, transposed
+from hybridwalk.tube.defect import defect_bound, reference_piece
 from hybridwalk.tube.enclosure import hull
+from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.sampled import SampledLaw, reset_factors, sampled_law
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
@@ -77,14 +80,19 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
     return up(np.exp(up(x)) * (1.0 + _ULP))
 
 
+#: The per-window fields of :class:`WindowBounds`.
+PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction")
+
+
 @dataclass(frozen=True)
 class WindowBounds:
     """Per window k (arrays of length K): the rate bound c_k (1/s), the defect bound omega_k
     (metric units per s), the half-width factors hw (K, n_x): the half-width of z_i is at most
     rho_bar_k hw_ki, the largest |u| over the window's box (K, m) (V; eqs. (7), (11)), the support
     foot's smallest normal force F_z (N) and largest |F_x| / F_z over the box (K,)
-    (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_force`), and the box half-widths r (n_x,)
-    they were computed for."""
+    (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_force`), the box half-widths r (n_x,)
+    they were computed for, and with a sampled law the reset factor gamma at the end of each
+    window (K,) (:func:`hybridwalk.tube.sampled.reset_factors`; None: no resets)."""
 
     t: np.ndarray
     rate: np.ndarray
@@ -94,13 +102,19 @@ class WindowBounds:
     normal_force: np.ndarray
     friction: np.ndarray
     radius: np.ndarray
+    reset: np.ndarray | None = None
 
     @staticmethod
     def joined(parts: list["WindowBounds"]) -> "WindowBounds":
         """The bounds of consecutive chunks of windows, as one."""
-        return WindowBounds(*(np.concatenate([getattr(p, f) for p in parts])
-                              for f in ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction")),
-                            parts[0].radius)
+        reset = None if parts[0].reset is None else np.concatenate([p.reset for p in parts])
+        return WindowBounds(*(np.concatenate([getattr(p, f) for p in parts]) for f in PER_WINDOW),
+                            parts[0].radius, reset)
+
+    def first(self, L: int) -> "WindowBounds":
+        """The bounds of the first L windows."""
+        return WindowBounds(*(getattr(self, f)[:L] for f in PER_WINDOW), self.radius,
+                            None if self.reset is None else self.reset[:L])
 
 
 @dataclass(frozen=True)
@@ -118,6 +132,7 @@ class Funnel:
     rho_bar: np.ndarray
     half_widths: np.ndarray
     metric: np.ndarray | None = None
+    law: SampledLaw | None = None
 
     def to_record(self) -> dict[str, Any]:
         b = self.bounds
@@ -127,30 +142,6 @@ class Funnel:
                 "half_width_max": as_lists(self.half_widths.max(axis=0))}
 
 
-def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | None = None,
-                    substeps: int = 20) -> np.ndarray:
-    """P_k (K+1, n, n) from -P' = (A + lam I)^T P + P (A + lam I) + Q integrated backward from the
-    algebraic solution at the last node (A linear between nodes; explicit Euler substeps, a
-    design only: nothing downstream trusts it)."""
-    n = A.shape[-1]
-    Q = np.eye(n) if Q is None else Q
-    shift = decay * np.eye(n)
-    P = sl.solve_continuous_lyapunov((A[-1] + shift).T, -Q)
-    P = 0.5 * (P + P.T)
-    out = [P]
-    for k in range(len(t) - 1, 0, -1):
-        dt = (t[k] - t[k - 1]) / substeps
-        for j in range(substeps):
-            Aj = A[k] + (A[k - 1] - A[k]) * (j / substeps) + shift
-            P = P + dt * (Aj.T @ P + P @ Aj + Q)
-        out.append(0.5 * (P + P.T))
-    return np.array(out[::-1])
-
-
-def _transposed(X: Interval) -> Interval:
-    """X^T for a batch of interval matrices (N, n, n)."""
-    return Interval(np.swapaxes(X.lo, 1, 2), np.swapaxes(X.hi, 1, 2))
-
 
 def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
     return matmul(matmul(W, X), np.swapaxes(W, -1, -2))
@@ -158,10 +149,13 @@ def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
 
 def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray,
                   Ti: np.ndarray, P: np.ndarray, radius: np.ndarray, windows: np.ndarray,
-                  defect_pieces: int = 1) -> WindowBounds:
+                  defect_pieces: int = 1, law: SampledLaw | None = None) -> WindowBounds:
     """Items 1-3 and the factors of 5 of the module docstring for the windows ``windows`` (indices
     into the nominal's pieces, which must each lie in one piece of ``reference``); the defect on
-    ``defect_pieces`` sub-intervals of each window (:func:`defect_bound`)."""
+    ``defect_pieces`` sub-intervals of each window (:func:`defect_bound`). With ``law`` (the
+    controller's sampling, :mod:`hybridwalk.tube.sampled`) the metric P (and ``law.P_end``) is on
+    zeta = (z, z_j): the flow Jacobian is [[J0_z, B_z L_z], [0, 0]], the half-width factors are
+    those of z, and each window ending at a sample node gets its reset factor."""
     k = np.asarray(windows)
     n = T.shape[0]
     if np.count_nonzero(T - np.diag(np.diag(T))) or not np.array_equal(T @ Ti, np.eye(n)):
@@ -175,29 +169,32 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     exc = matmul(Ti, trail(box - xc)).mag()                            # (n, N)
     rho_box = up(radius[:, None] + exc)
     X = Interval.of(xc.T) + matmul(T, Interval(-rho_box, rho_box))      # (n, N)
-    Jc = loop.jacobian(Interval.of(xc.T))
-    Jz = matmul(matmul(Ti, Jc), T)
+    na = n if law is None else 2 * n                                    # the metric's dimension
+    centre = Interval.of(xc.T)
+    Jz = matmul(matmul(Ti, loop.jacobian(centre) if law is None else loop.held_jacobian(centre)), T)
+    if law is not None:
+        Jz = _augmented(Jz, law.BLz)
     pre = loop.preconditioned(X)
     R, Z = loop.second_factored(X, pre)                                 # d(J)/dy_j rows: U R Z_j
     nq, m = loop.n, loop.m
-    U = np.zeros((n, nq))                                               # z rows of q'' and delta''
+    U = np.zeros((na, nq))                                              # z rows of q'' and delta''
     U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
-    U[2 * nq + m:] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
+    U[2 * nq + m:n] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
-    Pk, Pk1 = P[k], P[k + 1]
+    Pk, Pk1 = P[k], (P if law is None else law.P_end)[k + 1]
     Pdot = (Interval.of(Pk1) - Pk) / Interval.of(h)[:, None, None]
     rates, factors = [], []
     for Pe in (Pk, Pk1):
         W = np.linalg.inv(np.linalg.cholesky(Pe))
         PJ = matmul(Pe, Jz)
-        centre = _sym_congruence(W, Pdot + PJ + _transposed(PJ))
+        centre = _sym_congruence(W, Pdot + PJ + transposed(PJ))
         beta = lambda_max_upper(centre)
         WPUR = matmul(matmul(matmul(W, Pe), U), R)                      # (N, n, nq), nearly a point
-        spread = np.zeros((len(k), n, n))                               # sum_i rho_i |K_i|, rounded up
+        spread = np.zeros((len(k), na, na))                             # sum_i rho_i |K_i|, rounded up
         for i in live:                                                  # dJ_z/dz_i = U R Z_i T T_ii
-            H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])
-            HW = matmul(H, np.swapaxes(W, 1, 2))
-            K = HW + _transposed(HW)
+            H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])              # (N, na, n): only z's columns
+            HW = matmul(H, np.swapaxes(W[:, :, :n], 1, 2))
+            K = HW + transposed(HW)
             spread = up(spread + up(rho_box[i][:, None, None] * K.mag()))
         beta = up(beta + perron_upper(spread))                          # ||sum delta_i K_i|| <= rho(spread)
         G = _sym_congruence(W, Interval.of(Pe))
@@ -205,79 +202,50 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         if not np.all(mu > 0):
             raise ValueError("window_bounds: a metric node is not positive definite")
         rates.append(np.where(beta <= 0, beta / (2 * up(nu)), up(beta / (2 * down(mu)))))
-        col = up(np.sqrt(up(np.sum(up(W * W), axis=1) * (1 + n * 2.0 ** -52))))   # ||W e_i||_2, (N, n)
+        col = up(np.sqrt(up(np.sum(up(W * W), axis=1)[:, :n] * (1 + na * 2.0 ** -52))))   # ||W e_i||_2, (N, n)
         factors.append(up(col / down(np.sqrt(down(mu)))[:, None]))
     rate = np.maximum(*rates)
-    w = defect_bound(loop, reference, nominal, Ti, k, defect_pieces)                # (n, N)
+    w = defect_bound(loop, reference, nominal, Ti, k, defect_pieces, held=None if law is None else law.u[k])
+    w = np.vstack([w, np.zeros((na - n, len(k)))])                                 # (na, N): z_j' = 0
     # omega >= sqrt(w^T P_e w) at both ends: the smaller of sqrt(|w|^T |P_e| |w|) and sqrt(lambda_max) ||w||
     wt = np.abs(w.T)[..., None]                                                    # (N, n, 1)
     quad = [matmul(np.swapaxes(wt, 1, 2), matmul(np.abs(Pe), wt)).hi[:, 0, 0] for Pe in (Pk, Pk1)]
     lam_P = np.maximum(lambda_max_upper(Interval.of(Pk)), lambda_max_upper(Interval.of(Pk1)))
-    norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + n * 2.0 ** -52)))))
+    norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + na * 2.0 ** -52)))))
     defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
     voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
     F = loop.support_force(X, pre)
     with np.errstate(divide="ignore"):
         friction = np.where(F.lo[1] > 0, up(F.mag()[0] / np.maximum(down(F.lo[1]), 1e-300)), np.inf)
-    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, F.lo[1], friction, radius)
+    reset = None
+    if law is not None:                                                 # a sample at the window's end node
+        reset = np.ones(len(k))
+        at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
+        if len(at):
+            reset[at] = reset_factors(P, law.P_end, k[at] + 1)
+    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, F.lo[1], friction, radius, reset)
 
 
-def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, Ti: np.ndarray,
-                 windows: np.ndarray, pieces: int = 1, batch: int = 4000) -> np.ndarray:
-    """Item 3 of the module docstring: |T^-1 w(t)| (n, N) over each window, the window cut into
-    ``pieces`` equal sub-intervals [a, b]: w at a and b (the spline enclosed at the point, q_d at
-    the same instant) and w' over [a, b], |w| <= max(|w(a)|, |w(b)|) + (b - a)/2 |w'|. The slack
-    is first order in b - a, so ``pieces`` trades time for tightness (the stiff modes of an
-    elastic robot make w' large while w itself stays small)."""
-    k = np.asarray(windows)
-    n = nominal.x.shape[1]
-    per = max(1, batch // pieces)                       # windows per batch
-    out = np.empty((len(k), n))
-    for s in range(0, len(k), per):
-        kw = k[s:s + per]
-        h = nominal.t[kw + 1] - nominal.t[kw]
-        U = h[:, None] * np.arange(pieces + 1)[None, :] / pieces       # the sub-nodes, shared by neighbours
-        U[:, -1] = up(h)
-        KK, UU = np.repeat(kw, pieces + 1), U.ravel()
-        _, p, dp, _ = nominal.over(KK, UU[:, None], UU[:, None])
-        t = nominal.t[KK] + UU
-        _, qd, _, _ = reference.over(*reference_piece(reference, down(t), up(t)))
-        w = matmul(Ti, loop.rhs(trail(p), trail(qd)) - trail(dp)).mag().T.reshape(len(kw), pieces + 1, n)
-        ends = np.maximum(w[:, :-1], w[:, 1:])                          # (windows, pieces, n)
-        kk, aa, bb = np.repeat(kw, pieces), U[:, :-1].ravel(), U[:, 1:].ravel()
-        _, p, dp, ddp = nominal.over(kk, aa[:, None], bb[:, None])
-        _, qd, dqd, _ = reference.over(*reference_piece(reference, down(nominal.t[kk] + aa), up(nominal.t[kk] + bb)))
-        J = loop.jacobian(trail(p))
-        dw = (matmul(loop.dfdqd(trail(qd)), dqd[..., None])[..., 0] + matmul(J, dp[..., None])[..., 0] - ddp)
-        slack = up(0.5 * up(bb - aa)[None, :] * matmul(Ti, trail(dw)).mag()).T.reshape(len(kw), pieces, n)
-        out[s:s + per] = up(ends + slack).max(axis=1)
-    return out.T
-
-
-def reference_piece(reference: HermiteNominal, t0: np.ndarray, t1: np.ndarray):
-    """(piece indices, u0, u1) of the time interval [t0, t1] in ``reference``. The windows are
-    built inside pieces (:func:`refined_nodes` shares the reference's nodes), so ends beyond a
-    piece by a few ulps are rounding and are clipped to it; anything more is a ValueError."""
-    t0, t1 = np.asarray(t0, float), np.asarray(t1, float)
-    kr = np.clip(np.searchsorted(reference.t, 0.5 * (t0 + t1), side="right") - 1, 0, len(reference.t) - 2)
-    lo, hi = reference.t[kr], reference.t[kr + 1]
-    slack = 8 * np.spacing(np.maximum(np.abs(lo), np.abs(hi)))
-    if np.any(t1 > hi + slack) or np.any(t0 < lo - slack):
-        raise ValueError("window_bounds: a window straddles two pieces of the reference spline")
-    u0 = np.maximum(down(t0 - lo), 0.0)
-    u1 = np.minimum(up(t1 - lo), up(hi - lo))
-    return kr, u0[:, None], np.maximum(u1, u0)[:, None]
+def _augmented(Jz: Interval, BLz: Interval) -> Interval:
+    """[[J0_z, B_z L_z], [0, 0]] (N, 2n, 2n) of the sampled law's flow (:mod:`hybridwalk.tube.sampled`)."""
+    N, n = Jz.shape[0], Jz.shape[1]
+    lo, hi = np.zeros((N, 2 * n, 2 * n)), np.zeros((N, 2 * n, 2 * n))
+    lo[:, :n, :n], hi[:, :n, :n] = Jz.lo, Jz.hi
+    lo[:, :n, n:], hi[:, :n, n:] = BLz.lo, BLz.hi
+    return Interval(lo, hi)
 
 
 def propagate(b: WindowBounds, h: np.ndarray, rho0: float) -> tuple[np.ndarray, np.ndarray]:
-    """(rho (K+1,), rho_bar (K,)) of item 4, rounded up."""
+    """(rho (K+1,), rho_bar (K,)) of item 4, rounded up; with resets (a sampled law) rho_{k+1} is
+    multiplied by the reset factor at the end of window k."""
     rho = [float(rho0)]
     grow = _exp_up(np.maximum(b.rate, 0.0) * h)
     step = _exp_up(b.rate * h)
     push = up(up(b.defect * up(h)) * grow)
+    reset = np.ones(len(h)) if b.reset is None else b.reset
     for k in range(len(h)):
-        rho.append(float(up(up(step[k] * rho[-1]) + push[k])))
+        rho.append(float(up(reset[k] * up(up(step[k] * rho[-1]) + push[k]))))
     rho = np.array(rho)
     return rho, up(grow * up(rho[:-1] + up(b.defect * up(h))))
 
@@ -325,8 +293,7 @@ def longest_prefix(b: WindowBounds, h: np.ndarray) -> tuple[int, float]:
     """(L, rho_0): the most windows from the start whose funnel has a start set (a shorter
     stretch has fewer conditions, so the length is found by bisection), and that set's
     :func:`largest_start`; (0, 0.0) when not even the first window has one."""
-    cut = lambda L: WindowBounds(b.t[:L], b.rate[:L], b.defect[:L], b.half_width[:L], b.voltage[:L],  # noqa: E731
-                                 b.normal_force[:L], b.friction[:L], b.radius)
+    cut = b.first
     lo, hi = 0, len(h)
     while lo < hi:
         mid = (lo + hi + 1) // 2
@@ -380,7 +347,7 @@ def metric_along(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.
 
 def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
                    P: np.ndarray, radius: np.ndarray, defect_pieces: int = 1, chunk: int = 100,
-                   workers: int = 1) -> WindowBounds:
+                   workers: int = 1, law: SampledLaw | None = None) -> WindowBounds:
     """:func:`window_bounds` of every window of the nominal, ``chunk`` windows at a time, in
     ``workers`` processes (each window's bounds depend on that window alone: the result is the
     same for any number of workers)."""
@@ -388,11 +355,11 @@ def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNo
     chunks = [np.arange(c, min(c + chunk, K)) for c in range(0, K, chunk)]
     args = (loop, reference, nominal, T, Ti, P, radius)
     if workers <= 1 or len(chunks) == 1:
-        return WindowBounds.joined([window_bounds(*args, k, defect_pieces) for k in chunks])
+        return WindowBounds.joined([window_bounds(*args, k, defect_pieces, law) for k in chunks])
     import concurrent.futures
     import multiprocessing
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                initializer=_hold, initargs=(args + (defect_pieces,),)) as pool:
+                                                initializer=_hold, initargs=(args + (defect_pieces, law),)) as pool:
         return WindowBounds.joined(list(pool.map(_held_bounds, chunks)))
 
 
@@ -406,29 +373,45 @@ def _hold(args: tuple) -> None:
 
 
 def _held_bounds(k: np.ndarray) -> WindowBounds:
-    *args, pieces = _HELD
-    return window_bounds(*args, k, pieces)
+    *args, pieces, law = _HELD
+    return window_bounds(*args, k, pieces, law)
 
 
 def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
            radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
-           defect_pieces: int = 1, workers: int = 1) -> Funnel:
-    """The metric of :func:`metric_along`, every window's bounds (:func:`stretch_bounds`), and the
-    funnel check from ``rho0`` (default: :func:`largest_start`). When the closed loop does not
-    contract at ``decay`` along the nominal, the backward Lyapunov DE leaves the positive definite
-    matrices: the decay is halved (at most three times; the Funnel's ``decay`` is the one used),
-    then ValueError."""
+           defect_pieces: int = 1, workers: int = 1, samples: np.ndarray | None = None) -> Funnel:
+    """The metric of :func:`metric_along` (with ``samples``, the sample nodes of the controller's
+    sampling: :func:`hybridwalk.tube.sampled.sampled_law` on zeta = (z, z_j), for a nominal of
+    the held law), every window's bounds (:func:`stretch_bounds`), and the funnel check from
+    ``rho0`` (default: :func:`largest_start`). When the closed loop does not contract at ``decay``
+    along the nominal, the backward Lyapunov DE leaves the positive definite matrices: the decay
+    is halved (at most three times; the Funnel's ``decay`` is the one used), then ValueError. The
+    metric is rounded to float32 values (:func:`_float32`) before it is checked."""
+    law = None
     for _ in range(4):
-        P = metric_along(loop, nominal, T, Ti, decay)
-        if all(np.all(np.linalg.eigvalsh(Pk) > 0) for Pk in P):
+        if samples is None:
+            P = metric_along(loop, nominal, T, Ti, decay)
+        else:
+            P, law = sampled_law(loop, reference, nominal, T, Ti, decay, samples)
+            law = replace(law, P_end=_float32(law.P_end))
+        P = _float32(P)
+        if all(np.all(np.linalg.eigvalsh(Pk) > 0) for Pk in (P if law is None else np.concatenate([P, law.P_end]))):
             break
         decay /= 2
     else:
         raise ValueError(f"the Lyapunov-DE metric is not positive definite along the nominal even at decay {decay:g} 1/s")
-    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers)
+    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers,
+                       law)
     h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)
-    return replace(check_funnel(b, h, start, decay), metric=P)
+    return replace(check_funnel(b, h, start, decay), metric=P, law=law)
+
+
+def _float32(P: np.ndarray) -> np.ndarray:
+    """The metric rounded to float32 values (kept in float64): what a record stores exactly in a
+    quarter of the text (:func:`hybridwalk.tubes.pack_upper`); any matrix is as good as the check
+    of it says."""
+    return np.asarray(P, float).astype(np.float32).astype(float)
 
 
 def sampled_rate(loop: ModeLoop, nominal: HermiteNominal, P: np.ndarray, T: np.ndarray, Ti: np.ndarray,

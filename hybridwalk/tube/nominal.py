@@ -75,14 +75,19 @@ def matvec(A: Interval, v: Interval) -> Interval:
 class HermiteNominal:
     """The cubic Hermite spline through (t_k, x_k) with slopes m_k (module docstring).
 
-    ``t``: (K+1,) increasing; ``x``, ``m``: (K+1, n)."""
+    ``t``: (K+1,) increasing; ``x``, ``m``: (K+1, n); ``m_end`` (K+1, n), default ``m``: the
+    slopes at the pieces' right ends, where they differ from the next piece's slope at its start
+    (a sampled-data nominal, whose rate jumps where the held voltage does): piece k has the slopes
+    m_k and m_end_{k+1}."""
 
-    def __init__(self, t: np.ndarray, x: np.ndarray, m: np.ndarray) -> None:
+    def __init__(self, t: np.ndarray, x: np.ndarray, m: np.ndarray, m_end: np.ndarray | None = None) -> None:
         self.t = np.asarray(t, float)
         self.x = np.asarray(x, float)
         self.m = np.asarray(m, float)
-        if self.x.shape != self.m.shape or self.x.shape[0] != len(self.t) or np.any(np.diff(self.t) <= 0):
-            raise ValueError("HermiteNominal: t increasing, x and m of shape (len(t), n)")
+        self.m_end = self.m if m_end is None else np.asarray(m_end, float)
+        if (self.x.shape != self.m.shape or self.m_end.shape != self.m.shape or self.x.shape[0] != len(self.t)
+                or np.any(np.diff(self.t) <= 0)):
+            raise ValueError("HermiteNominal: t increasing, x, m and m_end of shape (len(t), n)")
 
     @staticmethod
     def of_system(system: IntervalSystem, t: np.ndarray, x: np.ndarray) -> "HermiteNominal":
@@ -97,7 +102,7 @@ class HermiteNominal:
         h = Interval.of(self.t[k + 1]) - self.t[k]
         if k.ndim:
             h = Interval(h.lo[:, None], h.hi[:, None])
-        x0, x1, m0, m1 = (Interval.of(v) for v in (self.x[k], self.x[k + 1], self.m[k], self.m[k + 1]))
+        x0, x1, m0, m1 = (Interval.of(v) for v in (self.x[k], self.x[k + 1], self.m[k], self.m_end[k + 1]))
         slope = (x1 - x0) / h
         a2 = (slope * 3.0 - m0 * 2.0 - m1) / h
         a3 = (m0 + m1 - slope * 2.0) / h.square()
@@ -121,7 +126,7 @@ class HermiteNominal:
         k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
         h = (self.t[k + 1] - self.t[k])[:, None]
         u = (t - self.t[k])[:, None]
-        x0, x1, m0, m1 = self.x[k], self.x[k + 1], self.m[k], self.m[k + 1]
+        x0, x1, m0, m1 = self.x[k], self.x[k + 1], self.m[k], self.m_end[k + 1]
         slope = (x1 - x0) / h
         a2 = (3 * slope - 2 * m0 - m1) / h
         a3 = (m0 + m1 - 2 * slope) / h ** 2

@@ -1,0 +1,167 @@
+"""The controller's 1 kHz sampling in the funnel (issue 14): the PDD law evaluated at the sample
+instants t_j and its voltage held until the next one, as the walk's controller does.
+
+**Setting.** Between samples y' = g(y, u_j) = f0(y) + B u_j (B = df/du: V / J in the
+deflections' rows), and u_j = kappa(y(t_j), q_d(t_j)) = L y(t_j) + kappa(0, q_d(t_j)), affine in y
+(eqs. (7), (11): u = K1 (S q_d - theta) - K2 theta' - K3 S q' + u_gc(q_d)). The nominal x_nom
+is the sampled closed loop's own response (:func:`held_nominal`), with held voltages
+u_j^nom = kappa(x_nom(t_j), q_d(t_j)). For a solution y, z = T^-1 (y - x_nom) and its held sample
+z_j = z(t_j) give, exactly (u_j - u_j^nom = L T z_j),
+
+    z'   = T^-1 (f0(y) - f0(x_nom)) + T^-1 B L T z_j + w,   w = T^-1 (g(x_nom, u_j^nom) - x_nom'),
+    z_j' = 0 between samples,   z_j := z at every sample instant.
+
+So zeta = (z, z_j) flows with the Jacobian A = [[J0_z, B_z L_z], [0, 0]], J0 = df/dy - B L
+(:meth:`hybridwalk.tube.closed_loop.ModeLoop.held_jacobian`; its second derivatives are the
+continuous loop's, B L being constant), and jumps zeta+ = Pi zeta, Pi = [[I, 0], [I, 0]], at the
+samples. The funnel (:func:`hybridwalk.tube.funnel.window_bounds` with a :class:`SampledLaw`) checks
+V = zeta^T P(t) zeta on zeta with the same rate and defect bounds as the continuous law, and at each
+sample node bounds the reset rigorously: rho(t_j+) <= gamma_j rho(t_j-) with gamma_j^2 >=
+lambda_max(W Pi^T P(t_j+) Pi W^T), W = chol(P(t_j-))^-1 (:func:`reset_factors`). The metric design
+(:func:`held_metric`, floats) makes P(t_j-) = [[S, 0], [0, mu I]] with S the sum of the blocks of
+P(t_j+), so that gamma_j = 1 up to rounding. A solution starting at a sample instant t_0 has
+z_j = z(t_0): its start set is V(z_0, z_0) = z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridwalk.bounds.interval import Interval, down, up
+from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul
+from hybridwalk.tube.closed_loop import ModeLoop
+from hybridwalk.tube.metric import lyapunov_metric
+from hybridwalk.tube.nominal import HermiteNominal
+
+__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "reset_factors", "start_metric",
+           "sampled_law"]
+
+
+@dataclass(frozen=True)
+class SampledLaw:
+    """What the funnel check needs of the sampled law (module docstring): ``samples`` (K+1,) bool,
+    a sample (reset) at node k; ``P_end`` (K+1, 2n, 2n), the metric just before each node
+    (:func:`held_metric`; the window k ends with P_end[k+1], starts with P[k]); ``u`` (K, m), the
+    nominal's held voltage enclosed in each window (:func:`held_voltages`); ``BLz`` (n, n),
+    T^-1 B L T enclosed (:func:`law_matrix`)."""
+
+    samples: np.ndarray
+    P_end: np.ndarray
+    u: Interval
+    BLz: Interval
+
+
+def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, nodes: np.ndarray,
+                 samples: np.ndarray) -> HermiteNominal:
+    """The nominal of the sampled law: RK4 with the voltage held, one step per window, u_j =
+    kappa(y(t_j), q_d(t_j)) at each sample node (q_d(t_j) the reference's own node value), as the
+    Hermite spline whose slopes jump with the voltage (``m_end``: the slope under the previous
+    sample's voltage). A design only; its defect is enclosed by the check."""
+    if not samples[0]:
+        raise ValueError("held_nominal: the stretch must start at a sample instant")
+    Y, U = [np.asarray(y0, float)], []
+    for k in range(len(nodes) - 1):
+        t, h, y = nodes[k], nodes[k + 1] - nodes[k], Y[-1]
+        if samples[k]:
+            U.append(np.ravel(loop.voltage(y, _reference_at(reference, t))))
+        g = lambda v: loop.rhs_held(v, U[-1])  # noqa: E731
+        k1 = g(y)
+        k2 = g(y + h / 2 * k1)
+        k3 = g(y + h / 2 * k2)
+        Y.append(y + h / 6 * (k1 + 2 * k2 + 2 * k3 + g(y + h * k3)))
+    Y = np.array(Y)
+    u_of = np.array(U)[np.cumsum(samples[:-1]) - 1]                    # (K,) the held voltage of each window
+    m = np.vstack([loop.rhs_held(Y[:-1].T, u_of.T).T, loop.rhs_held(Y[-1], u_of[-1])[None]])
+    m_end = np.vstack([m[:1], loop.rhs_held(Y[1:].T, u_of.T).T])
+    return HermiteNominal(nodes, Y, m, m_end)
+
+
+def _reference_at(reference: HermiteNominal, t: float) -> np.ndarray:
+    """q_d at a node of the reference (exactly its stored value; a sample instant is one)."""
+    i = int(np.searchsorted(reference.t, t))
+    if i >= len(reference.t) or reference.t[i] != t:
+        raise ValueError(f"the sample instant {t!r} is not a node of the reference")
+    return reference.x[i]
+
+
+def held_voltages(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, samples: np.ndarray) -> Interval:
+    """kappa(x_nom(t_j), q_d(t_j)) enclosed at each sample node (point boxes), for every window of
+    its sample period: (K, m)."""
+    nodes = np.flatnonzero(samples[:-1])
+    qd = np.array([_reference_at(reference, nominal.t[k]) for k in nodes])
+    u = loop.voltage(Interval.of(nominal.x[nodes].T), Interval.of(qd.T))       # (m, S)
+    pick = np.cumsum(samples[:-1]) - 1
+    return Interval(u.lo.T[pick], u.hi.T[pick])
+
+
+def law_matrix(loop: ModeLoop, T: np.ndarray, Ti: np.ndarray) -> Interval:
+    """T^-1 B L T, enclosed (n, n)."""
+    return matmul(matmul(Ti, loop.B_box), loop.L @ T)
+
+
+def _pi_block(P: np.ndarray) -> np.ndarray:
+    """S = P11 + P12 + P21 + P22 of a (2n, 2n) matrix (floats): Pi^T P Pi = [[S, 0], [0, 0]]."""
+    n = P.shape[-1] // 2
+    return P[..., :n, :n] + P[..., :n, n:] + P[..., n:, :n] + P[..., n:, n:]
+
+
+def start_metric(P0: np.ndarray) -> np.ndarray:
+    """S_0 of the start set z_0^T S_0 z_0 <= rho_0^2 (floats; V(z_0, z_0) exactly)."""
+    return _pi_block(P0)
+
+
+def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, decay: float,
+                samples: np.ndarray, mu: float = 0.25, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """(P+, P-) (K+1, 2n, 2n) along the nominal (module docstring): the backward Lyapunov DE
+    (:func:`hybridwalk.tube.metric.lyapunov_metric`) of the augmented flow, P- = [[S, 0],
+    [0, mu tr(S)/n I]] at the sample nodes; the terminal value from ``warmup`` sample periods of
+    the last node's frozen flow (from the identity). A design in floats."""
+    n = T.shape[0]
+    J0 = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T) - loop.B @ loop.L, T)
+    BLz = Ti @ loop.B @ loop.L @ T
+    A = np.zeros((len(nominal.t), 2 * n, 2 * n))
+    A[:, :n, :n], A[:, :n, n:] = J0, BLz
+
+    def jump(P: np.ndarray) -> np.ndarray:
+        S = _pi_block(P)
+        out = np.zeros_like(P)
+        out[:n, :n], out[n:, n:] = S, (mu * np.trace(S) / n) * np.eye(n)
+        return out
+
+    period = int(np.flatnonzero(samples[1:])[0]) + 1
+    frozen_t = nominal.t[-1] - (nominal.t[-1] - nominal.t[-1 - period]) * np.arange(warmup * period, -1, -1) / period
+    frozen = np.repeat(A[-1:], len(frozen_t), axis=0)
+    marks = np.zeros(len(frozen_t), bool)
+    marks[::period] = True
+    start = lyapunov_metric(frozen, frozen_t, decay, np.eye(2 * n), samples=marks, jump=jump,
+                            terminal=np.eye(2 * n))[0][0]
+    terminal = jump(start) if samples[-1] else start
+    return lyapunov_metric(A, nominal.t, decay, np.eye(2 * n), samples=samples, jump=jump, terminal=terminal)
+
+
+def reset_factors(P_plus: np.ndarray, P_minus: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """gamma at the sample nodes ``nodes`` (rounded up): for any float W, zeta^T Pi^T P+ Pi zeta
+    <= gamma^2 zeta^T P- zeta with gamma^2 = lambda_max(W Pi^T P+ Pi W^T) / lambda_min(W P- W^T)
+    (zeta = W^T xi), bounded rigorously; W = chol(P-)^-1 in floats makes the ratio nearly the
+    generalised eigenvalue (module docstring)."""
+    n = P_plus.shape[-1] // 2
+    Pp, Pm = P_plus[nodes], P_minus[nodes]
+    S = (Interval.of(Pp[:, :n, :n]) + Pp[:, :n, n:]) + (Interval.of(Pp[:, n:, :n]) + Pp[:, n:, n:])
+    W = np.linalg.inv(np.linalg.cholesky(Pm))
+    Wn = W[:, :, :n]                                                   # Pi^T P+ Pi = [[S, 0], [0, 0]]
+    top = lambda_max_upper(matmul(matmul(Wn, S), np.swapaxes(Wn, 1, 2)))
+    low = lambda_min_lower(matmul(matmul(W, Pm), np.swapaxes(W, 1, 2)))
+    if not np.all(low > 0):
+        raise ValueError("reset_factors: a metric node before a sample is not positive definite")
+    return up(np.sqrt(up(np.maximum(top, 0.0) / down(low))))
+
+
+def sampled_law(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
+                decay: float, samples: np.ndarray) -> tuple[np.ndarray, SampledLaw]:
+    """(P+, the :class:`SampledLaw`) of a held-voltage nominal: the metric design and the held
+    voltages, for :func:`hybridwalk.tube.funnel.funnel`."""
+    P, P_end = held_metric(loop, nominal, T, Ti, decay, samples)
+    return P, SampledLaw(np.asarray(samples, bool), P_end, held_voltages(loop, reference, nominal, samples),
+                         law_matrix(loop, T, Ti))

@@ -1,0 +1,80 @@
+"""hybridwalk.tube.sampled: the controller's sampling in the funnel. The soft pendulum with its law
+sampled every 0.01 s: certified, and simulations of the sampled closed loop from the boundary of the
+start set stay inside; the reset factors against the generalised eigenvalues they bound."""
+
+import numpy as np
+import pytest
+
+from hybridwalk.tube import funnel as fu
+from hybridwalk.tube.sampled import held_metric, reset_factors, start_metric
+from tests.tube_systems import soft_pendulum
+
+
+def held_steps(loop, y, u, span: float, steps: int):
+    """RK4 of the held-voltage closed loop over ``span`` in ``steps`` steps (u held)."""
+    h = span / steps
+    for _ in range(steps):
+        k1 = loop.rhs_held(y, u)
+        k2 = loop.rhs_held(y + h / 2 * k1, u)
+        k3 = loop.rhs_held(y + h / 2 * k2, u)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + loop.rhs_held(y + h * k3, u))
+    return y
+
+
+@pytest.fixture(scope="module")
+def sampled(tmp_path_factory):
+    return soft_pendulum(tmp_path_factory.mktemp("softpend"), "sampled")
+
+
+def test_the_held_nominal_is_the_sampled_closed_loop(sampled):
+    """The nominal's voltage is the law at each sample (state and reference there) and held; a
+    fine RK4 of the sampled closed loop (20 steps per window) stays within 1e-7 of it."""
+    loop, reference, nominal, T, Ti, samples = sampled
+    y = nominal.x[0].copy()
+    for k in range(len(nominal.t) - 1):
+        if samples[k]:
+            u = np.ravel(loop.voltage(y, reference.x[np.searchsorted(reference.t, nominal.t[k])]))
+        y = held_steps(loop, y, u, nominal.t[k + 1] - nominal.t[k], 20)
+        assert np.abs(y - nominal.x[k + 1]).max() < 1e-7, k
+        np.testing.assert_allclose(nominal.m_end[k + 1], loop.rhs_held(nominal.x[k + 1], u), rtol=1e-6, atol=1e-9)
+
+
+def test_the_sampled_pendulum_funnel_is_certified_and_holds_its_simulations(sampled):
+    """16 solutions of the sampled closed loop from the boundary of the start set (z_0^T S_0 z_0 =
+    rho_0^2, the held sample z_0 itself), the voltage recomputed from each solution's own state at
+    every sample: inside the proved half-widths at every node, and V(z, z_j) <= rho there."""
+    loop, reference, nominal, T, Ti, samples = sampled
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5, defect_pieces=4, samples=samples)
+    assert F.verdict == "certified", F.message
+    assert F.law is not None and np.all(F.bounds.reset <= 1 + 1e-6)     # 1 but for the metric rounded to float32
+    S0 = start_metric(F.metric[0])
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(4, 16))
+    z0 = F.rho0 * v / np.sqrt(np.einsum("in,ij,jn->n", v, S0, v))
+    y = nominal.x[0][:, None] + T @ z0
+    for k in range(len(nominal.t) - 1):
+        if samples[k]:
+            zj = Ti @ (y - nominal.x[k][:, None])
+            qd = reference.x[np.searchsorted(reference.t, nominal.t[k])]
+            u = np.stack([np.ravel(loop.voltage(y[:, i], qd)) for i in range(y.shape[1])], axis=1)
+        y = held_steps(loop, y, u, nominal.t[k + 1] - nominal.t[k], 10)
+        z = Ti @ (y - nominal.x[k + 1][:, None])
+        assert np.all(np.abs(z) <= F.half_widths[k][:, None]), k
+        zeta = np.vstack([z, zj])
+        Pk = F.law.P_end[k + 1]                                    # the metric just before node k + 1
+        assert np.all(np.sqrt(np.einsum("in,ij,jn->n", zeta, Pk, zeta)) <= F.rho[k + 1] / F.bounds.reset[k] * (1 + 1e-12))
+
+
+def test_reset_factors_bound_the_generalised_eigenvalue_and_are_one_for_the_design(sampled):
+    loop, reference, nominal, T, Ti, samples = sampled
+    P, Pm = held_metric(loop, nominal, T, Ti, 0.5, samples)
+    nodes = np.flatnonzero(samples)[1:-1]
+    gamma = reset_factors(P, Pm, nodes)
+    assert np.all(gamma >= 1.0) and np.all(gamma <= 1 + 1e-9)      # P- = [[S, 0], [0, mu I]]: exactly 1
+    halved = reset_factors(P, 0.5 * Pm, nodes)                     # V may double at the reset
+    n = 4
+    for g, k in zip(halved, nodes):
+        Pi = np.block([[np.eye(n), np.zeros((n, n))], [np.eye(n), np.zeros((n, n))]])
+        top = np.linalg.eigvals(np.linalg.solve(0.5 * Pm[k], Pi.T @ P[k] @ Pi)).real.max()
+        assert np.sqrt(top) <= g <= np.sqrt(top) * (1 + 1e-9)
+        assert g == pytest.approx(np.sqrt(2), rel=1e-9)
