@@ -2,13 +2,15 @@
 what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-5,3e-5,1e-4,3e-4]
-                                      [--decay 2] [--defect-pieces 4] [--phase]
+                                      [--decay 2] [--defect-pieces 4] [--law sampled]
+                                      [--phase [--phase-law continuous] [--phase-radius 1e-4]]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
-planned reference, continuous in time, from the chain walk's state ``--at`` s into its middle
-right-support phase, for ``--ms`` ms, in windows of 1/``--per-ms`` ms; the metric from the
-backward Lyapunov DE with decay ``--decay``. For each box half-width r (every scaled coordinate):
+planned reference, from the chain walk's state ``--at`` s into its middle right-support phase,
+for ``--ms`` ms, in windows of 1/``--per-ms`` ms; the metric from the backward Lyapunov DE with
+decay ``--decay``. For each box half-width r (every scaled coordinate), with the law continuous in
+time (the enclosures' tightness does not depend on the law):
 
 * the rate bound c (1/s, max over windows), rigorous (:func:`hybridwalk.tube.funnel.window_bounds`),
   against the largest rate sampled at 10 random points of each of 20 windows' boxes
@@ -20,11 +22,12 @@ backward Lyapunov DE with decay ``--decay``. For each box half-width r (every sc
   half-width factor over -c, divided by r (the funnel's equilibrium against the box; below 1 the
   funnel would close for a stretch of any length, with a contracting c).
 
-Then the same stretch's funnel (box 1e-4) for each gain set: the shipped gains, the committed
-retuned (switched) and robust gains, and the shipped gains with K1 the uniform value that gives
-the paper's Table II lambda_min(T) (K2 and K3 are not implied by the paper); and with ``--phase``
-the funnel over nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms
-before it ends), in 2 processes.
+Then the same stretch's funnel (box ``--radius`` of FunnelOptions, the ``--law``: by default the
+walk's sampled controller) for each gain set: the shipped gains, the committed retuned (switched)
+and robust gains, and the shipped gains with K1 the uniform value that gives the paper's Table II
+lambda_min(T) (K2 and K3 are not implied by the paper); and with ``--phase`` the funnel over
+nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms before it ends,
+``--phase-law``, box ``--phase-radius``), in 2 processes.
 """
 
 from __future__ import annotations
@@ -57,14 +60,18 @@ def main() -> None:
     ap.add_argument("--radii", default="1e-5,3e-5,1e-4,3e-4")
     ap.add_argument("--decay", type=float, default=2.0)
     ap.add_argument("--defect-pieces", type=int, default=4)
+    ap.add_argument("--law", choices=("sampled", "continuous"), default="sampled",
+                    help="the control law of the gain-set funnels (the box scan is the continuous law's)")
     ap.add_argument("--phase", action="store_true",
-                    help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-20 minutes)")
+                    help="also the funnel over (nearly) the whole right-support phase (2 processes; 3-10 minutes)")
+    ap.add_argument("--phase-law", choices=("sampled", "continuous"), default="continuous")
+    ap.add_argument("--phase-radius", type=float, default=1e-4)
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
     artifacts = open_artifacts(model, ROOT / "derivations" / "coman")
     options = FunnelOptions(at=args.at, duration=args.ms / 1000, per_ms=args.per_ms, decay=args.decay,
-                            defect_pieces=args.defect_pieces)
+                            defect_pieces=args.defect_pieces, law="continuous")
     st = walk_stretch(model, load_gains(None, model), artifacts, options)
     loop, reference, nominal, T, Ti = st.loop, st.reference, st.nominal, st.T, st.Ti
     P = fu.metric_along(loop, nominal, T, Ti, args.decay)
@@ -86,9 +93,10 @@ def main() -> None:
         rows.append((f"{r:g}", f"{c:+.3g}", f"{sampled:+.3g}", f"{float(b.defect.max()):.3g}", f"{true_defect:.3g}",
                      f"{float(b.half_width.max()):.3g}", F.verdict, start, gap, f"{1e3 * took / K:.1f}"))
         print(rows[-1], flush=True)
-    tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, options)]
+    tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law))]
     if args.phase:
-        tables.append(phase_table(model, artifacts, options, st))
+        tables.append(phase_table(model, artifacts, dataclasses.replace(options, law=args.phase_law,
+                                                                        radius=args.phase_radius), st))
     run.write(tables)
 
 
@@ -100,10 +108,11 @@ def scan_table(args, nominal, K: int, rows) -> Table:
                       "sampled defect (metric/s)", "half-width factor", "funnel verdict",
                       "largest link-angle half-width (rad)", "steady-state gap (< 1: any length)",
                       "ms per window"),
-                     rows, notes=("The rate bound is the centred form with the preconditioned second derivatives "
-                                  "(hybridwalk.tube.closed_loop); the defect bound is first order in the window "
-                                  "(|w| <= (h/2) |w'| over the window). A funnel needs c < 0 and a gap below 1. "
-                                  "Nothing here is a certificate for COMAN's walk (issue 14).",)))
+                     rows, notes=("The continuous law. The rate bound is the centred form with the preconditioned "
+                                  "second derivatives (hybridwalk.tube.closed_loop); the defect bound is Taylor's "
+                                  "theorem about each sub-interval's midpoint, second order in the sub-interval "
+                                  "(hybridwalk.tube.defect), in metric units (the sampled defect is sqrt(w^T P w) at 5 "
+                                  "points of each of 20 windows). A funnel of any length needs c < 0 and a gap below 1.",)))
 
 
 def _gain_sets(model):
@@ -138,7 +147,7 @@ def gains_table(model, artifacts, options) -> Table:
                      f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
                      f"{max(r['voltage_max']):.3g}", f"{r['rate_max']:+.3g}"))
         print(rows[-1], flush=True)
-    return Table(f"The funnel over the same stretch for each gain set (box {options.radius:g}, "
+    return Table(f"The funnel over the same stretch for each gain set ({options.law} law, box {options.radius:g}, "
                  f"{options.per_ms} windows per ms, {options.defect_pieces} defect pieces)",
                  ("gains", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
                   "largest tracking bound (rad)", "chain walk's largest error (rad)", "largest |u| over the funnel (V)",
@@ -162,7 +171,8 @@ def phase_table(model, artifacts, options, short) -> Table:
            f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
            f"{r['rate_max']:+.3g}", f"{max(r['voltage_max']):.3g}", f"{took:.0f}")
     print(row, flush=True)
-    return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",
+    return Table(f"The funnel over nearly the whole middle right-support phase (shipped gains, {options.law} law, box "
+                 f"{options.radius:g}, 2 processes)",
                  ("stretch (s)", "windows", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
                   "largest tracking bound (rad)", "chain walk's largest error (rad)", "rate bound (1/s)",
                   "largest |u| (V)", "time (s)"), [row],

@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from hybridwalk.bounds.interval import Interval, down, up
-from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul, perron_upper
+from hybridwalk.bounds.spectral import gershgorin_upper, lambda_max_upper, matmul, perron_upper
 from hybridwalk.records import as_lists
 from hybridwalk.tube.closed_loop import ModeLoop, trail, transposed
 from hybridwalk.tube.defect import defect_bound, reference_piece
@@ -197,8 +197,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
             K = HW + transposed(HW)
             spread = up(spread + up(rho_box[i][:, None, None] * K.mag()))
         beta = up(beta + perron_upper(spread))                          # ||sum delta_i K_i|| <= rho(spread)
-        G = _sym_congruence(W, Interval.of(Pe))
-        mu, nu = lambda_min_lower(G), lambda_max_upper(G)
+        G = _sym_congruence(W, Interval.of(Pe))                         # = I up to rounding: Gershgorin is tight
+        mu, nu = -gershgorin_upper(-G), gershgorin_upper(G)
         if not np.all(mu > 0):
             raise ValueError("window_bounds: a metric node is not positive definite")
         rates.append(np.where(beta <= 0, beta / (2 * up(nu)), up(beta / (2 * down(mu)))))

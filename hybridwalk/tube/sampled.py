@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridwalk.bounds.interval import Interval, down, up
-from hybridwalk.bounds.spectral import lambda_max_upper, lambda_min_lower, matmul
+from hybridwalk.bounds.spectral import gershgorin_upper, lambda_max_upper, matmul
 from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
@@ -113,7 +113,7 @@ def start_metric(P0: np.ndarray) -> np.ndarray:
 
 
 def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, decay: float,
-                samples: np.ndarray, mu: float = 0.25, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
+                samples: np.ndarray, mu: float = 0.1, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
     """(P+, P-) (K+1, 2n, 2n) along the nominal (module docstring): the backward Lyapunov DE
     (:func:`hybridwalk.tube.metric.lyapunov_metric`) of the augmented flow, P- = [[S, 0],
     [0, mu tr(S)/n I]] at the sample nodes; the terminal value from ``warmup`` sample periods of
@@ -152,7 +152,7 @@ def reset_factors(P_plus: np.ndarray, P_minus: np.ndarray, nodes: np.ndarray) ->
     W = np.linalg.inv(np.linalg.cholesky(Pm))
     Wn = W[:, :, :n]                                                   # Pi^T P+ Pi = [[S, 0], [0, 0]]
     top = lambda_max_upper(matmul(matmul(Wn, S), np.swapaxes(Wn, 1, 2)))
-    low = lambda_min_lower(matmul(matmul(W, Pm), np.swapaxes(W, 1, 2)))
+    low = -gershgorin_upper(-matmul(matmul(W, Pm), np.swapaxes(W, 1, 2)))      # = I up to rounding
     if not np.all(low > 0):
         raise ValueError("reset_factors: a metric node before a sample is not positive definite")
     return up(np.sqrt(up(np.maximum(top, 0.0) / down(low))))
