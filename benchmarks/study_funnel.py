@@ -48,7 +48,7 @@ from _results import Run, Table  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
 from hybridwalk.tube import funnel as fu  # noqa: E402
-from hybridwalk.tubes import FunnelOptions, funnel_along_walk, walk_stretch  # noqa: E402
+from hybridwalk.tubes import FunnelOptions, funnel_along_walk, simulate_in_funnel, walk_stretch  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 
 
@@ -93,7 +93,8 @@ def main() -> None:
         rows.append((f"{r:g}", f"{c:+.3g}", f"{sampled:+.3g}", f"{float(b.defect.max()):.3g}", f"{true_defect:.3g}",
                      f"{float(b.half_width.max()):.3g}", F.verdict, start, gap, f"{1e3 * took / K:.1f}"))
         print(rows[-1], flush=True)
-    tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law))]
+    tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law)),
+              simulation_table(model, artifacts, dataclasses.replace(options, law=args.law))]
     if args.phase:
         tables.append(phase_table(model, artifacts, dataclasses.replace(options, law=args.phase_law,
                                                                         radius=args.phase_radius), st))
@@ -154,6 +155,32 @@ def gains_table(model, artifacts, options) -> Table:
                   "rate bound (1/s)"), rows,
                  notes=("Each row: hybridwalk.tubes.funnel_along_walk with those gains (the chain walk simulated "
                         "with them too). The tracking bound holds for solutions starting in the start set only.",))
+
+
+def simulation_table(model, artifacts, options, count: int = 200) -> Table:
+    """``count`` solutions of the funnel's closed loop from its start set (half on the boundary),
+    simulated (:func:`hybridwalk.tubes.simulate_in_funnel`): the largest ratio of each joint's
+    distance from the nominal to the proved half-width; from the certified start set and from
+    ones 2 and 10 times wider (not certified)."""
+    gains = load_gains(None, model)
+    r = funnel_along_walk(model, gains, artifacts, options).record
+    rows = []
+    for scale in (1.0, 2.0, 10.0):
+        rec = dict(r, rho0=r["rho0"] * scale)
+        start = time.perf_counter()
+        worst = simulate_in_funnel(rec, model, gains.mode(options.mode), artifacts, count=count, substeps=5)
+        rows.append((f"{scale:g}", "certified" if scale == 1.0 else "not certified",
+                     *(f"{w:.3g}" for w in worst), "yes" if np.all(worst < 1) else "no",
+                     f"{time.perf_counter() - start:.0f}"))
+        print(rows[-1], flush=True)
+    return Table(f"{count} simulated solutions from the start set of the {options.law} law's funnel "
+                 f"({r['t0']:.3f}-{r['t1']:.3f} s, shipped gains): the largest distance from the nominal over the proved "
+                 "half-width, per joint, at every node",
+                 ("start set (x rho_0)", "start set", *r["joints"], "all inside", "time (s)"), rows,
+                 notes=("RK4 with 5 steps per window; with the sampled law each solution's voltage is recomputed "
+                        "from its own state at every 1 ms sample and held. Half the starts are on the start set's "
+                        "boundary. A simulation beside the proof: the wider start sets are not covered by it, and "
+                        "their solutions may leave.",))
 
 
 def phase_table(model, artifacts, options, short) -> Table:

@@ -44,7 +44,7 @@ from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
 __all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
-           "pack_upper", "unpack_upper", "TUBE_FILE", "LAWS"]
+           "pack_upper", "unpack_upper", "simulate_in_funnel", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
 #: Resource bounds of one run (0.1 ms windows by default: a whole single-support phase of COMAN's
@@ -303,23 +303,11 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
     if record.get("verdict") != "certified":
         return ""
     try:
-        o = FunnelOptions(**record["options"])
-        c = record["check"]
-        nominal = HermiteNominal(*(np.asarray(c[k], float) for k in ("t", "x", "m", "m_end")))
-        ref = c["reference"]
-        reference = HermiteNominal(*(np.asarray(ref[k], float) for k in ("t", "x", "m")))
-        mode, mg = model.mode(o.mode), mode_gains
-        d = 2 * (len(mode.links) + mode.n_drives)
-        samples = np.isin(nominal.t, reference.t) if o.law == "sampled" else None
-        P = unpack_upper(c["P_upper_f32_base64"], d if samples is None else 2 * d)
-        if len(P) != len(nominal.t):
-            raise ValueError(f"{len(P)} metric nodes for {len(nominal.t)} nodes")
-        if samples is not None:
-            P_end, jumps = P.copy(), _jumps(samples)
-            P_end[jumps] = unpack_upper(c["P_end_upper_f32_base64"], 2 * d)[:len(jumps)]
-        rho0, decay = float(record["rho0"]), float(record["decay_used"])
+        o, nominal, reference, samples, P, P_end, rho0, decay = _parsed(record, model)
     except (KeyError, TypeError, ValueError, IndexError, OptionError) as exc:
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
+    mode, mg = model.mode(o.mode), mode_gains
+    d = 2 * (len(mode.links) + mode.n_drives)
     loop = ModeLoop(artifacts, mode, mg, reference)
     T, Ti = fu.deflection_scaling(mode, mg)
     law = None if samples is None else SampledLaw(samples, P_end, held_voltages(loop, reference, nominal, samples),
@@ -337,3 +325,63 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
                 and np.array_equal(track, np.asarray(record["tracking_bound_max"], float))):
             return "the recomputed half-widths or tracking bounds differ from the record's"
     return ""
+
+
+def _parsed(record: dict[str, Any], model: Model) -> tuple:
+    """(options, nominal, reference, samples or None, P, P_end or None, rho_0, decay) of a
+    tube.json record; KeyError, TypeError, ValueError, IndexError or OptionError when malformed."""
+    o = FunnelOptions(**record["options"])
+    c = record["check"]
+    nominal = HermiteNominal(*(np.asarray(c[k], float) for k in ("t", "x", "m", "m_end")))
+    ref = c["reference"]
+    reference = HermiteNominal(*(np.asarray(ref[k], float) for k in ("t", "x", "m")))
+    mode = model.mode(o.mode)
+    d = 2 * (len(mode.links) + mode.n_drives)
+    samples = np.isin(nominal.t, reference.t) if o.law == "sampled" else None
+    P = unpack_upper(c["P_upper_f32_base64"], d if samples is None else 2 * d)
+    if len(P) != len(nominal.t):
+        raise ValueError(f"{len(P)} metric nodes for {len(nominal.t)} nodes")
+    P_end = None
+    if samples is not None:
+        P_end, jumps = P.copy(), _jumps(samples)
+        P_end[jumps] = unpack_upper(c["P_end_upper_f32_base64"], 2 * d)[:len(jumps)]
+    return o, nominal, reference, samples, P, P_end, float(record["rho0"]), float(record["decay_used"])
+
+
+def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
+                       substeps: int = 10, seed: int = 0) -> np.ndarray:
+    """Per joint (n,), the largest |q_i - q_nom,i(t)| / (the proved half-width of its window) over
+    the nodes of ``count`` solutions of a certified record's closed loop (its mode, gains and law)
+    from random points of its start set, half of them on its boundary: below 1, every one stayed
+    inside. RK4 with ``substeps`` steps per window; with the sampled law each solution's voltage is
+    recomputed from its own state at every sample and held. A simulation beside the proof: it can
+    refute a wrong certificate, it does not make one."""
+    o, nominal, reference, samples, P, _, rho0, _ = _parsed(record, model)
+    mode = model.mode(o.mode)
+    n = len(mode.links)
+    loop = ModeLoop(artifacts, mode, mode_gains, reference)
+    T, _ = fu.deflection_scaling(mode, mode_gains)
+    S0 = P[0] if samples is None else start_metric(P[0])
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(len(S0), count))
+    v /= np.linalg.norm(v, axis=0)
+    v[:, count // 2:] *= rng.uniform(size=count - count // 2) ** (1.0 / len(S0))      # inside the ball
+    z0 = rho0 * np.linalg.solve(np.linalg.cholesky(S0).T, v)                # z0^T S0 z0 = rho0^2 |v|^2
+    y = nominal.x[0][:, None] + T @ z0
+    hw = np.asarray(record["half_width_windows"], float)
+    worst = np.zeros(n)
+    for k in range(len(nominal.t) - 1):
+        t0, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / substeps
+        if samples is not None and samples[k]:
+            qd = reference.x[int(np.searchsorted(reference.t, t0))]
+            u = loop.voltage(y, np.repeat(qd[:, None], count, axis=1))
+        g = ((lambda t, x: loop.rhs_held(x, u)) if samples is not None else loop.f)
+        for j in range(substeps):
+            t = t0 + j * h
+            k1 = g(t, y)
+            k2 = g(t + h / 2, y + h / 2 * k1)
+            k3 = g(t + h / 2, y + h / 2 * k2)
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + g(t + h, y + h * k3))
+        dev = np.abs(y[:n] - nominal.x[k + 1][:n, None]).max(axis=1)
+        worst = np.maximum(worst, dev / hw[k])
+    return worst

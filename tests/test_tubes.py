@@ -13,8 +13,8 @@ from conftest import ROOT
 from hybridwalk.cli import main
 from hybridwalk.errors import OptionError
 from hybridwalk.model.gains import load_gains
-from hybridwalk.tubes import (FunnelOptions, funnel_along_walk, pack_upper, recheck_funnel, tube_bytes, unpack_upper,
-                              write_funnel)
+from hybridwalk.tubes import (FunnelOptions, funnel_along_walk, pack_upper, recheck_funnel, simulate_in_funnel, tube_bytes,
+                              unpack_upper, write_funnel)
 
 SHORT = FunnelOptions(duration=0.002)
 
@@ -71,6 +71,18 @@ def test_the_record_rechecks_and_tampering_is_caught(run, coman, coman_artifacts
     P_end = unpack_upper(scaled["check"]["P_end_upper_f32_base64"], 48)
     scaled["check"]["P_end_upper_f32_base64"] = pack_upper(P_end / 2)
     assert recheck_funnel(scaled, coman, gains, coman_artifacts) != ""
+
+
+def test_solutions_from_the_start_set_stay_inside_and_from_a_wider_one_leave(run, coman, coman_artifacts):
+    """40 solutions of the sampled closed loop from the start set (half on its boundary), each
+    with its own voltage at every sample: inside the proved funnel at every node; from a start set
+    30 times wider (not certified) some leave, so the simulation can refute."""
+    gains = load_gains(None, coman).mode("rss")
+    rec = json.loads(tube_bytes(run.record))
+    assert np.all(simulate_in_funnel(rec, coman, gains, coman_artifacts, count=40, substeps=4) < 1)
+    wide = copy.deepcopy(rec)
+    wide["rho0"] *= 30
+    assert np.any(simulate_in_funnel(wide, coman, gains, coman_artifacts, count=40, substeps=4) > 1)
 
 
 def test_write_funnel_writes_the_record_under_out(run, coman, tmp_path):
