@@ -78,3 +78,41 @@ def test_reset_factors_bound_the_generalised_eigenvalue_and_are_one_for_the_desi
         top = np.linalg.eigvals(np.linalg.solve(0.5 * Pm[k], Pi.T @ P[k] @ Pi)).real.max()
         assert np.sqrt(top) <= g <= np.sqrt(top) * (1 + 1e-9)
         assert g == pytest.approx(np.sqrt(2), rel=1e-9)
+
+
+def test_metric_slopes_are_exact_for_a_quadratic_metric_and_one_sided_at_the_samples():
+    """Second-order finite differences within each sample period: exact for P(t) quadratic in t
+    (a different quadratic in each period, so a jump at the sample is not differenced across)."""
+    from hybridwalk.tube.sampled import SampledLaw, metric_slopes
+    t = np.linspace(0.0, 0.004, 9)                                    # two windows per 1 ms sample
+    samples = np.zeros(9, bool)
+    samples[::2] = True
+    A, B = np.array([[2.0, 0.5], [0.5, 1.0]]), np.array([[0.3, 0.1], [0.1, -0.2]])
+    quad = lambda j, s: (1.0 + j) * np.eye(2) + s * A + s ** 2 * B      # noqa: E731   period j, s from its start
+    dquad = lambda s: A + 2 * s * B                                     # noqa: E731
+    P, P_end = np.zeros((9, 2, 2)), np.zeros((9, 2, 2))
+    for i in range(9):
+        j = min(i // 2, 3)                                             # the period node i starts (or ends, i = 8)
+        P[i] = quad(j, t[i] - t[2 * j])
+        P_end[i] = quad(j - 1, t[i] - t[2 * j - 2]) if samples[i] and 0 < i < 8 else P[i]
+    law = SampledLaw(samples, P_end, None, None)
+    k = np.arange(8)
+    D0, D1 = metric_slopes(P, law, t, k)
+    for w in k:
+        j = w // 2
+        np.testing.assert_allclose(D0[w], dquad(t[w] - t[2 * j]), atol=1e-9)
+        np.testing.assert_allclose(D1[w], dquad(t[w + 1] - t[2 * j]), atol=1e-9)
+
+
+def test_coman_sampled_law_rate_bound_contracts_at_a_hundredth_of_a_milliradian(coman, coman_artifacts):
+    """COMAN's RSS closed loop with its law sampled at 1 kHz, 0.1 ms windows, box 1e-5: the
+    rigorous rate bound of the cubic Hermite metric is negative (measured -1.3 1/s on 2026-12-17;
+    the metric linear in each window gave +26)."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.tubes import FunnelOptions, walk_stretch
+    from hybridwalk.tube.sampled import sampled_law
+    st = walk_stretch(coman, load_gains(None, coman), coman_artifacts, FunnelOptions(duration=0.002))
+    P, law = sampled_law(st.loop, st.reference, st.nominal, st.T, st.Ti, 2.0, st.samples)
+    b = fu.window_bounds(st.loop, st.reference, st.nominal, st.T, st.Ti, P, np.full(24, 1e-5), np.arange(0, 20, 3), 2,
+                         law)
+    assert np.all(b.rate < 0), b.rate

@@ -26,7 +26,9 @@ row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theo
    :func:`hybridwalk.bounds.spectral.perron_upper`), and with mu_e <= lambda(W P_e W^T)
    <= nu_e, Pdot + J_z^T P_e + P_e J_z <= 2 c_e P_e for c_e = beta_e / (2 nu_e) (beta_e <= 0) or
    beta_e / (2 mu_e). The matrix is affine in t for fixed J_z (P(t) is), so c_k = max(c_e)
-   bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window.
+   bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window. With a sampled law P(t) is the
+   cubic Hermite interpolant instead, and the same bound is taken at its four Bernstein control
+   points (:func:`_control_points`: the weights are nonnegative and sum to one).
 3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, Taylor's theorem
    about the midpoint c: w(c) and w'(c) = J x_nom' + (df/dq_d) q_d' - x_nom'' at the point and
    w'' over [a, b] give |w| <= |w(c)| + e |w'(c)| + e^2/2 |w''| (e the half-length; the slack is
@@ -66,12 +68,12 @@ from hybridwalk.tube.defect import defect_bound, reference_piece
 from hybridwalk.tube.enclosure import hull
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
-from hybridwalk.tube.sampled import SampledLaw, reset_factors, sampled_law
+from hybridwalk.tube.sampled import SampledLaw, metric_slopes, reset_factors, sampled_law
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
            "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
-           "sampled_rate", "longest_prefix"]
+           "sampled_rate", "longest_prefix", "single_threaded_blas"]
 
 _ULP = 2.0 ** -50
 
@@ -182,9 +184,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     U[2 * nq + m:n] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
     Pk, Pk1 = P[k], (P if law is None else law.P_end)[k + 1]
-    Pdot = (Interval.of(Pk1) - Pk) / Interval.of(h)[:, None, None]
     rates, factors = [], []
-    for Pe in (Pk, Pk1):
+    for Pe, Pdot in _control_points(P, law, nominal.t, k):
         W = np.linalg.inv(np.linalg.cholesky(Pe))
         PJ = matmul(Pe, Jz)
         centre = _sym_congruence(W, Pdot + PJ + transposed(PJ))
@@ -200,11 +201,14 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         G = _sym_congruence(W, Interval.of(Pe))                         # = I up to rounding: Gershgorin is tight
         mu, nu = -gershgorin_upper(-G), gershgorin_upper(G)
         if not np.all(mu > 0):
+            raise ValueError("window_bounds: a metric control point is not positive definite")
+        if not np.all(mu > 0):
             raise ValueError("window_bounds: a metric node is not positive definite")
         rates.append(np.where(beta <= 0, beta / (2 * up(nu)), up(beta / (2 * down(mu)))))
         col = up(np.sqrt(up(np.sum(up(W * W), axis=1)[:, :n] * (1 + na * 2.0 ** -52))))   # ||W e_i||_2, (N, n)
         factors.append(up(col / down(np.sqrt(down(mu)))[:, None]))
-    rate = np.maximum(*rates)
+    half_width = np.max(factors, axis=0)
+    rate = np.max(rates, axis=0)
     w = defect_bound(loop, reference, nominal, Ti, k, defect_pieces, held=None if law is None else law.u[k])
     w = np.vstack([w, np.zeros((na - n, len(k)))])                                 # (na, N): z_j' = 0
     # omega >= sqrt(w^T P_e w) at both ends: the smaller of sqrt(|w|^T |P_e| |w|) and sqrt(lambda_max) ||w||
@@ -224,7 +228,32 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
-    return WindowBounds(nominal.t[k], rate, defect, np.maximum(*factors), voltage, F.lo[1], friction, radius, reset)
+    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, radius, reset)
+
+
+def _control_points(P: np.ndarray, law: SampledLaw | None, t: np.ndarray, k: np.ndarray) -> list[tuple[np.ndarray, Interval]]:
+    """[(C_i, dP/dt's i-th coefficient)] of the metric over the windows k, in Bernstein form: the
+    continuous law's P(t) is linear in each window (its two ends, the common slope); the sampled
+    law's is the cubic Hermite interpolant with the node slopes of
+    :func:`hybridwalk.tube.sampled.metric_slopes` (its metric varies fast inside each sample period:
+    linear interpolation over 0.1 ms windows cost it about +25 1/s of rate on COMAN), with the
+    control points C_0 = P_k, C_1 = P_k + h/3 D_k, C_2 = P_k+1- - h/3 D_k+1, C_3 = P_k+1- and
+    dP/dt = sum_i B_i(s) F_i, F = the degree-elevated 3/h (C_i+1 - C_i), enclosed. With
+    M(s) = dP/dt + J^T P + P J = sum_i B_i(s) (F_i + J^T C_i + C_i J) (Bernstein weights B_i >= 0,
+    summing to 1), M - 2 c P <= 0 at every control point gives it on the whole window, and
+    (P(s)^-1)_ii <= max_i (C_i^-1)_ii (the inverse is operator convex)."""
+    h = Interval.of(t[k + 1]) - t[k]
+    hh = Interval(h.lo[:, None, None], h.hi[:, None, None])
+    P0, P1 = P[k], (P if law is None else law.P_end)[k + 1]
+    if law is None:
+        slope = (Interval.of(P1) - P0) / hh
+        return [(P0, slope), (P1, slope)]
+    D0, D1 = metric_slopes(P, law, t, k)
+    third = (t[k + 1] - t[k])[:, None, None] / 3
+    C = [P0, P0 + third * D0, P1 - third * D1, P1]                      # floats: they define the cubic
+    E = [(Interval.of(C[i + 1]) - C[i]) * 3.0 / hh for i in range(3)]
+    F = [E[0], (E[0] + E[1] * 2.0) / 3.0, (E[1] * 2.0 + E[2]) / 3.0, E[2]]
+    return list(zip(C, F))
 
 
 def _augmented(Jz: Interval, BLz: Interval) -> Interval:
@@ -355,7 +384,8 @@ def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNo
     chunks = [np.arange(c, min(c + chunk, K)) for c in range(0, K, chunk)]
     args = (loop, reference, nominal, T, Ti, P, radius)
     if workers <= 1 or len(chunks) == 1:
-        return WindowBounds.joined([window_bounds(*args, k, defect_pieces, law) for k in chunks])
+        with single_threaded_blas():
+            return WindowBounds.joined([window_bounds(*args, k, defect_pieces, law) for k in chunks])
     import concurrent.futures
     import multiprocessing
     with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
@@ -364,12 +394,24 @@ def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNo
 
 
 _HELD: tuple = ()
+_LIMITS = None
 
 
 def _hold(args: tuple) -> None:
-    """A worker process's arguments of :func:`window_bounds`, unpickled once (the loop rebuilt once)."""
-    global _HELD
+    """A worker process's arguments of :func:`window_bounds`, unpickled once (the loop rebuilt
+    once), and its BLAS single-threaded for good (:func:`single_threaded_blas`)."""
+    global _HELD, _LIMITS
     _HELD = args
+    _LIMITS = single_threaded_blas()
+
+
+def single_threaded_blas():
+    """BLAS limited to one thread (threadpoolctl; a context manager, or in effect while the
+    returned object lives): the window bounds make many small batched eigh calls, and OpenBLAS's
+    threads made them up to 70x slower on a shared 2-core machine (hybridwalk tube 42.6 s -> 16.9 s
+    on 2026-12-17, tube.json byte-identical)."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(1, user_api="blas")
 
 
 def _held_bounds(k: np.ndarray) -> WindowBounds:
@@ -387,6 +429,19 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
     along the nominal, the backward Lyapunov DE leaves the positive definite matrices: the decay
     is halved (at most three times; the Funnel's ``decay`` is the one used), then ValueError. The
     metric is rounded to float32 values (:func:`_float32`) before it is checked."""
+    with single_threaded_blas():
+        P, law, decay = _designed(loop, reference, nominal, T, Ti, decay, samples)
+    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers,
+                       law)
+    h = np.diff(nominal.t)
+    start = largest_start(b, h) if rho0 is None else float(rho0)
+    return replace(check_funnel(b, h, start, decay), metric=P, law=law)
+
+
+def _designed(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
+              decay: float, samples: np.ndarray | None) -> tuple[np.ndarray, SampledLaw | None, float]:
+    """(P, law, decay) of :func:`funnel`'s design: the metric, halving the decay (at most three
+    times) until it is positive definite, rounded to float32 values."""
     law = None
     for _ in range(4):
         if samples is None:
@@ -400,11 +455,7 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
         decay /= 2
     else:
         raise ValueError(f"the Lyapunov-DE metric is not positive definite along the nominal even at decay {decay:g} 1/s")
-    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers,
-                       law)
-    h = np.diff(nominal.t)
-    start = largest_start(b, h) if rho0 is None else float(rho0)
-    return replace(check_funnel(b, h, start, decay), metric=P, law=law)
+    return P, law, decay
 
 
 def _float32(P: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ given, window by window, with outward rounding. Along A(t) (linear between nodes
 
     -P' = (A + lam I)^T P + P (A + lam I) + Q,
 
-integrated backward by explicit Euler substeps. With resets (a sampled-data law, the state
+integrated backward by classical Runge-Kutta substeps. With resets (a sampled-data law, the state
 augmented by the held sample, :mod:`hybridwalk.tube.sampled`) the metric jumps at the sample
 nodes: P(t_j-) = jump(P(t_j+)), so that the reset z_j := z does not increase V.
 """
@@ -21,7 +21,7 @@ __all__ = ["lyapunov_metric"]
 
 
 def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | None = None,
-                    substeps: int = 20, *, samples: np.ndarray | None = None,
+                    substeps: int = 10, *, samples: np.ndarray | None = None,
                     jump: Callable[[np.ndarray], np.ndarray] | None = None,
                     terminal: np.ndarray | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """P_k (K+1, n, n) along A (K+1, n, n) at the nodes t, integrated backward from ``terminal``
@@ -41,9 +41,14 @@ def lyapunov_metric(A: np.ndarray, t: np.ndarray, decay: float, Q: np.ndarray | 
     plus, minus = [P], [P]
     for k in range(len(t) - 1, 0, -1):
         dt = (t[k] - t[k - 1]) / substeps
+        A_at = lambda s: A[k] + (A[k - 1] - A[k]) * s + shift  # noqa: E731   s: the backward fraction
+        rhs = lambda X, Aj: Aj.T @ X + X @ Aj + Q  # noqa: E731               -P' (backward: + dt)
         for j in range(substeps):
-            Aj = A[k] + (A[k - 1] - A[k]) * (j / substeps) + shift
-            P = P + dt * (Aj.T @ P + P @ Aj + Q)
+            a, m, b = A_at(j / substeps), A_at((j + 0.5) / substeps), A_at((j + 1) / substeps)
+            k1 = rhs(P, a)
+            k2 = rhs(P + dt / 2 * k1, m)
+            k3 = rhs(P + dt / 2 * k2, m)
+            P = P + dt / 6 * (k1 + 2 * k2 + 2 * k3 + rhs(P + dt * k3, b))
         P = 0.5 * (P + P.T)
         plus.append(P)
         if samples is not None and samples[k - 1] and k > 1:

@@ -35,8 +35,8 @@ from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "reset_factors", "start_metric",
-           "sampled_law"]
+__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes", "reset_factors",
+           "start_metric", "sampled_law"]
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,34 @@ def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.n
                             terminal=np.eye(2 * n))[0][0]
     terminal = jump(start) if samples[-1] else start
     return lyapunov_metric(A, nominal.t, decay, np.eye(2 * n), samples=samples, jump=jump, terminal=terminal)
+
+
+def metric_slopes(P: np.ndarray, law: SampledLaw, t: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(D at the start, D at the end) of each window k (N, 2n, 2n): the node slopes of the sampled
+    law's cubic Hermite metric (:func:`hybridwalk.tube.funnel.window_bounds`), finite differences
+    of the stored nodes within each sample period (P+ at its first node, P- at its last; central
+    inside, second-order one-sided at its ends; the secant for a period of one window). Floats,
+    from the stored matrices alone (elementwise, so a re-check recomputes them bit for bit): any
+    slopes define a metric, and the check decides."""
+    starts = np.flatnonzero(law.samples)
+    out = []
+    for node, left in ((k, False), (k + 1, True)):
+        D = np.empty((len(k),) + P.shape[1:])
+        for w, (j, kk) in enumerate(zip(node, k)):
+            i = np.searchsorted(starts, kk, side="right")                       # the window's sample period
+            j0, j1 = starts[i - 1], (starts[i] if i < len(starts) else len(t) - 1)
+            value = lambda i: law.P_end[i] if i == j1 else P[i]  # noqa: E731
+            hp = (t[j1] - t[j0]) / (j1 - j0)
+            if j1 - j0 == 1:
+                D[w] = (value(j1) - value(j0)) / hp
+            elif j == j0:
+                D[w] = (-3 * value(j0) + 4 * value(j0 + 1) - value(j0 + 2)) / (2 * hp)
+            elif j == j1:
+                D[w] = (3 * value(j1) - 4 * value(j1 - 1) + value(j1 - 2)) / (2 * hp)
+            else:
+                D[w] = (value(j + 1) - value(j - 1)) / (2 * hp)
+        out.append(D)
+    return out[0], out[1]
 
 
 def reset_factors(P_plus: np.ndarray, P_minus: np.ndarray, nodes: np.ndarray) -> np.ndarray:
