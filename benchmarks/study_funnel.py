@@ -3,7 +3,7 @@ what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-5,3e-5,1e-4,3e-4]
                                       [--decay 2] [--defect-pieces 4] [--law sampled]
-                                      [--phase [--phase-law continuous] [--phase-radius 1e-4]]
+                                      [--phase [--phase-runs continuous:1e-4,sampled:3e-5]]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
@@ -27,7 +27,7 @@ walk's sampled controller) for each gain set: the shipped gains, the committed r
 and robust gains, and the shipped gains with K1 the uniform value that gives the paper's Table II
 lambda_min(T) (K2 and K3 are not implied by the paper); and with ``--phase`` the funnel over
 nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms before it ends,
-``--phase-law``, box ``--phase-radius``), in 2 processes.
+for each law and box of ``--phase-runs``), in 2 processes.
 """
 
 from __future__ import annotations
@@ -63,9 +63,9 @@ def main() -> None:
     ap.add_argument("--law", choices=("sampled", "continuous"), default="sampled",
                     help="the control law of the gain-set funnels (the box scan is the continuous law's)")
     ap.add_argument("--phase", action="store_true",
-                    help="also the funnel over (nearly) the whole right-support phase (2 processes; 3-10 minutes)")
-    ap.add_argument("--phase-law", choices=("sampled", "continuous"), default="continuous")
-    ap.add_argument("--phase-radius", type=float, default=1e-4)
+                    help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-30 minutes)")
+    ap.add_argument("--phase-runs", default="continuous:1e-4,sampled:3e-5",
+                    help="the whole-phase funnels: law:box pairs, comma-separated")
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
@@ -96,8 +96,8 @@ def main() -> None:
     tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law)),
               simulation_table(model, artifacts, dataclasses.replace(options, law=args.law))]
     if args.phase:
-        tables.append(phase_table(model, artifacts, dataclasses.replace(options, law=args.phase_law,
-                                                                        radius=args.phase_radius), st))
+        runs = [(law, float(r)) for law, r in (item.split(":") for item in args.phase_runs.split(","))]
+        tables.append(phase_table(model, artifacts, options, st, runs))
     run.write(tables)
 
 
@@ -183,27 +183,29 @@ def simulation_table(model, artifacts, options, count: int = 200) -> Table:
                         "their solutions may leave.",))
 
 
-def phase_table(model, artifacts, options, short) -> Table:
-    """The funnel from 2 ms after the middle right-support phase starts to 10 ms before it ends."""
+def phase_table(model, artifacts, options, short, runs: list[tuple[str, float]]) -> Table:
+    """The funnel from 2 ms after the middle right-support phase starts to 10 ms before it ends,
+    for each (law, box half-width) of ``runs``."""
     phases = [s for s in short.sim.segments() if s[0] == "rss"]
     _, a, b = phases[len(phases) // 2]                  # the phase walk_stretch takes
     ms = int((b - a - 0.012) * 1000)
-    o = dataclasses.replace(options, at=0.002, duration=ms / 1000)
-    start = time.perf_counter()
-    r = funnel_along_walk(model, load_gains(None, model), artifacts, o, workers=2).record
-    took = time.perf_counter() - start
-    ok = r["verdict"] == "certified"
-    row = (f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
-           f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
-           f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
-           f"{r['rate_max']:+.3g}", f"{max(r['voltage_max']):.3g}", f"{took:.0f}")
-    print(row, flush=True)
-    return Table(f"The funnel over nearly the whole middle right-support phase (shipped gains, {options.law} law, box "
-                 f"{options.radius:g}, 2 processes)",
-                 ("stretch (s)", "windows", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
-                  "largest tracking bound (rad)", "chain walk's largest error (rad)", "rate bound (1/s)",
-                  "largest |u| (V)", "time (s)"), [row],
-                 notes=(r["claim"],))
+    rows, claims = [], []
+    for law, radius in runs:
+        o = dataclasses.replace(options, at=0.002, duration=ms / 1000, law=law, radius=radius)
+        start = time.perf_counter()
+        r = funnel_along_walk(model, load_gains(None, model), artifacts, o, workers=2).record
+        took = time.perf_counter() - start
+        ok = r["verdict"] == "certified"
+        rows.append((law, f"{radius:g}", f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
+                     f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
+                     f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
+                     f"{r['rate_max']:+.3g}", f"{max(r['voltage_max']):.3g}", f"{took:.0f}"))
+        claims.append(f"{law}, box {radius:g}: {r['claim']}")
+        print(rows[-1], flush=True)
+    return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",
+                 ("law", "box", "stretch (s)", "windows", "verdict", "largest start half-width (rad)",
+                  "largest funnel half-width (rad)", "largest tracking bound (rad)", "chain walk's largest error (rad)",
+                  "rate bound (1/s)", "largest |u| (V)", "time (s)"), rows, notes=tuple(claims))
 
 
 def _sampled_defect(loop, nominal, P, Ti, probe, rng) -> float:
