@@ -198,8 +198,10 @@ def phase_table(model, artifacts, options, short, runs: list[tuple[str, float]])
         ok = r["verdict"] == "certified"
         rows.append((law, f"{radius:g}", f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
                      f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
-                     f"{max(r['tracking_bound_max']):.4g}" if ok else "-", f"{max(r['simulated_error_max']):.4g}",
-                     f"{r['rate_max']:+.3g}", f"{max(r['voltage_max']):.3g}", f"{took:.0f}"))
+                     f"{max(r['tracking_bound_max']):.4g}" if ok else "-",
+                     f"{max(r['simulated_error_max']):.4g}" if "simulated_error_max" in r else "-",
+                     f"{r['rate_max']:+.3g}" if r.get("rate_max") is not None else "-",
+                     f"{max(r['voltage_max']):.3g}" if "voltage_max" in r else "-", f"{took:.0f}"))
         claims.append(f"{law}, box {radius:g}: {r['claim']}")
         print(rows[-1], flush=True)
     return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",

@@ -116,3 +116,19 @@ def test_coman_sampled_law_rate_bound_contracts_at_a_hundredth_of_a_milliradian(
     b = fu.window_bounds(st.loop, st.reference, st.nominal, st.T, st.Ti, P, np.full(24, 1e-5), np.arange(0, 20, 3), 2,
                          law)
     assert np.all(b.rate < 0), b.rate
+
+
+def test_a_window_whose_cubic_control_point_is_indefinite_gets_the_linear_metric():
+    """Slopes that would make an inner control point indefinite: that window's metric is linear
+    (control points (2 P_0 + P_1)/3 and (P_0 + 2 P_1)/3, positive definite), the others keep theirs."""
+    from hybridwalk.tube.sampled import SampledLaw, metric_control_points
+    t = np.array([0.0, 5e-4, 1e-3])
+    samples = np.array([True, False, True])
+    P = np.array([np.eye(2), np.eye(2), 100 * np.eye(2)])
+    points = metric_control_points(P, SampledLaw(samples, P.copy(), None, None), t, np.arange(2))
+    (C0, _), (C1, F1), (C2, _), (C3, _) = points
+    np.testing.assert_allclose(C1[0], (2 * P[0] + P[1]) / 3)           # the one-sided slope -99/h would give -15.5 I
+    np.testing.assert_allclose(C2[0], (P[0] + 2 * P[1]) / 3)
+    assert np.all(np.linalg.eigvalsh(C1) > 0) and np.all(np.linalg.eigvalsh(C2) > 0)
+    assert not np.allclose(C1[1], (2 * P[1] + P[2]) / 3)               # window 1 keeps its cubic
+    assert np.all(F1.lo[0] <= 0.0) and np.all(F1.hi[0] >= 0.0)          # the linear window's dP/dt is 0 here

@@ -28,7 +28,8 @@ row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theo
    beta_e / (2 mu_e). The matrix is affine in t for fixed J_z (P(t) is), so c_k = max(c_e)
    bounds V' <= 2 c_k V + 2 sqrt(V) omega_k on the whole window. With a sampled law P(t) is the
    cubic Hermite interpolant instead, and the same bound is taken at its four Bernstein control
-   points (:func:`_control_points`: the weights are nonnegative and sum to one).
+   points (:func:`hybridwalk.tube.sampled.metric_control_points`: the weights are nonnegative and sum
+   to one).
 3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, Taylor's theorem
    about the midpoint c: w(c) and w'(c) = J x_nom' + (df/dq_d) q_d' - x_nom'' at the point and
    w'' over [a, b] give |w| <= |w(c)| + e |w'(c)| + e^2/2 |w''| (e the half-length; the slack is
@@ -68,7 +69,7 @@ from hybridwalk.tube.defect import defect_bound, reference_piece
 from hybridwalk.tube.enclosure import hull
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
-from hybridwalk.tube.sampled import SampledLaw, metric_slopes, reset_factors, sampled_law
+from hybridwalk.tube.sampled import SampledLaw, metric_control_points, reset_factors, sampled_law
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
@@ -185,7 +186,7 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
     Pk, Pk1 = P[k], (P if law is None else law.P_end)[k + 1]
     rates, factors = [], []
-    for Pe, Pdot in _control_points(P, law, nominal.t, k):
+    for Pe, Pdot in metric_control_points(P, law, nominal.t, k):
         W = np.linalg.inv(np.linalg.cholesky(Pe))
         PJ = matmul(Pe, Jz)
         centre = _sym_congruence(W, Pdot + PJ + transposed(PJ))
@@ -229,31 +230,6 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
     return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, radius, reset)
-
-
-def _control_points(P: np.ndarray, law: SampledLaw | None, t: np.ndarray, k: np.ndarray) -> list[tuple[np.ndarray, Interval]]:
-    """[(C_i, dP/dt's i-th coefficient)] of the metric over the windows k, in Bernstein form: the
-    continuous law's P(t) is linear in each window (its two ends, the common slope); the sampled
-    law's is the cubic Hermite interpolant with the node slopes of
-    :func:`hybridwalk.tube.sampled.metric_slopes` (its metric varies fast inside each sample period:
-    linear interpolation over 0.1 ms windows cost it about +25 1/s of rate on COMAN), with the
-    control points C_0 = P_k, C_1 = P_k + h/3 D_k, C_2 = P_k+1- - h/3 D_k+1, C_3 = P_k+1- and
-    dP/dt = sum_i B_i(s) F_i, F = the degree-elevated 3/h (C_i+1 - C_i), enclosed. With
-    M(s) = dP/dt + J^T P + P J = sum_i B_i(s) (F_i + J^T C_i + C_i J) (Bernstein weights B_i >= 0,
-    summing to 1), M - 2 c P <= 0 at every control point gives it on the whole window, and
-    (P(s)^-1)_ii <= max_i (C_i^-1)_ii (the inverse is operator convex)."""
-    h = Interval.of(t[k + 1]) - t[k]
-    hh = Interval(h.lo[:, None, None], h.hi[:, None, None])
-    P0, P1 = P[k], (P if law is None else law.P_end)[k + 1]
-    if law is None:
-        slope = (Interval.of(P1) - P0) / hh
-        return [(P0, slope), (P1, slope)]
-    D0, D1 = metric_slopes(P, law, t, k)
-    third = (t[k + 1] - t[k])[:, None, None] / 3
-    C = [P0, P0 + third * D0, P1 - third * D1, P1]                      # floats: they define the cubic
-    E = [(Interval.of(C[i + 1]) - C[i]) * 3.0 / hh for i in range(3)]
-    F = [E[0], (E[0] + E[1] * 2.0) / 3.0, (E[1] * 2.0 + E[2]) / 3.0, E[2]]
-    return list(zip(C, F))
 
 
 def _augmented(Jz: Interval, BLz: Interval) -> Interval:
@@ -450,6 +426,9 @@ def _designed(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal
             P, law = sampled_law(loop, reference, nominal, T, Ti, decay, samples)
             law = replace(law, P_end=_float32(law.P_end))
         P = _float32(P)
+        if not (np.all(np.isfinite(P)) and (law is None or np.all(np.isfinite(law.P_end)))):
+            raise ValueError("the metric grows beyond float32's range backward along the stretch (the sampled "
+                             "law's design weighs the held sample at every reset; shorten the stretch)")
         if all(np.all(np.linalg.eigvalsh(Pk) > 0) for Pk in (P if law is None else np.concatenate([P, law.P_end]))):
             break
         decay /= 2

@@ -35,8 +35,8 @@ from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes", "reset_factors",
-           "start_metric", "sampled_law"]
+__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
+           "metric_control_points", "positive_definite", "reset_factors", "start_metric", "sampled_law"]
 
 
 @dataclass(frozen=True)
@@ -167,6 +167,50 @@ def metric_slopes(P: np.ndarray, law: SampledLaw, t: np.ndarray, k: np.ndarray) 
                 D[w] = (value(j + 1) - value(j - 1)) / (2 * hp)
         out.append(D)
     return out[0], out[1]
+
+
+def metric_control_points(P: np.ndarray, law: SampledLaw | None, t: np.ndarray,
+                          k: np.ndarray) -> list[tuple[np.ndarray, Interval]]:
+    """[(C_i, dP/dt's i-th coefficient)] of the metric over the windows k, in Bernstein form: the
+    continuous law's P(t) is linear in each window (its two ends, the common slope); the sampled
+    law's is the cubic Hermite interpolant with the node slopes of
+    :func:`metric_slopes` (its metric varies fast inside each sample period:
+    linear interpolation over 0.1 ms windows cost it about +25 1/s of rate on COMAN), with the
+    control points C_0 = P_k, C_1 = P_k + h/3 D_k, C_2 = P_k+1- - h/3 D_k+1, C_3 = P_k+1- and
+    dP/dt = sum_i B_i(s) F_i, F = the degree-elevated 3/h (C_i+1 - C_i), enclosed. With
+    M(s) = dP/dt + J^T P + P J = sum_i B_i(s) (F_i + J^T C_i + C_i J) (Bernstein weights B_i >= 0,
+    summing to 1), M - 2 c P <= 0 at every control point gives it on the whole window, and
+    (P(s)^-1)_ii <= max_i (C_i^-1)_ii (the inverse is operator convex)."""
+    h = Interval.of(t[k + 1]) - t[k]
+    hh = Interval(h.lo[:, None, None], h.hi[:, None, None])
+    P0, P1 = P[k], (P if law is None else law.P_end)[k + 1]
+    if law is None:
+        slope = (Interval.of(P1) - P0) / hh
+        return [(P0, slope), (P1, slope)]
+    D0, D1 = metric_slopes(P, law, t, k)
+    third = (t[k + 1] - t[k])[:, None, None] / 3
+    C = [P0, P0 + third * D0, P1 - third * D1, P1]                      # floats: they define the cubic
+    # where an inner control point is not positive definite, that window's metric is linear (its
+    # control points, convex combinations of the ends, are)
+    linear = ~(positive_definite(C[1]) & positive_definite(C[2]))
+    if np.any(linear):
+        C[1], C[2] = C[1].copy(), C[2].copy()
+        C[1][linear], C[2][linear] = (2 * P0[linear] + P1[linear]) / 3, (P0[linear] + 2 * P1[linear]) / 3
+    E = [(Interval.of(C[i + 1]) - C[i]) * 3.0 / hh for i in range(3)]
+    F = [E[0], (E[0] + E[1] * 2.0) / 3.0, (E[1] * 2.0 + E[2]) / 3.0, E[2]]
+    return list(zip(C, F))
+
+
+def positive_definite(C: np.ndarray) -> np.ndarray:
+    """Per matrix of the batch (N, n, n): whether float Cholesky completes (a screen only: the
+    check bounds every control point's eigenvalues rigorously)."""
+    ok = np.ones(len(C), bool)
+    for i, Ci in enumerate(C):
+        try:
+            np.linalg.cholesky(Ci)
+        except np.linalg.LinAlgError:
+            ok[i] = False
+    return ok
 
 
 def reset_factors(P_plus: np.ndarray, P_minus: np.ndarray, nodes: np.ndarray) -> np.ndarray:
