@@ -94,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulated walk (e.g. from `hybridwalk tune --switched`); written to switched.retune")
     p.add_argument("--no-walk", action="store_true",
                    help="with --switched: do not simulate the default walk (compare with the planned gait only)")
+    p.add_argument("--workers", type=_integer(1, 16), default=2,
+                   help="with --switched: processes; 2 or more: the per-mode certificate in a second process beside "
+                        "the walk and the switched certificate, and the robust dwell searches to solve in that many; "
+                        "1: all in this one (the certificate does not depend on it; default 2)")
     p.set_defaults(func=cmd_certify)
 
     p = sub.add_parser("report", help="render certificates/<model>/certificate.json as report.md, report.html, PNGs")

@@ -146,13 +146,13 @@ def cmd_certify(args: argparse.Namespace) -> int:
         from hybridwalk.switched.error_dynamics import SwitchedOptions
 
         switched = SwitchedOptions(robust_segments=args.robust_dwell, reference_rate=args.reference_rate,
-                                   exact=not args.no_exact)
+                                   exact=not args.no_exact, workers=args.workers)
     if args.cache is not None and not args.switched:
         raise OptionError("--cache needs --switched (it holds the switched searches' SDP answers)")
     cache = _cache_folder(args.cache, model.name)
     run = CertifyRun(switched=switched, derivations=Path(args.derivations) / model.name, walk=not args.no_walk,
                      compare_gains=other, compare_label=f"{args.compare_gains} ({other.source})" if other else "",
-                     cache=cache, previous=certificate_path(args.out, model))
+                     cache=cache, previous=certificate_path(args.out, model), workers=args.workers)
     log = _TimedLog(t0)
     cert = certify(model, gains, CertifyOptions(tol=args.tol), run, progress=_progress_bars(), say=log)
     path = write_certificate(args.out, model, cert)

@@ -25,7 +25,7 @@ import json
 import os
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -34,6 +34,7 @@ import numpy as np
 
 from hybridwalk.per_mode.modes import CertifyOptions, certify_modes, walk_box
 from hybridwalk.per_mode.regulation import derive_closed_loops
+from hybridwalk.per_mode.worker import PerModeProcess
 from hybridwalk.errors import ArtifactError, OptionError, OutputError
 from hybridwalk.files import check_replaceable, output_path
 from hybridwalk.model.chain import Model
@@ -148,7 +149,8 @@ def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> d
 
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
                       progress=None, *, switched=None, switched_progress=None, gait=None,
-                      compare=None, hints: dict[str, float] | None = None, visited=None) -> dict[str, Any]:
+                      compare=None, hints: dict[str, float] | None = None, visited=None,
+                      per_mode: PerModeProcess | None = None) -> dict[str, Any]:
     """The whole certificate.json content (deterministic for a given model, gains and options).
 
     ``switched``: a :class:`hybridwalk.switched.error_dynamics.SwitchedOptions` to add the
@@ -160,23 +162,33 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     depend on them when the searches' outcomes are monotone, :mod:`hybridwalk.switched.bisection`).
     ``visited``: (source, mode -> range) of the walk whose configurations give each mode its
     per-mode ``walk`` box (:func:`hybridwalk.per_mode.modes.walk_box`); None: the simulated
-    ``gait``'s, if any.
+    ``gait``'s, if any. ``per_mode``: a :class:`hybridwalk.per_mode.worker.PerModeProcess` of the
+    same model, gains and options, which computes the per-mode sections in a second process while
+    this one computes the switched section (the same content); None: both here, one after the other.
     """
-    derivations, loops = derive_closed_loops(model)
     walk_boxes, source = None, ""
     if visited is not None:
         (source, visited_ranges) = visited
         walk_boxes = {m: walk_box(v, options.walk_margin) for m, v in visited_ranges.items()}
     elif gait is not None and gait.visited is not None:
         walk_boxes, source = {m: walk_box(v, options.walk_margin) for m, v in gait.visited.items()}, gait.source
-    cert = certificate_header(model, gains, options) | certify_modes(model, derivations, loops, gains, options,
-                                                                      progress, walk_boxes=walk_boxes,
-                                                                      walk_source=source).to_record()
+    if per_mode is not None:
+        per_mode.send_walk_boxes(walk_boxes, source)
+    derivations, loops = derive_closed_loops(model)
+    cert = certificate_header(model, gains, options)
+    if per_mode is None:
+        cert |= certify_modes(model, derivations, loops, gains, options, progress, walk_boxes=walk_boxes,
+                              walk_source=source).to_record()
+    section = None
     if switched is not None and switching_graph(model):
         from hybridwalk.switched.certificate import certify_switched
 
-        cert["switched"] = certify_switched(model, derivations, loops, gains, switched, switched_progress,
-                                            gait=gait, compare=compare, hints=hints).to_record()
+        section = certify_switched(model, derivations, loops, gains, switched, switched_progress,
+                                   gait=gait, compare=compare, hints=hints).to_record()
+    if per_mode is not None:
+        cert |= per_mode.record()
+    if section is not None:
+        cert["switched"] = section
     return cert
 
 
@@ -227,6 +239,10 @@ class CertifyRun:
     previous      : a previous certificate.json (e.g. the one this run replaces): when it is one
                     of the same model (digest), its switched searches' answers are the hints
                     where this run's searches start (:func:`previous_hints`); None: no hints
+    workers       : with ``switched`` (and a model with switches), 2 or more: the per-mode
+                    certificate in a second process beside the walk and the switched certificate
+                    (:class:`hybridwalk.per_mode.worker.PerModeProcess`); 1: all in this process.
+                    certificate.json does not depend on it
     """
 
     switched: Any = None
@@ -236,6 +252,7 @@ class CertifyRun:
     compare_label: str = ""
     cache: Path | None = None
     previous: Path | None = None
+    workers: int = 2
 
 
 def previous_hints(path: Path | None, model: Model) -> dict[str, float]:
@@ -261,24 +278,28 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
             *, progress=None, say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The certificate of ``model`` with ``gains``: per mode and, with ``run.switched``, switched,
     read against the default walk simulated on the generated functions in ``run.derivations``."""
-    gait = compare = visited = None
-    if run.switched is not None and switching_graph(model) and run.walk:
-        from hybridwalk.walk.artifacts import open_artifacts
-        from hybridwalk.walk.gait import default_walk, walk_gait
+    beside = run.workers > 1 and run.switched is not None and bool(switching_graph(model))
+    with PerModeProcess(model, gains, options) if beside else nullcontext() as per_mode:
+        if say is not None and per_mode is not None:
+            say("per-mode certificate: in a second process, beside the walk and the switched certificate")
+        gait = compare = visited = None
+        if run.switched is not None and switching_graph(model) and run.walk:
+            from hybridwalk.walk.artifacts import open_artifacts
+            from hybridwalk.walk.gait import default_walk, walk_gait
 
-        artifacts = open_artifacts(model, run.derivations)
-        walk = default_walk(artifacts)
-        gait = walk_gait(artifacts, gains, walk=walk)
-        if run.compare_gains is not None:
-            compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
-        from hybridwalk.walks import physical_visited
+            artifacts = open_artifacts(model, run.derivations)
+            walk = default_walk(artifacts)
+            gait = walk_gait(artifacts, gains, walk=walk)
+            if run.compare_gains is not None:
+                compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
+            from hybridwalk.walks import physical_visited
 
-        visited = physical_visited(model, gains, artifacts, walk, say)
-    hints = previous_hints(run.previous, model) if run.switched is not None else {}
-    with sdp_cache(run.cache if run.switched is not None else None, say):
-        return build_certificate(model, gains, options, progress=progress, switched=run.switched,
-                                 switched_progress=say, gait=gait, compare=compare, hints=hints,
-                                 visited=visited if gait is not None else None)
+            visited = physical_visited(model, gains, artifacts, walk, say)
+        hints = previous_hints(run.previous, model) if run.switched is not None else {}
+        with sdp_cache(run.cache if run.switched is not None else None, say):
+            return build_certificate(model, gains, options, progress=progress, switched=run.switched,
+                                     switched_progress=say, gait=gait, compare=compare, hints=hints,
+                                     visited=visited if gait is not None else None, per_mode=per_mode)
 
 
 @contextmanager

@@ -46,6 +46,7 @@ NUMBER_ERRORS = [  # every numeric option: out of range, NaN, infinity, not a nu
     (["certify", "--robust-dwell", "-1"], "argument --robust-dwell: must be an integer in [0, 16], got '-1'"),
     (["certify", "--robust-dwell", "two"], "argument --robust-dwell: must be an integer in [0, 16], got 'two'"),
     (["certify", "--robust-dwell", "17"], "argument --robust-dwell: must be an integer in [0, 16], got '17'"),
+    (["certify", "--workers", "0"], "argument --workers: must be an integer in [1, 16], got '0'"),
     (["certify", "--reference-rate", "NaN"],
      "argument --reference-rate: must be a finite number in (0, 100] rad/s, got 'NaN'"),
     (["tune", "-o", "g.toml", "--max-evaluations", "0"],

@@ -24,3 +24,15 @@ def test_hints_come_only_from_a_certificate_of_the_same_model(tmp_path):
     for name in ("other.json", "junk.json", "list.json", "missing.json"):
         assert previous_hints(tmp_path / name, model) == {}
     assert previous_hints(None, model) == {}
+
+
+def test_the_per_mode_sections_from_a_second_process_are_the_same_certificate():
+    from test_per_mode_worker import FAST, _chain2
+
+    from hybridwalk.per_mode.worker import PerModeProcess
+    from hybridwalk.pipeline import build_certificate, certificate_bytes
+
+    model, gains = _chain2()
+    with PerModeProcess(model, gains, FAST) as beside:
+        there = build_certificate(model, gains, FAST, per_mode=beside)
+    assert certificate_bytes(there) == certificate_bytes(build_certificate(model, gains, FAST))

@@ -1,0 +1,113 @@
+"""The per-mode certificate in a second process (issue 12: ``hybridwalk certify`` on two cores).
+
+:func:`hybridwalk.per_mode.modes.certify_modes` does not depend on the switched certificate nor the
+switched certificate on it; only the walk boxes (:func:`hybridwalk.per_mode.modes.walk_box`) come
+from the caller's simulated walk. :class:`PerModeProcess` starts a fresh interpreter (``spawn``:
+nothing inherited but its arguments) at once, which derives the modes' closed loops itself
+(:func:`hybridwalk.per_mode.regulation.derive_closed_loops`, a function of the model alone) while
+the caller simulates the walk, then waits for the walk boxes (:meth:`PerModeProcess.send_walk_boxes`)
+and computes the per-mode certificate while the caller computes the switched one
+(:func:`hybridwalk.pipeline.build_certificate`).
+
+What comes back (:meth:`PerModeProcess.record`) is ``certify_modes(...).to_record()``, the
+``modes`` and ``paper`` sections of certificate.json: the same code on the same arguments (every
+random draw seeded from the options) as in the caller's process, handed back pickled (floats
+exactly), so certificate.json is the same byte for byte with one process or two
+(tests/test_per_mode_worker.py). No progress bars from that process (they would interleave with
+the caller's lines).
+"""
+
+from __future__ import annotations
+
+import traceback
+from multiprocessing import get_context
+from typing import Any
+
+import numpy as np
+
+from hybridwalk.errors import HybridwalkError
+from hybridwalk.model.chain import Model
+from hybridwalk.model.gains import Gains
+from hybridwalk.per_mode.modes import CertifyOptions, certify_modes
+from hybridwalk.per_mode.regulation import derive_closed_loops
+
+__all__ = ["PerModeProcess", "PerModeProcessError"]
+
+
+class PerModeProcessError(HybridwalkError, RuntimeError):
+    """The per-mode process failed (its traceback in the message) or ended without a result."""
+
+
+def _serve(conn, model: Model, gains: Gains, options: CertifyOptions) -> None:
+    """The second process: the closed loops, then (once the walk boxes arrive) the per-mode record
+    sent back as ``("record", record)``; a failure as ``("error", exception, traceback)``."""
+    try:
+        derivations, loops = derive_closed_loops(model)
+        walk_boxes, walk_source = conn.recv()
+        record = certify_modes(model, derivations, loops, gains, options, walk_boxes=walk_boxes,
+                               walk_source=walk_source).to_record()
+        conn.send(("record", record))
+    except BaseException as exc:       # handed to the caller, who raises it
+        text = traceback.format_exc()
+        try:
+            conn.send(("error", exc, text))
+        except Exception:              # an exception that does not pickle: its text alone
+            conn.send(("error", None, text))
+    finally:
+        conn.close()
+
+
+class PerModeProcess:
+    """:func:`hybridwalk.per_mode.modes.certify_modes` of ``model`` with ``gains`` and ``options``
+    in a second process, started at once (module docstring). Use as a context manager: leaving it
+    ends the process (terminated when its record was not asked for, e.g. the caller failed)."""
+
+    def __init__(self, model: Model, gains: Gains, options: CertifyOptions = CertifyOptions()):
+        ctx = get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(target=_serve, args=(child, model, gains, options),
+                                    name=f"per-mode certificate {model.name}", daemon=True)
+        self._process.start()
+        child.close()
+        self._sent = False
+
+    def send_walk_boxes(self, walk_boxes: dict[str, np.ndarray] | None, walk_source: str = "") -> None:
+        """The walk boxes (mode -> (n, 2) box, :func:`hybridwalk.per_mode.modes.walk_box`; None:
+        no ``walk`` box) and the walk they were read off: the process starts the certificate."""
+        if self._sent:
+            raise PerModeProcessError("the walk boxes were sent already")
+        self._conn.send((walk_boxes, walk_source))
+        self._sent = True
+
+    def record(self) -> dict[str, Any]:
+        """The per-mode record (``certify_modes(...).to_record()``), waiting for it; the process's
+        exception re-raised here (with its traceback as a note). Without walk boxes sent: none."""
+        if not self._sent:
+            self.send_walk_boxes(None)
+        try:
+            kind, *payload = self._conn.recv()
+        except EOFError:
+            self._process.join()
+            raise PerModeProcessError(f"the per-mode process ended without a result (exit code "
+                                      f"{self._process.exitcode})") from None
+        self._process.join()
+        if kind == "record":
+            return payload[0]
+        exc, text = payload
+        if exc is None:
+            raise PerModeProcessError(f"the per-mode process failed:\n{text}")
+        exc.add_note(f"in the per-mode process:\n{text}")
+        raise exc
+
+    def close(self) -> None:
+        """End the process (terminated if still running) and close the pipe."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
+
+    def __enter__(self) -> PerModeProcess:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
