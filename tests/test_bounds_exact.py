@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hybridwalk.bounds.exact import (ARB_PREC, arb_matrix, arb_positive, arb_precision, certified_min_eigenvalue,
-                                     fmpq_blocks, fmpq_matrix, fmpq_positive, is_positive_definite)
+                                     fmpq_blocks, fmpq_matrix, fmpq_positive, is_positive_definite, ldl_pivots)
 
 
 def _random(rng, n: int, kind: str) -> np.ndarray:
@@ -59,6 +59,22 @@ def test_a_matrix_negative_by_1e14_is_rejected_although_numpy_says_pd(rng):
         assert not is_positive_definite(S)
         fooled += bool(np.linalg.eigvalsh(S).min() > 0)
     assert fooled > 0, "expected numpy to call some of these positive definite"
+
+
+def test_the_characteristic_polynomial_decides_as_the_rational_ldl(rng):
+    """fmpq_positive (signs of det(t I - sym(S)), in integers) against the rational LDL^T pivots
+    (ldl_pivots) on non-symmetric matrices of mixed magnitudes and on the boundary: an exactly
+    singular PSD matrix shifted by +-2^-40 (and 0) on the diagonal."""
+    for n in (2, 5, 9, 24):
+        for _ in range(4):
+            A = rng.normal(size=(n, n)) * 10.0 ** rng.integers(-6, 6, size=(n, n))
+            A = A @ A.T + rng.normal(size=(n, n)) * 1e-3 + np.diag(rng.uniform(-1, 1, n))
+            assert fmpq_positive(fmpq_matrix(A)) == (ldl_pivots(A) is not None)
+        X = rng.integers(-3, 4, size=(n, n - 1)).astype(float)
+        for shift, pd, psd in ((2.0 ** -40, True, True), (0.0, False, True), (-(2.0 ** -40), False, False)):
+            S = X @ X.T + shift * np.eye(n)
+            assert (fmpq_positive(fmpq_matrix(S)), fmpq_positive(fmpq_matrix(S), semidefinite=True)) == (pd, psd)
+            assert (ldl_pivots(S) is not None) == pd
 
 
 def test_semidefinite_flag_on_exact_zeros():

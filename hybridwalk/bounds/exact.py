@@ -1,5 +1,6 @@
-"""Exact checks of positive (semi)definiteness: rational LDL^T (python-flint ``fmpq``) and LDL^T
-in ball arithmetic (``arb``), the one kernel every exact check of the package runs on.
+"""Exact checks of positive (semi)definiteness: in rationals (python-flint ``fmpq``: LDL^T, or the
+signs of the characteristic polynomial) and LDL^T in ball arithmetic (``arb``), the one kernel
+every exact check of the package runs on.
 
 Every IEEE double is a rational number, so a float matrix can be tested *exactly*: the LDL^T
 factorisation without pivoting of a symmetric matrix S exists with all pivots d_k > 0 if and only
@@ -10,6 +11,15 @@ pivot, or a zero pivot with a nonzero row, refutes it. In rationals the pivots a
 verdict has no rounding error at all. In ball arithmetic (a matrix enclosing, e.g., exp(A T))
 every pivot's ball must be strictly positive, so the verdict holds for every matrix in the
 enclosure; semidefiniteness admits only pivots that are exactly zero (radius 0).
+
+:func:`fmpq_positive` decides the same question for a rational matrix without factorising it
+(FLINT computes it in C, about ten times faster than the rational LDL^T in Python): a symmetric
+S has real eigenvalues l_1..l_n, and det(t I - S) = sum_j (-1)^j e_j t^(n-j) with e_j the
+elementary symmetric polynomials of the l_i (e_0 = 1). If every l_i >= 0, every e_j >= 0;
+conversely, if every e_j >= 0 then (-1)^n det(-s I - S) = sum_j e_j s^(n-j) >= s^n > 0 for s > 0,
+so no eigenvalue is negative: S >= 0 if and only if every e_j >= 0, and S > 0 if and only if
+every e_j > 0 (e_n = det S > 0 excludes a zero eigenvalue). The polynomial is computed exactly,
+in integers: S times the positive common denominator of its entries.
 
 >>> import numpy as np
 >>> is_positive_definite(np.array([[2.0, 1.0], [1.0, 2.0]]))
@@ -119,8 +129,13 @@ def _symmetric_part(S) -> list[list]:
 
 def fmpq_positive(S: flint.fmpq_mat, *, semidefinite: bool = False) -> bool:
     """Exactly: is sym(S) = (S + S^T)/2 positive definite (positive semidefinite with
-    ``semidefinite``)? Rational LDL^T (module docstring)."""
-    return _ldl(_symmetric_part(S), semidefinite, lambda x: x == 0) is not None
+    ``semidefinite``)? By the signs of its characteristic polynomial, in integers (module
+    docstring): the same verdict as the rational LDL^T, computed by FLINT in C."""
+    Z, d = ((S + S.transpose()) / 2).numer_denom()   # sym(S) = Z / d, d > 0: the same signs
+    c = Z.charpoly().coeffs()                        # det(t I - Z) = sum_k c[k] t^k
+    n = len(c) - 1
+    e = [c[n - j] if j % 2 == 0 else -c[n - j] for j in range(n + 1)]   # e_j(eigenvalues) = (-1)^j c[n - j]
+    return all(v >= 0 for v in e) if semidefinite else all(v > 0 for v in e)
 
 
 def arb_positive(S: flint.arb_mat, *, semidefinite: bool = False) -> bool:
