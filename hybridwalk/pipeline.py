@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from hybridwalk.per_mode.modes import CertifyOptions, certify_modes, walk_box
+from hybridwalk.per_mode.modes import CertifyOptions, certify_modes, walk_boxes
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.per_mode.worker import PerModeProcess
 from hybridwalk.errors import ArtifactError, OptionError, OutputError
@@ -150,7 +150,7 @@ def certificate_header(model: Model, gains: Gains, options: CertifyOptions) -> d
 def build_certificate(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
                       progress=None, *, switched=None, switched_progress=None, gait=None,
                       compare=None, hints: dict[str, float] | None = None, visited=None,
-                      per_mode: PerModeProcess | None = None) -> dict[str, Any]:
+                      per_mode: PerModeProcess | None = None, closed_loops=None) -> dict[str, Any]:
     """The whole certificate.json content (deterministic for a given model, gains and options).
 
     ``switched``: a :class:`hybridwalk.switched.error_dynamics.SwitchedOptions` to add the
@@ -161,23 +161,18 @@ def build_certificate(model: Model, gains: Gains, options: CertifyOptions = Cert
     ``hints``: where the switched searches start (:func:`previous_hints`; the content does not
     depend on them when the searches' outcomes are monotone, :mod:`hybridwalk.switched.bisection`).
     ``visited``: (source, mode -> range) of the walk whose configurations give each mode its
-    per-mode ``walk`` box (:func:`hybridwalk.per_mode.modes.walk_box`); None: the simulated
-    ``gait``'s, if any. ``per_mode``: a :class:`hybridwalk.per_mode.worker.PerModeProcess` of the
-    same model, gains and options, which computes the per-mode sections in a second process while
-    this one computes the switched section (the same content); None: both here, one after the other.
-    """
-    walk_boxes, source = None, ""
-    if visited is not None:
-        (source, visited_ranges) = visited
-        walk_boxes = {m: walk_box(v, options.walk_margin) for m, v in visited_ranges.items()}
-    elif gait is not None and gait.visited is not None:
-        walk_boxes, source = {m: walk_box(v, options.walk_margin) for m, v in gait.visited.items()}, gait.source
-    if per_mode is not None:
-        per_mode.send_walk_boxes(walk_boxes, source)
-    derivations, loops = derive_closed_loops(model)
+    per-mode ``walk`` box (:func:`hybridwalk.per_mode.modes.walk_boxes`); None: the simulated ``gait``'s, if any.
+    ``per_mode``: a :class:`hybridwalk.per_mode.worker.PerModeProcess` (same model, gains, options)
+    computing the per-mode sections in a second process while this one computes the switched
+    section (the same content; sent the walk boxes here unless it has them); None: both here.
+    ``closed_loops``: :func:`hybridwalk.per_mode.regulation.derive_closed_loops` of the model, if known."""
+    boxes, source = walk_boxes(options.walk_margin, gait, visited)
+    if per_mode is not None and not per_mode.sent:
+        per_mode.send_walk_boxes(boxes, source)
+    derivations, loops = closed_loops if closed_loops is not None else derive_closed_loops(model)
     cert = certificate_header(model, gains, options)
     if per_mode is None:
-        cert |= certify_modes(model, derivations, loops, gains, options, progress, walk_boxes=walk_boxes,
+        cert |= certify_modes(model, derivations, loops, gains, options, progress, walk_boxes=boxes,
                               walk_source=source).to_record()
     section = None
     if switched is not None and switching_graph(model):
@@ -279,27 +274,30 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
     """The certificate of ``model`` with ``gains``: per mode and, with ``run.switched``, switched,
     read against the default walk simulated on the generated functions in ``run.derivations``."""
     beside = run.workers > 1 and run.switched is not None and bool(switching_graph(model))
-    with PerModeProcess(model, gains, options) if beside else nullcontext() as per_mode:
+    loops = derive_closed_loops(model)          # once, for both certificates (and both processes)
+    with PerModeProcess(model, gains, options, loops) if beside else nullcontext() as per_mode:
         if say is not None and per_mode is not None:
             say("per-mode certificate: in a second process, beside the walk and the switched certificate")
         gait = compare = visited = None
         if run.switched is not None and switching_graph(model) and run.walk:
             from hybridwalk.walk.artifacts import open_artifacts
             from hybridwalk.walk.gait import default_walk, walk_gait
+            from hybridwalk.walks import physical_visited
 
             artifacts = open_artifacts(model, run.derivations)
             walk = default_walk(artifacts)
+            visited = physical_visited(model, gains, artifacts, walk, say)
+            if per_mode is not None and visited is not None:   # its walk boxes: the per-mode part can start
+                per_mode.send_walk_boxes(*walk_boxes(options.walk_margin, visited=visited))
             gait = walk_gait(artifacts, gains, walk=walk)
             if run.compare_gains is not None:
                 compare = (run.compare_gains, walk_gait(artifacts, run.compare_gains, walk=walk), run.compare_label)
-            from hybridwalk.walks import physical_visited
-
-            visited = physical_visited(model, gains, artifacts, walk, say)
         hints = previous_hints(run.previous, model) if run.switched is not None else {}
         with sdp_cache(run.cache if run.switched is not None else None, say):
             return build_certificate(model, gains, options, progress=progress, switched=run.switched,
                                      switched_progress=say, gait=gait, compare=compare, hints=hints,
-                                     visited=visited if gait is not None else None, per_mode=per_mode)
+                                     visited=visited if gait is not None else None, per_mode=per_mode,
+                                     closed_loops=loops)
 
 
 @contextmanager

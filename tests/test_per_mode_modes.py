@@ -19,7 +19,7 @@ from hybridwalk.model.gains import gains_from_dict, load_gains
 from hybridwalk.model.postures import nominal_postures
 from hybridwalk.report.recheck import load_certificate, recheck
 from hybridwalk.per_mode.modes import (CertifyOptions, alpha_run, certify_modes, condition_a, condition_a_prime,
-                                       regulation_run)
+                                       regulation_run, walk_box)
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.per_mode.theorems import stiffness_matrix, uniform_K1_for_lambda
 from hybridwalk.pipeline import build_certificate, certificate_bytes, certificate_header
@@ -155,3 +155,16 @@ def test_mirror_mode_reuses_its_source_and_equals_a_recomputation():
     assert rec["condition_a_prime"] == condition_a_prime(d, stiffness_matrix(d.mode, g.K1), "limits", FAST).to_record()
     assert lss["regulation"] == regulation_run(loops["lss"], g, nominal_postures(model, "lss")[1], FAST).to_record()
     assert rec["theorem"]["verdict"] == "certified"
+
+
+def test_walk_boxes_come_from_the_visited_ranges_else_from_the_gait():
+    from hybridwalk.per_mode.modes import walk_boxes
+    from hybridwalk.walk.gait import GaitTiming
+
+    r = {"ss": np.array([[0.1, 0.3], [-0.2, -0.1]])}
+    gait = GaitTiming({"ss": 1.0}, {"ss": 1.0}, "the chain walk", visited={"ss": r["ss"] + 1.0})
+    boxes, source = walk_boxes(0.05, gait, ("the physical walk", r))
+    assert source == "the physical walk" and np.allclose(boxes["ss"], walk_box(r["ss"], 0.05))
+    boxes, source = walk_boxes(0.05, gait)
+    assert source == "the chain walk" and np.allclose(boxes["ss"], walk_box(r["ss"] + 1.0, 0.05))
+    assert walk_boxes(0.05) == (None, "") == walk_boxes(0.05, GaitTiming({"ss": 1.0}, None, "planned"))

@@ -5,6 +5,7 @@ context ends the process."""
 from __future__ import annotations
 
 import json
+from multiprocessing import get_all_start_methods
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from hybridwalk.model.gains import gains_from_dict
 from hybridwalk.per_mode.modes import CertifyOptions, certify_modes, walk_box
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
+from hybridwalk.per_mode import worker
 from hybridwalk.per_mode.worker import PerModeProcess, PerModeProcessError
 
 FAST = CertifyOptions(regulation_runs=3, regulation_duration=4.0)
@@ -32,19 +34,24 @@ def _chain2():
                                    "modes": modes}, model)
 
 
-def test_the_second_process_gives_the_record_of_this_one():
+@pytest.mark.parametrize("method", [m for m in ("fork", "spawn") if m in get_all_start_methods()])
+def test_the_second_process_gives_the_record_of_this_one(monkeypatch, method):
+    monkeypatch.setattr(worker, "START_METHOD", method)
     model, gains = _chain2()
     boxes = {"ss": walk_box(np.array([[-0.2, 0.3], [0.1, 0.9]]), FAST.walk_margin)}
-    derivations, loops = derive_closed_loops(model)
-    here = certify_modes(model, derivations, loops, gains, FAST, walk_boxes=boxes, walk_source="a test box").to_record()
-    with PerModeProcess(model, gains, FAST) as beside:
-        beside.send_walk_boxes(boxes, "a test box")
-        there = beside.record()
-    assert there == here
-    assert json.dumps(there, allow_nan=False) == json.dumps(here, allow_nan=False)
+    loops = derive_closed_loops(model)
+    here = certify_modes(model, *loops, gains, FAST, walk_boxes=boxes, walk_source="a test box").to_record()
+    for closed_loops in (loops, None):                  # handed over, or derived there
+        with PerModeProcess(model, gains, FAST, closed_loops) as beside:
+            assert not beside.sent
+            beside.send_walk_boxes(boxes, "a test box")
+            assert beside.sent
+            there = beside.record()
+        assert there == here
+        assert json.dumps(there, allow_nan=False) == json.dumps(here, allow_nan=False)
     assert set(there["modes"]["ss"]["boxes"]) == {"torus", "limits", "walk"}
-    with PerModeProcess(model, gains, FAST) as beside:     # no walk boxes sent: none
-        assert beside.record() == certify_modes(model, derivations, loops, gains, FAST).to_record()
+    with PerModeProcess(model, gains, FAST, loops) as beside:     # no walk boxes sent: none
+        assert beside.record() == certify_modes(model, *loops, gains, FAST).to_record()
         with pytest.raises(PerModeProcessError, match="sent already"):
             beside.send_walk_boxes(None)
 
@@ -62,6 +69,5 @@ def test_a_failure_there_is_raised_here_with_its_traceback():
 def test_leaving_the_context_ends_the_process():
     model, gains = _chain2()
     with PerModeProcess(model, gains, FAST) as beside:
-        process = beside._process                      # noqa: SLF001 (the test looks inside)
-        assert process.is_alive()
-    assert not process.is_alive() and process.exitcode is not None
+        assert beside.running                           # waiting for its walk boxes
+    assert not beside.running

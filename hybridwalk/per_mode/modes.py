@@ -53,7 +53,7 @@ from hybridwalk.per_mode.theorems import (Margins, dissipation_matrix, stiffness
                                           uniform_K1_for_lambda)
 from hybridwalk.verdicts import Verdict
 
-__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem", "theorem_of",
+__all__ = ["CertifyOptions", "TABLE_II", "BOXES", "WALK_BOX", "walk_box", "walk_boxes", "AlphaRun", "ConditionA", "condition_a", "Theorem", "theorem", "theorem_of",
            "BoxCertificate", "ModeCertificate", "RecoveredGain", "PaperReading", "PerModeCertificate",
            "alpha_run", "condition_a_prime", "regulation_run", "regulation_prepared", "certify_modes"]
 
@@ -407,6 +407,20 @@ def walk_box(visited: np.ndarray, margin: float) -> np.ndarray:
     """
     v = np.asarray(visited, dtype=float)
     return np.column_stack([v[:, 0] - margin, v[:, 1] + margin])
+
+
+def walk_boxes(margin: float, gait=None, visited=None) -> tuple[dict[str, np.ndarray] | None, str]:
+    """The ``walk_boxes`` and ``walk_source`` of :func:`certify_modes`: :func:`walk_box` (widened by
+    ``margin``) of each mode's range in ``visited`` ((source, mode -> range), e.g. a walk on a
+    physical plant) or, without it, in the simulated ``gait``'s
+    (:attr:`hybridwalk.walk.gait.GaitTiming.visited`, its ``source``); (None, "") without either."""
+    if visited is not None:
+        source, ranges = visited
+    elif gait is not None and gait.visited is not None:
+        source, ranges = gait.source, gait.visited
+    else:
+        return None, ""
+    return {m: walk_box(v, margin) for m, v in ranges.items()}, source
 
 
 def _paper_reading(model: Model, modes: dict[str, ModeCertificate], derivations: dict[str, Derivation],

@@ -1,13 +1,19 @@
 """The per-mode certificate in a second process (issue 12: ``hybridwalk certify`` on two cores).
 
 :func:`hybridwalk.per_mode.modes.certify_modes` does not depend on the switched certificate nor the
-switched certificate on it; only the walk boxes (:func:`hybridwalk.per_mode.modes.walk_box`) come
-from the caller's simulated walk. :class:`PerModeProcess` starts a fresh interpreter (``spawn``:
-nothing inherited but its arguments) at once, which derives the modes' closed loops itself
-(:func:`hybridwalk.per_mode.regulation.derive_closed_loops`, a function of the model alone) while
-the caller simulates the walk, then waits for the walk boxes (:meth:`PerModeProcess.send_walk_boxes`)
-and computes the per-mode certificate while the caller computes the switched one
-(:func:`hybridwalk.pipeline.build_certificate`).
+switched certificate on it; only the walk boxes (:func:`hybridwalk.per_mode.modes.walk_boxes`) come
+from the caller's simulated walk. :class:`PerModeProcess` starts the process at once with the
+model's closed loops (:func:`hybridwalk.per_mode.regulation.derive_closed_loops`, derived once by
+the caller); the process waits for the walk boxes (:meth:`PerModeProcess.send_walk_boxes`) and
+computes the per-mode certificate while the caller simulates the rest of the walk and computes
+the switched one (:func:`hybridwalk.pipeline.certify`).
+
+The process is forked where the platform can (:data:`START_METHOD`): it starts with the caller's
+modules and closed loops in memory, where a fresh interpreter (``spawn``, elsewhere) would import
+them again and receive the closed loops pickled (about 1.5 s of CPU more, which on a busy 2-core
+machine is wall time). The caller starts it before opening a thread pool, a solver or a MuJoCo
+model of its own (:func:`hybridwalk.pipeline.certify`); it only computes, and ends when its record
+is taken or the caller leaves the context.
 
 What comes back (:meth:`PerModeProcess.record`) is ``certify_modes(...).to_record()``, the
 ``modes`` and ``paper`` sections of certificate.json: the same code on the same arguments (every
@@ -20,7 +26,7 @@ the caller's lines).
 from __future__ import annotations
 
 import traceback
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 from typing import Any
 
 import numpy as np
@@ -31,18 +37,21 @@ from hybridwalk.model.gains import Gains
 from hybridwalk.per_mode.modes import CertifyOptions, certify_modes
 from hybridwalk.per_mode.regulation import derive_closed_loops
 
-__all__ = ["PerModeProcess", "PerModeProcessError"]
+__all__ = ["START_METHOD", "PerModeProcess", "PerModeProcessError"]
+
+#: How the process starts: ``fork`` where the platform has it (module docstring), else ``spawn``.
+START_METHOD = "fork" if "fork" in get_all_start_methods() else "spawn"
 
 
 class PerModeProcessError(HybridwalkError, RuntimeError):
     """The per-mode process failed (its traceback in the message) or ended without a result."""
 
 
-def _serve(conn, model: Model, gains: Gains, options: CertifyOptions) -> None:
-    """The second process: the closed loops, then (once the walk boxes arrive) the per-mode record
-    sent back as ``("record", record)``; a failure as ``("error", exception, traceback)``."""
+def _serve(conn, model: Model, gains: Gains, options: CertifyOptions, closed_loops) -> None:
+    """The second process: once the walk boxes arrive, the per-mode record sent back as
+    ``("record", record)``; a failure as ``("error", exception, traceback)``."""
     try:
-        derivations, loops = derive_closed_loops(model)
+        derivations, loops = closed_loops if closed_loops is not None else derive_closed_loops(model)
         walk_boxes, walk_source = conn.recv()
         record = certify_modes(model, derivations, loops, gains, options, walk_boxes=walk_boxes,
                                walk_source=walk_source).to_record()
@@ -59,20 +68,33 @@ def _serve(conn, model: Model, gains: Gains, options: CertifyOptions) -> None:
 
 class PerModeProcess:
     """:func:`hybridwalk.per_mode.modes.certify_modes` of ``model`` with ``gains`` and ``options``
-    in a second process, started at once (module docstring). Use as a context manager: leaving it
-    ends the process (terminated when its record was not asked for, e.g. the caller failed)."""
+    in a second process, started at once (module docstring); ``closed_loops``: the model's
+    (derivations, loops) of :func:`hybridwalk.per_mode.regulation.derive_closed_loops` (None: the
+    process derives them). Use as a context manager: leaving it ends the process (terminated when
+    its record was not taken, e.g. the caller failed)."""
 
-    def __init__(self, model: Model, gains: Gains, options: CertifyOptions = CertifyOptions()):
-        ctx = get_context("spawn")
+    def __init__(self, model: Model, gains: Gains, options: CertifyOptions = CertifyOptions(),
+                 closed_loops: tuple[dict, dict] | None = None):
+        ctx = get_context(START_METHOD)
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child, model, gains, options),
+        self._process = ctx.Process(target=_serve, args=(child, model, gains, options, closed_loops),
                                     name=f"per-mode certificate {model.name}", daemon=True)
         self._process.start()
         child.close()
         self._sent = False
 
+    @property
+    def sent(self) -> bool:
+        """Were the walk boxes sent (:meth:`send_walk_boxes`)?"""
+        return self._sent
+
+    @property
+    def running(self) -> bool:
+        """Is the process still running?"""
+        return self._process.is_alive()
+
     def send_walk_boxes(self, walk_boxes: dict[str, np.ndarray] | None, walk_source: str = "") -> None:
-        """The walk boxes (mode -> (n, 2) box, :func:`hybridwalk.per_mode.modes.walk_box`; None:
+        """The walk boxes (mode -> (n, 2) box, :func:`hybridwalk.per_mode.modes.walk_boxes`; None:
         no ``walk`` box) and the walk they were read off: the process starts the certificate."""
         if self._sent:
             raise PerModeProcessError("the walk boxes were sent already")
