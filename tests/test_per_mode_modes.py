@@ -168,3 +168,20 @@ def test_walk_boxes_come_from_the_visited_ranges_else_from_the_gait():
     boxes, source = walk_boxes(0.05, gait)
     assert source == "the chain walk" and np.allclose(boxes["ss"], walk_box(r["ss"] + 1.0, 0.05))
     assert walk_boxes(0.05) == (None, "") == walk_boxes(0.05, GaitTiming({"ss": 1.0}, None, "planned"))
+
+
+def test_walk_boxes_given_later_give_the_same_certificate():
+    model = load_model("chain2")
+    derivations, loops = derive_closed_loops(model)
+    gains = _gains(model)
+    boxes = {"ss": walk_box(np.array([[-0.2, 0.3], [0.1, 0.9]]), FAST.walk_margin)}
+    asked = []
+
+    def later():
+        asked.append(1)
+        return boxes, "a test walk"
+    lazy = certify_modes(model, derivations, loops, gains, FAST, walk_later=later).to_record()
+    assert len(asked) == 1
+    assert lazy == certify_modes(model, derivations, loops, gains, FAST, walk_boxes=boxes,
+                                 walk_source="a test walk").to_record()
+    assert lazy["modes"]["ss"]["boxes"]["walk"]["box_source"] == "a test walk"

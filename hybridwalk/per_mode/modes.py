@@ -323,7 +323,9 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
                   gains: Gains, options: CertifyOptions = CertifyOptions(),
                   progress: Callable[[str], Callable[[int, float, float], None] | None] | None = None,
                   *, reuse_mirrors: bool = True, walk_boxes: dict[str, np.ndarray] | None = None,
-                  walk_source: str = "") -> PerModeCertificate:
+                  walk_source: str = "",
+                  walk_later: Callable[[], tuple[dict[str, np.ndarray] | None, str]] | None = None
+                  ) -> PerModeCertificate:
     """The per-mode certificate (``to_record()``: the ``modes`` and ``paper`` sections of
     certificate.json, see the JSON Schema).
 
@@ -338,7 +340,12 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
     mode (:func:`walk_box`); each mode then has a third box, ``walk``. A mirror's walk box is its
     own (the walk visits the mirrored modes differently), so nothing of it is taken over.
     ``walk_source`` says which simulated walk the walk boxes were read off (recorded).
+    ``walk_later``: instead of the two, a function giving (``walk_boxes``, ``walk_source``), called
+    once, when the first walk box is needed: the first mode's regulation runs and its ``torus`` and
+    ``limits`` boxes go on before (while the caller's walk is still simulated,
+    :mod:`hybridwalk.per_mode.worker`); the same certificate.
     """
+    walk = _Walk(walk_later if walk_later is not None else lambda: (walk_boxes, walk_source))
     modes: dict[str, ModeCertificate] = {}
     # The regulation runs are integrated on a second thread while this one bounds alpha and (a')
     # (CasADi releases the GIL; each run built here, integrated there; the same numbers).
@@ -346,16 +353,28 @@ def certify_modes(model: Model, derivations: dict[str, Derivation], loops: dict[
         regulation: dict[str, Future[Regulation]] = {}
         for mode in sorted(model.modes, key=lambda m: m.mirror_of is not None):  # sources before mirrors
             modes[mode.name] = _mode_certificate(model, mode, derivations, loops, gains, options, progress, modes,
-                                                 regulation, pool, reuse_mirrors, walk_boxes, walk_source)
-        paper = _paper_reading(model, modes, derivations, options, walk_boxes)
+                                                 regulation, pool, reuse_mirrors, walk)
+        paper = _paper_reading(model, modes, derivations, options, walk.get()[0])
         modes = {m.name: replace(modes[m.name], regulation=regulation[m.name].result()) for m in model.modes}
     return PerModeCertificate(modes, paper)  # the model's order
+
+
+class _Walk:
+    """The walk boxes and their source, asked for once (:func:`certify_modes`' ``walk_later``)."""
+
+    def __init__(self, later: Callable[[], tuple[dict[str, np.ndarray] | None, str]]):
+        self._later, self._got = later, None
+
+    def get(self) -> tuple[dict[str, np.ndarray] | None, str]:
+        if self._got is None:
+            self._got = self._later()
+        return self._got
 
 
 def _mode_certificate(model: Model, mode: Mode, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop],
                       gains: Gains, options: CertifyOptions, progress, modes: dict[str, ModeCertificate],
                       regulation: dict[str, Future[Regulation]], pool: ThreadPoolExecutor, reuse_mirrors: bool,
-                      walk_boxes: dict[str, np.ndarray] | None, walk_source: str) -> ModeCertificate:
+                      walk: _Walk) -> ModeCertificate:
     """One mode's certificate (see :func:`certify_modes`), its regulation runs submitted to ``pool``
     (``regulation[mode]``, its source's future when taken over) and left out (None) until they end
     (:func:`certify_modes` puts them in)."""
@@ -374,11 +393,14 @@ def _mode_certificate(model: Model, mode: Mode, derivations: dict[str, Derivatio
         reused.add("regulation")
     else:
         regulation[mode.name] = pool.submit(regulation_prepared(loop, g, postures[1], options))
+    def regions():    # the walk box last, asked for only when the torus and limits boxes are done
+        yield from ((box, box) for box in BOXES)
+        walk_boxes = walk.get()[0]
+        if walk_boxes is not None and mode.name in walk_boxes:
+            yield WALK_BOX, walk_boxes[mode.name]
+
     per_box = {}
-    regions: dict[str, str | np.ndarray] = {box: box for box in BOXES}
-    if walk_boxes is not None and mode.name in walk_boxes:
-        regions[WALK_BOX] = walk_boxes[mode.name]
-    for box, region in regions.items():
+    for box, region in regions():
         if src is not None and box in BOXES:
             alpha = src.boxes[box].alpha
             reused.add("alpha")
@@ -391,7 +413,7 @@ def _mode_certificate(model: Model, mode: Mode, derivations: dict[str, Derivatio
             ap = condition_a_prime(d, T, region, options, progress)
         a = condition_a(margins.lambda_min_T, alpha.bound)
         per_box[box] = BoxCertificate(box, alpha, a, ap, theorem(a, ap, margins.condition_b),
-                                      walk_source if box == WALK_BOX else None)
+                                      walk.get()[1] if box == WALK_BOX else None)
     return ModeCertificate(
         mode, g, T, dissipation_matrix(mode, g.K2, g.K3), margins, per_box,
         tuple(equilibrium_residual(loop, g, q) for q in postures), None,

@@ -4,9 +4,11 @@
 switched certificate on it; only the walk boxes (:func:`hybridwalk.per_mode.modes.walk_boxes`) come
 from the caller's simulated walk. :class:`PerModeProcess` starts the process at once with the
 model's closed loops (:func:`hybridwalk.per_mode.regulation.derive_closed_loops`, derived once by
-the caller); the process waits for the walk boxes (:meth:`PerModeProcess.send_walk_boxes`) and
-computes the per-mode certificate while the caller simulates the rest of the walk and computes
-the switched one (:func:`hybridwalk.pipeline.certify`).
+the caller); the process computes the per-mode certificate, the walk boxes received
+(:meth:`PerModeProcess.send_walk_boxes`) when it first needs one (its regulation runs and first
+``torus`` and ``limits`` boxes go on before, ``walk_later`` of
+:func:`hybridwalk.per_mode.modes.certify_modes`), while the caller simulates the walk and computes
+the switched certificate (:func:`hybridwalk.pipeline.certify`).
 
 The process is forked where the platform can (:data:`START_METHOD`): it starts with the caller's
 modules and closed loops in memory, where a fresh interpreter (``spawn``, elsewhere) would import
@@ -48,13 +50,11 @@ class PerModeProcessError(HybridwalkError, RuntimeError):
 
 
 def _serve(conn, model: Model, gains: Gains, options: CertifyOptions, closed_loops) -> None:
-    """The second process: once the walk boxes arrive, the per-mode record sent back as
-    ``("record", record)``; a failure as ``("error", exception, traceback)``."""
+    """The second process: the per-mode record (the walk boxes received when they are first
+    needed) sent back as ``("record", record)``; a failure as ``("error", exception, traceback)``."""
     try:
         derivations, loops = closed_loops if closed_loops is not None else derive_closed_loops(model)
-        walk_boxes, walk_source = conn.recv()
-        record = certify_modes(model, derivations, loops, gains, options, walk_boxes=walk_boxes,
-                               walk_source=walk_source).to_record()
+        record = certify_modes(model, derivations, loops, gains, options, walk_later=conn.recv).to_record()
         conn.send(("record", record))
     except BaseException as exc:       # handed to the caller, who raises it
         text = traceback.format_exc()
