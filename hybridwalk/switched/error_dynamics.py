@@ -154,18 +154,21 @@ def _chain_vectors(j: int) -> np.ndarray:
     return np.triu(np.ones((j, j)))
 
 
-_MASS_FUNCTIONS: dict[int, tuple[Derivation, Any]] = {}
+_MASS_FUNCTIONS: dict[tuple, Any] = {}
 
 
 def _mass_function(d: Derivation):
-    """M(q) of a derivation as a numpy function, lambdified once per derivation (each mode's error
-    dynamics are built for several gains and boxes)."""
-    hit = _MASS_FUNCTIONS.get(id(d))
-    if hit is None or hit[0] is not d:
+    """M(q) of a derivation as a numpy function, lambdified once per mass matrix: keyed by the
+    coordinates and the (immutable) expression itself, so a mirror mode, whose derivation is its
+    source's chain with the same M(q), shares its source's function (each mode's error dynamics
+    are built for several gains and boxes; lambdify is a function of the two alone)."""
+    key = (tuple(d.q), sp.ImmutableMatrix(d.mass_matrix))
+    f = _MASS_FUNCTIONS.get(key)
+    if f is None:
         if len(_MASS_FUNCTIONS) >= 64:
             _MASS_FUNCTIONS.clear()
-        hit = _MASS_FUNCTIONS[id(d)] = (d, sp.lambdify(d.q, d.mass_matrix, "numpy"))
-    return hit[1]
+        f = _MASS_FUNCTIONS[key] = sp.lambdify(d.q, d.mass_matrix, "numpy")
+    return f
 
 
 def error_dynamics(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, *, q_d: np.ndarray | None = None,
