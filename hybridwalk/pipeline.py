@@ -273,18 +273,20 @@ def certify(model: Model, gains: Gains, options: CertifyOptions = CertifyOptions
             *, progress=None, say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The certificate of ``model`` with ``gains``: per mode and, with ``run.switched``, switched,
     read against the default walk simulated on the generated functions in ``run.derivations``."""
+    walking = run.switched is not None and bool(switching_graph(model)) and run.walk
+    if walking:
+        from hybridwalk.walk.artifacts import open_artifacts
+        from hybridwalk.walk.gait import default_walk, walk_gait
+        from hybridwalk.walks import physical_visited
+
+        artifacts = open_artifacts(model, run.derivations)   # a refused file before any work
     beside = run.workers > 1 and run.switched is not None and bool(switching_graph(model))
     loops = derive_closed_loops(model)          # once, for both certificates (and both processes)
     with PerModeProcess(model, gains, options, loops) if beside else nullcontext() as per_mode:
         if say is not None and per_mode is not None:
             say("per-mode certificate: in a second process, beside the walk and the switched certificate")
         gait = compare = visited = None
-        if run.switched is not None and switching_graph(model) and run.walk:
-            from hybridwalk.walk.artifacts import open_artifacts
-            from hybridwalk.walk.gait import default_walk, walk_gait
-            from hybridwalk.walks import physical_visited
-
-            artifacts = open_artifacts(model, run.derivations)
+        if walking:
             walk = default_walk(artifacts)
             visited = physical_visited(model, gains, artifacts, walk, say)
             if per_mode is not None and visited is not None:   # its walk boxes: the per-mode part can start
