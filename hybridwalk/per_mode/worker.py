@@ -95,11 +95,15 @@ class PerModeProcess:
 
     def send_walk_boxes(self, walk_boxes: dict[str, np.ndarray] | None, walk_source: str = "") -> None:
         """The walk boxes (mode -> (n, 2) box, :func:`hybridwalk.per_mode.modes.walk_boxes`; None:
-        no ``walk`` box) and the walk they were read off: the process starts the certificate."""
+        no ``walk`` box) and the walk they were read off, for the process to take when it first
+        needs one. A process that failed already is not an error here: :meth:`record` says why."""
         if self._sent:
             raise PerModeProcessError("the walk boxes were sent already")
-        self._conn.send((walk_boxes, walk_source))
         self._sent = True
+        try:
+            self._conn.send((walk_boxes, walk_source))
+        except OSError:                  # it ended (its error is in the pipe, or it died: record())
+            pass
 
     def record(self) -> dict[str, Any]:
         """The per-mode record (``certify_modes(...).to_record()``), waiting for it; the process's
