@@ -38,7 +38,7 @@ from hybridwalk.model.modes import embedding
 from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
-from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 from hybridwalk.tube.sampled import SampledLaw, held_nominal, held_voltages, law_matrix, start_metric
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
@@ -377,11 +377,7 @@ def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifac
             u = loop.voltage(y, np.repeat(qd[:, None], count, axis=1))
         g = ((lambda t, x: loop.rhs_held(x, u)) if samples is not None else loop.f)
         for j in range(substeps):
-            t = t0 + j * h
-            k1 = g(t, y)
-            k2 = g(t + h / 2, y + h / 2 * k1)
-            k3 = g(t + h / 2, y + h / 2 * k2)
-            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + g(t + h, y + h * k3))
+            y = rk4_step(g, t0 + j * h, y, h)
         dev = np.abs(y[:n] - nominal.x[k + 1][:n, None]).max(axis=1)
         worst = np.maximum(worst, dev / hw[k])
     return worst

@@ -132,3 +132,27 @@ def test_a_window_whose_cubic_control_point_is_indefinite_gets_the_linear_metric
     assert np.all(np.linalg.eigvalsh(C1) > 0) and np.all(np.linalg.eigvalsh(C2) > 0)
     assert not np.allclose(C1[1], (2 * P[1] + P[2]) / 3)               # window 1 keeps its cubic
     assert np.all(F1.lo[0] <= 0.0) and np.all(F1.hi[0] >= 0.0)          # the linear window's dP/dt is 0 here
+
+
+def test_the_defect_bound_holds_against_the_cubic_metric_inside_each_window(sampled):
+    """omega_k bounds sqrt(w^T P(t) w) at every time of the window, the cubic P(t) between its
+    control points included (sampled at 11 times of each of 20 windows; w the held-law defect of
+    the nominal, zero in the held sample's rows)."""
+    from math import comb
+    from hybridwalk.tube.sampled import metric_control_points, sampled_law
+    loop, reference, nominal, T, Ti, samples = sampled
+    P, law = sampled_law(loop, reference, nominal, T, Ti, 0.5, samples)
+    k = np.arange(0, 200, 10)
+    b = fu.window_bounds(loop, reference, nominal, T, Ti, P, np.full(4, 0.05), k, 4, law)
+    C = [c for c, _ in metric_control_points(P, law, nominal.t, k)]
+    for w_index, kk in enumerate(k):
+        h = nominal.t[kk + 1] - nominal.t[kk]
+        x0, x1, m0, m1 = nominal.x[kk], nominal.x[kk + 1], nominal.m[kk], nominal.m_end[kk + 1]
+        slope = (x1 - x0) / h
+        a2, a3 = (3 * slope - 2 * m0 - m1) / h, (m0 + m1 - 2 * slope) / h ** 2
+        for s in np.linspace(0.0, 1.0, 11):
+            u = s * h
+            x, dx = x0 + m0 * u + a2 * u ** 2 + a3 * u ** 3, m0 + 2 * a2 * u + 3 * a3 * u ** 2
+            w = np.concatenate([Ti @ (loop.rhs_held(x, law.u.lo[kk]) - dx), np.zeros(4)])
+            Ps = sum(comb(3, i) * s ** i * (1 - s) ** (3 - i) * C[i][w_index] for i in range(4))
+            assert np.sqrt(w @ Ps @ w) <= b.defect[w_index] * (1 + 1e-9), (kk, s)

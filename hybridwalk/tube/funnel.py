@@ -33,9 +33,9 @@ row by row J is df/dx at points of the segment [x_nom(t), x(t)] (mean value theo
 3. *The defect* (:func:`defect_bound`). On sub-intervals [a, b] of the window, Taylor's theorem
    about the midpoint c: w(c) and w'(c) = J x_nom' + (df/dq_d) q_d' - x_nom'' at the point and
    w'' over [a, b] give |w| <= |w(c)| + e |w'(c)| + e^2/2 |w''| (e the half-length; the slack is
-   of second order in b - a); omega_k >= sqrt(w^T P_e w) at both ends (P(t)
-   is their convex combination), bounded by the smaller of sqrt(|w|^T |P_e| |w|) and
-   sqrt(lambda_max(P_e)) ||w||_2.
+   of second order in b - a); omega_k >= sqrt(w^T C_i w) at every control point of the metric (P(t)
+   is their convex combination), bounded by the smaller of sqrt(|w|^T |C_i| |w|) and
+   sqrt(lambda_max(C_i)) ||w||_2.
 4. *The funnel.* rho' <= c_k rho + omega_k gives rho_{k+1} = e^{c_k h} rho_k + omega_k h
    e^{max(c_k, 0) h}, and on the window rho <= rho_bar_k = e^{max(c_k,0) h} (rho_k + omega_k h)
    (all rounded up).
@@ -68,7 +68,7 @@ from hybridwalk.tube.closed_loop import ModeLoop, trail, transposed
 from hybridwalk.tube.defect import defect_bound, reference_piece
 from hybridwalk.tube.enclosure import hull
 from hybridwalk.tube.metric import lyapunov_metric
-from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 from hybridwalk.tube.sampled import SampledLaw, metric_control_points, reset_factors, sampled_law
 from hybridwalk.verdicts import Verdict
 
@@ -173,8 +173,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     rho_box = up(radius[:, None] + exc)
     X = Interval.of(xc.T) + matmul(T, Interval(-rho_box, rho_box))      # (n, N)
     na = n if law is None else 2 * n                                    # the metric's dimension
-    centre = Interval.of(xc.T)
-    Jz = matmul(matmul(Ti, loop.jacobian(centre) if law is None else loop.held_jacobian(centre)), T)
+    at_centre = Interval.of(xc.T)
+    Jz = matmul(matmul(Ti, loop.jacobian(at_centre) if law is None else loop.held_jacobian(at_centre)), T)
     if law is not None:
         Jz = _augmented(Jz, law.BLz)
     pre = loop.preconditioned(X)
@@ -184,9 +184,9 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
     U[2 * nq + m:n] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
-    Pk, Pk1 = P[k], (P if law is None else law.P_end)[k + 1]
+    points = metric_control_points(P, law, nominal.t, k)
     rates, factors = [], []
-    for Pe, Pdot in metric_control_points(P, law, nominal.t, k):
+    for Pe, Pdot in points:
         W = np.linalg.inv(np.linalg.cholesky(Pe))
         PJ = matmul(Pe, Jz)
         centre = _sym_congruence(W, Pdot + PJ + transposed(PJ))
@@ -203,8 +203,6 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         mu, nu = -gershgorin_upper(-G), gershgorin_upper(G)
         if not np.all(mu > 0):
             raise ValueError("window_bounds: a metric control point is not positive definite")
-        if not np.all(mu > 0):
-            raise ValueError("window_bounds: a metric node is not positive definite")
         rates.append(np.where(beta <= 0, beta / (2 * up(nu)), up(beta / (2 * down(mu)))))
         col = up(np.sqrt(up(np.sum(up(W * W), axis=1)[:, :n] * (1 + na * 2.0 ** -52))))   # ||W e_i||_2, (N, n)
         factors.append(up(col / down(np.sqrt(down(mu)))[:, None]))
@@ -212,12 +210,14 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     rate = np.max(rates, axis=0)
     w = defect_bound(loop, reference, nominal, Ti, k, defect_pieces, held=None if law is None else law.u[k])
     w = np.vstack([w, np.zeros((na - n, len(k)))])                                 # (na, N): z_j' = 0
-    # omega >= sqrt(w^T P_e w) at both ends: the smaller of sqrt(|w|^T |P_e| |w|) and sqrt(lambda_max) ||w||
+    # omega >= sqrt(w^T P(t) w) over the window: w^T P(t) w is a convex combination of w^T C_i w over
+    # the metric's control points (its ends for a linear metric); each bounded by the smaller of
+    # |w|^T |C_i| |w| and lambda_max(C_i) ||w||^2
     wt = np.abs(w.T)[..., None]                                                    # (N, n, 1)
-    quad = [matmul(np.swapaxes(wt, 1, 2), matmul(np.abs(Pe), wt)).hi[:, 0, 0] for Pe in (Pk, Pk1)]
-    lam_P = np.maximum(lambda_max_upper(Interval.of(Pk)), lambda_max_upper(Interval.of(Pk1)))
+    quad = np.max([matmul(np.swapaxes(wt, 1, 2), matmul(np.abs(Pe), wt)).hi[:, 0, 0] for Pe, _ in points], axis=0)
+    lam_P = np.max([lambda_max_upper(Interval.of(Pe)) for Pe, _ in points], axis=0)
     norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + na * 2.0 ** -52)))))
-    defect = np.minimum(norm, up(np.sqrt(up(np.maximum(*quad)))))
+    defect = np.minimum(norm, up(np.sqrt(up(quad))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
     voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
     F = loop.support_force(X, pre)
@@ -328,11 +328,7 @@ def nominal_along(loop: ModeLoop, y0: np.ndarray, nodes: np.ndarray) -> HermiteN
     slopes f(t_k, y_k)."""
     Y = [np.asarray(y0, float)]
     for k in range(len(nodes) - 1):
-        t, h, y = nodes[k], nodes[k + 1] - nodes[k], Y[-1]
-        k1 = loop.f(t, y)
-        k2 = loop.f(t + h / 2, y + h / 2 * k1)
-        k3 = loop.f(t + h / 2, y + h / 2 * k2)
-        Y.append(y + h / 6 * (k1 + 2 * k2 + 2 * k3 + loop.f(t + h, y + h * k3)))
+        Y.append(rk4_step(loop.f, nodes[k], Y[-1], nodes[k + 1] - nodes[k]))
     Y = np.array(Y)
     return HermiteNominal(nodes, Y, loop.f(nodes, Y.T).T)
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from hybridwalk.bounds.interval import Interval
 
-__all__ = ["IntervalSystem", "stack", "sin", "cos", "matvec", "HermiteNominal"]
+__all__ = ["IntervalSystem", "stack", "sin", "cos", "matvec", "rk4_step", "HermiteNominal"]
 
 
 class IntervalSystem(Protocol):
@@ -70,6 +70,15 @@ def matvec(A: Interval, v: Interval) -> Interval:
     for j in range(1, A.shape[1]):
         out = out + prod[:, j]
     return out
+
+
+def rk4_step(f, t: float, y: np.ndarray, h: float) -> np.ndarray:
+    """One classical Runge-Kutta step of y' = f(t, y) from (t, y) over h (floats; the nominals and
+    the simulations beside a funnel)."""
+    k1 = f(t, y)
+    k2 = f(t + h / 2, y + h / 2 * k1)
+    k3 = f(t + h / 2, y + h / 2 * k2)
+    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + f(t + h, y + h * k3))
 
 
 class HermiteNominal:

@@ -33,7 +33,7 @@ from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import gershgorin_upper, lambda_max_upper, matmul
 from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
-from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 
 __all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
            "metric_control_points", "positive_definite", "reset_factors", "start_metric", "sampled_law"]
@@ -63,14 +63,9 @@ def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, node
         raise ValueError("held_nominal: the stretch must start at a sample instant")
     Y, U = [np.asarray(y0, float)], []
     for k in range(len(nodes) - 1):
-        t, h, y = nodes[k], nodes[k + 1] - nodes[k], Y[-1]
         if samples[k]:
-            U.append(np.ravel(loop.voltage(y, _reference_at(reference, t))))
-        g = lambda v: loop.rhs_held(v, U[-1])  # noqa: E731
-        k1 = g(y)
-        k2 = g(y + h / 2 * k1)
-        k3 = g(y + h / 2 * k2)
-        Y.append(y + h / 6 * (k1 + 2 * k2 + 2 * k3 + g(y + h * k3)))
+            U.append(np.ravel(loop.voltage(Y[-1], _reference_at(reference, nodes[k]))))
+        Y.append(rk4_step(lambda _, v: loop.rhs_held(v, U[-1]), nodes[k], Y[-1], nodes[k + 1] - nodes[k]))
     Y = np.array(Y)
     u_of = np.array(U)[np.cumsum(samples[:-1]) - 1]                    # (K,) the held voltage of each window
     m = np.vstack([loop.rhs_held(Y[:-1].T, u_of.T).T, loop.rhs_held(Y[-1], u_of[-1])[None]])
@@ -150,12 +145,12 @@ def metric_slopes(P: np.ndarray, law: SampledLaw, t: np.ndarray, k: np.ndarray) 
     slopes define a metric, and the check decides."""
     starts = np.flatnonzero(law.samples)
     out = []
-    for node, left in ((k, False), (k + 1, True)):
+    for node in (k, k + 1):
         D = np.empty((len(k),) + P.shape[1:])
         for w, (j, kk) in enumerate(zip(node, k)):
             i = np.searchsorted(starts, kk, side="right")                       # the window's sample period
             j0, j1 = starts[i - 1], (starts[i] if i < len(starts) else len(t) - 1)
-            value = lambda i: law.P_end[i] if i == j1 else P[i]  # noqa: E731
+            value = lambda r: law.P_end[r] if r == j1 else P[r]  # noqa: E731
             hp = (t[j1] - t[j0]) / (j1 - j0)
             if j1 - j0 == 1:
                 D[w] = (value(j1) - value(j0)) / hp
