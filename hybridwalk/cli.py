@@ -199,8 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_number(0, 1.2, "s"), default=0.02, metavar="S",
                    help="length of the stretch, within the phase (default: 0.02; about 1 s of bounds per ms of "
                         "stretch on one core)")
-    p.add_argument("--radius", type=_number(0, 0.1), default=3e-4, metavar="R",
-                   help="box half-width of every scaled coordinate, in (0, 0.1] (default: 3e-4)")
+    p.add_argument("--radius", type=_number(0, 0.1), default=2e-3, metavar="R",
+                   help="the box's largest half-width in scaled coordinates, in (0, 0.1] (default: 2e-3)")
+    p.add_argument("--box", choices=("fitted", "uniform"), default="fitted",
+                   help="the box's shape: fitted to the metric's ellipsoids (each coordinate's half-width in "
+                        "proportion to theirs) or uniform (every coordinate RADIUS) (default: fitted)")
     p.add_argument("--decay", type=_number(0, 100, "1/s", with_low=True), default=2.0, metavar="L",
                    help="decay of the Lyapunov-DE metric (default: 2)")
     p.add_argument("--per-ms", type=_integer(1, 100), default=10, help="windows per millisecond (default: 10)")

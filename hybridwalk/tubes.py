@@ -57,8 +57,9 @@ LAWS = ("sampled", "continuous")
 
 @dataclass(frozen=True)
 class FunnelOptions:
-    """The stretch (``mode``, ``at`` s after its middle phase starts, ``duration`` s), the box
-    half-width ``radius`` of every scaled coordinate, the metric's ``decay`` (1/s), windows per
+    """The stretch (``mode``, ``at`` s after its middle phase starts, ``duration`` s), the box's
+    shape ``box`` and largest half-width ``radius`` in scaled coordinates
+    (:func:`hybridwalk.tube.funnel.box_radius`), the metric's ``decay`` (1/s), windows per
     millisecond and defect sub-intervals per window (:func:`hybridwalk.tube.funnel.funnel`), and
     the control ``law``: "sampled" (the walk's controller: the PDD law at the 1 ms samples, its
     voltage held in between, :mod:`hybridwalk.tube.sampled`) or "continuous" (the law at every
@@ -67,15 +68,18 @@ class FunnelOptions:
     mode: str = "rss"
     at: float = 0.1
     duration: float = 0.02
-    radius: float = 3e-4
+    radius: float = 2e-3
     decay: float = 2.0
     per_ms: int = 10
     defect_pieces: int = 4
     law: str = "sampled"
+    box: str = "fitted"
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise OptionError(f"tube: law must be one of {', '.join(LAWS)}, got {self.law!r}")
+        if self.box not in fu.BOX_SHAPES:
+            raise OptionError(f"tube: box must be one of {', '.join(fu.BOX_SHAPES)}, got {self.box!r}")
         checks = [("at", self.at, 0.0, 2.0), ("duration", self.duration, 1e-3, MAX_DURATION_S),
                   ("radius", self.radius, 1e-9, 0.1), ("decay", self.decay, 0.0, 100.0)]
         for name, v, lo, hi in checks:
@@ -159,8 +163,8 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
     mode = model.mode(o.mode)
     n = len(mode.links)
     try:
-        F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, np.full(2 * (n + mode.n_drives), o.radius),
-                      o.decay, defect_pieces=o.defect_pieces, workers=workers, samples=st.samples)
+        F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, o.radius, o.decay, defect_pieces=o.defect_pieces,
+                      workers=workers, samples=st.samples, box=o.box)
     except ValueError as exc:                     # no metric: nothing to check, nothing claimed
         t0, t1 = float(st.nominal.t[0]), float(st.nominal.t[-1])
         return FunnelRun(None, {"kind": "funnel_walk", "verdict": "not_found", "message": str(exc), "mode": o.mode,
@@ -312,8 +316,8 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
     T, Ti = fu.deflection_scaling(mode, mg)
     law = None if samples is None else SampledLaw(samples, P_end, held_voltages(loop, reference, nominal, samples),
                                                   law_matrix(loop, T, Ti))
-    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, np.full(d, o.radius), o.defect_pieces, workers=workers,
-                          law=law)
+    b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, fu.box_radius(P, d, o.radius, o.box), o.defect_pieces,
+                          workers=workers, law=law)
     F = fu.check_funnel(b, np.diff(nominal.t), rho0, decay)
     if F.verdict != record["verdict"]:
         return f"the recomputed verdict is {F.verdict} ({F.message}), the record says {record['verdict']}"

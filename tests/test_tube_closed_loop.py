@@ -85,6 +85,34 @@ def test_the_enclosures_are_first_order_and_tight_at_a_point(setup):
     assert np.max(J0.hi - J0.lo) < 1e-9 * np.abs(J0.lo).max()
 
 
+def test_the_centred_mass_matrix_is_as_wide_as_its_variation_where_the_replay_is_ten_times_wider(setup):
+    """M(q) R over a box: the centred form's width is within 1.5x of the linearised variation
+    sum_l |d(M R)/dq_l| r (finite differences), the plain replay of the program is over 5x wider;
+    both contain M(q) R at sampled q (the intersection is what the loop uses)."""
+    loop, _, x0, _ = setup
+    y0 = to_deflections(x0, np.eye(6))
+    r = 1e-4
+    Y = Interval.of((y0 - r)[:, None], (y0 + r)[:, None])
+    mid = Y.mid_rad()[0]
+    M0 = loop._float("mb", mid, loop._ones(mid))[0][0]
+    R = np.linalg.inv(M0)
+    Rv = Interval.of(R.T.reshape(-1, 1))                           # column-major, as the programs take it
+    centred, naive = loop._centred("mb", Y, Rv)[0], loop._boxes["mb"](Y, Rv)[0]
+    variation = np.zeros((6, 6))
+    for j in range(6):
+        step = np.zeros(24)
+        step[j] = 1e-6
+        Mj = loop._float("mb", (y0 + step)[:, None], loop._ones(mid))[0][0]
+        variation += np.abs(R @ (Mj - M0) / 1e-6) * r
+    width_c, width_n = (np.sum(v.hi - v.lo) / 2 for v in (centred, naive))
+    assert width_c < 1.5 * variation.sum() and width_n > 5 * width_c
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        y = y0 + r * rng.uniform(-1, 1, 24)
+        MRy = loop._float("mb", y[:, None], loop._ones(mid))[0][0] @ R
+        assert np.all(centred.lo[..., 0] <= MRy) and np.all(MRy <= centred.hi[..., 0])
+
+
 def test_the_reference_second_derivative_is_finite_differences_of_dfdqd_and_encloses_samples(setup):
     """(d2f/dq_d2)[v, v] (the defect's w'' term of the gravity compensation u_gc(q_d)) against
     central differences of the float df/dq_d along v, at a point and over a box."""

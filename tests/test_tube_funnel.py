@@ -82,6 +82,24 @@ def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a
     b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
     assert np.all(b.rate < 0), b.rate
     assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, r, k, 10, np.random.default_rng(2)) <= b.rate)
+    # the box fitted to the metric, its largest half-width 1e-3: thinner where the ellipsoids are,
+    # a sound bound still (above the sampled rates), and smaller than the uniform box's of 1e-3
+    fitted = fu.box_radius(P, 24, 1e-3)
+    assert fitted.max() == 1e-3 and fitted.min() < 0.5e-3
+    inv = np.linalg.inv(P)[:, np.arange(24), np.arange(24)].max(axis=0)
+    assert np.all(fitted >= 1e-3 * np.sqrt(inv / inv.max()))           # rounded up, never down
+    bf, bu = (fu.window_bounds(loop, reference, nominal, T, Ti, P, rr, k) for rr in (fitted, np.full(24, 1e-3)))
+    assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, fitted, k, 10, np.random.default_rng(3)) <= bf.rate)
+    assert np.all(bf.rate < bu.rate), (bf.rate, bu.rate)
+
+
+def test_box_radius_is_uniform_or_fitted_and_refuses_other_shapes():
+    P = np.array([np.diag([1.0, 4.0, 16.0]), np.diag([1.0, 16.0, 64.0])])
+    np.testing.assert_array_equal(fu.box_radius(P, 3, 0.5, "uniform"), [0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(fu.box_radius(P, 3, 0.5), [0.5, 0.25, 0.125])     # sqrt of max (P^-1)_ii
+    np.testing.assert_array_equal(fu.box_radius(P, 2, 0.5), [0.5, 0.25])             # the first n coordinates
+    with pytest.raises(ValueError, match="box shape"):
+        fu.box_radius(P, 3, 0.5, "round")
 
 
 def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pendulum):

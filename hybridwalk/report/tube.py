@@ -36,8 +36,10 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
     beside the chain walk's error, and the scale of what is not covered."""
     o = tube["options"]
     b = [Block("h2", "A certified funnel along a stretch of the walk"),
-         Block("p", f"`hybridwalk tube` ({tube['windows']} windows of {fmt(1 / o['per_ms'], 3)} ms, box half-width "
-                     f"{fmt(o['radius'], 3)} in scaled coordinates, metric decay {fmt(tube.get('decay_used', o['decay']), 3)} 1/s; "
+         Block("p", f"`hybridwalk tube` ({tube['windows']} windows of {fmt(1 / o['per_ms'], 3)} ms, "
+                     + (f"box fitted to the funnel's ellipsoids, largest half-width {fmt(o['radius'], 3)}" if o.get("box") == "fitted"
+                        else f"box half-width {fmt(o['radius'], 3)}")
+                     + f" in scaled coordinates, metric decay {fmt(tube.get('decay_used', o['decay']), 3)} 1/s; "
                      f"re-checked from tube.json before this report was written): {tube['verdict']}. "
                      f"{tube['claim']}")]
     if tube["verdict"] != "certified":

@@ -152,9 +152,12 @@ class ModeLoop:
         m_total = m_chain + float(mode.links[-1].mass)                 # the held foot: the same body as the swing one
         force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + m_total * float(artifacts.model.gravity))
         self._force = ca.Function("force", [x, a, Rv], [force])
+        # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
+        mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])
+        G_dx = ca.Function("G_dx", [x, a, Rv], [ca.jacobian(ca.vec(G), x)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
-                        ("force", self._force))}
+                        ("force", self._force), ("mb_dx", mb_dx), ("G_dx", G_dx))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -232,9 +235,29 @@ class ModeLoop:
         mid = X.mid_rad()[0]
         R = np.linalg.inv(self._float("mb", mid, self._ones(mid))[0])
         Rv = Interval.of(np.moveaxis(np.swapaxes(R, 1, 2).reshape(R.shape[0], -1), 0, -1))
-        MR, b = self._boxes["mb"](X, Rv)
+        MR, b = self._centred("mb", X, Rv)
         MR = lead(MR)
         return R, Rv, MR, solve_enclosure(MR, lead(b))[..., 0]
+
+    def _centred(self, key: str, X: Interval, *rest: Interval) -> tuple[Interval, ...]:
+        """The outputs of the program ``key`` over the boxes X (dim, N) (its other inputs ``rest``
+        as given), each the intersection of the program replayed on X and its centred (mean value)
+        form F(c) + (dF/dx over X) (X - c), c the float midpoints (row by row, the mean value
+        theorem puts the Jacobian's argument on the segment [c, x] in X). The replay forgets that
+        the entries of M R move together (over a box of 1e-4 its width is ten times the variation);
+        the centred form keeps the first-order correlation and loses only second order. The
+        Jacobians are the programs ``key + "_dx"`` (outputs (rows * cols, dim, N), column-major)."""
+        c = Interval.of(X.mid_rad()[0])
+        step = lead(Interval((X - c).lo[:, None], (X - c).hi[:, None]))          # (N, dim, 1)
+        out = []
+        for naive, at_c, J in zip(self._boxes[key](X, *rest), self._boxes[key](c, *rest),
+                                  self._boxes[key + "_dx"](X, *rest)):
+            rows, cols, N = naive.shape
+            move = matmul(lead(J), step)[..., 0]                                # (N, rows * cols)
+            move = Interval(*(np.moveaxis(v, 0, -1).reshape(rows, cols, N, order="F") for v in (move.lo, move.hi)))
+            centred = at_c + move
+            out.append(Interval(np.maximum(naive.lo, centred.lo), np.minimum(naive.hi, centred.hi)))
+        return tuple(out)
 
     def preconditioned(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval, Interval]:
         """(R, R as the programs' input, [M R], a~, Y~) over the boxes X: :meth:`_accelerations`
@@ -242,7 +265,7 @@ class ModeLoop:
         tightly as G~. One evaluation serves :meth:`second_factored` and :meth:`support_force`
         over the same boxes (``pre=``)."""
         R, Rv, MR, a = self._accelerations(X)
-        G = lead(self._boxes["G"](X, trail(a), Rv)[0])
+        G = lead(self._centred("G", X, trail(a), Rv)[0])
         return R, Rv, MR, a, solve_enclosure(MR, G)
 
     def jacobian(self, X: Interval, pre: tuple | None = None) -> Interval:

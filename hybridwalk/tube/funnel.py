@@ -74,7 +74,7 @@ from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
            "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
-           "sampled_rate", "longest_prefix", "single_threaded_blas"]
+           "sampled_rate", "longest_prefix", "single_threaded_blas", "box_radius", "BOX_SHAPES"]
 
 _ULP = 2.0 ** -50
 
@@ -391,20 +391,47 @@ def _held_bounds(k: np.ndarray) -> WindowBounds:
     return window_bounds(*args, k, pieces, law)
 
 
+#: The box shapes of :func:`funnel`: every scaled coordinate's half-width the same, or fitted to the metric.
+BOX_SHAPES = ("fitted", "uniform")
+
+
+def box_radius(P: np.ndarray, n: int, radius: float, shape: str = "fitted") -> np.ndarray:
+    """The box half-widths r (n,) of the scaled coordinates z (item 1 of the module docstring):
+    ``uniform``, r_i = ``radius``; ``fitted``, r_i proportional to the metric's half-width factor
+    max_k sqrt((P_k^-1)_ii) over its nodes (for the sampled law's (z, z_j) metric, of z), the
+    largest r_i = ``radius``, rounded up to 1/64 of it. The ellipsoids are then about as wide as the box in
+    every coordinate, where a uniform box is up to four times wider than the funnel in some (and
+    the second-order term of the rate bound, item 2, grows with the box, not with the funnel:
+    on COMAN's 20 ms stretch at 3e-4 the rate bound fell from +7.0 to +0.4 1/s). Any r is sound
+    (the checks are over the box r gives); this one is a float choice, recomputed from the stored
+    metric by a re-check."""
+    if shape not in BOX_SHAPES:
+        raise ValueError(f"box shape must be one of {', '.join(BOX_SHAPES)}, got {shape!r}")
+    if shape == "uniform":
+        return np.full(n, float(radius))
+    with single_threaded_blas():
+        spread = np.sqrt(np.max(np.linalg.inv(np.asarray(P, float))[:, np.arange(n), np.arange(n)], axis=0))
+    return float(radius) * np.ceil(64.0 * spread / spread.max()) / 64.0
+
+
 def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
-           radius: np.ndarray, decay: float, rho0: float | None = None, chunk: int = 100,
-           defect_pieces: int = 1, workers: int = 1, samples: np.ndarray | None = None) -> Funnel:
+           radius: np.ndarray | float, decay: float, rho0: float | None = None, chunk: int = 100,
+           defect_pieces: int = 1, workers: int = 1, samples: np.ndarray | None = None,
+           box: str = "uniform") -> Funnel:
     """The metric of :func:`metric_along` (with ``samples``, the sample nodes of the controller's
     sampling: :func:`hybridwalk.tube.sampled.sampled_law` on zeta = (z, z_j), for a nominal of
     the held law), every window's bounds (:func:`stretch_bounds`), and the funnel check from
     ``rho0`` (default: :func:`largest_start`). When the closed loop does not contract at ``decay``
     along the nominal, the backward Lyapunov DE leaves the positive definite matrices: the decay
     is halved (at most three times; the Funnel's ``decay`` is the one used), then ValueError. The
-    metric is rounded to float32 values (:func:`_float32`) before it is checked."""
+    metric is rounded to float32 values (:func:`_float32`) before it is checked. ``box``: "uniform"
+    (``radius`` an array of half-widths, or one for every coordinate) or "fitted" (``radius`` the
+    largest, :func:`box_radius`)."""
     with single_threaded_blas():
         P, law, decay = _designed(loop, reference, nominal, T, Ti, decay, samples)
-    b = stretch_bounds(loop, reference, nominal, T, Ti, P, np.asarray(radius, float), defect_pieces, chunk, workers,
-                       law)
+    n = T.shape[0]
+    r = box_radius(P, n, float(np.max(radius)), box) if box == "fitted" else np.broadcast_to(np.asarray(radius, float), (n,))
+    b = stretch_bounds(loop, reference, nominal, T, Ti, P, r, defect_pieces, chunk, workers, law)
     h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)
     return replace(check_funnel(b, h, start, decay), metric=P, law=law)
