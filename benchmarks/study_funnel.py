@@ -1,7 +1,7 @@
 """The rigorous funnel (hybridwalk.tube.funnel) on COMAN's right support for several box sizes:
 what closes and what does not (issue 14). A measurement, not a certificate.
 
-    python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-5,3e-5,1e-4,3e-4]
+    python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-4,3e-4,1e-3,2e-3,5e-3]
                                       [--decay 2] [--defect-pieces 4] [--law sampled]
                                       [--phase [--phase-runs continuous:1e-4,sampled:3e-5]]
 
@@ -9,7 +9,8 @@ The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
 planned reference, from the chain walk's state ``--at`` s into its middle right-support phase,
 for ``--ms`` ms, in windows of 1/``--per-ms`` ms; the metric from the backward Lyapunov DE with
-decay ``--decay``. For each box half-width r (every scaled coordinate), with the law continuous in
+decay ``--decay``. For each box half-width r, uniform (every scaled coordinate) and fitted to the
+metric (r the largest, :func:`hybridwalk.tube.funnel.box_radius`), with the law continuous in
 time (the enclosures' tightness does not depend on the law):
 
 * the rate bound c (1/s, max over windows), rigorous (:func:`hybridwalk.tube.funnel.window_bounds`),
@@ -57,14 +58,14 @@ def main() -> None:
     ap.add_argument("--at", type=float, default=0.1)
     ap.add_argument("--ms", type=int, default=20)
     ap.add_argument("--per-ms", type=int, default=10)
-    ap.add_argument("--radii", default="1e-5,3e-5,1e-4,3e-4")
+    ap.add_argument("--radii", default="1e-4,3e-4,1e-3,2e-3,5e-3")
     ap.add_argument("--decay", type=float, default=2.0)
     ap.add_argument("--defect-pieces", type=int, default=4)
     ap.add_argument("--law", choices=("sampled", "continuous"), default="sampled",
                     help="the control law of the gain-set funnels (the box scan is the continuous law's)")
     ap.add_argument("--phase", action="store_true",
                     help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-30 minutes)")
-    ap.add_argument("--phase-runs", default="continuous:1e-4,sampled:3e-5",
+    ap.add_argument("--phase-runs", default="continuous:2e-3",
                     help="the whole-phase funnels: law:box pairs, comma-separated")
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
@@ -80,8 +81,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     true_defect = _sampled_defect(loop, nominal, P, Ti, probe, rng)
     rows = []
-    for r in (float(v) for v in args.radii.split(",")):
-        radius = np.full(24, r)
+    for r, shape in ((float(v), shape) for v in args.radii.split(",") for shape in fu.BOX_SHAPES[::-1]):
+        radius = fu.box_radius(P, 24, r, shape)
         start = time.perf_counter()
         b = fu.stretch_bounds(loop, reference, nominal, T, Ti, P, radius, args.defect_pieces)
         took = time.perf_counter() - start
@@ -90,7 +91,7 @@ def main() -> None:
         c = float(b.rate.max())
         gap = f"{float(b.defect.max()) * float(b.half_width.max()) / -c / r:.3g}" if c < 0 else "no contraction"
         start = f"{F.half_widths[0, :6].max():.3g}" if F.verdict == "certified" else "-"
-        rows.append((f"{r:g}", f"{c:+.3g}", f"{sampled:+.3g}", f"{float(b.defect.max()):.3g}", f"{true_defect:.3g}",
+        rows.append((f"{r:g} ({shape})", f"{c:+.3g}", f"{sampled:+.3g}", f"{float(b.defect.max()):.3g}", f"{true_defect:.3g}",
                      f"{float(b.half_width.max()):.3g}", F.verdict, start, gap, f"{1e3 * took / K:.1f}"))
         print(rows[-1], flush=True)
     tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law)),
@@ -105,7 +106,7 @@ def scan_table(args, nominal, K: int, rows) -> Table:
     return (Table(f"COMAN RSS, {nominal.t[0]:.3f}-{nominal.t[-1]:.3f} s of the default walk, from the chain walk's state: "
                      f"{K} windows of {1 / args.per_ms:g} ms, decay {args.decay:g} 1/s (rigorous bounds against "
                      "sampled values)",
-                     ("box half-width r (z)", "rate bound c (1/s)", "sampled rate (1/s)", "defect bound (metric/s)",
+                     ("box half-width r (z; its shape)", "rate bound c (1/s)", "sampled rate (1/s)", "defect bound (metric/s)",
                       "sampled defect (metric/s)", "half-width factor", "funnel verdict",
                       "largest link-angle half-width (rad)", "steady-state gap (< 1: any length)",
                       "ms per window"),
