@@ -168,3 +168,101 @@ def test_the_support_force_is_newtons_law_by_finite_differences_and_encloses_sam
         y = y0 + rad * rng.uniform(-1, 1, 24)
         Fy = loop.support_force(Interval.of(y[:, None]))
         assert np.all(box.lo <= Fy.lo) and np.all(Fy.hi <= box.hi)
+
+
+def _floating_state(dyn, E, y, sole_height):
+    """The floating biped's state (hybridwalk.walk.contact) that matches the chain state y of the
+    right support: the physical joints and motors E q, E theta (and rates), the base placed and
+    moving so that the right foot is flat with its ankle at (0, sole height) and at rest."""
+    from hybridwalk.model.biped import site_index
+    q, delta, dq, ddelta = y[:6], y[6:12], y[12:18], y[18:]
+    qf = np.concatenate([np.zeros(3), E @ q])
+    qf[2] = -dyn.sites(qf)[site_index("right", "foot_angle")]
+    s = dyn.sites(qf)
+    qf[0] -= s[site_index("right", "ankle_x")]
+    qf[1] += sole_height - s[site_index("right", "ankle_z")]
+    _, J, _ = dyn.site_values(qf, np.zeros(9))
+    Jr = J[[site_index("right", k) for k in ("ankle_x", "ankle_z", "foot_angle")]]
+    dqf = np.concatenate([-np.linalg.solve(Jr[:, :3], Jr[:, 3:] @ (E @ dq)), E @ dq])
+    return np.concatenate([qf, E @ (q + delta), dqf, E @ (dq + ddelta)])
+
+
+@pytest.fixture(scope="module")
+def standing(setup, coman):
+    """A right-support state with the foot loaded (rates and deflections of the walk's size), the
+    rigid plant's constrained dynamics, and the map to its coordinates."""
+    from hybridwalk.derivation.floating import floating_functions
+    from hybridwalk.model.biped import planar_biped
+    from hybridwalk.walk.contact import ContactDynamics
+    loop, _, x0, _ = setup
+    rng = np.random.default_rng(7)
+    y0 = to_deflections(x0, np.eye(6))
+    y0 = np.concatenate([y0[:6], 0.005 * rng.normal(size=6), 0.3 * rng.normal(size=6), 0.3 * rng.normal(size=6)])
+    return loop, y0, ContactDynamics(floating_functions(planar_biped(coman))), coman.embedding(MODE)
+
+
+def test_the_centre_of_pressure_is_the_rigid_plants_at_the_matching_state(standing):
+    """The held foot's reaction and centre of pressure (support_reaction: the chain's Newton and
+    ankle torque with the foot's moment balance) against the rigid plant's own, from the floating
+    biped's constrained dynamics (another derivation, other coordinates) with the right foot flat
+    and at rest at the same joint state."""
+    loop, y0, dyn, E = standing
+    rng = np.random.default_rng(8)
+    for y in [y0] + [y0 + np.concatenate([0.01 * rng.normal(size=12), rng.normal(size=12)]) for _ in range(3)]:
+        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, E, y, loop.foot.sole_height))["right"]
+        (F_x, F_z, _), p = (v[..., 0] for v in loop.support_reaction(y[:, None]))
+        np.testing.assert_allclose([F_x, F_z], [rigid.F_x, rigid.F_z], rtol=1e-7, atol=1e-7)
+        assert abs(p - rigid.cop) < 1e-8                               # m, relative to the ankle at x = 0
+
+
+def test_at_rest_the_centre_of_pressure_is_under_the_robots_centre_of_mass(setup, coman, coman_artifacts):
+    """q' = 0 and the springs holding gravity (S^T P delta = -tau_g: q'' = 0): F = (0, m g) and the
+    centre of pressure is the x of the whole robot's centre of mass (the chain's and the held
+    foot's, from the link table)."""
+    loop, _, x0, _ = setup
+    q = x0[:6]
+    delta = -np.array(coman_artifacts.function(MODE, "tau_g")(q)).ravel() / np.array([d.P for d in coman.mode(MODE).drives])
+    y = np.concatenate([q, delta, np.zeros(12)])
+    (F_x, F_z, _), p = (v[..., 0] for v in loop.support_reaction(y[:, None]))
+    links = coman.mode(MODE).links
+    m_chain, foot = sum(link.mass for link in links), links[-1]
+    c = np.array(coman_artifacts.function(MODE, "com_position")(q)).ravel()
+    np.testing.assert_allclose([F_x, F_z], [0.0, (m_chain + foot.mass) * coman.gravity], atol=1e-9)
+    assert abs(p - (m_chain * c[0] - foot.mass * foot.com_across) / (m_chain + foot.mass)) < 1e-12
+
+
+@pytest.mark.parametrize("radius", [1e-5, 1e-4])
+def test_the_centre_of_pressure_enclosure_contains_the_rigid_plants_over_the_box(standing, radius):
+    """Over a box of states (rates 20x wider) the enclosures of the reaction and of the centre of
+    pressure contain the rigid plant's at sampled states, vertices included, and are within a few
+    times of their spread at the extreme vertices of the linearisation (the centred form)."""
+    loop, y0, dyn, E = standing
+    rad = np.concatenate([np.full(12, radius), np.full(12, 20 * radius)])
+    Y = Interval.of((y0 - rad)[:, None], (y0 + rad)[:, None])
+    reaction, p = loop.support_reaction(Y)
+    assert reaction.lo[1, 0] > 0 and np.isfinite(p.lo[0]) and np.isfinite(p.hi[0])
+    rng = np.random.default_rng(9)
+    for k in range(24):
+        y = y0 + rad * (rng.choice([-1.0, 1.0], 24) if k % 2 else rng.uniform(-1, 1, 24))
+        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, E, y, loop.foot.sole_height))["right"]
+        slack = 1e-9                                  # the two derivations agree to ~1e-10 (the test above)
+        assert reaction.lo[0, 0] - slack <= rigid.F_x <= reaction.hi[0, 0] + slack
+        assert reaction.lo[1, 0] - slack <= rigid.F_z <= reaction.hi[1, 0] + slack
+        assert p.lo[0] - slack <= rigid.cop <= p.hi[0] + slack
+        r, pf = loop.support_reaction(y[:, None])               # the model's own: no slack
+        assert np.all(reaction.lo[:, 0] <= r[:, 0]) and np.all(r[:, 0] <= reaction.hi[:, 0])
+        assert p.lo[0] <= pf[0] <= p.hi[0]
+    eps = 1e-7
+    grad = np.array([(loop.support_reaction((y0 + eps * e)[:, None])[1] - loop.support_reaction((y0 - eps * e)[:, None])[1])[0]
+                     for e in np.eye(24)]) / (2 * eps)
+    ends = [loop.support_reaction((y0 + s * rad * np.sign(grad))[:, None])[1][0] for s in (-1.0, 1.0)]
+    assert p.lo[0] <= ends[0] < ends[1] <= p.hi[0]
+    assert p.hi[0] - p.lo[0] < 4 * (ends[1] - ends[0])
+
+
+def test_without_a_proved_normal_force_the_centre_of_pressure_is_unbounded():
+    from hybridwalk.tube.closed_loop import centre_of_pressure
+    p = centre_of_pressure(Interval.of(np.array([[0.0, 0.0], [-1.0, 100.0], [2.0, 2.0]]),
+                                       np.array([[0.0, 0.0], [5.0, 200.0], [3.0, 3.0]])))
+    assert p.lo[0] == -np.inf and p.hi[0] == np.inf
+    assert p.lo[1] <= 0.01 and 0.03 <= p.hi[1] < 0.0301

@@ -30,6 +30,11 @@ residual r(x, a) = b(x) - M(q) a (q'' is the a with r = 0):
 preconditioned enclosure :func:`solve_enclosure` (Krawczyk's operator in norm form), and the
 SX programs are replayed on intervals (:class:`hybridwalk.bounds.casadi_interval.IntervalFunction`).
 Everything on boxes contains the exact value for every point of the box.
+
+The ground's reaction on the held foot and its centre of pressure
+(:meth:`ModeLoop.support_reaction`: Newton for the chain, the ankle torque of eq. (1) and the
+foot's moment balance; its docstring states the model's assumptions) are enclosed over boxes the
+same way, in centred form.
 """
 
 from __future__ import annotations
@@ -40,9 +45,10 @@ import numpy as np
 from hybridwalk.bounds.casadi_interval import IntervalFunction
 from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import matmul
+from hybridwalk.model.feet import foot_geometry, foot_path
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["ModeLoop", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
+__all__ = ["ModeLoop", "centre_of_pressure", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
 
 
 def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -148,13 +154,24 @@ class ModeLoop:
         # hybridwalk.walk.plant), with q'' = R a~ kept in the preconditioned form
         Jc = ca.jacobian(artifacts.function(name, "com_position")(q), q)
         acc = ca.mtimes(ca.mtimes(Jc, R), a) + ca.mtimes(ca.jacobian(ca.mtimes(Jc, dq), q), dq)
-        m_chain = float(sum(link.mass for link in mode.links))
-        m_total = m_chain + float(mode.links[-1].mass)                 # the held foot: the same body as the swing one
-        force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + m_total * float(artifacts.model.gravity))
-        self._force = ca.Function("force", [x, a, Rv], [force])
+        m_chain, g = float(sum(link.mass for link in mode.links)), float(artifacts.model.gravity)
+        m_foot = float(mode.links[-1].mass)                            # the held foot: the same body as the swing one
+        force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + (m_chain + m_foot) * g)
+        # F_z p of the held foot's moment balance (support_reaction): the ankle torque on the chain
+        # is the generalised force of q_1, (S^T P delta)_1 - N_1 q_1'; the foot's COM when flat is
+        # at x_f = -com_across of the hanging foot link (hybridwalk.walk.kinematics.WorldKinematics)
+        self.foot = foot_geometry(artifacts.model) if foot_path(artifacts.model) is not None else None
+        sole = 0.0 if self.foot is None else self.foot.sole_height
+        ankle = ca.mtimes(ca.DM(S).T, ca.DM(P) * delta)[0] - float(N[0]) * dq[0]
+        moment = m_foot * g * float(-mode.links[-1].com_across) - ankle - sole * force[0]
+        reaction = ca.vertcat(force, moment)
+        self._force = ca.Function("force", [x, a, Rv], [reaction])
+        # its y-derivative with q'' = R a~, dq''/dy = R Y~: d/dy = d/dx + (d/da~) Y~ (the centred form)
+        self._force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
+                                      [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
-                        ("force", self._force))}
+                        ("force", self._force), ("force_jac", self._force_jac))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -239,7 +256,7 @@ class ModeLoop:
     def preconditioned(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval, Interval]:
         """(R, R as the programs' input, [M R], a~, Y~) over the boxes X: :meth:`_accelerations`
         and dq''/dy = R Y~ with (M R) Y~ = G~ (G~ the y-Jacobian of b - (M R) a~), enclosed as
-        tightly as G~. One evaluation serves :meth:`second_factored` and :meth:`support_force`
+        tightly as G~. One evaluation serves :meth:`second_factored` and :meth:`support_reaction`
         over the same boxes (``pre=``)."""
         R, Rv, MR, a = self._accelerations(X)
         G = lead(self._boxes["G"](X, trail(a), Rv)[0])
@@ -317,19 +334,91 @@ class ModeLoop:
         lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = -SRZ.hi, -SRZ.lo
         return self._assemble(X, matmul(R, pre[4])), Interval(lo, hi)
 
+    def support_reaction(self, X, pre: tuple | None = None):
+        """((F_x, F_z, F_z p) (3, N), p (N,)) of the ground on the held foot, single support, over
+        the boxes X (Interval (dim, N)) or at float states (dim, N); p is the centre of pressure's x
+        relative to the support ankle. ``pre``: :meth:`preconditioned` of the same boxes, when at
+        hand.
+
+        The model (its assumptions): the chain's base joint is the support ankle, at the origin;
+        the held foot is not in the chain but a rigid body at rest, flat, with the inertial data of
+        the chain's last link (a foot is the same body on either leg, as in
+        :mod:`hybridwalk.walk.kinematics` and the chain plant), its COM at (x_f, z_f) = (-com_across,
+        -com_along) of that link hanging; the ground acts on its sole, ``sole_height`` = h below the
+        ankle axis (:func:`hybridwalk.model.feet.foot_geometry`), by a force (F_x, F_z) at the
+        centre of pressure (p, -h) and no other moment. The chain pulls on the foot at the ankle
+        with minus the force and moment the foot exerts on the chain: Newton for the chain,
+        F_ankle = m_chain (c'' + g e_z) (c the chain's centre of mass, ``com_position``,
+        c'' = J_c q'' + (dJ_c/dt) q'), and the moment tau_1 = (S^T P delta)_1 - N_1 q_1', the
+        generalised force of q_1 in eq. (1) (q_1 turns the whole chain about the ankle, so the
+        other joints' torques cancel in it; the rotors' own momentum is not in eqs. (1)-(2)). The
+        foot at rest balances (moments about +y, (r x F)_y = r_z F_x - r_x F_z, positive turning z
+        towards x: the sign of the link angles and of the rigid plant's M_y):
+
+            F = m_chain c'' + (0, (m_chain + m_foot) g),
+            -h F_x - p F_z + m_foot g x_f - tau_1 = 0,  so  F_z p = m_foot g x_f - tau_1 - h F_x,
+
+        the rigid plant's cop = x_a - (M_y + z_a F_x) / F_z (:mod:`hybridwalk.walk.contact`) with
+        M_y = tau_1 - m_foot g x_f the ground's moment about the ankle (x_a, z_a) = (0, h). Without
+        a foot table for the model, h = 0 and :attr:`foot` is None (p is then not the foot's).
+
+        On boxes, each of the three is the intersection of its direct interval evaluation and its
+        centred (mean value) form about the box's midpoint y_c, g(y) in g(y_c) + [dg/dy] (y - y_c),
+        [dg/dy] over the box from q'' = R a~ and dq''/dy = R Y~ (:meth:`preconditioned`); p the
+        intersection of (F_z p) / F_z and its centred form with dp/dy = (d(F_z p)/dy - p dF_z/dy)
+        / F_z (p and F_z over the box). The direct forms, with a~ as a box of its own, lose the
+        correlation of the components of q'' and were about ten times wider than the variation over
+        a window's box on COMAN (the centred ones 2.3-3x). p is (-inf, inf) where F_z is not proved
+        positive."""
+        if not isinstance(X, Interval):
+            x = np.atleast_2d(np.asarray(X, float).T).T
+            r = self._float("force", x, np.ascontiguousarray(self._qdd_float(x).T), self._ones(x))[0][..., 0].T
+            return r, r[2] / r[1]
+        _, Rv, _, a, Yt = self.preconditioned(X) if pre is None or len(pre) < 5 else pre
+        N = Yt.shape[0]
+        mid = X.mid_rad()[0]
+        _, Rc, _, ac = self._accelerations(Interval.of(mid))
+        at_mid = self._boxes["force"](Interval.of(mid), trail(ac), Rc)[0][:, 0]                # (3, N)
+        vec = lambda A: np.moveaxis(np.swapaxes(A, 1, 2).reshape(N, -1), 0, -1)  # noqa: E731  column-major
+        J = lead(self._boxes["force_jac"](X, trail(a), Interval(vec(Yt.lo), vec(Yt.hi)), Rv)[0])  # (N, 3, dim)
+        dy = Interval(down(X.lo - mid), up(X.hi - mid))                                         # (dim, N)
+        step = matmul(J, Interval(dy.lo.T[..., None], dy.hi.T[..., None]))[..., 0]              # (N, 3)
+        reaction = _meet(self._boxes["force"](X, trail(a), Rv)[0][:, 0], at_mid + trail(step))
+        p = centre_of_pressure(reaction)
+        proved = reaction.lo[1] > 0
+        if not np.any(proved):
+            return reaction, p
+        where = lambda v, other: Interval(np.where(proved, v.lo, other), np.where(proved, v.hi, other))  # noqa: E731
+        grad = (J[:, 2] - J[:, 1] * where(p, 0.0)[:, None]) / where(reaction[1], 1.0)[:, None]      # (N, dim)
+        step = matmul(grad[:, None, :], Interval(dy.lo.T[..., None], dy.hi.T[..., None]))[:, 0, 0]
+        centred = where(centre_of_pressure(at_mid), 0.0) + step
+        return reaction, _meet(p, Interval(np.where(proved, centred.lo, -np.inf), np.where(proved, centred.hi, np.inf)))
+
     def support_force(self, X: Interval, pre: tuple | None = None) -> Interval:
-        """(F_x, F_z) of the ground on the held foot over the boxes X (dim, N), single support:
-        F = m_chain c'' + (0, m_total g) with c the chain's centre of mass (``com_position``, the
-        base joint at the origin) and c'' = J_c q'' + (dJ_c/dt) q'; shape (2, N). ``pre``:
-        :meth:`preconditioned` (or :meth:`_accelerations`) of the same boxes, when at hand."""
-        _, Rv, _, a = (self._accelerations(X) if pre is None else pre)[:4]
-        return self._boxes["force"](X, trail(a), Rv)[0][:, 0]
+        """(F_x, F_z) of :meth:`support_reaction` over the boxes X: shape (2, N)."""
+        return self.support_reaction(X, pre)[0][:2]
 
     def voltage(self, X, QD):
         """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states."""
         if isinstance(X, Interval) or isinstance(QD, Interval):
             return self._boxes["u"](X, QD)[0][:, 0]
         return self._float("u", np.atleast_2d(np.asarray(X, float).T).T, np.atleast_2d(np.asarray(QD, float).T).T)[0][..., 0].T
+
+
+def _meet(A: Interval, B: Interval) -> Interval:
+    """The intersection of two enclosures of the same values."""
+    return Interval(np.maximum(A.lo, B.lo), np.minimum(A.hi, B.hi))
+
+
+def centre_of_pressure(reaction: Interval) -> Interval:
+    """The centre of pressure's x relative to the support ankle, p = (F_z p) / F_z, of
+    :meth:`ModeLoop.support_reaction` over boxes (outward rounded; (-inf, inf) where F_z is not
+    proved positive): shape (N,)."""
+    Fz, moment = reaction[1], reaction[2]
+    proved = Fz.lo > 0
+    safe = Interval(np.where(proved, Fz.lo, 1.0), np.where(proved, Fz.hi, 1.0))
+    p = moment / safe
+    return Interval(np.where(proved, p.lo, -np.inf), np.where(proved, p.hi, np.inf))
 
 
 def _rebuilt_loop(model, directory, mode, gains, reference) -> ModeLoop:
