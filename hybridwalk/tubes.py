@@ -14,9 +14,14 @@ controller does (``law="sampled"``, :mod:`hybridwalk.tube.sampled`), or at every
 over the funnel against the drive limit, so the funnel is inside the unsaturated region exactly
 when that is below the limit), along the planned reference (the cubic Hermite spline through the
 walk's 1 ms samples), every solution that starts in the start ellipsoid around the chain walk's
-state stays in the funnel for the whole stretch. Nothing about the rest of the gait, the
-switching, the impacts or the physical plants' contacts (nor, for the continuous law, the
-controller's sampling).
+state stays in the funnel for the whole stretch. Over every window's box the record also bounds
+the support foot's reaction in that model (:meth:`hybridwalk.tube.closed_loop.ModeLoop.support_reaction`):
+the smallest normal force F_z, the largest |F_x| / F_z (the friction it needs) and the smallest
+distances of the centre of pressure from the heel and from the toe (the foot table's sole), so
+that F_z > 0 and the CoP within the sole are proved, not assumed, when those are positive (the
+claim says by how much they are not, otherwise); ``simulated_cop`` is the chain walk's CoP at its
+samples beside them. Nothing about the rest of the gait, the switching, the impacts or the
+physical plants' contacts (nor, for the continuous law, the controller's sampling).
 """
 
 from __future__ import annotations
@@ -167,13 +172,15 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
                                 "t0": t0, "t1": t1, "windows": len(st.nominal.t) - 1, "options": dict(o.__dict__),
                                 "joints": [link.joint for link in mode.links],
                                 "claim": f"No funnel: {exc}. Nothing is claimed for this stretch."})
-    return FunnelRun(F, _record(model, o, F, st.nominal, st.reference, st.sim, st.k_sim, st.steps, n))
+    return FunnelRun(F, _record(model, o, F, st.nominal, st.reference, st.sim, st.k_sim, st.steps, n, st.loop))
 
 
 def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNominal, reference: HermiteNominal,
-            sim, k_sim: int, steps: int, n: int) -> dict[str, Any]:
+            sim, k_sim: int, steps: int, n: int, loop: ModeLoop) -> dict[str, Any]:
     """The plain record: verdict, claim, the proved half-widths and tracking bounds per joint, the
-    largest voltage, the simulated errors beside them, and every matrix the check used."""
+    largest voltage, the support foot's reaction (its normal force, friction and centre of
+    pressure: :func:`_contact_record`), the simulated errors and centre of pressure beside them,
+    and every matrix the check used."""
     t0, t1 = float(nominal.t[0]), float(nominal.t[-1])
     K = len(nominal.t) - 1
     certified = F.verdict == "certified"
@@ -183,8 +190,7 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                            "t0": t0, "t1": t1, "windows": K, "options": dict(o.__dict__), "joints": names}
     u = F.bounds.voltage.max(axis=0)
     rec |= {"rate_max": float(F.bounds.rate.max()), "defect_max": float(F.bounds.defect.max()),
-            "voltage_max": as_lists(u), "rho0": F.rho0, "normal_force_min": float(F.bounds.normal_force.min()),
-            "friction_needed_max": _finite(F.bounds.friction.max())}
+            "voltage_max": as_lists(u), "rho0": F.rho0} | _contact_record(F.bounds)
     for key in ("rate_max", "defect_max"):
         rec[key] = _finite(rec[key])
     lag_windows = _lag_windows(nominal, reference, n)
@@ -192,8 +198,13 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
+    y_sim = to_deflections(sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T, loop.S)
+    _, cop = loop.support_reaction(y_sim.T)
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
-            "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n]))}
+            "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n])),
+            "simulated_cop": as_lists(cop)}
+    if loop.foot is not None:
+        rec["foot"] = {"sole_height": loop.foot.sole_height, "heel": loop.foot.heel, "toe": loop.foot.toe}
     law = ("the paper's PDD law with gravity compensation at the reference, " +
            ("evaluated at the walk's 1 ms control instants and held in between (as the walk's controller)"
             if o.law == "sampled" else "continuous in time"))
@@ -263,13 +274,34 @@ def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
+def _contact_record(b: fu.WindowBounds) -> dict[str, Any]:
+    """The support foot's reaction over the funnel, for the record (every window's box): the
+    smallest normal force (N), the largest |F_x| / F_z (None: unbounded), the smallest centre of
+    pressure margins to the heel and to the toe (m; None: unbounded) and per window (the
+    re-check compares them)."""
+    margin = b.cop_margin.min(axis=0)
+    return {"normal_force_min": float(b.normal_force.min()), "friction_needed_max": _finite(b.friction.max()),
+            "cop_margin_min": [_finite(v) for v in margin],
+            "cop_margin_windows": [[_finite(v) for v in row] for row in b.cop_margin]}
+
+
 def _contact(b: fu.WindowBounds) -> str:
     """The support foot's reaction over the funnel, in words."""
     fz = float(b.normal_force.min())
     if fz <= 0:
         return (f"the support foot's normal force is not proved positive over the funnel (its lower bound is "
                 f"{fz:.4g} N): the held foot is an assumption there")
-    return f"the support foot's normal force at least {fz:.4g} N and |F_x| / F_z at most {float(b.friction.max()):.3g}"
+    heel, toe = (float(v) for v in b.cop_margin.min(axis=0))
+    if min(heel, toe) > 0:
+        cop = f"its centre of pressure at least {1e3 * heel:.3g} mm from the heel and {1e3 * toe:.3g} mm from the toe"
+    elif np.isfinite(min(heel, toe)):
+        cop = ("its centre of pressure not proved within the sole: up to "
+               + " and ".join(f"{-1e3 * v:.3g} mm beyond the {name}" for name, v in (("heel", heel), ("toe", toe)) if v <= 0)
+               + ": that the held foot does not tip is an assumption there")
+    else:
+        cop = "its centre of pressure not bounded (the model has no foot table): that the held foot does not tip is an assumption"
+    return (f"the support foot's normal force at least {fz:.4g} N, |F_x| / F_z at most {float(b.friction.max()):.3g} "
+            f"and {cop}")
 
 
 def _lag_windows(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:
@@ -296,8 +328,10 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
     """Re-check a tube.json record from its own data: the nominal, the reference and the metric
     it stores, the model and gains, every window's bounds recomputed and the funnel propagated
     from the stored rho_0. "" when the record follows (same verdict, and for a certified one the
-    stored half-widths and tracking bounds are the recomputed ones), else why not. A record that
-    certifies nothing claims nothing and is not re-checked. ``mode_gains``:
+    stored half-widths, tracking bounds and contact bounds (``normal_force_min``,
+    ``friction_needed_max``, ``cop_margin_min``, ``cop_margin_windows``) are the recomputed ones,
+    to the last bit), else why not. A record that certifies nothing claims nothing and is not
+    re-checked. ``mode_gains``:
     the :class:`hybridwalk.model.gains.ModeGains` of the record's mode the funnel is to be about;
     ``workers``: processes for the windows' bounds."""
     if record.get("verdict") != "certified":
@@ -324,6 +358,9 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
                 and np.array_equal(F.half_widths[:, :n], np.asarray(record["half_width_windows"], float))
                 and np.array_equal(track, np.asarray(record["tracking_bound_max"], float))):
             return "the recomputed half-widths or tracking bounds differ from the record's"
+        recomputed = _contact_record(F.bounds)
+        if any(record.get(key) != value for key, value in recomputed.items()):
+            return "the recomputed contact bounds (normal force, friction, centre of pressure) differ from the record's"
     return ""
 
 

@@ -8,7 +8,9 @@ RECORD = {"verdict": "certified", "windows": 20, "options": {"per_ms": 10, "radi
           "start_half_width": [1e-5, 2e-5], "half_width_max": [1.1e-5, 2.2e-5], "nominal_lag_max": [0.01, 0.3],
           "tracking_bound_max": [0.010011, 0.300022], "simulated_error_max": [0.0101, 0.3], "t0": 5.4, "t1": 5.402,
           "voltage_max": [3.0, 9.0], "rate_max": -0.4, "defect_max": 3e-5,
-          "normal_force_min": 150.0, "friction_needed_max": 0.2}
+          "normal_force_min": 150.0, "friction_needed_max": 0.2, "cop_margin_min": [0.09, 0.08],
+          "cop_margin_windows": [[0.1, 0.09], [0.09, 0.08]], "foot": {"sole_height": 0.09, "heel": 0.07, "toe": 0.13},
+          "simulated_cop": [0.025, 0.03, 0.035]}
 
 
 def test_a_certified_record_gives_the_claim_the_table_and_where_the_sampled_walk_leaves_it():
@@ -18,6 +20,21 @@ def test_a_certified_record_gives_the_claim_the_table_and_where_the_sampled_walk
     assert "exceeds the bound at a (0.0101 against 0.01001 rad)" in text and " b (" not in text
     assert "over 2 ms of one single-support phase" in text and "9 V against the drive limit 24 V" in text
     assert "normal force stays at or above 150 N and needs a friction coefficient of at most 0.2" in text
+    assert ("its centre of pressure (the held foot's moment balance) stays at least 90 mm ahead of the heel and 80 mm "
+            "behind the toe over the funnel (enclosed between 20 and 50 mm ahead of the ankle, at most 30 mm wide over "
+            "one window; the chain walk's, at its 3 samples, from 25 to 35 mm; the foot from -70 to 130 mm): in the "
+            "model the held foot does not tip") in text
+    assert "is an assumption" not in text
+
+
+def test_a_centre_of_pressure_not_proved_within_the_sole_says_by_how_much():
+    rec = dict(RECORD, cop_margin_min=[0.01, -0.004], cop_margin_windows=[[0.05, 0.01], [0.01, -0.004]])
+    text = markdown(tube_blocks(rec))
+    assert "is not proved within the sole over the funnel: its enclosure reaches 4 mm beyond the toe (" in text
+    assert "so that the held foot does not tip is an assumption there." in text
+    rec = dict(RECORD, cop_margin_min=[None, None])
+    assert "its centre of pressure is not bounded, so that the held foot does not tip is an assumption" in \
+        markdown(tube_blocks(rec))
 
 
 def test_a_record_without_a_funnel_gives_its_reason_and_no_table():

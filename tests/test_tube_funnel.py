@@ -21,6 +21,7 @@ def test_the_soft_pendulum_funnel_is_certified_and_holds_its_simulations(pendulu
     F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5)
     assert F.verdict == "certified", F.message
     assert F.bounds.rate.max() < 0 and np.all(F.half_widths < 0.05)
+    assert loop.foot is None and np.all(F.bounds.cop_margin == -np.inf)      # no foot table: no CoP bound
     # 16 solutions from the boundary of the start set, RK4 at a tenth of the window
     rng = np.random.default_rng(0)
     v = rng.normal(size=(4, 16))
@@ -81,6 +82,13 @@ def test_coman_right_support_rate_bound_is_sound_and_contracting_at_a_tenth_of_a
     k = np.array([0, 7, 15])
     b = fu.window_bounds(loop, reference, nominal, T, Ti, P, r, k)
     assert np.all(b.rate < 0), b.rate
+    # the centre of pressure's margins: within the sole, and below those of the nominal's states
+    # (inside each window's box) at the window's middle and ends
+    foot = loop.foot
+    assert np.all(b.cop_margin > 0) and np.all(b.cop_margin[:, 0] + b.cop_margin[:, 1] < foot.heel + foot.toe)
+    for s in (0.0, 0.5, 1.0):
+        _, p = loop.support_reaction(nominal(nominal.t[k] + s * (nominal.t[k + 1] - nominal.t[k])).T)
+        assert np.all(b.cop_margin[:, 0] <= p + foot.heel) and np.all(b.cop_margin[:, 1] <= foot.toe - p)
     assert np.all(fu.sampled_rate(loop, nominal, P, T, Ti, r, k, 10, np.random.default_rng(2)) <= b.rate)
 
 
@@ -99,9 +107,10 @@ def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pen
     L, start = fu.longest_prefix(b, h)
     assert 0 < L < len(h) and start > 0
     cut = dataclasses.replace(b, **{f: getattr(b, f)[:L] for f in ("t", "rate", "defect", "half_width", "voltage",
-                                                                  "normal_force", "friction")})
+                                                                  "normal_force", "friction", "cop_margin")})
     assert fu.check_funnel(cut, h[:L], start, 0.5).verdict == "certified"
     longer = dataclasses.replace(b, **{f: getattr(b, f)[:L + 1] for f in ("t", "rate", "defect", "half_width",
-                                                                         "voltage", "normal_force", "friction")})
+                                                                         "voltage", "normal_force", "friction",
+                                                                         "cop_margin")})
     assert fu.largest_start(longer, h[:L + 1]) <= 0
 

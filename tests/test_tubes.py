@@ -41,6 +41,14 @@ def test_two_milliseconds_of_right_support_are_certified_and_say_what_they_cover
     dev, hw = np.array(r["simulated_deviation"]), np.array(r["half_width_windows"])
     windows = np.minimum(np.arange(len(dev)) * SHORT.per_ms, len(hw) - 1)
     assert np.all(dev <= hw[windows]) and dev.max() < 0.01 * hw.min()
+    # the support foot: its normal force, friction and centre of pressure proved over every window's
+    # box, and the chain walk's centre of pressure at its samples (its state inside the window's box)
+    # within the window's enclosure, p - (-heel) >= the heel margin and toe - p >= the toe margin
+    assert r["normal_force_min"] > 0 and 0 < r["friction_needed_max"] < 1
+    assert "its centre of pressure at least" in r["claim"] and min(r["cop_margin_min"]) > 0
+    margin, cop, foot = np.array(r["cop_margin_windows"]), np.array(r["simulated_cop"]), r["foot"]
+    assert np.array_equal(margin.min(axis=0), r["cop_margin_min"]) and len(cop) == len(dev)
+    assert np.all(margin[windows, 0] <= cop + foot["heel"]) and np.all(margin[windows, 1] <= foot["toe"] - cop)
 
 
 def test_the_continuous_law_is_an_option_and_says_the_sampling_is_not_covered(coman, coman_artifacts):
@@ -61,6 +69,15 @@ def test_the_record_rechecks_and_tampering_is_caught(run, coman, coman_artifacts
     smaller = copy.deepcopy(rec)
     smaller["half_width_max"][4] /= 2
     assert "half-widths or tracking bounds differ" in recheck_funnel(smaller, coman, gains, coman_artifacts)
+    for key, at in (("cop_margin_windows", (7, 1)), ("cop_margin_min", (0,)), ("normal_force_min", None)):
+        tampered = copy.deepcopy(rec)                                  # a contact bound made larger
+        if at is None:
+            tampered[key] *= 1.01
+        elif len(at) == 2:
+            tampered[key][at[0]][at[1]] += 1e-4
+        else:
+            tampered[key][at[0]] += 1e-4
+        assert "contact bounds" in recheck_funnel(tampered, coman, gains, coman_artifacts)
     broken = copy.deepcopy(rec)
     del broken["check"]["P_upper_f32_base64"]
     assert "malformed" in recheck_funnel(broken, coman, gains, coman_artifacts)

@@ -30,6 +30,31 @@ def figure_funnel(tube: dict) -> bytes:
     return save_png(fig)
 
 
+def _cop_words(tube: dict) -> str:
+    """The support foot's centre of pressure over the funnel in words (``cop_margin_min``: the
+    proved smallest distances from the heel and the toe), beside the chain walk's at its samples."""
+    heel, toe = tube.get("cop_margin_min", [None, None])
+    if heel is None or toe is None:
+        return "its centre of pressure is not bounded, so that the held foot does not tip is an assumption of the model."
+    foot, cop = tube.get("foot"), tube.get("simulated_cop")
+    beside = ""
+    if foot is not None and cop:
+        p = 1e3 * np.asarray(cop, float)
+        m = np.asarray(tube["cop_margin_windows"], float)
+        lo, hi = 1e3 * (m[:, 0] - foot["heel"]), 1e3 * (foot["toe"] - m[:, 1])
+        beside = (f" (enclosed between {fmt(float(lo.min()), 3)} and {fmt(float(hi.max()), 3)} mm ahead of the ankle, "
+                  f"at most {fmt(float((hi - lo).max()), 3)} mm wide over one window; the chain walk's, at its "
+                  f"{len(p)} samples, from {fmt(float(p.min()), 3)} to {fmt(float(p.max()), 3)} mm; the foot from "
+                  f"{fmt(-1e3 * foot['heel'], 3)} to {fmt(1e3 * foot['toe'], 3)} mm)")
+    if min(heel, toe) > 0:
+        return (f"its centre of pressure (the held foot's moment balance) stays at least {fmt(1e3 * heel, 3)} mm "
+                f"ahead of the heel and {fmt(1e3 * toe, 3)} mm behind the toe over the funnel{beside}: in the model the "
+                "held foot does not tip over its heel or toe (proved over every window's box, not assumed).")
+    beyond = " and ".join(f"{fmt(-1e3 * v, 3)} mm beyond the {name}" for name, v in (("heel", heel), ("toe", toe)) if v <= 0)
+    return (f"its centre of pressure (the held foot's moment balance) is not proved within the sole over the funnel: "
+            f"its enclosure reaches {beyond}{beside}, so that the held foot does not tip is an assumption there.")
+
+
 def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
     """The funnel along a stretch of the walk (``hybridwalk tube``, re-checked before rendering):
     the claim, per joint the start set, the funnel, the nominal's lag and the tracking bound
@@ -53,7 +78,7 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
                f"friction coefficient of at most {fmt(tube['friction_needed_max'], 3)} over the funnel"
                if tube["friction_needed_max"] is not None and tube["normal_force_min"] > 0 else
                f"The support foot's normal force is not proved positive over the funnel (lower bound "
-               f"{fmt(tube['normal_force_min'], 4)} N)")
+               f"{fmt(tube['normal_force_min'], 4)} N)") + " (Newton for the whole robot); " + _cop_words(tube)
     outside = [f"{name} ({fmt(tube['simulated_error_max'][i], 4)} against {fmt(tube['tracking_bound_max'][i], 4)} rad)"
                for i, name in enumerate(tube["joints"]) if tube["simulated_error_max"][i] > tube["tracking_bound_max"][i]]
     if o.get("law", "continuous") == "continuous":
@@ -77,8 +102,7 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
           Block("p", f"Reading: the tracking bound is proved only for solutions that start within the start "
                      f"half-widths of the chain walk's state (at most {fmt(max(tube['start_half_width']), 3)} rad), "
                      f"over {fmt(1000 * span, 3)} ms of one single-support phase; the largest |u| over the funnel is "
-                     f"{fmt(volt, 3)} V{limit}. {contact} (Newton for the whole robot); the centre of pressure is "
-                     "not enclosed, so that the held foot does not tip is an assumption of the model. "
+                     f"{fmt(volt, 3)} V{limit}. {contact} "
                      "The lag of the nominal itself (the closed loop's response to the "
                      f"moving reference) is the error the walk has; the funnel adds the proved spread around it.{sampled} A "
                      "certificate for the gait needs the funnel to be wide enough to absorb the switching and the "

@@ -84,7 +84,7 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 
 
 #: The per-window fields of :class:`WindowBounds`.
-PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction")
+PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction", "cop_margin")
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,10 @@ class WindowBounds:
     (metric units per s), the half-width factors hw (K, n_x): the half-width of z_i is at most
     rho_bar_k hw_ki, the largest |u| over the window's box (K, m) (V; eqs. (7), (11)), the support
     foot's smallest normal force F_z (N) and largest |F_x| / F_z over the box (K,)
-    (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_force`), the box half-widths r (n_x,)
+    (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the smallest distance of its
+    centre of pressure from the heel and from the toe over the box (K, 2) (m; negative: it may
+    leave the sole; -inf: not bounded, F_z not proved positive or no foot table;
+    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the box half-widths r (n_x,)
     they were computed for, and with a sampled law the reset factor gamma at the end of each
     window (K,) (:func:`hybridwalk.tube.sampled.reset_factors`; None: no resets)."""
 
@@ -104,6 +107,7 @@ class WindowBounds:
     voltage: np.ndarray
     normal_force: np.ndarray
     friction: np.ndarray
+    cop_margin: np.ndarray
     radius: np.ndarray
     reset: np.ndarray | None = None
 
@@ -220,7 +224,11 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     defect = np.minimum(norm, up(np.sqrt(up(quad))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
     voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
-    F = loop.support_force(X, pre)
+    reaction, cop = loop.support_reaction(X, pre)
+    F = reaction[:2]
+    foot = loop.foot
+    cop_margin = (np.full((len(k), 2), -np.inf) if foot is None else
+                  np.stack([(cop + foot.heel).lo, (foot.toe - cop).lo], axis=1))       # p - (-heel), toe - p
     with np.errstate(divide="ignore"):
         friction = np.where(F.lo[1] > 0, up(F.mag()[0] / np.maximum(down(F.lo[1]), 1e-300)), np.inf)
     reset = None
@@ -229,7 +237,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
-    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, radius, reset)
+    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin, radius,
+                        reset)
 
 
 def _augmented(Jz: Interval, BLz: Interval) -> Interval:
