@@ -411,7 +411,8 @@ def box_radius(P: np.ndarray, n: int, radius: float, shape: str = "fitted") -> n
     largest r_i = ``radius``, rounded up to 1/64 of it. The ellipsoids are then about as wide as the box in
     every coordinate, where a uniform box is up to four times wider than the funnel in some (and
     the second-order term of the rate bound, item 2, grows with the box, not with the funnel:
-    on COMAN's 20 ms stretch at 3e-4 the rate bound fell from +7.0 to +0.4 1/s). Any r is sound
+    on COMAN's 20 ms stretch at 3e-4, with the sampled law and before the centred forms of
+    :mod:`hybridwalk.tube.closed_loop`, the rate bound fell from +8.0 to +0.6 1/s). Any r is sound
     (the checks are over the box r gives); this one is a float choice, recomputed from the stored
     metric by a re-check."""
     if shape not in BOX_SHAPES:
