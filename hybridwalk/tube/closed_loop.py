@@ -273,7 +273,7 @@ class ModeLoop:
             move = matmul(lead(J), step)[..., 0]                                # (N, rows * cols)
             move = Interval(*(np.moveaxis(v, 0, -1).reshape(rows, cols, N, order="F") for v in (move.lo, move.hi)))
             centred = at_c + move
-            out.append(Interval(np.maximum(naive.lo, centred.lo), np.minimum(naive.hi, centred.hi)))
+            out.append(_meet(naive, centred))
         return tuple(out)
 
     def preconditioned(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval, Interval]:
