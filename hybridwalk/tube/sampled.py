@@ -18,8 +18,14 @@ samples. The funnel (:func:`hybridwalk.tube.funnel.window_bounds` with a :class:
 V = zeta^T P(t) zeta on zeta with the same rate and defect bounds as the continuous law, and at each
 sample node bounds the reset rigorously: rho(t_j+) <= gamma_j rho(t_j-) with gamma_j^2 >=
 lambda_max(W Pi^T P(t_j+) Pi W^T), W = chol(P(t_j-))^-1 (:func:`reset_factors`). The metric design
-(:func:`held_metric`, floats) makes P(t_j-) = [[S, 0], [0, mu I]] with S the sum of the blocks of
-P(t_j+), so that gamma_j = 1 up to rounding. A solution starting at a sample instant t_0 has
+(:func:`held_metric`, floats) makes P(t_j-) = [[S, 0], [0, mu tr(S)/n I]] with S the sum of the
+blocks of P(t_j+), so that gamma_j = 1 up to rounding. The weight mu on the held sample trades two
+things: V must see z_j (z' depends on it through B L: at mu S with mu = 0.01 the last window of
+each period had a rate bound of +2.2e4 1/s), and that weight, carried backward through each
+period, makes the metric grow backward (the funnel widen forward): 4.2x per 10 ms at mu = 0.1,
+1.9x at mu = 0.01. On COMAN's 20 ms stretch (box fitted to 2e-3) mu = 0.01 doubled the certified
+start set, 3.3e-4 rad against 1.7e-4 at mu = 0.1 (3.1e-4 at 0.03), so it is the default; over
+50 ms mu = 0.003 gave more than 0.01 (2.1e-4 rad against 1.7e-4). Measured 2026-12-18. A solution starting at a sample instant t_0 has
 z_j = z(t_0): its start set is V(z_0, z_0) = z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
 """
 
@@ -108,7 +114,7 @@ def start_metric(P0: np.ndarray) -> np.ndarray:
 
 
 def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, decay: float,
-                samples: np.ndarray, mu: float = 0.1, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
+                samples: np.ndarray, mu: float = 0.01, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
     """(P+, P-) (K+1, 2n, 2n) along the nominal (module docstring): the backward Lyapunov DE
     (:func:`hybridwalk.tube.metric.lyapunov_metric`) of the augmented flow, P- = [[S, 0],
     [0, mu tr(S)/n I]] at the sample nodes; the terminal value from ``warmup`` sample periods of
