@@ -315,3 +315,41 @@ def test_robust_checks_of_an_unchanged_rerun_are_re_verified_in_this_process(tmp
     partial, c2, said2 = run(tmp_path)
     assert [s for s in said2 if "to solve" in s] == ["switched: robust dwell checks to solve: compared gains over the wide"]
     assert records(partial) == records(cold) and c2.misses > 0 and list(partial) == list(tasks)
+
+
+@pytest.mark.slow
+def test_robust_checks_run_in_the_workers_while_the_caller_computes():
+    """The robust tasks are submitted when the run starts (the caller computes the rest of the
+    certificate meanwhile, its SDPs in the same cache) and their results are those of the tasks
+    run alone; a run closed before its result stops its workers."""
+    import dataclasses
+
+    from conftest import UNSTABLE_PAIR
+    from hybridwalk.switched import cache as C
+    from hybridwalk.switched.certificate import _robust, _RobustRun
+    from hybridwalk.switched.dwell import dwell_time
+    from hybridwalk.switched.error_dynamics import SwitchedOptions
+    from hybridwalk.switched.systems import SwitchedSystem
+
+    T = dwell_time(UNSTABLE_PAIR, mode_dependent=False).dwell["a"]
+    unc = {m: (0.05 * np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])) for m in ("a", "b")}
+    sys_u = SwitchedSystem(UNSTABLE_PAIR.A, UNSTABLE_PAIR.resets, unc)
+    tasks = {("certified", "wide"): (sys_u, {"a": 0.5 * T, "b": 0.5 * T}), ("compared", "wide"): (sys_u, {"a": 3 * T, "b": 3 * T})}
+    options = SwitchedOptions(robust_segments=4, robust_tol=0.2, workers=2)
+    alone_cache = C.SolveCache()
+    with C.using(alone_cache):
+        alone = _robust(tasks, ("b",), dataclasses.replace(options, workers=1), lambda _m: None)
+    cache = C.SolveCache()
+    with C.using(cache):
+        run = _RobustRun(tasks, ("b",), options, lambda _m: None)
+        assert set(run.futures) == set(tasks) and run.pool is not None     # under way before any result
+        meanwhile = dwell_time(UNSTABLE_PAIR, mode_dependent=False)          # the caller's own SDPs
+        both = run.result()
+    assert run.pool is None and meanwhile.certified
+    for t in tasks:
+        assert both[t].to_record() == alone[t].to_record()
+    assert set(alone_cache.used) < set(cache.used)                           # the workers' answers merged back
+    with C.using(C.SolveCache()):
+        stopped = _RobustRun(tasks, ("b",), options, lambda _m: None)
+        stopped.close()
+    assert stopped.pool is None

@@ -269,53 +269,83 @@ def _task_hint(task: Task, hints: Hints) -> float | None:
     return own if own is not None else hints.get(f"robust_dwell/{box}/ds_dwell")
 
 
-def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
-            options: SwitchedOptions, say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
-    """The robust dwell checks of independent tasks ((gains, box) -> (system, stays)), in
-    ``options.workers`` processes when there are several (single-threaded Clarabel each); the
+class _RobustRun:
+    """The robust dwell checks of independent tasks ((gains, box) -> (system, stays)), under way
+    while the caller computes the rest of the certificate (issue 12: the workers solve while this
+    process runs the common function, the dwell-time searches and the tracking bound; the results
+    do not depend on it). Started by the constructor, collected by :meth:`result`.
+
+    In ``options.workers`` processes when there are several (single-threaded Clarabel each); the
     SDP cache in use is handed to each worker and their answers merged back. With a cache, each
     task is first tried in this process on cached answers alone (each re-verified float and exact
-    as a fresh one); only the tasks that have something to solve go to the workers. No task runs without ``options.robust_segments`` (an empty result)."""
-    if options.robust_segments <= 0:
-        return {}
-    hints = hints or {}
-    cache = current_cache()
-    say(f"switched: robust dwell checks ({options.robust_segments} segments): "
-        + ", ".join(f"{g} gains over the {b.replace('_', ' ')}" for g, b in tasks))
-    done = {}
-    if cache is not None:
-        # first in this process, re-verifying cached answers only (an unchanged re-run: no worker
-        # process started); a task with a problem to solve is left to the workers (CacheMiss), its
-        # partial work discarded (a copy of the cache, merged back only when the task completed)
-        for t, (system, stays) in tasks.items():
-            child = cache.child()
+    as a fresh one); only the tasks that have something to solve go to the workers. With one
+    worker the tasks are solved here, in :meth:`result`. No task runs without
+    ``options.robust_segments`` (an empty result)."""
+
+    def __init__(self, tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
+                 options: SwitchedOptions, say: Say, hints: Hints | None = None):
+        self.tasks, self.ds, self.options, self.hints = tasks, ds, options, hints or {}
+        self.done: dict[Task, RobustBox] = {}
+        self.rest: dict[Task, tuple[SwitchedSystem, dict[str, float]]] = {}
+        self.cache, self.pool, self.futures = current_cache(), None, {}
+        if options.robust_segments <= 0:
+            return
+        say(f"switched: robust dwell checks ({options.robust_segments} segments): "
+            + ", ".join(f"{g} gains over the {b.replace('_', ' ')}" for g, b in tasks))
+        if self.cache is not None:
+            # first in this process, re-verifying cached answers only (an unchanged re-run: no worker
+            # process started); a task with a problem to solve is left to the workers (CacheMiss), its
+            # partial work discarded (a copy of the cache, merged back only when the task completed)
+            for t, (system, stays) in tasks.items():
+                child = self.cache.child()
+                try:
+                    with hits_only():
+                        self.done[t] = _robust_box(t[1], system, stays, ds, options, child, _task_hint(t, self.hints))[0]
+                except CacheMiss:
+                    continue
+                self.cache.merge(child)
+        self.rest = {t: v for t, v in tasks.items() if t not in self.done}
+        workers = min(options.workers, len(self.rest))
+        if self.rest:
+            say("switched: robust dwell checks to solve: " + ", ".join(f"{g} gains over the {b.replace('_', ' ')}"
+                                                                       for g, b in self.rest)
+                + (f", in {workers} processes" if workers > 1 else ""))
+        if workers > 1:
+            self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+            # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
+            # longest tasks start first; the results do not depend on the order)
+            for t in sorted(self.rest, key=lambda t: t[1] != "joint_box"):
+                self.futures[t] = self.pool.submit(_robust_box, t[1], *self.rest[t], ds, options,
+                                                   self.cache and self.cache.child(), _task_hint(t, self.hints))
+
+    def result(self) -> dict[Task, RobustBox]:
+        """Every task's :class:`RobustBox` (waiting for the workers; the pool is then closed)."""
+        if self.pool is None:
+            with using(self.cache):
+                self.done.update({t: _robust_box(t[1], system, stays, self.ds, self.options, self.cache,
+                                                 _task_hint(t, self.hints))[0]
+                                  for t, (system, stays) in self.rest.items() if t not in self.done})
+        else:
             try:
-                with hits_only():
-                    done[t] = _robust_box(t[1], system, stays, ds, options, child, _task_hint(t, hints))[0]
-            except CacheMiss:
-                continue
-            cache.merge(child)
-    rest = {t: v for t, v in tasks.items() if t not in done}
-    workers = min(options.workers, len(rest))
-    if rest:
-        say("switched: robust dwell checks to solve: " + ", ".join(f"{g} gains over the {b.replace('_', ' ')}"
-                                                                   for g, b in rest)
-            + (f", in {workers} processes" if workers > 1 else ""))
-    if workers <= 1:
-        done.update({t: _robust_box(t[1], system, stays, ds, options, cache, _task_hint(t, hints))[0]
-                     for t, (system, stays) in rest.items()})
-        return {t: done[t] for t in tasks}
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
-        # longest tasks start first; the results do not depend on the order)
-        order = sorted(rest, key=lambda t: t[1] != "joint_box")
-        futures = {t: pool.submit(_robust_box, t[1], *rest[t], ds, options, cache and cache.child(),
-                                  _task_hint(t, hints)) for t in order}
-        for t in rest:
-            done[t], used = futures[t].result()
-            if cache is not None:
-                cache.merge(used)
-    return {t: done[t] for t in tasks}
+                for t in self.rest:
+                    self.done[t], used = self.futures[t].result()
+                    if self.cache is not None:
+                        self.cache.merge(used)
+            finally:
+                self.close()
+        return {t: self.done[t] for t in self.tasks if t in self.done}
+
+    def close(self) -> None:
+        """Stop the workers (nothing more is solved; a no-op once :meth:`result` returned)."""
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
+            options: SwitchedOptions, say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
+    """The robust dwell checks of independent tasks, started and collected at once (:class:`_RobustRun`)."""
+    return _RobustRun(tasks, ds, options, say, hints).result()
 
 
 def _robust_of(done: dict[Task, RobustBox], gains: str, options: SwitchedOptions) -> RobustDwell:
@@ -355,35 +385,41 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
                                    box=envelope_box(model, m, gait.envelope[m], options.envelope_margin)) for m in model.mode_names}
         boxes["walk_envelope"] = gravity_ldi(model, dyn_w)
 
-    common = _common(nominal, ldi, options, say, hints)
-
-    mode_ldi: dict[str, dict[str, ModeLdi]] = {}
-    for box, system in boxes.items():
-        mode_ldi[box] = {}
-        for m in model.mode_names:
-            say(f"switched: {m} alone over the {box.replace('_', ' ')} (gravity LDI)")
-            mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box], options.solvers)
-
-    say("switched: uniform dwell time")
-    uniform = dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
-                         progress=say, solvers=options.solvers, hint=hints.get("dwell_time/uniform"))
     ds = double_support_modes(model)
-    ss_fixed = {m: t for m, t in stays.items() if m not in ds}
-    ds_given = {m: min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
-                             progress=say, solvers=options.solvers,
-                             hint=hints.get(f"dwell_time/ds_given_single_support/{m}")) for m in ds}
-    say("switched: dwell-time certificate at the gait's shortest stays")
-    at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
     tasks = {("certified", box): (system, stays) for box, system in boxes.items()}
     compared_dyn = None
     if compare is not None:
         compared_dyn = {m: error_dynamics(model, derivations[m], loops[m], compare[0]) for m in model.mode_names}
         tasks[("compared", "joint_box")] = (gravity_ldi(model, compared_dyn), compare[1].shortest())
-    done = _robust(tasks, ds, options, say, hints)
-    robust = _robust_of(done, "certified", options)
+    # the robust checks (the long part) first, in worker processes while this one computes the rest
+    running = _RobustRun(tasks, ds, options, say, hints)
+    try:
+        common = _common(nominal, ldi, options, say, hints)
 
-    say("switched: tracking bound")
-    track = tracking_bounds(model, derivations, dyn, nominal, at_gait, options, gait.envelope)
+        mode_ldi: dict[str, dict[str, ModeLdi]] = {}
+        for box, system in boxes.items():
+            mode_ldi[box] = {}
+            for m in model.mode_names:
+                say(f"switched: {m} alone over the {box.replace('_', ' ')} (gravity LDI)")
+                mode_ldi[box][m] = _mode_ldi(system, m, ex, mode_ldi[box], options.solvers)
+
+        say("switched: uniform dwell time")
+        uniform = dwell_time(nominal, T_max=options.T_max, tol=options.dwell_tol, mode_dependent=False, exact=ex,
+                             progress=say, solvers=options.solvers, hint=hints.get("dwell_time/uniform"))
+        ss_fixed = {m: t for m, t in stays.items() if m not in ds}
+        ds_given = {m: min_dwell(nominal, m, ss_fixed, T_max=options.T_max, tol=options.dwell_tol, exact=ex,
+                                 progress=say, solvers=options.solvers,
+                                 hint=hints.get(f"dwell_time/ds_given_single_support/{m}")) for m in ds}
+        say("switched: dwell-time certificate at the gait's shortest stays")
+        at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
+        say("switched: tracking bound")
+        track = tracking_bounds(model, derivations, dyn, nominal, at_gait, options, gait.envelope)
+        if running.futures:
+            say("switched: waiting for the robust dwell checks in the worker processes")
+        done = running.result()
+    finally:
+        running.close()
+    robust = _robust_of(done, "certified", options)
     graph = tuple(nominal.resets)
     excluded = tuple(t for t in switching_graph(model, include_direct=True) if t not in graph)
     retune = None if compare is None else gains_comparison(model, derivations, loops, *compare, options, say,
