@@ -359,15 +359,23 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     the walk that ``simulate`` wrote to ``out/walk/<model>`` when its summary is there, the
     walks on physical plants in ``out/walk-<plant>-<ds reference>/<model>`` that are there, and the
     verdicts over the parameter box (``out/<model>/robust.json``, re-checked) when it is there."""
-    from hybridwalk.files import write_file
-    from hybridwalk.report.render import render_report
+    from concurrent.futures import ThreadPoolExecutor
 
+    from hybridwalk.files import write_file
+    from hybridwalk.report.recheck import recheck
+    from hybridwalk.report.render import render_report
     from hybridwalk.walk import DS_REFERENCES
     from hybridwalk.walk.physical_outputs import physical_walk_folder
     from hybridwalk.walks import PHYSICAL_PLANTS
 
     folder = certificate_directory(out, model)
-    cert = read_certificate(folder, model)
+    cert = read_certificate(folder, model, recheck=False)
+    # the funnel's re-check (its own worker processes) runs beside the certificate's (issue 12)
+    with ThreadPoolExecutor(1) as beside:
+        tube_future = beside.submit(_tube_record, folder, model, cert)
+        recheck(cert, folder / "certificate.json")
+        robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
+        tube = tube_future.result()
     walk_dir = walk_directory(out, model)
     walk = _walk_summary(walk_dir / "summary.json")
     physical = {}
@@ -377,8 +385,6 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
             summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
             if summary is not None:
                 physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
-    robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
-    tube = _tube_record(folder, model, cert)
     try:
         files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
                               physical=physical, robust=robust, tube=tube, voltage_limit=_voltage_limit(model))

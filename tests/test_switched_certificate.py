@@ -319,9 +319,11 @@ def test_robust_checks_of_an_unchanged_rerun_are_re_verified_in_this_process(tmp
 
 @pytest.mark.slow
 def test_robust_checks_run_in_the_workers_while_the_caller_computes():
-    """The robust tasks are submitted when the run starts (the caller computes the rest of the
-    certificate meanwhile, its SDPs in the same cache) and their results are those of the tasks
-    run alone; a run closed before its result stops its workers."""
+    """The robust tasks are submitted when the run starts, as many as there are workers (the
+    caller computes the rest of the certificate meanwhile, its SDPs in the same cache); a task
+    left when the caller asks for the results runs in the caller while the workers are busy; the
+    results are those of the tasks run in one process; a run closed before its result stops its
+    workers."""
     import dataclasses
 
     from conftest import UNSTABLE_PAIR
@@ -334,7 +336,10 @@ def test_robust_checks_run_in_the_workers_while_the_caller_computes():
     T = dwell_time(UNSTABLE_PAIR, mode_dependent=False).dwell["a"]
     unc = {m: (0.05 * np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]])) for m in ("a", "b")}
     sys_u = SwitchedSystem(UNSTABLE_PAIR.A, UNSTABLE_PAIR.resets, unc)
-    tasks = {("certified", "wide"): (sys_u, {"a": 0.5 * T, "b": 0.5 * T}), ("compared", "wide"): (sys_u, {"a": 3 * T, "b": 3 * T})}
+    narrow = SwitchedSystem(UNSTABLE_PAIR.A, UNSTABLE_PAIR.resets, {m: (0.5 * b, c) for m, (b, c) in unc.items()})
+    tasks = {("certified", "joint_box"): (sys_u, {"a": 0.5 * T, "b": 0.5 * T}),
+             ("compared", "joint_box"): (sys_u, {"a": 3 * T, "b": 3 * T}),
+             ("certified", "walk_envelope"): (narrow, {"a": 0.5 * T, "b": 0.5 * T})}
     options = SwitchedOptions(robust_segments=4, robust_tol=0.2, workers=2)
     alone_cache = C.SolveCache()
     with C.using(alone_cache):
@@ -342,10 +347,12 @@ def test_robust_checks_run_in_the_workers_while_the_caller_computes():
     cache = C.SolveCache()
     with C.using(cache):
         run = _RobustRun(tasks, ("b",), options, lambda _m: None)
-        assert set(run.futures) == set(tasks) and run.pool is not None     # under way before any result
+        assert set(run.futures) == {("certified", "joint_box"), ("compared", "joint_box")}   # under way
+        assert run.pending == [("certified", "walk_envelope")]
         meanwhile = dwell_time(UNSTABLE_PAIR, mode_dependent=False)          # the caller's own SDPs
         both = run.result()
-    assert run.pool is None and meanwhile.certified
+    assert run.pool is None and meanwhile.certified and not run.pending
+    assert set(both) == set(tasks)
     for t in tasks:
         assert both[t].to_record() == alone[t].to_record()
     assert set(alone_cache.used) < set(cache.used)                           # the workers' answers merged back

@@ -278,16 +278,18 @@ class _RobustRun:
     In ``options.workers`` processes when there are several (single-threaded Clarabel each); the
     SDP cache in use is handed to each worker and their answers merged back. With a cache, each
     task is first tried in this process on cached answers alone (each re-verified float and exact
-    as a fresh one); only the tasks that have something to solve go to the workers. With one
-    worker the tasks are solved here, in :meth:`result`. No task runs without
-    ``options.robust_segments`` (an empty result)."""
+    as a fresh one); only the tasks that have something to solve go to the workers, as many as
+    there are workers, the rest when one is free or here (:meth:`result`). With one worker the
+    tasks are solved here, in :meth:`result`. No task runs without ``options.robust_segments``
+    (an empty result)."""
 
     def __init__(self, tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
                  options: SwitchedOptions, say: Say, hints: Hints | None = None):
-        self.tasks, self.ds, self.options, self.hints = tasks, ds, options, hints or {}
+        self.tasks, self.ds, self.options, self.hints, self.say = tasks, ds, options, hints or {}, say
         self.done: dict[Task, RobustBox] = {}
         self.rest: dict[Task, tuple[SwitchedSystem, dict[str, float]]] = {}
-        self.cache, self.pool, self.futures = current_cache(), None, {}
+        self.pending: list[Task] = []
+        self.cache, self.pool, self.futures, self.workers = current_cache(), None, {}, 1
         if options.robust_segments <= 0:
             return
         say(f"switched: robust dwell checks ({options.robust_segments} segments): "
@@ -310,29 +312,45 @@ class _RobustRun:
             say("switched: robust dwell checks to solve: " + ", ".join(f"{g} gains over the {b.replace('_', ' ')}"
                                                                        for g, b in self.rest)
                 + (f", in {workers} processes" if workers > 1 else ""))
+        # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
+        # longest tasks start first; the results do not depend on the order or on where a task runs)
+        self.pending = sorted(self.rest, key=lambda t: t[1] != "joint_box")
+        self.workers = workers
         if workers > 1:
             self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-            # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
-            # longest tasks start first; the results do not depend on the order)
-            for t in sorted(self.rest, key=lambda t: t[1] != "joint_box"):
-                self.futures[t] = self.pool.submit(_robust_box, t[1], *self.rest[t], ds, options,
-                                                   self.cache and self.cache.child(), _task_hint(t, self.hints))
+            while self.pending and len(self.futures) < workers:
+                self._submit(self.pending.pop(0))
+
+    def _submit(self, t: Task) -> None:
+        self.futures[t] = self.pool.submit(_robust_box, t[1], *self.rest[t], self.ds, self.options,
+                                           self.cache and self.cache.child(), _task_hint(t, self.hints))
+
+    def _here(self, t: Task) -> None:
+        if self.pool is not None:
+            self.say(f"switched: robust dwell check of the {t[0]} gains over the {t[1].replace('_', ' ')} "
+                     "in this process (the workers are busy)")
+        with using(self.cache):
+            self.done[t] = _robust_box(t[1], *self.rest[t], self.ds, self.options, self.cache,
+                                       _task_hint(t, self.hints))[0]
 
     def result(self) -> dict[Task, RobustBox]:
-        """Every task's :class:`RobustBox` (waiting for the workers; the pool is then closed)."""
-        if self.pool is None:
-            with using(self.cache):
-                self.done.update({t: _robust_box(t[1], system, stays, self.ds, self.options, self.cache,
-                                                 _task_hint(t, self.hints))[0]
-                                  for t, (system, stays) in self.rest.items() if t not in self.done})
-        else:
-            try:
-                for t in self.rest:
-                    self.done[t], used = self.futures[t].result()
-                    if self.cache is not None:
-                        self.cache.merge(used)
-            finally:
-                self.close()
+        """Every task's :class:`RobustBox`. A task not yet started goes to a worker when one is
+        free, else it runs in this process (which has finished its own work: with 2 workers and 3
+        tasks, the third one here rather than after another task in a worker); then the workers'
+        results are collected and the pool closed."""
+        try:
+            while self.pending:
+                t = self.pending.pop(0)
+                if self.pool is not None and sum(not f.done() for f in self.futures.values()) < self.workers:
+                    self._submit(t)
+                else:
+                    self._here(t)
+            for t, f in self.futures.items():
+                self.done[t], used = f.result()
+                if self.cache is not None:
+                    self.cache.merge(used)
+        finally:
+            self.close()
         return {t: self.done[t] for t in self.tasks if t in self.done}
 
     def close(self) -> None:
