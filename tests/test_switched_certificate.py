@@ -319,11 +319,11 @@ def test_robust_checks_of_an_unchanged_rerun_are_re_verified_in_this_process(tmp
 
 @pytest.mark.slow
 def test_robust_checks_run_in_the_workers_while_the_caller_computes():
-    """The robust tasks are submitted when the run starts, as many as there are workers (the
-    caller computes the rest of the certificate meanwhile, its SDPs in the same cache); a task
-    left when the caller asks for the results runs in the caller while the workers are busy; the
-    results are those of the tasks run in one process; a run closed before its result stops its
-    workers."""
+    """The robust jobs are submitted when the run starts, as many as there are workers, a joint
+    box's DS dwell search first, beside its check at the stays (the caller computes the rest of
+    the certificate meanwhile, its SDPs in the same cache); a job left when the caller asks for
+    the results runs in the caller while the workers are busy; the results are those of the tasks
+    run whole in one process; a run closed before its result stops its workers."""
     import dataclasses
 
     from conftest import UNSTABLE_PAIR
@@ -347,8 +347,10 @@ def test_robust_checks_run_in_the_workers_while_the_caller_computes():
     cache = C.SolveCache()
     with C.using(cache):
         run = _RobustRun(tasks, ("b",), options, lambda _m: None)
-        assert set(run.futures) == {("certified", "joint_box"), ("compared", "joint_box")}   # under way
-        assert run.pending == [("certified", "walk_envelope")]
+        # under way: the joint boxes' DS dwell searches (beside their checks at the stays, still to run)
+        assert set(run.futures) == {(("certified", "joint_box"), "ds_dwell"), (("compared", "joint_box"), "ds_dwell")}
+        assert run.pending == [(("certified", "walk_envelope"), "whole"), (("certified", "joint_box"), "at_gait"),
+                               (("compared", "joint_box"), "at_gait")]
         meanwhile = dwell_time(UNSTABLE_PAIR, mode_dependent=False)          # the caller's own SDPs
         both = run.result()
     assert run.pool is None and meanwhile.certified and not run.pending

@@ -239,26 +239,41 @@ def _mode_ldi(system: SwitchedSystem, mode: str, exact: bool, done: dict[str, Mo
                    mirror_of=src)
 
 
+def _robust_part(part: str, system: SwitchedSystem, stays: dict[str, float], ds: tuple[str, ...],
+                 options: SwitchedOptions, cache: SolveCache | None = None,
+                 hint: float | None = None) -> tuple[LmiResult, SolveCache | None]:
+    """One part of a box's robust check: ``"at_gait"``, the piecewise-linear certificate of its
+    gravity LDI at the gait's shortest stays; ``"ds_dwell"``, the shortest certified DS dwell with
+    single support at the gait (bracketed from ``hint``; independent of the first). Top level (a
+    worker runs it); ``cache`` (the caller's, pickled) is used and handed back."""
+    K, ex = options.robust_segments, options.exact
+    with using(cache):
+        if part == "at_gait":
+            return robust_dwell(system, stays, segments=K, exact=ex, solvers=options.solvers), cache
+        fixed = {k: t for k, t in stays.items() if k not in ds}
+        return robust_min_dwell(system, ds[0], fixed, stays[ds[0]], max(fixed.values()), segments=K,
+                                tol=options.robust_tol, exact=ex, solvers=options.solvers, hint=hint), cache
+
+
+def _robust_of_parts(box: str, at_gait: LmiResult, ds_dwell: LmiResult | None, stays: dict[str, float],
+                     ds: tuple[str, ...]) -> RobustBox:
+    """A box's :class:`RobustBox` from its parts (the DS dwell only where the gait's stays fail)."""
+    if at_gait.certified or ds_dwell is None:
+        return RobustBox(box, at_gait)
+    return RobustBox(box, at_gait, ds_dwell, ds[0], {k: t for k, t in stays.items() if k not in ds})
+
+
 def _robust_box(box: str, system: SwitchedSystem, stays: dict[str, float], ds: tuple[str, ...],
                 options: SwitchedOptions, cache: SolveCache | None = None,
                 hint: float | None = None) -> tuple[RobustBox, SolveCache | None]:
-    """The piecewise-linear certificate of one box's gravity LDI at the gait's shortest stays;
-    where that fails, the shortest certified DS dwell with single support at the gait (its
-    search bracketed from ``hint``). Top level (a worker process runs it); ``cache`` (the
-    caller's, pickled) is used and handed back."""
-    K, ex = options.robust_segments, options.exact
-    with using(cache):
-        r = robust_dwell(system, stays, segments=K, exact=ex, solvers=options.solvers)
-        if r.certified or not ds:
-            return RobustBox(box, r), cache
-        m = ds[0]
-        fixed = {k: t for k, t in stays.items() if k not in ds}
-        r2 = robust_min_dwell(system, m, fixed, stays[m], max(fixed.values()), segments=K, tol=options.robust_tol,
-                              exact=ex, solvers=options.solvers, hint=hint)
-    return RobustBox(box, r, r2, m, fixed), cache
+    """Both parts of one box's robust check (:func:`_robust_part`), the second where the first fails."""
+    r = _robust_part("at_gait", system, stays, ds, options, cache)[0]
+    r2 = None if r.certified or not ds else _robust_part("ds_dwell", system, stays, ds, options, cache, hint)[0]
+    return _robust_of_parts(box, r, r2, stays, ds), cache
 
 
 Task = tuple[str, str]  # (whose gains: "certified" or "compared", box)
+Job = tuple[Task, str]  # (task, part: "whole", "at_gait" or "ds_dwell"; :func:`_robust_part`)
 
 
 def _task_hint(task: Task, hints: Hints) -> float | None:
@@ -278,17 +293,17 @@ class _RobustRun:
     In ``options.workers`` processes when there are several (single-threaded Clarabel each); the
     SDP cache in use is handed to each worker and their answers merged back. With a cache, each
     task is first tried in this process on cached answers alone (each re-verified float and exact
-    as a fresh one); only the tasks that have something to solve go to the workers, as many as
-    there are workers, the rest when one is free or here (:meth:`result`). With one worker the
-    tasks are solved here, in :meth:`result`. No task runs without ``options.robust_segments``
-    (an empty result)."""
+    as a fresh one); only the tasks that have something to solve become jobs: one per worker at
+    once, the rest when one is free or here (:meth:`result`; with one worker all here). No task
+    runs without ``options.robust_segments`` (an empty result)."""
 
     def __init__(self, tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
                  options: SwitchedOptions, say: Say, hints: Hints | None = None):
         self.tasks, self.ds, self.options, self.hints, self.say = tasks, ds, options, hints or {}, say
         self.done: dict[Task, RobustBox] = {}
         self.rest: dict[Task, tuple[SwitchedSystem, dict[str, float]]] = {}
-        self.pending: list[Task] = []
+        self.pending: list[Job] = []
+        self.parts: dict[Job, Any] = {}
         self.cache, self.pool, self.futures, self.workers = current_cache(), None, {}, 1
         if options.robust_segments <= 0:
             return
@@ -307,50 +322,64 @@ class _RobustRun:
                     continue
                 self.cache.merge(child)
         self.rest = {t: v for t, v in tasks.items() if t not in self.done}
-        workers = min(options.workers, len(self.rest))
+        # the jobs, longest first: over a joint box (which contains the envelope) the gait's stays are
+        # expected to fail, so its DS dwell search starts at once beside its check at the stays (wasted
+        # only if that check succeeds); other boxes run whole, the search only after a failed check.
+        # The results do not depend on the order or on where a job runs.
+        split = [t for t in self.rest if t[1] == "joint_box" and ds]
+        self.pending = ([(t, "ds_dwell") for t in split] + [(t, "whole") for t in self.rest if t not in split]
+                        + [(t, "at_gait") for t in split])
+        workers = min(options.workers, len(self.pending))
         if self.rest:
             say("switched: robust dwell checks to solve: " + ", ".join(f"{g} gains over the {b.replace('_', ' ')}"
                                                                        for g, b in self.rest)
                 + (f", in {workers} processes" if workers > 1 else ""))
-        # joint boxes first: they contain the envelopes, so a search that must bisect is there (the
-        # longest tasks start first; the results do not depend on the order or on where a task runs)
-        self.pending = sorted(self.rest, key=lambda t: t[1] != "joint_box")
         self.workers = workers
         if workers > 1:
             self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
             while self.pending and len(self.futures) < workers:
                 self._submit(self.pending.pop(0))
 
-    def _submit(self, t: Task) -> None:
-        self.futures[t] = self.pool.submit(_robust_box, t[1], *self.rest[t], self.ds, self.options,
-                                           self.cache and self.cache.child(), _task_hint(t, self.hints))
+    def _job(self, job: Job) -> tuple[Callable, tuple]:
+        (t, part), rest = job, (*self.rest[job[0]], self.ds, self.options)
+        return (_robust_box, (t[1], *rest)) if part == "whole" else (_robust_part, (part, *rest))
 
-    def _here(self, t: Task) -> None:
+    def _submit(self, job: Job) -> None:
+        f, args = self._job(job)
+        self.futures[job] = self.pool.submit(f, *args, self.cache and self.cache.child(),
+                                             _task_hint(job[0], self.hints))
+
+    def _here(self, job: Job) -> None:
+        (g, box), part = job
         if self.pool is not None:
-            self.say(f"switched: robust dwell check of the {t[0]} gains over the {t[1].replace('_', ' ')} "
-                     "in this process (the workers are busy)")
-        with using(self.cache):
-            self.done[t] = _robust_box(t[1], *self.rest[t], self.ds, self.options, self.cache,
-                                       _task_hint(t, self.hints))[0]
+            self.say(f"switched: robust dwell check ({part.replace('_', ' ')}) of the {g} gains over the "
+                     f"{box.replace('_', ' ')} in this process (the workers are busy)")
+        f, args = self._job(job)
+        self.parts[job] = f(*args, self.cache, _task_hint(job[0], self.hints))[0]
 
     def result(self) -> dict[Task, RobustBox]:
-        """Every task's :class:`RobustBox`. A task not yet started goes to a worker when one is
-        free, else it runs in this process (which has finished its own work: with 2 workers and 3
-        tasks, the third one here rather than after another task in a worker); then the workers'
-        results are collected and the pool closed."""
+        """Every task's :class:`RobustBox`. A job not yet started goes to a worker when one is
+        free, else it runs in this process (which has finished its own work: with 2 workers, the
+        two DS dwell searches there and the single checks here); then the workers' results are
+        collected and the pool closed."""
+        if self.rest:
+            self.say("switched: the robust dwell checks' results (from the worker processes, or solved here)")
         try:
             while self.pending:
-                t = self.pending.pop(0)
+                job = self.pending.pop(0)
                 if self.pool is not None and sum(not f.done() for f in self.futures.values()) < self.workers:
-                    self._submit(t)
+                    self._submit(job)
                 else:
-                    self._here(t)
-            for t, f in self.futures.items():
-                self.done[t], used = f.result()
+                    self._here(job)
+            for job, f in self.futures.items():
+                self.parts[job], used = f.result()
                 if self.cache is not None:
                     self.cache.merge(used)
         finally:
             self.close()
+        for t, (_, stays) in self.rest.items():
+            self.done[t] = self.parts[(t, "whole")] if (t, "whole") in self.parts else _robust_of_parts(
+                t[1], self.parts[(t, "at_gait")], self.parts[(t, "ds_dwell")], stays, self.ds)
         return {t: self.done[t] for t in self.tasks if t in self.done}
 
     def close(self) -> None:
@@ -360,9 +389,9 @@ class _RobustRun:
             self.pool = None
 
 
-def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...],
-            options: SwitchedOptions, say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
-    """The robust dwell checks of independent tasks, started and collected at once (:class:`_RobustRun`)."""
+def _robust(tasks: dict[Task, tuple[SwitchedSystem, dict[str, float]]], ds: tuple[str, ...], options: SwitchedOptions,
+            say: Say, hints: Hints | None = None) -> dict[Task, RobustBox]:
+    """The robust checks of independent tasks, started and collected at once (:class:`_RobustRun`)."""
     return _RobustRun(tasks, ds, options, say, hints).result()
 
 
@@ -432,8 +461,6 @@ def certify_switched(model: Model, derivations: dict[str, Derivation], loops: di
         at_gait = dwell_certificate(nominal, stays, exact=ex, solvers=options.solvers)
         say("switched: tracking bound")
         track = tracking_bounds(model, derivations, dyn, nominal, at_gait, options, gait.envelope)
-        if running.futures:
-            say("switched: waiting for the robust dwell checks in the worker processes")
         done = running.result()
     finally:
         running.close()
