@@ -360,7 +360,6 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     walks on physical plants in ``out/walk-<plant>-<ds reference>/<model>`` that are there, and the
     verdicts over the parameter box (``out/<model>/robust.json``, re-checked) when it is there."""
     from concurrent.futures import ThreadPoolExecutor
-
     from hybridwalk.files import write_file
     from hybridwalk.report.recheck import recheck
     from hybridwalk.report.render import render_report
@@ -370,12 +369,6 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
 
     folder = certificate_directory(out, model)
     cert = read_certificate(folder, model, recheck=False)
-    # the funnel's re-check (its own worker processes) runs beside the certificate's (issue 12)
-    with ThreadPoolExecutor(1) as beside:
-        tube_future = beside.submit(_tube_record, folder, model, cert)
-        recheck(cert, folder / "certificate.json")
-        robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
-        tube = tube_future.result()
     walk_dir = walk_directory(out, model)
     walk = _walk_summary(walk_dir / "summary.json")
     physical = {}
@@ -385,12 +378,19 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
             summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
             if summary is not None:
                 physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
-    try:
-        files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
-                              physical=physical, robust=robust, tube=tube, voltage_limit=_voltage_limit(model))
-    except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
-        raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
-                            f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
+    # the funnel's re-check (its worker processes) beside the other re-checks and sections (issue 12)
+    with ThreadPoolExecutor(1) as beside:
+        tube = beside.submit(_tube_record, folder, model, cert)
+        recheck(cert, folder / "certificate.json")
+        robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
+        try:
+            files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
+                                  physical=physical, robust=robust, tube=tube.result, voltage_limit=_voltage_limit(model))
+        except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
+            if tube.done() and tube.exception() is exc:   # the funnel's re-check's own error, as it was
+                raise
+            raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
+                                f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)

@@ -8,6 +8,8 @@ identical files.
 
 from __future__ import annotations
 
+from typing import Callable
+
 from hybridwalk.report.markup import Block, html_page, markdown
 from hybridwalk.report.modes import gains_blocks, mode_blocks
 from hybridwalk.report.physical import figure_walks, physical_blocks
@@ -18,21 +20,28 @@ from hybridwalk.report.walk import walk_blocks
 
 __all__ = ["render_report"]
 
+#: A re-checked tube.json record, a function returning one (or None), or None (no funnel).
+Tube = dict | Callable[[], dict | None] | None
+
 
 def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
                   physical: dict[str, tuple[dict, str]] | None = None,
-                  robust: dict | None = None, tube: dict | None = None,
+                  robust: dict | None = None, tube: Tube = None,
                   voltage_limit: float | None = None) -> tuple[list[Block], dict[str, bytes]]:
     """The report as blocks and figures: per mode, over the parameter box (``robust``, a re-checked
-    robust.json record), switched (when the certificate has it), the walk (when its summary is
-    given), the walks on physical plants (``physical``: folder name -> (summary, folder relative
-    to the report)), gains and assumptions."""
+    robust.json record), switched (when the certificate has it), the funnel (``tube``, a
+    re-checked tube.json record or a function returning one or None, called only when the
+    sections before it are rendered: the caller's re-check of the funnel may run meanwhile), the
+    walk (when its summary is given), the walks on physical plants (``physical``: folder name ->
+    (summary, folder relative to the report)), gains and assumptions."""
     b, figs = mode_blocks(cert)
     if robust is not None:
         b += robust_blocks(robust)
     if "switched" in cert:
         figs["switched.png"] = figure_switched(cert)
         b += switched_blocks(cert)
+    if callable(tube):
+        tube = tube()
     if tube is not None:
         if tube["verdict"] == "certified":
             figs["funnel.png"] = figure_funnel(tube)
@@ -48,7 +57,7 @@ def report_blocks(cert: dict, walk: dict | None = None, walk_dir: str = "walk",
 
 def render_report(cert: dict, *, walk: dict | None = None, walk_dir: str = "walk",
                   physical: dict[str, tuple[dict, str]] | None = None, robust: dict | None = None,
-                  tube: dict | None = None, voltage_limit: float | None = None) -> dict[str, bytes]:
+                  tube: Tube = None, voltage_limit: float | None = None) -> dict[str, bytes]:
     """report.md, report.html and the figures, as file name -> bytes (the walk's figures are
     referenced from ``walk_dir``, relative to the report, when a walk summary is given; likewise
     each physical walk's from its folder)."""
