@@ -264,6 +264,8 @@ class ModeLoop:
         the entries of M R move together (over a box of 1e-4 its width is ten times the variation);
         the centred form keeps the first-order correlation and loses only second order. The
         Jacobians are the programs ``key + "_dx"`` (outputs (rows * cols, dim, N), column-major)."""
+        if np.array_equal(X.lo, X.hi):                                           # a point: nothing to centre
+            return self._boxes[key](X, *rest)
         c = Interval.of(X.mid_rad()[0])
         step = lead(Interval((X - c).lo[:, None], (X - c).hi[:, None]))          # (N, dim, 1)
         out = []
