@@ -54,3 +54,10 @@ def test_a_funnel_whose_normal_force_may_vanish_says_so():
     rec = dict(RECORD, normal_force_min=-94.0, friction_needed_max=None)
     text = markdown(tube_blocks(rec))
     assert "normal force is not proved positive over the funnel (lower bound -94 N)" in text
+
+
+def test_the_box_is_described_as_the_record_says_it_was_shaped():
+    uniform = markdown(tube_blocks(RECORD))
+    assert "box half-width 0.0001 in scaled coordinates" in uniform and "fitted" not in uniform
+    fitted = markdown(tube_blocks(dict(RECORD, options=dict(RECORD["options"], box="fitted"))))
+    assert "box fitted to the funnel's ellipsoids, largest half-width 0.0001 in scaled coordinates" in fitted
