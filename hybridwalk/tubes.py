@@ -199,11 +199,11 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
         rec[key] = _finite(rec[key])
     lag_windows = _lag_windows(nominal, reference, n)
     lag = lag_windows.max(axis=0)
-    q_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T[:, :n]
+    x_sim = sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T    # the chain's states
+    q_sim = x_sim[:, :n]
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
-    y_sim = to_deflections(sim.x[k_sim:k_sim + steps + 1] @ np.linalg.pinv(embedding(model, o.mode)).T, loop.S)
-    _, cop = loop.support_reaction(y_sim.T)
+    _, cop = loop.support_reaction(to_deflections(x_sim, loop.S).T)
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
             "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n])),
             "simulated_cop": as_lists(cop)}

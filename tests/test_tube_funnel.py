@@ -132,3 +132,9 @@ def test_a_stretch_too_long_for_a_funnel_reports_the_longest_one_that_has_it(pen
                                                                          "cop_margin")})
     assert fu.largest_start(longer, h[:L + 1]) <= 0
 
+
+
+def test_an_unknown_box_shape_is_refused_by_the_funnel_too(pendulum):
+    loop, reference, nominal, T, Ti = pendulum
+    with pytest.raises(ValueError, match="box shape"):
+        fu.funnel(loop, reference, nominal, T, Ti, 1e-3, 2.0, box="round")

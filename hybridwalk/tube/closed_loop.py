@@ -266,8 +266,8 @@ class ModeLoop:
         Jacobians are the programs ``key + "_dx"`` (outputs (rows * cols, dim, N), column-major)."""
         if np.array_equal(X.lo, X.hi):                                           # a point: nothing to centre
             return self._boxes[key](X, *rest)
-        c = Interval.of(X.mid_rad()[0])
-        step = lead(Interval((X - c).lo[:, None], (X - c).hi[:, None]))          # (N, dim, 1)
+        mid, step = _offsets(X)
+        c = Interval.of(mid)
         out = []
         for naive, at_c, J in zip(self._boxes[key](X, *rest), self._boxes[key](c, *rest),
                                   self._boxes[key + "_dx"](X, *rest)):
@@ -401,13 +401,12 @@ class ModeLoop:
             return r, r[2] / r[1]
         _, Rv, _, a, Yt = self.preconditioned(X) if pre is None or len(pre) < 5 else pre
         N = Yt.shape[0]
-        mid = X.mid_rad()[0]
+        mid, dy = _offsets(X)                                                                   # dy: (N, dim, 1)
         _, Rc, _, ac = self._accelerations(Interval.of(mid))
         at_mid = self._boxes["force"](Interval.of(mid), trail(ac), Rc)[0][:, 0]                # (3, N)
         vec = lambda A: np.moveaxis(np.swapaxes(A, 1, 2).reshape(N, -1), 0, -1)  # noqa: E731  column-major
         J = lead(self._boxes["force_jac"](X, trail(a), Interval(vec(Yt.lo), vec(Yt.hi)), Rv)[0])  # (N, 3, dim)
-        dy = Interval(down(X.lo - mid), up(X.hi - mid))                                         # (dim, N)
-        step = matmul(J, Interval(dy.lo.T[..., None], dy.hi.T[..., None]))[..., 0]              # (N, 3)
+        step = matmul(J, dy)[..., 0]                                                            # (N, 3)
         reaction = _meet(self._boxes["force"](X, trail(a), Rv)[0][:, 0], at_mid + trail(step))
         p = centre_of_pressure(reaction)
         proved = reaction.lo[1] > 0
@@ -415,7 +414,7 @@ class ModeLoop:
             return reaction, p
         where = lambda v, other: Interval(np.where(proved, v.lo, other), np.where(proved, v.hi, other))  # noqa: E731
         grad = (J[:, 2] - J[:, 1] * where(p, 0.0)[:, None]) / where(reaction[1], 1.0)[:, None]      # (N, dim)
-        step = matmul(grad[:, None, :], Interval(dy.lo.T[..., None], dy.hi.T[..., None]))[:, 0, 0]
+        step = matmul(grad[:, None, :], dy)[:, 0, 0]
         centred = where(centre_of_pressure(at_mid), 0.0) + step
         return reaction, _meet(p, Interval(np.where(proved, centred.lo, -np.inf), np.where(proved, centred.hi, np.inf)))
 
@@ -428,6 +427,13 @@ class ModeLoop:
         if isinstance(X, Interval) or isinstance(QD, Interval):
             return self._boxes["u"](X, QD)[0][:, 0]
         return self._float("u", np.atleast_2d(np.asarray(X, float).T).T, np.atleast_2d(np.asarray(QD, float).T).T)[0][..., 0].T
+
+
+def _offsets(X: Interval) -> tuple[np.ndarray, Interval]:
+    """(c, X - c) of the boxes X (dim, N) for a centred form: c the float midpoints (dim, N), the
+    offsets outward rounded as columns (N, dim, 1)."""
+    mid = X.mid_rad()[0]
+    return mid, Interval(down(X.lo - mid).T[..., None], up(X.hi - mid).T[..., None])
 
 
 def _meet(A: Interval, B: Interval) -> Interval:

@@ -307,15 +307,14 @@ def longest_prefix(b: WindowBounds, h: np.ndarray) -> tuple[int, float]:
     """(L, rho_0): the most windows from the start whose funnel has a start set (a shorter
     stretch has fewer conditions, so the length is found by bisection), and that set's
     :func:`largest_start`; (0, 0.0) when not even the first window has one."""
-    cut = b.first
     lo, hi = 0, len(h)
     while lo < hi:
         mid = (lo + hi + 1) // 2
-        if largest_start(cut(mid), h[:mid]) > 0:
+        if largest_start(b.first(mid), h[:mid]) > 0:
             lo = mid
         else:
             hi = mid - 1
-    return lo, (largest_start(cut(lo), h[:lo]) if lo else 0.0)
+    return lo, (largest_start(b.first(lo), h[:lo]) if lo else 0.0)
 
 
 def deflection_scaling(mode, gains, tau: float = 2.0 ** -7) -> tuple[np.ndarray, np.ndarray]:
@@ -440,7 +439,8 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
     with single_threaded_blas():
         P, law, decay = _designed(loop, reference, nominal, T, Ti, decay, samples)
     n = T.shape[0]
-    r = box_radius(P, n, float(np.max(radius)), box) if box == "fitted" else np.broadcast_to(np.asarray(radius, float), (n,))
+    r = (np.broadcast_to(np.asarray(radius, float), (n,)) if box == "uniform"
+         else box_radius(P, n, float(np.max(radius)), box))                # an unknown shape: its ValueError
     b = stretch_bounds(loop, reference, nominal, T, Ti, P, r, defect_pieces, chunk, workers, law)
     h = np.diff(nominal.t)
     start = largest_start(b, h) if rho0 is None else float(rho0)

@@ -25,8 +25,9 @@ each period had a rate bound of +2.2e4 1/s), and that weight, carried backward t
 period, makes the metric grow backward (the funnel widen forward): 4.2x per 10 ms at mu = 0.1,
 1.9x at mu = 0.01. On COMAN's 20 ms stretch (box fitted to 2e-3) mu = 0.01 doubled the certified
 start set, 3.3e-4 rad against 1.7e-4 at mu = 0.1 (3.1e-4 at 0.03), so it is the default; over
-50 ms mu = 0.003 gave more than 0.01 (2.1e-4 rad against 1.7e-4). Measured 2026-12-18. A solution starting at a sample instant t_0 has
-z_j = z(t_0): its start set is V(z_0, z_0) = z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
+50 ms mu = 0.003 gave more than 0.01 (2.1e-4 rad against 1.7e-4). Measured 2026-12-18. A
+solution starting at a sample instant t_0 has z_j = z(t_0): its start set is V(z_0, z_0) =
+z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
 """
 
 from __future__ import annotations
