@@ -143,6 +143,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_report.py
 	$(BIN)/python benchmarks/study_tube.py
 	$(BIN)/python benchmarks/study_funnel.py --phase
+	$(BIN)/python benchmarks/study_jump.py
 
 clean-venv:
 	rm -rf $(VENV)

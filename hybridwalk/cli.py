@@ -212,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--law", choices=("sampled", "continuous"), default="sampled",
                    help="the controller: sampled at the walk's 1 ms control instants with the voltage held "
                         "between (as the walk's), or continuous in time (default: sampled)")
+    p.add_argument("--jump-weight", choices=("drift", "sample"), default="drift",
+                   help="with the sampled law: what the metric weighs at each sample besides the error, the "
+                        "drift since the sample or the held sample itself (default: drift)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
                    help="processes for the windows' bounds (the result does not depend on it; default 1)")
     p.set_defaults(func=cmd_tube)

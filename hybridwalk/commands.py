@@ -308,7 +308,7 @@ def cmd_tube(args: argparse.Namespace) -> int:
     output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces,
-                            law=args.law, box=args.box)
+                            law=args.law, box=args.box, jump_weight=args.jump_weight)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     start = time.perf_counter()
     run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options, workers=args.workers)

@@ -44,7 +44,7 @@ from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
-from hybridwalk.tube.sampled import SampledLaw, held_nominal, held_voltages, law_matrix, start_metric
+from hybridwalk.tube.sampled import JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, start_metric
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
@@ -68,7 +68,8 @@ class FunnelOptions:
     millisecond and defect sub-intervals per window (:func:`hybridwalk.tube.funnel.funnel`), and
     the control ``law``: "sampled" (the walk's controller: the PDD law at the 1 ms samples, its
     voltage held in between, :mod:`hybridwalk.tube.sampled`) or "continuous" (the law at every
-    instant)."""
+    instant), and for the sampled law the metric's ``jump_weight`` at each sample
+    (:func:`hybridwalk.tube.sampled.held_metric`: the drift since the sample, or the held sample)."""
 
     mode: str = "rss"
     at: float = 0.1
@@ -79,10 +80,13 @@ class FunnelOptions:
     defect_pieces: int = 4
     law: str = "sampled"
     box: str = "fitted"
+    jump_weight: str = "drift"
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise OptionError(f"tube: law must be one of {', '.join(LAWS)}, got {self.law!r}")
+        if self.jump_weight not in JUMP_WEIGHTS:
+            raise OptionError(f"tube: jump_weight must be one of {', '.join(JUMP_WEIGHTS)}, got {self.jump_weight!r}")
         if self.box not in fu.BOX_SHAPES:
             raise OptionError(f"tube: box must be one of {', '.join(fu.BOX_SHAPES)}, got {self.box!r}")
         checks = [("at", self.at, 0.0, 2.0), ("duration", self.duration, 1e-3, MAX_DURATION_S),
@@ -169,7 +173,7 @@ def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOpti
     n = len(mode.links)
     try:
         F = fu.funnel(st.loop, st.reference, st.nominal, st.T, st.Ti, o.radius, o.decay, defect_pieces=o.defect_pieces,
-                      workers=workers, samples=st.samples, box=o.box)
+                      workers=workers, samples=st.samples, box=o.box, jump_weight=o.jump_weight)
     except ValueError as exc:                     # no metric: nothing to check, nothing claimed
         t0, t1 = float(st.nominal.t[0]), float(st.nominal.t[-1])
         return FunnelRun(None, {"kind": "funnel_walk", "verdict": "not_found", "message": str(exc), "mode": o.mode,

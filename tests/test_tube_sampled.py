@@ -39,14 +39,18 @@ def test_the_held_nominal_is_the_sampled_closed_loop(sampled):
         np.testing.assert_allclose(nominal.m_end[k + 1], loop.rhs_held(nominal.x[k + 1], u), rtol=1e-6, atol=1e-9)
 
 
-def test_the_sampled_pendulum_funnel_is_certified_and_holds_its_simulations(sampled):
+@pytest.mark.parametrize("weight, reset_excess", [("drift", 1e-4), ("sample", 1e-6)])
+def test_the_sampled_pendulum_funnel_is_certified_and_holds_its_simulations(sampled, weight, reset_excess):
     """16 solutions of the sampled closed loop from the boundary of the start set (z_0^T S_0 z_0 =
     rho_0^2, the held sample z_0 itself), the voltage recomputed from each solution's own state at
-    every sample: inside the proved half-widths at every node, and V(z, z_j) <= rho there."""
+    every sample: inside the proved half-widths at every node, and V(z, z_j) <= rho there; for both
+    metric designs at the samples. The reset factors are 1 but for the metric rounded to float32
+    (the drift design's blocks +-w cancel on z = z_j, so its rounding shows more: 1.00003 measured)."""
     loop, reference, nominal, T, Ti, samples = sampled
-    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5, defect_pieces=4, samples=samples)
+    F = fu.funnel(loop, reference, nominal, T, Ti, np.full(4, 0.05), 0.5, defect_pieces=4, samples=samples,
+                  jump_weight=weight)
     assert F.verdict == "certified", F.message
-    assert F.law is not None and np.all(F.bounds.reset <= 1 + 1e-6)     # 1 but for the metric rounded to float32
+    assert F.law is not None and np.all(F.bounds.reset <= 1 + reset_excess)
     S0 = start_metric(F.metric[0])
     rng = np.random.default_rng(0)
     v = rng.normal(size=(4, 16))
@@ -65,12 +69,13 @@ def test_the_sampled_pendulum_funnel_is_certified_and_holds_its_simulations(samp
         assert np.all(np.sqrt(np.einsum("in,ij,jn->n", zeta, Pk, zeta)) <= F.rho[k + 1] / F.bounds.reset[k] * (1 + 1e-12))
 
 
-def test_reset_factors_bound_the_generalised_eigenvalue_and_are_one_for_the_design(sampled):
+@pytest.mark.parametrize("weight", ["drift", "sample"])
+def test_reset_factors_bound_the_generalised_eigenvalue_and_are_one_for_the_design(sampled, weight):
     loop, reference, nominal, T, Ti, samples = sampled
-    P, Pm = held_metric(loop, nominal, T, Ti, 0.5, samples)
+    P, Pm = held_metric(loop, nominal, T, Ti, 0.5, samples, weight)
     nodes = np.flatnonzero(samples)[1:-1]
     gamma = reset_factors(P, Pm, nodes)
-    assert np.all(gamma >= 1.0) and np.all(gamma <= 1 + 1e-9)      # P- = [[S, 0], [0, mu I]]: exactly 1
+    assert np.all(gamma >= 1.0) and np.all(gamma <= 1 + 1e-9)      # V(t_j-) >= V(t_j+) on z_j = z: exactly 1
     halved = reset_factors(P, 0.5 * Pm, nodes)                     # V may double at the reset
     n = 4
     for g, k in zip(halved, nodes):

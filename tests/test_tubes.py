@@ -171,4 +171,5 @@ def test_the_command_line_defaults_are_the_options_defaults():
     args = build_parser().parse_args(["tube", "--out", "x"])
     o = FunnelOptions()
     assert (args.mode, args.at, args.duration, args.radius, args.decay, args.per_ms, args.defect_pieces, args.law,
-            args.box) == (o.mode, o.at, o.duration, o.radius, o.decay, o.per_ms, o.defect_pieces, o.law, o.box)
+            args.box, args.jump_weight) == (o.mode, o.at, o.duration, o.radius, o.decay, o.per_ms, o.defect_pieces, o.law,
+                                            o.box, o.jump_weight)

@@ -426,7 +426,7 @@ def box_radius(P: np.ndarray, n: int, radius: float, shape: str = "fitted") -> n
 def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
            radius: np.ndarray | float, decay: float, rho0: float | None = None, chunk: int = 100,
            defect_pieces: int = 1, workers: int = 1, samples: np.ndarray | None = None,
-           box: str = "uniform") -> Funnel:
+           box: str = "uniform", jump_weight: str = "drift") -> Funnel:
     """The metric of :func:`metric_along` (with ``samples``, the sample nodes of the controller's
     sampling: :func:`hybridwalk.tube.sampled.sampled_law` on zeta = (z, z_j), for a nominal of
     the held law), every window's bounds (:func:`stretch_bounds`), and the funnel check from
@@ -435,9 +435,10 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
     is halved (at most three times; the Funnel's ``decay`` is the one used), then ValueError. The
     metric is rounded to float32 values (:func:`_float32`) before it is checked. ``box``: "uniform"
     (``radius`` an array of half-widths, or one for every coordinate) or "fitted" (``radius`` the
-    largest, :func:`box_radius`)."""
+    largest, :func:`box_radius`). ``jump_weight``: the sampled law's metric design
+    (:func:`hybridwalk.tube.sampled.held_metric`)."""
     with single_threaded_blas():
-        P, law, decay = _designed(loop, reference, nominal, T, Ti, decay, samples)
+        P, law, decay = _designed(loop, reference, nominal, T, Ti, decay, samples, jump_weight)
     n = T.shape[0]
     r = (np.broadcast_to(np.asarray(radius, float), (n,)) if box == "uniform"
          else box_radius(P, n, float(np.max(radius)), box))                # an unknown shape: its ValueError
@@ -448,7 +449,7 @@ def funnel(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T
 
 
 def _designed(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
-              decay: float, samples: np.ndarray | None) -> tuple[np.ndarray, SampledLaw | None, float]:
+              decay: float, samples: np.ndarray | None, jump_weight: str) -> tuple[np.ndarray, SampledLaw | None, float]:
     """(P, law, decay) of :func:`funnel`'s design: the metric, halving the decay (at most three
     times) until it is positive definite, rounded to float32 values."""
     law = None
@@ -456,12 +457,11 @@ def _designed(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal
         if samples is None:
             P = metric_along(loop, nominal, T, Ti, decay)
         else:
-            P, law = sampled_law(loop, reference, nominal, T, Ti, decay, samples)
+            P, law = sampled_law(loop, reference, nominal, T, Ti, decay, samples, jump_weight)
             law = replace(law, P_end=_float32(law.P_end))
         P = _float32(P)
         if not (np.all(np.isfinite(P)) and (law is None or np.all(np.isfinite(law.P_end)))):
-            raise ValueError("the metric grows beyond float32's range backward along the stretch (the sampled "
-                             "law's design weighs the held sample at every reset; shorten the stretch)")
+            raise ValueError("the metric grows beyond float32's range backward along the stretch (shorten the stretch)")
         if all(np.all(np.linalg.eigvalsh(Pk) > 0) for Pk in (P if law is None else np.concatenate([P, law.P_end]))):
             break
         decay /= 2

@@ -18,16 +18,18 @@ samples. The funnel (:func:`hybridwalk.tube.funnel.window_bounds` with a :class:
 V = zeta^T P(t) zeta on zeta with the same rate and defect bounds as the continuous law, and at each
 sample node bounds the reset rigorously: rho(t_j+) <= gamma_j rho(t_j-) with gamma_j^2 >=
 lambda_max(W Pi^T P(t_j+) Pi W^T), W = chol(P(t_j-))^-1 (:func:`reset_factors`). The metric design
-(:func:`held_metric`, floats) makes P(t_j-) = [[S, 0], [0, mu tr(S)/n I]] with S the sum of the
-blocks of P(t_j+), so that gamma_j = 1 up to rounding. The weight mu on the held sample trades two
-things: V must see z_j (z' depends on it through B L: at mu S with mu = 0.01 the last window of
-each period had a rate bound of +2.2e4 1/s), and that weight, carried backward through each
-period, makes the metric grow backward (the funnel widen forward): 4.2x per 10 ms at mu = 0.1,
-1.9x at mu = 0.01. On COMAN's 20 ms stretch (box fitted to 2e-3) mu = 0.01 doubled the certified
-start set, 3.3e-4 rad against 1.7e-4 at mu = 0.1 (3.1e-4 at 0.03), so it is the default; over
-50 ms mu = 0.003 gave more than 0.01 (2.1e-4 rad against 1.7e-4). Measured 2026-12-18. A
-solution starting at a sample instant t_0 has z_j = z(t_0): its start set is V(z_0, z_0) =
-z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
+(:func:`held_metric`, floats) makes P(t_j-) = [[S + w I, -w I], [-w I, w I]], w = mu tr(S)/n, with
+S the sum of the blocks of P(t_j+): V(t_j-) = z^T S z + w |z - z_j|^2 >= V(t_j+) after the reset
+(z_j := z), so gamma_j = 1 up to rounding. V must see z_j (z' depends on it through B L), and the
+weight w on the *drift* z - z_j since the last sample does it at the smallest cost: the drift is
+zero right after a sample and grows over one period only, so carried backward through each period
+the weight hardly inflates the metric. The earlier design, ``jump_weight="sample"``, weighed the
+held sample itself, P(t_j-) = [[S, 0], [0, w I]]: a term of the size of the whole error, which,
+carried backward through every period, made the metric grow backward (the funnel widen forward)
+by a fixed factor per period (``benchmarks/study_funnel.py`` measures both, side by side). A
+larger mu lets V see z_j better and raises the rate bound (the drift's own rate enters V'); its
+default per weight is :data:`JUMP_MU`. A solution starting at a sample instant t_0 has
+z_j = z(t_0): its start set is V(z_0, z_0) = z_0^T S_0 z_0 <= rho_0^2 (:func:`start_metric`).
 """
 
 from __future__ import annotations
@@ -42,8 +44,15 @@ from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 
-__all__ = ["SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
+__all__ = ["JUMP_WEIGHTS", "JUMP_MU", "SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
            "metric_control_points", "positive_definite", "reset_factors", "start_metric", "sampled_law"]
+
+
+#: What the metric's jump before each sample weighs (module docstring): the drift z - z_j since the
+#: sample (the default) or the held sample z_j itself (the earlier design, kept as the baseline).
+JUMP_WEIGHTS = ("drift", "sample")
+#: The default weight mu of each (``benchmarks/study_funnel.py`` compares them on COMAN's stretch).
+JUMP_MU = {"drift": 0.1, "sample": 0.01}
 
 
 @dataclass(frozen=True)
@@ -115,11 +124,17 @@ def start_metric(P0: np.ndarray) -> np.ndarray:
 
 
 def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, decay: float,
-                samples: np.ndarray, mu: float = 0.01, warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
+                samples: np.ndarray, weight: str = "drift", mu: float | None = None,
+                warmup: int = 20) -> tuple[np.ndarray, np.ndarray]:
     """(P+, P-) (K+1, 2n, 2n) along the nominal (module docstring): the backward Lyapunov DE
-    (:func:`hybridwalk.tube.metric.lyapunov_metric`) of the augmented flow, P- = [[S, 0],
-    [0, mu tr(S)/n I]] at the sample nodes; the terminal value from ``warmup`` sample periods of
-    the last node's frozen flow (from the identity). A design in floats."""
+    (:func:`hybridwalk.tube.metric.lyapunov_metric`) of the augmented flow, with P- at the sample
+    nodes weighing the drift (``weight="drift"``: [[S + w I, -w I], [-w I, w I]]) or the held
+    sample (``"sample"``: [[S, 0], [0, w I]]), w = mu tr(S)/n (``mu`` default :data:`JUMP_MU`);
+    the terminal value from ``warmup`` sample periods of the last node's frozen flow (from the
+    identity). A design in floats."""
+    if weight not in JUMP_WEIGHTS:
+        raise ValueError(f"held_metric: weight must be one of {', '.join(JUMP_WEIGHTS)}, got {weight!r}")
+    mu = JUMP_MU[weight] if mu is None else mu
     n = T.shape[0]
     J0 = np.einsum("ij,njk,kl->nil", Ti, loop.jacobian_float(nominal.x.T) - loop.B @ loop.L, T)
     BLz = Ti @ loop.B @ loop.L @ T
@@ -128,9 +143,10 @@ def held_metric(loop: ModeLoop, nominal: HermiteNominal, T: np.ndarray, Ti: np.n
 
     def jump(P: np.ndarray) -> np.ndarray:
         S = _pi_block(P)
-        out = np.zeros_like(P)
-        out[:n, :n], out[n:, n:] = S, (mu * np.trace(S) / n) * np.eye(n)
-        return out
+        w = (mu * np.trace(S) / n) * np.eye(n)
+        if weight == "sample":
+            return np.block([[S, np.zeros_like(S)], [np.zeros_like(S), w]])
+        return np.block([[S + w, -w], [-w, w]])
 
     period = int(np.flatnonzero(samples[1:])[0]) + 1
     frozen_t = nominal.t[-1] - (nominal.t[-1] - nominal.t[-1 - period]) * np.arange(warmup * period, -1, -1) / period
@@ -233,9 +249,10 @@ def reset_factors(P_plus: np.ndarray, P_minus: np.ndarray, nodes: np.ndarray) ->
 
 
 def sampled_law(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray,
-                decay: float, samples: np.ndarray) -> tuple[np.ndarray, SampledLaw]:
-    """(P+, the :class:`SampledLaw`) of a held-voltage nominal: the metric design and the held
-    voltages, for :func:`hybridwalk.tube.funnel.funnel`."""
-    P, P_end = held_metric(loop, nominal, T, Ti, decay, samples)
+                decay: float, samples: np.ndarray, jump_weight: str = "drift") -> tuple[np.ndarray, SampledLaw]:
+    """(P+, the :class:`SampledLaw`) of a held-voltage nominal: the metric design
+    (:func:`held_metric` with ``jump_weight``) and the held voltages, for
+    :func:`hybridwalk.tube.funnel.funnel`."""
+    P, P_end = held_metric(loop, nominal, T, Ti, decay, samples, jump_weight)
     return P, SampledLaw(np.asarray(samples, bool), P_end, held_voltages(loop, reference, nominal, samples),
                          law_matrix(loop, T, Ti))
