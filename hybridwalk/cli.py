@@ -214,6 +214,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "between (as the walk's), or continuous in time (default: sampled)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
                    help="processes for the windows' bounds (the result does not depend on it; default 1)")
+    p.add_argument("--synthesise", action="store_true",
+                   help="choose MODE's uniform gains (from --gains, within the per-mode theorems' conditions and the "
+                        "drive limit) that maximise the funnel's certified start half-width (hybridwalk.tube_gains): "
+                        "writes OUT/<model>/gains-tube.toml and gains-tube.json, not tube.json")
+    p.add_argument("--search-duration", type=_number(0, 1.2, "s"), default=None, metavar="S",
+                   help="with --synthesise: the stretch each search evaluation certifies, from the same start, at "
+                        "most --duration (default 0.005); the winner is then certified over --duration")
+    p.add_argument("--max-evaluations", type=_integer(1, 200), default=None, metavar="N",
+                   help="with --synthesise: Nelder-Mead budget, in [1, 200] (default 16)")
     p.set_defaults(func=cmd_tube)
 
     p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "

@@ -305,10 +305,15 @@ def cmd_tube(args: argparse.Namespace) -> int:
 
     check_folder_option(args.out, "--out")
     model = _load(args)
-    output_path(args.out, model.name, TUBE_FILE)
+    if not args.synthesise and (args.search_duration is not None or args.max_evaluations is not None):
+        raise OptionError("--search-duration and --max-evaluations belong to `tube --synthesise`")
+    if not args.synthesise:
+        output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces,
                             law=args.law, box=args.box)
+    if args.synthesise:
+        return _tube_synthesis(args, model, options)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     start = time.perf_counter()
     run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options, workers=args.workers)
@@ -317,6 +322,31 @@ def cmd_tube(args: argparse.Namespace) -> int:
     print(f"{path}: {r['verdict']} over {r['t0']:.3f}-{r['t1']:.3f} s ({r['windows']} windows, "
           f"{time.perf_counter() - start:.1f} s)\n  {r['claim']}")
     return 0 if r["verdict"] == "certified" else 1
+
+
+def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
+    """``hybridwalk tube --synthesise`` (:mod:`hybridwalk.tube_gains`): exit 0 when the gains
+    written are certified over the full stretch, 1 when not (the record says why)."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.tube_gains import GAINS_FILE, RECORD_FILE, TubeTuningOptions, synthesise_tube_gains
+    from hybridwalk.walk.artifacts import open_artifacts
+
+    paths = [output_path(args.out, model.name, name) for name in (GAINS_FILE, RECORD_FILE)]
+    tuning = TubeTuningOptions(options, 0.005 if args.search_duration is None else args.search_duration,
+                               16 if args.max_evaluations is None else args.max_evaluations)
+    start = load_gains(args.gains, model)
+    artifacts = open_artifacts(model, Path(args.derivations) / model.name)
+    t0 = time.perf_counter()
+    result = synthesise_tube_gains(model, start, artifacts, tuning, workers=args.workers, say=_TimedLog(t0))
+    write_file(paths[0], result.gain_file())
+    write_file(paths[1], result.record_text())
+    r = result.record
+    kept = r[r["chosen"]]
+    print(f"{paths[0]}: the {r['chosen']}'s gains for {r['tuned_mode']} (K1 {kept['K1']:.6g}, K2 {kept['K2']:.6g}, "
+          f"K3 {kept['K3']:.6g}) in {time.perf_counter() - t0:.1f} s ({len(r['search']['evaluations'])} funnels "
+          f"searched over {r['search_duration']:g} s)\n  certified start half-width (min over joints) over "
+          f"{options.duration:g} s: start {r['start']['objective']:.4g} rad, winner {r['winner']['objective']:.4g} rad")
+    return 0 if kept["verdict"] == "certified" else 1
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:

@@ -48,7 +48,7 @@ from hybridwalk.tube.sampled import SampledLaw, held_nominal, held_voltages, law
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
-__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
+__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
            "pack_upper", "unpack_upper", "simulate_in_funnel", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
@@ -124,14 +124,20 @@ class Stretch:
     samples: np.ndarray | None = None
 
 
+def check_stretch_mode(model: Model, mode: str) -> None:
+    """Refuse (:class:`OptionError`) a ``mode`` that is not a single-support mode of ``model``
+    (every link driven), the modes a stretch can lie in."""
+    if mode not in model.mode_names or model.mode(mode).n_drives != len(model.mode(mode).links):
+        raise OptionError(f"tube: mode must be a single-support mode of {model.name} "
+                          f"({', '.join(m for m in model.mode_names if m != 'ds')}), got {mode!r}")
+
+
 def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> Stretch:
     """The stretch of the module docstring: the default walk simulated on the mode chains, its
     state ``at`` s into the middle phase of ``mode``, the reference spline through the walk's 1 ms
     samples there, and the nominal from that state (one RK4 step per window)."""
     o = options
-    if o.mode not in model.mode_names or model.mode(o.mode).n_drives != len(model.mode(o.mode).links):
-        raise OptionError(f"tube: mode must be a single-support mode of {model.name} "
-                          f"({', '.join(m for m in model.mode_names if m != 'ds')}), got {o.mode!r}")
+    check_stretch_mode(model, o.mode)
     walk = default_walk(artifacts)
     sim = simulate(artifacts, gains, walk)
     phases = [s for s in sim.segments() if s[0] == o.mode]

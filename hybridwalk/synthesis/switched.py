@@ -25,7 +25,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
 
 from hybridwalk.errors import GainsError, OptionError
 from hybridwalk.switched.lyapunov import mode_lyapunov
@@ -36,8 +35,12 @@ from hybridwalk.per_mode.regulation import ClosedLoop
 from hybridwalk.switched.error_dynamics import error_dynamics
 from hybridwalk.model.modes import double_support_modes
 from hybridwalk.derivation.symbolic import Derivation
-from hybridwalk.synthesis.tuning import TuningOptions, gain_conditions, holding_voltage, options_dict, uniform_gains
+from hybridwalk.synthesis.tuning import (TuningOptions, gain_conditions, holding_voltage, log_gain_search, options_dict,
+                                        uniform_gains, with_mode_gains)
 from hybridwalk.model.postures import nominal_postures
+
+#: The provenance of the gains this synthesis makes (Gains.source).
+SOURCE = "hybridwalk tune --switched"
 
 __all__ = ["SwitchedTuningOptions", "ModeRetune", "ldi_decay_rate", "retune_mode", "tune_switched",
            "synthesize_switched", "switched_gain_file_header"]
@@ -66,15 +69,6 @@ class ModeRetune:
     evaluations: int
 
 
-def _with_mode(gains: Gains, model: Model, mode: str, g: ModeGains) -> Gains:
-    modes = dict(gains.modes)
-    modes[mode] = g
-    for m in model.modes:                       # a mirror follows its source
-        if m.mirror_of == mode:
-            modes[m.name] = g
-    return dataclasses.replace(gains, modes=modes, source="hybridwalk tune --switched")
-
-
 def ldi_decay_rate(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains) -> float | None:
     """beta of the mode's gravity LDI over the joint box, certified (None when none is found)."""
     e = error_dynamics(model, d, loop, gains)
@@ -93,38 +87,20 @@ def retune_mode(model: Model, d: Derivation, loop: ClosedLoop, gains: Gains, alp
         raise GainsError(f"{mode.name}: the starting gains must be uniform over the drives")
     conditions = gain_conditions(mode, alpha, holding_voltage(loop, nominal_postures(model, mode.name)),
                                  options.conditions)
-    o = options.conditions
-    lo, hi = np.array([o.K1_range[0], o.K2_range[0], o.K3_range[0]]), np.array([o.K1_range[1], o.K2_range[1], o.K3_range[1]])
-    floor = 1e-6                                   # K2, K3 may be 0: search log(K + floor)
-    cache: dict[tuple, float] = {}
 
-    def gains_of(y: np.ndarray) -> np.ndarray:
-        return np.exp(y) - np.array([0.0, floor, floor])
+    def decay_cost(z: np.ndarray) -> float:
+        beta = ldi_decay_rate(model, d, loop, with_mode_gains(gains, model, mode.name,
+                                                              ModeGains(*uniform_gains(mode.n_drives, z)), SOURCE))
+        return 1.0 if beta is None else -beta
 
-    def cost(y: np.ndarray) -> float:
-        z = gains_of(y)
-        key = tuple(np.round(z, 12))
-        if key not in cache:
-            if np.any(z < lo) or np.any(z > hi) or np.any(conditions(z) < 0):
-                cache[key] = 1.0 + float(np.clip(-conditions(np.clip(z, lo, hi)).min(), 0, 1e6)
-                                         + np.abs(z - np.clip(z, lo, hi)).sum())
-            else:
-                beta = ldi_decay_rate(model, d, loop, _with_mode(gains, model, mode.name,
-                                                                   ModeGains(*uniform_gains(mode.n_drives, z))))
-                cache[key] = 1.0 if beta is None else -beta
-        return cache[key]
-
-    y0 = np.log(z0 + np.array([0.0, floor, floor]))
-    simplex = np.vstack([y0] + [y0 + 0.3 * np.eye(3)[k] for k in range(3)])
-    res = minimize(cost, y0, method="Nelder-Mead",
-                   options={"maxfev": options.max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
-    best = min([y0, res.x], key=cost)
-    z = gains_of(best)
+    search = log_gain_search(z0, conditions, options.conditions, decay_cost, options.max_evaluations)
+    z = search.best
     after = ModeGains(*uniform_gains(mode.n_drives, z))
-    new = _with_mode(gains, model, mode.name, after)
-    decay0 = -cost(y0) if cost(y0) < 0 else None
-    decay1 = -cost(best) if cost(best) < 0 else None
-    return new, ModeRetune(mode.name, g0, after, decay0, decay1, tuple(float(c) for c in conditions(z)), len(cache))
+    new = with_mode_gains(gains, model, mode.name, after, SOURCE)
+    decay0 = -search.cost_start if search.cost_start < 0 else None
+    decay1 = -search.cost_best if search.cost_best < 0 else None
+    return new, ModeRetune(mode.name, g0, after, decay0, decay1, tuple(float(c) for c in conditions(z)),
+                           len(search.costs))
 
 
 def tune_switched(model: Model, derivations: dict[str, Derivation], loops: dict[str, ClosedLoop], gains: Gains,

@@ -32,10 +32,12 @@ the box by :func:`hybridwalk.per_mode.robust.certify_mode_over_box`.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, differential_evolution
+from scipy.optimize import NonlinearConstraint, differential_evolution, minimize
 
 from hybridwalk.bounds.alpha import AlphaBound, alpha_bound
 from hybridwalk.bounds.parametric import alpha_over_box
@@ -49,7 +51,8 @@ from hybridwalk.per_mode.theorems import dissipation_matrix, stiffness_matrix
 from hybridwalk.model.postures import nominal_postures
 
 __all__ = ["TuningOptions", "ModeTuning", "Synthesis", "uniform_gains", "holding_voltage", "gain_conditions",
-           "tune_mode", "tune", "options_dict", "gain_file_header", "synthesize"]
+           "tune_mode", "tune", "options_dict", "gain_file_header", "synthesize", "GainSearch", "log_gain_search",
+           "with_mode_gains"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +117,78 @@ def gain_conditions(mode, alpha: float, hold: float, options: TuningOptions = Tu
         return np.array([lam_T - (1 + options.alpha_margin) * alpha, lam_R - options.min_dissipation,
                          options.voltage_limit - budget])
     return conditions
+
+
+@dataclass(frozen=True, eq=False)
+class GainSearch:
+    """The outcome of :func:`log_gain_search`: the starting and the best uniform gains z = (k1, k2,
+    k3) with their costs (the best: the better of the start and Nelder-Mead's answer, its simplex's
+    best vertex), and every evaluated z (the key rounded to 12 digits) with its cost and its
+    unrounded value, in the order of evaluation."""
+
+    start: np.ndarray
+    best: np.ndarray
+    cost_start: float
+    cost_best: float
+    costs: dict[tuple, float]
+    points: dict[tuple, np.ndarray]
+
+    @property
+    def best_evaluated(self) -> np.ndarray:
+        """The evaluated z of least cost (the first on a tie): with a small budget Nelder-Mead
+        may stop before its last evaluated point enters the simplex, so this can beat ``best``."""
+        key = min(self.costs, key=self.costs.__getitem__)
+        return self.points[key]
+
+
+def log_gain_search(z0: np.ndarray, conditions: Callable[[np.ndarray], np.ndarray], options: TuningOptions,
+                    cost: Callable[[np.ndarray], float], max_evaluations: int) -> GainSearch:
+    """Minimise ``cost`` over uniform gains z = (k1, k2, k3) within ``options``' gain ranges and
+    ``conditions`` (:func:`gain_conditions`: every margin >= 0), from z0: Nelder-Mead in
+    y = log(z + (0, f, f)) (f = 1e-6, since K2 and K3 may be 0) with the initial simplex
+    y0 + 0.3 e_k and at most ``max_evaluations`` evaluations. A z outside the ranges or the
+    conditions costs 1 + (its shortfall) without calling ``cost`` (so ``cost`` should stay below
+    1 on the feasible gains); each z is evaluated once (a cache). Deterministic: the same inputs
+    give the same search. The best is the better of z0 and Nelder-Mead's answer (never worse
+    than the start)."""
+    o = options
+    lo, hi = np.array([o.K1_range[0], o.K2_range[0], o.K3_range[0]]), np.array([o.K1_range[1], o.K2_range[1], o.K3_range[1]])
+    floor = 1e-6
+    cache: dict[tuple, float] = {}
+    points: dict[tuple, np.ndarray] = {}
+
+    def gains_of(y: np.ndarray) -> np.ndarray:
+        return np.exp(y) - np.array([0.0, floor, floor])
+
+    def cost_of(y: np.ndarray) -> float:
+        z = gains_of(y)
+        key = tuple(np.round(z, 12))
+        if key not in cache:
+            points[key] = z
+            if np.any(z < lo) or np.any(z > hi) or np.any(conditions(z) < 0):
+                cache[key] = 1.0 + float(np.clip(-conditions(np.clip(z, lo, hi)).min(), 0, 1e6)
+                                         + np.abs(z - np.clip(z, lo, hi)).sum())
+            else:
+                cache[key] = float(cost(z))
+        return cache[key]
+
+    y0 = np.log(np.asarray(z0, float) + np.array([0.0, floor, floor]))
+    simplex = np.vstack([y0] + [y0 + 0.3 * np.eye(3)[k] for k in range(3)])
+    res = minimize(cost_of, y0, method="Nelder-Mead",
+                   options={"maxfev": max_evaluations, "initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4})
+    best = min([y0, res.x], key=cost_of)
+    return GainSearch(gains_of(y0), gains_of(best), cost_of(y0), cost_of(best), cache, points)
+
+
+def with_mode_gains(gains: Gains, model: Model, mode: str, g: ModeGains, source: str) -> Gains:
+    """``gains`` with mode ``mode``'s replaced by ``g`` (its mirrors follow their source), marked
+    as made by ``source``."""
+    modes = dict(gains.modes)
+    modes[mode] = g
+    for m in model.modes:
+        if m.mirror_of == mode:
+            modes[m.name] = g
+    return dataclasses.replace(gains, modes=modes, source=source)
 
 
 def _worst_modes(mode, box: ModeBox | None, options: TuningOptions):
