@@ -6,11 +6,13 @@
 #   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 #   make bench    install with the bench extra, run benchmarks/*.py; each writes its section of the
 #                 benchmark page, benchmarks/results/<script>.md (docs/benchmarks.md shows them)
+#   make tune-tube  gains that maximise the certified funnel's start set, OUT/<model>/gains-tube.toml
+#                 (minutes; not part of make report, see the target)
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: report test docs bench clean-venv
+.PHONY: report test docs bench clean-venv tune-tube
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -103,6 +105,15 @@ stage-walk: stage-derive
 
 stage-tube: stage-derive
 	-$(call stamped,tube,$(INPUTS),$(OUT)/$(NAME)/tube.json,1) $(HW) tube $(ON) --workers 2 --out $(OUT)
+
+# make tune-tube: gains for the funnel (hybridwalk tube --synthesise, issue 14 item 7) into
+# OUT/<model>/gains-tube.toml and gains-tube.json, stamped like the report's stages. Not part of
+# make report: cold, it certifies two 20 ms funnels and up to 16 search funnels of 5 ms, each
+# after its own walk simulation (minutes on 2 cores). Its exit status 1 (the gains kept are not
+# certified over the stretch) is possible: gains-tube.json then says why.
+tune-tube: $(VENV)/.installed stage-derive
+	-$(call stamped,tube-gains,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,gains-tube.toml gains-tube.json),1) \
+	  $(HW) tube $(ON) --synthesise --workers 2 --out $(OUT)
 
 stage-walk-mujoco: stage-derive
 	$(call WALK_STAMPED,mujoco,per_leg)

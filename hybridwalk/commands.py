@@ -345,7 +345,10 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     print(f"{paths[0]}: the {r['chosen']}'s gains for {r['tuned_mode']} (K1 {kept['K1']:.6g}, K2 {kept['K2']:.6g}, "
           f"K3 {kept['K3']:.6g}) in {time.perf_counter() - t0:.1f} s ({len(r['search']['evaluations'])} funnels "
           f"searched over {r['search_duration']:g} s)\n  certified start half-width (min over joints) over "
-          f"{options.duration:g} s: start {r['start']['objective']:.4g} rad, winner {r['winner']['objective']:.4g} rad")
+          f"{options.duration:g} s: start {r['start']['objective']:.4g} rad, winner {r['winner']['objective']:.4g} rad"
+          + "".join(f"\n  {k}: {r[k]['verdict']}, tracking bound up to {max(r[k]['tracking_bound_max']):.4g} rad, "
+                    f"|u| up to {max(r[k]['voltage_max']):.4g} V" for k in ("start", "winner")
+                    if "tracking_bound_max" in r[k]))
     return 0 if kept["verdict"] == "certified" else 1
 
 

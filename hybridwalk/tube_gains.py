@@ -15,6 +15,12 @@ exceeds the drive limit u_max of some drive (the model's shipped drive limits,
 :class:`hybridwalk.synthesis.tuning.TuningOptions` on every drive). For a fixed box, a larger start
 set is the same as a thinner funnel for a given start set, in the funnel's own scaling.
 
+The stretch is located in each candidate's own chain walk (``at`` s after the start of its middle
+phase of the mode, :func:`hybridwalk.tubes.walk_stretch`): the gains move the walk's switches, so
+the funnels of different gains may start at different times (each record entry gives its ``t0``).
+Each summary also keeps the certified tracking bound (the funnel plus the nominal's lag behind
+the reference, per joint), which is not the objective.
+
 **Search space and conditions.** Uniform gains z = (k1, k2, k3) of the stretch's mode (the source
 of a mirror: its mirror follows), every other mode keeping the starting gains; a candidate must
 satisfy the per-mode theorems' conditions with margins and the voltage budget
