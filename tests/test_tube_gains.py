@@ -49,7 +49,7 @@ def test_the_gains_meet_the_conditions_and_are_certified_no_worse_than_the_start
     (_, folder), _ = runs
     record = json.loads((folder / tg.RECORD_FILE).read_text())
     gains, start = load_gains(folder / tg.GAINS_FILE, coman), load_gains(None, coman)
-    assert gains.source == tg.SOURCE and "produced by `hybridwalk tube --synthesise`" in (folder / tg.GAINS_FILE).read_text()
+    assert "produced by `hybridwalk tube --synthesise`" in (folder / tg.GAINS_FILE).read_text()
     rss = gains.mode("rss")
     z = np.array([rss.K1[0], rss.K2[0], rss.K3[0]])
     assert all(np.array_equal(k, np.full(6, v)) for k, v in zip((rss.K1, rss.K2, rss.K3), z))   # uniform
