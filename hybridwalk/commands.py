@@ -332,8 +332,8 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     from hybridwalk.walk.artifacts import open_artifacts
 
     paths = [output_path(args.out, model.name, name) for name in (GAINS_FILE, RECORD_FILE)]
-    tuning = TubeTuningOptions(options, 0.005 if args.search_duration is None else args.search_duration,
-                               16 if args.max_evaluations is None else args.max_evaluations)
+    given = {"search_duration": args.search_duration, "max_evaluations": args.max_evaluations}
+    tuning = TubeTuningOptions(options, **{k: v for k, v in given.items() if v is not None})
     start = load_gains(args.gains, model)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     t0 = time.perf_counter()
