@@ -103,3 +103,24 @@ def test_tune_command_refuses_infeasible_options_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "ss: no gains satisfy the conditions" in err[0], err
     assert not out.exists()
+
+
+def test_log_gain_search_keeps_the_best_point_it_evaluated_and_never_calls_cost_outside_the_conditions():
+    from hybridwalk.synthesis.tuning import log_gain_search
+
+    called = []
+
+    def cost(z):
+        called.append(z.copy())
+        return float(np.sum((np.log(z + [0, 1e-6, 1e-6]) - np.log([80.0, 2.0, 0.5])) ** 2)) / 100 - 0.5
+
+    def conditions(z):                                    # K1 <= 70 and K2 >= 1: the rest is infeasible
+        return np.array([70.0 - z[0], z[1] - 1.0])
+
+    search = log_gain_search(np.array([50.0, 3.0, 0.9]), conditions, TuningOptions(), cost, 12)
+    assert all(np.all(conditions(z) >= 0) for z in called) and len(called) <= len(search.costs) <= 12
+    best = search.best_evaluated
+    assert search.costs[tuple(np.round(best, 12))] == min(search.costs.values()) <= search.cost_best <= search.cost_start
+    assert np.all(conditions(best) >= 0)
+    again = log_gain_search(np.array([50.0, 3.0, 0.9]), conditions, TuningOptions(), cost, 12)
+    assert list(again.costs.items()) == list(search.costs.items())          # deterministic
