@@ -112,7 +112,7 @@ stage-tube: stage-derive
 # after its own walk simulation (minutes on 2 cores). Its exit status 1 (the gains kept are not
 # certified over the stretch) is possible: gains-tube.json then says why.
 tune-tube: $(VENV)/.installed stage-derive
-	-$(call stamped,tube-gains,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,gains-tube.toml gains-tube.json),1) \
+	-$(call stamped,tube-tuning,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,gains-tube.toml gains-tube.json),1) \
 	  $(HW) tube $(ON) --synthesise --workers 2 --out $(OUT)
 
 stage-walk-mujoco: stage-derive

@@ -325,10 +325,10 @@ def cmd_tube(args: argparse.Namespace) -> int:
 
 
 def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
-    """``hybridwalk tube --synthesise`` (:mod:`hybridwalk.tube_gains`): exit 0 when the gains
+    """``hybridwalk tube --synthesise`` (:mod:`hybridwalk.tube_tuning`): exit 0 when the gains
     written are certified over the full stretch, 1 when not (the record says why)."""
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.tube_gains import GAINS_FILE, RECORD_FILE, TubeTuningOptions, synthesise_tube_gains
+    from hybridwalk.tube_tuning import GAINS_FILE, RECORD_FILE, TubeTuningOptions, synthesise_tube_tuning
     from hybridwalk.walk.artifacts import open_artifacts
 
     paths = [output_path(args.out, model.name, name) for name in (GAINS_FILE, RECORD_FILE)]
@@ -337,7 +337,7 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     start = load_gains(args.gains, model)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     t0 = time.perf_counter()
-    result = synthesise_tube_gains(model, start, artifacts, tuning, workers=args.workers, say=_TimedLog(t0))
+    result = synthesise_tube_tuning(model, start, artifacts, tuning, workers=args.workers, say=_TimedLog(t0))
     write_file(paths[0], result.gain_file())
     write_file(paths[1], result.record_text())
     r = result.record

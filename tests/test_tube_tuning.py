@@ -1,4 +1,4 @@
-"""hybridwalk.tube_gains and ``hybridwalk tube --synthesise``: on 1 ms of COMAN's right support with
+"""hybridwalk.tube_tuning and ``hybridwalk tube --synthesise``: on 1 ms of COMAN's right support with
 three search funnels, the gains written meet the per-mode conditions and the drive limit, their
 certified objective (re-certified from the written file) is no worse than the starting gains', the
 files do not depend on the worker count and are the same twice; the choice between winner and
@@ -20,7 +20,7 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.model.postures import nominal_postures
 from hybridwalk.per_mode.regulation import derive_closed_loops
 from hybridwalk.synthesis.tuning import TuningOptions, gain_conditions, holding_voltage
-from hybridwalk import tube_gains as tg
+from hybridwalk import tube_tuning as tg
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk
 
 CHEAP = ["--duration", "0.001", "--search-duration", "0.001", "--max-evaluations", "3"]
@@ -88,7 +88,7 @@ def _stand_in(model, gains, artifacts, options, *, workers=1):
 def test_the_start_is_kept_when_the_winner_is_not_better_over_the_full_stretch(coman, monkeypatch):
     monkeypatch.setattr(tg, "funnel_along_walk", _stand_in)
     options = tg.TubeTuningOptions(FunnelOptions(duration=0.002), 0.001, 12)
-    result = tg.synthesise_tube_gains(coman, load_gains(None, coman), None, options)
+    result = tg.synthesise_tube_tuning(coman, load_gains(None, coman), None, options)
     r = result.record
     assert r["winner"]["K1"] > r["start"]["K1"] and r["winner"]["objective"] < r["start"]["objective"]
     assert r["chosen"] == "start" and not result.improved

@@ -60,7 +60,7 @@ from hybridwalk.synthesis.tuning import (TuningOptions, gain_conditions, holding
                                         uniform_gains, with_mode_gains)
 from hybridwalk.tubes import FunnelOptions, check_stretch_mode, funnel_along_walk
 
-__all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "synthesise_tube_gains", "GAINS_FILE", "RECORD_FILE",
+__all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "synthesise_tube_tuning", "GAINS_FILE", "RECORD_FILE",
            "SOURCE"]
 
 #: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/.
@@ -145,7 +145,7 @@ def _drive_limit(model: Model, mode: str, conditions: TuningOptions) -> tuple[np
     return limits.mode_bounds(model, mode)[0], limits.source
 
 
-def synthesise_tube_gains(model: Model, start: Gains, artifacts, options: TubeTuningOptions = TubeTuningOptions(), *,
+def synthesise_tube_tuning(model: Model, start: Gains, artifacts, options: TubeTuningOptions = TubeTuningOptions(), *,
                           workers: int = 1, say=lambda msg: None) -> TubeTuning:
     """The synthesis of the module docstring from the gains ``start`` (uniform over the tuned
     mode's drives), the funnels' bounds in ``workers`` processes (the result does not depend on
@@ -190,7 +190,7 @@ def synthesise_tube_gains(model: Model, start: Gains, artifacts, options: TubeTu
         full_best = funnel_along_walk(model, best, artifacts, o.funnel, workers=workers).record
     j0, j1 = tube_objective(full_start, u_max), tube_objective(full_best, u_max)
     improved = j1 > j0
-    record = {"kind": "tube_gains", "model": model.name, "model_digest": model.digest, "tuned_mode": tuned,
+    record = {"kind": "tube_tuning", "model": model.name, "model_digest": model.digest, "tuned_mode": tuned,
               "objective": "J = min over link angles of the certified start half-width (rad), 0 when the funnel is "
                            "not certified or its |u| exceeds the drive limit",
               "funnel_options": dict(o.funnel.__dict__), "search_duration": float(o.search_duration),
@@ -210,7 +210,7 @@ def _header(record: dict[str, Any]) -> str:
     of the winner over the full stretch, and which was kept."""
     s, w, f = record["start"], record["winner"], record["funnel_options"]
     return (f"Gains for model {record['model']} (digest {record['model_digest'][:16]}), produced by `{SOURCE}`;\n"
-            "do not edit by hand: rerun the synthesis instead (hybridwalk/tube_gains.py).\n"
+            "do not edit by hand: rerun the synthesis instead (hybridwalk/tube_tuning.py).\n"
             f"objective: {record['objective']}; funnel {f}, searched over {record['search_duration']:g} s with at "
             f"most {record['max_evaluations']} evaluations; conditions {record['conditions']}\n"
             f"{record['tuned_mode']}: start K1 {s['K1']:.6g}, K2 {s['K2']:.6g}, K3 {s['K3']:.6g}: J {s['objective']:.6g} "
