@@ -6,7 +6,7 @@
 #   make docs     install with the docs extra, build docs/ as HTML into docs/_build/html (-W)
 #   make bench    install with the bench extra, run benchmarks/*.py; each writes its section of the
 #                 benchmark page, benchmarks/results/<script>.md (docs/benchmarks.md shows them)
-#   make tune-tube  gains that maximise the certified funnel's start set, OUT/<model>/gains-tube.toml
+#   make tune-tube  gains that minimise the funnel's certified tracking bound, OUT/<model>/gains-tube.toml
 #                 (minutes; not part of make report, see the target)
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv

@@ -219,8 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="processes for the windows' bounds (the result does not depend on it; default 1)")
     p.add_argument("--synthesise", action="store_true",
                    help="choose MODE's uniform gains (from --gains, within the per-mode theorems' conditions and the "
-                        "drive limit) that maximise the funnel's certified start half-width (hybridwalk.tube_tuning): "
-                        "writes OUT/<model>/gains-tube.toml and gains-tube.json, not tube.json")
+                        "drive limit) that minimise the funnel's certified tracking bound (--objective; "
+                        "hybridwalk.tube_tuning): writes OUT/<model>/gains-tube.toml and gains-tube.json, not tube.json")
+    p.add_argument("--objective", choices=("tracking", "start"), default=None,
+                   help="with --synthesise: minimise the largest certified tracking bound |q - q_d| (tracking) or "
+                        "maximise the smallest certified start half-width (start) (default: tracking)")
     p.add_argument("--search-duration", type=_number(0, 1.2, "s"), default=None, metavar="S",
                    help="with --synthesise: the stretch each search evaluation certifies, from the same start, at "
                         "most --duration (default 0.005); the winner is then certified over --duration")

@@ -305,8 +305,8 @@ def cmd_tube(args: argparse.Namespace) -> int:
 
     check_folder_option(args.out, "--out")
     model = _load(args)
-    if not args.synthesise and (args.search_duration is not None or args.max_evaluations is not None):
-        raise OptionError("--search-duration and --max-evaluations belong to `tube --synthesise`")
+    if not args.synthesise and (args.search_duration, args.max_evaluations, args.objective) != (None, None, None):
+        raise OptionError("--search-duration, --max-evaluations and --objective belong to `tube --synthesise`")
     if not args.synthesise:
         output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
@@ -332,7 +332,8 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     from hybridwalk.walk.artifacts import open_artifacts
 
     paths = [output_path(args.out, model.name, name) for name in (GAINS_FILE, RECORD_FILE)]
-    given = {"search_duration": args.search_duration, "max_evaluations": args.max_evaluations}
+    given = {"search_duration": args.search_duration, "max_evaluations": args.max_evaluations,
+             "objective": args.objective}
     tuning = TubeTuningOptions(options, **{k: v for k, v in given.items() if v is not None})
     start = load_gains(args.gains, model)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
@@ -344,7 +345,7 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     kept = r[r["chosen"]]
     print(f"{paths[0]}: the {r['chosen']}'s gains for {r['tuned_mode']} (K1 {kept['K1']:.6g}, K2 {kept['K2']:.6g}, "
           f"K3 {kept['K3']:.6g}) in {time.perf_counter() - t0:.1f} s ({len(r['search']['evaluations'])} funnels "
-          f"searched over {r['search_duration']:g} s)\n  certified start half-width (min over joints) over "
+          f"searched over {r['search_duration']:g} s)\n  {r['objective'].split(',')[0]}, over "
           f"{options.duration:g} s: start {r['start']['objective']:.4g} rad, winner {r['winner']['objective']:.4g} rad"
           + "".join(f"\n  {k}: {r[k]['verdict']}, tracking bound up to {max(r[k]['tracking_bound_max']):.4g} rad, "
                     f"|u| up to {max(r[k]['voltage_max']):.4g} V" for k in ("start", "winner")

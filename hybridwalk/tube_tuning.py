@@ -1,25 +1,27 @@
 """Stage 9: gains chosen for the certified funnel (issue 14, item 7), ``hybridwalk tube --synthesise``.
 
 **Objective.** For the stretch of :class:`hybridwalk.tubes.FunnelOptions` (its mode, start, box
-shape and largest half-width ``radius``, decay, windows and law) and gains K, let s_i(K) be the
-certified start half-width of link angle i, s_i = rho_0 sqrt((P_0^-1)_ii) (the record's
-``start_half_width``, rad: the projection of the start ellipsoid from which the funnel proves
-that every solution stays in the funnel's boxes). The synthesis maximises
+shape and largest half-width ``radius``, decay, windows and law) and gains K, the certified funnel
+gives per link angle i the tracking bound b_i(K) (rad, the record's ``tracking_bound_max``: the
+largest |q_i - q_d,i| over the stretch of every solution that starts in the funnel's start set,
+the nominal's lag behind the reference plus the funnel's proved half-width) and the start
+half-width s_i(K) = rho_0 sqrt((P_0^-1)_ii) (``start_half_width``: the projection of the start
+ellipsoid). ``objective="tracking"`` (the default: the certified tube radius around the reference,
+issue 14's "minimise the certified tube radius") maximises
 
-    J(K) = min_i s_i(K)    (rad)
+    J(K) = -max_i b_i(K)    (rad),
 
-(every link angle alone may start J off the chain walk's state), with J(K) = 0 when the funnel
-is not certified or when its largest |u| over the funnel (``voltage_max``, a rigorous bound)
-exceeds the drive limit u_max of some drive (the model's shipped drive limits,
-:func:`hybridwalk.model.drives.shipped_drive_limits`; without them the voltage budget of
-:class:`hybridwalk.synthesis.tuning.TuningOptions` on every drive). For a fixed box, a larger start
-set is the same as a thinner funnel for a given start set, in the funnel's own scaling.
+``objective="start"`` maximises J(K) = min_i s_i(K) (rad; every link angle alone may start J off
+the chain walk's state). A funnel that is not certified, or whose largest |u| over the funnel
+(``voltage_max``, a rigorous bound) exceeds the drive limit u_max of some drive (the model's
+shipped drive limits, :func:`hybridwalk.model.drives.shipped_drive_limits`; without them the
+voltage budget of :class:`hybridwalk.synthesis.tuning.TuningOptions` on every drive), has the worst
+J: -1 rad for "tracking", 0 for "start".
 
 The stretch is located in each candidate's own chain walk (``at`` s after the start of its middle
 phase of the mode, :func:`hybridwalk.tubes.walk_stretch`): the gains move the walk's switches, so
 the funnels of different gains may start at different times (each record entry gives its ``t0``).
-Each summary also keeps the certified tracking bound (the funnel plus the nominal's lag behind
-the reference, per joint), which is not the objective.
+Each summary keeps both the tracking bound and the start half-widths, whichever the objective.
 
 **Search space and conditions.** Uniform gains z = (k1, k2, k3) of the stretch's mode (the source
 of a mirror: its mirror follows), every other mode keeping the starting gains; a candidate must
@@ -28,7 +30,7 @@ satisfy the per-mode theorems' conditions with margins and the voltage budget
 :func:`hybridwalk.bounds.alpha.alpha_bound`), checked before its funnel is computed. The search is
 :func:`hybridwalk.synthesis.tuning.log_gain_search` (Nelder-Mead in log-gains from the starting
 gains, as ``hybridwalk tune --switched``) with at most ``max_evaluations`` evaluations, its cost
--J in mrad; the winner is the evaluated point of largest J (the start's J is the first evaluation).
+-J (in mrad for "start"); the winner is the evaluated point of largest J (the start's J is the first evaluation).
 
 **What is rigorous.** Each search evaluation is a certified funnel (:func:`hybridwalk.tubes.funnel_along_walk`)
 over a *shorter* stretch (``search_duration`` s from the same start): rigorous for that stretch,
@@ -61,7 +63,7 @@ from hybridwalk.synthesis.tuning import (TuningOptions, gain_conditions, holding
 from hybridwalk.tubes import FunnelOptions, check_stretch_mode, funnel_along_walk
 
 __all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "synthesise_tube_gains", "GAINS_FILE", "RECORD_FILE",
-           "SOURCE"]
+           "SOURCE", "OBJECTIVES"]
 
 #: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/.
 GAINS_FILE = "gains-tube.toml"
@@ -70,20 +72,30 @@ RECORD_FILE = "gains-tube.json"
 SOURCE = "hybridwalk tube --synthesise"
 #: The largest search budget (evaluations).
 MAX_EVALUATIONS = 200
+#: The objectives (module docstring), and what each record says J is.
+OBJECTIVES = {"tracking": "J = -(the largest certified tracking bound |q - q_d| over link angles and the stretch, rad), "
+                          "-1 when the funnel is not certified or its |u| exceeds the drive limit",
+              "start": "J = min over link angles of the certified start half-width (rad), 0 when the funnel is "
+                       "not certified or its |u| exceeds the drive limit"}
 
 
 @dataclass(frozen=True)
 class TubeTuningOptions:
     """The full stretch ``funnel`` (what the winner is certified over), the search stretch's
     length ``search_duration`` (s, from the same start, at most the full one), the Nelder-Mead
-    budget ``max_evaluations`` and the per-mode ``conditions``."""
+    budget ``max_evaluations``, the per-mode ``conditions`` and the ``objective`` (one of
+    :data:`OBJECTIVES`)."""
 
     funnel: FunnelOptions = FunnelOptions()
     search_duration: float = 0.005
     max_evaluations: int = 16
     conditions: TuningOptions = TuningOptions()
+    objective: str = "tracking"
 
     def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise OptionError(f"tube --synthesise: the objective must be one of {', '.join(OBJECTIVES)}, "
+                              f"got {self.objective!r}")
         v = self.search_duration
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or not (
                 1e-3 <= v <= self.funnel.duration):
@@ -118,18 +130,23 @@ class TubeTuning:
         return json.dumps(self.record, indent=1, sort_keys=True, allow_nan=False) + "\n"
 
 
-def tube_objective(record: dict[str, Any], u_max: np.ndarray) -> float:
-    """J of the module docstring from a funnel record: min over joints of its start half-widths
-    (rad) when certified with |u| <= u_max on every drive, else 0."""
+def tube_objective(record: dict[str, Any], u_max: np.ndarray, objective: str = "tracking") -> float:
+    """J of the module docstring from a funnel record, when certified with |u| <= u_max on every
+    drive: minus the largest tracking bound (``objective="tracking"``) or the smallest start
+    half-width (``"start"``), rad; else the worst value, -1 or 0."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"tube_objective: objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     if record["verdict"] != "certified" or np.any(np.asarray(record["voltage_max"]) > u_max):
-        return 0.0
+        return -1.0 if objective == "tracking" else 0.0
+    if objective == "tracking":
+        return -float(max(record["tracking_bound_max"]))
     return float(min(record["start_half_width"]))
 
 
-def _summary(record: dict[str, Any], u_max: np.ndarray, g: ModeGains) -> dict[str, Any]:
+def _summary(record: dict[str, Any], u_max: np.ndarray, g: ModeGains, objective: str) -> dict[str, Any]:
     """What the record of the synthesis keeps of one funnel."""
     out = {"K1": float(g.K1[0]), "K2": float(g.K2[0]), "K3": float(g.K3[0]), "verdict": record["verdict"],
-           "objective": tube_objective(record, u_max), "voltage_max": record.get("voltage_max"),
+           "objective": tube_objective(record, u_max, objective), "voltage_max": record.get("voltage_max"),
            "within_drive_limit": bool(record["verdict"] == "certified"
                                       and np.all(np.asarray(record["voltage_max"]) <= u_max))}
     for key in ("start_half_width", "half_width_max", "tracking_bound_max", "rho0", "t0", "t1", "claim", "message"):
@@ -175,9 +192,9 @@ def synthesise_tube_gains(model: Model, start: Gains, artifacts, options: TubeTu
             record = funnel_along_walk(model, gains_at(z), artifacts, o.search, workers=workers).record
         except OptionError as exc:             # this candidate's walk has no such stretch: nothing proved
             record = {"verdict": "not_found", "message": str(exc)}
-        entry = _summary(record, u_max, ModeGains(*uniform_gains(n, z)))
+        entry = _summary(record, u_max, ModeGains(*uniform_gains(n, z)), o.objective)
         evaluations.append(entry | {"conditions": [float(c) for c in conditions(z)]})
-        return -1e3 * entry["objective"]
+        return -(1e3 if o.objective == "start" else 1.0) * entry["objective"]      # below 1, as the search needs
 
     z0 = np.array([float(g0.K1[0]), float(g0.K2[0]), float(g0.K3[0])])
     search = log_gain_search(z0, conditions, o.conditions, cost, o.max_evaluations)
@@ -188,17 +205,16 @@ def synthesise_tube_gains(model: Model, start: Gains, artifacts, options: TubeTu
     else:
         say(f"the winner over the full stretch ({o.funnel.duration:g} s)")
         full_best = funnel_along_walk(model, best, artifacts, o.funnel, workers=workers).record
-    j0, j1 = tube_objective(full_start, u_max), tube_objective(full_best, u_max)
+    j0, j1 = tube_objective(full_start, u_max, o.objective), tube_objective(full_best, u_max, o.objective)
     improved = j1 > j0
     record = {"kind": "tube_tuning", "model": model.name, "model_digest": model.digest, "tuned_mode": tuned,
-              "objective": "J = min over link angles of the certified start half-width (rad), 0 when the funnel is "
-                           "not certified or its |u| exceeds the drive limit",
+              "objective": OBJECTIVES[o.objective],
               "funnel_options": dict(o.funnel.__dict__), "search_duration": float(o.search_duration),
               "max_evaluations": o.max_evaluations, "conditions": options_dict(o.conditions),
               "alpha_torus": float(alpha), "drive_limit_V": [float(v) for v in u_max], "drive_limit_source": limit_source,
               "search": {"evaluated_points": len(search.costs), "evaluations": evaluations},
-              "start": _summary(full_start, u_max, g0),
-              "winner": _summary(full_best, u_max, best.mode(tuned)) | {
+              "start": _summary(full_start, u_max, g0, o.objective),
+              "winner": _summary(full_best, u_max, best.mode(tuned), o.objective) | {
                   "conditions": [float(c) for c in conditions(winner)]},
               "chosen": "winner" if improved else "start"}
     chosen = best if improved else dataclasses.replace(start, source=SOURCE)

@@ -1,6 +1,6 @@
 """hybridwalk.tube_tuning and ``hybridwalk tube --synthesise``: on 1 ms of COMAN's right support with
 three search funnels, the gains written meet the per-mode conditions and the drive limit, their
-certified objective (re-certified from the written file) is no worse than the starting gains', the
+certified objective (the default: the largest tracking bound; re-certified from the written file) is no worse than the starting gains', the
 files do not depend on the worker count and are the same twice; the choice between winner and
 start, and the drive limit, on a stand-in funnel; hostile options refused in one line, exit 2."""
 
@@ -67,12 +67,12 @@ def test_the_gains_meet_the_conditions_and_are_certified_no_worse_than_the_start
     u_max = shipped_drive_limits(coman).mode_bounds(coman, "rss")[0]
     assert again["verdict"] == "certified" and np.all(np.array(again["voltage_max"]) <= u_max)
     kept = record[record["chosen"]]
-    assert tg.tube_objective(again, u_max) == kept["objective"] == min(again["start_half_width"])
-    assert kept["objective"] >= record["start"]["objective"] > 0
+    assert tg.tube_objective(again, u_max) == kept["objective"] == -max(again["tracking_bound_max"])  # the default
+    assert kept["objective"] >= record["start"]["objective"] > -1
     # the search's log: one entry per funnel, the first at the starting gains
     ev = record["search"]["evaluations"]
     assert 1 <= len(ev) <= 3 and np.isclose(ev[0]["K1"], start.mode("rss").K1[0], rtol=1e-12)
-    assert all(e["objective"] == (min(e["start_half_width"]) if e["within_drive_limit"] else 0.0) for e in ev)
+    assert all(e["objective"] == (-max(e["tracking_bound_max"]) if e["within_drive_limit"] else -1.0) for e in ev)
 
 
 def _stand_in(model, gains, artifacts, options, *, workers=1):
@@ -87,7 +87,7 @@ def _stand_in(model, gains, artifacts, options, *, workers=1):
 
 def test_the_start_is_kept_when_the_winner_is_not_better_over_the_full_stretch(coman, monkeypatch):
     monkeypatch.setattr(tg, "funnel_along_walk", _stand_in)
-    options = tg.TubeTuningOptions(FunnelOptions(duration=0.002), 0.001, 12)
+    options = tg.TubeTuningOptions(FunnelOptions(duration=0.002), 0.001, 12, objective="start")
     result = tg.synthesise_tube_gains(coman, load_gains(None, coman), None, options)
     r = result.record
     assert r["winner"]["K1"] > r["start"]["K1"] and r["winner"]["objective"] < r["start"]["objective"]
@@ -97,17 +97,22 @@ def test_the_start_is_kept_when_the_winner_is_not_better_over_the_full_stretch(c
     assert all(e["objective"] == 0.0 for e in r["search"]["evaluations"] if e["K1"] > 70)
 
 
-def test_the_objective_is_zero_without_a_certificate_or_over_the_drive_limit():
-    rec = {"verdict": "certified", "voltage_max": [1.0, 5.0], "start_half_width": [3e-4, 2e-4]}
-    assert tg.tube_objective(rec, np.array([24.0, 24.0])) == 2e-4
-    assert tg.tube_objective(rec, np.array([24.0, 4.0])) == 0.0
-    assert tg.tube_objective(rec | {"verdict": "not_found"}, np.array([24.0, 24.0])) == 0.0
+@pytest.mark.parametrize("objective, value, worst", [("start", 2e-4, 0.0), ("tracking", -0.3, -1.0)])
+def test_the_objective_is_the_worst_without_a_certificate_or_over_the_drive_limit(objective, value, worst):
+    rec = {"verdict": "certified", "voltage_max": [1.0, 5.0], "start_half_width": [3e-4, 2e-4],
+           "tracking_bound_max": [0.3, 0.05]}
+    assert tg.tube_objective(rec, np.array([24.0, 24.0]), objective) == value
+    assert tg.tube_objective(rec, np.array([24.0, 4.0]), objective) == worst
+    assert tg.tube_objective(rec | {"verdict": "not_found"}, np.array([24.0, 24.0]), objective) == worst
+    with pytest.raises(ValueError, match="objective must be one of"):
+        tg.tube_objective(rec, np.array([24.0, 24.0]), "lag")
 
 
 @pytest.mark.parametrize("kwargs, message", [({"search_duration": 0.05}, "search duration"),
                                              ({"search_duration": float("nan")}, "search duration"),
                                              ({"max_evaluations": 0}, "max_evaluations"),
-                                             ({"max_evaluations": 2.5}, "max_evaluations")])
+                                             ({"max_evaluations": 2.5}, "max_evaluations"),
+                                             ({"objective": "lag"}, "the objective must be one of tracking, start")])
 def test_options_out_of_range_are_refused(kwargs, message):
     with pytest.raises(OptionError, match=message):
         tg.TubeTuningOptions(FunnelOptions(duration=0.02), **kwargs)
@@ -117,7 +122,9 @@ def test_options_out_of_range_are_refused(kwargs, message):
     (["--synthesise", "--search-duration", "0.05"], "the search duration must be a number in [0.001, 0.02]"),
     (["--synthesise", "--max-evaluations", "0"], "argument --max-evaluations: must be an integer in [1, 200], got '0'"),
     (["--synthesise", "--search-duration", "inf"], "argument --search-duration: must be a finite number"),
-    (["--max-evaluations", "3"], "--search-duration and --max-evaluations belong to `tube --synthesise`"),
+    (["--max-evaluations", "3"], "--search-duration, --max-evaluations and --objective belong to `tube --synthesise`"),
+    (["--objective", "start"], "--search-duration, --max-evaluations and --objective belong to `tube --synthesise`"),
+    (["--synthesise", "--objective", "lag"], "argument --objective: invalid choice"),
     (["--synthesise", "--mode", "ds"], "tube: mode must be a single-support mode of coman"),
 ])
 def test_hostile_options_get_one_line_and_exit_2(argv, message, tmp_path, capsys):
