@@ -24,9 +24,10 @@ time (the enclosures' tightness does not depend on the law):
   funnel would close for a stretch of any length, with a contracting c).
 
 Then the same stretch's funnel (box ``--radius`` of FunnelOptions, the ``--law``: by default the
-walk's sampled controller) for each gain set: the shipped gains, the committed retuned (switched)
-and robust gains, and the shipped gains with K1 the uniform value that gives the paper's Table II
-lambda_min(T) (K2 and K3 are not implied by the paper); and with ``--phase`` the funnel over
+walk's sampled controller) for each gain set of :func:`hybridwalk.tube.gain_sets.gain_sets`: the
+shipped gains, the shipped gains with K1 the uniform value that gives the paper's Table II
+lambda_min(T) (K2 and K3 are not implied by the paper), the committed retuned (switched), robust
+and tube-synthesised gains (each when its file is in certificates/coman); and with ``--phase`` the funnel over
 nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms before it ends,
 for each law and box of ``--phase-runs``), in 2 processes.
 """
@@ -35,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -49,6 +49,7 @@ from _results import Run, Table  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
 from hybridwalk.tube import funnel as fu  # noqa: E402
+from hybridwalk.tube.gain_sets import gain_sets  # noqa: E402
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, simulate_in_funnel, walk_stretch  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 
@@ -117,32 +118,13 @@ def scan_table(args, nominal, K: int, rows) -> Table:
                                   "points of each of 20 windows). A funnel of any length needs c < 0 and a gap below 1.",)))
 
 
-def _gain_sets(model):
-    """(label, gains): the shipped gains, the committed retuned and robust ones, and the shipped
-    ones with K1 the uniform value that gives Table II's lambda_min(T) (the committed
-    certificate's ``paper.recovered``; K2 and K3 are not implied by the paper)."""
-    shipped = load_gains(None, model)
-    sets = [("shipped", shipped)]
-    for label, name in (("retuned for the switched certificate", "gains-switched.toml"),
-                        ("robust over the parameter box", "gains-robust.toml")):
-        path = ROOT / "certificates" / "coman" / name
-        if path.is_file():
-            sets.append((label, load_gains(path, model)))
-    cert = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())
-    modes = dict(shipped.modes)
-    for key, r in cert["paper"]["recovered"].items():
-        for m in (("rss", "lss") if key == "ss" else ("ds",)):
-            g = modes[m]
-            modes[m] = dataclasses.replace(g, K1=np.full_like(g.K1, r["uniform_K1"]))
-    sets.append(("K1 implied by Table II (K2, K3 shipped)", dataclasses.replace(shipped, modes=modes)))
-    return sets
-
-
 def gains_table(model, artifacts, options) -> Table:
-    """The same stretch's funnel for each gain set of :func:`_gain_sets`."""
+    """The same stretch's funnel for each gain set of :func:`hybridwalk.tube.gain_sets.gain_sets`
+    (the gain files of the committed certificates/coman)."""
     rows = []
-    for label, gains in _gain_sets(model):
-        r = funnel_along_walk(model, gains, artifacts, options).record
+    for gain_set in gain_sets(model, ROOT / "certificates" / "coman"):
+        label = gain_set.label
+        r = funnel_along_walk(model, gain_set.gains, artifacts, options).record
         ok = r["verdict"] == "certified"
         rows.append((label, r["verdict"], f"{max(r['start_half_width']):.3g}" if ok else "-",
                      f"{max(r['half_width_max']):.3g}" if ok else "-",

@@ -187,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("tube", help="the rigorous funnel along a stretch of the walk's single support "
-                       "(issue 14): OUT/<model>/tube.json; exit 1 when it is not certified")
+                       "(issue 14): OUT/<model>/tube.json (with --compare-gains, one per gain set: "
+                       "OUT/<model>/tube-gains.json); exit 1 when it is not certified")
     _model_arg(p)
     p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
@@ -213,7 +214,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the controller: sampled at the walk's 1 ms control instants with the voltage held "
                         "between (as the walk's), or continuous in time (default: sampled)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
-                   help="processes for the windows' bounds (the result does not depend on it; default 1)")
+                   help="processes for the windows' bounds, or with --compare-gains for the gain sets' funnels "
+                        "(the result does not depend on it; default 1)")
+    p.add_argument("--compare-gains", action="store_true",
+                   help="instead, the same stretch's funnel for each gain set (shipped, the paper's Table II K1, "
+                        "and OUT/<model>/gains-switched.toml, gains-robust.toml, gains-tube.toml when there): "
+                        "OUT/<model>/tube-gains.json; exit 1 when one is not certified (not with --gains)")
     p.set_defaults(func=cmd_tube)
 
     p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "

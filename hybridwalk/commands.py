@@ -304,6 +304,9 @@ def cmd_tube(args: argparse.Namespace) -> int:
     from hybridwalk.walk.artifacts import open_artifacts
 
     check_folder_option(args.out, "--out")
+    if args.compare_gains and args.gains is not None:
+        raise OptionError("tube: --compare-gains compares the listed gain sets (shipped, the paper's Table II K1, "
+                          "the gain files in OUT/<model>); --gains does not go with it")
     model = _load(args)
     output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
@@ -311,12 +314,30 @@ def cmd_tube(args: argparse.Namespace) -> int:
                             law=args.law, box=args.box)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     start = time.perf_counter()
+    if args.compare_gains:
+        return _compare_gains(args, model, artifacts, options, start)
     run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options, workers=args.workers)
     path = write_funnel(model, run, args.out)
     r = run.record
     print(f"{path}: {r['verdict']} over {r['t0']:.3f}-{r['t1']:.3f} s ({r['windows']} windows, "
           f"{time.perf_counter() - start:.1f} s)\n  {r['claim']}")
     return 0 if r["verdict"] == "certified" else 1
+
+
+def _compare_gains(args: argparse.Namespace, model, artifacts, options, start: float) -> int:
+    """``hybridwalk tube --compare-gains`` (:mod:`hybridwalk.tube_gains`): exit 0 when every gain
+    set's funnel is certified, 1 when one is not (the record says why)."""
+    from hybridwalk.tube.gain_sets import gain_sets
+    from hybridwalk.tube_gains import TUBE_GAINS_FILE, compare_gains, write_compared
+
+    folder = output_path(args.out, model.name)
+    output_path(args.out, model.name, TUBE_GAINS_FILE)
+    record = compare_gains(model, artifacts, gain_sets(model, folder), options, workers=args.workers)
+    path = write_compared(model, record, args.out)
+    print(f"{path}: {len(record['compared'])} gain sets ({time.perf_counter() - start:.1f} s)")
+    for entry in record["compared"]:
+        print(f"  {entry['label']}: {entry['funnel']['verdict']}: {entry['funnel']['claim'][:160]}")
+    return 0 if all(e["funnel"]["verdict"] == "certified" for e in record["compared"]) else 1
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:

@@ -363,6 +363,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     from hybridwalk.files import write_file
     from hybridwalk.report.recheck import recheck
     from hybridwalk.report.render import render_report
+    from hybridwalk.tube_gains import compared_for_report
     from hybridwalk.walk import DS_REFERENCES
     from hybridwalk.walk.physical_outputs import physical_walk_folder
     from hybridwalk.walks import PHYSICAL_PLANTS
@@ -378,16 +379,19 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
             summary = _walk_summary(output_path(out, name, model.name) / "summary.json")
             if summary is not None:
                 physical[name] = (summary, Path(os.path.relpath(output_path(out, name, model.name), folder)).as_posix())
-    # the funnel's re-check (its worker processes) beside the other re-checks and sections (issue 12)
-    with ThreadPoolExecutor(1) as beside:
+    # the funnels' re-checks (tube.json, tube-gains.json; their processes) beside the others (issue 12)
+    gains = {m: r["gains"] for m, r in cert["modes"].items()}
+    with ThreadPoolExecutor(2) as beside:
         tube = beside.submit(_tube_record, folder, model, cert)
+        compared = beside.submit(compared_for_report, folder, model, gains, workers=min(2, os.cpu_count() or 1))
         recheck(cert, folder / "certificate.json")
-        robust = _robust_record(folder / ROBUST_FILE, model, {m: r["gains"] for m, r in cert["modes"].items()})
+        robust = _robust_record(folder / ROBUST_FILE, model, gains)
         try:
             files = render_report(cert, walk=walk, walk_dir=Path(os.path.relpath(walk_dir, folder)).as_posix(),
-                                  physical=physical, robust=robust, tube=tube.result, voltage_limit=_voltage_limit(model))
+                                  physical=physical, robust=robust, tube=tube.result, voltage_limit=_voltage_limit(model),
+                                  compared=compared.result)
         except (KeyError, TypeError, IndexError, AttributeError) as exc:  # a walk summary.json not as simulate writes it
-            if tube.done() and tube.exception() is exc:   # the funnel's re-check's own error, as it was
+            if any(f.done() and f.exception() is exc for f in (tube, compared)):   # a funnel re-check's own error
                 raise
             raise ArtifactError(f"a walk summary.json under {out} is not one `hybridwalk simulate` wrote "
                                 f"({type(exc).__name__}: {str(exc)[:80]}); run `hybridwalk simulate` again") from None
@@ -400,10 +404,8 @@ def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
     """tube.json beside the certificate, re-checked against the certificate's gains
     (:func:`hybridwalk.tubes.recheck_funnel`), or None when there is none; a record that does not
     follow is an :class:`ArtifactError`."""
-    import numpy as np
-
-    from hybridwalk.model.gains import ModeGains
     from hybridwalk.report.recheck import load_json_record
+    from hybridwalk.tube_gains import mode_gains
     from hybridwalk.tubes import TUBE_FILE, recheck_funnel
     from hybridwalk.walk.artifacts import open_artifacts
 
@@ -414,8 +416,7 @@ def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
     mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
     if mode not in cert["modes"]:
         raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
-    gains = ModeGains(*(np.asarray(cert["modes"][mode]["gains"][k], float) for k in ("K1", "K2", "K3")))
-    why = recheck_funnel(record, model, gains, open_artifacts(model), workers=min(2, os.cpu_count() or 1))
+    why = recheck_funnel(record, model, mode_gains(cert["modes"][mode]["gains"]), open_artifacts(model), workers=min(2, os.cpu_count() or 1))
     if why:
         raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
     return record
