@@ -68,8 +68,13 @@ WALK_STAMPED = $(call stamped,walk$(if $(1),-$(1)-$(2)),$(INPUTS),$(call walk_ou
 # default: on for coman, the model whose tube is documented; TUBE= turns it off). Its exit status 1
 # (no funnel) is possible: tube.json then says why and the report shows it. Longer stretches
 # (--duration, up to 1.2 s) are a command away; their tube.json grows by about 8.5 kB per window.
+# With it, the same stretch's funnel for each gain set (hybridwalk tube --compare-gains: the shipped
+# gains, the paper's Table II K1, and the gain files the switched tuning, robust and the tube
+# synthesis write, when there), OUT/<model>/tube-gains.json: a stage of its own (after the stages that
+# write those files), so that tube.json's stage does not wait for them; exit status 1 (a gain set's
+# funnel not certified) is a result, shown by the report.
 TUBE   ?= $(if $(filter coman,$(NAME)),yes,)
-STAGES = stage-certify $(if $(BOX),stage-robust) $(if $(TUBE),stage-tube) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
+STAGES = stage-certify $(if $(BOX),stage-robust) $(if $(TUBE),stage-tube stage-tube-gains) stage-walk stage-walk-mujoco stage-walk-mujoco-average \
          stage-walk-rigid stage-walk-rigid-average
 .PHONY: report-stages stage-derive $(STAGES)
 
@@ -103,6 +108,10 @@ stage-walk: stage-derive
 
 stage-tube: stage-derive
 	-$(call stamped,tube,$(INPUTS),$(OUT)/$(NAME)/tube.json,1) $(HW) tube $(ON) --workers 2 --out $(OUT)
+
+stage-tube-gains: stage-certify $(if $(BOX),stage-robust)
+	-$(call stamped,tube-gains,$(INPUTS) $(addprefix $(OUT)/$(NAME)/,gains-switched.toml gains-robust.toml gains-tube.toml),$(OUT)/$(NAME)/tube-gains.json,1) \
+	  $(HW) tube --model $(MODEL) --compare-gains --workers 2 --out $(OUT)
 
 stage-walk-mujoco: stage-derive
 	$(call WALK_STAMPED,mujoco,per_leg)

@@ -142,3 +142,16 @@ def test_makefile_stamps_every_deterministic_stage_and_never_certify():
             "/tmp/out-x/walk-rigid-average/coman"} <= set(inputs)            # what the report reads
     assert all("--stamp /tmp/out-x/.stamps/coman-" in line for line in stamped)
     assert not any("stamps.py" in line for line in _dry_run("SKIP=no"))
+
+
+def test_makefile_compares_the_gain_sets_funnels_in_a_stamped_stage_of_its_own():
+    """stage-tube-gains (hybridwalk tube --compare-gains): stamped, its inputs the gain files it
+    reads from OUT, its exit status 1 (a set not certified) a result, not with GAINS' --gains."""
+    lines = [line for line in _dry_run("GAINS=g.toml") if " tube " in line and "stamps.py" in line]
+    (main,) = [line for line in lines if "--compare-gains" not in line]
+    (compare,) = [line for line in lines if "--compare-gains" in line]
+    inputs = compare.split("--inputs")[1].split("--outputs")[0].split()
+    assert {f"/tmp/out-x/coman/{name}" for name in ("gains-switched.toml", "gains-robust.toml", "gains-tube.toml")} <= set(inputs)
+    assert "--outputs /tmp/out-x/coman/tube-gains.json --record-status 1" in compare and "--gains" not in compare
+    assert "--workers 2" in compare and "tube-gains.json" not in main
+    assert not any(" tube " in line for line in _dry_run("TUBE="))

@@ -140,7 +140,8 @@ def test_the_report_rechecks_tube_json_and_refuses_a_tampered_one(run, coman, tm
     import shutil
     monkeypatch.chdir(ROOT)                        # the report opens derivations/<model> to re-check
     out = tmp_path / "out"
-    shutil.copytree(ROOT / "certificates" / "coman", out / "coman", ignore=shutil.ignore_patterns("*.png", "report.*"))
+    shutil.copytree(ROOT / "certificates" / "coman", out / "coman",           # tube-gains.json: tests/test_tube_gains.py
+                    ignore=shutil.ignore_patterns("*.png", "report.*", "tube-gains.json"))
     write_funnel(coman, run, out)
     assert main(["report", "--out", str(out)]) == 0
     assert "## A certified funnel along a stretch of the walk" in (out / "coman" / "report.md").read_text()
