@@ -31,3 +31,16 @@ def test_the_funnel_given_as_a_function_is_called_after_the_sections_before_it_w
     assert rendered == ["switched", "tube asked"]
     assert render_report(cert, tube=lambda: None) == render_report(cert)
     assert "funnel.png" in direct and "funnel.png" not in render_report(cert, tube=lambda: None)
+
+
+def test_the_funnels_for_each_gain_set_follow_the_funnel_given_directly_or_as_a_function():
+    """(Two renderings: each draws every figure, about 10 s.)"""
+    cert = json.loads((FOLDER / "certificate.json").read_text())
+    tube = json.loads((FOLDER / "tube.json").read_text())
+    record = json.loads((FOLDER / "tube-gains.json").read_text())
+    compared = {"record": record, "recheck": [""] * len(record["compared"]), "not_compared": []}
+    direct = render_report(cert, tube=tube, compared=compared)
+    assert render_report(cert, tube=tube, compared=lambda: compared) == direct
+    md = direct["report.md"].decode()
+    assert md.index("## A certified funnel along a stretch") < md.index("### The funnel for each gain set")
+    assert "## Funnels along a stretch of the walk" not in md           # the heading when there is no tube.json
