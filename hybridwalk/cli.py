@@ -187,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("tube", help="the rigorous funnel along a stretch of the walk's single support "
-                       "(issue 14): OUT/<model>/tube.json; exit 1 when it is not certified")
+                       "(issue 14): OUT/<model>/tube.json (with --compare-gains, one per gain set: "
+                       "OUT/<model>/tube-gains.json); exit 1 when it is not certified")
     _model_arg(p)
     p.add_argument("--gains", default=None, metavar="FILE", help="gain file (default: the gains shipped for the model)")
     p.add_argument("--derivations", default="derivations", metavar="DIR",
@@ -216,7 +217,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with the sampled law: what the metric weighs at each sample besides the error, the "
                         "drift since the sample or the held sample itself (default: drift)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
-                   help="processes for the windows' bounds (the result does not depend on it; default 1)")
+                   help="processes for the windows' bounds, or with --compare-gains for the gain sets' funnels "
+                        "(the result does not depend on it; default 1)")
+    p.add_argument("--compare-gains", action="store_true",
+                   help="instead, the same stretch's funnel for each gain set (shipped, the paper's Table II K1, "
+                        "and OUT/<model>/gains-switched.toml, gains-robust.toml, gains-tube.toml when there): "
+                        "OUT/<model>/tube-gains.json; exit 1 when one is not certified (not with --gains)")
     p.add_argument("--synthesise", action="store_true",
                    help="choose MODE's uniform gains (from --gains, within the per-mode theorems' conditions and the "
                         "drive limit) that minimise the funnel's certified tracking bound (--objective; "
