@@ -125,6 +125,7 @@ def test_options_out_of_range_are_refused(kwargs, message):
     (["--max-evaluations", "3"], "--search-duration, --max-evaluations and --objective belong to `tube --synthesise`"),
     (["--objective", "start"], "--search-duration, --max-evaluations and --objective belong to `tube --synthesise`"),
     (["--synthesise", "--objective", "lag"], "argument --objective: invalid choice"),
+    (["--synthesise", "--compare-gains"], "--compare-gains and --synthesise are two different runs"),
     (["--synthesise", "--mode", "ds"], "tube: mode must be a single-support mode of coman"),
 ])
 def test_hostile_options_get_one_line_and_exit_2(argv, message, tmp_path, capsys):
