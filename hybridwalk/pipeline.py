@@ -399,11 +399,12 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
 def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
     """tube.json beside the certificate, re-checked against the certificate's gains
     (:func:`hybridwalk.tubes.recheck_funnel`), or None when there is none; a record that does not
-    follow is an :class:`ArtifactError`."""
+    follow is an :class:`ArtifactError`; a certified one with ``plants`` (:func:`hybridwalk.tube_plants.with_plants`)."""
     import numpy as np
 
     from hybridwalk.model.gains import ModeGains
     from hybridwalk.report.recheck import load_json_record
+    from hybridwalk.tube_plants import with_plants
     from hybridwalk.tubes import TUBE_FILE, recheck_funnel
     from hybridwalk.walk.artifacts import open_artifacts
 
@@ -414,11 +415,11 @@ def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
     mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
     if mode not in cert["modes"]:
         raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
-    gains = ModeGains(*(np.asarray(cert["modes"][mode]["gains"][k], float) for k in ("K1", "K2", "K3")))
-    why = recheck_funnel(record, model, gains, open_artifacts(model), workers=min(2, os.cpu_count() or 1))
+    gains = {m: ModeGains(*(np.asarray(r["gains"][k], float) for k in ("K1", "K2", "K3"))) for m, r in cert["modes"].items()}
+    why = recheck_funnel(record, model, gains[mode], open_artifacts(model), workers=min(2, os.cpu_count() or 1))
     if why:
         raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
-    return record
+    return with_plants(record, model, gains, open_artifacts(model))
 
 
 def _voltage_limit(model: Model) -> float | None:

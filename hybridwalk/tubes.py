@@ -49,7 +49,7 @@ from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
 __all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
-           "pack_upper", "unpack_upper", "simulate_in_funnel", "TUBE_FILE", "LAWS"]
+           "pack_upper", "unpack_upper", "simulate_in_funnel", "FunnelStarts", "funnel_starts", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
 #: Resource bounds of one run (0.1 ms windows by default: a whole single-support phase of COMAN's
@@ -399,33 +399,59 @@ def _parsed(record: dict[str, Any], model: Model) -> tuple:
     return o, nominal, reference, samples, P, P_end, float(record["rho0"]), float(record["decay_used"])
 
 
-def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
-                       substeps: int = 10, seed: int = 0) -> np.ndarray:
-    """Per joint (n,), the largest |q_i - q_nom,i(t)| / (the proved half-width of its window) over
-    the nodes of ``count`` solutions of a certified record's closed loop (its mode, gains and law)
-    from random points of its start set, half of them on its boundary: below 1, every one stayed
-    inside. RK4 with ``substeps`` steps per window; with the sampled law each solution's voltage is
-    recomputed from its own state at every sample and held. A simulation beside the proof: it can
-    refute a wrong certificate, it does not make one."""
+@dataclass(frozen=True)
+class FunnelStarts:
+    """Random start states of a certified record's funnel (:func:`funnel_starts`): the record's
+    options, nominal, reference and sample nodes (None: the continuous law), the proved link-angle
+    half-widths per window (K, n), and the start states y (dim, count) in the mode's deflection
+    coordinates (:func:`hybridwalk.tube.closed_loop.to_deflections`)."""
+
+    options: FunnelOptions
+    nominal: HermiteNominal
+    reference: HermiteNominal
+    samples: np.ndarray | None
+    half_widths: np.ndarray
+    y: np.ndarray
+
+    def reference_at(self, k: int) -> np.ndarray:
+        """q_d at node k (a sample node of the walk's 1 ms reference), in the mode's coordinates."""
+        return self.reference.x[int(np.searchsorted(self.reference.t, self.nominal.t[k]))]
+
+
+def funnel_starts(record: dict[str, Any], model: Model, mode_gains, *, count: int = 200, seed: int = 0) -> FunnelStarts:
+    """``count`` random points of a certified record's start set z^T S_0 z <= rho_0^2 (y = y_nom(t_0)
+    + T z), half of them on its boundary, drawn with the generator of ``seed``: the starts of
+    :func:`simulate_in_funnel` and of :mod:`hybridwalk.tube_plants`."""
     o, nominal, reference, samples, P, _, rho0, _ = _parsed(record, model)
-    mode = model.mode(o.mode)
-    n = len(mode.links)
-    loop = ModeLoop(artifacts, mode, mode_gains, reference)
-    T, _ = fu.deflection_scaling(mode, mode_gains)
+    T, _ = fu.deflection_scaling(model.mode(o.mode), mode_gains)
     S0 = P[0] if samples is None else start_metric(P[0])
     rng = np.random.default_rng(seed)
     v = rng.normal(size=(len(S0), count))
     v /= np.linalg.norm(v, axis=0)
     v[:, count // 2:] *= rng.uniform(size=count - count // 2) ** (1.0 / len(S0))      # inside the ball
     z0 = rho0 * np.linalg.solve(np.linalg.cholesky(S0).T, v)                # z0^T S0 z0 = rho0^2 |v|^2
-    y = nominal.x[0][:, None] + T @ z0
-    hw = np.asarray(record["half_width_windows"], float)
+    return FunnelStarts(o, nominal, reference, samples, np.asarray(record["half_width_windows"], float),
+                        nominal.x[0][:, None] + T @ z0)
+
+
+def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
+                       substeps: int = 10, seed: int = 0) -> np.ndarray:
+    """Per joint (n,), the largest |q_i - q_nom,i(t)| / (the proved half-width of its window) over
+    the nodes of ``count`` solutions of a certified record's closed loop (its mode, gains and law)
+    from random points of its start set, half of them on its boundary (:func:`funnel_starts`):
+    below 1, every one stayed inside. RK4 with ``substeps`` steps per window; with the sampled law
+    each solution's voltage is recomputed from its own state at every sample and held. A
+    simulation beside the proof: it can refute a wrong certificate, it does not make one."""
+    st = funnel_starts(record, model, mode_gains, count=count, seed=seed)
+    nominal, samples, hw, y = st.nominal, st.samples, st.half_widths, st.y
+    mode = model.mode(st.options.mode)
+    n = len(mode.links)
+    loop = ModeLoop(artifacts, mode, mode_gains, st.reference)
     worst = np.zeros(n)
     for k in range(len(nominal.t) - 1):
         t0, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / substeps
         if samples is not None and samples[k]:
-            qd = reference.x[int(np.searchsorted(reference.t, t0))]
-            u = loop.voltage(y, np.repeat(qd[:, None], count, axis=1))
+            u = loop.voltage(y, np.repeat(st.reference_at(k)[:, None], count, axis=1))
         g = ((lambda t, x: loop.rhs_held(x, u)) if samples is not None else loop.f)
         for j in range(substeps):
             y = rk4_step(g, t0 + j * h, y, h)

@@ -198,27 +198,19 @@ def test_the_support_force_is_newtons_law_by_finite_differences_and_encloses_sam
         assert np.all(box.lo <= Fy.lo) and np.all(Fy.hi <= box.hi)
 
 
-def _floating_state(dyn, E, y, sole_height):
-    """The floating biped's state (hybridwalk.walk.contact) that matches the chain state y of the
-    right support: the physical joints and motors E q, E theta (and rates), the base placed and
-    moving so that the right foot is flat with its ankle at (0, sole height) and at rest."""
-    from hybridwalk.model.biped import site_index
-    q, delta, dq, ddelta = y[:6], y[6:12], y[12:18], y[18:]
-    qf = np.concatenate([np.zeros(3), E @ q])
-    qf[2] = -dyn.sites(qf)[site_index("right", "foot_angle")]
-    s = dyn.sites(qf)
-    qf[0] -= s[site_index("right", "ankle_x")]
-    qf[1] += sole_height - s[site_index("right", "ankle_z")]
-    _, J, _ = dyn.site_values(qf, np.zeros(9))
-    Jr = J[[site_index("right", k) for k in ("ankle_x", "ankle_z", "foot_angle")]]
-    dqf = np.concatenate([-np.linalg.solve(Jr[:, :3], Jr[:, 3:] @ (E @ dq)), E @ dq])
-    return np.concatenate([qf, E @ (q + delta), dqf, E @ (dq + ddelta)])
+def _floating_state(dyn, coman, y):
+    """The floating biped's state [q; theta; q'; theta'] (hybridwalk.walk.contact) that matches the
+    chain state y of the right support (hybridwalk.tube_plants.floating_state: the right foot flat
+    with its ankle at (0, sole height) and at rest)."""
+    from hybridwalk.tube_plants import floating_state
+    q, dq, theta, dtheta = floating_state(dyn, coman, MODE, y)
+    return np.concatenate([q, theta, dq, dtheta])
 
 
 @pytest.fixture(scope="module")
 def standing(setup, coman):
     """A right-support state with the foot loaded (rates and deflections of the walk's size), the
-    rigid plant's constrained dynamics, and the map to its coordinates."""
+    rigid plant's constrained dynamics, and the model (the map to its coordinates)."""
     from hybridwalk.derivation.floating import floating_functions
     from hybridwalk.model.biped import planar_biped
     from hybridwalk.walk.contact import ContactDynamics
@@ -226,7 +218,7 @@ def standing(setup, coman):
     rng = np.random.default_rng(7)
     y0 = to_deflections(x0, np.eye(6))
     y0 = np.concatenate([y0[:6], 0.005 * rng.normal(size=6), 0.3 * rng.normal(size=6), 0.3 * rng.normal(size=6)])
-    return loop, y0, ContactDynamics(floating_functions(planar_biped(coman))), coman.embedding(MODE)
+    return loop, y0, ContactDynamics(floating_functions(planar_biped(coman))), coman
 
 
 def test_the_centre_of_pressure_is_the_rigid_plants_at_the_matching_state(standing):
@@ -234,10 +226,10 @@ def test_the_centre_of_pressure_is_the_rigid_plants_at_the_matching_state(standi
     ankle torque with the foot's moment balance) against the rigid plant's own, from the floating
     biped's constrained dynamics (another derivation, other coordinates) with the right foot flat
     and at rest at the same joint state."""
-    loop, y0, dyn, E = standing
+    loop, y0, dyn, coman = standing
     rng = np.random.default_rng(8)
     for y in [y0] + [y0 + np.concatenate([0.01 * rng.normal(size=12), rng.normal(size=12)]) for _ in range(3)]:
-        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, E, y, loop.foot.sole_height))["right"]
+        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, coman, y))["right"]
         (F_x, F_z, _), p = (v[..., 0] for v in loop.support_reaction(y[:, None]))
         np.testing.assert_allclose([F_x, F_z], [rigid.F_x, rigid.F_z], rtol=1e-7, atol=1e-7)
         assert abs(p - rigid.cop) < 1e-8                               # m, relative to the ankle at x = 0
@@ -264,7 +256,7 @@ def test_the_centre_of_pressure_enclosure_contains_the_rigid_plants_over_the_box
     """Over a box of states (rates 20x wider) the enclosures of the reaction and of the centre of
     pressure contain the rigid plant's at sampled states, vertices included, and are within a few
     times of their spread at the extreme vertices of the linearisation (the centred form)."""
-    loop, y0, dyn, E = standing
+    loop, y0, dyn, coman = standing
     rad = np.concatenate([np.full(12, radius), np.full(12, 20 * radius)])
     Y = Interval.of((y0 - rad)[:, None], (y0 + rad)[:, None])
     reaction, p = loop.support_reaction(Y)
@@ -272,7 +264,7 @@ def test_the_centre_of_pressure_enclosure_contains_the_rigid_plants_over_the_box
     rng = np.random.default_rng(9)
     for k in range(24):
         y = y0 + rad * (rng.choice([-1.0, 1.0], 24) if k % 2 else rng.uniform(-1, 1, 24))
-        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, E, y, loop.foot.sole_height))["right"]
+        rigid = dyn.reactions(("air", "flat"), _floating_state(dyn, coman, y))["right"]
         slack = 1e-9                                  # the two derivations agree to ~1e-10 (the test above)
         assert reaction.lo[0, 0] - slack <= rigid.F_x <= reaction.hi[0, 0] + slack
         assert reaction.lo[1, 0] - slack <= rigid.F_z <= reaction.hi[1, 0] + slack

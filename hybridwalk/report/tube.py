@@ -9,9 +9,15 @@ from hybridwalk.report.markup import Block, fmt, pyplot, save_png
 __all__ = ["tube_blocks", "figure_funnel"]
 
 
+#: How the figure marks each physical plant's runs (``plants`` of the record), and what it calls them.
+PLANT_MARKS = {"rigid": ("+", "tab:blue", "hybridwalk's rigid plant"), "mujoco": ("o", "tab:orange", "MuJoCo")}
+
+
 def figure_funnel(tube: dict) -> bytes:
-    """Per joint: the funnel's proved half-width over each window (a step line) and the chain walk's
-    distance from the funnel's centre at its 1 ms samples, on a log scale."""
+    """Per joint: the funnel's proved half-width over each window (a step line), the chain walk's
+    distance from the funnel's centre at its 1 ms samples and, when the record has ``plants``
+    (:func:`hybridwalk.tube_plants.funnel_plants`), each physical plant's worst distance over its
+    runs at each observed node, on a log scale."""
     plt = pyplot()
     t = np.asarray(tube["check"]["t"], float)
     hw = np.asarray(tube["half_width_windows"], float)
@@ -21,6 +27,11 @@ def figure_funnel(tube: dict) -> bytes:
         ax.step(1e3 * (t[:-1] - t[0]), hw[:, i], where="post", color="tab:green", label="funnel half-width (proved)")
         ax.semilogy(1e3 * (ts - t[0]), np.maximum(dev[:, i], 1e-12), "x", color="tab:red", ms=4,
                     label="chain walk (1 kHz sampled law)")
+        for key, run in _plant_runs(tube):
+            marker, colour, label = PLANT_MARKS[key]
+            tp, dp = np.asarray(run["t"], float), np.asarray(run["distance"], float)
+            ax.semilogy(1e3 * (tp - t[0]), np.maximum(dp[:, i], 1e-12), marker, color=colour, ms=3, mfc="none",
+                        label=f"{label}, worst of {run['count']} runs")
         ax.set_title(name, fontsize=8)
         ax.set_xlabel(f"ms after {t[0]:.3f} s", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -28,6 +39,51 @@ def figure_funnel(tube: dict) -> bytes:
     axes[0].legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     return save_png(fig)
+
+
+def _plant_runs(tube: dict) -> list[tuple[str, dict]]:
+    """The record's physical-plant runs that were run (``plants``, verdict "numerical"), in
+    :data:`PLANT_MARKS` order."""
+    plants = tube.get("plants") or {}
+    return [(k, plants[k]) for k in PLANT_MARKS if k in plants and plants[k].get("verdict") == "numerical"]
+
+
+def _plant_words(tube: dict) -> str:
+    """The physical plants started in the funnel's start set (``plants``), in words: per plant the
+    runs, the worst |q_i - q_nom,i| / proved half-width and where, the contact events, the support
+    foot's motion; "" when the record has none."""
+    plants = tube.get("plants")
+    if not plants:
+        return ""
+    joints, parts = tube["joints"], []
+    for key in PLANT_MARKS:
+        run = plants.get(key)
+        if run is None:
+            continue
+        name = PLANT_MARKS[key][2]
+        if run.get("verdict") != "numerical":
+            parts.append(f"{name}: not run ({run.get('message', 'not available')})")
+            continue
+        worst = np.asarray(run["worst"], float)
+        at = int(np.argmax(worst))
+        step = fmt(run["every"] / tube["options"]["per_ms"], 3)
+        where = "every window node" if run["every"] == 1 else f"the nodes {step} ms apart (its steps)"
+        inside = ("inside the funnel" if worst.max() < 1 else
+                  f"outside it by up to {fmt(float(worst.max()), 3)} times its half-width")
+        events = run["events"]
+        happened = ("no contact event, FSM switch or saturation" if not events else
+                    "runs with " + ", ".join(f"{e} ({c})" for e, c in events.items()))
+        parts.append(f"{name} ({run['count']} runs, observed at {where}): worst ratio {fmt(float(worst.max()), 3)} "
+                     f"({joints[at]}), {inside}; {happened}; the support foot sank at most "
+                     f"{fmt(1e3 * run['sink_max'], 3)} mm, turned {fmt(run['tilt_max'], 3)} rad and slid "
+                     f"{fmt(1e3 * run['slide_max'], 3)} mm")
+    return (" The physical plants, started from random points of the start set (half on its boundary; the floating "
+            "biped with the support foot flat and at rest where the chain walk's is, the swing foot in the air) and "
+            "driven by the walk's controller runtime (the same sampled law, its voltage from the plant's own sensed "
+            "state every 1 ms), against the proved half-width of each window, |q_i - q_nom,i| / half-width: "
+            + "; ".join(parts) + ". On a sticking flat foot the rigid plant's joints move as the funnel's model "
+            "(the foot held); MuJoCo's soft contact lets the foot sink and turn, which that model does not have "
+            "(a simulation beside the proof, not part of it).")
 
 
 def _cop_words(tube: dict) -> str:
@@ -100,13 +156,15 @@ def tube_blocks(tube: dict, voltage_limit: float | None = None) -> list[Block]:
     limit = "" if voltage_limit is None else f" against the drive limit {fmt(voltage_limit, 3)} V"
     b += [Block("table", rows),
           Block("figure", ("funnel.png", "The funnel's half-width per joint (proved, over each window) and the "
-                                         "chain walk's distance from the funnel's centre")),
+                                         "chain walk's distance from the funnel's centre"
+                           + (", with the physical plants' worst distances over their runs" if _plant_runs(tube) else ""))),
           Block("p", f"Reading: the tracking bound is proved only for solutions that start within the start "
                      f"half-widths of the chain walk's state (at most {fmt(max(tube['start_half_width']), 3)} rad), "
                      f"over {fmt(1000 * span, 3)} ms of one single-support phase; the largest |u| over the funnel is "
                      f"{fmt(volt, 3)} V{limit}. {contact} "
                      "The lag of the nominal itself (the closed loop's response to the "
-                     f"moving reference) is the error the walk has; the funnel adds the proved spread around it.{sampled} A "
+                     f"moving reference) is the error the walk has; the funnel adds the proved spread around it.{sampled}"
+                     f"{_plant_words(tube)} A "
                      "certificate for the gait needs the funnel to be wide enough to absorb the switching and the "
                      f"impacts and to close over a cycle: its rate bound reaches {fmt(tube['rate_max'], 3)} 1/s and "
                      f"its defect bound {fmt(tube['defect_max'], 3)} per s here, and it is not attempted beyond this "
