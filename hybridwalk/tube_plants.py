@@ -24,14 +24,16 @@ soft contact lets the foot sink and turn, which the model does not have.
 
 On MuJoCo a sole touching the floor at exactly zero distance is not a contact (MuJoCo reports
 contacts at distance < 0), so the support foot is placed :data:`MUJOCO_SINK` = 1 nm below it: the
-contact is there from the first step, carrying (by MuJoCo's soft constraint) about the held
-foot's reaction; it then sinks to the depth its soft contact needs.
+contact is there from the first step, carrying (by MuJoCo's soft constraint) most of the held
+foot's reaction (at one start state of COMAN's committed funnel 196 N, the rigid plant's 211 N);
+the foot then sinks into the floor as its soft contact needs (about 0.2 mm in 20 ms there).
 
 What is compared: at each observed window node, |q_i - q_nom,i| / (the proved half-width of the
-window ending there), the worst over the runs; which runs saw a contact event (the rigid plant's
-lift-off, rotation about an edge, slip or a swing-foot touchdown; MuJoCo's support foot off flat
-or slipping, or the swing foot loaded), an FSM switch or a saturated voltage, any of which leaves
-the funnel's model; and how far the support foot moved (sink, tilt, slide).
+window ending there), the worst over the runs; which runs saw a contact event (at a sample, on
+either plant: the support foot not flat or slipping, the swing foot touching; on the rigid plant
+also its logged contact changes: lift-off, rotation about an edge, slip, touchdown), an FSM switch
+or a saturated voltage, any of which leaves the funnel's model; and how far the support foot
+moved (sink, tilt, slide).
 """
 
 from __future__ import annotations
@@ -50,12 +52,12 @@ from hybridwalk.tubes import funnel_starts
 from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, sampler, split_state, state_size
 
 __all__ = ["PlantFunnelRun", "floating_state", "mode_state", "plant_in_funnel", "funnel_plants", "with_plants",
-           "MUJOCO_SINK", "PLANT_NAMES"]
+           "MUJOCO_SINK", "PLANTS"]
 
 #: m: MuJoCo's support foot starts this far below the floor (module docstring).
 MUJOCO_SINK = 1e-9
-#: The plants :func:`funnel_plants` runs, and what the report calls them.
-PLANT_NAMES = {"rigid": "hybridwalk's rigid-contact plant", "mujoco": "MuJoCo"}
+#: The plants :func:`funnel_plants` runs (the keys of its result; :data:`hybridwalk.walks.PHYSICAL_PLANTS`' names).
+PLANTS = ("rigid", "mujoco")
 _FOOT_FRAME = ("ankle_x", "ankle_z", "foot_angle")
 
 
@@ -219,7 +221,7 @@ def funnel_plants(record: dict[str, Any], model: Model, gains: Gains, artifacts,
     runs it (:class:`hybridwalk.walk.mjcf.MjcfOptions`: one 1 ms step per sample, so only the 1 ms
     sample nodes are observed), ``rigid_count`` and ``mujoco_count`` runs (rigid: about 0.1 s each,
     MuJoCo: a few ms), the support ankle where the chain walk's is at the start (the default
-    walk's plan). Keys as :data:`PLANT_NAMES`."""
+    walk's plan). Keys as :data:`PLANTS`."""
     from hybridwalk.derivation.floating import floating_functions
     from hybridwalk.model.biped import planar_biped
     from hybridwalk.walk.contact import ContactDynamics

@@ -101,7 +101,7 @@ def test_funnel_plants_runs_both_and_says_not_run_without_mujoco(setup, coman, c
     from hybridwalk.walk import mujoco_plant
     record, gains, _, _ = setup
     both = tube_plants.funnel_plants(record, coman, gains, coman_artifacts, rigid_count=2, mujoco_count=4)
-    assert [both[k]["verdict"] for k in tube_plants.PLANT_NAMES] == ["numerical", "numerical"]
+    assert [both[k]["verdict"] for k in tube_plants.PLANTS] == ["numerical", "numerical"]
     assert both["rigid"]["every"] == 1 and both["mujoco"]["every"] == 10 and both["mujoco"]["count"] == 4
     assert json.loads(json.dumps(both)) == both                           # plain numbers
 
