@@ -364,6 +364,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     from hybridwalk.report.recheck import recheck
     from hybridwalk.report.render import render_report
     from hybridwalk.tube_gains import compared_for_report
+    from hybridwalk.tube_plants import report_tube_record
     from hybridwalk.walk import DS_REFERENCES
     from hybridwalk.walk.physical_outputs import physical_walk_folder
     from hybridwalk.walks import PHYSICAL_PLANTS
@@ -382,7 +383,7 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     # the funnels' re-checks (tube.json, tube-gains.json; their processes) beside the others (issue 12)
     gains = {m: r["gains"] for m, r in cert["modes"].items()}
     with ThreadPoolExecutor(2) as beside:
-        tube = beside.submit(_tube_record, folder, model, cert)
+        tube = beside.submit(report_tube_record, folder, model, cert)
         compared = beside.submit(compared_for_report, folder, model, gains, workers=min(2, os.cpu_count() or 1))
         recheck(cert, folder / "certificate.json")
         robust = _robust_record(folder / ROBUST_FILE, model, gains)
@@ -398,28 +399,6 @@ def write_report(model: Model, out: str | Path = "certificates") -> ReportResult
     for name, data in files.items():
         write_file(output_path(out, model.name, name), data)
     return ReportResult(folder, tuple(sorted(files)), walk is not None)
-
-
-def _tube_record(folder: Path, model: Model, cert: dict) -> dict | None:
-    """tube.json beside the certificate, re-checked against the certificate's gains
-    (:func:`hybridwalk.tubes.recheck_funnel`), or None when there is none; a record that does not
-    follow is an :class:`ArtifactError`."""
-    from hybridwalk.report.recheck import load_json_record
-    from hybridwalk.tube_gains import mode_gains
-    from hybridwalk.tubes import TUBE_FILE, recheck_funnel
-    from hybridwalk.walk.artifacts import open_artifacts
-
-    path = folder / TUBE_FILE
-    if not path.is_file():
-        return None
-    record = load_json_record(path)
-    mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
-    if mode not in cert["modes"]:
-        raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
-    why = recheck_funnel(record, model, mode_gains(cert["modes"][mode]["gains"]), open_artifacts(model), workers=min(2, os.cpu_count() or 1))
-    if why:
-        raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
-    return record
 
 
 def _voltage_limit(model: Model) -> float | None:
