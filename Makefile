@@ -113,7 +113,7 @@ stage-tube: stage-derive
 
 # make tune-tube: gains for the funnel (hybridwalk tube --synthesise, issue 14 item 7) into
 # OUT/<model>/gains-tube.toml and gains-tube.json, stamped like the report's stages. Not part of
-# make report: cold, it certifies two 20 ms funnels and up to 16 search funnels of 5 ms, each
+# make report: cold, it certifies two 20 ms funnels and up to 40 search funnels of 5 ms, each
 # after its own walk simulation (minutes on 2 cores). Its exit status 1 (the gains kept are not
 # certified over the stretch) is possible: gains-tube.json then says why.
 tune-tube: $(VENV)/.installed stage-derive

@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --synthesise: the stretch each search evaluation certifies, from the same start, at "
                         "most --duration (default 0.005); the winner is then certified over --duration")
     p.add_argument("--max-evaluations", type=_integer(1, 200), default=None, metavar="N",
-                   help="with --synthesise: Nelder-Mead budget, in [1, 200] (default 16)")
+                   help="with --synthesise: Nelder-Mead budget, in [1, 200] (default 40)")
     p.set_defaults(func=cmd_tube)
 
     p = sub.add_parser("campaign", help="sample the parameter box: per-mode certificates and a short walk per "

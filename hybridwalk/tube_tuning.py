@@ -88,7 +88,7 @@ class TubeTuningOptions:
 
     funnel: FunnelOptions = FunnelOptions()
     search_duration: float = 0.005
-    max_evaluations: int = 16
+    max_evaluations: int = 40
     conditions: TuningOptions = TuningOptions()
     objective: str = "tracking"
 
