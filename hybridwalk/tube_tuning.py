@@ -58,6 +58,7 @@ from hybridwalk.model.drives import DriveLimits, drive_limits_path, shipped_driv
 from hybridwalk.model.gains import Gains, ModeGains, gains_to_toml
 from hybridwalk.model.postures import nominal_postures
 from hybridwalk.per_mode.regulation import derive_closed_loops
+from hybridwalk.tube.gain_sets import GAIN_FILES
 from hybridwalk.synthesis.tuning import (TuningOptions, gain_conditions, holding_voltage, log_gain_search, options_dict,
                                         uniform_gains, with_mode_gains)
 from hybridwalk.tubes import FunnelOptions, check_stretch_mode, funnel_along_walk
@@ -65,8 +66,9 @@ from hybridwalk.tubes import FunnelOptions, check_stretch_mode, funnel_along_wal
 __all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "synthesise_tube_gains", "GAINS_FILE", "RECORD_FILE",
            "SOURCE", "OBJECTIVES"]
 
-#: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/.
-GAINS_FILE = "gains-tube.toml"
+#: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/ (the gains file is the one
+#: the funnel comparison reads, :data:`hybridwalk.tube.gain_sets.GAIN_FILES`).
+GAINS_FILE = dict((key, name) for key, _, name in GAIN_FILES)["tube"]
 RECORD_FILE = "gains-tube.json"
 #: The provenance of the gains this synthesis makes (Gains.source).
 SOURCE = "hybridwalk tube --synthesise"
