@@ -53,3 +53,16 @@ def test_a_failed_recheck_or_a_funnel_not_certified_claims_nothing_and_says_why(
     assert all(row.rstrip(" |").endswith("| -") for row in rows)               # no numbers for either
     assert "0 of 2 certified" in text and "largest |u| (V) |" in text.replace("\\|", "|")
     assert "Not compared (their gain files are there now, the record is older): synthesised for the funnel" in text
+
+
+def test_a_certified_row_whose_centre_of_pressure_reaches_beyond_the_sole_is_named_as_an_assumption(record):
+    """The funnel certified, the CoP enclosure past the toe: the row keeps its numbers (the margin
+    negative) and the words say that the foot's not tipping is assumed there, not proved."""
+    past = copy.deepcopy(record)
+    past["compared"][0]["funnel"]["cop_margin_min"] = [0.05, -0.0886]
+    text = markdown(compared_blocks({"record": past, "recheck": [""], "not_compared": []}))
+    assert "| -88.6 |" in text
+    assert ("for shipped the funnel is certified but that the held foot does not tip is an assumption over it, not "
+            "proved") in text
+    assert "is an assumption over it" not in markdown(compared_blocks({"record": record, "recheck": [""],
+                                                                      "not_compared": []}))

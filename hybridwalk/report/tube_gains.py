@@ -74,6 +74,12 @@ def compared_blocks(compared: dict[str, Any], voltage_limit: float | None = None
                     "simulations beside the proof. A row that is not certified, or whose re-check failed, claims "
                     "nothing and says why.")]
     b.append(Block("table", rows))
+    beyond = [e["label"] for e, w in zip(record["compared"], why) if not w and e["funnel"]["verdict"] == "certified"
+              and any(v is not None and v < 0 for v in e["funnel"]["cop_margin_min"])]
+    if beyond:
+        b.append(Block("p", "A negative centre-of-pressure margin is how far the enclosure reaches beyond the sole: for "
+                            + ", ".join(beyond) + " the funnel is certified but that the held foot does not tip is an "
+                            "assumption over it, not proved (its claim says so)."))
     if missing:
         b.append(Block("p", "Not compared (their gain files are there now, the record is older): "
                             + ", ".join(missing) + "; `hybridwalk tube --compare-gains` compares them."))
