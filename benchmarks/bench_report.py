@@ -12,7 +12,8 @@ programs of ``--venv`` (default: the checkout's .venv). First one run from the c
 SDP answer of certify re-verified from the cache (float and exact), nothing solved; derive, the
 switched tuning, the parameter box, the walks and the report skipped by their stamps
 (hybridwalk/stamps.py: the digest of every input and output unchanged). ``--cold`` adds one run
-into an empty certificates/ (no cache, no stamp: every SDP solved; minutes). After each run the
+into an empty certificates/ (no cache, no stamp: every SDP solved; minutes) but for the gains of
+``make tune-tube`` (outside make report, an input of its funnel comparison). After each run the
 copy's certificate.json, robust.json and report.md must equal the checkout's byte for byte.
 Targets of the issue: cold under 60 s, an unchanged re-run under 15 s. The table goes to
 benchmarks/results/bench_report.md.
@@ -35,6 +36,9 @@ sys.path.insert(0, str(ROOT))
 
 from _results import Run, Table, ratio  # noqa: E402
 
+#: The files a cold run keeps: the gains `make tune-tube` writes (not a stage of make report; the
+#: funnel comparison reads them).
+KEPT_COLD = ("gains-tube.toml", "gains-tube.json")
 #: The files a run must reproduce byte for byte (relative to the output folder, per model).
 SAME = ("certificate.json", "robust.json", "report.md")
 #: Left out of the copy of the checkout.
@@ -97,8 +101,11 @@ def main() -> None:
             print(f"{label}: {seconds:.1f} s, CPU {cpu:.1f} s, stages skipped {skipped}", flush=True)
         if args.cold:
             shutil.rmtree(tree / "certificates")
-            (tree / "certificates").mkdir()
-            label = "make report, cold (empty certificates/)"
+            (tree / "certificates" / args.model).mkdir(parents=True)
+            for name in KEPT_COLD:                    # made by `make tune-tube`, outside make report: an input
+                if (ROOT / "certificates" / args.model / name).is_file():
+                    shutil.copy2(ROOT / "certificates" / args.model / name, tree / "certificates" / args.model / name)
+            label = "make report, cold (empty certificates/ but the tube synthesis's gains)"
             seconds, cpu, skipped = _make(tree, venv, args.model, parallel=True, skip=True, log=Path(tmp) / "cold.log")
             _check_same(tree, args.model)
             rows.append((label, "cold", seconds, cpu, skipped))
