@@ -28,7 +28,7 @@ from hybridwalk.files import output_path, write_file
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.records import as_lists
-from hybridwalk.tube.funnel import single_threaded_blas
+from hybridwalk.tube.processes import in_processes
 from hybridwalk.tube.gain_sets import GainSet, gain_sets
 from hybridwalk.tubes import TUBE_FILE, FunnelOptions, funnel_along_walk, recheck_funnel, tube_bytes
 
@@ -44,7 +44,7 @@ def compare_gains(model: Model, artifacts, sets: list[GainSet], options: FunnelO
     of ``options``, the sets in ``workers`` processes, each funnel in one (the result does not
     depend on ``workers``: each funnel depends on its gains alone)."""
     jobs = [s.gains for s in sets]
-    records = _in_processes(_funnel_record, (model, artifacts, options), jobs, workers)
+    records = in_processes(_funnel_record, (model, artifacts, options), jobs, workers)
     compared = [{"key": s.key, "label": s.label, "source": s.source, "gains": _mode_gains_record(s.gains, options.mode),
                  "funnel": r} for s, r in zip(sets, records)]
     return {"kind": KIND, "model": model.name, "options": dict(options.__dict__), "compared": compared}
@@ -99,7 +99,7 @@ def recheck_compared(record: dict[str, Any], model: Model, artifacts, sets: list
         else:
             why.append("")
             todo.append((i, funnel, gains))
-    results = _in_processes(_recheck, (model, artifacts), [(f, g) for _, f, g in todo], workers)
+    results = in_processes(_recheck, (model, artifacts), [(f, g) for _, f, g in todo], workers)
     for (i, _, _), result in zip(todo, results):
         why[i] = result
     return why
@@ -152,30 +152,3 @@ def _funnel_record(shared: tuple, gains: Gains) -> dict[str, Any]:
 def _recheck(shared: tuple, job: tuple[dict, ModeGains]) -> str:
     model, artifacts = shared
     return recheck_funnel(job[0], model, job[1], artifacts)
-
-
-def _in_processes(fn, shared: tuple, jobs: list, workers: int) -> list:
-    """[fn(shared, job) for job in jobs], in ``workers`` spawned processes (``shared`` sent once to
-    each), each with single-threaded BLAS; in this process when one is enough."""
-    if workers <= 1 or len(jobs) <= 1:
-        return [fn(shared, job) for job in jobs]
-    import concurrent.futures
-    import multiprocessing
-    with concurrent.futures.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                                                initializer=_hold, initargs=(fn, shared)) as pool:
-        return list(pool.map(_held, jobs))
-
-
-_HELD: tuple = ()
-_LIMITS = None
-
-
-def _hold(fn, shared: tuple) -> None:
-    global _HELD, _LIMITS
-    _HELD = (fn, shared)
-    _LIMITS = single_threaded_blas()
-
-
-def _held(job):
-    fn, shared = _HELD
-    return fn(shared, job)

@@ -69,12 +69,13 @@ from hybridwalk.tube.defect import defect_bound, reference_piece
 from hybridwalk.tube.enclosure import hull
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
+from hybridwalk.tube.processes import in_processes, single_threaded_blas
 from hybridwalk.tube.sampled import SampledLaw, metric_control_points, reset_factors, sampled_law
 from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
            "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
-           "sampled_rate", "longest_prefix", "single_threaded_blas", "box_radius", "BOX_SHAPES"]
+           "sampled_rate", "longest_prefix", "box_radius", "BOX_SHAPES"]
 
 _ULP = 2.0 ** -50
 
@@ -362,40 +363,13 @@ def stretch_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNo
     same for any number of workers)."""
     K = len(nominal.t) - 1
     chunks = [np.arange(c, min(c + chunk, K)) for c in range(0, K, chunk)]
-    args = (loop, reference, nominal, T, Ti, P, radius)
-    if workers <= 1 or len(chunks) == 1:
-        with single_threaded_blas():
-            return WindowBounds.joined([window_bounds(*args, k, defect_pieces, law) for k in chunks])
-    import concurrent.futures
-    import multiprocessing
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                                initializer=_hold, initargs=(args + (defect_pieces, law),)) as pool:
-        return WindowBounds.joined(list(pool.map(_held_bounds, chunks)))
+    with single_threaded_blas():
+        return WindowBounds.joined(in_processes(_chunk_bounds, (loop, reference, nominal, T, Ti, P, radius,
+                                                                defect_pieces, law), chunks, workers))
 
 
-_HELD: tuple = ()
-_LIMITS = None
-
-
-def _hold(args: tuple) -> None:
-    """A worker process's arguments of :func:`window_bounds`, unpickled once (the loop rebuilt
-    once), and its BLAS single-threaded for good (:func:`single_threaded_blas`)."""
-    global _HELD, _LIMITS
-    _HELD = args
-    _LIMITS = single_threaded_blas()
-
-
-def single_threaded_blas():
-    """BLAS limited to one thread (threadpoolctl; a context manager, or in effect while the
-    returned object lives): the window bounds make many small batched eigh calls, and OpenBLAS's
-    threads made them up to 70x slower on a shared 2-core machine (hybridwalk tube 42.6 s -> 16.9 s
-    on 2026-12-17, tube.json byte-identical)."""
-    from threadpoolctl import threadpool_limits
-    return threadpool_limits(1, user_api="blas")
-
-
-def _held_bounds(k: np.ndarray) -> WindowBounds:
-    *args, pieces, law = _HELD
+def _chunk_bounds(shared: tuple, k: np.ndarray) -> WindowBounds:
+    *args, pieces, law = shared
     return window_bounds(*args, k, pieces, law)
 
 
