@@ -44,7 +44,8 @@ from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
-from hybridwalk.tube.sampled import JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, start_metric
+from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, reference_at,
+                                     start_metric)
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import simulate
 
@@ -415,7 +416,7 @@ class FunnelStarts:
 
     def reference_at(self, k: int) -> np.ndarray:
         """q_d at node k (a sample node of the walk's 1 ms reference), in the mode's coordinates."""
-        return self.reference.x[int(np.searchsorted(self.reference.t, self.nominal.t[k]))]
+        return reference_at(self.reference, self.nominal.t[k])
 
 
 def funnel_starts(record: dict[str, Any], model: Model, mode_gains, *, count: int = 200, seed: int = 0) -> FunnelStarts:

@@ -44,7 +44,7 @@ from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.metric import lyapunov_metric
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 
-__all__ = ["JUMP_WEIGHTS", "JUMP_MU", "SampledLaw", "held_nominal", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
+__all__ = ["JUMP_WEIGHTS", "JUMP_MU", "SampledLaw", "held_nominal", "reference_at", "held_voltages", "law_matrix", "held_metric", "metric_slopes",
            "metric_control_points", "positive_definite", "reset_factors", "start_metric", "sampled_law"]
 
 
@@ -80,7 +80,7 @@ def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, node
     Y, U = [np.asarray(y0, float)], []
     for k in range(len(nodes) - 1):
         if samples[k]:
-            U.append(np.ravel(loop.voltage(Y[-1], _reference_at(reference, nodes[k]))))
+            U.append(np.ravel(loop.voltage(Y[-1], reference_at(reference, nodes[k]))))
         Y.append(rk4_step(lambda _, v: loop.rhs_held(v, U[-1]), nodes[k], Y[-1], nodes[k + 1] - nodes[k]))
     Y = np.array(Y)
     u_of = np.array(U)[np.cumsum(samples[:-1]) - 1]                    # (K,) the held voltage of each window
@@ -89,7 +89,7 @@ def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, node
     return HermiteNominal(nodes, Y, m, m_end)
 
 
-def _reference_at(reference: HermiteNominal, t: float) -> np.ndarray:
+def reference_at(reference: HermiteNominal, t: float) -> np.ndarray:
     """q_d at a node of the reference (exactly its stored value; a sample instant is one)."""
     i = int(np.searchsorted(reference.t, t))
     if i >= len(reference.t) or reference.t[i] != t:
@@ -101,7 +101,7 @@ def held_voltages(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     """kappa(x_nom(t_j), q_d(t_j)) enclosed at each sample node (point boxes), for every window of
     its sample period: (K, m)."""
     nodes = np.flatnonzero(samples[:-1])
-    qd = np.array([_reference_at(reference, nominal.t[k]) for k in nodes])
+    qd = np.array([reference_at(reference, nominal.t[k]) for k in nodes])
     u = loop.voltage(Interval.of(nominal.x[nodes].T), Interval.of(qd.T))       # (m, S)
     pick = np.cumsum(samples[:-1]) - 1
     return Interval(u.lo.T[pick], u.hi.T[pick])
