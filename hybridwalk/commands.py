@@ -312,7 +312,7 @@ def cmd_tube(args: argparse.Namespace) -> int:
     model = _load(args)
     if not args.synthesise and (args.search_duration, args.max_evaluations, args.objective) != (None, None, None):
         raise OptionError("--search-duration, --max-evaluations and --objective belong to `tube --synthesise`")
-    if not args.synthesise:
+    if not (args.synthesise or args.compare_gains):           # (theirs are checked by their own runs)
         output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces,

@@ -280,8 +280,8 @@ def report_tube_record(folder: Path, model: Model, cert: dict[str, Any]) -> dict
     mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
     if mode not in cert["modes"]:
         raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
-    gains = {m: mode_gains(r["gains"]) for m, r in cert["modes"].items()}
-    why = recheck_funnel(record, model, gains[mode], open_artifacts(model), workers=min(2, os.cpu_count() or 1))
+    gains, artifacts = {m: mode_gains(r["gains"]) for m, r in cert["modes"].items()}, open_artifacts(model)
+    why = recheck_funnel(record, model, gains[mode], artifacts, workers=min(2, os.cpu_count() or 1))
     if why:
         raise ArtifactError(f"{path}: {why} (for the certificate's gains); run `hybridwalk tube` again")
-    return with_plants(record, model, gains, open_artifacts(model))
+    return with_plants(record, model, gains, artifacts)
