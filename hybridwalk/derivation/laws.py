@@ -11,7 +11,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["gravity_split", "gravity_compensation", "motor_equilibrium", "pdd_control", "compliant_dynamics"]
+__all__ = ["gravity_split", "gravity_compensation", "motor_equilibrium", "motor_equilibrium_rate", "pdd_control",
+           "rate_feedforward", "FEEDFORWARDS", "compliant_dynamics"]
+
+#: The reference-rate feedforwards of the PDD law (beyond the paper, :func:`rate_feedforward`):
+#: none (the paper's law), the motor-rate term's, or the motor- and link-rate terms'.
+FEEDFORWARDS = ("none", "motor", "rates")
 
 
 def gravity_split(S: np.ndarray) -> np.ndarray:
@@ -30,6 +35,30 @@ def gravity_compensation(tau_g_star: ca.SX, K1: ca.SX, P: np.ndarray, V: np.ndar
 def motor_equilibrium(q_d: ca.SX, tau_g_d: ca.SX, P: np.ndarray, S: np.ndarray) -> ca.SX:
     """theta_d = S q_d - P^-1 (S^T)^+ tau_g(q_d), eqs. (10) and (14)."""
     return ca.mtimes(ca.DM(S), q_d) - ca.mtimes(ca.DM(gravity_split(S)), tau_g_d) / ca.DM(P)
+
+
+def motor_equilibrium_rate(dq_d, dtau_g_dq_d, P: np.ndarray, S: np.ndarray):
+    """theta_d' = S q_d' - P^-1 (S^T)^+ (d tau_g / d q)(q_d) q_d', the time derivative of
+    :func:`motor_equilibrium` along a moving reference (``dtau_g_dq_d`` the gravity Jacobian at q_d)."""
+    return ca.mtimes(ca.DM(S), dq_d) - ca.mtimes(ca.DM(gravity_split(S)), ca.mtimes(dtau_g_dq_d, dq_d)) / ca.DM(P)
+
+
+def rate_feedforward(kind: str, dtheta_d, dq_d, K2, K3, S: np.ndarray):
+    """The voltage added to law (7) / (11) by a reference-rate feedforward (beyond the paper):
+
+        "none"  : 0 (the paper's law);
+        "motor" : K2 theta_d', so that the motor-rate term becomes -K2 (theta' - theta_d');
+        "rates" : K2 theta_d' + K3 S q_d', so that both rate terms act on the errors,
+                  -K2 (theta' - theta_d') - K3 S (q' - q_d').
+
+    Along a still reference (q_d' = 0) it is zero, so the equilibria, the per-mode theorems and the
+    switched certificates (about constant references) are the same for every kind."""
+    if kind not in FEEDFORWARDS:
+        raise ValueError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, got {kind!r}")
+    if kind == "none":
+        return ca.DM.zeros(np.asarray(S).shape[0])
+    out = K2 * dtheta_d
+    return out + K3 * ca.mtimes(ca.DM(S), dq_d) if kind == "rates" else out
 
 
 def pdd_control(q_d, q, theta, dq, dtheta, K1, K2, K3, u_gc, S: np.ndarray):

@@ -50,7 +50,7 @@ from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limi
 from hybridwalk.model.gains import Gains
 from hybridwalk.model.modes import MODES
 from hybridwalk.walk.artifacts import Artifacts
-from hybridwalk.walk.controller import ControllerRuntime
+from hybridwalk.walk.controller import ControllerRuntime, check_feedforward
 from hybridwalk.walk.fsm import FsmOptions
 from hybridwalk.walk.gait import mode_ranges
 from hybridwalk.walk.physical import (CONTACT_STATES, FOOT_FIELDS, PhysicalPlant, sample_of, sampler, split_state,
@@ -82,6 +82,7 @@ class PhysicalOptions:
                    dt); None: the clamp at +-u_max alone. Give one of u_max and drives.
     gc_ramp      : bumpless transfer of the gravity-compensation step (s, 0: off), as SimOptions
     ds_reference : the runtime's DS reference, "average" (paper) or "per_leg"
+    feedforward  : the runtime's reference-rate feedforward, as SimOptions ("none": the paper's law)
     pre_roll     : settling time (s) before t0 with the DS law on q_d(0), not logged (>= 0)
     t_end        : stop at this time (s) instead of the walk's end (None: the whole walk)
     mu           : friction coefficient the viability margins are measured against (the plant's)
@@ -95,6 +96,7 @@ class PhysicalOptions:
     drives: DriveLimits | None = None
     gc_ramp: float = 0.0
     ds_reference: str = "average"
+    feedforward: str = "none"
     pre_roll: float = 0.5
     t_end: float | None = None
     mu: float = 0.8
@@ -103,6 +105,7 @@ class PhysicalOptions:
 
     def __post_init__(self):
         check_one_voltage_limit(self.drives, self.u_max, "PhysicalOptions: ", "drives")
+        check_feedforward(self.feedforward)
         for name in ("u_max", "gc_ramp", "pre_roll", "mu", "fall_height", "fall_pitch"):
             v = getattr(self, name)
             if v is None and name == "fall_height":
@@ -216,8 +219,8 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     t0 = float(walk.t[0])
     runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(artifacts.model), gc_ramp=options.gc_ramp,
                                 initial_mode="ds", t0=t0 - options.pre_roll, ds_reference=options.ds_reference,
-                                state_buffer=xbuf)
-    q_d = runtime.inputs[0]
+                                state_buffer=xbuf, feedforward=options.feedforward)
+    q_d, rates = runtime.inputs[0], walk.reference_rate()
     sample_into = sampler(plant)
     n_q, n_state = biped.n_q, state_size(biped)
     # the runtime's [q_phys; theta; q_phys'; theta'] out of the plant's [q; theta; q'; theta']
@@ -271,6 +274,7 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
             break
         x.take(to_runtime, out=xbuf)
         q_d[:] = walk.q[k]
+        runtime.reference_rate[:] = rates[k]
         before = runtime.mode
         if runtime.update(t, f.item(0, 1), f.item(1, 1)):    # the feet's F_z
             switches.append((t, before, runtime.mode))
@@ -353,6 +357,7 @@ def summarize_physical(result: PhysicalResult, walk: Walk, biped: PlanarBiped, m
         "fsm": {"F_high_N": result.fsm.F_high, "F_low_N": result.fsm.F_low, "dwell_s": result.fsm.dwell},
         "pre_roll": result.pre_roll,
         "ds_reference": result.options.ds_reference,
+        "feedforward": result.options.feedforward,
     }
 
 

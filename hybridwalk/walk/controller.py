@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.walk import DS_REFERENCES
+from hybridwalk.derivation.laws import FEEDFORWARDS, motor_equilibrium_rate, rate_feedforward
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.errors import ArtifactError, OptionError
 from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit
@@ -53,7 +54,7 @@ from hybridwalk.model.modes import MODES, check_walking_model
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
 from hybridwalk.walk.saturation import mode_saturation
 
-__all__ = ["Measurement", "Command", "ControllerRuntime", "build_c_check", "c_config_text", "c_sources"]
+__all__ = ["Measurement", "Command", "ControllerRuntime", "check_feedforward", "build_c_check", "c_config_text", "c_sources"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,13 @@ class Command:
     saturated: int   # number of channels the saturation changed (voltage or current limit)
 
 
+def check_feedforward(feedforward: str) -> None:
+    """Refuse (:class:`OptionError`) a feedforward that is not one of
+    :data:`~hybridwalk.derivation.laws.FEEDFORWARDS`."""
+    if feedforward not in FEEDFORWARDS:
+        raise OptionError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, got {feedforward!r}")
+
+
 class ControllerRuntime:
     """The switched PDD + gravity compensation controller of one robot (see the module doc).
 
@@ -89,12 +97,15 @@ class ControllerRuntime:
 
     def __init__(self, artifacts: Artifacts, gains: Gains, fsm: FsmOptions, *, u_max: float = SIMULATOR_CLAMP_V,
                  limits: DriveLimits | None = None, gc_ramp: float = 0.0, initial_mode: str = "ds", t0: float = 0.0,
-                 ds_reference: str = "average", state_buffer: np.ndarray | None = None):
+                 ds_reference: str = "average", state_buffer: np.ndarray | None = None, feedforward: str = "none"):
         """``limits``: the drives' voltage and current limits (:mod:`hybridwalk.model.drives`); None:
         every drive clamped at +-``u_max`` V, no current limit (:meth:`DriveLimits.voltage_only`).
         ``gc_ramp`` (s, 0: off): bumpless transfer, see :meth:`update`. ``state_buffer``:
         optionally a contiguous float64 array [q; theta; dq; dtheta] (4 n) that the runtime reads
-        in place (``inputs[1..4]`` become views of it)."""
+        in place (``inputs[1..4]`` become views of it). ``feedforward``: the reference-rate
+        feedforward (:func:`hybridwalk.derivation.laws.rate_feedforward`; "none": the paper's law);
+        otherwise the caller writes the reference's rate q_d'(t) (physical) into
+        ``self.reference_rate`` at every sample, beside q_d in ``inputs[0]``."""
         model = artifacts.model
         check_walking_model(model)
         if gains.model != model.name:
@@ -108,6 +119,8 @@ class ControllerRuntime:
         if ds_reference not in DS_REFERENCES:
             raise OptionError(f"ds_reference must be 'average' or 'per_leg', got {ds_reference!r}")
         self.ds_reference = ds_reference
+        check_feedforward(feedforward)
+        self.feedforward = feedforward
         if initial_mode not in MODES:
             raise OptionError(f"initial_mode must be one of {', '.join(MODES)}, got {initial_mode!r}")
         self.limits = applied_limits(model, limits, u_max)
@@ -123,6 +136,10 @@ class ControllerRuntime:
         self.inputs = [np.zeros(n)] + [state_buffer[i * n:(i + 1) * n] for i in range(4)]
         if self.gc_ramp > 0:
             self.inputs.append(np.zeros(n))
+        #: q_d'(t), physical (rad/s): read by the law only with a feedforward
+        self.reference_rate = np.zeros(n)
+        if feedforward != "none":
+            self.inputs.append(self.reference_rate)
         self._ramp_delta, self._ramp_start = np.zeros(n), -math.inf
         self._laws = {}
         for mode in MODES:
@@ -138,17 +155,35 @@ class ControllerRuntime:
             return np.zeros((Em.shape[1], E.shape[0]))
         return np.linalg.pinv(Em) - self.model.mode(mode).S @ np.linalg.pinv(E)
 
+    def feedforward_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
+        """u_ff(q_d, q_d') of the mode (physical q_d and q_d' in, mode drives out):
+        :func:`~hybridwalk.derivation.laws.rate_feedforward` with theta_d' =
+        :func:`~hybridwalk.derivation.laws.motor_equilibrium_rate` at E^+ q_d (the generated gravity
+        Jacobian) plus R q_d' with R of :meth:`reference_correction` (each drive's own reference)."""
+        E = self.model.embedding(mode)
+        Ep = ca.DM(np.linalg.pinv(E))
+        md, g = self.model.mode(mode), self.gains.mode(mode)
+        q_d, dq_d = ca.SX.sym("q_d", E.shape[0]), ca.SX.sym("dq_d", E.shape[0])
+        qm, dqm = ca.mtimes(Ep, q_d), ca.mtimes(Ep, dq_d)
+        S = np.asarray(md.S, float)
+        dtheta_d = (motor_equilibrium_rate(dqm, artifacts.function(mode, "dtau_g_dq")(qm), np.asarray(md.P, float), S)
+                    + ca.mtimes(ca.DM(self.reference_correction(mode)), dq_d))
+        u = rate_feedforward(self.feedforward, dtheta_d, dqm, ca.DM(g.K2), ca.DM(g.K3), S)
+        return ca.Function(f"{mode}_feedforward", [q_d, dq_d], [u], ["q_d", "dq_d"], ["u_ff"])
+
     def _physical_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
         """u_phys = E_m sat(control_mode(E^+ q_d, E^+ q, E_m^+ theta, E^+ dq, E_m^+ dtheta, K1, K2, K3)
         + K1 R q_d) with R of :meth:`reference_correction` and sat the drive saturation of
         :mod:`hybridwalk.walk.saturation` (at the measured E_m^+ theta'). With the ramp
-        (``gc_ramp`` > 0) a sixth input, a physical offset, is added before sat, and a third
-        output is the gravity compensation alone, E_m u_gc(q_d) = E_m control(q_d, ., S q_d, 0, 0)."""
+        (``gc_ramp`` > 0) an input, a physical offset, is added before sat, and a third
+        output is the gravity compensation alone, E_m u_gc(q_d) = E_m control(q_d, ., S q_d, 0, 0).
+        With a feedforward the last input is q_d' and :meth:`feedforward_law` is added before sat."""
         E, Em = self.model.embedding(mode), self.model.motor_embedding(mode)
         Ep, Emp = ca.DM(np.linalg.pinv(E)), ca.DM(np.linalg.pinv(Em))
         g = self.gains.mode(mode)
         n = E.shape[0]
-        names = ["q_d", "q", "theta", "dq", "dtheta"] + (["offset"] if self.gc_ramp > 0 else [])
+        names = (["q_d", "q", "theta", "dq", "dtheta"] + (["offset"] if self.gc_ramp > 0 else [])
+                 + (["dq_d"] if self.feedforward != "none" else []))
         args = [ca.SX.sym(s, n) for s in names]
         q_d, q, th, dq, dth = args[:5]
         law = artifacts.function(mode, "control")
@@ -158,6 +193,8 @@ class ControllerRuntime:
         R = self.reference_correction(mode)
         if np.any(R):
             u = u + ca.DM(g.K1) * ca.mtimes(ca.DM(R), q_d)
+        if self.feedforward != "none":
+            u = u + self.feedforward_law(artifacts, mode)(q_d, args[-1])
         outputs = []
         if self.gc_ramp > 0:
             u = u + ca.mtimes(Emp, args[5])
@@ -213,11 +250,18 @@ class ControllerRuntime:
         self.u, self.u_raw = law.res[0], law.res[1]
         return switched
 
-    def step(self, m: Measurement, q_d: np.ndarray) -> Command:
-        """One control step from a :class:`Measurement` and the physical reference q_d(t)."""
+    def step(self, m: Measurement, q_d: np.ndarray, dq_d: np.ndarray | None = None) -> Command:
+        """One control step from a :class:`Measurement`, the physical reference q_d(t) and, with a
+        feedforward, its rate q_d'(t) (required then, ignored otherwise)."""
         n = len(self.inputs[0])
-        for buf, (name, v) in zip(self.inputs, (("q_d", q_d), ("q", m.q), ("theta", m.theta), ("dq", m.dq),
-                                                ("dtheta", m.dtheta))):
+        values = [("q_d", q_d), ("q", m.q), ("theta", m.theta), ("dq", m.dq), ("dtheta", m.dtheta)]
+        bufs = self.inputs[:5]
+        if self.feedforward != "none":
+            if dq_d is None:
+                raise OptionError(f"the {self.feedforward!r} feedforward needs the reference's rate dq_d")
+            values.append(("dq_d", dq_d))
+            bufs.append(self.reference_rate)
+        for buf, (name, v) in zip(bufs, values):
             v = np.asarray(v, dtype=float)
             if v.shape != (n,) or not np.all(np.isfinite(v)):
                 raise OptionError(f"measurement {name} must be {n} finite numbers, got shape {v.shape}")

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
-from hybridwalk.walk.controller import ControllerRuntime
+from hybridwalk.walk.controller import ControllerRuntime, check_feedforward
 from hybridwalk.errors import OptionError
 from hybridwalk.model.drives import (SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit,
                                      drive_constants)
@@ -58,7 +58,9 @@ class SimOptions:
     alone (V; the COMAN simulator's 100 V, PARAMETERS §2.2, not a hardware limit) and the plant
     unlimited; ``gc_ramp`` the runtime's bumpless transfer (s, 0: off;
     :meth:`ControllerRuntime.update`); ``ds_reference`` the runtime's DS reference, "average"
-    (the paper's law (11)) or "per_leg" (see :mod:`hybridwalk.walk.controller`)."""
+    (the paper's law (11)) or "per_leg" (see :mod:`hybridwalk.walk.controller`); ``feedforward``
+    the runtime's reference-rate feedforward (:func:`hybridwalk.derivation.laws.rate_feedforward`,
+    "none": the paper's law) on the plan's :meth:`~hybridwalk.walk.trajectory.Walk.reference_rate`."""
 
     plant: PlantOptions = field(default_factory=PlantOptions)
     fsm: FsmOptions | None = None
@@ -66,9 +68,11 @@ class SimOptions:
     ds_reference: str = "average"   # the runtime's DS reference: "average" (paper) or "per_leg"
     drives: DriveLimits | None = None
     gc_ramp: float = 0.0
+    feedforward: str = "none"
 
     def __post_init__(self):
         check_one_voltage_limit(self.drives, self.u_max, "SimOptions: ", "drives")
+        check_feedforward(self.feedforward)
 
     def limits(self, model) -> DriveLimits:
         """The drive limits the runtime applies: ``drives``, or ``u_max`` on every drive."""
@@ -155,7 +159,8 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
     xbuf, ubuf = np.zeros(4 * n), np.zeros(n)  # the physical state is the runtime's measurement
     runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(model), gc_ramp=options.gc_ramp,
                                 initial_mode="ds", t0=float(walk.t[0]), ds_reference=options.ds_reference,
-                                state_buffer=xbuf)
+                                state_buffer=xbuf, feedforward=options.feedforward)
+    rates = walk.reference_rate()
     x_eq = plant.equilibrium("ds", walk.q[0], gains.mode("ds").K1, options.ds_reference)
     nds = len(x_eq)
     dsbuf, zbuf, feet = np.zeros(nds), np.zeros(2), np.zeros(2)  # feet: welded ankles' x (L, R)
@@ -204,6 +209,7 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
             ankles = (feet[0], h0, swing_x, swing_z) if sup == "left" else (swing_x, swing_z, feet[1], h0)
             sole = y[7]
         q_d_buf[:] = walk.q[k]
+        runtime.reference_rate[:] = rates[k]
         if runtime.update(t, F_L, F_R):
             new = runtime.mode
             r = resets[(mode, new)]
@@ -320,6 +326,7 @@ def summarize(result: SimResult, walk: Walk, model) -> dict:
                   "lever_rule_in_ss": result.options.plant.lever_rule_in_ss},
         "ds_reference": result.options.ds_reference,
         "gc_ramp_s": result.options.gc_ramp,
+        "feedforward": result.options.feedforward,
     }
 
 

@@ -283,6 +283,13 @@ class Walk:
         """q_d in a mode's coordinates, (K, n): E^+ q_d,phys (for DS the average of both legs)."""
         return self.q @ np.linalg.pinv(self.embeddings[mode]).T
 
+    def reference_rate(self) -> np.ndarray:
+        """q_d'(t) at the samples, (K, 6) physical: the central differences of ``q`` (one-sided at
+        the ends, ``numpy.gradient``), the slopes of the cubic Hermite spline through the samples
+        that the funnels take as the reference (:mod:`hybridwalk.tubes`), so that a feedforward
+        (:func:`hybridwalk.derivation.laws.rate_feedforward`) sees the same q_d' in both."""
+        return np.gradient(self.q, self.t, axis=0)
+
 
 def _schedule(o: WalkOptions) -> tuple[list, list, list, list]:
     """Phases, ZMP knots (t, p), swings (foot, t0, t1, x0, x1) and footsteps of the plan."""
