@@ -54,7 +54,7 @@ from hybridwalk.model.modes import MODES, check_walking_model
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
 from hybridwalk.walk.saturation import mode_saturation
 
-__all__ = ["Measurement", "Command", "ControllerRuntime", "check_feedforward", "build_c_check", "c_config_text", "c_sources"]
+__all__ = ["Measurement", "Command", "ControllerRuntime", "check_feedforward", "mode_feedforward", "build_c_check", "c_config_text", "c_sources"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,21 @@ def check_feedforward(feedforward: str) -> None:
     :data:`~hybridwalk.derivation.laws.FEEDFORWARDS`."""
     if feedforward not in FEEDFORWARDS:
         raise OptionError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, got {feedforward!r}")
+
+
+def mode_feedforward(artifacts: Artifacts, mode, gains, feedforward: str) -> ca.Function:
+    """u_ff(q_d, q_d') in one mode's coordinates (``mode`` a :class:`hybridwalk.model.chain.Mode`,
+    ``gains`` its :class:`~hybridwalk.model.gains.ModeGains`):
+    :func:`~hybridwalk.derivation.laws.rate_feedforward` with theta_d' =
+    :func:`~hybridwalk.derivation.laws.motor_equilibrium_rate` on the generated gravity Jacobian at
+    q_d. The runtime's law and the funnels' (:class:`hybridwalk.tube.closed_loop.ModeLoop`) call it."""
+    check_feedforward(feedforward)
+    n = len(mode.links)
+    q_d, dq_d = ca.SX.sym("q_d", n), ca.SX.sym("dq_d", n)
+    S = np.asarray(mode.S, float)
+    dtheta_d = motor_equilibrium_rate(dq_d, artifacts.function(mode.name, "dtau_g_dq")(q_d), np.asarray(mode.P, float), S)
+    u = rate_feedforward(feedforward, dtheta_d, dq_d, ca.DM(gains.K2), ca.DM(gains.K3), S)
+    return ca.Function(f"{mode.name}_mode_feedforward", [q_d, dq_d], [u], ["q_d", "dq_d"], ["u_ff"])
 
 
 class ControllerRuntime:
@@ -157,18 +172,16 @@ class ControllerRuntime:
 
     def feedforward_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
         """u_ff(q_d, q_d') of the mode (physical q_d and q_d' in, mode drives out):
-        :func:`~hybridwalk.derivation.laws.rate_feedforward` with theta_d' =
-        :func:`~hybridwalk.derivation.laws.motor_equilibrium_rate` at E^+ q_d (the generated gravity
-        Jacobian) plus R q_d' with R of :meth:`reference_correction` (each drive's own reference)."""
+        :func:`mode_feedforward` at E^+ q_d, E^+ q_d' plus K2 R q_d' with R of
+        :meth:`reference_correction` (the rate of each drive's own reference, per-leg DS only)."""
         E = self.model.embedding(mode)
         Ep = ca.DM(np.linalg.pinv(E))
-        md, g = self.model.mode(mode), self.gains.mode(mode)
+        g = self.gains.mode(mode)
         q_d, dq_d = ca.SX.sym("q_d", E.shape[0]), ca.SX.sym("dq_d", E.shape[0])
-        qm, dqm = ca.mtimes(Ep, q_d), ca.mtimes(Ep, dq_d)
-        S = np.asarray(md.S, float)
-        dtheta_d = (motor_equilibrium_rate(dqm, artifacts.function(mode, "dtau_g_dq")(qm), np.asarray(md.P, float), S)
-                    + ca.mtimes(ca.DM(self.reference_correction(mode)), dq_d))
-        u = rate_feedforward(self.feedforward, dtheta_d, dqm, ca.DM(g.K2), ca.DM(g.K3), S)
+        u = mode_feedforward(artifacts, self.model.mode(mode), g, self.feedforward)(ca.mtimes(Ep, q_d), ca.mtimes(Ep, dq_d))
+        R = self.reference_correction(mode)
+        if np.any(R) and self.feedforward != "none":
+            u = u + ca.DM(g.K2) * ca.mtimes(ca.DM(R), dq_d)
         return ca.Function(f"{mode}_feedforward", [q_d, dq_d], [u], ["q_d", "dq_d"], ["u_ff"])
 
     def _physical_law(self, artifacts: Artifacts, mode: str) -> ca.Function:
