@@ -19,6 +19,7 @@ from hybridwalk.commands import (cmd_bound, cmd_campaign, cmd_certify, cmd_deriv
                                  cmd_report, cmd_robust, cmd_simulate, cmd_tube, cmd_tune)
 from hybridwalk.errors import ArtifactError, HybridwalkError
 from hybridwalk.model.chain import builtin_models
+from hybridwalk.model.gains import FEEDFORWARDS
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
 from hybridwalk.walk import DS_REFERENCES, MAX_DURATION_S, SIMULATION_BYTES_PER_SECOND
 
@@ -216,6 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jump-weight", choices=("drift", "sample"), default="drift",
                    help="with the sampled law: what the metric weighs at each sample besides the error, the "
                         "drift since the sample or the held sample itself (default: drift)")
+    p.add_argument("--feedforward", choices=FEEDFORWARDS, default="none",
+                   help="with the sampled law: the reference-rate feedforward added to the PDD law (beyond the "
+                        "paper): none (the paper's law), motor (K2 theta_d') or rates (K2 theta_d' + K3 q_d'); the "
+                        "chain walk that gives the start runs the same law (default: none)")
     p.add_argument("--workers", type=_integer(1, 16), default=1,
                    help="processes for the windows' bounds, or with --compare-gains for the gain sets' funnels "
                         "(the result does not depend on it; default 1)")

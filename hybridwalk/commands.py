@@ -316,7 +316,13 @@ def cmd_tube(args: argparse.Namespace) -> int:
         output_path(args.out, model.name, TUBE_FILE)
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces,
-                            law=args.law, box=args.box, jump_weight=args.jump_weight)
+                            law=args.law, box=args.box, jump_weight=args.jump_weight, feedforward=args.feedforward)
+    if args.synthesise and args.feedforward != "none":
+        raise OptionError("tube: --synthesise chooses gains for the paper's law; --feedforward does not go with it "
+                          "(--compare-gains compares the synthesised gains with the feedforward)")
+    if args.compare_gains and args.feedforward != "none":
+        raise OptionError("tube: --compare-gains compares the paper's law and, for the shipped and synthesised gains, "
+                          "the rate feedforward; --feedforward does not go with it")
     if args.synthesise:
         return _tube_synthesis(args, model, options)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)

@@ -18,6 +18,7 @@ report`` (its inputs include the gain files other stages write; tube.json's do n
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +33,7 @@ from hybridwalk.tube.processes import in_processes
 from hybridwalk.tube.gain_sets import GainSet, gain_sets
 from hybridwalk.tubes import TUBE_FILE, FunnelOptions, funnel_along_walk, recheck_funnel, tube_bytes
 
-__all__ = ["TUBE_GAINS_FILE", "compare_gains", "write_compared", "recheck_compared", "mode_gains", "compared_for_report"]
+__all__ = ["TUBE_GAINS_FILE", "compare_gains", "set_options", "write_compared", "recheck_compared", "mode_gains", "compared_for_report"]
 
 TUBE_GAINS_FILE = "tube-gains.json"
 KIND = "funnel_gains"
@@ -43,11 +44,16 @@ def compare_gains(model: Model, artifacts, sets: list[GainSet], options: FunnelO
     """The record of the module docstring: one funnel per gain set of ``sets`` over the stretch
     of ``options``, the sets in ``workers`` processes, each funnel in one (the result does not
     depend on ``workers``: each funnel depends on its gains alone)."""
-    jobs = [s.gains for s in sets]
-    records = in_processes(_funnel_record, (model, artifacts, options), jobs, workers)
+    jobs = [(s.gains, set_options(options, s)) for s in sets]
+    records = in_processes(_funnel_record, (model, artifacts), jobs, workers)
     compared = [{"key": s.key, "label": s.label, "source": s.source, "gains": _mode_gains_record(s.gains, options.mode),
                  "funnel": r} for s, r in zip(sets, records)]
     return {"kind": KIND, "model": model.name, "options": dict(options.__dict__), "compared": compared}
+
+
+def set_options(options: FunnelOptions, gain_set: GainSet) -> FunnelOptions:
+    """The comparison's ``options`` for one gain set: its own feedforward when it has one."""
+    return options if gain_set.feedforward is None else replace(options, feedforward=gain_set.feedforward)
 
 
 def write_compared(model: Model, record: dict[str, Any], out: str | Path) -> Path:
@@ -78,12 +84,13 @@ def recheck_compared(record: dict[str, Any], model: Model, artifacts, sets: list
     except (TypeError, ValueError) as exc:
         raise ValueError(f"its options are not a funnel's ({str(exc)[:80]})") from None
     today = {s.key: s for s in sets}
+    wanted = {s.key: dict(set_options(options, s).__dict__) for s in sets}
     why: list[str] = []
     todo: list[tuple[int, dict, ModeGains]] = []
     for i, entry in enumerate(record["compared"]):
         try:
             gains, funnel, key = mode_gains(entry["gains"]), entry["funnel"], entry["key"]
-            same_options = funnel["options"] == record["options"] and funnel["mode"] == options.mode
+            same_options = funnel["options"] == wanted.get(key) and funnel["mode"] == options.mode
         except (KeyError, TypeError, ValueError) as exc:
             why.append(f"the entry is malformed ({type(exc).__name__}: {str(exc)[:80]})")
             continue
@@ -144,9 +151,9 @@ def _mode_gains_record(gains: Gains, mode: str) -> dict[str, list]:
     return {"K1": as_lists(g.K1), "K2": as_lists(g.K2), "K3": as_lists(g.K3)}
 
 
-def _funnel_record(shared: tuple, gains: Gains) -> dict[str, Any]:
-    model, artifacts, options = shared
-    return funnel_along_walk(model, gains, artifacts, options).record
+def _funnel_record(shared: tuple, job: tuple[Gains, FunnelOptions]) -> dict[str, Any]:
+    model, artifacts = shared
+    return funnel_along_walk(model, job[0], artifacts, job[1]).record
 
 
 def _recheck(shared: tuple, job: tuple[dict, ModeGains]) -> str:

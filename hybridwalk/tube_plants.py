@@ -167,7 +167,7 @@ def plant_in_funnel(record: dict[str, Any], model: Model, gains: Gains, artifact
     n_q, n_j = biped.n_q, len(biped.joints)
     xbuf = np.zeros(4 * n_j)
     runtime = ControllerRuntime(artifacts, gains, FsmOptions.from_weight(biped.mass * biped.gravity), initial_mode=mode,
-                                state_buffer=xbuf)
+                                state_buffer=xbuf, feedforward=o.feedforward)
     to_runtime = np.r_[3:n_q + n_j, n_q + n_j + 3:state_size(biped)]   # [q_phys; theta; q_phys'; theta']
     sample_into = sampler(plant)
     K = len(nominal.t) - 1
@@ -190,7 +190,8 @@ def plant_in_funnel(record: dict[str, Any], model: Model, gains: Gains, artifact
         for i, k in enumerate(nodes):
             if samples[k - every]:                                  # a control instant: the voltage from the sensed state
                 states[i].take(to_runtime, out=xbuf)
-                runtime.inputs[0][:] = E @ st.reference_at(k - every)
+                q_d, dq_d = st.reference_at(k - every, rate=True)
+                runtime.inputs[0][:], runtime.reference_rate[:] = E @ q_d, E @ dq_d
                 if runtime.update(t, feet[i, 0, 1], feet[i, 1, 1]):  # the feet's F_z
                     seen.add(f"fsm_{runtime.mode}")
                 if np.any(runtime.u != runtime.u_raw):

@@ -38,7 +38,7 @@ from hybridwalk.errors import OptionError
 from hybridwalk.bounds.interval import up
 from hybridwalk.files import output_path, write_file
 from hybridwalk.model.chain import Model
-from hybridwalk.model.gains import Gains
+from hybridwalk.model.gains import FEEDFORWARDS, Gains
 from hybridwalk.model.modes import embedding
 from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
@@ -47,7 +47,7 @@ from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, reference_at,
                                      start_metric)
 from hybridwalk.walk.gait import default_walk
-from hybridwalk.walk.sim import simulate
+from hybridwalk.walk.sim import SimOptions, simulate
 
 __all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
            "pack_upper", "unpack_upper", "simulate_in_funnel", "FunnelStarts", "funnel_starts", "TUBE_FILE", "LAWS"]
@@ -59,6 +59,9 @@ MAX_DURATION_S = 1.2
 MAX_WINDOWS = 12000
 #: The control laws a funnel can be about (FunnelOptions.law).
 LAWS = ("sampled", "continuous")
+#: What a record's claim adds for each feedforward (FunnelOptions.feedforward).
+FEEDFORWARD_WORDS = {"none": "", "motor": ", plus the reference-rate feedforward K2 theta_d' (beyond the paper)",
+                     "rates": ", plus the reference-rate feedforward K2 theta_d' + K3 q_d' (beyond the paper)"}
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,9 @@ class FunnelOptions:
     the control ``law``: "sampled" (the walk's controller: the PDD law at the 1 ms samples, its
     voltage held in between, :mod:`hybridwalk.tube.sampled`) or "continuous" (the law at every
     instant), and for the sampled law the metric's ``jump_weight`` at each sample
-    (:func:`hybridwalk.tube.sampled.held_metric`: the drift since the sample, or the held sample)."""
+    (:func:`hybridwalk.tube.sampled.held_metric`: the drift since the sample, or the held sample)
+    and the law's reference-rate ``feedforward`` (:func:`hybridwalk.derivation.laws.rate_feedforward`,
+    beyond the paper; "none": the paper's law; the chain walk that gives the start runs the same law)."""
 
     mode: str = "rss"
     at: float = 0.1
@@ -82,8 +87,13 @@ class FunnelOptions:
     law: str = "sampled"
     box: str = "fitted"
     jump_weight: str = "drift"
+    feedforward: str = "none"
 
     def __post_init__(self) -> None:
+        if self.feedforward not in FEEDFORWARDS:
+            raise OptionError(f"tube: feedforward must be one of {', '.join(FEEDFORWARDS)}, got {self.feedforward!r}")
+        if self.feedforward != "none" and self.law != "sampled":
+            raise OptionError("tube: a feedforward is the sampled law's (the continuous law is the paper's)")
         if self.law not in LAWS:
             raise OptionError(f"tube: law must be one of {', '.join(LAWS)}, got {self.law!r}")
         if self.jump_weight not in JUMP_WEIGHTS:
@@ -144,7 +154,7 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     o = options
     check_stretch_mode(model, o.mode)
     walk = default_walk(artifacts)
-    sim = simulate(artifacts, gains, walk)
+    sim = simulate(artifacts, gains, walk, SimOptions(feedforward=o.feedforward))
     phases = [s for s in sim.segments() if s[0] == o.mode]
     if not phases:
         raise OptionError(f"tube: the default walk has no {o.mode} phase")
@@ -158,7 +168,7 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     mode, mg = model.mode(o.mode), gains.mode(o.mode)
     tr, qr = walk.t[i0 - 2:i0 + steps + 3], walk.reference(o.mode)[i0 - 2:i0 + steps + 3]
     reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
-    loop = ModeLoop(artifacts, mode, mg, reference)
+    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward)
     T, Ti = fu.deflection_scaling(mode, mg)
     k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
     y0 = to_deflections(sim.x[k_sim] @ np.linalg.pinv(embedding(model, o.mode)).T, np.asarray(mode.S, float))
@@ -222,7 +232,7 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
         rec["foot"] = {"sole_height": loop.foot.sole_height, "heel": loop.foot.heel, "toe": loop.foot.toe}
     law = ("the paper's PDD law with gravity compensation at the reference, " +
            ("evaluated at the walk's 1 ms control instants and held in between (as the walk's controller)"
-            if o.law == "sampled" else "continuous in time"))
+            if o.law == "sampled" else "continuous in time") + FEEDFORWARD_WORDS[o.feedforward])
     if certified:
         P0 = F.metric[0] if F.law is None else start_metric(F.metric[0])
         start = F.rho0 * np.sqrt(np.diag(np.linalg.inv(P0)))[:n]
@@ -357,7 +367,7 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     mode, mg = model.mode(o.mode), mode_gains
     d = 2 * (len(mode.links) + mode.n_drives)
-    loop = ModeLoop(artifacts, mode, mg, reference)
+    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward)
     T, Ti = fu.deflection_scaling(mode, mg)
     law = None if samples is None else SampledLaw(samples, P_end, held_voltages(loop, reference, nominal, samples),
                                                   law_matrix(loop, T, Ti))
@@ -414,9 +424,10 @@ class FunnelStarts:
     half_widths: np.ndarray
     y: np.ndarray
 
-    def reference_at(self, k: int) -> np.ndarray:
-        """q_d at node k (a sample node of the walk's 1 ms reference), in the mode's coordinates."""
-        return reference_at(self.reference, self.nominal.t[k])
+    def reference_at(self, k: int, *, rate: bool = False):
+        """q_d at node k (a sample node of the walk's 1 ms reference), in the mode's coordinates;
+        with ``rate`` the pair (q_d, q_d') (:func:`hybridwalk.tube.sampled.reference_at`)."""
+        return reference_at(self.reference, self.nominal.t[k], rate=rate)
 
 
 def funnel_starts(record: dict[str, Any], model: Model, mode_gains, *, count: int = 200, seed: int = 0) -> FunnelStarts:
@@ -447,12 +458,12 @@ def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifac
     nominal, samples, hw, y = st.nominal, st.samples, st.half_widths, st.y
     mode = model.mode(st.options.mode)
     n = len(mode.links)
-    loop = ModeLoop(artifacts, mode, mode_gains, st.reference)
+    loop = ModeLoop(artifacts, mode, mode_gains, st.reference, st.options.feedforward)
     worst = np.zeros(n)
     for k in range(len(nominal.t) - 1):
         t0, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / substeps
         if samples is not None and samples[k]:
-            u = loop.voltage(y, np.repeat(st.reference_at(k)[:, None], count, axis=1))
+            u = loop.voltage(y, *(np.repeat(v[:, None], count, axis=1) for v in st.reference_at(k, rate=True)))
         g = ((lambda t, x: loop.rhs_held(x, u)) if samples is not None else loop.f)
         for j in range(substeps):
             y = rk4_step(g, t0 + j * h, y, h)

@@ -11,12 +11,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from hybridwalk.model.gains import FEEDFORWARDS
+
 __all__ = ["gravity_split", "gravity_compensation", "motor_equilibrium", "motor_equilibrium_rate", "pdd_control",
            "rate_feedforward", "FEEDFORWARDS", "compliant_dynamics"]
-
-#: The reference-rate feedforwards of the PDD law (beyond the paper, :func:`rate_feedforward`):
-#: none (the paper's law), the motor-rate term's, or the motor- and link-rate terms'.
-FEEDFORWARDS = ("none", "motor", "rates")
 
 
 def gravity_split(S: np.ndarray) -> np.ndarray:

@@ -30,7 +30,12 @@ from hybridwalk.errors import GainsError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.loading import read_toml
 
-__all__ = ["ModeGains", "Gains", "load_gains", "gains_from_dict", "gains_to_toml", "default_gains_path"]
+__all__ = ["ModeGains", "Gains", "load_gains", "gains_from_dict", "gains_to_toml", "default_gains_path", "FEEDFORWARDS"]
+
+#: How the rate gains K2, K3 may also act on the reference's rate, the law's reference-rate
+#: feedforward (beyond the paper; :func:`hybridwalk.derivation.laws.rate_feedforward`): none (the
+#: paper's law (7), (11)), the motor-rate term's (K2 theta_d'), or both rate terms' (K2 theta_d' + K3 S q_d').
+FEEDFORWARDS = ("none", "motor", "rates")
 
 FORMAT = "hybridwalk-gains"
 FORMAT_VERSION = 1

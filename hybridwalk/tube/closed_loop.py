@@ -47,6 +47,7 @@ from hybridwalk.bounds.interval import Interval, down, up
 from hybridwalk.bounds.spectral import matmul
 from hybridwalk.model.feet import foot_geometry, foot_path
 from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.walk.controller import mode_feedforward
 
 __all__ = ["ModeLoop", "centre_of_pressure", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
 
@@ -105,11 +106,17 @@ class ModeLoop:
     ``artifacts``: the generated functions (:func:`hybridwalk.walk.artifacts.open_artifacts`);
     ``mode``: a :class:`hybridwalk.model.chain.Mode` (P, J, D, V, N, S); ``reference``: q_d(t) in
     the mode's coordinates, a :class:`hybridwalk.tube.nominal.HermiteNominal` (the float
-    :meth:`f` only; the box methods take q_d enclosures directly)."""
+    :meth:`f` only; the box methods take q_d enclosures directly); ``feedforward``: the law's
+    reference-rate feedforward (:func:`hybridwalk.walk.controller.mode_feedforward`; "none": the
+    paper's law), a term u_ff(q_d, q_d') of the reference alone that :meth:`voltage` adds: the
+    sampled law's only (the continuous law's :meth:`rhs` is the paper's, and refuses one)."""
 
-    def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None) -> None:
+    def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None,
+                 feedforward: str = "none") -> None:
         name = mode.name
-        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference)
+        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward)
+        self.feedforward = feedforward
+        self._ff = mode_feedforward(artifacts, mode, gains, feedforward)
         n, m = len(mode.links), mode.n_drives
         self.n, self.m, self.dim = n, m, 2 * (n + m)
         self.reference = reference
@@ -174,7 +181,8 @@ class ModeLoop:
         G_dx = ca.Function("G_dx", [x, a, Rv], [ca.jacobian(ca.vec(G), x)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
-                        ("force", self._force), ("force_jac", self._force_jac), ("mb_dx", mb_dx), ("G_dx", G_dx))}
+                        ("force", self._force), ("force_jac", self._force_jac), ("mb_dx", mb_dx), ("G_dx", G_dx),
+                        ("ff", self._ff))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -199,7 +207,10 @@ class ModeLoop:
         return np.linalg.solve(M, b)[..., 0]                      # (N, n)
 
     def rhs(self, x, qd):
-        """x' at states x and references q_d: floats (dim,) / (dim, N), or boxes (Interval, (dim, N))."""
+        """x' at states x and references q_d under the continuous law (the paper's: no
+        feedforward): floats (dim,) / (dim, N), or boxes (Interval, (dim, N))."""
+        if self.feedforward != "none":
+            raise ValueError("ModeLoop.rhs: the continuous law is the paper's; a feedforward is the sampled law's")
         return self._rhs(x, qd, "motor")
 
     def rhs_held(self, x, u):
@@ -422,11 +433,19 @@ class ModeLoop:
         """(F_x, F_z) of :meth:`support_reaction` over the boxes X: shape (2, N)."""
         return self.support_reaction(X, pre)[0][:2]
 
-    def voltage(self, X, QD):
-        """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states."""
-        if isinstance(X, Interval) or isinstance(QD, Interval):
-            return self._boxes["u"](X, QD)[0][:, 0]
-        return self._float("u", np.atleast_2d(np.asarray(X, float).T).T, np.atleast_2d(np.asarray(QD, float).T).T)[0][..., 0].T
+    def voltage(self, X, QD, DQD=None):
+        """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states, plus the feedforward
+        u_ff(q_d, q_d') at the reference rates ``DQD`` (required with a feedforward)."""
+        if self.feedforward != "none" and DQD is None:
+            raise ValueError(f"ModeLoop.voltage: the {self.feedforward!r} feedforward needs the reference rates")
+        if isinstance(X, Interval) or isinstance(QD, Interval) or isinstance(DQD, Interval):
+            u = self._boxes["u"](X, QD)[0][:, 0]
+            return u if self.feedforward == "none" else u + self._boxes["ff"](QD, DQD)[0][:, 0]
+        cols = [np.atleast_2d(np.asarray(v, float).T).T for v in (X, QD)]
+        u = self._float("u", *cols)[0][..., 0].T
+        if self.feedforward != "none":
+            u = u + self._float("ff", cols[1], np.atleast_2d(np.asarray(DQD, float).T).T)[0][..., 0].T
+        return u
 
 
 def _offsets(X: Interval) -> tuple[np.ndarray, Interval]:
@@ -452,9 +471,9 @@ def centre_of_pressure(reaction: Interval) -> Interval:
     return Interval(np.where(proved, p.lo, -np.inf), np.where(proved, p.hi, np.inf))
 
 
-def _rebuilt_loop(model, directory, mode, gains, reference) -> ModeLoop:
+def _rebuilt_loop(model, directory, mode, gains, reference, feedforward) -> ModeLoop:
     from hybridwalk.walk.artifacts import open_artifacts
-    return ModeLoop(open_artifacts(model, directory), mode, gains, reference)
+    return ModeLoop(open_artifacts(model, directory), mode, gains, reference, feedforward)
 
 
 def _stack(parts: list[Interval]) -> Interval:

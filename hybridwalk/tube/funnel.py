@@ -224,7 +224,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     norm = up(np.sqrt(up(lam_P)) * up(np.sqrt(up(np.sum(up(w * w), axis=0) * (1 + na * 2.0 ** -52)))))
     defect = np.minimum(norm, up(np.sqrt(up(quad))))
     kr, u0, u1 = reference_piece(reference, nominal.t[k], nominal.t[k + 1])
-    voltage = loop.voltage(X, trail(reference.over(kr, u0, u1)[1])).mag().T
+    _, qd, dqd, _ = reference.over(kr, u0, u1)
+    voltage = loop.voltage(X, trail(qd), trail(dqd)).mag().T
     reaction, cop = loop.support_reaction(X, pre)
     F = reaction[:2]
     foot = loop.foot

@@ -12,7 +12,12 @@ In this order, each a :class:`GainSet` (``key``, ``label``, the :class:`hybridwa
   implies no K2 and K3, so they stay the shipped ones);
 * ``retuned``, ``robust``, ``tube``: the gain files ``gains-switched.toml`` (``hybridwalk tune
   --switched``), ``gains-robust.toml`` (``hybridwalk robust --tune``) and ``gains-tube.toml`` (the
-  tube synthesis) in the model's output folder, each when the file is there.
+  tube synthesis) in the model's output folder, each when the file is there;
+* ``shipped+rates``, ``tube+rates``: the shipped and the synthesised gains again, the law with
+  the reference-rate feedforward K2 theta_d' + K3 q_d' (:func:`hybridwalk.derivation.laws.rate_feedforward`,
+  beyond the paper; ``feedforward`` of the set), the second when its file is there.
+
+A set's ``feedforward`` None is the comparison's own (``FunnelOptions.feedforward``).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from hybridwalk.model.gains import Gains, load_gains
 from hybridwalk.per_mode.modes import TABLE_II
 from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
 
-__all__ = ["GainSet", "GAIN_FILES", "gain_sets", "table_ii_gains", "table_ii_column"]
+__all__ = ["GainSet", "GAIN_FILES", "FEEDFORWARD_SETS", "gain_sets", "table_ii_gains", "table_ii_column"]
 
 #: (key, label, file name in the model's output folder) of the gain sets read from files.
 GAIN_FILES = (("retuned", "retuned for the switched certificate", "gains-switched.toml"),
@@ -35,15 +40,21 @@ GAIN_FILES = (("retuned", "retuned for the switched certificate", "gains-switche
               ("tube", "synthesised for the funnel", "gains-tube.toml"))
 
 
+#: The sets compared again with the reference-rate feedforward ("rates"), when they are there.
+FEEDFORWARD_SETS = ("shipped", "tube")
+
+
 @dataclass(frozen=True)
 class GainSet:
     """One compared gain set: its ``key`` (a record's name for it), ``label`` (the report's),
-    ``gains`` and ``source`` (where they come from, in words)."""
+    ``gains``, ``source`` (where they come from, in words) and the law's ``feedforward`` (None:
+    the comparison's)."""
 
     key: str
     label: str
     gains: Gains
     source: str
+    feedforward: str | None = None
 
 
 def table_ii_column(model: Model, mode_name: str) -> str:
@@ -78,4 +89,10 @@ def gain_sets(model: Model, folder: str | Path | None = None) -> list[GainSet]:
         path = None if folder is None else Path(folder) / name
         if path is not None and path.is_file():
             sets.append(GainSet(key, label, load_gains(path, model), name))
+    by_key = {s.key: s for s in sets}
+    for key in FEEDFORWARD_SETS:
+        if key in by_key:
+            s = by_key[key]
+            sets.append(GainSet(f"{key}+rates", f"{s.label}, with the rate feedforward (beyond the paper)", s.gains,
+                                s.source, "rates"))
     return sets

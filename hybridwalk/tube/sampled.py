@@ -80,7 +80,7 @@ def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, node
     Y, U = [np.asarray(y0, float)], []
     for k in range(len(nodes) - 1):
         if samples[k]:
-            U.append(np.ravel(loop.voltage(Y[-1], reference_at(reference, nodes[k]))))
+            U.append(np.ravel(loop.voltage(Y[-1], *reference_at(reference, nodes[k], rate=True))))
         Y.append(rk4_step(lambda _, v: loop.rhs_held(v, U[-1]), nodes[k], Y[-1], nodes[k + 1] - nodes[k]))
     Y = np.array(Y)
     u_of = np.array(U)[np.cumsum(samples[:-1]) - 1]                    # (K,) the held voltage of each window
@@ -89,20 +89,22 @@ def held_nominal(loop: ModeLoop, reference: HermiteNominal, y0: np.ndarray, node
     return HermiteNominal(nodes, Y, m, m_end)
 
 
-def reference_at(reference: HermiteNominal, t: float) -> np.ndarray:
-    """q_d at a node of the reference (exactly its stored value; a sample instant is one)."""
+def reference_at(reference: HermiteNominal, t: float, *, rate: bool = False):
+    """q_d at a node of the reference (exactly its stored value; a sample instant is one), with
+    ``rate`` the pair (q_d, q_d'): the spline's slope there, the walk's
+    :meth:`~hybridwalk.walk.trajectory.Walk.reference_rate` that a feedforward reads."""
     i = int(np.searchsorted(reference.t, t))
     if i >= len(reference.t) or reference.t[i] != t:
         raise ValueError(f"the sample instant {t!r} is not a node of the reference")
-    return reference.x[i]
+    return (reference.x[i], reference.m[i]) if rate else reference.x[i]
 
 
 def held_voltages(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, samples: np.ndarray) -> Interval:
-    """kappa(x_nom(t_j), q_d(t_j)) enclosed at each sample node (point boxes), for every window of
-    its sample period: (K, m)."""
+    """kappa(x_nom(t_j), q_d(t_j)) (with a feedforward, plus u_ff(q_d(t_j), q_d'(t_j))) enclosed at
+    each sample node (point boxes), for every window of its sample period: (K, m)."""
     nodes = np.flatnonzero(samples[:-1])
-    qd = np.array([reference_at(reference, nominal.t[k]) for k in nodes])
-    u = loop.voltage(Interval.of(nominal.x[nodes].T), Interval.of(qd.T))       # (m, S)
+    qd, dqd = (np.array(v) for v in zip(*[reference_at(reference, nominal.t[k], rate=True) for k in nodes]))
+    u = loop.voltage(Interval.of(nominal.x[nodes].T), Interval.of(qd.T), Interval.of(dqd.T))       # (m, S)
     pick = np.cumsum(samples[:-1]) - 1
     return Interval(u.lo.T[pick], u.hi.T[pick])
 

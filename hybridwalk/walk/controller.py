@@ -45,11 +45,11 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.walk import DS_REFERENCES
-from hybridwalk.derivation.laws import FEEDFORWARDS, motor_equilibrium_rate, rate_feedforward
+from hybridwalk.derivation.laws import motor_equilibrium_rate, rate_feedforward
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.errors import ArtifactError, OptionError
 from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit
-from hybridwalk.model.gains import Gains
+from hybridwalk.model.gains import FEEDFORWARDS, Gains
 from hybridwalk.model.modes import MODES, check_walking_model
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step
 from hybridwalk.walk.saturation import mode_saturation
