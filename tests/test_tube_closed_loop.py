@@ -286,3 +286,34 @@ def test_without_a_proved_normal_force_the_centre_of_pressure_is_unbounded():
                                        np.array([[0.0, 0.0], [5.0, 200.0], [3.0, 3.0]])))
     assert p.lo[0] == -np.inf and p.hi[0] == np.inf
     assert p.lo[1] <= 0.01 and 0.03 <= p.hi[1] < 0.0301
+
+
+@pytest.mark.parametrize("feedforward", ["motor", "rates"])
+def test_the_feedforward_voltage_is_the_reference_rate_terms_by_finite_differences(setup, coman, coman_artifacts,
+                                                                                    feedforward):
+    """u with a feedforward minus the paper's u is K2 theta_d' (+ K3 q_d'), theta_d' the central
+    difference of the generated theta_d along q_d'; over boxes it encloses sampled values; the
+    continuous law and a voltage without the rates are refused."""
+    loop, _, x0, qd = setup
+    gains = load_gains(None, coman).mode(MODE)
+    ff = ModeLoop(coman_artifacts, coman.mode(MODE), gains, feedforward=feedforward)
+    y0 = to_deflections(x0, np.eye(6))
+    dqd = np.array([0.4, -1.3, 0.9, 2.1, -0.7, 0.2])
+    theta_d = coman_artifacts.function(MODE, "theta_d")
+    h = 1e-6
+    rate = (np.array(theta_d(qd + h * dqd)) - np.array(theta_d(qd - h * dqd))).ravel() / (2 * h)
+    expected = gains.K2 * rate + (gains.K3 * dqd if feedforward == "rates" else 0.0)
+    added = ff.voltage(y0, qd, dqd).ravel() - loop.voltage(y0, qd).ravel()
+    np.testing.assert_allclose(added, expected, rtol=1e-7, atol=1e-9)
+    assert np.abs(added).max() > 1.0                                  # not a vanishing term
+    QD, DQD = (Interval.of((v - 1e-3)[:, None], (v + 1e-3)[:, None]) for v in (qd, dqd))
+    U = ff.voltage(Interval.of(y0[:, None]), QD, DQD)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q, dq = qd + 1e-3 * rng.uniform(-1, 1, 6), dqd + 1e-3 * rng.uniform(-1, 1, 6)
+        u = ff.voltage(y0, q, dq).ravel()
+        assert np.all(U.lo[:, 0] <= u) and np.all(u <= U.hi[:, 0])
+    with pytest.raises(ValueError, match="needs the reference rates"):
+        ff.voltage(y0, qd)
+    with pytest.raises(ValueError, match="continuous law is the paper's"):
+        ff.rhs(y0, qd)

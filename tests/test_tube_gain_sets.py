@@ -12,7 +12,7 @@ from conftest import ROOT
 from hybridwalk.model.gains import load_gains
 from hybridwalk.per_mode.modes import TABLE_II
 from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
-from hybridwalk.tube.gain_sets import GAIN_FILES, gain_sets, table_ii_column
+from hybridwalk.tube.gain_sets import FEEDFORWARD_SETS, GAIN_FILES, gain_sets, table_ii_column
 
 FOLDER = ROOT / "certificates" / "coman"
 
@@ -24,14 +24,21 @@ def _same(a, b) -> bool:
 def test_the_sets_are_the_shipped_gains_table_ii_and_the_files_there(coman):
     sets = gain_sets(coman, FOLDER)
     files = [(key, name) for key, _, name in GAIN_FILES if (FOLDER / name).is_file()]
-    assert [s.key for s in sets] == ["shipped", "table_ii"] + [key for key, _ in files]
+    extra = [f"{k}+rates" for k in FEEDFORWARD_SETS if k == "shipped" or k in [key for key, _ in files]]
+    assert [s.key for s in sets] == ["shipped", "table_ii"] + [key for key, _ in files] + extra
     assert {"retuned", "robust"} <= {s.key for s in sets}
     shipped = load_gains(None, coman)
     for s, (key, name) in zip(sets[2:], files):
         from_file = load_gains(FOLDER / name, coman)
         assert s.source == name and all(_same(s.gains.mode(m), from_file.mode(m)) for m in coman.mode_names)
     assert all(_same(sets[0].gains.mode(m), shipped.mode(m)) for m in coman.mode_names)
-    assert [s.key for s in gain_sets(coman, None)] == ["shipped", "table_ii"]
+    assert [s.key for s in gain_sets(coman, None)] == ["shipped", "table_ii", "shipped+rates"]
+    # the feedforward sets: the same gains, the law with the rates feedforward; the others the comparison's law
+    by_key = {s.key: s for s in sets}
+    for key in extra:
+        s, plain = by_key[key], by_key[key.removesuffix("+rates")]
+        assert s.feedforward == "rates" and s.gains is plain.gains and "rate feedforward" in s.label
+    assert all(s.feedforward is None for s in sets if not s.key.endswith("+rates"))
 
 
 def test_table_ii_k1_is_uniform_k1_for_lambda_and_the_certificates_recovered_value(coman):
@@ -51,6 +58,9 @@ def test_table_ii_k1_is_uniform_k1_for_lambda_and_the_certificates_recovered_val
 def test_a_tube_synthesis_file_joins_the_list_as_synthesised_for_the_funnel(coman, tmp_path):
     shutil.copy(FOLDER / "gains-robust.toml", tmp_path / "gains-tube.toml")
     sets = gain_sets(coman, tmp_path)
-    assert [(s.key, s.label) for s in sets][2:] == [("tube", "synthesised for the funnel")]
+    assert [(s.key, s.label) for s in sets][2:] == [("tube", "synthesised for the funnel"),
+                                                    ("shipped+rates", "shipped, with the rate feedforward (beyond the paper)"),
+                                                    ("tube+rates", "synthesised for the funnel, with the rate feedforward "
+                                                                   "(beyond the paper)")]
     robust = load_gains(FOLDER / "gains-robust.toml", coman)
     assert _same(sets[2].gains.mode("rss"), robust.mode("rss"))

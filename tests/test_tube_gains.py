@@ -24,7 +24,7 @@ SHORT = FunnelOptions(duration=0.001, per_ms=2)
 
 @pytest.fixture(scope="module")
 def sets(coman):
-    return gain_sets(coman)                                  # shipped, the paper's Table II K1
+    return gain_sets(coman)                  # shipped, the paper's Table II K1, shipped with the rates feedforward
 
 
 @pytest.fixture(scope="module")
@@ -34,14 +34,16 @@ def record(coman, coman_artifacts, sets):
 
 def test_each_gain_set_gets_its_own_funnel_with_its_gains_as_in_one_process(record, coman, coman_artifacts, sets):
     assert record["kind"] == "funnel_gains" and record["options"] == SHORT.__dict__
-    assert [e["key"] for e in record["compared"]] == ["shipped", "table_ii"]
+    assert [e["key"] for e in record["compared"]] == ["shipped", "table_ii", "shipped+rates"]
     for entry, s in zip(record["compared"], sets):
-        assert entry["label"] == s.label and entry["funnel"]["options"] == record["options"]
+        law = {"feedforward": s.feedforward} if s.feedforward else {}
+        assert entry["label"] == s.label and entry["funnel"]["options"] == record["options"] | law
         g = mode_gains(entry["gains"])
         assert all(np.array_equal(getattr(g, k), getattr(s.gains.mode("rss"), k)) for k in ("K1", "K2", "K3"))
         assert entry["funnel"]["verdict"] == "certified", entry["funnel"]["message"]
-    a, b = (e["funnel"] for e in record["compared"])
+    a, b, c = (e["funnel"] for e in record["compared"])
     assert a["half_width_max"] != b["half_width_max"]                     # the gains made a difference
+    assert max(c["simulated_error_max"]) < max(a["simulated_error_max"])  # the feedforward tracks closer
     # the worker processes give what one process gives
     assert funnel_along_walk(coman, sets[1].gains, coman_artifacts, SHORT).record == b
 
@@ -49,17 +51,19 @@ def test_each_gain_set_gets_its_own_funnel_with_its_gains_as_in_one_process(reco
 def test_every_entry_is_rechecked_and_a_tampered_one_fails(record, coman, coman_artifacts, sets):
     first = record["compared"][0]
     done = (first["funnel"], mode_gains(first["gains"]))          # as if tube.json's, re-checked already
-    assert recheck_compared(record, coman, coman_artifacts, sets, rechecked=done) == ["", ""]
+    assert recheck_compared(record, coman, coman_artifacts, sets, rechecked=done) == ["", "", ""]
     bad = copy.deepcopy(record)
     hw = bad["compared"][1]["funnel"]["half_width_max"]
     hw[2] = float(np.nextafter(hw[2], 1.0))                         # one stored number, one ulp
     why = recheck_compared(bad, coman, coman_artifacts, sets, rechecked=done)
-    assert why[0] == "" and "half-widths or tracking bounds differ" in why[1]
+    assert why[0] == why[2] == "" and "half-widths or tracking bounds differ" in why[1]
     bad = copy.deepcopy(record)
     bad["compared"][0]["gains"]["K1"][0] += 1.0
     bad["compared"][1]["key"] = "tube"
+    bad["compared"][2]["funnel"]["options"]["feedforward"] = "none"          # the feedforward row as the paper's law
     assert recheck_compared(bad, coman, coman_artifacts, sets) == [
-        "its gains are not hybridwalk/data/gains/coman.toml's now", "its gain set 'tube' is not there now"]
+        "its gains are not hybridwalk/data/gains/coman.toml's now", "its gain set 'tube' is not there now",
+        "its funnel's options are not the comparison's"]
     bad = copy.deepcopy(record)
     bad["compared"][0]["funnel"]["options"]["radius"] = 1e-3
     del bad["compared"][1]["gains"]
@@ -79,8 +83,10 @@ def test_the_report_reads_the_file_rechecks_it_and_names_sets_not_compared(recor
     write_compared(coman, bad, tmp_path)
     gains = json.loads((ROOT / "certificates" / "coman" / "certificate.json").read_text())["modes"]
     got = compared_for_report(tmp_path / "coman", coman, {m: r["gains"] for m, r in gains.items()})
-    assert got["record"] == bad and got["not_compared"] == ["synthesised for the funnel"]
-    assert "contact bounds" in got["recheck"][0] and got["recheck"][1] == ""
+    assert got["record"] == bad and got["not_compared"] == ["synthesised for the funnel",
+                                                             "synthesised for the funnel, with the rate feedforward "
+                                                             "(beyond the paper)"]
+    assert "contact bounds" in got["recheck"][0] and got["recheck"][1] == got["recheck"][2] == ""
     (tmp_path / "coman" / TUBE_GAINS_FILE).write_text(json.dumps({"kind": "other"}))
     with pytest.raises(ArtifactError, match="tube-gains.json: not a tube-gains.json record"):
         compared_for_report(tmp_path / "coman", coman, {})

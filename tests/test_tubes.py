@@ -174,3 +174,47 @@ def test_the_command_line_defaults_are_the_options_defaults():
     assert (args.mode, args.at, args.duration, args.radius, args.decay, args.per_ms, args.defect_pieces, args.law,
             args.box, args.jump_weight) == (o.mode, o.at, o.duration, o.radius, o.decay, o.per_ms, o.defect_pieces, o.law,
                                             o.box, o.jump_weight)
+
+
+@pytest.fixture(scope="module")
+def rates_run(coman, coman_artifacts):
+    return funnel_along_walk(coman, load_gains(None, coman), coman_artifacts, FunnelOptions(duration=0.002, feedforward="rates"))
+
+
+def test_the_rates_feedforward_funnel_is_certified_rechecks_and_says_so(rates_run, run, coman, coman_artifacts):
+    """The sampled law with the reference-rate feedforward (beyond the paper): its own chain walk
+    (the same law, so its own stretch), certified, re-checked; the record's feedforward changed
+    to none is the paper's law, whose held voltages differ: the re-check refuses it."""
+    r = rates_run.record
+    assert r["verdict"] == "certified", r["message"]
+    assert r["options"]["feedforward"] == "rates" and "K2 theta_d' + K3 q_d' (beyond the paper)" in r["claim"]
+    assert "feedforward" not in run.record["claim"]
+    gains = load_gains(None, coman).mode("rss")
+    rec = json.loads(tube_bytes(r))
+    assert recheck_funnel(rec, coman, gains, coman_artifacts) == ""
+    paper = copy.deepcopy(rec)
+    paper["options"]["feedforward"] = "none"
+    assert recheck_funnel(paper, coman, gains, coman_artifacts) != ""
+    # the simulated closed loop with the same law from the start set stays inside
+    assert np.all(simulate_in_funnel(rec, coman, gains, coman_artifacts, count=20, substeps=4) < 1)
+    # the chain walk runs the feedforward too: its tracking error at the stretch is smaller
+    assert max(r["simulated_error_max"]) < max(run.record["simulated_error_max"])
+
+
+@pytest.mark.parametrize("fields, message", [({"feedforward": "fast"}, "feedforward must be one of none, motor, rates"),
+                                             ({"feedforward": "motor", "law": "continuous"}, "the sampled law's")])
+def test_a_feedforward_is_one_of_the_list_and_the_sampled_laws(fields, message):
+    with pytest.raises(OptionError, match=message):
+        FunnelOptions(**fields)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--feedforward", "rates", "--synthesise"], "--feedforward does not go with it"),
+    (["--feedforward", "motor", "--compare-gains"], "--feedforward does not go with it"),
+    (["--feedforward", "motor", "--law", "continuous"], "the sampled law's"),
+])
+def test_feedforward_options_that_do_not_go_together_exit_2(argv, message, tmp_path, capsys):
+    code = main(["tube", "--out", str(tmp_path), "--derivations", str(ROOT / "derivations"), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0]
+    assert not any(tmp_path.iterdir())

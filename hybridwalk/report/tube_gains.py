@@ -72,7 +72,11 @@ def compared_blocks(compared: dict[str, Any], voltage_limit: float | None = None
                     "of pressure as stated (enclosed over every window's box). Not covered, as above: the rest of the "
                     "gait, the switching, the impacts, the physical plants' contacts. The chain walk's columns are "
                     "simulations beside the proof. A row that is not certified, or whose re-check failed, claims "
-                    "nothing and says why.")]
+                    "nothing and says why. A row \"with the rate feedforward\" is the same gains with the reference-rate "
+                    "feedforward K2 theta_d' + K3 q_d' added to the law (beyond the paper: the rate terms act on "
+                    "the rate errors, -K2 (theta' - theta_d') - K3 (q' - q_d')), its chain walk and its funnel both; "
+                    "it is zero along a still reference, so the per-mode theorems and the switched certificates "
+                    "hold for it unchanged.")]
     b.append(Block("table", rows))
     beyond = [e["label"] for e, w in zip(record["compared"], why) if not w and e["funnel"]["verdict"] == "certified"
               and any(v is not None and v < 0 for v in e["funnel"]["cop_margin_min"])]
