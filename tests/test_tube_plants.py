@@ -129,3 +129,20 @@ def test_with_plants_adds_the_runs_to_a_certified_record_only(setup, coman, coma
     added = with_plants(record, coman, gains.modes, coman_artifacts)
     assert "plants" not in record and {k: v for k, v in added.items() if k != "plants"} == record
     assert added["plants"]["rigid"]["count"] == 20 and added["plants"]["mujoco"]["count"] == 200
+
+
+def test_with_the_rates_feedforward_the_rigid_plant_follows_the_funnels_model_too(setup, coman, coman_artifacts):
+    """The walk's runtime with the feedforward (the reference's slope at each sample written beside
+    q_d, physical) on the rigid plant gives the funnel model's own worst ratios (its
+    ModeLoop.voltage with the feedforward): the two implementations of the law agree, inside."""
+    from hybridwalk.tube_plants import plant_in_funnel
+    from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
+    _, gains, functions, dyn = setup
+    run = funnel_along_walk(coman, gains, coman_artifacts, FunnelOptions(duration=0.002, feedforward="rates"))
+    assert run.record["verdict"] == "certified", run.record["message"]
+    record = json.loads(tube_bytes(run.record))
+    plant = RigidContactPlant(functions, RigidPlantOptions(substep=1e-4))
+    got = plant_in_funnel(record, coman, gains, coman_artifacts, plant, dyn, name="rigid", count=6, seed=4)
+    model = simulate_in_funnel(record, coman, gains.mode(MODE), coman_artifacts, count=6, substeps=10, seed=4)
+    assert np.all(got.worst < 1) and got.events == {}
+    np.testing.assert_allclose(got.worst, model, rtol=1e-6)
