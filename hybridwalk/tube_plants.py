@@ -20,7 +20,9 @@ mid single support). The way back is what the controller senses: q = E^+ q_phys,
 E_m^+ theta (exact for COMAN's signed permutations: the round trip is the identity to rounding).
 On a sticking flat foot the rigid plant's joint dynamics are the pinned chain's (the foot frame
 held by its three constraints), so its solutions are the model's up to integration error; MuJoCo's
-soft contact lets the foot sink and turn, which the model does not have.
+soft contact lets the foot sink and turn, which the model does not have. MuJoCo runs twice: as the
+walks run it (the contacts' time constant 12.5 ms, 1 ms steps) and with :data:`MUJOCO_STIFF`'s
+stiff contact (1 ms, 0.1 ms steps), the limit the held foot stands for.
 
 On MuJoCo a sole touching the floor at exactly zero distance is not a contact (MuJoCo reports
 contacts at distance < 0), so the support foot is placed :data:`MUJOCO_SINK` = 1 nm below it: the
@@ -54,12 +56,18 @@ from hybridwalk.tubes import TUBE_FILE, funnel_starts, recheck_funnel
 from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, sampler, split_state, state_size
 
 __all__ = ["PlantFunnelRun", "floating_state", "mode_state", "plant_in_funnel", "funnel_plants", "with_plants",
-           "report_tube_record", "MUJOCO_SINK", "PLANTS"]
+           "report_tube_record", "MUJOCO_SINK", "MUJOCO_STIFF", "PLANTS"]
 
 #: m: MuJoCo's support foot starts this far below the floor (module docstring).
 MUJOCO_SINK = 1e-9
-#: The plants :func:`funnel_plants` runs (the keys of its result; :data:`hybridwalk.walks.PHYSICAL_PLANTS`' names).
-PLANTS = ("rigid", "mujoco")
+#: The plants :func:`funnel_plants` runs (the keys of its result): hybridwalk's rigid plant, MuJoCo
+#: as the walks run it, and MuJoCo with :data:`MUJOCO_STIFF`'s contact.
+PLANTS = ("rigid", "mujoco", "mujoco_stiff")
+#: MuJoCo with a stiff contact: the soles' and the floor's solref time constant 1 ms (the walks':
+#: the soles' 5 ms averaged with the floor's default 20 ms, 12.5 ms) and a 0.1 ms step (two steps
+#: per time constant at least: MuJoCo's stability rule), so that the support foot sinks and turns
+#: far less, the limit the funnel's model (the foot held) stands for.
+MUJOCO_STIFF = dict(timestep=1e-4, contact_timeconst=1e-3, floor_timeconst=1e-3)
 _FOOT_FRAME = ("ankle_x", "ankle_z", "foot_angle")
 
 
@@ -222,13 +230,15 @@ def funnel_plants(record: dict[str, Any], model: Model, gains: Gains, artifacts,
     ``message`` when the plant is not available, MuJoCo not installed): hybridwalk's rigid plant (its
     RK4 substep one window, so every window node is observed; not compiled) and MuJoCo as the walk
     runs it (:class:`hybridwalk.walk.mjcf.MjcfOptions`: one 1 ms step per sample, so only the 1 ms
-    sample nodes are observed), ``rigid_count`` and ``mujoco_count`` runs (rigid: about 0.1 s each,
-    MuJoCo: a few ms), the support ankle where the chain walk's is at the start (the default
+    sample nodes are observed) and MuJoCo with :data:`MUJOCO_STIFF`'s contact (a 0.1 ms step: every
+    window node), ``rigid_count`` and ``mujoco_count`` runs (rigid: about 0.1 s each, MuJoCo: a few
+    ms), the support ankle where the chain walk's is at the start (the default
     walk's plan). Keys as :data:`PLANTS`."""
     from hybridwalk.derivation.floating import floating_functions
     from hybridwalk.model.biped import planar_biped
     from hybridwalk.walk.contact import ContactDynamics
     from hybridwalk.walk.gait import default_walk
+    from hybridwalk.walk.mjcf import MjcfOptions
     from hybridwalk.walk.mujoco_plant import MujocoPlant
     from hybridwalk.walk.rigid_plant import RigidContactPlant, RigidPlantOptions
 
@@ -243,16 +253,19 @@ def funnel_plants(record: dict[str, Any], model: Model, gains: Gains, artifacts,
     rigid = RigidContactPlant(functions, RigidPlantOptions(substep=round(window, 12)))
     out = {"rigid": plant_in_funnel(record, model, gains, artifacts, rigid, dynamics, name="rigid", count=rigid_count,
                                     seed=seed, ankle_x=ankle_x).record() | {"verdict": "numerical"}}
-    try:
-        mujoco = MujocoPlant(biped)
-    except OptionError as exc:                                      # MuJoCo not installed
-        return out | {"mujoco": {"plant": "mujoco", "verdict": "not_run", "message": str(exc)}}
-    every = int(round(mujoco.timestep / window))
-    if every < 1 or per_ms % every:
-        every = per_ms
-    return out | {"mujoco": plant_in_funnel(record, model, gains, artifacts, mujoco, dynamics, name="mujoco",
-                                            count=mujoco_count, seed=seed, every=every, ankle_x=ankle_x,
-                                            sink=MUJOCO_SINK).record() | {"verdict": "numerical"}}
+    for key, options in (("mujoco", MjcfOptions()), ("mujoco_stiff", MjcfOptions(**MUJOCO_STIFF))):
+        try:
+            mujoco = MujocoPlant(biped, options)
+        except OptionError as exc:                                  # MuJoCo not installed
+            out[key] = {"plant": key, "verdict": "not_run", "message": str(exc)}
+            continue
+        every = int(round(mujoco.timestep / window))
+        if every < 1 or per_ms % every:
+            every = per_ms
+        out[key] = plant_in_funnel(record, model, gains, artifacts, mujoco, dynamics, name=key, count=mujoco_count,
+                                   seed=seed, every=every, ankle_x=ankle_x, sink=MUJOCO_SINK).record() | {
+                                       "verdict": "numerical"}
+    return out
 
 
 def with_plants(record: dict[str, Any], model: Model, gains: dict[str, ModeGains], artifacts) -> dict[str, Any]:

@@ -68,7 +68,10 @@ PLANTS = {"rigid": {"plant": "rigid", "verdict": "numerical", "count": 20, "ever
                     "tilt_max": 1e-15, "slide_max": 5e-16},
           "mujoco": {"plant": "mujoco", "verdict": "numerical", "count": 200, "every": 10, "t": [5.401, 5.402],
                      "worst": [2.5, 4.13], "distance": [[1e-5, 2e-5], [3e-5, 9e-5]], "events": {"support_heel": 3},
-                     "sink_max": 2.3e-4, "tilt_max": 8.2e-5, "slide_max": 2.9e-5}}
+                     "sink_max": 2.3e-4, "tilt_max": 8.2e-5, "slide_max": 2.9e-5},
+          "mujoco_stiff": {"plant": "mujoco_stiff", "verdict": "numerical", "count": 200, "every": 1,
+                           "t": [5.4005, 5.401], "worst": [0.61, 0.47], "distance": [[1e-6, 2e-6], [2e-6, 3e-6]],
+                           "events": {}, "sink_max": 3.6e-6, "tilt_max": 2e-6, "slide_max": 3.1e-6}}
 
 
 def test_the_physical_plants_worst_ratios_are_stated_beside_the_proof_and_drawn():
@@ -76,13 +79,16 @@ def test_the_physical_plants_worst_ratios_are_stated_beside_the_proof_and_drawn(
     text = markdown(tube_blocks(rec))
     assert ("hybridwalk's rigid plant (20 runs, observed at every window node): worst ratio 0.58 (a), inside the "
             "funnel; no contact event, FSM switch or saturation") in text
-    assert ("MuJoCo (200 runs, observed at the nodes 1 ms apart (its steps)): worst ratio 4.13 (b), outside it by up "
-            "to 4.13 times its half-width; runs with support_heel (3); the support foot sank at most 0.23 mm, turned "
-            "8.2e-05 rad and slid 0.029 mm") in text
-    assert "(a simulation beside the proof, not part of it)" in text and "physical plants' worst distances" in text
+    assert ("MuJoCo (the walks' contact) (200 runs, observed at the nodes 1 ms apart (its steps)): worst ratio 4.13 "
+            "(b), outside it by up to 4.13 times its half-width; runs with support_heel (3); the support foot sank at "
+            "most 0.23 mm, turned 8.2e-05 rad and slid 0.029 mm") in text
+    assert ("MuJoCo with a stiff contact (1 ms, 0.1 ms steps) (200 runs, observed at every window node): worst ratio "
+            "0.61 (a), inside the funnel; no contact event, FSM switch or saturation; the support foot sank at most "
+            "0.0036 mm") in text
+    assert "(simulations beside the proof, not part of it)" in text and "physical plants' worst distances" in text
     assert "physical plants" not in markdown(tube_blocks(RECORD))          # a record without them: no words
     absent = dict(rec, plants=dict(PLANTS, mujoco={"plant": "mujoco", "verdict": "not_run", "message": "no mujoco"}))
-    assert "MuJoCo: not run (no mujoco)" in markdown(tube_blocks(absent))
+    assert "MuJoCo (the walks' contact): not run (no mujoco)" in markdown(tube_blocks(absent))
     base = dict(rec, check={"t": [5.4, 5.401, 5.402]}, half_width_windows=[[1e-5, 2e-5], [1.1e-5, 2.2e-5]],
                 simulated_t=[5.4, 5.401, 5.402], simulated_deviation=[[0.0, 0.0], [1e-4, 2e-6], [3e-4, 1e-5]])
     png = figure_funnel(base)

@@ -101,16 +101,18 @@ def test_funnel_plants_runs_both_and_says_not_run_without_mujoco(setup, coman, c
     from hybridwalk.walk import mujoco_plant
     record, gains, _, _ = setup
     both = tube_plants.funnel_plants(record, coman, gains, coman_artifacts, rigid_count=2, mujoco_count=4)
-    assert [both[k]["verdict"] for k in tube_plants.PLANTS] == ["numerical", "numerical"]
+    assert [both[k]["verdict"] for k in tube_plants.PLANTS] == ["numerical", "numerical", "numerical"]
     assert both["rigid"]["every"] == 1 and both["mujoco"]["every"] == 10 and both["mujoco"]["count"] == 4
+    assert both["mujoco_stiff"]["every"] == 1 and both["mujoco_stiff"]["count"] == 4
     assert json.loads(json.dumps(both)) == both                           # plain numbers
 
     def absent(*_, **__):
         raise OptionError("the MuJoCo plant needs the Python package mujoco")
     monkeypatch.setattr(mujoco_plant, "MujocoPlant", absent)
     without = tube_plants.funnel_plants(record, coman, gains, coman_artifacts, rigid_count=2)
-    assert without["mujoco"] == {"plant": "mujoco", "verdict": "not_run",
-                                 "message": "the MuJoCo plant needs the Python package mujoco"}
+    for key in ("mujoco", "mujoco_stiff"):
+        assert without[key] == {"plant": key, "verdict": "not_run",
+                                "message": "the MuJoCo plant needs the Python package mujoco"}
     assert without["rigid"] == both["rigid"]                              # seeded: the same runs
 
 
@@ -146,3 +148,22 @@ def test_with_the_rates_feedforward_the_rigid_plant_follows_the_funnels_model_to
     model = simulate_in_funnel(record, coman, gains.mode(MODE), coman_artifacts, count=6, substeps=10, seed=4)
     assert np.all(got.worst < 1) and got.events == {}
     np.testing.assert_allclose(got.worst, model, rtol=1e-6)
+
+
+def test_mujoco_with_a_stiff_contact_sinks_far_less_and_comes_closer_to_the_model(setup, coman, coman_artifacts):
+    """MUJOCO_STIFF (the soles' and the floor's time constant 1 ms, 0.1 ms steps, every window node
+    observed) against the walks' MuJoCo from the same 40 starts: the support foot sinks and turns
+    less (measured over these 3 ms 2.9e-6 against 1.8e-5 m, 5.3e-7 against 1.7e-6 rad; over the
+    committed 20 ms record 3.6e-6 against 2.3e-4 m), and the worst ratio is nearer the funnel model's own."""
+    from hybridwalk.tube_plants import MUJOCO_SINK, MUJOCO_STIFF, plant_in_funnel
+    from hybridwalk.walk.mjcf import MjcfOptions
+    from hybridwalk.walk.mujoco_plant import MujocoPlant
+    record, gains, _, dyn = setup
+    runs = {name: plant_in_funnel(record, coman, gains, coman_artifacts, MujocoPlant(planar_biped(coman), options), dyn,
+                                  name=name, count=40, seed=3, every=every, sink=MUJOCO_SINK)
+            for name, options, every in (("soft", MjcfOptions(), 10), ("stiff", MjcfOptions(**MUJOCO_STIFF), 1))}
+    soft, stiff = runs["soft"], runs["stiff"]
+    assert stiff.distance.shape == (30, 6) and stiff.events == {}
+    assert stiff.sink_max < 0.25 * soft.sink_max and stiff.tilt_max < 0.5 * soft.tilt_max
+    model = simulate_in_funnel(record, coman, gains.mode(MODE), coman_artifacts, count=40, substeps=10, seed=3)
+    assert np.abs(stiff.worst - model).max() < np.abs(soft.worst - model).max()

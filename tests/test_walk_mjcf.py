@@ -117,6 +117,18 @@ def test_options_are_checked():
         MjcfOptions(timestep=0.01)
     with pytest.raises(OptionError, match="integrator"):
         MjcfOptions(integrator="leapfrog")
+    with pytest.raises(OptionError, match="floor_timeconst .* two timesteps"):
+        MjcfOptions(floor_timeconst=0.001)
+    with pytest.raises(OptionError, match="floor_timeconst must be a finite number"):
+        MjcfOptions(floor_timeconst=float("nan"))
+
+
+def test_the_floors_solref_is_mujocos_default_unless_given(biped):
+    from hybridwalk.walk.mjcf import FLOOR
+    for options, expected in ((MjcfOptions(), (0.02, 1.0)), (MjcfOptions(timestep=1e-4, floor_timeconst=1e-3), (1e-3, 1.0))):
+        m = mujoco.MjModel.from_xml_string(biped_mjcf(biped, options))
+        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+        np.testing.assert_allclose(m.geom_solref[gid], expected)
 
 
 def test_mujoco_equals_hybridwalks_floating_dynamics_with_velocities(biped, mj):

@@ -10,7 +10,9 @@ __all__ = ["tube_blocks", "figure_funnel"]
 
 
 #: How the figure marks each physical plant's runs (``plants`` of the record), and what it calls them.
-PLANT_MARKS = {"rigid": ("+", "tab:blue", "hybridwalk's rigid plant"), "mujoco": ("o", "tab:orange", "MuJoCo")}
+PLANT_MARKS = {"rigid": ("+", "tab:blue", "hybridwalk's rigid plant"),
+               "mujoco": ("o", "tab:orange", "MuJoCo (the walks' contact)"),
+               "mujoco_stiff": ("x", "tab:purple", "MuJoCo with a stiff contact (1 ms, 0.1 ms steps)")}
 
 
 def figure_funnel(tube: dict) -> bytes:
@@ -82,8 +84,9 @@ def _plant_words(tube: dict) -> str:
             "driven by the walk's controller runtime (the same sampled law, its voltage from the plant's own sensed "
             "state every 1 ms), against the proved half-width of each window, |q_i - q_nom,i| / half-width: "
             + "; ".join(parts) + ". On a sticking flat foot the rigid plant's joints move as the funnel's model "
-            "(the foot held); MuJoCo's soft contact lets the foot sink and turn, which that model does not have "
-            "(a simulation beside the proof, not part of it).")
+            "(the foot held); MuJoCo's soft contact lets the foot sink and turn, which that model does not have: "
+            "as the walks run it (the contact's time constant 12.5 ms, 1 ms steps) and with a stiff contact (1 ms, "
+            "0.1 ms steps; the limit the held foot stands for) (simulations beside the proof, not part of it).")
 
 
 def _cop_words(tube: dict) -> str:

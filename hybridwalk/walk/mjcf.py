@@ -89,7 +89,9 @@ class MjcfOptions:
     sole_radius: radius of the heel and toe spheres (m)
     contact_timeconst, contact_dampratio : ``solref`` of the sole geoms (s, -): time constant
                  (>= 2 timesteps for stability) and damping ratio; MuJoCo averages it with the
-                 floor's default (0.02, 1) into the contacts' (module docstring)
+                 floor's into the contacts' (module docstring)
+    floor_timeconst : ``solref`` time constant of the floor (s, with ``contact_dampratio``);
+                 None (the default, what the walks use): MuJoCo's default (0.02, 1)
     cone       : friction cone, "elliptic" or "pyramidal"
     limit_timeconst : ``solreflimit`` time constant of the joint end stops (s, critically damped;
                  >= 2 timesteps)
@@ -103,18 +105,22 @@ class MjcfOptions:
     contact_dampratio: float = 1.0
     cone: str = "elliptic"
     limit_timeconst: float = 0.002
+    floor_timeconst: float | None = None
 
     def __post_init__(self):
-        for name in ("timestep", "mu", "sole_radius", "contact_timeconst", "contact_dampratio", "limit_timeconst"):
+        for name in ("timestep", "mu", "sole_radius", "contact_timeconst", "contact_dampratio", "limit_timeconst",
+                     "floor_timeconst"):
             v = getattr(self, name)
+            if v is None and name == "floor_timeconst":
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise OptionError(f"MjcfOptions.{name} must be a finite number > 0, got {v!r}")
         if self.integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
             raise OptionError(f"MjcfOptions.integrator must be Euler, RK4, implicit or implicitfast, got {self.integrator!r}")
         if self.cone not in ("elliptic", "pyramidal"):
             raise OptionError(f"MjcfOptions.cone must be elliptic or pyramidal, got {self.cone!r}")
-        for name in ("contact_timeconst", "limit_timeconst"):
-            if getattr(self, name) < 2 * self.timestep:
+        for name in ("contact_timeconst", "limit_timeconst", "floor_timeconst"):
+            if getattr(self, name) is not None and getattr(self, name) < 2 * self.timestep:
                 raise OptionError(f"MjcfOptions.{name} ({getattr(self, name)}) must be at least two "
                                   f"timesteps ({2 * self.timestep})")
 
@@ -150,8 +156,10 @@ def biped_mjcf(biped: PlanarBiped, options: MjcfOptions = MjcfOptions()) -> str:
     ET.SubElement(root, "option", timestep=_num(options.timestep), gravity=_num(0.0, 0.0, -biped.gravity),
                   integrator=options.integrator, cone=options.cone)
     world = ET.SubElement(root, "worldbody")
-    ET.SubElement(world, "geom", name=FLOOR, type="plane", size=_num(0, 0, 1), contype="0", conaffinity="1",
-                  friction=_num(options.mu, 0.005, 0.0001))
+    floor = ET.SubElement(world, "geom", name=FLOOR, type="plane", size=_num(0, 0, 1), contype="0", conaffinity="1",
+                          friction=_num(options.mu, 0.005, 0.0001))
+    if options.floor_timeconst is not None:
+        floor.set("solref", _num(options.floor_timeconst, options.contact_dampratio))
     elements = {}
     drive = {d.joint: d for d in biped.drives}
     heel, toe = biped.foot.contact_points
