@@ -149,7 +149,7 @@ def main() -> int:
     fast, full = python_step_times(runtime)
     with tempfile.TemporaryDirectory() as tmp:
         exe = build_c_check(artifacts, tmp)
-        sample = " ".join(["0.0", "90.0", "80.0"] + ["0.1"] * 30)
+        sample = " ".join(["0.0", "90.0", "80.0"] + ["0.1"] * 36)  # t F_L F_R q_d dq_d q theta dq dtheta
         done = subprocess.run([str(exe), "bench", "1000000"], input=c_config_text(runtime) + sample + "\n",
                               capture_output=True, text=True, check=True)
     c_ns = float(done.stdout.split()[0])

@@ -11,7 +11,7 @@ import pytest
 import sympy as sp
 
 from hybridwalk.model.drives import shipped_drive_limits
-from hybridwalk.walk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text
+from hybridwalk.walk.controller import ControllerRuntime, Measurement, build_c_check, c_config_text, c_sources
 from hybridwalk.errors import OptionError
 from hybridwalk.walk.fsm import FsmOptions, FsmState
 
@@ -182,28 +182,41 @@ def force_sequence(n, rng):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("ds_reference,limits", [("average", "8V"), ("per_leg", "8V"), ("average", "coman"),
-                                                 ("per_leg", "8V+ramp")])
-def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference, limits):
+@pytest.mark.parametrize("ds_reference,limits,feedforward", [
+    ("average", "8V", "none"), ("per_leg", "8V", "none"), ("average", "coman", "none"), ("per_leg", "8V+ramp", "none"),
+    ("average", "wide", "motor"), ("per_leg", "wide", "motor"), ("average", "wide", "rates"),
+    ("per_leg", "wide", "rates"), ("average", "coman", "motor"), ("per_leg", "8V+ramp", "rates")])
+def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check, rng, ds_reference, limits,
+                                           feedforward):
     """The C step equals the runtime, with a plain 8 V clamp, with COMAN's current limit (the
-    band around the back-EMF binding without the 24 V supply) and with the gravity ramp."""
+    band around the back-EMF binding without the 24 V supply), with the gravity ramp, and with
+    each reference-rate feedforward ("wide": a 1 kV clamp that never binds, so that the
+    feedforward reaches the voltages unclipped). The C driver is given dq_d only with a feedforward
+    (NULL otherwise)."""
     kw = ({"u_max": 8.0} if limits == "8V" else {"u_max": 8.0, "gc_ramp": 0.05} if limits == "8V+ramp"
-          else {"limits": shipped_drive_limits(coman_artifacts.model)})
-    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, **kw)
-    plain = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, u_max=8.0)
-    band_only, ramp_effect = 0, 0.0
+          else {"u_max": 1e3} if limits == "wide" else {"limits": shipped_drive_limits(coman_artifacts.model)})
+    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference,
+                           feedforward=feedforward, **kw)
+    plain = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, u_max=8.0,
+                              feedforward=feedforward)
+    paper = ControllerRuntime(coman_artifacts, walk_gains, FSM, t0=0.0, ds_reference=ds_reference, **kw)
+    band_only, clipped, ramp_effect, ff_effect = 0, 0, 0.0, 0.0
     n = 600
     forces = force_sequence(n, rng)
     lines, expected = [], []
     for k in range(n):
         m = random_measurement(rng, t=k * 1e-3, F=tuple(forces[k]))
-        q_d = m.q + rng.uniform(-0.3, 0.3, 6)
-        cmd = rt.step(m, q_d)
+        q_d, dq_d = m.q + rng.uniform(-0.3, 0.3, 6), rng.uniform(-1.0, 1.0, 6)
+        cmd = rt.step(m, q_d, dq_d)
         band_only += int(np.sum((cmd.u != rt.u_raw) & (np.abs(cmd.u) < 8.0)))
-        plain.step(m, q_d)
+        clipped += int(np.sum(cmd.u != rt.u_raw))
+        plain.step(m, q_d, dq_d)
+        paper.step(m, q_d)
         ramp_effect = max(ramp_effect, float(np.abs(rt.u_raw - plain.u_raw).max()))
+        ff_effect = max(ff_effect, float(np.abs(rt.u_raw - paper.u_raw).max()))
         expected.append((cmd.mode, cmd.u))
-        lines.append(" ".join(repr(float(v)) for v in (m.t, m.F_L, m.F_R, *q_d, *m.q, *m.theta, *m.dq, *m.dtheta)))
+        lines.append(" ".join(repr(float(v)) for v in (m.t, m.F_L, m.F_R, *q_d, *dq_d, *m.q, *m.theta, *m.dq,
+                                                         *m.dtheta)))
     done = subprocess.run([str(c_check)], input=c_config_text(rt) + "\n".join(lines) + "\n",
                           capture_output=True, text=True, check=True)
     rows = [line.split() for line in done.stdout.splitlines()]
@@ -216,7 +229,34 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
     u_py = np.array([u for _, u in expected])
     if limits.startswith("8V"):
         assert np.abs(u_py).max() == 8.0  # saturation is exercised
+    elif limits == "wide":
+        assert clipped == 0               # nothing saturates
     else:
         assert band_only > 100            # the current limit is exercised
     assert (ramp_effect > 0.1) == limits.endswith("ramp")
+    assert (ff_effect > 0.1) == (feedforward != "none")
     np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-12)
+
+
+def test_c_config_refuses_an_unknown_feedforward(coman_artifacts, walk_gains, c_check):
+    """hw_check reads the feedforward as 0, 1 or 2 and refuses anything else (exit 2)."""
+    text = c_config_text(ControllerRuntime(coman_artifacts, walk_gains, FSM, feedforward="rates"))
+    first, rest = text.split("\n", 1)
+    assert first.endswith(" 2")
+    done = subprocess.run([str(c_check)], input=first[:-1] + "3\n" + rest, capture_output=True, text=True)
+    assert done.returncode == 2 and "bad configuration" in done.stderr
+
+
+@pytest.mark.parametrize("extra", [(), ("-DHW_SCALAR_TRIG",)], ids=["libmvec", "scalar-libm"])
+def test_c_controller_compiles_without_warnings(coman_artifacts, tmp_path, extra):
+    """The hand-written C (hw_controller.c, hw_check.c; not the generated code) is warning-free
+    under -Wall -Wextra -pedantic at the flags the C tests build with."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    src = c_sources()
+    for name in ("hw_controller.c", "hw_check.c"):
+        done = subprocess.run(["gcc", "-O2", *extra, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                               f"-I{coman_artifacts.directory}", f"-I{src}",
+                               f'-DHW_MODEL_HEADER="hybridwalk_{coman_artifacts.model.name}.h"', "-c",
+                               str(src / name), "-o", str(tmp_path / f"{name}.o")], capture_output=True, text=True)
+        assert done.returncode == 0 and done.stderr == "", done.stderr

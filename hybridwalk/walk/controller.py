@@ -27,7 +27,8 @@ Only generated functions are called (``derivations/<model>/``, CasADi, no sympy)
 CasADi function per mode, bound to fixed arrays (:class:`~hybridwalk.walk.artifacts.FunctionBuffer`), so
 a Python step costs a few microseconds. The simulator calls this same object.
 
-The C version (``hybridwalk/c/hw_controller.c``) does the same four steps on the generated C code;
+The C version (``hybridwalk/walk/c/hw_controller.c``) does the same four steps, and the same
+feedforward, on the generated C code (``<mode>_control`` and ``<mode>_dtau_g_dq``);
 :func:`build_c_check` compiles it with a small driver that reads a configuration and measurements
 and prints the voltages, which the tests compare with this runtime.
 """
@@ -45,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.walk import DS_REFERENCES
-from hybridwalk.derivation.laws import FEEDFORWARDS, motor_equilibrium_rate, rate_feedforward
+from hybridwalk.derivation.laws import FEEDFORWARDS, gravity_split, motor_equilibrium_rate, rate_feedforward
 from hybridwalk.walk.artifacts import Artifacts, FunctionBuffer
 from hybridwalk.errors import ArtifactError, OptionError
 from hybridwalk.model.drives import SIMULATOR_CLAMP_V, DriveLimits, applied_limits, check_one_voltage_limit
@@ -282,19 +283,25 @@ def c_sources() -> Path:
 
 def c_config_text(runtime: ControllerRuntime) -> str:
     """The runtime's configuration in the order ``hw_check`` reads it (see ``hw_controller.h``):
-    F_high F_low dwell filter_tau gc_ramp, then per mode (ds, lss, rss): n_q n_m, E^+ (n_q x 6),
-    E_m^+ (n_m x 6), E_m (6 x n_m), R (n_m x 6, :meth:`ControllerRuntime.reference_correction`),
-    S (n_m x n_q), K1, K2, K3, and the saturation u_max, D/V, tau_max/V
-    (:meth:`DriveLimits.mode_bounds`; ``inf``: no current limit), n_m each; all row-major,
+    F_high F_low dwell filter_tau gc_ramp feedforward (0 none, 1 motor, 2 rates: the index in
+    :data:`~hybridwalk.derivation.laws.FEEDFORWARDS`), then per mode (ds, lss, rss): n_q n_m, E^+
+    (n_q x 6), E_m^+ (n_m x 6), E_m (6 x n_m), R (n_m x 6,
+    :meth:`ControllerRuntime.reference_correction`), S (n_m x n_q), K1, K2, K3, the saturation
+    u_max, D/V, tau_max/V (:meth:`DriveLimits.mode_bounds`; ``inf``: no current limit), n_m each,
+    and G = (S^T)^+ / P (n_m x n_q, :func:`~hybridwalk.derivation.laws.gravity_split` divided
+    row-wise by P; the feedforward's theta_d' = S q_d' - G (d tau_g/dq) q_d'); all row-major,
     ``repr`` floats (exact round trip)."""
     f = runtime.fsm
-    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau, runtime.gc_ramp))]
+    rows = [" ".join(repr(float(v)) for v in (f.F_high, f.F_low, f.dwell, f.filter_tau, runtime.gc_ramp))
+            + f" {FEEDFORWARDS.index(runtime.feedforward)}"]
     for mode in MODES:
         E, Em = runtime.model.embedding(mode), runtime.model.motor_embedding(mode)
-        g = runtime.gains.mode(mode)
+        md, g = runtime.model.mode(mode), runtime.gains.mode(mode)
+        S = np.asarray(md.S, float)
         rows.append(f"{E.shape[1]} {Em.shape[1]}")
-        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode),
-                    runtime.model.mode(mode).S, g.K1, g.K2, g.K3, *runtime.limits.mode_bounds(runtime.model, mode)):
+        for mat in (np.linalg.pinv(E), np.linalg.pinv(Em), Em, runtime.reference_correction(mode), S, g.K1, g.K2,
+                    g.K3, *runtime.limits.mode_bounds(runtime.model, mode),
+                    gravity_split(S) / np.asarray(md.P, float)[:, None]):
             rows.append(" ".join(repr(float(v)) for v in np.ravel(mat)))
     return "\n".join(rows) + "\n"
 

@@ -9,6 +9,7 @@
 
 typedef int (*hw_law)(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 static const hw_law LAWS[HW_NMODES] = { ds_control, lss_control, rss_control };
+static const hw_law GRAVITY_JACOBIANS[HW_NMODES] = { ds_dtau_g_dq, lss_dtau_g_dq, rss_dtau_g_dq };
 
 void hw_fsm_init(hw_fsm* s, int mode, double t0)
 {
@@ -88,6 +89,36 @@ static int hw_gravity(const hw_config* c, int m, const double* q_d, const double
     return 0;
 }
 
+/* The reference-rate feedforward of mode m (see hw_controller.h), added to u_m (mode drives):
+ * K2 theta_d' (motor) or K2 theta_d' + K3 S dq_m (rates), at the reference's mode coordinates qd_m. */
+static int hw_feedforward(const hw_config* c, int m, const double* qd_m, const double* dq_d, double* u_m)
+{
+    double dq_m[HW_NPHYS], J[HW_NPHYS * HW_NPHYS], Jdq[HW_NPHYS];
+    const casadi_real* arg[1];
+    casadi_real* res[1];
+    int nq = c->n_q[m], nm = c->n_m[m];
+    hw_map(c->Eq_pinv[m], nq, dq_d, dq_m);
+    arg[0] = qd_m;
+    res[0] = J;                                 /* dense n_q x n_q, column-major (CasADi) */
+    if (GRAVITY_JACOBIANS[m](arg, res, 0, 0, 0)) return -1;
+    for (int i = 0; i < nq; ++i) {
+        double acc = 0.0;
+        for (int j = 0; j < nq; ++j) acc += J[j * nq + i] * dq_m[j];
+        Jdq[i] = acc;
+    }
+    for (int k = 0; k < nm; ++k) {
+        double sdq = 0.0, gj = 0.0, r = 0.0;
+        for (int j = 0; j < nq; ++j) {
+            sdq += c->S[m][k * nq + j] * dq_m[j];
+            gj += c->G[m][k * nq + j] * Jdq[j];
+        }
+        for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * dq_d[j];
+        u_m[k] += c->K2[m][k] * (sdq - gj + r);
+        if (c->feedforward == HW_FF_RATES) u_m[k] += c->K3[m][k] * sdq;
+    }
+    return 0;
+}
+
 static double hw_ramp_weight(const hw_config* c, const hw_fsm* s, double t)
 {
     double w = 1.0 - (t - s->ramp_start) / c->gc_ramp;
@@ -95,7 +126,7 @@ static double hw_ramp_weight(const hw_config* c, const hw_fsm* s, double t)
 }
 
 int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double F_R,
-                    const double* q_d, const double* q, const double* theta,
+                    const double* q_d, const double* dq_d, const double* q, const double* theta,
                     const double* dq, const double* dtheta, double* u)
 {
     int before = s->mode;
@@ -103,7 +134,9 @@ int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double 
     double qd_m[HW_NPHYS], q_m[HW_NPHYS], th_m[HW_NPHYS], dq_m[HW_NPHYS], dth_m[HW_NPHYS], u_m[HW_NPHYS];
     const casadi_real* arg[8];
     casadi_real* res[1];
-    int switched = hw_fsm_step(s, c, t, F_L, F_R);
+    int switched;
+    if (c->feedforward != HW_FF_NONE && dq_d == 0) return -1;
+    switched = hw_fsm_step(s, c, t, F_L, F_R);
     int m = s->mode, nq = c->n_q[m], nm = c->n_m[m];
     hw_map(c->Eq_pinv[m], nq, q_d, qd_m);
     hw_map(c->Eq_pinv[m], nq, q, q_m);
@@ -114,6 +147,12 @@ int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double 
     arg[5] = c->K1[m]; arg[6] = c->K2[m]; arg[7] = c->K3[m];
     res[0] = u_m;
     if (LAWS[m](arg, res, 0, 0, 0)) return -1;
+    for (int k = 0; k < nm; ++k) {            /* K1 (R q_d), the per-leg DS reference */
+        double r = 0.0;
+        for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * q_d[j];
+        if (r != 0.0) u_m[k] += c->K1[m][k] * r;
+    }
+    if (c->feedforward != HW_FF_NONE && hw_feedforward(c, m, qd_m, dq_d, u_m)) return -1;
     if (c->gc_ramp > 0) {
         if (switched) {
             double g_old[HW_NPHYS], g_new[HW_NPHYS], w = hw_ramp_weight(c, s, t);
@@ -125,9 +164,6 @@ int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double 
         for (int i = 0; i < HW_NPHYS; ++i) offset[i] = w * s->ramp_delta[i];
     }
     for (int k = 0; k < nm; ++k) {
-        double r = 0.0;
-        for (int j = 0; j < HW_NPHYS; ++j) r += c->R[m][k * HW_NPHYS + j] * q_d[j];
-        if (r != 0.0) u_m[k] += c->K1[m][k] * r;
         if (c->gc_ramp > 0) {
             double o = 0.0;
             for (int j = 0; j < HW_NPHYS; ++j) o += c->Em_pinv[m][k * HW_NPHYS + j] * offset[j];

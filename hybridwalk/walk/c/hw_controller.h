@@ -11,6 +11,12 @@
  *      u = clip(clip(u, g theta' - b, g theta' + b), -u_max, u_max), g = D/V, b = tau_max/V
  *      (the current limit as a band around the back-EMF, then the supply; b = inf: no current
  *      limit), and u_phys = E_m u_mode (physical motor order).
+ *   Optional reference-rate feedforward (feedforward = 1 "motor" or 2 "rates", beyond the paper;
+ *   hybridwalk.derivation.laws.rate_feedforward), added before the saturation, from the reference's
+ *   physical rate dq_d: with dq_m = E^+ dq_d and the generated <mode>_dtau_g_dq at q_d,mode,
+ *      theta_d' = S dq_m - G (dtau_g/dq(q_d,mode) dq_m) + R dq_d,   G = (S^T)^+ / P (row-wise),
+ *      u += K2 theta_d'  (motor)      u += K2 theta_d' + K3 S dq_m  (rates);
+ *   zero along a still reference (dq_d = 0), so the paper's law there.
  *   Optional bumpless transfer (gc_ramp = T > 0, ControllerRuntime.update): at a switch at t_s
  *   Delta = (old mode's E_m u_gc + what is left of an earlier ramp) - new mode's E_m u_gc, with
  *   u_gc = <mode>_control(q_d, q, S q_d, 0, 0) (mode coordinates), is added before the
@@ -24,6 +30,7 @@
 #define HW_NPHYS 6
 #define HW_NMODES 3
 enum { HW_DS = 0, HW_LSS = 1, HW_RSS = 2 };
+enum { HW_FF_NONE = 0, HW_FF_MOTOR = 1, HW_FF_RATES = 2 };   /* hybridwalk.derivation.laws.FEEDFORWARDS */
 
 typedef struct {
     int n_q[HW_NMODES];                          /* joints of each mode (3 or 6) */
@@ -39,6 +46,8 @@ typedef struct {
     double band[HW_NMODES][HW_NPHYS];            /* tau_max/V (V): the current limit's half width; inf: none */
     double F_high, F_low, dwell, filter_tau;
     double gc_ramp;                              /* s, bumpless transfer; 0: off */
+    int feedforward;                             /* HW_FF_NONE, HW_FF_MOTOR or HW_FF_RATES */
+    double G[HW_NMODES][HW_NPHYS * HW_NPHYS];        /* n_m x n_q: (S^T)^+ / P, theta_d' = S dq - G (dtau_g/dq dq) */
 } hw_config;
 
 typedef struct {
@@ -57,9 +66,11 @@ void hw_fsm_init(hw_fsm* s, int mode, double t0);
 int hw_fsm_step(hw_fsm* s, const hw_config* c, double t, double F_L, double F_R);
 
 /* One control step: FSM, then the voltages u[6] (V, physical motor order, saturated).
- * All vectors are physical (6). Returns 1 if the FSM switched, -1 on an evaluation error. */
+ * All vectors are physical (6); dq_d is the reference's rate, read only with a feedforward (may be
+ * NULL when c->feedforward is HW_FF_NONE). Returns 1 if the FSM switched, -1 on an evaluation
+ * error or a missing dq_d. */
 int hw_control_step(const hw_config* c, hw_fsm* s, double t, double F_L, double F_R,
-                    const double* q_d, const double* q, const double* theta,
+                    const double* q_d, const double* dq_d, const double* q, const double* theta,
                     const double* dq, const double* dtheta, double* u);
 
 #endif
