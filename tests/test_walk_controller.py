@@ -162,6 +162,126 @@ def test_inputs_are_validated(coman_artifacts, walk_gains, runtime, rng):
         ControllerRuntime(coman_artifacts, walk_gains, FSM, u_max=8.0, limits=shipped_drive_limits(coman_artifacts.model))
 
 
+# ------------------------------------------------------------------------------ the reference-rate feedforward
+
+
+@pytest.fixture(scope="module")
+def two_steps(coman_artifacts):
+    from hybridwalk.walk.trajectory import WalkOptions, plan_walk
+    return plan_walk(coman_artifacts, WalkOptions(n_steps=2))
+
+
+def motor_reference(artifacts, runtime, mode, q_d):
+    """The drives' reference of ``mode`` at the physical q_d: the generated theta_d(E^+ q_d) plus
+    R q_d (R: the per-leg DS reference's correction, 0 otherwise)."""
+    qm = np.linalg.pinv(artifacts.model.embedding(mode)) @ q_d
+    return np.asarray(artifacts.function(mode, "theta_d")(qm)).ravel() + runtime.reference_correction(mode) @ q_d
+
+
+def central_rate(f, q_d, dq_d, h=1e-6):
+    """(f(q_d + h q_d') - f(q_d - h q_d')) / 2h: the rate of f along a reference moving at q_d'."""
+    return (f(q_d + h * dq_d) - f(q_d - h * dq_d)) / (2 * h)
+
+
+@pytest.mark.parametrize("ds_reference", ["average", "per_leg"])
+def test_feedforward_rate_is_the_derivative_of_the_generated_theta_d_along_the_walk(
+        coman, coman_artifacts, walk_gains, two_steps, ds_reference):
+    """theta_d' of :meth:`ControllerRuntime.feedforward_law` (the chain rule through the generated
+    gravity Jacobian) against central differences of the generated theta_d along the walk's
+    reference, the cubic Hermite spline through the samples with slopes Walk.reference_rate(), at
+    mid-sample instants (where the spline is a cubic) of every planned phase."""
+    from scipy.interpolate import CubicHermiteSpline
+
+    walk = two_steps
+    spline = CubicHermiteSpline(walk.t, walk.q, walk.reference_rate(), axis=0)
+    rate = spline.derivative()
+    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, ds_reference=ds_reference, feedforward="motor")
+    h = 1e-6
+    for i, mode in enumerate(("ds", "lss", "rss")):
+        ff = rt.feedforward_law(coman_artifacts, mode)
+        K2 = walk_gains.mode(mode).K2
+        ks = np.flatnonzero(walk.phase == i)
+        moving = 0
+        for k in ks[np.linspace(len(ks) // 10, len(ks) - len(ks) // 10 - 2, 6).astype(int)]:
+            t = 0.5 * (walk.t[k] + walk.t[k + 1])
+            fd = (motor_reference(coman_artifacts, rt, mode, spline(t + h))
+                  - motor_reference(coman_artifacts, rt, mode, spline(t - h))) / (2 * h)
+            got = np.asarray(ff(spline(t), rate(t))).ravel() / K2
+            assert np.linalg.norm(got - fd) <= 1e-6 * np.linalg.norm(fd), (mode, t, got, fd)
+            moving += np.linalg.norm(fd) > 1e-2
+        assert moving >= 3, mode   # the reference really moves there
+
+
+@pytest.mark.parametrize("feedforward", ["motor", "rates"])
+def test_a_feedforward_is_the_paper_law_on_a_still_reference(coman_artifacts, walk_gains, rng, feedforward):
+    """With q_d' = 0 every feedforward gives bit for bit the voltages of "none" (the paper's law,
+    test_runtime_equals_the_paper_law), in every mode and with both DS references; "none" ignores
+    a q_d' it is given."""
+    for ds_reference in ("average", "per_leg"):
+        paper = ControllerRuntime(coman_artifacts, walk_gains, FSM, ds_reference=ds_reference, u_max=1e6)
+        ff = ControllerRuntime(coman_artifacts, walk_gains, FSM, ds_reference=ds_reference, u_max=1e6,
+                               feedforward=feedforward)
+        for mode in ("ds", "lss", "rss"):
+            paper.state = ff.state = FsmState(mode, -1e9)
+            for _ in range(5):
+                m, q_d = random_measurement(rng, F=(120.0, 120.0)), rng.uniform(-0.6, 0.6, 6)
+                u = paper.step(m, q_d).u
+                assert np.array_equal(ff.step(m, q_d, np.zeros(6)).u, u)
+                assert np.array_equal(paper.step(m, q_d, rng.uniform(-1, 1, 6)).u, u)
+                assert not np.array_equal(ff.step(m, q_d, rng.uniform(-1, 1, 6)).u, u)
+
+
+@pytest.mark.parametrize("ds_reference", ["average", "per_leg"])
+@pytest.mark.parametrize("mode", ["ds", "lss", "rss"])
+def test_on_the_reference_the_feedforward_cancels_the_rate_terms(coman, coman_artifacts, walk_gains, rng, mode,
+                                                                    ds_reference):
+    """At a state moving with the reference (q' = q_d', theta' = theta_d', theta_d' the central
+    difference of the generated theta_d (+ R q_d) along q_d'): with "rates" both rate terms cancel,
+    u = K1 (S q_d - theta) + u_gc (+ K1 R q_d), the generated control at zero rates; with "motor"
+    only -K3 S q' is left; "none" keeps both rate terms (the control)."""
+    E, Em = coman.embedding(mode), coman.motor_embedding(mode)
+    Ep, Emp = np.linalg.pinv(E), np.linalg.pinv(Em)
+    S, g = coman.mode(mode).S, walk_gains.mode(mode)
+    control = coman_artifacts.function(mode, "control")
+    runtimes = {ff: ControllerRuntime(coman_artifacts, walk_gains, FSM, ds_reference=ds_reference, u_max=1e6,
+                                      feedforward=ff) for ff in ("none", "motor", "rates")}
+    for _ in range(4):
+        q_d, dq_d = rng.uniform(-0.6, 0.6, 6), rng.uniform(-1, 1, 6)
+        R = runtimes["none"].reference_correction(mode)
+        dtheta_d = central_rate(lambda q: motor_reference(coman_artifacts, runtimes["none"], mode, q), q_d, dq_d)
+        q, theta = q_d + rng.uniform(-0.1, 0.1, 6), rng.uniform(-0.6, 0.6, 6)
+        m = Measurement(0.0, q, theta, dq_d, Em @ dtheta_d, 120.0, 120.0)
+        at_rest = (np.asarray(control(Ep @ q_d, Ep @ q, Emp @ theta, np.zeros(E.shape[1]), np.zeros(Em.shape[1]),
+                                      g.K1, g.K2, g.K3)).ravel() + g.K1 * (R @ q_d))
+        k3_term = g.K3 * (S @ (Ep @ dq_d))
+        expected = {"rates": at_rest, "motor": at_rest - k3_term, "none": at_rest - k3_term - g.K2 * dtheta_d}
+        for ff, rt in runtimes.items():
+            rt.state = FsmState(mode, -1e9)
+            u = rt.step(m, q_d, dq_d).u
+            np.testing.assert_allclose(Emp @ u, expected[ff], rtol=0, atol=1e-7, err_msg=ff)
+        assert np.abs(k3_term).max() > 1e-2 and np.abs(g.K2 * dtheta_d).max() > 1e-2  # the terms are there
+
+
+def test_feedforward_options_are_checked(coman_artifacts, walk_gains, rng):
+    from hybridwalk.walk.closed_loop import PhysicalOptions
+    from hybridwalk.walk.controller import check_feedforward
+    from hybridwalk.walk.sim import SimOptions
+
+    rt = ControllerRuntime(coman_artifacts, walk_gains, FSM, feedforward="rates")
+    m = random_measurement(rng)
+    with pytest.raises(OptionError, match="the 'rates' feedforward needs the reference's rate dq_d"):
+        rt.step(m, np.zeros(6))
+    with pytest.raises(OptionError, match="measurement dq_d must be 6 finite numbers"):
+        rt.step(m, np.zeros(6), np.full(6, np.inf))
+    for junk in ("both", "", "Rates", None, 1):
+        with pytest.raises(OptionError, match="feedforward must be one of none, motor, rates"):
+            check_feedforward(junk)
+    for make in (lambda: ControllerRuntime(coman_artifacts, walk_gains, FSM, feedforward="velocity"),
+                 lambda: SimOptions(feedforward="velocity"), lambda: PhysicalOptions(feedforward="velocity")):
+        with pytest.raises(OptionError, match="feedforward must be one of none, motor, rates, got 'velocity'"):
+            make()
+
+
 # ------------------------------------------------------------------------------ the C step
 
 
