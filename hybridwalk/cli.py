@@ -17,6 +17,7 @@ import sys
 
 from hybridwalk.commands import (cmd_bound, cmd_campaign, cmd_certify, cmd_derive, cmd_export_urdf, cmd_import_urdf,
                                  cmd_report, cmd_robust, cmd_simulate, cmd_tube, cmd_tune)
+from hybridwalk.derivation.laws import FEEDFORWARDS
 from hybridwalk.errors import ArtifactError, HybridwalkError
 from hybridwalk.model.chain import builtin_models
 from hybridwalk.model.limits import MAX_LINKS_PER_MODE
@@ -170,10 +171,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gc-ramp", type=_number(0, 1, "s"), default=0.0, metavar="S",
                    help="bumpless transfer: fade the gravity-compensation step at each switch out over S seconds, "
                         "in (0, 1] (default: off, the paper's law)")
+    p.add_argument("--feedforward", choices=FEEDFORWARDS, default="none",
+                   help="reference-rate feedforward (beyond the paper): none (the paper's law, default), motor "
+                        "(K2 theta_d': the motor-rate term acts on theta' - theta_d') or rates (also K3 S q_d': "
+                        "both rate terms act on the rate errors); zero along a still reference")
     p.add_argument("--plant", choices=("chain", "mujoco", "rigid"), default="chain",
                    help="the simulated robot: the paper's mode chains (default), or the whole biped on MuJoCo or "
                         "on hybridwalk's rigid-contact plant (summary, figures and time series in "
-                        "OUT/walk-<plant>-<ds reference>/<model>/)")
+                        "OUT/walk-<plant>-<ds reference>/<model>/, with -ff-<feedforward> after the reference "
+                        "for a --feedforward other than none)")
     p.add_argument("--step-length", type=_number(0, 2, "m"), default=None, metavar="M",
                    help="distance between footprints (default: the paper's 0.12 m scaled by the model's leg, "
                         "hybridwalk.walk.trajectory.scaled_options)")

@@ -280,18 +280,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     walk = {k: v for k in ("step_length", "swing_height", "knee_bend") if (v := getattr(args, k)) is not None}
     drives = None if args.drive_limits is None else (
         shipped_drive_limits(model) if args.drive_limits == "shipped" else load_drive_limits(args.drive_limits, model))
-    if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>/<model>
+    if args.plant != "chain":  # a physical plant: files in OUT/walk-<plant>-<ds reference>[-ff-<kind>]/<model>
         from hybridwalk.walks import simulate_physical_walk
         from hybridwalk.walk.closed_loop import physical_summary_text
         folder, summary = simulate_physical_walk(model, load_gains(args.gains, model), args.duration, plant=args.plant,
                                                  out=args.out, derivations=args.derivations,
                                                  ds_reference=args.ds_reference, drives=drives, gc_ramp=args.gc_ramp,
-                                                 timeseries=not args.no_timeseries, walk_fields=walk)
+                                                 timeseries=not args.no_timeseries, walk_fields=walk,
+                                                 feedforward=args.feedforward)
         print(physical_summary_text(summary, str(folder)))
         return 0 if summary["status"] == "completed" else 1
     run = simulate_walk(model, load_gains(args.gains, model), args.duration, out=args.out,
                         derivations=args.derivations, compile=not args.no_compile, ds_reference=args.ds_reference,
-                        timeseries=not args.no_timeseries, drives=drives, gc_ramp=args.gc_ramp, walk_fields=walk)
+                        timeseries=not args.no_timeseries, drives=drives, gc_ramp=args.gc_ramp, walk_fields=walk,
+                        feedforward=args.feedforward)
     print(summary_text(run.summary, str(run.directory)))
     return 0 if run.completed else 1
 

@@ -6,7 +6,7 @@
   the model: MuJoCo (:mod:`hybridwalk.walk.mujoco_plant`) and hybridwalk's rigid-contact plant
   (:mod:`hybridwalk.walk.rigid_plant`, on the sympy-derived :mod:`hybridwalk.derivation.floating`);
 * :func:`simulate_physical_walk`: a walk on one of them, written to
-  ``OUT/walk-<plant>-<ds reference>/<model>/`` (:mod:`hybridwalk.walk.physical_outputs`);
+  ``OUT/walk-<plant>-<ds reference>[-ff-<feedforward>]/<model>/`` (:mod:`hybridwalk.walk.physical_outputs`);
 * :func:`physical_visited`: the configurations the physical walk visits, for the per-mode walk
   boxes of the certificate (:func:`hybridwalk.pipeline.certify`).
 """
@@ -68,14 +68,17 @@ def _check_duration(duration: float) -> None:
 
 def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Path = "certificates",
                   derivations: str | Path = "derivations", compile: bool = True, ds_reference: str = "average",
-                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None) -> WalkRun:
+                  timeseries: bool = True, drives=None, gc_ramp: float = 0.0, walk_fields: dict | None = None,
+                  feedforward: str = "none") -> WalkRun:
     """Plan a walk of ``duration`` seconds on the generated functions in ``derivations/<model>``,
     simulate the switched closed loop with ``gains`` and write its files to ``out/walk/<model>``
     (:func:`walk_directory`, where :func:`hybridwalk.pipeline.write_report` finds them), all at once. ``duration`` is
     at most :data:`hybridwalk.walk.MAX_DURATION_S` (the run's time series is kept in memory); the
     output folder is checked before the walk is planned. ``drives`` (a
-    :class:`hybridwalk.model.drives.DriveLimits`) and ``gc_ramp``: :class:`hybridwalk.walk.sim.SimOptions`;
-    ``walk_fields``: :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults."""
+    :class:`hybridwalk.model.drives.DriveLimits`), ``gc_ramp`` and ``feedforward`` (the reference-rate
+    feedforward, "none": the paper's law): :class:`hybridwalk.walk.sim.SimOptions`; ``walk_fields``:
+    :class:`hybridwalk.walk.trajectory.WalkOptions` fields over the defaults. The folder is the same
+    for every ``ds_reference`` and ``feedforward`` (the summary records both)."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk.artifacts import open_artifacts
     from hybridwalk.walk.outputs import WALK_FILES, simulation_files
@@ -84,12 +87,13 @@ def simulate_walk(model: Model, gains: Gains, duration: float, *, out: str | Pat
     from hybridwalk.walk.trajectory import WalkOptions, plan_walk
 
     _check_duration(duration)
+    options = SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference, drives=drives,
+                         gc_ramp=gc_ramp, feedforward=feedforward)
     directory = walk_directory(out, model)
     check_replaceable(directory, WALK_FILES)
     artifacts = open_artifacts(model, Path(derivations) / model.name)
     walk = plan_walk(artifacts, WalkOptions.for_duration(duration, **(walk_fields or {})))
-    result = simulate(artifacts, gains, walk, SimOptions(plant=PlantOptions(compile=compile), ds_reference=ds_reference,
-                                                         drives=drives, gc_ramp=gc_ramp))
+    result = simulate(artifacts, gains, walk, options)
     summary = summarize(result, walk, model)
     write_directory(directory, simulation_files(result, walk, model, timeseries=timeseries, summary=summary),
                     WALK_FILES)
@@ -118,12 +122,16 @@ PHYSICAL_PLANTS = {"mujoco": _mujoco_plant, "rigid": _rigid_plant}
 def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant: str = "mujoco",
                            out: str | Path = "certificates", derivations: str | Path = "derivations",
                            ds_reference: str = "average", drives=None, gc_ramp: float = 0.0,
-                           timeseries: bool = True, walk_fields: dict | None = None) -> tuple[Path, dict[str, Any]]:
+                           timeseries: bool = True, walk_fields: dict | None = None,
+                           feedforward: str = "none") -> tuple[Path, dict[str, Any]]:
     """Plan the walk of ``duration`` s (as :func:`simulate_walk`), run it on
     the physical plant ``plant`` (:data:`PHYSICAL_PLANTS`) with the drive limits ``drives`` (None:
     the 100 V clamp alone) and write its files (:mod:`hybridwalk.walk.physical_outputs`) to
-    ``out/walk-<plant>-<ds_reference>/<model>``, all at once; returns (folder, summary, wall-clock
-    figures included); ``duration`` and ``walk_fields`` as for :func:`simulate_walk`."""
+    ``out/walk-<plant>-<ds_reference>/<model>`` (``-ff-<feedforward>`` appended to the first part
+    with a ``feedforward`` other than "none",
+    :func:`hybridwalk.walk.physical_outputs.physical_walk_folder`), all at once; returns (folder,
+    summary, wall-clock figures included); ``duration``, ``walk_fields`` and ``feedforward`` as for
+    :func:`simulate_walk`."""
     from hybridwalk.files import write_directory
     from hybridwalk.walk.artifacts import open_artifacts
     from hybridwalk.walk.closed_loop import PhysicalOptions, simulate_physical, summarize_physical
@@ -133,8 +141,8 @@ def simulate_physical_walk(model: Model, gains: Gains, duration: float, *, plant
     if plant not in PHYSICAL_PLANTS:
         raise OptionError(f"unknown physical plant {plant!r} (known: {', '.join(PHYSICAL_PLANTS)})")
     _check_duration(duration)
-    options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp)
-    directory = output_path(out, physical_walk_folder(plant, ds_reference), model.name)
+    options = PhysicalOptions(ds_reference=ds_reference, drives=drives, gc_ramp=gc_ramp, feedforward=feedforward)
+    directory = output_path(out, physical_walk_folder(plant, ds_reference, feedforward), model.name)
     check_replaceable(directory, PHYSICAL_WALK_FILES)
     simulator = PHYSICAL_PLANTS[plant](model)
     artifacts = open_artifacts(model, Path(derivations) / model.name)

@@ -71,6 +71,8 @@ NUMBER_ERRORS = [  # every numeric option: out of range, NaN, infinity, not a nu
     (["tune"], "the following arguments are required: -o/--output"),
     (["bound", "--box", "cube"], "argument --box: invalid choice: 'cube' (choose from ..."),
     (["simulate", "--ds-reference", "left"], "argument --ds-reference: invalid choice: 'left' (choose from ..."),
+    (["simulate", "--feedforward", "both"], "argument --feedforward: invalid choice: 'both' (choose from ..."),
+    (["simulate", "--feedforward", ""], "argument --feedforward: invalid choice: '' (choose from ..."),
     *NUMBER_ERRORS,
 ])
 def test_usage_errors_are_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
@@ -145,6 +147,26 @@ def test_simulate_then_report_with_the_defaults(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     md = _report_with_a_walk(tmp_path, [], capsys)
     assert WALK_HEADING in md
+
+
+@pytest.mark.parametrize("plant, argv, feedforward", [
+    ("chain", [], "none"), ("chain", ["--feedforward", "rates"], "rates"),
+    ("mujoco", ["--feedforward", "motor"], "motor"), ("rigid", [], "none")])
+def test_simulate_passes_the_feedforward_to_the_walk(plant, argv, feedforward, tmp_path, monkeypatch):
+    """``simulate --feedforward`` reaches :func:`hybridwalk.walks.simulate_walk` (chain) or
+    :func:`hybridwalk.walks.simulate_physical_walk` (a physical plant); default none."""
+    import hybridwalk.walks
+
+    class Called(Exception):
+        pass
+
+    def record(*args, **kwargs):
+        raise Called(kwargs)
+
+    monkeypatch.setattr(hybridwalk.walks, "simulate_walk" if plant == "chain" else "simulate_physical_walk", record)
+    with pytest.raises(Called) as info:
+        main(["simulate", "--plant", plant, "--out", str(tmp_path / "out"), *argv])
+    assert info.value.args[0]["feedforward"] == feedforward
 
 
 # ----------------------------------------------------------------- output paths, before any work

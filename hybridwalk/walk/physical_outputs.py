@@ -45,9 +45,12 @@ PHYSICAL_TIMING_KEYS = ("wall_seconds", "setup_seconds", "real_time_factor", "cp
 _CONTACT_SHADE = {"flat": "0.55", "heel": "C1", "toe": "C4", "air": "white"}
 
 
-def physical_walk_folder(plant: str, ds_reference: str) -> str:
-    """The folder below ``--out`` of a walk on a physical plant: ``walk-<plant>-<ds reference>``."""
-    return f"walk-{plant}-{ds_reference}"
+def physical_walk_folder(plant: str, ds_reference: str, feedforward: str = "none") -> str:
+    """The folder below ``--out`` of a walk on a physical plant: ``walk-<plant>-<ds reference>``,
+    with ``-ff-<feedforward>`` appended for a reference-rate feedforward other than "none"
+    (:func:`hybridwalk.derivation.laws.rate_feedforward`), so that such runs do not overwrite the
+    paper law's walk that the report reads."""
+    return f"walk-{plant}-{ds_reference}" + (f"-ff-{feedforward}" if feedforward != "none" else "")
 
 
 def _shade(ax, result: PhysicalResult) -> None:
