@@ -306,3 +306,20 @@ def test_walk_with_comans_drive_limits(coman, coman_artifacts):
     assert d["switch_voltage_jump_V"]["max"] < s_free["drives"]["switch_voltage_jump_V"]["max"]
     with pytest.raises(OptionError, match="either as u_max or in drives"):
         SimOptions(u_max=24.0, drives=shipped_drive_limits(coman))
+
+
+def test_the_rate_feedforward_tracks_the_moving_reference_better(coman, coman_artifacts):
+    """A measured fact, not a theorem (the feedforward is beyond the paper): on a two-step walk
+    with the shipped gains, the feedforwards keep the phases and lower the largest tracking error,
+    none > motor > rates (the numbers: docs/simulation.md)."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.walk.sim import summarize
+
+    walk = plan_walk(coman_artifacts, WalkOptions(n_steps=2))
+    gains = load_gains(None, coman)
+    runs = {ff: simulate(coman_artifacts, gains, walk, SimOptions(feedforward=ff)) for ff in ("none", "motor", "rates")}
+    assert all(r.status == "completed" for r in runs.values())
+    assert {tuple(m for m, _, _ in r.segments()) for r in runs.values()} == {("ds", "lss", "ds", "rss", "ds")}
+    error = {ff: summarize(r, walk, coman)["tracking_error_rad"]["active_mode_max"] for ff, r in runs.items()}
+    assert error["none"] > error["motor"] > error["rates"], error
+    assert {summarize(r, walk, coman)["feedforward"] for r in runs.values()} == {"none", "motor", "rates"}
