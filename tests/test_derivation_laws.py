@@ -85,3 +85,37 @@ def test_generated_dynamics_energy_balance(coman, coman_functions, coman_derivat
     xT, work = sol.y[:-1, -1], sol.y[-1, -1]
     assert energy(xT) - energy(x0) == pytest.approx(work, abs=1e-6 * abs(energy(x0)))
     assert abs(work) > 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", COMAN_MODES)
+def test_motor_equilibrium_rate_is_the_time_derivative_of_the_motor_equilibrium(coman_derivations, rng, mode):
+    """theta_d' (motor_equilibrium_rate, on the derivation's d tau_g/dq) equals CasADi's own
+    Jacobian of theta_d(q_d) (motor_equilibrium, on tau_g) times q_d', at random q_d, q_d', in
+    every mode (the DS split (S^T)^+ included)."""
+    d = coman_derivations[mode]
+    m = d.mode
+    q, _, tau_g, dtau, *_ = _mechanics_sx(d)
+    dq_d = ca.SX.sym("dq_d", d.n)
+    theta_d = laws.motor_equilibrium(q, tau_g, m.P, m.S)
+    f = ca.Function("f", [q, dq_d], [laws.motor_equilibrium_rate(dq_d, dtau, m.P, m.S),
+                                     ca.mtimes(ca.jacobian(theta_d, q), dq_d)])
+    for _ in range(5):
+        rate = rng.uniform(-1, 1, d.n)
+        got, want = (np.asarray(v).ravel() for v in f(rng.uniform(-0.6, 0.6, d.n), rate))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        assert np.abs(want - m.S @ rate).max() > 1e-3   # the gravity term is there
+
+
+def test_rate_feedforward_kinds(rng):
+    """none: zero; motor: K2 theta_d'; rates: that plus K3 S q_d'; anything else refused."""
+    S = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    dth, dq = rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 2)
+    K2, K3 = rng.uniform(0.1, 1, 3), rng.uniform(0.1, 1, 3)
+    out = {k: np.asarray(laws.rate_feedforward(k, ca.DM(dth), ca.DM(dq), ca.DM(K2), ca.DM(K3), S)).ravel()
+           for k in laws.FEEDFORWARDS}
+    np.testing.assert_array_equal(out["none"], np.zeros(3))
+    np.testing.assert_allclose(out["motor"], K2 * dth, rtol=1e-15)
+    np.testing.assert_allclose(out["rates"], K2 * dth + K3 * (S @ dq), rtol=1e-15)
+    with pytest.raises(ValueError, match="feedforward must be one of none, motor, rates, got 'both'"):
+        laws.rate_feedforward("both", ca.DM(dth), ca.DM(dq), ca.DM(K2), ca.DM(K3), S)

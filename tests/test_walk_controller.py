@@ -358,6 +358,7 @@ def test_c_step_matches_the_python_runtime(coman_artifacts, walk_gains, c_check,
     np.testing.assert_allclose(u_c, u_py, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_c_config_refuses_an_unknown_feedforward(coman_artifacts, walk_gains, c_check):
     """hw_check reads the feedforward as 0, 1 or 2 and refuses anything else (exit 2)."""
     text = c_config_text(ControllerRuntime(coman_artifacts, walk_gains, FSM, feedforward="rates"))

@@ -308,6 +308,7 @@ def test_walk_with_comans_drive_limits(coman, coman_artifacts):
         SimOptions(u_max=24.0, drives=shipped_drive_limits(coman))
 
 
+@pytest.mark.slow
 def test_the_rate_feedforward_tracks_the_moving_reference_better(coman, coman_artifacts):
     """A measured fact, not a theorem (the feedforward is beyond the paper): on a two-step walk
     with the shipped gains, the feedforwards keep the phases and lower the largest tracking error,
