@@ -20,8 +20,12 @@ the smallest normal force F_z, the largest |F_x| / F_z (the friction it needs) a
 distances of the centre of pressure from the heel and from the toe (the foot table's sole), so
 that F_z > 0 and the CoP within the sole are proved, not assumed, when those are positive (the
 claim says by how much they are not, otherwise); ``simulated_cop`` is the chain walk's CoP at its
-samples beside them. Nothing about the rest of the gait, the switching, the impacts or the
-physical plants' contacts (nor, for the continuous law, the controller's sampling).
+samples beside them. The record's ``fsm`` (:mod:`hybridwalk.tube.guards`) says whether the
+foot-force FSM is proved to stay in the mode over the stretch (the swing foot's heel and toe
+enclosed above the floor, the support's filtered force above F_low from the chain walk's filter
+state), so that the mode is a consequence, not an assumption. Nothing about the rest of the gait,
+the switches before and after the stretch, the impacts or the physical plants' contacts (nor,
+for the continuous law, the controller's sampling).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from hybridwalk.model.modes import embedding
 from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
+from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, reference_at,
                                      start_metric)
@@ -225,6 +230,7 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
     _, cop = loop.support_reaction(to_deflections(x_sim, loop.S).T)
+    rec["fsm"] = fsm_record(F.bounds, nominal, reference, fsm_inputs(sim, k_sim, o.mode))
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
             "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n])),
             "simulated_cop": as_lists(cop)}
@@ -245,8 +251,9 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                         "planned reference from "
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
-                        f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch. "
-                        "Not covered: the rest of the gait, the switching, the impacts, the physical plants' "
+                        f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch"
+                        f"{fsm_words(rec['fsm'], o.mode)}. Not covered: the rest of the gait, the switches before and "
+                        "after the stretch, the impacts, the physical plants' "
                         "contacts" + (", the controller's 1 kHz sampling." if o.law == "continuous" else "."))
     else:
         L, _ = fu.longest_prefix(F.bounds, np.diff(nominal.t))
@@ -386,6 +393,15 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
         recomputed = _contact_record(F.bounds)
         if any(record.get(key) != value for key, value in recomputed.items()):
             return "the recomputed contact bounds (normal force, friction, centre of pressure) differ from the record's"
+        stored = record.get("fsm")
+        try:
+            inputs = {k: float(stored[v]) for k, v in (("F_low", "F_low"), ("filter_tau", "filter_tau"),
+                                                      ("band", "contact_band"), ("t_before", "t_before"),
+                                                      ("F0_walk", "F0_walk"))}
+        except (KeyError, TypeError, ValueError):
+            return "the record's fsm entry is malformed"
+        if fsm_record(F.bounds, nominal, reference, inputs) != stored:
+            return "the recomputed FSM guard bounds (swing clearance, filtered support force) differ from the record's"
     return ""
 
 

@@ -28,7 +28,8 @@ def test_two_milliseconds_of_right_support_are_certified_and_say_what_they_cover
     r = run.record
     assert r["verdict"] == "certified", r["message"]
     assert r["windows"] == 20 and r["mode"] == "rss" and abs(r["t1"] - r["t0"] - 0.002) < 1e-12
-    assert "Not covered: the rest of the gait, the switching, the impacts" in r["claim"]
+    assert "Not covered: the rest of the gait, the switches before and after the stretch, the impacts" in r["claim"]
+    assert r["fsm"]["proved"] and "the foot-force FSM stays in RSS throughout" in r["claim"]
     assert "evaluated at the walk's 1 ms control instants and held in between" in r["claim"]
     assert "1 kHz" not in r["claim"]                                  # the sampling is covered
     half, start = np.array(r["half_width_max"]), np.array(r["start_half_width"])

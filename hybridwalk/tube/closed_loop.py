@@ -48,6 +48,7 @@ from hybridwalk.bounds.spectral import matmul
 from hybridwalk.model.feet import foot_geometry, foot_path
 from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.walk.controller import mode_feedforward
+from hybridwalk.walk.plant import swing_sole_points
 
 __all__ = ["ModeLoop", "centre_of_pressure", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
 
@@ -176,13 +177,17 @@ class ModeLoop:
         # its y-derivative with q'' = R a~, dq''/dy = R Y~: d/dy = d/dx + (d/da~) Y~ (the centred form)
         self._force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
                                       [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
+        # the swing foot's heel and toe heights above the floor (:meth:`swing_clearance`)
+        heights = ([] if self.foot is None else
+                   [p[1] for p in swing_sole_points(artifacts, mode, self.foot, q)[2]])
+        self._sole = ca.Function("sole", [x], [ca.vertcat(*heights) if heights else ca.DM.zeros(0)])
         # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
         mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])
         G_dx = ca.Function("G_dx", [x, a, Rv], [ca.jacobian(ca.vec(G), x)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
                         ("force", self._force), ("force_jac", self._force_jac), ("mb_dx", mb_dx), ("G_dx", G_dx),
-                        ("ff", self._ff))}
+                        ("ff", self._ff), ("sole", self._sole))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -432,6 +437,14 @@ class ModeLoop:
     def support_force(self, X: Interval, pre: tuple | None = None) -> Interval:
         """(F_x, F_z) of :meth:`support_reaction` over the boxes X: shape (2, N)."""
         return self.support_reaction(X, pre)[0][:2]
+
+    def swing_clearance(self, X: Interval) -> np.ndarray:
+        """The smallest height of the swing foot's heel and toe above the floor over boxes X
+        (dim, N) (m, rounded down; :func:`hybridwalk.walk.plant.swing_sole_points`): (N,); -inf
+        without a foot table."""
+        if self.foot is None:
+            return np.full(X.shape[1], -np.inf)
+        return self._boxes["sole"](X)[0].lo[:, 0].min(axis=0)
 
     def voltage(self, X, QD, DQD=None):
         """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states, plus the feedforward

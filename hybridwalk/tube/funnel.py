@@ -85,7 +85,8 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 
 
 #: The per-window fields of :class:`WindowBounds`.
-PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction", "cop_margin")
+PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction", "cop_margin",
+              "swing_clearance")
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,9 @@ class WindowBounds:
     (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the smallest distance of its
     centre of pressure from the heel and from the toe over the box (K, 2) (m; negative: it may
     leave the sole; -inf: not bounded, F_z not proved positive or no foot table;
-    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the box half-widths r (n_x,)
+    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the swing foot's smallest
+    heel or toe height above the floor over the box (K,) (m; -inf: no foot table;
+    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.swing_clearance`), the box half-widths r (n_x,)
     they were computed for, and with a sampled law the reset factor gamma at the end of each
     window (K,) (:func:`hybridwalk.tube.sampled.reset_factors`; None: no resets)."""
 
@@ -109,6 +112,7 @@ class WindowBounds:
     normal_force: np.ndarray
     friction: np.ndarray
     cop_margin: np.ndarray
+    swing_clearance: np.ndarray
     radius: np.ndarray
     reset: np.ndarray | None = None
 
@@ -239,8 +243,8 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
-    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin, radius,
-                        reset)
+    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin,
+                        loop.swing_clearance(X), radius, reset)
 
 
 def _augmented(Jz: Interval, BLz: Interval) -> Interval:

@@ -61,7 +61,7 @@ from hybridwalk.walk.jit import compile_function
 from hybridwalk.walk.kinematics import SS_MODE, FootGeometry, WorldKinematics
 from hybridwalk.walk.saturation import mode_saturation
 
-__all__ = ["PlantOptions", "Plant", "foot_forces", "SUPPORT_SIDE"]
+__all__ = ["PlantOptions", "Plant", "foot_forces", "swing_sole_points", "SUPPORT_SIDE"]
 
 SUPPORT_SIDE = {mode: side for side, mode in SS_MODE.items()}
 
@@ -113,6 +113,20 @@ def foot_forces(F_z: float, x_zmp: float, x_left: float, x_right: float) -> tupl
     return F_z - F_r, F_r
 
 
+def swing_sole_points(artifacts: Artifacts, mode, foot: FootGeometry, q: ca.SX) -> tuple[ca.SX, ca.SX, list[ca.SX]]:
+    """The swing foot of a single-support chain (``mode`` a :class:`hybridwalk.model.chain.Mode`)
+    at link angles q (SX): its ankle in the chain's frame (the support ankle at the origin), its
+    pitch, and its heel and toe as (x, z above the floor), the support foot flat on the floor
+    (its ankle ``foot.sole_height`` above it). The chain plant's swing contact and the funnels'
+    swing clearance (:meth:`hybridwalk.tube.closed_loop.ModeLoop.swing_clearance`) use it."""
+    ankle = artifacts.function(mode.name, "joint_positions")(q)[:, len(mode.links) - 1]
+    pitch = mode.links[-1].axis + ca.sum1(q) - np.pi
+    c, s = ca.cos(pitch), ca.sin(pitch)
+    return ankle, pitch, [ca.vertcat(ankle[0] + c * ahead - s * foot.sole_height,
+                                     ankle[1] - s * ahead - c * foot.sole_height + foot.sole_height)
+                          for ahead in (-foot.heel, foot.toe)]
+
+
 class Plant:
     """The per-mode step functions (CasADi, from the generated functions) of the simulated robot.
 
@@ -159,13 +173,9 @@ class Plant:
         m, o, f = self.model.mode(mode), self.options, self.foot
         nq = m.n_joints
         q, dq = ca.SX.sym("q", nq), ca.SX.sym("dq", nq)
-        ankle = self.artifacts.function(mode, "joint_positions")(q)[:, 5]
-        pitch = m.links[-1].axis + ca.sum1(q) - np.pi
-        c, s = ca.cos(pitch), ca.sin(pitch)
+        ankle, pitch, points = swing_sole_points(self.artifacts, m, f, q)
         tau, F_z, heights = ca.DM.zeros(nq), 0, []
-        for ahead in (-f.heel, f.toe):  # world (x, z above the ground) of heel and toe
-            p = ca.vertcat(ankle[0] + c * ahead - s * f.sole_height,
-                           ankle[1] - s * ahead - c * f.sole_height + f.sole_height)
+        for p in points:
             J = ca.jacobian(p, q)
             v = ca.mtimes(J, dq)
             depth = -p[1]
