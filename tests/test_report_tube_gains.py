@@ -31,6 +31,7 @@ def test_a_certified_row_gives_its_proved_numbers_and_the_words_say_what_is_prov
     assert cells[5] == f"{max(f['tracking_bound_max']):.4g}" and cells[6] == f"{max(f['simulated_error_max']):.4g}"
     assert cells[8] == f"{max(f['voltage_max']):.3g} / 24" and cells[9] == f"{f['normal_force_min']:.4g}"
     assert cells[11] == f"{1e3 * f['cop_margin_min'][0]:.3g}" and cells[13] == f"{f['rate_max']:.3g}"
+    assert f["fsm"]["proved"] and cells[14] == f"proved (swing sole >= {1e3 * f['fsm']['swing_clearance_min']:.3g} mm)"
     assert "1 of 1 certified" in text and "over 1 ms from 0.1 s into the middle RSS phase" in text
     assert "Not covered, as above: the rest of the gait, the switching, the impacts" in text
     assert "Not compared" not in text

@@ -29,14 +29,26 @@ def _row(entry: dict[str, Any], why: str, voltage_limit: float | None) -> list[s
     f = entry["funnel"]
     head = [entry["label"], f"{fmt(f['t0'], 4)}-{fmt(f['t1'], 4)}", _verdict(f, why)]
     if why or f["verdict"] != "certified":
-        return head + ["-"] * 11
+        return head + ["-"] * 12
     limit = "" if voltage_limit is None else f" / {fmt(voltage_limit, 3)}"
     heel, toe = (None if v is None else 1e3 * v for v in f["cop_margin_min"])
     dev = float(np.max(f["simulated_deviation"]))
     return head + [fmt(max(f["start_half_width"]), 3), fmt(max(f["half_width_max"]), 3),
                    fmt(max(f["tracking_bound_max"]), 4), fmt(max(f["simulated_error_max"]), 4), fmt(dev, 3),
                    fmt(max(f["voltage_max"]), 3) + limit, fmt(f["normal_force_min"], 4),
-                   fmt(f["friction_needed_max"], 3), fmt(heel, 3), fmt(toe, 3), fmt(f["rate_max"], 3)]
+                   fmt(f["friction_needed_max"], 3), fmt(heel, 3), fmt(toe, 3), fmt(f["rate_max"], 3),
+                   _fsm_cell(f.get("fsm"))]
+
+
+def _fsm_cell(fsm: dict[str, Any] | None) -> str:
+    """Whether the FSM is proved to stay in the mode (:mod:`hybridwalk.tube.guards`), in a few words."""
+    if not fsm:
+        return "-"
+    if fsm["proved"]:
+        return f"proved (swing sole >= {fmt(1e3 * fsm['swing_clearance_min'], 3)} mm)"
+    if not fsm["swing_clearance_min"] > 0:
+        return f"not proved: the swing sole may touch ({fmt(1e3 * fsm['swing_clearance_min'], 3)} mm)"
+    return f"not proved: filtered support force >= {fmt(fsm['filtered_min'], 4)} N, F_low {fmt(fsm['F_low'], 4)} N"
 
 
 def compared_blocks(compared: dict[str, Any], voltage_limit: float | None = None) -> list[Block]:
@@ -50,7 +62,7 @@ def compared_blocks(compared: dict[str, Any], voltage_limit: float | None = None
              "chain walk's largest distance from the funnel's centre (rad, simulated)",
              "largest |u| (V)" + ("" if voltage_limit is None else " / limit"), "smallest F_z (N)",
              "largest abs(F_x) / F_z", "CoP margin to the heel (mm)", "CoP margin to the toe (mm)",
-             "largest rate bound (1/s)"]]
+             "largest rate bound (1/s)", "FSM stays in the mode"]]
     rows += [_row(entry, w, voltage_limit) for entry, w in zip(record["compared"], why)]
     certified = sum(1 for e, w in zip(record["compared"], why) if not w and e["funnel"]["verdict"] == "certified")
     missing = compared.get("not_compared") or []
