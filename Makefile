@@ -161,6 +161,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/bench_import.py
 	$(BIN)/python benchmarks/bench_campaign.py
 	$(BIN)/python benchmarks/bench_report.py
+	$(BIN)/python benchmarks/bench_tube.py
 	$(BIN)/python benchmarks/study_tube.py
 	$(BIN)/python benchmarks/study_funnel.py --phase
 	$(BIN)/python benchmarks/study_jump.py
