@@ -112,16 +112,19 @@ stage-tube: stage-derive
 	-$(call stamped,tube,$(INPUTS),$(OUT)/$(NAME)/tube.json,1) $(HW) tube $(ON) --workers 2 --out $(OUT)
 
 # make tune-tube: gains for the funnel (hybridwalk tube --synthesise, issue 14 item 7) into
-# OUT/<model>/gains-tube.toml and gains-tube.json, stamped like the report's stages. Not part of
+# OUT/<model>/gains-tube.toml and gains-tube.json, and for the law with the rates feedforward into
+# gains-tube-rates.toml and .json, stamped like the report's stages. Not part of
 # make report: cold, it certifies two 20 ms funnels and up to 40 search funnels of 5 ms, each
 # after its own walk simulation (minutes on 2 cores). Its exit status 1 (the gains kept are not
 # certified over the stretch) is possible: gains-tube.json then says why.
 tune-tube: $(VENV)/.installed stage-derive
 	-$(call stamped,tube-tuning,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,gains-tube.toml gains-tube.json),1) \
 	  $(HW) tube $(ON) --synthesise --workers 2 --out $(OUT)
+	-$(call stamped,tube-tuning-rates,$(INPUTS),$(addprefix $(OUT)/$(NAME)/,gains-tube-rates.toml gains-tube-rates.json),1) \
+	  $(HW) tube $(ON) --synthesise --feedforward rates --workers 2 --out $(OUT)
 
 stage-tube-gains: stage-certify $(if $(BOX),stage-robust)
-	-$(call stamped,tube-gains,$(INPUTS) $(addprefix $(OUT)/$(NAME)/,gains-switched.toml gains-robust.toml gains-tube.toml),$(OUT)/$(NAME)/tube-gains.json,1) \
+	-$(call stamped,tube-gains,$(INPUTS) $(addprefix $(OUT)/$(NAME)/,gains-switched.toml gains-robust.toml gains-tube.toml gains-tube-rates.toml),$(OUT)/$(NAME)/tube-gains.json,1) \
 	  $(HW) tube --model $(MODEL) --compare-gains --workers 2 --out $(OUT)
 
 stage-walk-mujoco: stage-derive

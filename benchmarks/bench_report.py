@@ -35,11 +35,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from _results import Run, Table, ratio  # noqa: E402
-from hybridwalk.tube_tuning import GAINS_FILE, RECORD_FILE  # noqa: E402
+from hybridwalk.tube_tuning import tuning_files  # noqa: E402
 
 #: The files a cold run keeps: the gains `make tune-tube` writes (not a stage of make report; the
 #: funnel comparison reads them).
-KEPT_COLD = (GAINS_FILE, RECORD_FILE)
+KEPT_COLD = (*tuning_files("none"), *tuning_files("rates"))
 #: The files a run must reproduce byte for byte (relative to the output folder, per model).
 SAME = ("certificate.json", "robust.json", "report.md")
 #: Left out of the copy of the checkout.

@@ -236,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--synthesise", action="store_true",
                    help="choose MODE's uniform gains (from --gains, within the per-mode theorems' conditions and the "
                         "drive limit) that minimise the funnel's certified tracking bound (--objective; "
-                        "hybridwalk.tube_tuning): writes OUT/<model>/gains-tube.toml and gains-tube.json, not tube.json")
+                        "hybridwalk.tube_tuning): writes OUT/<model>/gains-tube.toml and gains-tube.json (with "
+                        "--feedforward F: gains-tube-F.toml and .json), not tube.json")
     p.add_argument("--objective", choices=("tracking", "start"), default=None,
                    help="with --synthesise: minimise the largest certified tracking bound |q - q_d| (tracking) or "
                         "maximise the smallest certified start half-width (start) (default: tracking)")

@@ -319,9 +319,6 @@ def cmd_tube(args: argparse.Namespace) -> int:
     options = FunnelOptions(mode=args.mode, at=args.at, duration=args.duration, radius=args.radius,
                             decay=args.decay, per_ms=args.per_ms, defect_pieces=args.defect_pieces,
                             law=args.law, box=args.box, jump_weight=args.jump_weight, feedforward=args.feedforward)
-    if args.synthesise and args.feedforward != "none":
-        raise OptionError("tube: --synthesise chooses gains for the paper's law; --feedforward does not go with it "
-                          "(--compare-gains compares the synthesised gains with the feedforward)")
     if args.compare_gains and args.feedforward != "none":
         raise OptionError("tube: --compare-gains compares the paper's law and, for the shipped and synthesised gains, "
                           "the rate feedforward; --feedforward does not go with it")
@@ -343,10 +340,10 @@ def _tube_synthesis(args: argparse.Namespace, model, options) -> int:
     """``hybridwalk tube --synthesise`` (:mod:`hybridwalk.tube_tuning`): exit 0 when the gains
     written are certified over the full stretch, 1 when not (the record says why)."""
     from hybridwalk.model.gains import load_gains
-    from hybridwalk.tube_tuning import GAINS_FILE, RECORD_FILE, TubeTuningOptions, synthesise_tube_gains
+    from hybridwalk.tube_tuning import TubeTuningOptions, synthesise_tube_gains, tuning_files
     from hybridwalk.walk.artifacts import open_artifacts
 
-    paths = [output_path(args.out, model.name, name) for name in (GAINS_FILE, RECORD_FILE)]
+    paths = [output_path(args.out, model.name, name) for name in tuning_files(options.feedforward)]
     given = {"search_duration": args.search_duration, "max_evaluations": args.max_evaluations,
              "objective": args.objective}
     tuning = TubeTuningOptions(options, **{k: v for k, v in given.items() if v is not None})

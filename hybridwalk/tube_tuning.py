@@ -1,7 +1,8 @@
 """Stage 9: gains chosen for the certified funnel (issue 14, item 7), ``hybridwalk tube --synthesise``.
 
 **Objective.** For the stretch of :class:`hybridwalk.tubes.FunnelOptions` (its mode, start, box
-shape and largest half-width ``radius``, decay, windows and law) and gains K, the certified funnel
+shape and largest half-width ``radius``, decay, windows, law and feedforward: with a feedforward
+the gains are chosen for that law, and written to :func:`tuning_files`' names) and gains K, the certified funnel
 gives per link angle i the tracking bound b_i(K) (rad, the record's ``tracking_bound_max``: the
 largest |q_i - q_d,i| over the stretch of every solution that starts in the funnel's start set,
 the nominal's lag behind the reference plus the funnel's proved half-width) and the start
@@ -63,11 +64,12 @@ from hybridwalk.synthesis.tuning import (TuningOptions, gain_conditions, holding
                                         uniform_gains, with_mode_gains)
 from hybridwalk.tubes import FunnelOptions, check_stretch_mode, funnel_along_walk
 
-__all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "synthesise_tube_gains", "GAINS_FILE", "RECORD_FILE",
+__all__ = ["TubeTuningOptions", "TubeTuning", "tube_objective", "tuning_files", "synthesise_tube_gains", "GAINS_FILE", "RECORD_FILE",
            "SOURCE", "OBJECTIVES"]
 
-#: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/ (the gains file is the one
-#: the funnel comparison reads, :data:`hybridwalk.tube.gain_sets.GAIN_FILES`).
+#: The files ``hybridwalk tube --synthesise`` writes into OUT/<model>/ for the paper's law (the
+#: gains file is the one the funnel comparison reads, :data:`hybridwalk.tube.gain_sets.GAIN_FILES`);
+#: with a feedforward, :func:`tuning_files`.
 GAINS_FILE = dict((key, name) for key, _, name in GAIN_FILES)["tube"]
 RECORD_FILE = "gains-tube.json"
 #: The provenance of the gains this synthesis makes (Gains.source).
@@ -130,6 +132,15 @@ class TubeTuning:
     def record_text(self) -> str:
         """The record as written (``gains-tube.json``): JSON, keys sorted, no NaN."""
         return json.dumps(self.record, indent=1, sort_keys=True, allow_nan=False) + "\n"
+
+
+def tuning_files(feedforward: str) -> tuple[str, str]:
+    """(gains file, record file) of the synthesis for the law with ``feedforward``: GAINS_FILE and
+    RECORD_FILE for the paper's law, ``gains-tube-<feedforward>.toml`` and ``.json`` otherwise (the
+    comparison reads the ``rates`` one, :data:`hybridwalk.tube.gain_sets.FILE_FEEDFORWARDS`)."""
+    if feedforward == "none":
+        return GAINS_FILE, RECORD_FILE
+    return f"gains-tube-{feedforward}.toml", f"gains-tube-{feedforward}.json"
 
 
 def tube_objective(record: dict[str, Any], u_max: np.ndarray, objective: str = "tracking") -> float:

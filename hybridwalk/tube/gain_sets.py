@@ -10,9 +10,11 @@ In this order, each a :class:`GainSet` (``key``, ``label``, the :class:`hybridwa
   :func:`hybridwalk.per_mode.theorems.uniform_K1_for_lambda` of that mode and
   :data:`hybridwalk.per_mode.modes.TABLE_II` (the certificate's ``paper.recovered``; the paper
   implies no K2 and K3, so they stay the shipped ones);
-* ``retuned``, ``robust``, ``tube``: the gain files ``gains-switched.toml`` (``hybridwalk tune
-  --switched``), ``gains-robust.toml`` (``hybridwalk robust --tune``) and ``gains-tube.toml`` (the
-  tube synthesis) in the model's output folder, each when the file is there;
+* ``retuned``, ``robust``, ``tube``, ``tube_rates``: the gain files ``gains-switched.toml``
+  (``hybridwalk tune --switched``), ``gains-robust.toml`` (``hybridwalk robust --tune``),
+  ``gains-tube.toml`` (the tube synthesis) and ``gains-tube-rates.toml`` (the tube synthesis for
+  the law with the rates feedforward, ``tube --synthesise --feedforward rates``, compared with it)
+  in the model's output folder, each when the file is there;
 * ``shipped+rates``, ``tube+rates``: the shipped and the synthesised gains again, the law with
   the reference-rate feedforward K2 theta_d' + K3 q_d' (:func:`hybridwalk.derivation.laws.rate_feedforward`,
   beyond the paper; ``feedforward`` of the set), the second when its file is there.
@@ -32,12 +34,16 @@ from hybridwalk.model.gains import Gains, load_gains
 from hybridwalk.per_mode.modes import TABLE_II
 from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
 
-__all__ = ["GainSet", "GAIN_FILES", "FEEDFORWARD_SETS", "gain_sets", "table_ii_gains", "table_ii_column"]
+__all__ = ["GainSet", "GAIN_FILES", "FILE_FEEDFORWARDS", "FEEDFORWARD_SETS", "gain_sets", "table_ii_gains", "table_ii_column"]
 
 #: (key, label, file name in the model's output folder) of the gain sets read from files.
 GAIN_FILES = (("retuned", "retuned for the switched certificate", "gains-switched.toml"),
               ("robust", "robust over the parameter box", "gains-robust.toml"),
-              ("tube", "synthesised for the funnel", "gains-tube.toml"))
+              ("tube", "synthesised for the funnel", "gains-tube.toml"),
+              ("tube_rates", "synthesised for the funnel with the rate feedforward (beyond the paper)",
+               "gains-tube-rates.toml"))
+#: The gain files that are for a law with a feedforward (key -> GainSet.feedforward).
+FILE_FEEDFORWARDS = {"tube_rates": "rates"}
 
 
 #: The sets compared again with the reference-rate feedforward ("rates"), when they are there.
@@ -88,7 +94,7 @@ def gain_sets(model: Model, folder: str | Path | None = None) -> list[GainSet]:
     for key, label, name in GAIN_FILES:
         path = None if folder is None else Path(folder) / name
         if path is not None and path.is_file():
-            sets.append(GainSet(key, label, load_gains(path, model), name))
+            sets.append(GainSet(key, label, load_gains(path, model), name, FILE_FEEDFORWARDS.get(key)))
     by_key = {s.key: s for s in sets}
     for key in FEEDFORWARD_SETS:
         if key in by_key:
