@@ -12,7 +12,7 @@ from conftest import ROOT
 from hybridwalk.model.gains import load_gains
 from hybridwalk.per_mode.modes import TABLE_II
 from hybridwalk.per_mode.theorems import uniform_K1_for_lambda
-from hybridwalk.tube.gain_sets import FEEDFORWARD_SETS, GAIN_FILES, gain_sets, table_ii_column
+from hybridwalk.tube.gain_sets import FEEDFORWARD_SETS, FILE_FEEDFORWARDS, GAIN_FILES, gain_sets, table_ii_column
 
 FOLDER = ROOT / "certificates" / "coman"
 
@@ -38,7 +38,7 @@ def test_the_sets_are_the_shipped_gains_table_ii_and_the_files_there(coman):
     for key in extra:
         s, plain = by_key[key], by_key[key.removesuffix("+rates")]
         assert s.feedforward == "rates" and s.gains is plain.gains and "rate feedforward" in s.label
-    assert all(s.feedforward is None for s in sets if not s.key.endswith("+rates"))
+    assert all(s.feedforward == FILE_FEEDFORWARDS.get(s.key) for s in sets if not s.key.endswith("+rates"))
 
 
 def test_table_ii_k1_is_uniform_k1_for_lambda_and_the_certificates_recovered_value(coman):

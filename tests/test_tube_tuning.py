@@ -136,3 +136,17 @@ def test_hostile_options_get_one_line_and_exit_2(argv, message, tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0], err
     assert not any(tmp_path.iterdir())
+
+
+def test_with_a_feedforward_the_gains_are_for_that_law_and_go_to_their_own_files(tmp_path, coman):
+    """``--feedforward rates``: the search's and the full stretch's funnels are the law with the
+    feedforward, and the files are gains-tube-rates.toml and .json (gains-tube.toml untouched)."""
+    code = main(["tube", "--synthesise", *CHEAP, "--feedforward", "rates", "--out", str(tmp_path),
+                 "--derivations", str(ROOT / "derivations")])
+    folder = tmp_path / "coman"
+    assert code == 0 and tg.tuning_files("rates") == ("gains-tube-rates.toml", "gains-tube-rates.json")
+    assert sorted(p.name for p in folder.iterdir()) == ["gains-tube-rates.json", "gains-tube-rates.toml"]
+    record = json.loads((folder / "gains-tube-rates.json").read_text())
+    assert record["funnel_options"]["feedforward"] == "rates"
+    assert "K2 theta_d' + K3 q_d'" in record[record["chosen"]]["claim"]
+    assert load_gains(folder / "gains-tube-rates.toml", coman).mode("rss").K1.shape == (6,)

@@ -210,7 +210,6 @@ def test_a_feedforward_is_one_of_the_list_and_the_sampled_laws(fields, message):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--feedforward", "rates", "--synthesise"], "--feedforward does not go with it"),
     (["--feedforward", "motor", "--compare-gains"], "--feedforward does not go with it"),
     (["--feedforward", "motor", "--law", "continuous"], "the sampled law's"),
 ])
