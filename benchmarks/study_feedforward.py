@@ -1,6 +1,6 @@
 """The reference-rate feedforward (hybridwalk.derivation.laws.rate_feedforward, beyond the paper) on
-COMAN: the whole walk and the funnel, for the shipped and the funnel-synthesised gains (issue 14,
-item 7). A measurement, not a certificate (the funnels in it are rigorous; the walks are simulations).
+COMAN: the whole walk and the funnel, for the shipped gains and the gains synthesised for the funnel
+of the paper's law and of the law with the rates feedforward (issue 14, item 7). A measurement, not a certificate (the funnels in it are rigorous; the walks are simulations).
 
     python benchmarks/study_feedforward.py [--feedforwards none,motor,rates] [--ms 20] [--workers 2]
 
@@ -33,7 +33,9 @@ from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 from hybridwalk.walk.gait import default_walk  # noqa: E402
 from hybridwalk.walk.sim import SimOptions, simulate  # noqa: E402
 
-GAIN_SETS = (("shipped", None), ("synthesised for the funnel", ROOT / "certificates" / "coman" / "gains-tube.toml"))
+GAIN_SETS = (("shipped", None), ("synthesised for the funnel", ROOT / "certificates" / "coman" / "gains-tube.toml"),
+             ("synthesised for the funnel of the law with the rates feedforward",
+              ROOT / "certificates" / "coman" / "gains-tube-rates.toml"))
 
 
 def main() -> None:

@@ -40,7 +40,7 @@ __all__ = ["GainSet", "GAIN_FILES", "FILE_FEEDFORWARDS", "FEEDFORWARD_SETS", "ga
 GAIN_FILES = (("retuned", "retuned for the switched certificate", "gains-switched.toml"),
               ("robust", "robust over the parameter box", "gains-robust.toml"),
               ("tube", "synthesised for the funnel", "gains-tube.toml"),
-              ("tube_rates", "synthesised for the funnel with the rate feedforward (beyond the paper)",
+              ("tube_rates", "synthesised for the funnel of the law with the rate feedforward (beyond the paper)",
                "gains-tube-rates.toml"))
 #: The gain files that are for a law with a feedforward (key -> GainSet.feedforward).
 FILE_FEEDFORWARDS = {"tube_rates": "rates"}
