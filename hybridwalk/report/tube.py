@@ -24,7 +24,7 @@ def figure_funnel(tube: dict) -> bytes:
     t = np.asarray(tube["check"]["t"], float)
     hw = np.asarray(tube["half_width_windows"], float)
     ts, dev = np.asarray(tube["simulated_t"], float), np.asarray(tube["simulated_deviation"], float)
-    fig, axes = plt.subplots(1, len(tube["joints"]), figsize=(12, 2.8), sharey=True)
+    fig, axes = plt.subplots(1, len(tube["joints"]), figsize=(12, 3.4), sharey=True)
     for i, (ax, name) in enumerate(zip(axes, tube["joints"])):
         ax.step(1e3 * (t[:-1] - t[0]), hw[:, i], where="post", color="tab:green", label="funnel half-width (proved)")
         ax.semilogy(1e3 * (ts - t[0]), np.maximum(dev[:, i], 1e-12), "x", color="tab:red", ms=4,
@@ -38,8 +38,9 @@ def figure_funnel(tube: dict) -> bytes:
         ax.set_xlabel(f"ms after {t[0]:.3f} s", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0].set_ylabel("|q - q_nom| (rad)", fontsize=8)
-    axes[0].legend(fontsize=6, loc="lower right")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(len(labels), 3), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 * ((len(labels) + 2) // 3) + 0.02, 1, 1))
     return save_png(fig)
 
 
