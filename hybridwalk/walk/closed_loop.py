@@ -220,7 +220,8 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
     runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(artifacts.model), gc_ramp=options.gc_ramp,
                                 initial_mode="ds", t0=t0 - options.pre_roll, ds_reference=options.ds_reference,
                                 state_buffer=xbuf, feedforward=options.feedforward)
-    q_d, rates = runtime.inputs[0], walk.reference_rate()
+    q_d = runtime.inputs[0]
+    rates = walk.reference_rate() if options.feedforward != "none" else None    # read by the law only with one
     sample_into = sampler(plant)
     n_q, n_state = biped.n_q, state_size(biped)
     # the runtime's [q_phys; theta; q_phys'; theta'] out of the plant's [q; theta; q'; theta']
@@ -274,7 +275,8 @@ def simulate_physical(artifacts: Artifacts, gains: Gains, walk: Walk, plant: Phy
             break
         x.take(to_runtime, out=xbuf)
         q_d[:] = walk.q[k]
-        runtime.reference_rate[:] = rates[k]
+        if rates is not None:
+            runtime.reference_rate[:] = rates[k]
         before = runtime.mode
         if runtime.update(t, f.item(0, 1), f.item(1, 1)):    # the feet's F_z
             switches.append((t, before, runtime.mode))

@@ -160,7 +160,7 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
     runtime = ControllerRuntime(artifacts, gains, fsm, limits=options.limits(model), gc_ramp=options.gc_ramp,
                                 initial_mode="ds", t0=float(walk.t[0]), ds_reference=options.ds_reference,
                                 state_buffer=xbuf, feedforward=options.feedforward)
-    rates = walk.reference_rate()
+    rates = walk.reference_rate() if options.feedforward != "none" else None    # read by the law only with one
     x_eq = plant.equilibrium("ds", walk.q[0], gains.mode("ds").K1, options.ds_reference)
     nds = len(x_eq)
     dsbuf, zbuf, feet = np.zeros(nds), np.zeros(2), np.zeros(2)  # feet: welded ankles' x (L, R)
@@ -209,7 +209,8 @@ def simulate(artifacts: Artifacts, gains: Gains, walk: Walk, options: SimOptions
             ankles = (feet[0], h0, swing_x, swing_z) if sup == "left" else (swing_x, swing_z, feet[1], h0)
             sole = y[7]
         q_d_buf[:] = walk.q[k]
-        runtime.reference_rate[:] = rates[k]
+        if rates is not None:
+            runtime.reference_rate[:] = rates[k]
         if runtime.update(t, F_L, F_R):
             new = runtime.mode
             r = resets[(mode, new)]
