@@ -3,7 +3,7 @@ what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-4,3e-4,1e-3,2e-3,5e-3]
                                       [--decay 2] [--defect-pieces 4] [--law sampled]
-                                      [--phase [--phase-runs continuous:1e-4,sampled:3e-5]]
+                                      [--phase [--phase-runs continuous:2e-3,sampled:5e-4]]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
@@ -29,7 +29,8 @@ shipped gains, the shipped gains with K1 the uniform value that gives the paper'
 lambda_min(T) (K2 and K3 are not implied by the paper), the committed retuned (switched), robust
 and tube-synthesised gains (each when its file is in certificates/coman); and with ``--phase`` the funnel over
 nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms before it ends,
-for each law and box of ``--phase-runs``), in 2 processes.
+for each law and box of ``--phase-runs``: by default the continuous law with the box 2e-3 and the
+walk's sampled controller with the box 5e-4), in 2 processes.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def main() -> None:
                     help="the control law of the gain-set funnels (the box scan is the continuous law's)")
     ap.add_argument("--phase", action="store_true",
                     help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-30 minutes)")
-    ap.add_argument("--phase-runs", default="continuous:2e-3",
+    ap.add_argument("--phase-runs", default="continuous:2e-3,sampled:5e-4",
                     help="the whole-phase funnels: law:box pairs, comma-separated")
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
@@ -181,6 +182,7 @@ def phase_table(model, artifacts, options, short, runs: list[tuple[str, float]])
         ok = r["verdict"] == "certified"
         rows.append((law, f"{radius:g}", f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
                      f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
+                     f"{max(r['half_width_windows'][-1]):.3g}" if ok else "-",
                      f"{max(r['tracking_bound_max']):.4g}" if ok else "-",
                      f"{max(r['simulated_error_max']):.4g}" if "simulated_error_max" in r else "-",
                      f"{r['rate_max']:+.3g}" if r.get("rate_max") is not None else "-",
@@ -189,7 +191,7 @@ def phase_table(model, artifacts, options, short, runs: list[tuple[str, float]])
         print(rows[-1], flush=True)
     return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",
                  ("law", "box", "stretch (s)", "windows", "verdict", "largest start half-width (rad)",
-                  "largest funnel half-width (rad)", "largest tracking bound (rad)", "chain walk's largest error (rad)",
+                  "largest funnel half-width (rad)", "funnel half-width in the last window (rad)", "largest tracking bound (rad)", "chain walk's largest error (rad)",
                   "rate bound (1/s)", "largest |u| (V)", "time (s)"), rows, notes=tuple(claims))
 
 

@@ -204,8 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--at", type=_number(0, 2, "s", with_low=True), default=0.1, metavar="S",
                    help="start of the stretch after the middle phase of MODE starts (default: 0.1)")
     p.add_argument("--duration", type=_number(0, 1.2, "s"), default=0.02, metavar="S",
-                   help="length of the stretch, within the phase (default: 0.02; about 1 s of bounds per ms of "
-                        "stretch on one core)")
+                   help="length of the stretch, to at most 50 ms past the chain walk's switch out of the phase "
+                        "(default: 0.02; about 1 s of bounds per ms of stretch on one core)")
     p.add_argument("--radius", type=_number(0, 0.1), default=2e-3, metavar="R",
                    help="the box's largest half-width in scaled coordinates, in (0, 0.1] (default: 2e-3)")
     p.add_argument("--box", choices=("fitted", "uniform"), default="fitted",

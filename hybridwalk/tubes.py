@@ -3,8 +3,10 @@
 Joins the chain walk (:mod:`hybridwalk.walk.sim`: the paper's switched closed loop on the mode
 chains, which gives the gait's state where the stretch starts), the mode closed loop
 (:class:`hybridwalk.tube.closed_loop.ModeLoop`) and the rigorous funnel
-(:mod:`hybridwalk.tube.funnel`). The stretch lies inside one single-support phase of the default
-walk: ``at`` seconds after the start of its middle phase of ``mode``, for ``duration`` seconds.
+(:mod:`hybridwalk.tube.funnel`). The stretch starts inside one single-support phase of the default
+walk: ``at`` seconds after the start of its middle phase of ``mode``, for ``duration`` seconds, and
+ends at most :data:`SWITCH_REACH` after the chain walk leaves the phase (the mode's model
+continues past that switch; the FSM's switching window says until when it is the walk's).
 
 **What a certified result proves** (the record's ``claim`` says it in words): for that mode's
 model (the support foot held, the paper's PDD law with gravity compensation at the reference,
@@ -23,18 +25,19 @@ claim says by how much they are not, otherwise); ``simulated_cop`` is the chain 
 samples beside them. The record's ``fsm`` (:mod:`hybridwalk.tube.guards`) says whether the
 foot-force FSM is proved to stay in the mode over the stretch (the swing foot's heel and toe
 enclosed above the floor, the support's filtered force above F_low from the chain walk's filter
-state), so that the mode is a consequence, not an assumption. Nothing about the rest of the gait,
-the switches before and after the stretch, the impacts or the physical plants' contacts (nor,
-for the continuous law, the controller's sampling).
+state), so that the mode is a consequence, not an assumption; or, for a stretch that reaches
+the phase's end, the control instants between which every solution in the funnel leaves the mode
+for DS (``fsm["switch"]``; the chain walk's own switch is ``switch_walk``). Nothing about the rest
+of the gait, what follows a switch, the impacts or the physical plants' contacts (nor, for the
+continuous law, the controller's sampling).
 """
 
 from __future__ import annotations
 
-import base64
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -44,7 +47,7 @@ from hybridwalk.files import output_path, write_file
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import FEEDFORWARDS, Gains
 from hybridwalk.model.modes import embedding
-from hybridwalk.records import as_lists
+from hybridwalk.records import as_lists, pack_upper, unpack_upper
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words
@@ -55,13 +58,17 @@ from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import SimOptions, simulate
 
 __all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
-           "pack_upper", "unpack_upper", "simulate_in_funnel", "FunnelStarts", "funnel_starts", "TUBE_FILE", "LAWS"]
+           "funnel_solutions", "simulate_in_funnel", "FunnelStarts", "funnel_starts", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
 #: Resource bounds of one run (0.1 ms windows by default: a whole single-support phase of COMAN's
 #: walk, about 1.1 s, is about 11000 windows and 10-20 minutes on 2 cores; memory is per chunk).
 MAX_DURATION_S = 1.2
 MAX_WINDOWS = 12000
+#: How far (s) a stretch may reach past the chain walk's switch out of its phase: the funnel is
+#: about the mode's model, and the FSM's switching window (:func:`hybridwalk.tube.guards.switch_window`)
+#: needs the stretch to reach the latest switch of every solution in it.
+SWITCH_REACH = 0.05
 #: The control laws a funnel can be about (FunnelOptions.law).
 LAWS = ("sampled", "continuous")
 #: What a record's claim adds for each feedforward (FunnelOptions.feedforward).
@@ -167,9 +174,9 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     dt = float(walk.t[1] - walk.t[0])
     steps = round(o.duration / dt)
     i0 = int(np.searchsorted(walk.t, a + o.at - 1e-9))
-    if walk.t[i0] + steps * dt > b or i0 < 2 or i0 + steps + 3 > len(walk.t):
+    if walk.t[i0] + steps * dt > b + SWITCH_REACH or i0 < 2 or i0 + steps + 3 > len(walk.t):
         raise OptionError(f"tube: the stretch {a + o.at:.3f}-{a + o.at + o.duration:.3f} s leaves the {o.mode} phase "
-                          f"{a:.3f}-{b:.3f} s")
+                          f"{a:.3f}-{b:.3f} s by more than {1e3 * SWITCH_REACH:g} ms")
     mode, mg = model.mode(o.mode), gains.mode(o.mode)
     tr, qr = walk.t[i0 - 2:i0 + steps + 3], walk.reference(o.mode)[i0 - 2:i0 + steps + 3]
     reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
@@ -230,7 +237,8 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
     _, cop = loop.support_reaction(to_deflections(x_sim, loop.S).T)
-    rec["fsm"] = fsm_record(F.bounds, nominal, reference, fsm_inputs(sim, k_sim, o.mode))
+    rec["fsm"] = fsm_record(F.bounds, nominal, reference, fsm_inputs(sim, k_sim, o.mode, loop.weight))
+    rec["switch_walk"] = next((float(s.t) for s in sim.switches if s.source == o.mode and t0 < s.t <= t1), None)
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
             "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n])),
             "simulated_cop": as_lists(cop)}
@@ -252,8 +260,10 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch"
-                        f"{fsm_words(rec['fsm'], o.mode)}. Not covered: the rest of the gait, the switches before and "
-                        "after the stretch, the impacts, the physical plants' "
+                        f"{fsm_words(rec['fsm'], o.mode, rec['switch_walk'])}. Not covered: the rest of the gait, the "
+                        + ("switch before the stretch and what follows the one in it" if rec["fsm"]["switch"]["to"]
+                           and not rec["fsm"]["proved"] else "switches before and after the stretch")
+                        + ", the impacts, the physical plants' "
                         "contacts" + (", the controller's 1 kHz sampling." if o.law == "continuous" else "."))
     else:
         L, _ = fu.longest_prefix(F.bounds, np.diff(nominal.t))
@@ -272,33 +282,6 @@ def _jumps(samples: np.ndarray) -> np.ndarray:
     """The nodes where the sampled law's metric jumps: the sample nodes but the first and last."""
     k = np.flatnonzero(samples)
     return k[(k > 0) & (k < len(samples) - 1)]
-
-
-def pack_upper(P: np.ndarray) -> str:
-    """The upper triangles (row by row) of matrices (N, d, d) whose entries are float32 values
-    (:func:`hybridwalk.tube.funnel.funnel` rounds its metric so), as base64 of little-endian
-    float32: exact, and a quarter of the decimal text. numpy alone reads it back
-    (:func:`unpack_upper`)."""
-    iu = np.triu_indices(P.shape[-1])
-    upper = np.asarray(P, float)[:, iu[0], iu[1]]
-    packed = upper.astype("<f4")
-    if not np.array_equal(packed.astype(float), upper):
-        raise ValueError("pack_upper: the matrices are not float32 values")
-    return base64.b64encode(packed.tobytes()).decode("ascii")
-
-
-def unpack_upper(text: str, d: int) -> np.ndarray:
-    """The symmetric matrices (N, d, d) of :func:`pack_upper`; ValueError when the text is not
-    whole matrices of that size."""
-    raw = base64.b64decode(text.encode("ascii"), validate=True)
-    m = d * (d + 1) // 2
-    if len(raw) % (4 * m):
-        raise ValueError(f"not whole {d} x {d} upper triangles")
-    upper = np.frombuffer(raw, "<f4").astype(float).reshape(-1, m)
-    P = np.zeros((len(upper), d, d))
-    iu = np.triu_indices(d)
-    P[:, iu[0], iu[1]] = upper
-    return P + np.triu(P, 1).swapaxes(1, 2)
 
 
 def _finite(x: float) -> float | None:
@@ -398,7 +381,8 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
             inputs = {k: float(stored[v]) for k, v in (("F_low", "F_low"), ("filter_tau", "filter_tau"),
                                                       ("band", "contact_band"), ("t_before", "t_before"),
                                                       ("F0_walk", "F0_walk"))}
-        except (KeyError, TypeError, ValueError):
+            inputs |= {k: float(stored["switch"][k]) for k in ("F_high", "F0_max")}
+        except (KeyError, TypeError, ValueError, AttributeError):
             return "the record's fsm entry is malformed"
         if fsm_record(F.bounds, nominal, reference, inputs) != stored:
             return "the recomputed FSM guard bounds (swing clearance, filtered support force) differ from the record's"
@@ -462,20 +446,17 @@ def funnel_starts(record: dict[str, Any], model: Model, mode_gains, *, count: in
                         nominal.x[0][:, None] + T @ z0)
 
 
-def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
-                       substeps: int = 10, seed: int = 0) -> np.ndarray:
-    """Per joint (n,), the largest |q_i - q_nom,i(t)| / (the proved half-width of its window) over
-    the nodes of ``count`` solutions of a certified record's closed loop (its mode, gains and law)
-    from random points of its start set, half of them on its boundary (:func:`funnel_starts`):
-    below 1, every one stayed inside. RK4 with ``substeps`` steps per window; with the sampled law
-    each solution's voltage is recomputed from its own state at every sample and held. A
-    simulation beside the proof: it can refute a wrong certificate, it does not make one."""
+def funnel_solutions(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
+                     substeps: int = 10, seed: int = 0) -> Iterator[tuple[int, np.ndarray]]:
+    """(k, y) after each window k: the states y (dim, count) at node k + 1 of ``count`` solutions
+    of a certified record's closed loop (its mode, gains and law) from random points of its start
+    set, half of them on its boundary (:func:`funnel_starts`). RK4 with ``substeps`` steps per
+    window; with the sampled law each solution's voltage is recomputed from its own state at every
+    sample and held. A simulation beside the proof: it can refute a wrong certificate, it does not
+    make one."""
     st = funnel_starts(record, model, mode_gains, count=count, seed=seed)
-    nominal, samples, hw, y = st.nominal, st.samples, st.half_widths, st.y
-    mode = model.mode(st.options.mode)
-    n = len(mode.links)
-    loop = ModeLoop(artifacts, mode, mode_gains, st.reference, st.options.feedforward)
-    worst = np.zeros(n)
+    nominal, samples, y = st.nominal, st.samples, st.y
+    loop = ModeLoop(artifacts, model.mode(st.options.mode), mode_gains, st.reference, st.options.feedforward)
     for k in range(len(nominal.t) - 1):
         t0, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / substeps
         if samples is not None and samples[k]:
@@ -483,6 +464,16 @@ def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifac
         g = ((lambda t, x: loop.rhs_held(x, u)) if samples is not None else loop.f)
         for j in range(substeps):
             y = rk4_step(g, t0 + j * h, y, h)
-        dev = np.abs(y[:n] - nominal.x[k + 1][:n, None]).max(axis=1)
-        worst = np.maximum(worst, dev / hw[k])
+        yield k, y
+
+
+def simulate_in_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, *, count: int = 200,
+                       substeps: int = 10, seed: int = 0) -> np.ndarray:
+    """Per joint (n,), the largest |q_i - q_nom,i(t)| / (the proved half-width of its window) over
+    the nodes of :func:`funnel_solutions`: below 1, every one stayed inside."""
+    n = len(model.mode(record["mode"]).links)
+    nominal_x, hw = np.asarray(record["check"]["x"], float), np.asarray(record["half_width_windows"], float)
+    worst = np.zeros(n)
+    for k, y in funnel_solutions(record, model, mode_gains, artifacts, count=count, substeps=substeps, seed=seed):
+        worst = np.maximum(worst, np.abs(y[:n] - nominal_x[k + 1][:n, None]).max(axis=1) / hw[k])
     return worst

@@ -7,7 +7,8 @@ import pytest
 
 from hybridwalk.bounds.interval import Interval
 from hybridwalk.model.gains import load_gains
-from hybridwalk.tube.closed_loop import ModeLoop, solve_enclosure, to_deflections
+from hybridwalk.bounds.linear import solve_enclosure
+from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 
 MODE = "rss"
 

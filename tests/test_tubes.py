@@ -13,8 +13,9 @@ from conftest import ROOT
 from hybridwalk.cli import main
 from hybridwalk.errors import OptionError
 from hybridwalk.model.gains import load_gains
-from hybridwalk.tubes import (FunnelOptions, funnel_along_walk, pack_upper, recheck_funnel, simulate_in_funnel, tube_bytes,
-                              unpack_upper, write_funnel)
+from hybridwalk.records import pack_upper, unpack_upper
+from hybridwalk.tubes import (FunnelOptions, funnel_along_walk, recheck_funnel, simulate_in_funnel, tube_bytes,
+                              write_funnel)
 
 SHORT = FunnelOptions(duration=0.002)
 

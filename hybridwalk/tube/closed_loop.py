@@ -27,7 +27,7 @@ residual r(x, a) = b(x) - M(q) a (q'' is the a with r = 0):
     d2q''/dx_j dx = M^-1 T_j,  T_j = dG/dx_j + (dG/da) Y e_j - (dM/dx_j) Y,  Y = dq''/dx,
 
 (differentiate M Y = G along x_j). On floats the solves are numpy's; on boxes each is the
-preconditioned enclosure :func:`solve_enclosure` (Krawczyk's operator in norm form), and the
+preconditioned enclosure :func:`hybridwalk.bounds.linear.solve_enclosure` (Krawczyk's operator in norm form), and the
 SX programs are replayed on intervals (:class:`hybridwalk.bounds.casadi_interval.IntervalFunction`).
 Everything on boxes contains the exact value for every point of the box.
 
@@ -44,13 +44,14 @@ import numpy as np
 
 from hybridwalk.bounds.casadi_interval import IntervalFunction
 from hybridwalk.bounds.interval import Interval, down, up
+from hybridwalk.bounds.linear import solve_enclosure
 from hybridwalk.bounds.spectral import matmul
 from hybridwalk.model.feet import foot_geometry, foot_path
 from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.walk.controller import mode_feedforward
 from hybridwalk.walk.plant import swing_sole_points
 
-__all__ = ["ModeLoop", "centre_of_pressure", "solve_enclosure", "lead", "trail", "transposed", "to_deflections"]
+__all__ = ["ModeLoop", "centre_of_pressure", "lead", "trail", "transposed", "to_deflections"]
 
 
 def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -74,31 +75,6 @@ def trail(X: Interval) -> Interval:
 def transposed(X: Interval) -> Interval:
     """X^T for a batch of interval matrices (N, r, c) -> (N, c, r)."""
     return Interval(np.swapaxes(X.lo, 1, 2), np.swapaxes(X.hi, 1, 2))
-
-
-def solve_enclosure(M: Interval, B: Interval) -> Interval:
-    """An enclosure of {M^-1 B : M in [M], B in [B]} for batches (N, n, n) and (N, n, m).
-
-    With R = mid(M)^-1 (floats, any approximation) and E = I - R [M] (enclosed), if
-    beta = || |E| ||_inf < 1 then every M in [M] is invertible and, for each column b of B,
-    e = M^-1 b - R b satisfies e = E (R b + e), so ||e||_inf <= ||E R b||_inf / (1 - beta):
-    M^-1 B lies in R [B] + [-delta, delta] with delta the column norms of E (R [B]) over
-    (1 - beta), rounded up. Raises ValueError when beta >= 1 (the box is too wide to prove M
-    invertible this way)."""
-    Mm, _ = M.mid_rad()
-    R = np.linalg.inv(Mm)
-    n = Mm.shape[-1]
-    RM = matmul(R, M)
-    eye = np.eye(n)
-    E = Interval(eye - RM.hi, eye - RM.lo)
-    beta = up(np.sum(E.mag(), axis=-1) * (1.0 + 4 * n * 2.0 ** -53)).max(axis=-1)
-    if not np.all(beta < 1.0):
-        raise ValueError(f"solve_enclosure: ||I - R M||_inf reaches {float(beta.max()):.3g} >= 1 over the box "
-                         "(too wide to prove M invertible; use smaller boxes)")
-    X0 = matmul(R, B)
-    delta = up(matmul(E, X0).mag().max(axis=-2) * (1.0 + 4 * n * 2.0 ** -53) / (1.0 - beta)[:, None])
-    delta = up(delta * (1.0 + 2.0 ** -50))
-    return Interval(down(X0.lo - delta[:, None, :]), up(X0.hi + delta[:, None, :]))
 
 
 class ModeLoop:
@@ -177,17 +153,25 @@ class ModeLoop:
         # its y-derivative with q'' = R a~, dq''/dy = R Y~: d/dy = d/dx + (d/da~) Y~ (the centred form)
         self._force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
                                       [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
-        # the swing foot's heel and toe heights above the floor (:meth:`swing_clearance`)
+        # the swing foot's heel and toe heights above the floor (:meth:`swing_height`)
         heights = ([] if self.foot is None else
                    [p[1] for p in swing_sole_points(artifacts, mode, self.foot, q)[2]])
         self._sole = ca.Function("sole", [x], [ca.vertcat(*heights) if heights else ca.DM.zeros(0)])
+        # the lever rule's inputs (:meth:`lever_share`): the swing ankle's x and the whole robot's
+        # centre of mass (the held foot's at (-com_across, -com_along) of the last link), as the chain plant's sensor
+        m_total = m_chain + m_foot
+        self.weight = m_total * g
+        robot = ((m_chain * artifacts.function(name, "com_position")(q)
+                  + m_foot * ca.DM([-mode.links[-1].com_across, -mode.links[-1].com_along])) / m_total)
+        swing = [] if self.foot is None else [swing_sole_points(artifacts, mode, self.foot, q)[0][0], robot[0], robot[1]]
+        self._swing = ca.Function("swing", [x], [ca.vertcat(*swing) if swing else ca.DM.zeros(0)])
         # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
         mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])
         G_dx = ca.Function("G_dx", [x, a, Rv], [ca.jacobian(ca.vec(G), x)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
                         ("force", self._force), ("force_jac", self._force_jac), ("mb_dx", mb_dx), ("G_dx", G_dx),
-                        ("ff", self._ff), ("sole", self._sole))}
+                        ("ff", self._ff), ("sole", self._sole), ("swing", self._swing))}
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -438,13 +422,31 @@ class ModeLoop:
         """(F_x, F_z) of :meth:`support_reaction` over the boxes X: shape (2, N)."""
         return self.support_reaction(X, pre)[0][:2]
 
-    def swing_clearance(self, X: Interval) -> np.ndarray:
-        """The smallest height of the swing foot's heel and toe above the floor over boxes X
-        (dim, N) (m, rounded down; :func:`hybridwalk.walk.plant.swing_sole_points`): (N,); -inf
-        without a foot table."""
+    def swing_height(self, X: Interval) -> Interval:
+        """The swing foot's lowest point (the lower of heel and toe: the chain plant's swing sole
+        height) above the floor over boxes X (dim, N) (m, outward rounded;
+        :func:`hybridwalk.walk.plant.swing_sole_points`): (N,); (-inf, inf) without a foot table."""
         if self.foot is None:
-            return np.full(X.shape[1], -np.inf)
-        return self._boxes["sole"](X)[0].lo[:, 0].min(axis=0)
+            return Interval(np.full(X.shape[1], -np.inf), np.full(X.shape[1], np.inf))
+        h = self._boxes["sole"](X)[0][:, 0]
+        return Interval(h.lo.min(axis=0), h.hi.min(axis=0))
+
+    def lever_share(self, X: Interval, reaction: Interval) -> Interval:
+        """The chain plant's lever-rule share of the swing foot (:mod:`hybridwalk.walk.plant`),
+        clip((x_zmp - x_a) / (x_s - x_a), 0, 1) with x_a the support ankle, x_s the swing ankle and
+        x_zmp - x_a = G_x - (h + G_z) F_x / F_z (G the robot's centre of mass relative to the support
+        ankle, h the sole height, (F_x, F_z) of :meth:`support_reaction`, ``reaction``), over boxes X
+        (dim, N): (N,), [0, 1] where F_z or |x_s - x_a| > 1e-6 is not proved positive (the plant
+        shares half when the ankles are within 1e-6 m) or without a foot table."""
+        N = X.shape[1]
+        if self.foot is None:
+            return Interval(np.zeros(N), np.ones(N))
+        g = self._boxes["swing"](X)[0][:, 0]                                     # (3, N): x_s, G_x, G_z
+        span, Fx, Fz = g[0], reaction[0], reaction[1]
+        ok = (Fz.lo > 0) & ((span.lo > 1e-6) | (span.hi < -1e-6))
+        safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
+        r = (g[1] - (g[2] + self.foot.sole_height) * Fx / safe(Fz)) / safe(span)
+        return Interval(np.where(ok, np.clip(r.lo, 0.0, 1.0), 0.0), np.where(ok, np.clip(r.hi, 0.0, 1.0), 1.0))
 
     def voltage(self, X, QD, DQD=None):
         """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states, plus the feedforward

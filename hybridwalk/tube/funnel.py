@@ -86,7 +86,7 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 
 #: The per-window fields of :class:`WindowBounds`.
 PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction", "cop_margin",
-              "swing_clearance")
+              "swing_clearance", "normal_force_max", "swing_height_max", "swing_share")
 
 
 @dataclass(frozen=True)
@@ -100,7 +100,10 @@ class WindowBounds:
     leave the sole; -inf: not bounded, F_z not proved positive or no foot table;
     :meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the swing foot's smallest
     heel or toe height above the floor over the box (K,) (m; -inf: no foot table;
-    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.swing_clearance`), the box half-widths r (n_x,)
+    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.swing_height`), for the FSM's guards
+    (:mod:`hybridwalk.tube.guards`) the largest F_z and swing sole height (K,) and the swing foot's
+    lever-rule share [lo, hi] (K, 2) (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.lever_share`)
+    over the box, the box half-widths r (n_x,)
     they were computed for, and with a sampled law the reset factor gamma at the end of each
     window (K,) (:func:`hybridwalk.tube.sampled.reset_factors`; None: no resets)."""
 
@@ -113,6 +116,9 @@ class WindowBounds:
     friction: np.ndarray
     cop_margin: np.ndarray
     swing_clearance: np.ndarray
+    normal_force_max: np.ndarray
+    swing_height_max: np.ndarray
+    swing_share: np.ndarray
     radius: np.ndarray
     reset: np.ndarray | None = None
 
@@ -243,8 +249,9 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
-    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin,
-                        loop.swing_clearance(X), radius, reset)
+    height, share = loop.swing_height(X), loop.lever_share(X, reaction)
+    return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin, height.lo,
+                        F.hi[1], height.hi, np.stack([share.lo, share.hi], axis=1), radius, reset)
 
 
 def _augmented(Jz: Interval, BLz: Interval) -> Interval:
@@ -451,7 +458,7 @@ def _designed(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal
 
 def _float32(P: np.ndarray) -> np.ndarray:
     """The metric rounded to float32 values (kept in float64): what a record stores exactly in a
-    quarter of the text (:func:`hybridwalk.tubes.pack_upper`); any matrix is as good as the check
+    quarter of the text (:func:`hybridwalk.records.pack_upper`); any matrix is as good as the check
     of it says."""
     return np.asarray(P, float).astype(np.float32).astype(float)
 

@@ -1,32 +1,42 @@
-"""The foot-force FSM over a funnel (issue 14, item 3): no switch can occur during the stretch.
+"""The foot-force FSM over a funnel (issue 14, item 3): when the walk's controller can switch.
 
 A funnel is about one mode's model; the walk's FSM (:func:`hybridwalk.walk.fsm.fsm_step`) leaves
 a single support SS for DS or the other SS only when the support foot's *filtered* force drops
 below F_low (the rows of :data:`hybridwalk.model.modes.TRANSITIONS` out of LSS and RSS all need
-F_support < F_low). In the chain walk the support foot's force is the whole normal force F_z
-minus the swing foot's (:mod:`hybridwalk.walk.plant`): the swing foot's contact force (zero while
-its heel and toe are above the floor) and, with ``lever_rule_in_ss``, at most the share
-w F_z, w = clip(1 - h / contact_band, 0, 1), h the swing sole's lowest height (the lever-rule
-share is at most 1). So over a funnel:
+F_support < F_low; SS -> other SS also needs the swing foot's filtered force above F_high, and is
+tried first). In the chain walk (:mod:`hybridwalk.walk.plant`) the swing foot carries its contact
+force (zero while its heel and toe are above the floor) and, with ``lever_rule_in_ss``, at least
+the share w s F_z: w = clip(1 - h / contact_band, 0, 1), h the swing sole's lowest height, s the
+lever rule's share at the ZMP (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.lever_share`),
+F_z the normal force; the support foot carries the rest. So over a funnel:
 
-1. every window's box keeps the swing foot's heel and toe above the floor, h > 0
-   (:meth:`hybridwalk.tube.closed_loop.ModeLoop.swing_clearance`, enclosed): the swing foot has
-   no contact, so the chain plant's dynamics are the funnel's model;
-2. at each control instant t_j of the stretch the support foot carries
-   F_j^raw >= F_min,j min(1, h_j / contact_band), with F_min,j and h_j the smallest normal force
-   (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`) and sole height over the box
-   of the window that starts there (rounded down);
+1. while every window's box keeps the swing foot's heel and toe above the floor, h > 0
+   (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.swing_height`, enclosed), the swing foot has
+   no contact and the chain plant's dynamics are the funnel's model (the *clear* windows, from the
+   start);
+2. at each control instant t_j in them the raw forces lie in F_sup in [F_z,lo (1 - w_hi s_hi),
+   F_z,hi (1 - w_lo s_lo)] and F_swing <= F_z,hi w_hi s_hi, with the bounds over the box of the
+   window starting there (:func:`guard_forces`, rounded outward; w and s are in [0, 1]);
 3. the filter F_j = F_{j-1} + a_j (F_j^raw - F_{j-1}), a_j = dt_j / (tau + dt_j) (``fsm_step``)
-   is monotone in both arguments, so from a filter state F_0 entering the stretch,
-   F_j >= L_j with L_0 = F_0 and L_j = (1 - a_j) L_{j-1} + a_j F_j^raw's bound, in interval
-   arithmetic;
+   is monotone in both arguments, so from a filter state in [F_0,lo, F_0,hi] entering the stretch,
+   L_j <= F_j <= U_j with the recursion run on the bounds in interval arithmetic.
 
-and if L_j >= F_low at every instant, no guard out of the mode holds at any sample of the stretch:
-the mode is the funnel's throughout, for every solution in it (the FSM's guards taken on exact
-numbers: its own float rounding, a few ulps, is not modelled). The filter state is the
-controller's memory of the forces before the stretch, not a part of the mechanical state the
-funnel is about: :func:`no_switch` finds the smallest F_0 for which the argument closes (L_j is
-affine and increasing in F_0) and states the chain walk's beside it.
+**No switch** (:func:`no_switch`): if every window is clear and L_j >= F_low at every instant, no
+guard out of the mode holds at any sample of the stretch: the mode is the funnel's throughout, for
+every solution in it (the FSM's guards taken on exact numbers: its own float rounding, a few ulps,
+is not modelled). The filter state is the controller's memory of the forces before the stretch,
+not a part of the mechanical state the funnel is about: the record gives the smallest F_0 for
+which the argument closes (L_j is affine and increasing in F_0) and the chain walk's beside it.
+
+**The switching window** (:func:`switch_window`). For a solution that enters the stretch in SS,
+in it since at least the FSM's dwell before its last sample t_before (so its filtered support
+force there is at least F_low: the guard did not fire) and with filtered forces at most F_0,max
+(twice the robot's weight: each filtered force is a convex combination of raw ones), no switch
+occurs before the first clear instant t_a where L_j < F_low; at the first clear instant t_b where
+U_j < F_low the guard holds, so the FSM has left SS by t_b; and when the swing foot's filtered
+force stays at most F_high from t_a to t_b (U^swing_j <= F_high) the row to the other SS cannot fire:
+the switch is to DS, at a control instant in [t_a, t_b]. Until it the solution follows the
+funnel's model, so it is in the funnel until it switches. What follows the switch is not covered.
 """
 
 from __future__ import annotations
@@ -40,84 +50,159 @@ from hybridwalk.model.modes import SUPPORT
 from hybridwalk.tube.funnel import WindowBounds
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["no_switch", "fsm_inputs", "fsm_record", "fsm_words"]
+__all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "fsm_words"]
 
 
-def _lower(F0: float, a: Interval, F_min: np.ndarray) -> np.ndarray:
-    """L_j of the module docstring (lower ends), j = 1..len(F_min), from L_0 = F0."""
-    L, out = Interval.of(F0), []
-    for j in range(len(F_min)):
+def _filtered(F0: float, a: Interval, raw: np.ndarray, end: str) -> np.ndarray:
+    """L_j (``end`` "lo") or U_j ("hi") of the module docstring, j = 1..len(raw), from F0 (the
+    filter is monotone in both arguments: one end of each suffices)."""
+    F, out = Interval.of(F0), []
+    for j in range(len(raw)):
         aj = Interval(a.lo[j:j + 1], a.hi[j:j + 1])
-        L = (1.0 - aj) * Interval(L.lo, L.lo) + aj * float(F_min[j])   # monotone: the lower ends suffice
-        out.append(float(L.lo[0]))
+        v = getattr(F, end)
+        F = (1.0 - aj) * Interval(v, v) + aj * float(raw[j])
+        out.append(float(getattr(F, end)[0]))
     return np.array(out)
 
 
-def no_switch(sample_t: np.ndarray, force_min: np.ndarray, clearance_at: np.ndarray, clearance_min: float, *,
-              band: float, F_low: float, filter_tau: float, t_before: float, F0_walk: float) -> dict[str, Any]:
-    """The record's ``fsm`` entry: whether no switch can occur over the stretch (module docstring).
-
-    ``sample_t``: the control instants t_j of the stretch; ``force_min``, ``clearance_at``:
-    F_min,j and h_j, the smallest normal force (N) and swing sole height (m) over the box of the
-    window starting at t_j; ``clearance_min``: the swing sole's smallest height over every
-    window's box (m); ``band``: the chain plant's ``contact_band`` (m; 0: no lever rule);
-    ``F_low``, ``filter_tau``: the FSM's; ``t_before``: the FSM's last sample before the stretch
-    (s), ``F0_walk``: the chain walk's filtered support force there (N). ``proved``: the sole stays
-    above the floor and L_j >= F_low from F_0 = ``F0_walk``; ``F0_needed``: the smallest filter
-    state that closes the argument (None when none does); ``filtered_min``: min_j L_j from
-    ``F0_walk``; ``support_min``: the smallest bound on the support foot's raw force."""
+def _gains(t_before: float, sample_t: np.ndarray, filter_tau: float) -> Interval:
+    """a_j = dt_j / (tau + dt_j) of the filter at the instants ``sample_t`` (the first from t_before), enclosed."""
     t = np.concatenate([[t_before], np.asarray(sample_t, float)])
     dt = Interval.of(t[1:]) - Interval.of(t[:-1])
-    a = dt / (dt + float(filter_tau)) if filter_tau > 0 else Interval.of(np.ones(len(dt)))
+    return dt / (dt + float(filter_tau)) if filter_tau > 0 else Interval.of(np.ones(len(dt)))
+
+
+def guard_forces(b: WindowBounds, at: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(support lower, support upper, swing upper) raw forces (N) of item 2 of the module docstring
+    over the windows ``at`` (those starting at the control instants), rounded outward; ``band``:
+    the chain plant's contact band (m; 0: no lever rule, w = 0). The swing foot's contact force is
+    taken as zero: they hold in the clear windows only."""
+    Fz_lo, Fz_hi = np.maximum(b.normal_force[at], 0.0), np.maximum(b.normal_force_max[at], 0.0)
+    s_lo, s_hi = b.swing_share[at, 0], b.swing_share[at, 1]
+    if band > 0:
+        w_hi = np.clip(up(1.0 - down(b.swing_clearance[at] / band)), 0.0, 1.0)
+        w_lo = np.clip(down(1.0 - up(b.swing_height_max[at] / band)), 0.0, 1.0)
+    else:
+        w_hi = w_lo = np.zeros(len(at))
+    return (down(Fz_lo * down(1.0 - up(w_hi * s_hi))), up(Fz_hi * up(1.0 - down(w_lo * s_lo))),
+            up(Fz_hi * up(w_hi * s_hi)))
+
+
+def no_switch(sample_t: np.ndarray, support_min: np.ndarray, clear: bool, clearance_min: float, *,
+              band: float, F_low: float, filter_tau: float, t_before: float, F0_walk: float) -> dict[str, Any]:
+    """The record's ``fsm`` entry without its ``switch``: whether no switch can occur over the
+    stretch (module docstring).
+
+    ``sample_t``: the control instants t_j of the stretch; ``support_min``: the lower bounds of the
+    support foot's raw force there (N; :func:`guard_forces`); ``clear``: every window's box keeps
+    the swing sole above the floor, ``clearance_min`` (m) its smallest height over them;
+    ``band``: the chain plant's ``contact_band`` (m; 0: no lever rule); ``F_low``,
+    ``filter_tau``: the FSM's; ``t_before``: the FSM's last sample before the stretch (s),
+    ``F0_walk``: the chain walk's filtered support force there (N). ``proved``: every window
+    clear and L_j >= F_low from F_0 = ``F0_walk``; ``F0_needed``: the smallest filter state that
+    closes the argument (None when none does); ``filtered_min``: min_j L_j from ``F0_walk``;
+    ``support_min``: the smallest bound on the support foot's raw force."""
     out: dict[str, Any] = {"F_low": float(F_low), "filter_tau": float(filter_tau), "contact_band": float(band),
                            "swing_clearance_min": float(clearance_min), "samples": len(sample_t),
                            "t_before": float(t_before), "F0_walk": float(F0_walk), "F0_needed": None,
                            "support_min": None, "filtered_min": None, "proved": False}
-    if not clearance_min > 0:                                   # the swing foot may touch: not the model's
+    if not clear:                                               # the swing foot may touch: not the model's
         return out
-    share = np.ones(len(force_min)) if band <= 0 else np.minimum(1.0, down(np.asarray(clearance_at) / band))
-    force_min = down(np.maximum(np.asarray(force_min, float), 0.0) * share)
+    a = _gains(t_before, sample_t, filter_tau)
+    force_min = np.asarray(support_min, float)
     out["support_min"] = float(force_min.min())
     # L_j is affine and increasing in F_0: L_j(F_0) >= L_j(0) + F_0 prod(1 - a); the smallest F_0 with
     # min_j L_j >= F_low, from the two ends, then confirmed by the interval recursion itself
-    zero, one = _lower(0.0, a, force_min), _lower(1e3, a, force_min)
+    zero, one = _filtered(0.0, a, force_min, "lo"), _filtered(1e3, a, force_min, "lo")
     slope = (one - zero) / 1e3
     needed = float(up(np.max((F_low - zero) / slope) * (1 + 1e-9)))
     needed = max(needed, float(F_low))
-    if np.min(_lower(needed, a, force_min)) < F_low:                         # never on COMAN; then say so
+    if np.min(_filtered(needed, a, force_min, "lo")) < F_low:
         needed = None
-    walk = _lower(float(F0_walk), a, force_min)
+    walk = _filtered(float(F0_walk), a, force_min, "lo")
     out |= {"F0_needed": needed, "filtered_min": float(walk.min()),
             "proved": bool(F0_walk >= F_low and walk.min() >= F_low)}
     return out
 
 
-def fsm_inputs(sim, k_sim: int, mode: str) -> dict[str, float]:
-    """What :func:`no_switch` takes from the chain walk: its FSM's F_low and
-    filter, its plant's load-sharing band (0 without the lever rule), the FSM's last sample before
-    the stretch and the filtered support force there."""
+def switch_window(sample_t: np.ndarray, support_min: np.ndarray, support_max: np.ndarray, swing_max: np.ndarray, *,
+                  F_low: float, F_high: float, filter_tau: float, t_before: float, F0_max: float) -> dict[str, Any]:
+    """The record's ``fsm["switch"]``: the switching window of the module docstring over the clear
+    control instants ``sample_t`` (their raw force bounds from :func:`guard_forces`), for filter
+    states entering the stretch in [F_low, F0_max] (support) and [0, F0_max] (swing).
+
+    ``earliest``: t_a, the first instant a switch can occur (None: none in the clear instants);
+    ``latest``: t_b, the instant by which the FSM has left the mode (None: not proved within
+    them); ``to``: "ds" when the swing foot's filtered force stays at most F_high up to t_b (the
+    row to the other single support cannot fire at an instant where the support's guard may hold,
+    from t_a to t_b), else None; ``clear_until``: the last clear
+    instant (None when there is none)."""
+    t = np.asarray(sample_t, float)
+    out: dict[str, Any] = {"F_high": float(F_high), "F0_max": float(F0_max), "clear_samples": len(t),
+                           "clear_until": float(t[-1]) if len(t) else None,
+                           "earliest": None, "latest": None, "to": None}
+    if not len(t):
+        return out
+    a = _gains(t_before, t, filter_tau)
+    low = np.flatnonzero(_filtered(float(F_low), a, support_min, "lo") < F_low)
+    high = np.flatnonzero(_filtered(float(F0_max), a, support_max, "hi") < F_low)
+    if len(low):
+        out["earliest"] = float(t[low[0]])
+    if len(high):
+        i, j = int(low[0]), int(high[0])                     # L_j <= U_j: a switch needs L_j < F_low, so i <= j
+        out["latest"] = float(t[j])
+        if np.all(_filtered(float(F0_max), a, swing_max, "hi")[i:j + 1] <= F_high):
+            out["to"] = "ds"
+    return out
+
+
+def fsm_inputs(sim, k_sim: int, mode: str, weight: float) -> dict[str, float]:
+    """What :func:`fsm_record` takes from the chain walk: its FSM's thresholds and filter, its
+    plant's load-sharing band (0 without the lever rule), the FSM's last sample before the stretch
+    and the filtered support force there, and F_0,max = twice the robot's ``weight`` (N)."""
     plant = sim.options.plant
     side = 0 if SUPPORT[mode] == "left" else 1
-    return {"F_low": float(sim.fsm.F_low), "filter_tau": float(sim.fsm.filter_tau),
+    return {"F_low": float(sim.fsm.F_low), "F_high": float(sim.fsm.F_high), "filter_tau": float(sim.fsm.filter_tau),
             "band": float(plant.contact_band) if plant.lever_rule_in_ss else 0.0,
-            "t_before": float(sim.t[k_sim - 1]), "F0_walk": float(sim.F_filtered[k_sim - 1, side])}
+            "t_before": float(sim.t[k_sim - 1]), "F0_walk": float(sim.F_filtered[k_sim - 1, side]),
+            "F0_max": 2.0 * float(weight)}
 
 
 def fsm_record(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNominal,
                inputs: dict[str, float]) -> dict[str, Any]:
-    """The record's ``fsm``: :func:`no_switch` at the stretch's control
-    instants (the nodes that are the reference's 1 ms samples, the last excepted) with the smallest
-    normal force of the window starting at each and the swing clearance over every window."""
+    """The record's ``fsm``: :func:`no_switch` and :func:`switch_window` at the stretch's control
+    instants (the nodes that are the reference's 1 ms samples, the last excepted) with the force
+    bounds of the window starting at each (:func:`guard_forces`); the clear instants are those
+    before the first window whose box may touch the floor."""
     at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
-    return no_switch(nominal.t[at], b.normal_force[at], b.swing_clearance[at], float(b.swing_clearance.min()),
-                     band=inputs["band"],
-                     F_low=inputs["F_low"], filter_tau=inputs["filter_tau"], t_before=inputs["t_before"],
-                     F0_walk=inputs["F0_walk"])
+    touch = np.flatnonzero(~(b.swing_clearance > 0))
+    clear = at < (touch[0] if len(touch) else len(b.t))
+    lo, hi, swing = guard_forces(b, at, inputs["band"])
+    out = no_switch(nominal.t[at], lo, bool(clear.all()), float(b.swing_clearance.min()), band=inputs["band"],
+                    F_low=inputs["F_low"], filter_tau=inputs["filter_tau"], t_before=inputs["t_before"],
+                    F0_walk=inputs["F0_walk"])
+    out["switch"] = switch_window(nominal.t[at][clear], lo[clear], hi[clear], swing[clear], F_low=inputs["F_low"],
+                                  F_high=inputs["F_high"], filter_tau=inputs["filter_tau"],
+                                  t_before=inputs["t_before"], F0_max=inputs["F0_max"])
+    return out
 
 
-def fsm_words(fsm: dict[str, Any], mode: str) -> str:
-    """The claim's sentence on the FSM (:func:`no_switch`)."""
+def fsm_words(fsm: dict[str, Any], mode: str, switch_walk: float | None = None) -> str:
+    """The claim's sentence on the FSM (:func:`no_switch`, :func:`switch_window`); ``switch_walk``:
+    the chain walk's own switch out of the mode in the stretch (s), when it has one."""
     M, clear, band = mode.upper(), fsm["swing_clearance_min"], fsm["contact_band"]
+    sw = fsm.get("switch") or {}
+    if not fsm["proved"] and sw.get("latest") is not None and sw.get("to") == "ds":
+        walk = "" if switch_walk is None else f"; the chain walk's at {switch_walk:.3f} s"
+        after = ("" if clear > 0 else "; after the switch the swing foot may touch the floor, and the funnel is about "
+                 f"the {M} model only")
+        share = "" if band <= 0 else f", its lever rule sharing the load within {1e3 * band:.3g} mm"
+        return (f"; and the foot-force FSM, on the chain plant's foot forces{share}, leaves {M} for DS at a control "
+                f"instant between {sw['earliest']:.3f} s and {sw['latest']:.3f} s, for every solution in the funnel "
+                f"that enters the stretch in {M} (since at "
+                f"least the FSM's dwell, its filtered foot forces at most {sw['F0_max']:.4g} N, twice the robot's "
+                f"weight){walk}: until then the swing foot's heel and toe stay above the floor, so the chain plant's "
+                f"dynamics are the funnel's model and the solution is in the funnel until it switches{after}")
     if not clear > 0:
         return (f"; that the FSM stays in {M} is not proved, and the swing foot may touch the floor (its heel or "
                 f"toe down to {1e3 * max(clear, -1.0):.3g} mm), where the chain plant's swing contact acts, which "
