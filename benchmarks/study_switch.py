@@ -1,7 +1,7 @@
 """The end of COMAN's right support: the funnel up to the FSM's switch to DS and the certified
 switching window (issue 14, item 3). A measurement beside a certificate, not the report's.
 
-    python benchmarks/study_switch.py [--at 0.888] [--ms 232] [--radius 2.5e-4] [--count 100]
+    python benchmarks/study_switch.py [--at 0.888] [--ms 232] [--radius 2.5e-4] [--count 200]
 
 The stretch (:func:`hybridwalk.tubes.walk_stretch`) starts ``--at`` s into the middle right-support
 phase of the default walk (5.312 s + 0.888 s = 6.200 s) and runs ``--ms`` ms, past the chain
@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--at", type=float, default=0.888)
     ap.add_argument("--ms", type=int, default=232)
     ap.add_argument("--radius", type=float, default=2.5e-4)
-    ap.add_argument("--count", type=int, default=100)
+    ap.add_argument("--count", type=int, default=200)
     args = ap.parse_args()
     run = Run("study_switch", ("numpy", "casadi", "scipy"))
     model = load_model("coman")

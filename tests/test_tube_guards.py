@@ -46,6 +46,12 @@ def test_the_bound_is_the_fsm_at_the_worst_forces_and_the_needed_filter_state_is
     for _ in range(20):                                               # forces above the bounds: never leaves
         assert set(_run_fsm(130.0, force + rng.uniform(0, 50, 30))) == {"rss"}
     assert r["filtered_min"] >= FSM.F_low
+    # a filter state below F_low entering (the FSM's dwell held the mode) is no obstacle when the
+    # filtered force is back above F_low at the first instant
+    low = no_switch(T, np.full(30, 200.0), True, 0.02, band=0.005, F_low=FSM.F_low, filter_tau=FSM.filter_tau,
+                    t_before=2.0, F0_walk=99.0)
+    assert low["proved"] and low["F0_needed"] < 99.0 and set(_run_fsm(99.0, np.full(30, 200.0))) == {"rss"}
+    assert set(_run_fsm(low["F0_needed"] * (1 - 1e-6), np.full(30, 200.0))) != {"rss"}
 
 
 def _bounds(Fz: tuple[float, float], height: tuple[float, float], share: tuple[float, float], K: int = 30):

@@ -98,9 +98,10 @@ def no_switch(sample_t: np.ndarray, support_min: np.ndarray, clear: bool, cleara
     the swing sole above the floor, ``clearance_min`` (m) its smallest height over them;
     ``band``: the chain plant's ``contact_band`` (m; 0: no lever rule); ``F_low``,
     ``filter_tau``: the FSM's; ``t_before``: the FSM's last sample before the stretch (s),
-    ``F0_walk``: the chain walk's filtered support force there (N). ``proved``: every window
-    clear and L_j >= F_low from F_0 = ``F0_walk``; ``F0_needed``: the smallest filter state that
-    closes the argument (None when none does); ``filtered_min``: min_j L_j from ``F0_walk``;
+    ``F0_walk``: the chain walk's filtered support force there (N; below F_low when the FSM's dwell
+    holds it in the mode). ``proved``: every window clear and L_j >= F_low at every instant of the
+    stretch from F_0 = ``F0_walk``; ``F0_needed``: the smallest filter state that closes the
+    argument (None when none does); ``filtered_min``: min_j L_j from ``F0_walk``;
     ``support_min``: the smallest bound on the support foot's raw force."""
     out: dict[str, Any] = {"F_low": float(F_low), "filter_tau": float(filter_tau), "contact_band": float(band),
                            "swing_clearance_min": float(clearance_min), "samples": len(sample_t),
@@ -116,12 +117,12 @@ def no_switch(sample_t: np.ndarray, support_min: np.ndarray, clear: bool, cleara
     zero, one = _filtered(0.0, a, force_min, "lo"), _filtered(1e3, a, force_min, "lo")
     slope = (one - zero) / 1e3
     needed = float(up(np.max((F_low - zero) / slope) * (1 + 1e-9)))
-    needed = max(needed, float(F_low))
+    needed = max(needed, 0.0)                # below F_low is possible: the FSM's dwell may hold it in the mode
     if np.min(_filtered(needed, a, force_min, "lo")) < F_low:
         needed = None
     walk = _filtered(float(F0_walk), a, force_min, "lo")
     out |= {"F0_needed": needed, "filtered_min": float(walk.min()),
-            "proved": bool(F0_walk >= F_low and walk.min() >= F_low)}
+            "proved": bool(walk.min() >= F_low)}
     return out
 
 
