@@ -1,10 +1,11 @@
 """The end of COMAN's right support: the funnel up to the FSM's switch to DS and the certified
 switching window (issue 14, item 3). A measurement beside a certificate, not the report's.
 
-    python benchmarks/study_switch.py [--at 0.888] [--ms 232] [--radius 2.5e-4] [--count 200]
+    python benchmarks/study_switch.py [--stretches 0.888:232:200,0.102:1018:50] [--radius 2.5e-4]
 
-The stretch (:func:`hybridwalk.tubes.walk_stretch`) starts ``--at`` s into the middle right-support
-phase of the default walk (5.312 s + 0.888 s = 6.200 s) and runs ``--ms`` ms, past the chain
+Each stretch at:ms:count (:func:`hybridwalk.tubes.walk_stretch`) starts ``at`` s into the middle
+right-support phase of the default walk (5.312 s + 0.888 s = 6.200 s: its last 200 ms; 5.312 s +
+0.102 s = 5.414 s: the whole phase from the FSM's dwell on) and runs ``ms`` ms, past the chain
 walk's own switch to DS (6.400 s; a stretch may reach 50 ms past it,
 :data:`hybridwalk.tubes.SWITCH_REACH`), with the walk's sampled controller and the fitted box of
 largest half-width ``--radius``, in 2 processes. The record's ``fsm["switch"]``
@@ -12,7 +13,7 @@ largest half-width ``--radius``, in 2 processes. The record's ``fsm["switch"]``
 solution in the funnel leaves RSS for DS, from the support foot's force bounds over the windows'
 boxes (the chain plant's lever rule within its 5 mm band) and the FSM's filter.
 
-Beside the proof, ``--count`` solutions from random points of the start set (RK4 with the sampled
+Beside the proof, ``count`` solutions from random points of the start set (RK4 with the sampled
 law, :func:`hybridwalk.tubes.funnel_solutions`) are run through the chain plant's own force model
 (:class:`hybridwalk.walk.plant.Plant`, ``sense``) and the walk's FSM (:func:`hybridwalk.walk.fsm.fsm_step`)
 from filter states drawn in the range the window is certified for: the instants at which they
@@ -43,38 +44,49 @@ from hybridwalk.walk.plant import Plant  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--at", type=float, default=0.888)
-    ap.add_argument("--ms", type=int, default=232)
+    ap.add_argument("--stretches", default="0.888:232:200,0.102:1018:50",
+                    help="at (s):duration (ms):simulated solutions, comma-separated")
     ap.add_argument("--radius", type=float, default=2.5e-4)
-    ap.add_argument("--count", type=int, default=200)
     args = ap.parse_args()
     run = Run("study_switch", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
     artifacts = open_artifacts(model, ROOT / "derivations" / "coman")
     gains = load_gains(None, model)
-    options = FunnelOptions(at=args.at, duration=args.ms / 1000, radius=args.radius)
-    start = time.perf_counter()
-    rec = funnel_along_walk(model, gains, artifacts, options, workers=2).record
-    took = time.perf_counter() - start
-    sw = rec["fsm"]["switch"]
-    ok = rec["verdict"] == "certified"
     fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
-    proof = Table(f"The funnel from {rec['t0']:.3f} s to {rec['t1']:.3f} s (shipped gains, sampled law, fitted box "
+    rows, claims, sims = [], [], []
+    for item in args.stretches.split(","):
+        at, ms, count = item.split(":")
+        options = FunnelOptions(at=float(at), duration=int(ms) / 1000, radius=args.radius)
+        start = time.perf_counter()
+        rec = funnel_along_walk(model, gains, artifacts, options, workers=2).record
+        took = time.perf_counter() - start
+        sw = rec["fsm"]["switch"]
+        ok = rec["verdict"] == "certified"
+        rows.append((f"{rec['t0']:.3f}-{rec['t1']:.3f}", str(rec["windows"]), rec["verdict"],
+                     f"{max(rec['start_half_width']):.3g}" if ok else "-", f"{max(rec['half_width_max']):.3g}" if ok else "-",
+                     fmt(sw["clear_until"]), fmt(sw["earliest"]), fmt(sw["latest"]), sw["to"] or "not proved",
+                     fmt(rec.get("switch_walk")), f"{took:.0f}"))
+        claims.append(f"{rec['t0']:.3f}-{rec['t1']:.3f} s: {rec['claim']}")
+        print(rows[-1], flush=True)
+        if ok:
+            sims.append(simulated(rec, model, gains, artifacts, int(count), sw))
+    proof = Table(f"The funnel up to and past the chain walk's switch to DS (shipped gains, sampled law, fitted box "
                   f"{args.radius:g}, 2 processes) and its switching window",
-                  ("windows", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
+                  ("stretch (s)", "windows", "verdict", "largest start half-width (rad)", "largest funnel half-width (rad)",
                    "swing sole clear until (s)", "no switch before (s)", "switched by (s)", "to",
-                   "chain walk's switch (s)", "time (s)"),
-                  [(str(rec["windows"]), rec["verdict"], f"{max(rec['start_half_width']):.3g}" if ok else "-",
-                    f"{max(rec['half_width_max']):.3g}" if ok else "-", fmt(sw["clear_until"]), fmt(sw["earliest"]),
-                    fmt(sw["latest"]), sw["to"] or "not proved", fmt(rec.get("switch_walk")), f"{took:.0f}")],
-                  notes=(rec["claim"],))
-    tables = [proof]
-    if ok:
-        tables.append(simulated(rec, model, gains, artifacts, args.count, sw))
-    run.write(tables)
+                   "chain walk's switch (s)", "time (s)"), rows, notes=tuple(claims))
+    run.write([proof, Table("Solutions from each start set through the chain plant's forces and the FSM (simulated)",
+                            SIM_COLUMNS, sims, notes=SIM_NOTES)])
 
 
-def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> Table:
+SIM_COLUMNS = ("stretch (s)", "solutions", "switched (by the clear instants' end)", "to", "earliest switch (s)",
+               "latest switch (s)", "inside the certified window", "time (s)")
+SIM_NOTES = ("Filter states drawn uniformly in the certified range; RK4 with 4 steps per window and the law recomputed "
+             "from each solution's own state at every control instant; the FSM's dwell taken as satisfied (the window "
+             "assumes the mode entered at least the dwell before the stretch).",)
+
+
+def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple[str, ...]:
     """The FSM on the chain plant's forces along ``count`` solutions from the start set, from
     filter states drawn uniformly in [F_low, F0_max] (support) and [0, F0_max] (swing)."""
     fsm = rec["fsm"]
@@ -105,17 +117,9 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> Table
     done = np.isfinite(times)
     inside = done & (times >= (sw["earliest"] or np.inf)) & (times <= (sw["latest"] or -np.inf))
     targets = sorted({m for _, m in switched if m})
-    return Table(f"{count} solutions from the start set through the chain plant's forces and the FSM (simulated)",
-                 ("solutions", "switched (by the clear instants' end)", "to", "earliest switch (s)", "latest switch (s)",
-                  "inside the certified window", "time (s)"),
-                 [(str(count), str(int(done.sum())), ", ".join(targets) or "-",
-                   f"{times[done].min():.3f}" if done.any() else "-", f"{times[done].max():.3f}" if done.any() else "-",
-                   f"{int(inside.sum())} of {count}", f"{took:.0f}")],
-                 notes=("Filter states drawn uniformly in the certified range; RK4 with 4 steps per window and the "
-                        "law recomputed from each solution's own state at every control instant; the FSM's dwell "
-                        "taken as satisfied (the window assumes the mode entered at least the dwell before the "
-                        "stretch).",))
-
+    return (f"{rec['t0']:.3f}-{rec['t1']:.3f}", str(count), str(int(done.sum())), ", ".join(targets) or "-",
+            f"{times[done].min():.3f}" if done.any() else "-", f"{times[done].max():.3f}" if done.any() else "-",
+            f"{int(inside.sum())} of {count}", f"{took:.0f}")
 
 if __name__ == "__main__":
     main()
