@@ -159,7 +159,7 @@ class ModeLoop:
         self._sole = ca.Function("sole", [x], [ca.vertcat(*heights) if heights else ca.DM.zeros(0)])
         # the lever rule's inputs (:meth:`lever_share`): the swing ankle's x and the whole robot's
         # centre of mass (the held foot's at (-com_across, -com_along) of the last link), as the chain plant's sensor
-        m_total = m_chain + m_foot
+        self.mass = m_total = m_chain + m_foot
         self.weight = m_total * g
         robot = ((m_chain * artifacts.function(name, "com_position")(q)
                   + m_foot * ca.DM([-mode.links[-1].com_across, -mode.links[-1].com_along])) / m_total)
@@ -436,14 +436,14 @@ class ModeLoop:
         clip((x_zmp - x_a) / (x_s - x_a), 0, 1) with x_a the support ankle, x_s the swing ankle and
         x_zmp - x_a = G_x - (h + G_z) F_x / F_z (G the robot's centre of mass relative to the support
         ankle, h the sole height, (F_x, F_z) of :meth:`support_reaction`, ``reaction``), over boxes X
-        (dim, N): (N,), [0, 1] where F_z or |x_s - x_a| > 1e-6 is not proved positive (the plant
-        shares half when the ankles are within 1e-6 m) or without a foot table."""
+        (dim, N): (N,), [0, 1] where F_z > 1e-6 m g or |x_s - x_a| > 1e-6 m is not proved (the
+        plant's ZMP is then G_x, or it shares half) or without a foot table."""
         N = X.shape[1]
         if self.foot is None:
             return Interval(np.zeros(N), np.ones(N))
         g = self._boxes["swing"](X)[0][:, 0]                                     # (3, N): x_s, G_x, G_z
         span, Fx, Fz = g[0], reaction[0], reaction[1]
-        ok = (Fz.lo > 0) & ((span.lo > 1e-6) | (span.hi < -1e-6))
+        ok = (Fz.lo > 1e-6 * self.mass) & ((span.lo > 1e-6) | (span.hi < -1e-6))
         safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
         r = (g[1] - (g[2] + self.foot.sole_height) * Fx / safe(Fz)) / safe(span)
         return Interval(np.where(ok, np.clip(r.lo, 0.0, 1.0), 0.0), np.where(ok, np.clip(r.hi, 0.0, 1.0), 1.0))

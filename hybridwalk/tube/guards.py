@@ -30,8 +30,9 @@ which the argument closes (L_j is affine and increasing in F_0) and the chain wa
 
 **The switching window** (:func:`switch_window`). For a solution that enters the stretch in SS,
 in it since at least the FSM's dwell before its last sample t_before (so its filtered support
-force there is at least F_low: the guard did not fire) and with filtered forces at most F_0,max
-(twice the robot's weight: each filtered force is a convex combination of raw ones), no switch
+force there is at least F_low: the guard did not fire) and with filtered forces there at most
+F_0,max (an assumption the claim states: twice the robot's weight; a filtered force is a convex
+combination of past raw ones, which the robot's weight and accelerations bound), no switch
 occurs before the first clear instant t_a where L_j < F_low; at the first clear instant t_b where
 U_j < F_low the guard holds, so the FSM has left SS by t_b; and when the swing foot's filtered
 force stays at most F_high from t_a to t_b (U^swing_j <= F_high) the row to the other SS cannot fire:
@@ -200,9 +201,9 @@ def fsm_words(fsm: dict[str, Any], mode: str, switch_walk: float | None = None) 
         share = "" if band <= 0 else f", its lever rule sharing the load within {1e3 * band:.3g} mm"
         return (f"; and the foot-force FSM, on the chain plant's foot forces{share}, leaves {M} for DS at a control "
                 f"instant between {sw['earliest']:.3f} s and {sw['latest']:.3f} s, for every solution in the funnel "
-                f"that enters the stretch in {M} (since at "
-                f"least the FSM's dwell, its filtered foot forces at most {sw['F0_max']:.4g} N, twice the robot's "
-                f"weight){walk}: until then the swing foot's heel and toe stay above the floor, so the chain plant's "
+                f"that enters the stretch in {M} (in it for at least the FSM's dwell at the FSM's last control "
+                f"instant before the stretch, its filtered foot forces then at most {sw['F0_max']:.4g} N, twice the "
+                f"robot's weight){walk}: until then the swing foot's heel and toe stay above the floor, so the chain plant's "
                 f"dynamics are the funnel's model and the solution is in the funnel until it switches{after}")
     if not clear > 0:
         return (f"; that the FSM stays in {M} is not proved, and the swing foot may touch the floor (its heel or "
