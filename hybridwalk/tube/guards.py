@@ -174,13 +174,13 @@ def fsm_record(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNomin
                inputs: dict[str, float]) -> dict[str, Any]:
     """The record's ``fsm``: :func:`no_switch` and :func:`switch_window` at the stretch's control
     instants (the nodes that are the reference's 1 ms samples, the last excepted) with the force
-    bounds of the window starting at each (:func:`guard_forces`); the clear instants are those
-    before the first window whose box may touch the floor."""
+    bounds of the window starting at each (:func:`guard_forces`); no switch needs every window
+    clear, the window the clear instants: those before the first window whose box may touch the floor."""
     at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
     touch = np.flatnonzero(~(b.swing_clearance > 0))
     clear = at < (touch[0] if len(touch) else len(b.t))
     lo, hi, swing = guard_forces(b, at, inputs["band"])
-    out = no_switch(nominal.t[at], lo, bool(clear.all()), float(b.swing_clearance.min()), band=inputs["band"],
+    out = no_switch(nominal.t[at], lo, not len(touch), float(b.swing_clearance.min()), band=inputs["band"],
                     F_low=inputs["F_low"], filter_tau=inputs["filter_tau"], t_before=inputs["t_before"],
                     F0_walk=inputs["F0_walk"])
     out["switch"] = switch_window(nominal.t[at][clear], lo[clear], hi[clear], swing[clear], F_low=inputs["F_low"],
