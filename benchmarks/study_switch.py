@@ -1,11 +1,12 @@
 """The end of COMAN's right support: the funnel up to the FSM's switch to DS and the certified
 switching window (issue 14, item 3). A measurement beside a certificate, not the report's.
 
-    python benchmarks/study_switch.py [--stretches 0.888:232:200,0.102:1018:50] [--radius 2.5e-4]
+    python benchmarks/study_switch.py [--stretches 0.888:232:200,0.102:1018:50,0.888:232:50:lss] [--radius 2.5e-4]
 
-Each stretch at:ms:count (:func:`hybridwalk.tubes.walk_stretch`) starts ``at`` s into the middle
-right-support phase of the default walk (5.312 s + 0.888 s = 6.200 s: its last 200 ms; 5.312 s +
-0.102 s = 5.414 s: the whole phase from the FSM's dwell on) and runs ``ms`` ms, past the chain
+Each stretch at:ms:count[:mode] (:func:`hybridwalk.tubes.walk_stretch`) starts ``at`` s into the
+middle phase of ``mode`` (default rss) of the default walk (right support: 5.312 s + 0.888 s =
+6.200 s, its last 200 ms; 5.312 s + 0.102 s = 5.414 s, the whole phase from the FSM's dwell on;
+the left support's last 200 ms, 4.950 s) and runs ``ms`` ms, past the chain
 walk's own switch to DS (6.400 s; a stretch may reach 50 ms past it,
 :data:`hybridwalk.tubes.SWITCH_REACH`), with the walk's sampled controller and the fitted box of
 largest half-width ``--radius``, in 2 processes. The record's ``fsm["switch"]``
@@ -35,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from _results import Run, Table  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
-from hybridwalk.model.modes import embedding  # noqa: E402
+from hybridwalk.model.modes import SUPPORT, embedding  # noqa: E402
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, funnel_solutions  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step  # noqa: E402
@@ -44,8 +45,8 @@ from hybridwalk.walk.plant import Plant  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--stretches", default="0.888:232:200,0.102:1018:50",
-                    help="at (s):duration (ms):simulated solutions, comma-separated")
+    ap.add_argument("--stretches", default="0.888:232:200,0.102:1018:50,0.888:232:50:lss",
+                    help="at (s):duration (ms):simulated solutions[:mode, default rss], comma-separated")
     ap.add_argument("--radius", type=float, default=2.5e-4)
     args = ap.parse_args()
     run = Run("study_switch", ("numpy", "casadi", "scipy"))
@@ -55,18 +56,19 @@ def main() -> None:
     fmt = lambda v: "-" if v is None else f"{v:.3f}"  # noqa: E731
     rows, claims, sims = [], [], []
     for item in args.stretches.split(","):
-        at, ms, count = item.split(":")
-        options = FunnelOptions(at=float(at), duration=int(ms) / 1000, radius=args.radius)
+        at, ms, count, *rest = item.split(":")
+        mode = rest[0] if rest else "rss"
+        options = FunnelOptions(mode=mode, at=float(at), duration=int(ms) / 1000, radius=args.radius)
         start = time.perf_counter()
         rec = funnel_along_walk(model, gains, artifacts, options, workers=2).record
         took = time.perf_counter() - start
         sw = rec["fsm"]["switch"]
         ok = rec["verdict"] == "certified"
-        rows.append((f"{rec['t0']:.3f}-{rec['t1']:.3f}", str(rec["windows"]), rec["verdict"],
+        rows.append((f"{mode.upper()} {rec['t0']:.3f}-{rec['t1']:.3f}", str(rec["windows"]), rec["verdict"],
                      f"{max(rec['start_half_width']):.3g}" if ok else "-", f"{max(rec['half_width_max']):.3g}" if ok else "-",
                      fmt(sw["clear_until"]), fmt(sw["earliest"]), fmt(sw["latest"]), sw["to"] or "not proved",
                      fmt(rec.get("switch_walk")), f"{took:.0f}"))
-        claims.append(f"{rec['t0']:.3f}-{rec['t1']:.3f} s: {rec['claim']}")
+        claims.append(f"{mode.upper()} {rec['t0']:.3f}-{rec['t1']:.3f} s: {rec['claim']}")
         print(rows[-1], flush=True)
         if ok:
             sims.append(simulated(rec, model, gains, artifacts, int(count), sw))
@@ -90,34 +92,37 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
     """The FSM on the chain plant's forces along ``count`` solutions from the start set, from
     filter states drawn uniformly in [F_low, F0_max] (support) and [0, F0_max] (swing)."""
     fsm = rec["fsm"]
-    mode = model.mode("rss")
-    n, S, E = len(mode.links), np.asarray(mode.S, float), embedding(model, "rss")
+    name = rec["mode"]
+    mode = model.mode(name)
+    n, S, E = len(mode.links), np.asarray(mode.S, float), embedding(model, name)
     sim_fsm = FsmOptions(F_high=sw["F_high"], F_low=fsm["F_low"], dwell=0.0, filter_tau=fsm["filter_tau"])
     rng = np.random.default_rng(0)
-    states = [FsmState("rss", 0.0, float(a), float(b), fsm["t_before"])
-              for a, b in zip(rng.uniform(0, sw["F0_max"], count), rng.uniform(fsm["F_low"], sw["F0_max"], count))]
+    swing0, support0 = rng.uniform(0, sw["F0_max"], count), rng.uniform(fsm["F_low"], sw["F0_max"], count)
+    left = SUPPORT[name] == "left"                              # the FSM's filter holds (F_L, F_R)
+    states = [FsmState(name, 0.0, float(b if left else a), float(a if left else b), fsm["t_before"])
+              for a, b in zip(swing0, support0)]
     nodes, ref = np.asarray(rec["check"]["t"]), np.asarray(rec["check"]["reference"]["t"])
     plant = Plant(artifacts)
     switched: list[tuple[float, str]] = [(np.nan, "")] * count
     start = time.perf_counter()
-    for k, y in funnel_solutions(rec, model, gains.mode("rss"), artifacts, count=count, substeps=4, seed=5):
+    for k, y in funnel_solutions(rec, model, gains.mode(name), artifacts, count=count, substeps=4, seed=5):
         t = nodes[k + 1]
         if t not in ref or t > sw["clear_until"]:
             continue
         x = np.concatenate([y[:n], S @ y[:n] + y[n:2 * n], y[2 * n:3 * n], S @ y[2 * n:3 * n] + y[3 * n:]])
         for i, col in enumerate((E @ x).T):
-            if states[i].mode != "rss":
+            if states[i].mode != name:
                 continue
-            f = np.asarray(plant.sense["rss"](col, np.zeros(2))[1]).ravel()
+            f = np.asarray(plant.sense[name](col, np.zeros(2))[1]).ravel()
             states[i] = fsm_step(states[i], float(f[0]), float(f[1]), float(t), sim_fsm)
-            if states[i].mode != "rss":
+            if states[i].mode != name:
                 switched[i] = (float(t), states[i].mode)
     took = time.perf_counter() - start
     times = np.array([s for s, _ in switched])
     done = np.isfinite(times)
     inside = done & (times >= (sw["earliest"] or np.inf)) & (times <= (sw["latest"] or -np.inf))
     targets = sorted({m for _, m in switched if m})
-    return (f"{rec['t0']:.3f}-{rec['t1']:.3f}", str(count), str(int(done.sum())), ", ".join(targets) or "-",
+    return (f"{name.upper()} {rec['t0']:.3f}-{rec['t1']:.3f}", str(count), str(int(done.sum())), ", ".join(targets) or "-",
             f"{times[done].min():.3f}" if done.any() else "-", f"{times[done].max():.3f}" if done.any() else "-",
             f"{int(inside.sum())} of {count}", f"{took:.0f}")
 
