@@ -37,6 +37,7 @@ from _results import Run, Table  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
 from hybridwalk.model.modes import SUPPORT, embedding  # noqa: E402
+from hybridwalk.tube.closed_loop import from_deflections  # noqa: E402
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, funnel_solutions  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 from hybridwalk.walk.fsm import FsmOptions, FsmState, fsm_step  # noqa: E402
@@ -94,7 +95,7 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
     fsm = rec["fsm"]
     name = rec["mode"]
     mode = model.mode(name)
-    n, S, E = len(mode.links), np.asarray(mode.S, float), embedding(model, name)
+    S, E = np.asarray(mode.S, float), embedding(model, name)
     sim_fsm = FsmOptions(F_high=sw["F_high"], F_low=fsm["F_low"], dwell=0.0, filter_tau=fsm["filter_tau"])
     rng = np.random.default_rng(0)
     swing0, support0 = rng.uniform(0, sw["F0_max"], count), rng.uniform(fsm["F_low"], sw["F0_max"], count)
@@ -109,8 +110,7 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
         t = nodes[k + 1]
         if t not in ref or t > sw["clear_until"]:
             continue
-        x = np.concatenate([y[:n], S @ y[:n] + y[n:2 * n], y[2 * n:3 * n], S @ y[2 * n:3 * n] + y[3 * n:]])
-        for i, col in enumerate((E @ x).T):
+        for i, col in enumerate(from_deflections(y.T, S) @ E.T):
             if states[i].mode != name:
                 continue
             f = np.asarray(plant.sense[name](col, np.zeros(2))[1]).ravel()

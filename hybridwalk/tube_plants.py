@@ -52,6 +52,7 @@ from hybridwalk.model.biped import SIDES, site_index
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains, ModeGains
 from hybridwalk.model.modes import OTHER_SIDE, SUPPORT
+from hybridwalk.tube.closed_loop import from_deflections
 from hybridwalk.tubes import TUBE_FILE, funnel_starts, recheck_funnel
 from hybridwalk.walk.physical import CONTACT_STATES, FOOT_FIELDS, sampler, split_state, state_size
 
@@ -106,7 +107,7 @@ def floating_state(dynamics, model: Model, mode: str, y: np.ndarray, ankle_x: fl
     E, Em, S = model.embedding(mode), model.motor_embedding(mode), np.asarray(model.mode(mode).S, float)
     side = SUPPORT[mode]
     n, m = E.shape[1], Em.shape[1]
-    q, delta, dq, ddelta = y[:n], y[n:n + m], y[n + m:2 * n + m], y[2 * n + m:]
+    q, theta, dq, dtheta = np.split(from_deflections(y, S), np.cumsum([n, m, n]))
     qf = np.concatenate([np.zeros(3), E @ q])
     qf[2] = -dynamics.sites(qf)[site_index(side, "foot_angle")]     # the foot angle is the sum of pitch and joints
     s = dynamics.sites(qf)
@@ -115,7 +116,7 @@ def floating_state(dynamics, model: Model, mode: str, y: np.ndarray, ankle_x: fl
     J = dynamics.site_values(qf, np.zeros(len(qf)))[1][[site_index(side, k) for k in _FOOT_FRAME]]
     dq_phys = E @ dq
     dqf = np.concatenate([-np.linalg.solve(J[:, :3], J[:, 3:] @ dq_phys), dq_phys])
-    return qf, dqf, Em @ (S @ q + delta), Em @ (S @ dq + ddelta)
+    return qf, dqf, Em @ theta, Em @ dtheta
 
 
 def mode_state(model: Model, mode: str, q: np.ndarray, dq: np.ndarray, theta: np.ndarray, dtheta: np.ndarray

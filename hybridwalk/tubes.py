@@ -50,7 +50,7 @@ from hybridwalk.model.modes import embedding
 from hybridwalk.records import as_lists, pack_upper, unpack_upper
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
-from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words
+from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words, switch_proved
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
 from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, reference_at,
                                      start_metric)
@@ -261,8 +261,8 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch"
                         f"{fsm_words(rec['fsm'], o.mode, rec['switch_walk'])}. Not covered: the rest of the gait, the "
-                        + ("switch before the stretch and what follows the one in it" if rec["fsm"]["switch"]["to"]
-                           and not rec["fsm"]["proved"] else "switches before and after the stretch")
+                        + ("switch before the stretch and what follows the one in it" if switch_proved(rec["fsm"])
+                           else "switches before and after the stretch")
                         + ", the impacts, the physical plants' "
                         "contacts" + (", the controller's 1 kHz sampling." if o.law == "continuous" else "."))
     else:

@@ -8,7 +8,7 @@ import pytest
 from hybridwalk.bounds.interval import Interval
 from hybridwalk.model.gains import load_gains
 from hybridwalk.bounds.linear import solve_enclosure
-from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
+from hybridwalk.tube.closed_loop import ModeLoop, from_deflections, to_deflections
 
 MODE = "rss"
 
@@ -318,3 +318,14 @@ def test_the_feedforward_voltage_is_the_reference_rate_terms_by_finite_differenc
         ff.voltage(y0, qd)
     with pytest.raises(ValueError, match="continuous law is the paper's"):
         ff.rhs(y0, qd)
+
+
+def test_from_deflections_undoes_to_deflections_for_square_and_tall_S():
+    """theta = S q + delta back from y, for a single support's square S and the DS chain's 6 x 3."""
+    rng = np.random.default_rng(7)
+    for S in (rng.normal(size=(6, 6)), rng.normal(size=(6, 3))):
+        n, m = S.shape[1], S.shape[0]
+        x = rng.normal(size=(5, 2 * (n + m)))
+        y = to_deflections(x, S)
+        np.testing.assert_allclose(y[:, n:n + m], x[:, n:n + m] - x[:, :n] @ S.T)
+        np.testing.assert_allclose(from_deflections(y, S), x, rtol=0, atol=1e-14)

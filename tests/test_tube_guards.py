@@ -12,6 +12,7 @@ import pytest
 
 from hybridwalk.model.gains import load_gains
 from hybridwalk.tube import funnel as fu
+from hybridwalk.tube.closed_loop import from_deflections
 from hybridwalk.tube.guards import fsm_words, guard_forces, no_switch, switch_window
 from hybridwalk.model.modes import embedding
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, funnel_solutions, recheck_funnel, tube_bytes
@@ -167,14 +168,12 @@ def test_the_force_bounds_hold_the_chain_plants_forces_along_solutions_in_the_fu
     at = np.flatnonzero(np.isin(nodes[:-1], ref))
     lo, hi, swing = guard_forces(b, at, record["fsm"]["contact_band"])
     plant, E, S = Plant(coman_artifacts), embedding(coman, "rss"), np.asarray(coman.mode("rss").S, float)
-    n = len(coman.mode("rss").links)
     checked = 0
     for k, y in funnel_solutions(record, coman, gains, coman_artifacts, count=12, substeps=4, seed=2):
         j = np.flatnonzero(at == k + 1)
         if not len(j):
             continue
-        x = np.concatenate([y[:n], S @ y[:n] + y[n:2 * n], y[2 * n:3 * n], S @ y[2 * n:3 * n] + y[3 * n:]])
-        for col in (E @ x).T:
+        for col in from_deflections(y.T, S) @ E.T:
             f = np.asarray(plant.sense["rss"](col, np.zeros(2))[1]).ravel()
             assert lo[j[0]] <= f[1] <= hi[j[0]] and f[0] <= swing[j[0]]
             checked += 1

@@ -51,7 +51,7 @@ from hybridwalk.tube.nominal import HermiteNominal
 from hybridwalk.walk.controller import mode_feedforward
 from hybridwalk.walk.plant import swing_sole_points
 
-__all__ = ["ModeLoop", "centre_of_pressure", "lead", "trail", "transposed", "to_deflections"]
+__all__ = ["ModeLoop", "centre_of_pressure", "lead", "trail", "transposed", "to_deflections", "from_deflections"]
 
 
 def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
@@ -59,6 +59,13 @@ def to_deflections(x: np.ndarray, S: np.ndarray) -> np.ndarray:
     n, m = S.shape[1], S.shape[0]
     q, theta, dq, dtheta = x[..., :n], x[..., n:n + m], x[..., n + m:2 * n + m], x[..., 2 * n + m:]
     return np.concatenate([q, theta - q @ S.T, dq, dtheta - dq @ S.T], axis=-1)
+
+
+def from_deflections(y: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """x = (q, S q + delta, q', S q' + delta') of states y (..., dim): :func:`to_deflections` undone."""
+    n, m = S.shape[1], S.shape[0]
+    q, delta, dq, ddelta = y[..., :n], y[..., n:n + m], y[..., n + m:2 * n + m], y[..., 2 * n + m:]
+    return np.concatenate([q, delta + q @ S.T, dq, ddelta + dq @ S.T], axis=-1)
 
 
 def lead(X: Interval) -> Interval:
@@ -153,17 +160,15 @@ class ModeLoop:
         # its y-derivative with q'' = R a~, dq''/dy = R Y~: d/dy = d/dx + (d/da~) Y~ (the centred form)
         self._force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
                                       [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
-        # the swing foot's heel and toe heights above the floor (:meth:`swing_height`)
-        heights = ([] if self.foot is None else
-                   [p[1] for p in swing_sole_points(artifacts, mode, self.foot, q)[2]])
-        self._sole = ca.Function("sole", [x], [ca.vertcat(*heights) if heights else ca.DM.zeros(0)])
-        # the lever rule's inputs (:meth:`lever_share`): the swing ankle's x and the whole robot's
-        # centre of mass (the held foot's at (-com_across, -com_along) of the last link), as the chain plant's sensor
+        # the swing foot's ankle and its heel and toe heights above the floor (:meth:`swing_height`)
+        ankle_s, _, soles = (None, None, []) if self.foot is None else swing_sole_points(artifacts, mode, self.foot, q)
+        self._sole = ca.Function("sole", [x], [ca.vertcat(*[p[1] for p in soles]) if soles else ca.DM.zeros(0)])
+        # the lever rule's inputs (:meth:`lever_share`): the swing ankle's x, the robot's centre of mass as the plant's
         self.mass = m_total = m_chain + m_foot
         self.weight = m_total * g
         robot = ((m_chain * artifacts.function(name, "com_position")(q)
                   + m_foot * ca.DM([-mode.links[-1].com_across, -mode.links[-1].com_along])) / m_total)
-        swing = [] if self.foot is None else [swing_sole_points(artifacts, mode, self.foot, q)[0][0], robot[0], robot[1]]
+        swing = [] if self.foot is None else [ankle_s[0], robot[0], robot[1]]
         self._swing = ca.Function("swing", [x], [ca.vertcat(*swing) if swing else ca.DM.zeros(0)])
         # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
         mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])

@@ -51,7 +51,7 @@ from hybridwalk.model.modes import SUPPORT
 from hybridwalk.tube.funnel import WindowBounds
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "fsm_words"]
+__all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "switch_proved", "fsm_words"]
 
 
 def _filtered(F0: float, a: Interval, raw: np.ndarray, end: str) -> np.ndarray:
@@ -189,12 +189,18 @@ def fsm_record(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNomin
     return out
 
 
+def switch_proved(fsm: dict[str, Any]) -> bool:
+    """Whether a record's ``fsm`` entry proves a switch to DS inside the stretch (and no stay
+    throughout): what the claim then says of the stretch's end."""
+    return not fsm["proved"] and (fsm.get("switch") or {}).get("to") == "ds"
+
+
 def fsm_words(fsm: dict[str, Any], mode: str, switch_walk: float | None = None) -> str:
     """The claim's sentence on the FSM (:func:`no_switch`, :func:`switch_window`); ``switch_walk``:
     the chain walk's own switch out of the mode in the stretch (s), when it has one."""
     M, clear, band = mode.upper(), fsm["swing_clearance_min"], fsm["contact_band"]
     sw = fsm.get("switch") or {}
-    if not fsm["proved"] and sw.get("latest") is not None and sw.get("to") == "ds":
+    if switch_proved(fsm):
         walk = "" if switch_walk is None else f"; the chain walk's at {switch_walk:.3f} s"
         after = ("" if clear > 0 else "; after the switch the swing foot may touch the floor, and the funnel is about "
                  f"the {M} model only")
