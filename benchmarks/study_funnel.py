@@ -3,7 +3,7 @@ what closes and what does not (issue 14). A measurement, not a certificate.
 
     python benchmarks/study_funnel.py [--at 0.1] [--ms 20] [--per-ms 10] [--radii 1e-4,3e-4,1e-3,2e-3,5e-3]
                                       [--decay 2] [--defect-pieces 4] [--law sampled]
-                                      [--phase [--phase-runs continuous:2e-3,sampled:5e-4]]
+                                      [--phase [--phase-runs continuous:2e-3,sampled:5e-4,sampled:2e-3:ds]]
 
 The stretch is the one ``hybridwalk tube`` checks (:func:`hybridwalk.tubes.walk_stretch`): the
 RSS mode chain (support foot held) with the paper's PDD law and gravity compensation at the
@@ -28,9 +28,11 @@ walk's sampled controller) for each gain set of :func:`hybridwalk.tube.gain_sets
 shipped gains, the shipped gains with K1 the uniform value that gives the paper's Table II
 lambda_min(T) (K2 and K3 are not implied by the paper), the committed retuned (switched), robust
 and tube-synthesised gains (each when its file is in certificates/coman); and with ``--phase`` the funnel over
-nearly the whole middle right-support phase (from 2 ms after it starts to 10 ms before it ends,
-for each law and box of ``--phase-runs``: by default the continuous law with the box 2e-3 and the
-walk's sampled controller with the box 5e-4), in 2 processes.
+nearly the whole middle phase of a mode (from 2 ms after it starts to 10 ms before it ends, for
+each law, box and mode of ``--phase-runs``: by default the right support with the continuous law
+and the box 2e-3 and with the walk's sampled controller and the box 5e-4, and the double support
+(both feet welded, :class:`hybridwalk.tube.closed_loop.ModeLoop`) with the sampled controller and
+the box 2e-3), in 2 processes.
 """
 
 from __future__ import annotations
@@ -67,8 +69,8 @@ def main() -> None:
                     help="the control law of the gain-set funnels (the box scan is the continuous law's)")
     ap.add_argument("--phase", action="store_true",
                     help="also the funnel over (nearly) the whole right-support phase (2 processes; 10-30 minutes)")
-    ap.add_argument("--phase-runs", default="continuous:2e-3,sampled:5e-4",
-                    help="the whole-phase funnels: law:box pairs, comma-separated")
+    ap.add_argument("--phase-runs", default="continuous:2e-3,sampled:5e-4,sampled:2e-3:ds",
+                    help="the whole-phase funnels: law:box[:mode] (mode rss by default), comma-separated")
     args = ap.parse_args()
     run = Run("study_funnel", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
@@ -99,7 +101,8 @@ def main() -> None:
     tables = [scan_table(args, nominal, K, rows), gains_table(model, artifacts, dataclasses.replace(options, law=args.law)),
               simulation_table(model, artifacts, dataclasses.replace(options, law=args.law))]
     if args.phase:
-        runs = [(law, float(r)) for law, r in (item.split(":") for item in args.phase_runs.split(","))]
+        items = [item.split(":") for item in args.phase_runs.split(",")]
+        runs = [(v[0], float(v[1]), v[2] if len(v) > 2 else "rss") for v in items]
         tables.append(phase_table(model, artifacts, options, st, runs))
     run.write(tables)
 
@@ -167,30 +170,30 @@ def simulation_table(model, artifacts, options, count: int = 200) -> Table:
                         "their solutions may leave.",))
 
 
-def phase_table(model, artifacts, options, short, runs: list[tuple[str, float]]) -> Table:
-    """The funnel from 2 ms after the middle right-support phase starts to 10 ms before it ends,
-    for each (law, box half-width) of ``runs``."""
-    phases = [s for s in short.sim.segments() if s[0] == "rss"]
-    _, a, b = phases[len(phases) // 2]                  # the phase walk_stretch takes
-    ms = int((b - a - 0.012) * 1000)
+def phase_table(model, artifacts, options, short, runs: list[tuple[str, float, str]]) -> Table:
+    """The funnel from 2 ms after the middle phase of a mode starts to 10 ms before it ends, for
+    each (law, box half-width, mode) of ``runs``."""
     rows, claims = [], []
-    for law, radius in runs:
-        o = dataclasses.replace(options, at=0.002, duration=ms / 1000, law=law, radius=radius)
+    for law, radius, mode in runs:
+        phases = [s for s in short.sim.segments() if s[0] == mode]
+        _, a, b = phases[len(phases) // 2]              # the phase walk_stretch takes
+        ms = int((b - a - 0.012) * 1000)
+        o = dataclasses.replace(options, mode=mode, at=0.002, duration=ms / 1000, law=law, radius=radius)
         start = time.perf_counter()
         r = funnel_along_walk(model, load_gains(None, model), artifacts, o, workers=2).record
         took = time.perf_counter() - start
         ok = r["verdict"] == "certified"
-        rows.append((law, f"{radius:g}", f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
+        rows.append((mode.upper(), law, f"{radius:g}", f"{r['t0']:.3f}-{r['t1']:.3f}", str(r["windows"]), r["verdict"],
                      f"{max(r['start_half_width']):.3g}" if ok else "-", f"{max(r['half_width_max']):.3g}" if ok else "-",
                      f"{max(r['half_width_windows'][-1]):.3g}" if ok else "-",
                      f"{max(r['tracking_bound_max']):.4g}" if ok else "-",
                      f"{max(r['simulated_error_max']):.4g}" if "simulated_error_max" in r else "-",
                      f"{r['rate_max']:+.3g}" if r.get("rate_max") is not None else "-",
                      f"{max(r['voltage_max']):.3g}" if "voltage_max" in r else "-", f"{took:.0f}"))
-        claims.append(f"{law}, box {radius:g}: {r['claim']}")
+        claims.append(f"{mode.upper()}, {law}, box {radius:g}: {r['claim']}")
         print(rows[-1], flush=True)
-    return Table("The funnel over nearly the whole middle right-support phase (shipped gains, 2 processes)",
-                 ("law", "box", "stretch (s)", "windows", "verdict", "largest start half-width (rad)",
+    return Table("The funnel over nearly the whole middle phase of a mode (shipped gains, 2 processes)",
+                 ("mode", "law", "box", "stretch (s)", "windows", "verdict", "largest start half-width (rad)",
                   "largest funnel half-width (rad)", "funnel half-width in the last window (rad)", "largest tracking bound (rad)", "chain walk's largest error (rad)",
                   "rate bound (1/s)", "largest |u| (V)", "time (s)"), rows, notes=tuple(claims))
 

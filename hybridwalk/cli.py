@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--derivations", default="derivations", metavar="DIR",
                    help="parent folder of the generated functions, DIR/<model>/ (default: derivations)")
     p.add_argument("--out", default="certificates", help="parent folder; OUT/<model>/tube.json (default: certificates)")
-    p.add_argument("--mode", default="rss", help="the single-support mode of the stretch (default: rss)")
+    p.add_argument("--mode", default="rss", help="the mode of the stretch: a single support, or ds (default: rss)")
     p.add_argument("--at", type=_number(0, 2, "s", with_low=True), default=0.1, metavar="S",
                    help="start of the stretch after the middle phase of MODE starts (default: 0.1)")
     p.add_argument("--duration", type=_number(0, 1.2, "s"), default=0.02, metavar="S",

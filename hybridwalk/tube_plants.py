@@ -295,6 +295,9 @@ def report_tube_record(folder: Path, model: Model, cert: dict[str, Any]) -> dict
     mode = record.get("mode") if isinstance(record.get("mode"), str) else ""
     if mode not in cert["modes"]:
         raise ArtifactError(f"{path}: not a record `hybridwalk tube` wrote for {model.name}; run it again")
+    if model.mode(mode).n_drives != len(model.mode(mode).links):
+        raise ArtifactError(f"{path}: a double-support funnel; the report's funnel section is about a single "
+                            "support (write the DS record to another --out)")
     gains, artifacts = {m: mode_gains(r["gains"]) for m, r in cert["modes"].items()}, open_artifacts(model)
     why = recheck_funnel(record, model, gains[mode], artifacts, workers=min(2, os.cpu_count() or 1))
     if why:

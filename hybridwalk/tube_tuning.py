@@ -181,7 +181,7 @@ def synthesise_tube_gains(model: Model, start: Gains, artifacts, options: TubeTu
     mode's drives), the funnels' bounds in ``workers`` processes (the result does not depend on
     it); ``say`` receives a progress line per step."""
     o = options
-    check_stretch_mode(model, o.funnel.mode)
+    check_stretch_mode(model, o.funnel.mode, single_support=True)
     tuned = model.mode(o.funnel.mode).mirror_of or o.funnel.mode
     g0 = start.mode(tuned)
     if not all(np.allclose(k, k[0]) for k in (g0.K1, g0.K2, g0.K3)):

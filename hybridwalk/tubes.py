@@ -49,6 +49,7 @@ from hybridwalk.model.gains import FEEDFORWARDS, Gains
 from hybridwalk.model.modes import embedding
 from hybridwalk.records import as_lists, pack_upper, unpack_upper
 from hybridwalk.tube import funnel as fu
+from hybridwalk.tube.claims import contact_words, contact_words_ds, dwell_words
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words, switch_proved
 from hybridwalk.tube.nominal import HermiteNominal, rk4_step
@@ -151,12 +152,20 @@ class Stretch:
     samples: np.ndarray | None = None
 
 
-def check_stretch_mode(model: Model, mode: str) -> None:
-    """Refuse (:class:`OptionError`) a ``mode`` that is not a single-support mode of ``model``
-    (every link driven), the modes a stretch can lie in."""
-    if mode not in model.mode_names or model.mode(mode).n_drives != len(model.mode(mode).links):
-        raise OptionError(f"tube: mode must be a single-support mode of {model.name} "
-                          f"({', '.join(m for m in model.mode_names if m != 'ds')}), got {mode!r}")
+def check_stretch_mode(model: Model, mode: str, *, single_support: bool = False) -> None:
+    """Refuse (:class:`OptionError`) a ``mode`` that is not a mode of ``model``, or with
+    ``single_support`` one that is not a single-support mode (every link driven)."""
+    names = [m for m in model.mode_names
+             if not single_support or model.mode(m).n_drives == len(model.mode(m).links)]
+    if mode not in names:
+        kind = "a single-support mode" if single_support else "a mode"
+        raise OptionError(f"tube: mode must be {kind} of {model.name} ({', '.join(names)}), got {mode!r}")
+
+
+def feet_span(sim, k: int) -> float:
+    """x_L - x_R (m) of the chain walk's welded feet at its sample k (a double-support phase: the
+    span :class:`hybridwalk.tube.closed_loop.ModeLoop` needs there)."""
+    return float(sim.ankle_left[k, 0] - sim.ankle_right[k, 0])
 
 
 def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions()) -> Stretch:
@@ -180,9 +189,10 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
     mode, mg = model.mode(o.mode), gains.mode(o.mode)
     tr, qr = walk.t[i0 - 2:i0 + steps + 3], walk.reference(o.mode)[i0 - 2:i0 + steps + 3]
     reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
-    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward)
-    T, Ti = fu.deflection_scaling(mode, mg)
     k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
+    span = feet_span(sim, k_sim) if mode.n_drives != len(mode.links) else None
+    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward, span)
+    T, Ti = fu.deflection_scaling(mode, mg)
     y0 = to_deflections(sim.x[k_sim] @ np.linalg.pinv(embedding(model, o.mode)).T, np.asarray(mode.S, float))
     nodes = fu.refined_nodes(reference, 2, 2 + steps, o.per_ms)
     if o.law == "continuous":
@@ -237,8 +247,12 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
     simulated = np.abs(q_sim - sim.q_d[k_sim:k_sim + steps + 1] @ np.linalg.pinv(model.embedding(o.mode)).T).max(axis=0)
     t_sim = sim.t[k_sim:k_sim + steps + 1]
     _, cop = loop.support_reaction(to_deflections(x_sim, loop.S).T)
-    rec["fsm"] = fsm_record(F.bounds, nominal, reference, fsm_inputs(sim, k_sim, o.mode, loop.weight))
+    ds = loop.double_support
+    rec["fsm"] = None if ds else fsm_record(F.bounds, nominal, reference, fsm_inputs(sim, k_sim, o.mode, loop.weight))
     rec["switch_walk"] = next((float(s.t) for s in sim.switches if s.source == o.mode and t0 < s.t <= t1), None)
+    if ds:
+        entered = max(float(s.t) for s in sim.switches if s.target == o.mode and s.t <= t0 + 1e-9)
+        rec |= {"span": loop.span, "entered_walk": entered, "dwell": float(sim.fsm.dwell)}
     rec |= {"nominal_lag_max": as_lists(lag), "simulated_error_max": as_lists(simulated),
             "simulated_t": as_lists(t_sim), "simulated_deviation": as_lists(np.abs(q_sim - nominal(t_sim)[:, :n])),
             "simulated_cop": as_lists(cop)}
@@ -254,14 +268,17 @@ def _record(model: Model, o: FunnelOptions, F: fu.Funnel, nominal: HermiteNomina
         track = up(lag_windows + F.half_widths[:, :n]).max(axis=0)
         rec |= {"start_half_width": as_lists(start), "half_width_max": as_lists(half),
                 "tracking_bound_max": as_lists(track), "half_width_windows": as_lists(F.half_widths[:, :n])}
-        rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} (support foot held; {law}, the voltage "
-                        f"as the law gives it, at most {u.max():.3g} V over the funnel; {_contact(F.bounds)}), along the "
-                        "planned reference from "
+        held = (f"both feet welded {1e3 * abs(loop.span):.4g} mm apart, the legs moving as their average with each "
+                "motor's spring on its own leg, as the chain plant's" if ds else "support foot held")
+        rec["claim"] = (f"For the {o.mode.upper()} mode model of {model.name} ({held}; {law}, the voltage "
+                        f"as the law gives it, at most {u.max():.3g} V over the funnel; "
+                        f"{contact_words_ds(F.bounds) if ds else contact_words(F.bounds)}), along the planned reference from "
                         f"{t0:.3f} s to {t1:.3f} s: every solution that starts within the ellipsoid around the "
                         f"chain walk's state at {t0:.3f} s (link-angle half-widths up to {start.max():.3g} rad) stays "
                         f"in the funnel (link-angle half-widths up to {half.max():.3g} rad) for the whole stretch"
-                        f"{fsm_words(rec['fsm'], o.mode, rec['switch_walk'])}. Not covered: the rest of the gait, the "
-                        + ("switch before the stretch and what follows the one in it" if switch_proved(rec["fsm"])
+                        + (dwell_words(rec, t1) if ds else fsm_words(rec['fsm'], o.mode, rec['switch_walk']))
+                        + ". Not covered: the rest of the gait, the "
+                        + ("switch before the stretch and what follows the one in it" if not ds and switch_proved(rec["fsm"])
                            else "switches before and after the stretch")
                         + ", the impacts, the physical plants' "
                         "contacts" + (", the controller's 1 kHz sampling." if o.law == "continuous" else "."))
@@ -300,23 +317,10 @@ def _contact_record(b: fu.WindowBounds) -> dict[str, Any]:
             "cop_margin_windows": [[_finite(v) for v in row] for row in b.cop_margin]}
 
 
-def _contact(b: fu.WindowBounds) -> str:
-    """The support foot's reaction over the funnel, in words."""
-    fz = float(b.normal_force.min())
-    if fz <= 0:
-        return (f"the support foot's normal force is not proved positive over the funnel (its lower bound is "
-                f"{fz:.4g} N): the held foot is an assumption there")
-    heel, toe = (float(v) for v in b.cop_margin.min(axis=0))
-    if min(heel, toe) > 0:
-        cop = f"its centre of pressure at least {1e3 * heel:.3g} mm from the heel and {1e3 * toe:.3g} mm from the toe"
-    elif np.isfinite(min(heel, toe)):
-        cop = ("its centre of pressure not proved within the sole: up to "
-               + " and ".join(f"{-1e3 * v:.3g} mm beyond the {name}" for name, v in (("heel", heel), ("toe", toe)) if v <= 0)
-               + ": that the held foot does not tip is an assumption there")
-    else:
-        cop = "its centre of pressure not bounded (the model has no foot table): that the held foot does not tip is an assumption"
-    return (f"the support foot's normal force at least {fz:.4g} N, |F_x| / F_z at most {float(b.friction.max()):.3g} "
-            f"and {cop}")
+
+
+
+
 
 
 def _lag_windows(nominal: HermiteNominal, reference: HermiteNominal, n: int) -> np.ndarray:
@@ -353,11 +357,12 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
         return ""
     try:
         o, nominal, reference, samples, P, P_end, rho0, decay = _parsed(record, model)
+        span = _span(record, model.mode(o.mode))
     except (KeyError, TypeError, ValueError, IndexError, OptionError) as exc:
         return f"the record is malformed ({type(exc).__name__}: {str(exc)[:80]})"
     mode, mg = model.mode(o.mode), mode_gains
     d = 2 * (len(mode.links) + mode.n_drives)
-    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward)
+    loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward, span)
     T, Ti = fu.deflection_scaling(mode, mg)
     law = None if samples is None else SampledLaw(samples, P_end, held_voltages(loop, reference, nominal, samples),
                                                   law_matrix(loop, T, Ti))
@@ -377,6 +382,8 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
         if any(record.get(key) != value for key, value in recomputed.items()):
             return "the recomputed contact bounds (normal force, friction, centre of pressure) differ from the record's"
         stored = record.get("fsm")
+        if loop.double_support:
+            return "" if stored is None else "a double-support record has no FSM guard bounds"
         try:
             inputs = {k: float(stored[v]) for k, v in (("F_low", "F_low"), ("filter_tau", "filter_tau"),
                                                       ("band", "contact_band"), ("t_before", "t_before"),
@@ -387,6 +394,16 @@ def recheck_funnel(record: dict[str, Any], model: Model, mode_gains, artifacts, 
         if fsm_record(F.bounds, nominal, reference, inputs) != stored:
             return "the recomputed FSM guard bounds (swing clearance, filtered support force) differ from the record's"
     return ""
+
+
+def _span(record: dict[str, Any], mode) -> float | None:
+    """The feet's span of a double-support record (a finite number, else ValueError); None in single support."""
+    if mode.n_drives == len(mode.links):
+        return None
+    span = record.get("span")
+    if isinstance(span, bool) or not isinstance(span, (int, float)) or not np.isfinite(span) or abs(span) > 2.0:
+        raise ValueError(f"a double-support record needs the feet's span (m), got {span!r}")
+    return float(span)
 
 
 def _parsed(record: dict[str, Any], model: Model) -> tuple:
@@ -456,7 +473,8 @@ def funnel_solutions(record: dict[str, Any], model: Model, mode_gains, artifacts
     make one."""
     st = funnel_starts(record, model, mode_gains, count=count, seed=seed)
     nominal, samples, y = st.nominal, st.samples, st.y
-    loop = ModeLoop(artifacts, model.mode(st.options.mode), mode_gains, st.reference, st.options.feedforward)
+    mode = model.mode(st.options.mode)
+    loop = ModeLoop(artifacts, mode, mode_gains, st.reference, st.options.feedforward, _span(record, mode))
     for k in range(len(nominal.t) - 1):
         t0, h = nominal.t[k], (nominal.t[k + 1] - nominal.t[k]) / substeps
         if samples is not None and samples[k]:

@@ -124,6 +124,23 @@ def test_cos_and_sin_enclose_arb_values(data):
             assert (float(s.hi) == 1.0) if k % 2 == 0 else (float(s.lo) == -1.0)
 
 
+@settings(max_examples=300, deadline=None)
+@given(st.floats(min_value=-1.0, max_value=1.0), st.floats(min_value=0.0, max_value=1.0), st.lists(unit, min_size=1, max_size=4))
+def test_asin_encloses_arb_values(a, width, ts):
+    b = min(1.0, a + width)
+    x = Interval.of(a, b)
+    y = x.asin()
+    for p in [a, b] + [a + t * (b - a) for t in ts]:
+        p = min(max(p, a), b)
+        assert _encloses(y, arb(p).asin())
+    assert float(y.hi - y.lo) <= float(np.arcsin(b) - np.arcsin(a)) + 1e-12
+
+
+def test_asin_refuses_arguments_outside_its_domain():
+    with pytest.raises(ValueError, match="outside"):
+        Interval.of(0.5, 1.0 + 1e-15).asin()
+
+
 def test_cos_enclosure_is_tight_on_narrow_intervals():
     x = Interval.of(np.linspace(-20, 20, 1001), np.linspace(-20, 20, 1001) + 1e-6)
     c = x.cos()

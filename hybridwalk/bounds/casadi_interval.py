@@ -43,7 +43,7 @@ from hybridwalk.bounds.interval import Interval
 __all__ = ["IntervalFunction", "SUPPORTED"]
 
 _UNARY = {ca.OP_NEG: lambda a: -a, ca.OP_SQ: lambda a: a.square(), ca.OP_SQRT: lambda a: a.sqrt(),
-          ca.OP_SIN: lambda a: a.sin(), ca.OP_COS: lambda a: a.cos(), ca.OP_TWICE: lambda a: a * 2.0,
+          ca.OP_SIN: lambda a: a.sin(), ca.OP_COS: lambda a: a.cos(), ca.OP_ASIN: lambda a: a.asin(), ca.OP_TWICE: lambda a: a * 2.0,
           ca.OP_INV: lambda a: 1.0 / a, ca.OP_ASSIGN: lambda a: a}
 _BINARY = {ca.OP_ADD: lambda a, b: a + b, ca.OP_SUB: lambda a, b: a - b, ca.OP_MUL: lambda a, b: a * b,
            ca.OP_DIV: lambda a, b: a / b}

@@ -11,13 +11,14 @@ the input intervals (the *inclusion property*). How soundness is ensured:
   beyond (:func:`down`, :func:`up`). Underflow is covered the same way (the spacing of subnormals
   is 2^-1074); an overflow gives an infinite, still enclosing, end. No numpy reduction (``sum``, ``@``) is used on
   intervals: sums are loops of rounded adds.
-* **cos and sin** are libm functions, not correctly rounded. Extrema are located rigorously:
+* **cos, sin and asin** are libm functions, not correctly rounded. Extrema are located rigorously:
   ``[a, b]`` contains k pi (cos) or pi/2 + k pi (sin) only if the integer k lies in
   ``[a/pi, b/pi]`` widened by 1e-15 relative (the float pi and the division are accurate to
   2e-16 relative), and then the end +-1 is used exactly. Values at the end points come from
   ``np.cos`` / ``np.sin`` and are widened by ``2^-45 |v| + 2^-50 (1 + |x|)``, more than a thousand
   ulps; glibc documents < 1 ulp and SVML 4 ulp, and ``tests/test_interval.py`` measures the error
   against arb ball arithmetic (python-flint). Arguments beyond 1e9 in magnitude give [-1, 1].
+  asin is increasing on [-1, 1]: its ends' values, widened the same way.
 * **Constants**: a float is exact; pi is enclosed by ``[math.pi, nextafter(math.pi, inf)]``
   (checked against arb in the tests); rationals and wide floats are divided / rounded outward.
 
@@ -201,6 +202,18 @@ class Interval:
     def sin(self) -> "Interval":
         """Enclosure of sin over each interval: extrema at pi/2 + k pi."""
         return _trig(self, np.sin, 0.5)
+
+    def asin(self) -> "Interval":
+        """Enclosure of arcsin over each interval in [-1, 1] (increasing there): the libm values at
+        the ends widened as cos and sin's (module docstring), clipped to [-pi/2, pi/2] enclosed.
+        An interval reaching outside [-1, 1] is a ValueError (arcsin is not defined there)."""
+        if np.any(self.lo < -1.0) or np.any(self.hi > 1.0):
+            raise ValueError("interval asin of an interval reaching outside [-1, 1]")
+        fa, fb = np.arcsin(self.lo), np.arcsin(self.hi)
+        lo = down(fa - (_TRIG_REL * np.abs(fa) + _TRIG_ABS))
+        hi = up(fb + (_TRIG_REL * np.abs(fb) + _TRIG_ABS))
+        half_pi = float(np.nextafter(math.pi / 2, _INF))                 # math.pi / 2 is just below pi / 2
+        return Interval(np.maximum(lo, -half_pi), np.minimum(hi, half_pi))
 
 
 def _as_interval(x) -> Interval:

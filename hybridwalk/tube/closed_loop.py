@@ -43,13 +43,14 @@ import casadi as ca
 import numpy as np
 
 from hybridwalk.bounds.casadi_interval import IntervalFunction
-from hybridwalk.bounds.interval import Interval, down, up
+from hybridwalk.bounds.interval import Interval
 from hybridwalk.bounds.linear import solve_enclosure
 from hybridwalk.bounds.spectral import matmul
-from hybridwalk.model.feet import foot_geometry, foot_path
+from hybridwalk.tube.batches import lead, meet, offsets, stacked, trail, transposed
 from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.reactions import GroundReactions, centre_of_pressure
 from hybridwalk.walk.controller import mode_feedforward
-from hybridwalk.walk.plant import swing_sole_points
+from hybridwalk.walk.kinematics import WorldKinematics
 
 __all__ = ["ModeLoop", "centre_of_pressure", "lead", "trail", "transposed", "to_deflections", "from_deflections"]
 
@@ -68,23 +69,10 @@ def from_deflections(y: np.ndarray, S: np.ndarray) -> np.ndarray:
     return np.concatenate([q, delta + q @ S.T, dq, ddelta + dq @ S.T], axis=-1)
 
 
-def lead(X: Interval) -> Interval:
-    """The trailing batch axis of an :class:`IntervalFunction` output (rows, cols, N) moved to the
-    front, (N, rows, cols), for batched matrix products."""
-    return Interval(np.moveaxis(X.lo, -1, 0), np.moveaxis(X.hi, -1, 0))
 
 
-def trail(X: Interval) -> Interval:
-    """The inverse of :func:`lead` for vectors: (N, n) -> (n, N)."""
-    return Interval(np.moveaxis(X.lo, 0, -1), np.moveaxis(X.hi, 0, -1))
 
-
-def transposed(X: Interval) -> Interval:
-    """X^T for a batch of interval matrices (N, r, c) -> (N, c, r)."""
-    return Interval(np.swapaxes(X.lo, 1, 2), np.swapaxes(X.hi, 1, 2))
-
-
-class ModeLoop:
+class ModeLoop(GroundReactions):
     """The closed loop of one mode (module docstring) with the gains ``K1, K2, K3`` of the mode.
 
     ``artifacts``: the generated functions (:func:`hybridwalk.walk.artifacts.open_artifacts`);
@@ -93,12 +81,21 @@ class ModeLoop:
     :meth:`f` only; the box methods take q_d enclosures directly); ``feedforward``: the law's
     reference-rate feedforward (:func:`hybridwalk.walk.controller.mode_feedforward`; "none": the
     paper's law), a term u_ff(q_d, q_d') of the reference alone that :meth:`voltage` adds: the
-    sampled law's only (the continuous law's :meth:`rhs` is the paper's, and refuses one)."""
+    sampled law's only (the continuous law's :meth:`rhs` is the paper's, and refuses one).
+
+    In double support (two drives per joint) the model is the chain plant's (:mod:`hybridwalk.walk.plant`):
+    the DS model, eqs. (3)-(4), with each motor's spring on its own leg, theta'' gaining
+    (P / J) E_m^+ d(q) (the legs' difference d about their average q for both feet flat and
+    ``span`` = x_L - x_R apart, :meth:`hybridwalk.walk.kinematics.WorldKinematics.ds_spring_shift`,
+    continuous in time where the plant holds it over each 1 ms step); the spring torque on the
+    joints, S^T P E_m^+ d, is zero, so eq. (3) keeps its form. That term is the one part of theta''
+    that is not affine in y (:meth:`motor_second`)."""
 
     def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None,
-                 feedforward: str = "none") -> None:
+                 feedforward: str = "none", span: float | None = None) -> None:
         name = mode.name
-        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward)
+        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward, span)
+        self.span = None if span is None else float(span)
         self.feedforward = feedforward
         self._ff = mode_feedforward(artifacts, mode, gains, feedforward)
         n, m = len(mode.links), mode.n_drives
@@ -116,6 +113,13 @@ class ModeLoop:
              - ca.mtimes(artifacts.function(name, "coriolis")(q, dq), dq) + ca.mtimes(ca.DM(S).T, ca.DM(P) * delta))
         u = artifacts.function(name, "control")(qd, q, theta, dq, dtheta, gains.K1, gains.K2, gains.K3)
         ddtheta = (ca.DM(V) * u - ca.DM(D) * dtheta - ca.DM(P) * delta) / ca.DM(J)
+        self._shift = None                                              # theta'' += (P / J) E_m^+ d(q) in DS
+        if m != n:
+            if self.span is None or not np.isfinite(self.span):
+                raise ValueError(f"ModeLoop: the double-support mode {name} needs the feet's span (m)")
+            shift = ca.DM(P / J) * WorldKinematics(artifacts).ds_spring_shift(q, self.span)
+            self._shift = ca.Function("shift", [x], [shift, ca.jacobian(shift, x),
+                                                     ca.jacobian(ca.vec(ca.jacobian(shift, x)), x)])
         G = ca.jacobian(b - ca.mtimes(MR, a), x)
         T = (ca.jacobian(ca.vec(G), x) + ca.mtimes(ca.jacobian(ca.vec(G), a), Y)
              - ca.jacobian(ca.vec(ca.mtimes(MR, Y)), x))
@@ -140,43 +144,16 @@ class ModeLoop:
         Bi = Interval.of(V) / Interval.of(J)                            # the exact V / J, enclosed
         self.B_box = Interval(np.zeros((self.dim, m)), np.zeros((self.dim, m)))
         self.B_box.lo[2 * n + m:], self.B_box.hi[2 * n + m:] = np.diag(Bi.lo), np.diag(Bi.hi)
-        # the support foot's reaction in single support (Newton for the whole robot, the held foot
-        # at rest: F = m_chain c'' - m_total g, as the chain plant's force model,
-        # hybridwalk.walk.plant), with q'' = R a~ kept in the preconditioned form
-        Jc = ca.jacobian(artifacts.function(name, "com_position")(q), q)
-        acc = ca.mtimes(ca.mtimes(Jc, R), a) + ca.mtimes(ca.jacobian(ca.mtimes(Jc, dq), q), dq)
-        m_chain, g = float(sum(link.mass for link in mode.links)), float(artifacts.model.gravity)
-        m_foot = float(mode.links[-1].mass)                            # the held foot: the same body as the swing one
-        force = ca.vertcat(m_chain * acc[0], m_chain * acc[1] + (m_chain + m_foot) * g)
-        # F_z p of the held foot's moment balance (support_reaction): the ankle torque on the chain
-        # is the generalised force of q_1, (S^T P delta)_1 - N_1 q_1'; the foot's COM when flat is
-        # at x_f = -com_across of the hanging foot link (hybridwalk.walk.kinematics.WorldKinematics)
-        self.foot = foot_geometry(artifacts.model) if foot_path(artifacts.model) is not None else None
-        sole = 0.0 if self.foot is None else self.foot.sole_height
-        ankle = ca.mtimes(ca.DM(S).T, ca.DM(P) * delta)[0] - float(N[0]) * dq[0]
-        moment = m_foot * g * float(-mode.links[-1].com_across) - ankle - sole * force[0]
-        reaction = ca.vertcat(force, moment)
-        self._force = ca.Function("force", [x, a, Rv], [reaction])
-        # its y-derivative with q'' = R a~, dq''/dy = R Y~: d/dy = d/dx + (d/da~) Y~ (the centred form)
-        self._force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
-                                      [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
-        # the swing foot's ankle and its heel and toe heights above the floor (:meth:`swing_height`)
-        ankle_s, _, soles = (None, None, []) if self.foot is None else swing_sole_points(artifacts, mode, self.foot, q)
-        self._sole = ca.Function("sole", [x], [ca.vertcat(*[p[1] for p in soles]) if soles else ca.DM.zeros(0)])
-        # the lever rule's inputs (:meth:`lever_share`): the swing ankle's x, the robot's centre of mass as the plant's
-        self.mass = m_total = m_chain + m_foot
-        self.weight = m_total * g
-        robot = ((m_chain * artifacts.function(name, "com_position")(q)
-                  + m_foot * ca.DM([-mode.links[-1].com_across, -mode.links[-1].com_along])) / m_total)
-        swing = [] if self.foot is None else [ankle_s[0], robot[0], robot[1]]
-        self._swing = ca.Function("swing", [x], [ca.vertcat(*swing) if swing else ca.DM.zeros(0)])
+        programs = self._ground_programs(artifacts, mode, x, a, Yv, Rv, R, Y)
         # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
         mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])
         G_dx = ca.Function("G_dx", [x, a, Rv], [ca.jacobian(ca.vec(G), x)])
         self._boxes = {k: IntervalFunction(f) for k, f in
                        (("mb", self._mb), ("motor", self._motor), ("motor2", self._motor2), ("held", self._held), ("G", self._G), ("T", self._T), ("u", self._u),
-                        ("force", self._force), ("force_jac", self._force_jac), ("mb_dx", mb_dx), ("G_dx", G_dx),
-                        ("ff", self._ff), ("sole", self._sole), ("swing", self._swing))}
+                        ("mb_dx", mb_dx), ("G_dx", G_dx),
+                        ("ff", self._ff), *programs.items())}
+        if self._shift is not None:
+            self._boxes["shift"] = IntervalFunction(self._shift)
         self._eye = np.eye(n).reshape(-1, 1, order="F")
 
     def __reduce__(self):
@@ -220,12 +197,16 @@ class ModeLoop:
             R, _, _, a = self._accelerations(X)
             qdd = matmul(R, a[..., None])[..., 0]
             ddtheta = self._boxes[key](X, V)[0][:, 0]
-            return _stack([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
+            if self._shift is not None:
+                ddtheta = ddtheta + self._boxes["shift"](X)[0][:, 0]
+            return stacked([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
         x2 = np.atleast_2d(np.asarray(x, float).T).T
         v2 = np.atleast_2d(np.asarray(v, float).T).T
         v2 = np.ascontiguousarray(np.broadcast_to(v2, (v2.shape[0], x2.shape[1])))
         ddq = self._qdd_float(x2).T
         ddtheta = self._float(key, x2, v2)[0][..., 0].T
+        if self._shift is not None:
+            ddtheta = ddtheta + self._float("shift", x2)[0][..., 0].T
         out = np.concatenate([x2[n + m:], ddq, ddtheta - self.S @ ddq])
         return out if np.ndim(x) == 2 else out[:, 0]
 
@@ -245,6 +226,8 @@ class ModeLoop:
         Y = np.linalg.solve(M, G)
         out[:, n + m:2 * n + m] = Y
         out[:, 2 * n + m:] = self._float("motor", x, np.zeros((n, x.shape[1])))[1] - self.S @ Y
+        if self._shift is not None:
+            out[:, 2 * n + m:] += self._float("shift", x)[1]
         return out
 
     # -- boxes ---------------------------------------------------------------------------------
@@ -271,7 +254,7 @@ class ModeLoop:
         Jacobians are the programs ``key + "_dx"`` (outputs (rows * cols, dim, N), column-major)."""
         if np.array_equal(X.lo, X.hi):                                           # a point: nothing to centre
             return self._boxes[key](X, *rest)
-        mid, step = _offsets(X)
+        mid, step = offsets(X)
         c = Interval.of(mid)
         out = []
         for naive, at_c, J in zip(self._boxes[key](X, *rest), self._boxes[key](c, *rest),
@@ -280,7 +263,7 @@ class ModeLoop:
             move = matmul(lead(J), step)[..., 0]                                # (N, rows * cols)
             move = Interval(*(np.moveaxis(v, 0, -1).reshape(rows, cols, N, order="F") for v in (move.lo, move.hi)))
             centred = at_c + move
-            out.append(_meet(naive, centred))
+            out.append(meet(naive, centred))
         return tuple(out)
 
     def preconditioned(self, X: Interval) -> tuple[np.ndarray, Interval, Interval, Interval, Interval]:
@@ -310,6 +293,8 @@ class ModeLoop:
         lo[:, :n + m, n + m:] = hi[:, :n + m, n + m:] = np.eye(n + m)
         lo[:, n + m:2 * n + m], hi[:, n + m:2 * n + m] = Y.lo, Y.hi
         motor = lead(self._boxes["motor"](X, Interval.of(np.zeros((n, N))))[1]) - matmul(self.S, Y)
+        if self._shift is not None:
+            motor = motor + lead(self._boxes["shift"](X)[1])
         lo[:, 2 * n + m:], hi[:, 2 * n + m:] = motor.lo, motor.hi
         return Interval(lo, hi)
 
@@ -332,7 +317,7 @@ class ModeLoop:
         N = QD.shape[1]
         part = self._boxes["motor2"](Interval.of(np.zeros((self.dim, N))), QD, V)[0][:, 0]
         zero = np.zeros((2 * self.n + self.m, N))
-        return _stack([Interval.of(zero), part])
+        return stacked([Interval.of(zero), part])
 
     def second_factored(self, X: Interval, pre: tuple | None = None) -> tuple[np.ndarray, Interval]:
         """(R, Z~) over the boxes X (dim, N): the second derivatives d(df/dy)/dy_j have q'' rows
@@ -361,97 +346,21 @@ class ModeLoop:
         N = R.shape[0]
         lo, hi = np.zeros((N, d, d, d)), np.zeros((N, d, d, d))
         lo[:, :, n + m:2 * n + m], hi[:, :, n + m:2 * n + m] = RZ.lo, RZ.hi
-        lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = -SRZ.hi, -SRZ.lo
+        motor = -SRZ if self._shift is None else self.motor_second(X) - SRZ
+        lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = motor.lo, motor.hi
         return self._assemble(X, matmul(R, pre[4])), Interval(lo, hi)
 
-    def support_reaction(self, X, pre: tuple | None = None):
-        """((F_x, F_z, F_z p) (3, N), p (N,)) of the ground on the held foot, single support, over
-        the boxes X (Interval (dim, N)) or at float states (dim, N); p is the centre of pressure's x
-        relative to the support ankle. ``pre``: :meth:`preconditioned` of the same boxes, when at
-        hand.
-
-        The model (its assumptions): the chain's base joint is the support ankle, at the origin;
-        the held foot is not in the chain but a rigid body at rest, flat, with the inertial data of
-        the chain's last link (a foot is the same body on either leg, as in
-        :mod:`hybridwalk.walk.kinematics` and the chain plant), its COM at (x_f, z_f) = (-com_across,
-        -com_along) of that link hanging; the ground acts on its sole, ``sole_height`` = h below the
-        ankle axis (:func:`hybridwalk.model.feet.foot_geometry`), by a force (F_x, F_z) at the
-        centre of pressure (p, -h) and no other moment. The chain pulls on the foot at the ankle
-        with minus the force and moment the foot exerts on the chain: Newton for the chain,
-        F_ankle = m_chain (c'' + g e_z) (c the chain's centre of mass, ``com_position``,
-        c'' = J_c q'' + (dJ_c/dt) q'), and the moment tau_1 = (S^T P delta)_1 - N_1 q_1', the
-        generalised force of q_1 in eq. (1) (q_1 turns the whole chain about the ankle, so the
-        other joints' torques cancel in it; the rotors' own momentum is not in eqs. (1)-(2)). The
-        foot at rest balances (moments about +y, (r x F)_y = r_z F_x - r_x F_z, positive turning z
-        towards x: the sign of the link angles and of the rigid plant's M_y):
-
-            F = m_chain c'' + (0, (m_chain + m_foot) g),
-            -h F_x - p F_z + m_foot g x_f - tau_1 = 0,  so  F_z p = m_foot g x_f - tau_1 - h F_x,
-
-        the rigid plant's cop = x_a - (M_y + z_a F_x) / F_z (:mod:`hybridwalk.walk.contact`) with
-        M_y = tau_1 - m_foot g x_f the ground's moment about the ankle (x_a, z_a) = (0, h). Without
-        a foot table for the model, h = 0 and :attr:`foot` is None (p is then not the foot's).
-
-        On boxes, each of the three is the intersection of its direct interval evaluation and its
-        centred (mean value) form about the box's midpoint y_c, g(y) in g(y_c) + [dg/dy] (y - y_c),
-        [dg/dy] over the box from q'' = R a~ and dq''/dy = R Y~ (:meth:`preconditioned`); p the
-        intersection of (F_z p) / F_z and its centred form with dp/dy = (d(F_z p)/dy - p dF_z/dy)
-        / F_z (p and F_z over the box). The direct forms, with a~ as a box of its own, lose the
-        correlation of the components of q'' and were about ten times wider than the variation over
-        a window's box on COMAN (the centred ones 2.3-3x). p is (-inf, inf) where F_z is not proved
-        positive."""
-        if not isinstance(X, Interval):
-            x = np.atleast_2d(np.asarray(X, float).T).T
-            r = self._float("force", x, np.ascontiguousarray(self._qdd_float(x).T), self._ones(x))[0][..., 0].T
-            return r, r[2] / r[1]
-        _, Rv, _, a, Yt = self.preconditioned(X) if pre is None or len(pre) < 5 else pre
-        N = Yt.shape[0]
-        mid, dy = _offsets(X)                                                                   # dy: (N, dim, 1)
-        _, Rc, _, ac = self._accelerations(Interval.of(mid))
-        at_mid = self._boxes["force"](Interval.of(mid), trail(ac), Rc)[0][:, 0]                # (3, N)
-        vec = lambda A: np.moveaxis(np.swapaxes(A, 1, 2).reshape(N, -1), 0, -1)  # noqa: E731  column-major
-        J = lead(self._boxes["force_jac"](X, trail(a), Interval(vec(Yt.lo), vec(Yt.hi)), Rv)[0])  # (N, 3, dim)
-        step = matmul(J, dy)[..., 0]                                                            # (N, 3)
-        reaction = _meet(self._boxes["force"](X, trail(a), Rv)[0][:, 0], at_mid + trail(step))
-        p = centre_of_pressure(reaction)
-        proved = reaction.lo[1] > 0
-        if not np.any(proved):
-            return reaction, p
-        where = lambda v, other: Interval(np.where(proved, v.lo, other), np.where(proved, v.hi, other))  # noqa: E731
-        grad = (J[:, 2] - J[:, 1] * where(p, 0.0)[:, None]) / where(reaction[1], 1.0)[:, None]      # (N, dim)
-        step = matmul(grad[:, None, :], dy)[:, 0, 0]
-        centred = where(centre_of_pressure(at_mid), 0.0) + step
-        return reaction, _meet(p, Interval(np.where(proved, centred.lo, -np.inf), np.where(proved, centred.hi, np.inf)))
-
-    def support_force(self, X: Interval, pre: tuple | None = None) -> Interval:
-        """(F_x, F_z) of :meth:`support_reaction` over the boxes X: shape (2, N)."""
-        return self.support_reaction(X, pre)[0][:2]
-
-    def swing_height(self, X: Interval) -> Interval:
-        """The swing foot's lowest point (the lower of heel and toe: the chain plant's swing sole
-        height) above the floor over boxes X (dim, N) (m, outward rounded;
-        :func:`hybridwalk.walk.plant.swing_sole_points`): (N,); (-inf, inf) without a foot table."""
-        if self.foot is None:
-            return Interval(np.full(X.shape[1], -np.inf), np.full(X.shape[1], np.inf))
-        h = self._boxes["sole"](X)[0][:, 0]
-        return Interval(h.lo.min(axis=0), h.hi.min(axis=0))
-
-    def lever_share(self, X: Interval, reaction: Interval) -> Interval:
-        """The chain plant's lever-rule share of the swing foot (:mod:`hybridwalk.walk.plant`),
-        clip((x_zmp - x_a) / (x_s - x_a), 0, 1) with x_a the support ankle, x_s the swing ankle and
-        x_zmp - x_a = G_x - (h + G_z) F_x / F_z (G the robot's centre of mass relative to the support
-        ankle, h the sole height, (F_x, F_z) of :meth:`support_reaction`, ``reaction``), over boxes X
-        (dim, N): (N,), [0, 1] where F_z > 1e-6 m g or |x_s - x_a| > 1e-6 m is not proved (the
-        plant's ZMP is then G_x, or it shares half) or without a foot table."""
-        N = X.shape[1]
-        if self.foot is None:
-            return Interval(np.zeros(N), np.ones(N))
-        g = self._boxes["swing"](X)[0][:, 0]                                     # (3, N): x_s, G_x, G_z
-        span, Fx, Fz = g[0], reaction[0], reaction[1]
-        ok = (Fz.lo > 1e-6 * self.mass) & ((span.lo > 1e-6) | (span.hi < -1e-6))
-        safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
-        r = (g[1] - (g[2] + self.foot.sole_height) * Fx / safe(Fz)) / safe(span)
-        return Interval(np.where(ok, np.clip(r.lo, 0.0, 1.0), 0.0), np.where(ok, np.clip(r.hi, 0.0, 1.0), 1.0))
+    def motor_second(self, X: Interval) -> Interval | None:
+        """d(d theta''/dy)/dy_j over the boxes X (dim, N): (N, dim_j, m, dim), the theta'' rows'
+        own second derivatives (beside the -S q'' part of :meth:`second_factored`): those of the
+        double-support spring shift (class docstring); None where theta'' is affine in y (single
+        support: the law and the drives are)."""
+        if self._shift is None:
+            return None
+        H = lead(self._boxes["shift"](X)[2])                       # (N, m * dim, dim_j), column-major rows
+        N, d, m = H.shape[0], self.dim, self.m
+        order = lambda A: A.reshape(N, d, m, d).transpose(0, 3, 2, 1)  # noqa: E731  [N, c, r, j] -> [N, j, r, c]
+        return Interval(order(H.lo), order(H.hi))
 
     def voltage(self, X, QD, DQD=None):
         """u (eqs. (7), (11)) over boxes (Interval (m, N)) or at float states, plus the feedforward
@@ -468,33 +377,9 @@ class ModeLoop:
         return u
 
 
-def _offsets(X: Interval) -> tuple[np.ndarray, Interval]:
-    """(c, X - c) of the boxes X (dim, N) for a centred form: c the float midpoints (dim, N), the
-    offsets outward rounded as columns (N, dim, 1)."""
-    mid = X.mid_rad()[0]
-    return mid, Interval(down(X.lo - mid).T[..., None], up(X.hi - mid).T[..., None])
 
 
-def _meet(A: Interval, B: Interval) -> Interval:
-    """The intersection of two enclosures of the same values."""
-    return Interval(np.maximum(A.lo, B.lo), np.minimum(A.hi, B.hi))
-
-
-def centre_of_pressure(reaction: Interval) -> Interval:
-    """The centre of pressure's x relative to the support ankle, p = (F_z p) / F_z, of
-    :meth:`ModeLoop.support_reaction` over boxes (outward rounded; (-inf, inf) where F_z is not
-    proved positive): shape (N,)."""
-    Fz, moment = reaction[1], reaction[2]
-    proved = Fz.lo > 0
-    safe = Interval(np.where(proved, Fz.lo, 1.0), np.where(proved, Fz.hi, 1.0))
-    p = moment / safe
-    return Interval(np.where(proved, p.lo, -np.inf), np.where(proved, p.hi, np.inf))
-
-
-def _rebuilt_loop(model, directory, mode, gains, reference, feedforward) -> ModeLoop:
+def _rebuilt_loop(model, directory, mode, gains, reference, feedforward, span) -> ModeLoop:
     from hybridwalk.walk.artifacts import open_artifacts
-    return ModeLoop(open_artifacts(model, directory), mode, gains, reference, feedforward)
+    return ModeLoop(open_artifacts(model, directory), mode, gains, reference, feedforward, span)
 
-
-def _stack(parts: list[Interval]) -> Interval:
-    return Interval(np.concatenate([p.lo for p in parts]), np.concatenate([p.hi for p in parts]))

@@ -28,7 +28,9 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
         w'' = (dJ/dy)[x_nom'] x_nom' + J x_nom'' + (d2f/dq_d2)[q_d', q_d'] + (df/dq_d) q_d'' - x_nom'''
 
     (x_nom''' and q_d''' the splines' constant third derivatives; f is affine in y but for q'',
-    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.second_factored`). The slack is of second order
+    :meth:`~hybridwalk.tube.closed_loop.ModeLoop.second_factored`, and in double support
+    the spring shift in theta'', :meth:`~hybridwalk.tube.closed_loop.ModeLoop.motor_second`).
+    The slack is of second order
     in b - a: the first-order form max(|w(a)|, |w(b)|) + (b - a)/2 |w'([a, b])| lost the
     cancellation inside w' (J x_nom' against x_nom'', each far larger than w' on COMAN's stiff
     drives) to first order. With ``held`` (the sampled law's held voltage of each window, (N, m))
@@ -70,7 +72,12 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
         Zv = matmul(Z, dp[:, None, :, None])[..., 0]                    # (N, j, nq): Z_j x_nom'
         acc = matmul(R, matmul(transposed(Zv), dp[..., None]))[..., 0]  # (N, nq): R sum_j x_nom'_j Z_j x_nom'
         zero = Interval.of(np.zeros((len(kk), nq + m)))
-        second = _side_by_side([zero, acc, -matmul(loop.S, acc[..., None])[..., 0]])
+        motor = -matmul(loop.S, acc[..., None])[..., 0]
+        Hm = loop.motor_second(X)                                       # (N, j, m, n) in DS, else None
+        if Hm is not None:
+            Hv = matmul(Hm, dp[:, None, :, None])[..., 0]               # (N, j, m)
+            motor = motor + matmul(transposed(Hv), dp[..., None])[..., 0]
+        second = _side_by_side([zero, acc, motor])
         if held is None:
             w2 = (second + matmul(loop.jacobian(X, pre), ddp[..., None])[..., 0] + lead(loop.dfdqd2(QD, trail(dqd)))
                   + matmul(loop.dfdqd(QD), ddqd[..., None])[..., 0] - dddp)

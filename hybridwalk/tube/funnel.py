@@ -199,6 +199,10 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
     U[2 * nq + m:n] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
+    Hm = loop.motor_second(X)                                           # theta'' rows' own curvature (DS)
+    Um = np.zeros((na, m))                                              # z rows of delta'' from theta''
+    Um[2 * nq + m:n] = Ti[2 * nq + m:, 2 * nq + m:]
+    live_m = [] if Hm is None else [i for i in range(n) if np.any(Hm.lo[:, i] != 0.0) or np.any(Hm.hi[:, i] != 0.0)]
     points = metric_control_points(P, law, nominal.t, k)
     rates, factors = [], []
     for Pe, Pdot in points:
@@ -208,8 +212,11 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         beta = lambda_max_upper(centre)
         WPUR = matmul(matmul(matmul(W, Pe), U), R)                      # (N, n, nq), nearly a point
         spread = np.zeros((len(k), na, na))                             # sum_i rho_i |K_i|, rounded up
-        for i in live:                                                  # dJ_z/dz_i = U R Z_i T T_ii
-            H = matmul(matmul(WPUR, Z[:, i]), T * T[i, i])              # (N, na, n): only z's columns
+        WPUm = matmul(matmul(W, Pe), Um)
+        for i in sorted(set(live) | set(live_m)):                       # dJ_z/dz_i = (U R Z_i + Um Hm_i) T T_ii
+            A = [matmul(WPUR, Z[:, i])] if i in live else []
+            A += [matmul(WPUm, Hm[:, i])] if i in live_m else []
+            H = matmul(A[0] if len(A) == 1 else A[0] + A[1], T * T[i, i])   # (N, na, n): only z's columns
             HW = matmul(H, np.swapaxes(W[:, :, :n], 1, 2))
             K = HW + transposed(HW)
             spread = up(spread + up(rho_box[i][:, None, None] * K.mag()))
@@ -238,9 +245,9 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     voltage = loop.voltage(X, trail(qd), trail(dqd)).mag().T
     reaction, cop = loop.support_reaction(X, pre)
     F = reaction[:2]
-    foot = loop.foot
-    cop_margin = (np.full((len(k), 2), -np.inf) if foot is None else
-                  np.stack([(cop + foot.heel).lo, (foot.toe - cop).lo], axis=1))       # p - (-heel), toe - p
+    heel, toe = loop.cop_limits()                                       # the sole's, or DS's support polygon's
+    cop_margin = (np.full((len(k), 2), -np.inf) if loop.foot is None else
+                  np.stack([(cop + heel).lo, (toe - cop).lo], axis=1))                  # p - (-heel), toe - p
     with np.errstate(divide="ignore"):
         friction = np.where(F.lo[1] > 0, up(F.mag()[0] / np.maximum(down(F.lo[1]), 1e-300)), np.inf)
     reset = None

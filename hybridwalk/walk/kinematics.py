@@ -90,3 +90,42 @@ class WorldKinematics:
         for s in SS_MODE:
             out[f"soles_{s}"] = self.foot.sole_points(out[f"ankle_{s}"], out[f"pitch_{s}"])
         return out
+
+    def ds_leg_difference(self, q_ds: ca.SX, span: ca.SX) -> ca.SX:
+        """z = (dk, dh), half the left-minus-right knee and hip angles of the two legs in DS about
+        their average q_ds (physical order E q_ds), with both feet flat and the left ankle ``span``
+        ahead of the right (x_L - x_R), in closed form: the chain plant's closure
+        (:meth:`hybridwalk.walk.plant.Plant._ds_legs`, which solves it by Newton steps).
+
+        With the legs' hip angles h0 +- dh and knees k0 +- dk (the ankles move with them, a + k + h
+        equal on both legs: both feet flat), the thigh's and shank's absolute angles are
+        alpha +- dh and beta +- (dh + dk), alpha = phi + h0, beta = alpha + k0, phi = sum(q_ds); the
+        ankle difference is then A (-cos alpha, sin alpha) + B (-cos beta, sin beta) with
+        A = 2 thigh sin dh and B = 2 shank sin(dh + dk), linear in (A, B): with it = (span, 0),
+
+            A = -span sin(beta) / sin(k0),   B = span sin(alpha) / sin(k0),
+            dh = asin(A / (2 thigh)),        dk = asin(B / (2 shank)) - dh
+
+        (the principal branch, the plant's from z = 0: the legs bend alike). Defined while the
+        averaged knee is bent (sin k0 != 0) and |A| <= 2 thigh, |B| <= 2 shank."""
+        avg = ca.mtimes(ca.DM(self.model.embedding("ds")), q_ds)
+        _, lk, lh = self.legs["left"]
+        h0, k0 = avg[lh], avg[lk]
+        alpha = ca.sum1(q_ds) + h0
+        beta = alpha + k0
+        A = -span * ca.sin(beta) / ca.sin(k0)
+        B = span * ca.sin(alpha) / ca.sin(k0)
+        dh = ca.asin(A / (2 * self.thigh))
+        return ca.vertcat(ca.asin(B / (2 * self.shank)) - dh, dh)
+
+    def ds_spring_shift(self, q_ds: ca.SX, span: ca.SX) -> ca.SX:
+        """E_m^+ d, the legs' difference d = q_phys - E q_ds seen by the DS motors (each motor's
+        spring acts on its own leg, :mod:`hybridwalk.walk.plant`): d = (-(dk + dh), dk, dh) on the
+        left leg's (ankle, knee, hip) and minus that on the right's, z = (dk, dh) of
+        :meth:`ds_leg_difference`."""
+        z = self.ds_leg_difference(q_ds, span)
+        delta = ca.vertcat(-(z[0] + z[1]), z[0], z[1])
+        D = np.zeros((len(self.model.physical_joints), 3))
+        for i, (jl, jr) in enumerate(zip(self.legs["left"], self.legs["right"])):
+            D[jl, i], D[jr, i] = 1.0, -1.0
+        return ca.mtimes(ca.DM(np.linalg.pinv(self.model.motor_embedding("ds")) @ D), delta)

@@ -22,7 +22,9 @@ ground positions (the closed chain; :meth:`Plant._ds_legs`, a few Newton steps p
 So E^+ q_phys = q_ds exactly and the controller, which averages the legs, sees the DS state.
 Each motor's spring acts on its own leg, P (theta - S q - E_m^+ d) with d = q_phys - E q_ds
 (the extra term cancels in the joint equation, S^T P E_m^+ d = 0, so eq. (3) is unchanged; only
-eq. (4) sees which leg a motor drives). ``ds_configuration="average"`` instead makes the legs
+eq. (4) sees which leg a motor drives), with d(q_ds) in closed form at every Runge-Kutta stage
+(:meth:`hybridwalk.walk.kinematics.WorldKinematics.ds_spring_shift`; the funnels' model,
+:class:`hybridwalk.tube.closed_loop.ModeLoop`, is the same). ``ds_configuration="average"`` instead makes the legs
 equal (d = 0), the strict reading of the paper's DS model.
 
 **Resets.** SS -> DS: x_ds = reset map of :func:`hybridwalk.model.modes.reset_map` (the average of
@@ -292,8 +294,8 @@ class Plant:
         fd = self.artifacts.function(mode, "forward_dynamics")
         sensor = self._sensor(mode)
         contact = self._contact(mode) if mode != "ds" else None
-        spring_shift = ca.SX.sym("d_drive", nm) if mode == "ds" else None
         feet = ca.SX.sym("feet", 2)
+        shifted = mode == "ds" and o.ds_configuration == "contacts"
         saturate = None if self.limits is None else mode_saturation(self.limits, model, mode)
 
         def f(xb, ub):
@@ -306,8 +308,9 @@ class Plant:
             if contact is not None:
                 acc = contact(xb[:nq], xb[nq + nm:2 * nq + nm])[0]
                 return ca.vertcat(xdot[:nq + nm], xdot[nq + nm:2 * nq + nm] + acc, xdot[2 * nq + nm:])
-            if spring_shift is not None:
-                return ca.vertcat(xdot[:2 * nq + nm], xdot[2 * nq + nm:] + ca.DM(m.P / m.J) * spring_shift)
+            if shifted:
+                shift = self.kin.ds_spring_shift(xb[:nq], feet[0] - feet[1])
+                return ca.vertcat(xdot[:2 * nq + nm], xdot[2 * nq + nm:] + ca.DM(m.P / m.J) * shift)
             return xdot
 
         def y_of(xb):
@@ -337,20 +340,16 @@ class Plant:
         if mode == "ds":
             x_ds, z = ca.SX.sym("x_ds", 2 * nq + 2 * nm), ca.SX.sym("z", 2)
             span = feet[0] - feet[1]
-            q_now = self.ds_legs(x_ds[:nq], x_ds[nq + nm:2 * nq + nm], z, span)[0]
-            shift = ca.mtimes(ca.DM(Emp), q_now - ca.mtimes(ca.DM(E), x_ds[:nq]))  # E_m^+ d, held over the step
-            if o.ds_configuration == "average":
-                shift = ca.DM.zeros(nm)
-            y0, f0 = (ca.substitute(v, spring_shift, shift) for v in y_of(x_ds))
+            y0, f0 = y_of(x_ds)
             sense = ca.Function("ds_sense", [x_ds, z, feet], [y0, f0], ["x_ds", "z", "feet"], ["y", "f"])
-            x = ca.substitute(rk4(x_ds, ub), spring_shift, shift)
+            x = rk4(x_ds, ub)
             thb, dthb = x[nq:nq + nm], x[2 * nq + nm:]
             if o.ds_configuration == "contacts":
                 q_phys, dq_phys, z_next, _ = self.ds_legs(x[:nq], x[nq + nm:2 * nq + nm], z, span)
             else:
                 q_phys, dq_phys, z_next = ca.mtimes(ca.DM(E), x[:nq]), ca.mtimes(ca.DM(E), x[nq + nm:2 * nq + nm]), z
             x_phys = ca.vertcat(q_phys, ca.mtimes(ca.DM(Em), thb), dq_phys, ca.mtimes(ca.DM(Em), dthb))
-            y1, f1 = (ca.substitute(v, spring_shift, shift) for v in y_of(x))
+            y1, f1 = y_of(x)
             step = ca.Function("ds_step", [x_ds, u_phys, z, feet], [x, x_phys, y1, z_next, f1],
                                ["x_ds", "u_phys", "z", "feet"], ["x_ds_next", "x_phys", "y", "z_next", "f"])
             return sense, step
