@@ -58,7 +58,7 @@ from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, hel
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.sim import SimOptions, simulate
 
-__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "write_funnel", "tube_bytes", "recheck_funnel",
+__all__ = ["FunnelOptions", "FunnelRun", "Stretch", "check_stretch_mode", "walk_stretch", "funnel_along_walk", "funnel_on_stretch", "write_funnel", "tube_bytes", "recheck_funnel",
            "funnel_solutions", "simulate_in_funnel", "FunnelStarts", "funnel_starts", "TUBE_FILE", "LAWS"]
 
 TUBE_FILE = "tube.json"
@@ -204,10 +204,13 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
 
 def funnel_along_walk(model: Model, gains: Gains, artifacts, options: FunnelOptions = FunnelOptions(), *,
                       workers: int = 1) -> FunnelRun:
-    """The funnel of the module docstring along :func:`walk_stretch`, its windows' bounds in
-    ``workers`` processes (the result does not depend on it)."""
+    """The funnel of the module docstring along :func:`walk_stretch`, in ``workers`` processes."""
+    return funnel_on_stretch(model, walk_stretch(model, gains, artifacts, options), options, workers=workers)
+
+
+def funnel_on_stretch(model: Model, st: Stretch, options: FunnelOptions, *, workers: int = 1) -> FunnelRun:
+    """:func:`funnel_along_walk` on a stretch at hand (:func:`walk_stretch` of ``options``)."""
     o = options
-    st = walk_stretch(model, gains, artifacts, o)
     mode = model.mode(o.mode)
     n = len(mode.links)
     try:

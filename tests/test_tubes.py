@@ -117,7 +117,7 @@ def test_options_out_of_range_are_refused(field, value):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--mode", "ds"], "tube: mode must be a single-support mode of coman (rss, lss), got 'ds'"),
+    (["--mode", "xyz"], "tube: mode must be a mode of coman (rss, lss, ds), got 'xyz'"),
     (["--at", "1.5"], "leaves the rss phase"),
     (["--radius", "0"], "argument --radius: must be a finite number in (0, 0.1], got '0'"),
 ])

@@ -86,16 +86,20 @@ class ModeLoop(GroundReactions):
     In double support (two drives per joint) the model is the chain plant's (:mod:`hybridwalk.walk.plant`):
     the DS model, eqs. (3)-(4), with each motor's spring on its own leg, theta'' gaining
     (P / J) E_m^+ d(q) (the legs' difference d about their average q for both feet flat and
-    ``span`` = x_L - x_R apart, :meth:`hybridwalk.walk.kinematics.WorldKinematics.ds_spring_shift`,
+    ``span`` = x_L - x_R apart, :meth:`hybridwalk.walk.kinematics.WorldKinematics.ds_spring_shift`;
+    a pair (lo, hi) for every span between: the box methods hold for all of them, the float ones
+    are at the midpoint,
     continuous in time where the plant holds it over each 1 ms step); the spring torque on the
     joints, S^T P E_m^+ d, is zero, so eq. (3) keeps its form. That term is the one part of theta''
     that is not affine in y (:meth:`motor_second`)."""
 
     def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None,
-                 feedforward: str = "none", span: float | None = None) -> None:
+                 feedforward: str = "none", span: float | tuple[float, float] | None = None) -> None:
         name = mode.name
         self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward, span)
-        self.span = None if span is None else float(span)
+        lo, hi = (None, None) if span is None else (span, span) if np.ndim(span) == 0 else span
+        self.span_box = None if span is None else Interval.of(np.array([float(lo)]), np.array([float(hi)]))
+        self.span = None if span is None else float(0.5 * (float(lo) + float(hi)))
         self.feedforward = feedforward
         self._ff = mode_feedforward(artifacts, mode, gains, feedforward)
         n, m = len(mode.links), mode.n_drives
@@ -115,10 +119,11 @@ class ModeLoop(GroundReactions):
         ddtheta = (ca.DM(V) * u - ca.DM(D) * dtheta - ca.DM(P) * delta) / ca.DM(J)
         self._shift = None                                              # theta'' += (P / J) E_m^+ d(q) in DS
         if m != n:
-            if self.span is None or not np.isfinite(self.span):
+            if self.span is None or not np.isfinite(self.span) or not self.span_box.lo[0] <= self.span_box.hi[0]:
                 raise ValueError(f"ModeLoop: the double-support mode {name} needs the feet's span (m)")
-            shift = ca.DM(P / J) * WorldKinematics(artifacts).ds_spring_shift(q, self.span)
-            self._shift = ca.Function("shift", [x], [shift, ca.jacobian(shift, x),
+            sp = ca.SX.sym("span")
+            shift = ca.DM(P / J) * WorldKinematics(artifacts).ds_spring_shift(q, sp)
+            self._shift = ca.Function("shift", [x, sp], [shift, ca.jacobian(shift, x),
                                                      ca.jacobian(ca.vec(ca.jacobian(shift, x)), x)])
         G = ca.jacobian(b - ca.mtimes(MR, a), x)
         T = (ca.jacobian(ca.vec(G), x) + ca.mtimes(ca.jacobian(ca.vec(G), a), Y)
@@ -166,6 +171,10 @@ class ModeLoop(GroundReactions):
         """R = I (the float paths solve with M itself) for N columns."""
         return np.repeat(self._eye, x.shape[1], axis=1)
 
+    def _spans(self, x: np.ndarray) -> np.ndarray:
+        """The midpoint span (1, N) for N float columns."""
+        return np.full((1, x.shape[1]), self.span)
+
     def _float(self, key: str, *args: np.ndarray) -> list[np.ndarray]:
         """The SX function ``key`` on float columns (rows, N): each output as (N, rows, cols)."""
         N = args[0].shape[1]
@@ -198,7 +207,7 @@ class ModeLoop(GroundReactions):
             qdd = matmul(R, a[..., None])[..., 0]
             ddtheta = self._boxes[key](X, V)[0][:, 0]
             if self._shift is not None:
-                ddtheta = ddtheta + self._boxes["shift"](X)[0][:, 0]
+                ddtheta = ddtheta + self._boxes["shift"](X, self.span_box)[0][:, 0]
             return stacked([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
         x2 = np.atleast_2d(np.asarray(x, float).T).T
         v2 = np.atleast_2d(np.asarray(v, float).T).T
@@ -206,7 +215,7 @@ class ModeLoop(GroundReactions):
         ddq = self._qdd_float(x2).T
         ddtheta = self._float(key, x2, v2)[0][..., 0].T
         if self._shift is not None:
-            ddtheta = ddtheta + self._float("shift", x2)[0][..., 0].T
+            ddtheta = ddtheta + self._float("shift", x2, self._spans(x2))[0][..., 0].T
         out = np.concatenate([x2[n + m:], ddq, ddtheta - self.S @ ddq])
         return out if np.ndim(x) == 2 else out[:, 0]
 
@@ -227,7 +236,7 @@ class ModeLoop(GroundReactions):
         out[:, n + m:2 * n + m] = Y
         out[:, 2 * n + m:] = self._float("motor", x, np.zeros((n, x.shape[1])))[1] - self.S @ Y
         if self._shift is not None:
-            out[:, 2 * n + m:] += self._float("shift", x)[1]
+            out[:, 2 * n + m:] += self._float("shift", x, self._spans(x))[1]
         return out
 
     # -- boxes ---------------------------------------------------------------------------------
@@ -294,7 +303,7 @@ class ModeLoop(GroundReactions):
         lo[:, n + m:2 * n + m], hi[:, n + m:2 * n + m] = Y.lo, Y.hi
         motor = lead(self._boxes["motor"](X, Interval.of(np.zeros((n, N))))[1]) - matmul(self.S, Y)
         if self._shift is not None:
-            motor = motor + lead(self._boxes["shift"](X)[1])
+            motor = motor + lead(self._boxes["shift"](X, self.span_box)[1])
         lo[:, 2 * n + m:], hi[:, 2 * n + m:] = motor.lo, motor.hi
         return Interval(lo, hi)
 
@@ -357,7 +366,7 @@ class ModeLoop(GroundReactions):
         support: the law and the drives are)."""
         if self._shift is None:
             return None
-        H = lead(self._boxes["shift"](X)[2])                       # (N, m * dim, dim_j), column-major rows
+        H = lead(self._boxes["shift"](X, self.span_box)[2])                       # (N, m * dim, dim_j), column-major rows
         N, d, m = H.shape[0], self.dim, self.m
         order = lambda A: A.reshape(N, d, m, d).transpose(0, 3, 2, 1)  # noqa: E731  [N, c, r, j] -> [N, j, r, c]
         return Interval(order(H.lo), order(H.hi))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from hybridwalk.bounds.interval import Interval, up
+from hybridwalk.bounds.interval import Interval, down
 from hybridwalk.bounds.spectral import matmul
 from hybridwalk.model.feet import foot_geometry, foot_path
 from hybridwalk.tube.batches import lead, meet, offsets, trail
@@ -94,11 +94,14 @@ class GroundReactions:
         """How far behind and ahead of the reaction's reference point (:meth:`support_reaction`'s
         p = 0) the centre of pressure may lie (m): the sole's heel and toe in single support; in
         double support the support polygon's, from the rear heel to the front toe, the two ankles
-        |span| / 2 either side of their middle (:attr:`span`). (inf, inf) without a foot table."""
+        |span| / 2 either side of their middle (the shortest span of :attr:`span_box`). (inf, inf) without a foot table."""
         if self.foot is None:
             return np.inf, np.inf
-        half = 0.5 * abs(self.span) if self.double_support else 0.0
-        return float(up(self.foot.heel + half)), float(up(self.foot.toe + half))
+        if not self.double_support:
+            return self.foot.heel, self.foot.toe
+        lo, hi = float(self.span_box.lo[0]), float(self.span_box.hi[0])
+        half = 0.5 * min(abs(lo), abs(hi)) if lo * hi > 0 else 0.0        # the shortest span
+        return float(down(self.foot.heel + half)), float(down(self.foot.toe + half))   # rounded inwards
 
     def support_reaction(self, X, pre: tuple | None = None):
         """((F_x, F_z, F_z p) (3, N), p (N,)) of the ground on the held foot, single support, over
@@ -181,6 +184,14 @@ class GroundReactions:
             return Interval(np.full(X.shape[1], -np.inf), np.full(X.shape[1], np.inf))
         h = self._boxes["sole"](X)[0][:, 0]
         return Interval(h.lo.min(axis=0), h.hi.min(axis=0))
+
+    def swing_ankle(self, X: Interval) -> Interval:
+        """The swing ankle's x relative to the support ankle over boxes X (dim, N) (m, outward
+        rounded; the lever rule's x_s - x_a, :meth:`lever_share`): (N,). ValueError without a swing
+        foot (no foot table, or double support)."""
+        if self.foot is None or self.double_support:
+            raise ValueError("swing_ankle: the mode has no swing foot (or the model no foot table)")
+        return self._boxes["swing"](X)[0][0, 0]
 
     def lever_share(self, X: Interval, reaction: Interval) -> Interval:
         """The chain plant's lever-rule share of the swing foot (:mod:`hybridwalk.walk.plant`),
