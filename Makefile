@@ -168,6 +168,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/python benchmarks/study_tube.py
 	$(BIN)/python benchmarks/study_funnel.py --phase
 	$(BIN)/python benchmarks/study_switch.py
+	$(BIN)/python benchmarks/study_through.py
 	$(BIN)/python benchmarks/study_jump.py
 	$(BIN)/python benchmarks/study_feedforward.py
 

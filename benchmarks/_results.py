@@ -34,7 +34,7 @@ from hybridwalk.files import write_file  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: The scripts in the order ``make bench`` runs them, which is the order of the page.
-ORDER = ("bench_derive", "bench_codegen", "bench_sim", "bench_bound", "bench_switched", "bench_import", "bench_campaign", "bench_report", "bench_tube", "study_tube", "study_funnel", "study_switch", "study_jump", "study_feedforward")
+ORDER = ("bench_derive", "bench_codegen", "bench_sim", "bench_bound", "bench_switched", "bench_import", "bench_campaign", "bench_report", "bench_tube", "study_tube", "study_funnel", "study_switch", "study_through", "study_jump", "study_feedforward")
 PLACEHOLDER = ("*No results yet: `benchmarks/results/` holds no section. Run the scripts above "
                "(`make bench`) to measure on your machine.*\n")
 

@@ -90,10 +90,28 @@ SIM_NOTES = ("Filter states drawn uniformly in the certified range; RK4 with 4 s
 
 
 def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple[str, ...]:
-    """The FSM on the chain plant's forces along ``count`` solutions from the start set, from
-    filter states drawn uniformly in [F_low, F0_max] (support) and [0, F0_max] (swing)."""
-    fsm = rec["fsm"]
+    """The FSM on the chain plant's forces along ``count`` solutions from the start set
+    (:func:`switches`): when they switch, against the window."""
     name = rec["mode"]
+    start = time.perf_counter()
+    switched = [(t, target) for t, target, _ in switches(rec, model, gains, artifacts, count)]
+    took = time.perf_counter() - start
+    times = np.array([t for t, _ in switched])
+    done = np.isfinite(times)
+    inside = done & (times >= (sw["earliest"] or np.inf)) & (times <= (sw["latest"] or -np.inf))
+    targets = sorted({m for _, m in switched if m})
+    return (f"{name.upper()} {rec['t0']:.3f}-{rec['t1']:.3f}", str(count), str(int(done.sum())), ", ".join(targets) or "-",
+            f"{times[done].min():.3f}" if done.any() else "-", f"{times[done].max():.3f}" if done.any() else "-",
+            f"{int(inside.sum())} of {count}", f"{took:.0f}")
+
+
+def switches(rec: dict, model, gains, artifacts, count: int) -> list[tuple[float, str, np.ndarray | None]]:
+    """(switch instant, target mode, state y at it) of ``count`` solutions from a certified record's
+    start set (:func:`hybridwalk.tubes.funnel_solutions`, RK4 with 4 steps per window) run through
+    the chain plant's force model and the FSM at the control instants up to the window's clear
+    instants, from filter states drawn uniformly in [F_low, F0_max] (support) and [0, F0_max]
+    (swing), the dwell taken as satisfied; (nan, "", None) for one that does not switch."""
+    fsm, sw, name = rec["fsm"], rec["fsm"]["switch"], rec["mode"]
     mode = model.mode(name)
     S, E = np.asarray(mode.S, float), embedding(model, name)
     sim_fsm = FsmOptions(F_high=sw["F_high"], F_low=fsm["F_low"], dwell=0.0, filter_tau=fsm["filter_tau"])
@@ -104,8 +122,7 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
               for a, b in zip(swing0, support0)]
     nodes, ref = np.asarray(rec["check"]["t"]), np.asarray(rec["check"]["reference"]["t"])
     plant = Plant(artifacts)
-    switched: list[tuple[float, str]] = [(np.nan, "")] * count
-    start = time.perf_counter()
+    out: list[tuple[float, str, np.ndarray | None]] = [(np.nan, "", None)] * count
     for k, y in funnel_solutions(rec, model, gains.mode(name), artifacts, count=count, substeps=4, seed=5):
         t = nodes[k + 1]
         if t not in ref or t > sw["clear_until"]:
@@ -116,15 +133,9 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
             f = np.asarray(plant.sense[name](col, np.zeros(2))[1]).ravel()
             states[i] = fsm_step(states[i], float(f[0]), float(f[1]), float(t), sim_fsm)
             if states[i].mode != name:
-                switched[i] = (float(t), states[i].mode)
-    took = time.perf_counter() - start
-    times = np.array([s for s, _ in switched])
-    done = np.isfinite(times)
-    inside = done & (times >= (sw["earliest"] or np.inf)) & (times <= (sw["latest"] or -np.inf))
-    targets = sorted({m for _, m in switched if m})
-    return (f"{name.upper()} {rec['t0']:.3f}-{rec['t1']:.3f}", str(count), str(int(done.sum())), ", ".join(targets) or "-",
-            f"{times[done].min():.3f}" if done.any() else "-", f"{times[done].max():.3f}" if done.any() else "-",
-            f"{int(inside.sum())} of {count}", f"{took:.0f}")
+                out[i] = (float(t), states[i].mode, y[:, i].copy())
+    return out
+
 
 if __name__ == "__main__":
     main()

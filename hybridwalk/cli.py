@@ -238,6 +238,18 @@ def build_parser() -> argparse.ArgumentParser:
                         "drive limit) that minimise the funnel's certified tracking bound (--objective; "
                         "hybridwalk.tube_tuning): writes OUT/<model>/gains-tube.toml and gains-tube.json (with "
                         "--feedforward F: gains-tube-F.toml and .json), not tube.json")
+    p.add_argument("--through-switch", action="store_true",
+                   help="continue the single-support stretch through its proved switch to DS (hybridwalk.tube_switch): "
+                        "the DS funnels from the switching instants and the reset image of the funnel inside them; "
+                        "writes OUT/<model>/tube-switch.json, not tube.json; exit 1 when not certified")
+    p.add_argument("--ds-radius", type=_number(0, 0.1), default=None, metavar="R",
+                   help="with --through-switch: the DS funnels' box, largest half-width (default: 2e-3)")
+    p.add_argument("--ds-duration", type=_number(0, 0.5, "s"), default=None, metavar="S",
+                   help="with --through-switch: the DS funnels' end, S after the switching window opens (default: 0.1, "
+                        "the FSM's dwell)")
+    p.add_argument("--ds-starts", choices=("each", "window"), default=None,
+                   help="with --through-switch: one DS funnel from each switching instant or one from the window's "
+                        "first (default: each)")
     p.add_argument("--objective", choices=("tracking", "start"), default=None,
                    help="with --synthesise: minimise the largest certified tracking bound |q - q_d| (tracking) or "
                         "maximise the smallest certified start half-width (start) (default: tracking)")

@@ -322,10 +322,17 @@ def cmd_tube(args: argparse.Namespace) -> int:
     if args.compare_gains and args.feedforward != "none":
         raise OptionError("tube: --compare-gains compares the paper's law and, for the shipped and synthesised gains, "
                           "the rate feedforward; --feedforward does not go with it")
+    ds = (args.ds_radius, args.ds_duration, args.ds_starts)
+    if not args.through_switch and ds != (None, None, None):
+        raise OptionError("--ds-radius, --ds-duration and --ds-starts belong to `tube --through-switch`")
+    if args.through_switch and (args.synthesise or args.compare_gains):
+        raise OptionError("tube: --through-switch is a run of its own; not with --synthesise or --compare-gains")
     if args.synthesise:
         return _tube_synthesis(args, model, options)
     artifacts = open_artifacts(model, Path(args.derivations) / model.name)
     start = time.perf_counter()
+    if args.through_switch:
+        return _tube_through_switch(args, model, artifacts, options, start)
     if args.compare_gains:
         return _compare_gains(args, model, artifacts, options, start)
     run = funnel_along_walk(model, load_gains(args.gains, model), artifacts, options, workers=args.workers)
@@ -333,6 +340,22 @@ def cmd_tube(args: argparse.Namespace) -> int:
     r = run.record
     print(f"{path}: {r['verdict']} over {r['t0']:.3f}-{r['t1']:.3f} s ({r['windows']} windows, "
           f"{time.perf_counter() - start:.1f} s)\n  {r['claim']}")
+    return 0 if r["verdict"] == "certified" else 1
+
+
+def _tube_through_switch(args: argparse.Namespace, model, artifacts, options, start: float) -> int:
+    """``hybridwalk tube --through-switch``: :func:`hybridwalk.tube_switch.funnel_through_switch`,
+    OUT/<model>/tube-switch.json."""
+    from hybridwalk.model.gains import load_gains
+    from hybridwalk.tube_switch import SWITCH_FILE, SwitchOptions, funnel_through_switch, switch_bytes
+
+    defaults = SwitchOptions()
+    so = SwitchOptions(stretch=options, ds_radius=args.ds_radius or defaults.ds_radius,
+                       ds_duration=args.ds_duration or defaults.ds_duration, ds_starts=args.ds_starts or defaults.ds_starts)
+    path = output_path(args.out, model.name, SWITCH_FILE)
+    r = funnel_through_switch(model, load_gains(args.gains, model), artifacts, so, workers=args.workers).record
+    write_file(path, switch_bytes(r))
+    print(f"{path}: {r['verdict']} ({r['message']}; {time.perf_counter() - start:.1f} s)\n  {r['claim']}")
     return 0 if r["verdict"] == "certified" else 1
 
 

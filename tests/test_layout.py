@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "hybridwalk"
 
 #: Stage of each top-level module or subpackage: a module may import from its own stage and below.
 STAGES = {"errors": 0, "version": 0, "verdicts": 0, "files": 0, "records": 0, "model": 1, "derivation": 2, "walk": 3,
-          "bounds": 4, "per_mode": 5, "switched": 6, "synthesis": 7, "tube": 7, "report": 8, "pipeline": 9, "stamps": 9, "walks": 9, "tubes": 9, "tube_tuning": 9, "tube_gains": 9, "tube_plants": 9, "campaign": 9, "commands": 10,
+          "bounds": 4, "per_mode": 5, "switched": 6, "synthesis": 7, "tube": 7, "report": 8, "pipeline": 9, "stamps": 9, "walks": 9, "tubes": 9, "tube_tuning": 9, "tube_gains": 9, "tube_plants": 9, "tube_switch": 9, "campaign": 9, "commands": 10,
           "cli": 10}
 MAX_LINES = 500
 #: Modules still to be split by idea (and the private imports between them); this set only shrinks.

@@ -133,3 +133,47 @@ def test_the_report_refuses_a_double_support_tube_in_one_line(ds_funnel, coman, 
     (tmp_path / TUBE_FILE).write_bytes(tube_bytes(ds_funnel[1].record))
     with pytest.raises(ArtifactError, match="double-support funnel"):
         report_tube_record(tmp_path, coman, {"modes": {"ds": {}, "lss": {}, "rss": {}}})
+
+
+def test_the_span_as_a_state_is_the_span_as_a_parameter(ds, coman, coman_artifacts):
+    """A DS loop with the span in its state (constant) moves as the loop with that span given,
+    and its Jacobian's span column is the finite difference of the span."""
+    _, _, loop, y, qd, gains = ds
+    stated = ModeLoop(coman_artifacts, coman.mode("ds"), gains.mode("ds"), span=(loop.span - 1e-3, loop.span + 1e-3),
+                      span_in_state=True)
+    assert stated.dim == loop.dim + 1 and stated.n_const == 1
+    ys = np.append(y, loop.span)
+    f = stated.rhs(ys, qd)
+    np.testing.assert_allclose(f[:-1], loop.rhs(y, qd), rtol=1e-12, atol=1e-9)
+    assert f[-1] == 0.0
+    J = stated.jacobian_float(ys[:, None])[0]
+    eps = 1e-7
+    e = np.zeros(len(ys))
+    e[-1] = eps
+    np.testing.assert_allclose(J[:, -1], (stated.rhs(ys + e, qd) - stated.rhs(ys - e, qd)) / (2 * eps),
+                               atol=1e-5 * np.abs(J[:, -1]).max())
+    assert np.abs(J[:, -1]).max() > 1.0                           # the span moves the motors
+    X = Interval(ys[:, None] - 1e-6, ys[:, None] + 1e-6)
+    Jb = stated.jacobian(X)
+    assert np.all(Jb.lo[0] <= J) and np.all(J <= Jb.hi[0])
+
+
+def test_the_swing_ankle_and_its_jacobian_over_boxes(coman, coman_artifacts, rng):
+    gains = load_gains(None, coman)
+    loop = ModeLoop(coman_artifacts, coman.mode("rss"), gains.mode("rss"))
+    q = np.array([0.05, -0.75, 0.45, -0.3, 0.9, -0.35])
+    y = np.concatenate([q, 0.01 * rng.normal(size=6), rng.normal(size=6), rng.normal(size=6)])
+    X = Interval(y[:, None] - 1e-4, y[:, None] + 1e-4)
+    x0 = float(loop.swing_ankle(Interval.of(y[:, None])).lo[0])
+    J = loop.swing_ankle_jacobian(X)
+    eps = 1e-7
+    fd = [(float(loop.swing_ankle(Interval.of((y + eps * e)[:, None])).lo[0])
+           - float(loop.swing_ankle(Interval.of((y - eps * e)[:, None])).lo[0])) / (2 * eps) for e in np.eye(len(y))]
+    assert np.all(J.lo[0] - 1e-6 <= fd) and np.all(fd <= J.hi[0] + 1e-6) and np.abs(fd[:6]).max() > 0.1
+    box = loop.swing_ankle(X)
+    inside = loop.swing_ankle(Interval.of(y[:, None] + rng.uniform(-1e-4, 1e-4, size=(len(y), 10))))
+    assert np.all(box.lo[0] <= inside.lo) and np.all(inside.hi <= box.hi[0])
+    assert box.lo[0] <= x0 <= box.hi[0]
+    ds_loop = ModeLoop(coman_artifacts, coman.mode("ds"), gains.mode("ds"), span=0.1)
+    with pytest.raises(ValueError, match="no swing foot"):
+        ds_loop.swing_ankle(Interval.of(np.zeros((ds_loop.dim, 1))))

@@ -91,26 +91,33 @@ class ModeLoop(GroundReactions):
     are at the midpoint,
     continuous in time where the plant holds it over each 1 ms step); the spring torque on the
     joints, S^T P E_m^+ d, is zero, so eq. (3) keeps its form. That term is the one part of theta''
-    that is not affine in y (:meth:`motor_second`)."""
+    that is not affine in y (:meth:`motor_second`). With ``span_in_state`` the span is instead the
+    state's last coordinate, constant in time (y' = 0 there): solutions with different spans (the
+    swing foot welded where each one switched) are then one funnel's, the span's spread a part of
+    its ellipsoid, where an interval ``span`` would act on every solution as an unknown forcing;
+    ``span`` is then the range it may take (the support polygon's, :meth:`cop_limits`)."""
 
     def __init__(self, artifacts, mode, gains, reference: HermiteNominal | None = None,
-                 feedforward: str = "none", span: float | tuple[float, float] | None = None) -> None:
+                 feedforward: str = "none", span: float | tuple[float, float] | None = None,
+                 span_in_state: bool = False) -> None:
         name = mode.name
-        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward, span)
+        self._made_of = (artifacts.model, artifacts.directory, mode, gains, reference, feedforward, span, span_in_state)
         lo, hi = (None, None) if span is None else (span, span) if np.ndim(span) == 0 else span
         self.span_box = None if span is None else Interval.of(np.array([float(lo)]), np.array([float(hi)]))
         self.span = None if span is None else float(0.5 * (float(lo) + float(hi)))
         self.feedforward = feedforward
         self._ff = mode_feedforward(artifacts, mode, gains, feedforward)
         n, m = len(mode.links), mode.n_drives
-        self.n, self.m, self.dim = n, m, 2 * (n + m)
+        self.n_const = 1 if span_in_state else 0                        # constant coordinates after delta'
+        self.core = core = 2 * (n + m)
+        self.n, self.m, self.dim = n, m, core + self.n_const
         self.reference = reference
         self.S = np.asarray(mode.S, float)
         P, J, D, V, N, S = (np.asarray(v, float) for v in (mode.P, mode.J, mode.D, mode.V, mode.N, mode.S))
         x, a, qd = ca.SX.sym("y", self.dim), ca.SX.sym("a", n), ca.SX.sym("q_d", n)
         Yv, Rv = ca.SX.sym("Y", n * self.dim), ca.SX.sym("R", n * n)     # column-major
         Y, R = ca.reshape(Yv, n, self.dim), ca.reshape(Rv, n, n)
-        q, delta, dq, ddelta = x[:n], x[n:n + m], x[n + m:2 * n + m], x[2 * n + m:]
+        q, delta, dq, ddelta = x[:n], x[n:n + m], x[n + m:2 * n + m], x[2 * n + m:core]
         theta, dtheta = ca.mtimes(ca.DM(S), q) + delta, ca.mtimes(ca.DM(S), dq) + ddelta
         MR = ca.mtimes(artifacts.function(name, "mass_matrix")(q), R)
         b = (artifacts.function(name, "tau_g")(q) - ca.DM(N) * dq
@@ -121,8 +128,8 @@ class ModeLoop(GroundReactions):
         if m != n:
             if self.span is None or not np.isfinite(self.span) or not self.span_box.lo[0] <= self.span_box.hi[0]:
                 raise ValueError(f"ModeLoop: the double-support mode {name} needs the feet's span (m)")
-            sp = ca.SX.sym("span")
-            shift = ca.DM(P / J) * WorldKinematics(artifacts).ds_spring_shift(q, sp)
+            sp = ca.SX.sym("span")                                      # (unused with span_in_state)
+            shift = ca.DM(P / J) * WorldKinematics(artifacts).ds_spring_shift(q, x[core] if span_in_state else sp)
             self._shift = ca.Function("shift", [x, sp], [shift, ca.jacobian(shift, x),
                                                      ca.jacobian(ca.vec(ca.jacobian(shift, x)), x)])
         G = ca.jacobian(b - ca.mtimes(MR, a), x)
@@ -145,10 +152,10 @@ class ModeLoop(GroundReactions):
             raise ValueError(f"ModeLoop: the control law of mode {name} is not affine in the state")
         self.L = np.array(ca.Function("L", [x, qd], [du])(np.zeros(self.dim), np.zeros(n)))   # (m, dim)
         self.B = np.zeros((self.dim, m))                                 # d f / d u: the delta'' rows, V / J
-        self.B[2 * n + m:] = np.diag(V / J)
+        self.B[2 * n + m:core] = np.diag(V / J)
         Bi = Interval.of(V) / Interval.of(J)                            # the exact V / J, enclosed
         self.B_box = Interval(np.zeros((self.dim, m)), np.zeros((self.dim, m)))
-        self.B_box.lo[2 * n + m:], self.B_box.hi[2 * n + m:] = np.diag(Bi.lo), np.diag(Bi.hi)
+        self.B_box.lo[2 * n + m:core], self.B_box.hi[2 * n + m:core] = np.diag(Bi.lo), np.diag(Bi.hi)
         programs = self._ground_programs(artifacts, mode, x, a, Yv, Rv, R, Y)
         # the x-Jacobians of M R, b and G for their centred forms (:meth:`_centred`)
         mb_dx = ca.Function("mb_dx", [x, Rv], [ca.jacobian(ca.vec(MR), x), ca.jacobian(b, x)])
@@ -208,7 +215,8 @@ class ModeLoop(GroundReactions):
             ddtheta = self._boxes[key](X, V)[0][:, 0]
             if self._shift is not None:
                 ddtheta = ddtheta + self._boxes["shift"](X, self.span_box)[0][:, 0]
-            return stacked([X[n + m:], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0])])
+            return stacked([X[n + m:self.core], trail(qdd), ddtheta - trail(matmul(self.S, qdd[..., None])[..., 0]),
+                            Interval.of(np.zeros((self.n_const, X.shape[1])))])
         x2 = np.atleast_2d(np.asarray(x, float).T).T
         v2 = np.atleast_2d(np.asarray(v, float).T).T
         v2 = np.ascontiguousarray(np.broadcast_to(v2, (v2.shape[0], x2.shape[1])))
@@ -216,7 +224,7 @@ class ModeLoop(GroundReactions):
         ddtheta = self._float(key, x2, v2)[0][..., 0].T
         if self._shift is not None:
             ddtheta = ddtheta + self._float("shift", x2, self._spans(x2))[0][..., 0].T
-        out = np.concatenate([x2[n + m:], ddq, ddtheta - self.S @ ddq])
+        out = np.concatenate([x2[n + m:self.core], ddq, ddtheta - self.S @ ddq, np.zeros((self.n_const, x2.shape[1]))])
         return out if np.ndim(x) == 2 else out[:, 0]
 
     def f(self, t, x):
@@ -231,12 +239,13 @@ class ModeLoop(GroundReactions):
         M, _ = self._float("mb", x, self._ones(x))
         G = self._float("G", x, np.ascontiguousarray(qdd.T), self._ones(x))[0]
         out = np.zeros((x.shape[1], self.dim, self.dim))
-        out[:, :n + m, n + m:] = np.eye(n + m)
+        c = self.core
+        out[:, :n + m, n + m:c] = np.eye(n + m)
         Y = np.linalg.solve(M, G)
         out[:, n + m:2 * n + m] = Y
-        out[:, 2 * n + m:] = self._float("motor", x, np.zeros((n, x.shape[1])))[1] - self.S @ Y
+        out[:, 2 * n + m:c] = self._float("motor", x, np.zeros((n, x.shape[1])))[1] - self.S @ Y
         if self._shift is not None:
-            out[:, 2 * n + m:] += self._float("shift", x, self._spans(x))[1]
+            out[:, 2 * n + m:c] += self._float("shift", x, self._spans(x))[1]
         return out
 
     # -- boxes ---------------------------------------------------------------------------------
@@ -299,12 +308,13 @@ class ModeLoop(GroundReactions):
         n, m = self.n, self.m
         N = Y.shape[0]
         lo, hi = np.zeros((N, self.dim, self.dim)), np.zeros((N, self.dim, self.dim))
-        lo[:, :n + m, n + m:] = hi[:, :n + m, n + m:] = np.eye(n + m)
+        c = self.core
+        lo[:, :n + m, n + m:c] = hi[:, :n + m, n + m:c] = np.eye(n + m)
         lo[:, n + m:2 * n + m], hi[:, n + m:2 * n + m] = Y.lo, Y.hi
         motor = lead(self._boxes["motor"](X, Interval.of(np.zeros((n, N))))[1]) - matmul(self.S, Y)
         if self._shift is not None:
             motor = motor + lead(self._boxes["shift"](X, self.span_box)[1])
-        lo[:, 2 * n + m:], hi[:, 2 * n + m:] = motor.lo, motor.hi
+        lo[:, 2 * n + m:c], hi[:, 2 * n + m:c] = motor.lo, motor.hi
         return Interval(lo, hi)
 
     def dfdqd(self, QD):
@@ -316,7 +326,7 @@ class ModeLoop(GroundReactions):
         part = lead(self._boxes["motor"](Interval.of(x0), QD)[2]) if box else self._float("motor", x0, QD)[2]
         lo = np.zeros((N, self.dim, self.n))
         hi = lo.copy()
-        r = slice(2 * self.n + self.m, None)
+        r = slice(2 * self.n + self.m, self.core)
         lo[:, r], hi[:, r] = (part.lo, part.hi) if box else (part, part)
         return Interval(lo, hi) if box else lo
 
@@ -326,7 +336,7 @@ class ModeLoop(GroundReactions):
         N = QD.shape[1]
         part = self._boxes["motor2"](Interval.of(np.zeros((self.dim, N))), QD, V)[0][:, 0]
         zero = np.zeros((2 * self.n + self.m, N))
-        return stacked([Interval.of(zero), part])
+        return stacked([Interval.of(zero), part, Interval.of(np.zeros((self.n_const, N)))])
 
     def second_factored(self, X: Interval, pre: tuple | None = None) -> tuple[np.ndarray, Interval]:
         """(R, Z~) over the boxes X (dim, N): the second derivatives d(df/dy)/dy_j have q'' rows
@@ -356,7 +366,7 @@ class ModeLoop(GroundReactions):
         lo, hi = np.zeros((N, d, d, d)), np.zeros((N, d, d, d))
         lo[:, :, n + m:2 * n + m], hi[:, :, n + m:2 * n + m] = RZ.lo, RZ.hi
         motor = -SRZ if self._shift is None else self.motor_second(X) - SRZ
-        lo[:, :, 2 * n + m:], hi[:, :, 2 * n + m:] = motor.lo, motor.hi
+        lo[:, :, 2 * n + m:self.core], hi[:, :, 2 * n + m:self.core] = motor.lo, motor.hi
         return self._assemble(X, matmul(R, pre[4])), Interval(lo, hi)
 
     def motor_second(self, X: Interval) -> Interval | None:
@@ -388,7 +398,7 @@ class ModeLoop(GroundReactions):
 
 
 
-def _rebuilt_loop(model, directory, mode, gains, reference, feedforward, span) -> ModeLoop:
+def _rebuilt_loop(model, directory, mode, gains, reference, feedforward, span, span_in_state) -> ModeLoop:
     from hybridwalk.walk.artifacts import open_artifacts
-    return ModeLoop(open_artifacts(model, directory), mode, gains, reference, feedforward, span)
+    return ModeLoop(open_artifacts(model, directory), mode, gains, reference, feedforward, span, span_in_state)
 

@@ -77,7 +77,7 @@ def defect_bound(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNomi
         if Hm is not None:
             Hv = matmul(Hm, dp[:, None, :, None])[..., 0]               # (N, j, m)
             motor = motor + matmul(transposed(Hv), dp[..., None])[..., 0]
-        second = _side_by_side([zero, acc, motor])
+        second = _side_by_side([zero, acc, motor, Interval.of(np.zeros((len(kk), loop.n_const)))])
         if held is None:
             w2 = (second + matmul(loop.jacobian(X, pre), ddp[..., None])[..., 0] + lead(loop.dfdqd2(QD, trail(dqd)))
                   + matmul(loop.dfdqd(QD), ddqd[..., None])[..., 0] - dddp)

@@ -197,11 +197,12 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     nq, m = loop.n, loop.m
     U = np.zeros((na, nq))                                              # z rows of q'' and delta''
     U[nq + m:2 * nq + m] = Ti[nq + m:2 * nq + m, nq + m:2 * nq + m]
-    U[2 * nq + m:n] = -Ti[2 * nq + m:, 2 * nq + m:] @ loop.S
+    c = loop.core                                                       # delta'' rows end there (then constants)
+    U[2 * nq + m:c] = -Ti[2 * nq + m:c, 2 * nq + m:c] @ loop.S
     live = [i for i in range(n) if np.any(Z.lo[:, i] != 0.0) or np.any(Z.hi[:, i] != 0.0)]
     Hm = loop.motor_second(X)                                           # theta'' rows' own curvature (DS)
     Um = np.zeros((na, m))                                              # z rows of delta'' from theta''
-    Um[2 * nq + m:n] = Ti[2 * nq + m:, 2 * nq + m:]
+    Um[2 * nq + m:c] = Ti[2 * nq + m:c, 2 * nq + m:c]
     live_m = [] if Hm is None else [i for i in range(n) if np.any(Hm.lo[:, i] != 0.0) or np.any(Hm.hi[:, i] != 0.0)]
     points = metric_control_points(P, law, nominal.t, k)
     rates, factors = [], []
@@ -337,16 +338,17 @@ def longest_prefix(b: WindowBounds, h: np.ndarray) -> tuple[int, float]:
     return lo, (largest_start(b.first(lo), h[:lo]) if lo else 0.0)
 
 
-def deflection_scaling(mode, gains, tau: float = 2.0 ** -7) -> tuple[np.ndarray, np.ndarray]:
+def deflection_scaling(mode, gains, tau: float = 2.0 ** -7, constants: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(T, T^-1) of z = T^-1 y = (q, s delta, tau q', tau s delta'), s = P / (V K1) per drive
     (a unit of z in the deflection makes the spring torque the position loop makes from one
     radian of error) and the rate scale tau (s), each rounded to a power of two so that T and
-    T^-1 are exact inverses."""
+    T^-1 are exact inverses; ``constants`` coordinates after them (a DS loop's span in the state,
+    :class:`~hybridwalk.tube.closed_loop.ModeLoop`) unscaled (z = y, metres)."""
     n = len(mode.links)
     pow2 = lambda v: 2.0 ** np.round(np.log2(np.asarray(v, float)))  # noqa: E731
     s = pow2(np.asarray(mode.P, float) / (np.asarray(mode.V, float) * np.asarray(gains.K1, float)))
     t = float(pow2(tau))
-    Ti = np.diag(np.concatenate([np.ones(n), s, np.full(n, t), t * s]))
+    Ti = np.diag(np.concatenate([np.ones(n), s, np.full(n, t), t * s, np.ones(constants)]))
     return np.diag(1.0 / np.diag(Ti)), Ti
 
 

@@ -65,8 +65,9 @@ class GroundReactions:
                   + m_foot * ca.DM([-mode.links[-1].com_across, -mode.links[-1].com_along])) / m_total)
         swing = [] if self.foot is None else [ankle_s[0], robot[0], robot[1]]
         swing_f = ca.Function("swing", [x], [ca.vertcat(*swing) if swing else ca.DM.zeros(0)])
+        swing_dx = ca.Function("swing_dx", [x], [ca.jacobian(ankle_s[0], x) if swing else ca.DM.zeros(1, x.numel())])
         self._force = force_f
-        return {"force": force_f, "force_jac": force_jac, "sole": sole_h, "swing": swing_f}
+        return {"force": force_f, "force_jac": force_jac, "sole": sole_h, "swing": swing_f, "swing_dx": swing_dx}
 
     def _double_support_programs(self, artifacts, mode, x, a, Yv, Rv, R, Y) -> dict[str, ca.Function]:
         """:meth:`_ground_programs` in double support (:meth:`support_reaction`'s DS paragraph):
@@ -88,7 +89,7 @@ class GroundReactions:
         force_jac = ca.Function("force_jac", [x, a, Yv, Rv],
                                 [ca.jacobian(reaction, x) + ca.mtimes(ca.jacobian(reaction, a), Y)])
         empty = ca.Function("empty", [x], [ca.DM.zeros(0)])
-        return {"force": self._force, "force_jac": force_jac, "sole": empty, "swing": empty}
+        return {"force": self._force, "force_jac": force_jac, "sole": empty, "swing": empty, "swing_dx": empty}
 
     def cop_limits(self) -> tuple[float, float]:
         """How far behind and ahead of the reaction's reference point (:meth:`support_reaction`'s
@@ -192,6 +193,13 @@ class GroundReactions:
         if self.foot is None or self.double_support:
             raise ValueError("swing_ankle: the mode has no swing foot (or the model no foot table)")
         return self._boxes["swing"](X)[0][0, 0]
+
+    def swing_ankle_jacobian(self, X: Interval) -> Interval:
+        """d(swing ankle x)/dy over boxes X (dim, N): (N, dim), for the mean-value form of a map
+        through it (the DS span a switch welds, :mod:`hybridwalk.tube_switch`)."""
+        self.swing_ankle(X[:, :1])                                         # the same refusal
+        J = self._boxes["swing_dx"](X)[0]                                  # (1, dim, N)
+        return Interval(J.lo[0].T, J.hi[0].T)
 
     def lever_share(self, X: Interval, reaction: Interval) -> Interval:
         """The chain plant's lever-rule share of the swing foot (:mod:`hybridwalk.walk.plant`),

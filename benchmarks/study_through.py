@@ -1,0 +1,135 @@
+"""COMAN's right support through its switch to DS: the certified funnel across the reset (issue 14).
+
+    python benchmarks/study_through.py [--at 0.888] [--ms 232] [--radius 1e-4] [--ds-radius 6e-3]
+                                       [--ds-ms 100] [--ds-starts each] [--count 50]
+
+:func:`hybridwalk.tube_switch.funnel_through_switch`: the right-support funnel of
+:func:`hybridwalk.tubes.walk_stretch` (``--at`` s into the middle RSS phase, ``--ms`` ms, the walk's
+sampled controller, fitted box ``--radius``) with its certified switching window to DS; the DS
+funnels (box ``--ds-radius``, to ``--ds-ms`` ms after the window opens; ``--ds-starts each``: one
+from every switching instant, ``window``: one from the window's first instant) from the reset image
+of the RSS nominal (the legs averaged, the swing foot welded where it is: the span in the state);
+and at every switching instant the rigorous ratio of the reset image of the RSS ellipsoid to the DS
+ellipsoid (at most 1: inside). 2 processes.
+
+Beside the proof, ``--count`` solutions from random points of the RSS start set are run (RK4, the
+law recomputed at every control instant) through the chain plant's force model and the FSM (filter
+states drawn in the certified range, as ``study_switch.py``), reset into DS at their own switch (the
+span their swing ankle has there), run on in DS with the DS law, and compared with the DS funnel of
+their switching instant at its nodes: the worst |q - q_nom| / proved half-width (below 1: inside).
+A simulation can refute the certificate, it does not make one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from _results import Run, Table  # noqa: E402
+from hybridwalk.bounds.interval import Interval  # noqa: E402
+from hybridwalk.model.chain import load_model  # noqa: E402
+from hybridwalk.model.gains import load_gains  # noqa: E402
+from hybridwalk.model.modes import SUPPORT  # noqa: E402
+from hybridwalk.tube.closed_loop import ModeLoop  # noqa: E402
+from hybridwalk.tube.nominal import rk4_step  # noqa: E402
+from hybridwalk.tube.reset import deflection_reset  # noqa: E402
+from hybridwalk.tube.sampled import reference_at  # noqa: E402
+from hybridwalk.tube_switch import DS_MODE, SwitchOptions, funnel_through_switch  # noqa: E402
+from hybridwalk.tubes import FunnelOptions  # noqa: E402
+from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
+from study_switch import switches  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--at", type=float, default=0.888)
+    ap.add_argument("--ms", type=int, default=232)
+    ap.add_argument("--radius", type=float, default=1e-4)
+    ap.add_argument("--ds-radius", type=float, default=6e-3)
+    ap.add_argument("--ds-ms", type=int, default=100)
+    ap.add_argument("--ds-starts", choices=("each", "window"), default="each")
+    ap.add_argument("--count", type=int, default=50)
+    args = ap.parse_args()
+    run = Run("study_through", ("numpy", "casadi", "scipy"))
+    model = load_model("coman")
+    artifacts = open_artifacts(model, ROOT / "derivations" / "coman")
+    gains = load_gains(None, model)
+    options = SwitchOptions(stretch=FunnelOptions(at=args.at, duration=args.ms / 1000, radius=args.radius),
+                            ds_duration=args.ds_ms / 1000, ds_radius=args.ds_radius, ds_starts=args.ds_starts)
+    start = time.perf_counter()
+    result = funnel_through_switch(model, gains, artifacts, options, workers=2)
+    took = time.perf_counter() - start
+    r, single = result.record, result.single.record
+    ratios = [v for v in r.get("containment_ratio", []) if v is not None]
+    parts = r.get("ds_funnels", [])
+    fmt = lambda v, f=".3g": "-" if v is None else format(v, f)  # noqa: E731
+    proof = Table(f"The right support through its switch to DS (shipped gains, sampled law; RSS box {args.radius:g}, "
+                  f"DS box {args.ds_radius:g}, DS funnels from {'each switching instant' if args.ds_starts == 'each' else 'the window'}"
+                  "; 2 processes)",
+                  ("RSS stretch (s)", "RSS verdict", "RSS largest half-width (rad)", "switching window (s)", "span (mm)",
+                   "DS funnels", "DS certified", "DS largest half-width (rad)", "largest containment ratio",
+                   "smallest DS normal force (N)", "smallest ZMP margin (mm)", "verdict", "time (s)"),
+                  [(f"{single['t0']:.3f}-{single['t1']:.3f}", single["verdict"], fmt(max(single.get("half_width_max", [np.nan]))),
+                    f"{r['t_a']:.3f}-{r['t_b']:.3f}" if "t_a" in r else "-",
+                    f"{1e3 * r['span'][0]:.4g}-{1e3 * r['span'][1]:.4g}" if "span" in r else "-",
+                    str(len(parts)), str(sum(p["verdict"] == "certified" for p in parts)),
+                    fmt(max((max(p["half_width_max"]) for p in parts), default=None)), fmt(max(ratios, default=None)),
+                    fmt(min((p["normal_force_min"] for p in parts), default=None), ".4g"),
+                    fmt(1e3 * min((min(p["zmp_margin_min"]) for p in parts), default=np.nan)), r["verdict"],
+                    f"{took:.0f}")],
+                  notes=(r["claim"],) + (("Containment ratio per switching instant: " + ", ".join(
+                      f"{t:.3f} s {v:.3g}" for t, v in zip(r["switch_t"], ratios)) + ".",) if ratios else ()))
+    tables = [proof]
+    if r["verdict"] == "certified" and args.count:
+        tables.append(simulated(result, model, gains, artifacts, args.count))
+    run.write(tables)
+
+
+def simulated(result, model, gains, artifacts, count: int) -> Table:
+    """Solutions from the RSS start set through the FSM, the reset and the DS funnel of their
+    switching instant (module docstring)."""
+    rec = result.single.record
+    name = rec["mode"]
+    rss = ModeLoop(artifacts, model.mode(name), gains.mode(name))
+    R, sign = deflection_reset(model, name, DS_MODE), (1.0 if SUPPORT[name] == "right" else -1.0)
+    start = time.perf_counter()
+    entering = {i: (t, np.append(R @ y, sign * float(rss.swing_ankle(Interval.of(y[:, None])).mid_rad()[0][0])))
+                for i, (t, target, y) in enumerate(switches(rec, model, gains, artifacts, count)) if target == DS_MODE}
+    worst, outside, starts = 0.0, 0, [float(d.nominal.t[0]) for d in result.ds]
+    loop = ModeLoop(artifacts, model.mode(DS_MODE), gains.mode(DS_MODE), None, "none", tuple(result.record["span"]),
+                    span_in_state=True)
+    for t in sorted({t for t, _ in entering.values()}):               # the solutions switching at t, together
+        y = np.stack([v for s, v in entering.values() if s == t], axis=1)
+        d = result.ds[starts.index(t) if t in starts else 0]       # a "window" run: its one DS funnel
+        nominal, F = d.nominal, d.funnel
+        control = np.isin(nominal.t, d.reference.t)
+        for kk in range(int(np.flatnonzero(nominal.t == t)[0]), len(nominal.t) - 1):
+            if control[kk]:                                         # a 1 ms control instant: sample the law
+                qd = reference_at(d.reference, nominal.t[kk])
+                u = loop.voltage(y, np.repeat(qd[:, None], y.shape[1], axis=1))
+            y = rk4_step(lambda _t, v: loop.rhs_held(v, u), 0.0, y, nominal.t[kk + 1] - nominal.t[kk])
+            ratio = (np.abs(y[:3] - nominal.x[kk + 1][:3, None]) / F.half_widths[kk][:3, None]).max(axis=0)
+            worst = max(worst, float(ratio.max()))
+            outside += int(np.sum(ratio > 1.0))
+    took = time.perf_counter() - start
+    return Table("Solutions from the RSS start set through the FSM, the reset and the DS funnel of their switching "
+                 "instant (simulated)",
+                 ("solutions", "switched to DS", "switching instants (s)", "worst |q - q_nom| / half-width in DS",
+                  "solution-nodes outside", "time (s)"),
+                 [(str(count), str(len(entering)),
+                   f"{min(t for t, _ in entering.values()):.3f}-{max(t for t, _ in entering.values()):.3f}" if entering else "-",
+                   f"{worst:.3g}", str(outside), f"{took:.0f}")],
+                 notes=("Filter states drawn uniformly in the certified range; RK4 with 4 steps per window in RSS and "
+                        "one (0.1 ms) in DS, the law recomputed from each solution's own state at every control instant; "
+                        "the span each one welds is its swing ankle's x at its switch.",))
+
+
+if __name__ == "__main__":
+    main()
