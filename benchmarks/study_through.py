@@ -37,9 +37,11 @@ from hybridwalk.bounds.interval import Interval  # noqa: E402
 from hybridwalk.model.chain import load_model  # noqa: E402
 from hybridwalk.model.gains import load_gains  # noqa: E402
 from hybridwalk.model.modes import SUPPORT  # noqa: E402
+from hybridwalk.tube import funnel as fu  # noqa: E402
 from hybridwalk.tube.closed_loop import ModeLoop  # noqa: E402
 from hybridwalk.tube.nominal import rk4_step  # noqa: E402
-from hybridwalk.tube.reset import deflection_reset  # noqa: E402
+from hybridwalk.bounds.spectral import matmul  # noqa: E402
+from hybridwalk.tube.reset import deflection_reset, image_inside  # noqa: E402
 from hybridwalk.tube.sampled import reference_at  # noqa: E402
 from hybridwalk.tube_switch import DS_MODE, SwitchOptions, funnel_through_switch  # noqa: E402
 from hybridwalk.tubes import FunnelOptions  # noqa: E402
@@ -87,9 +89,39 @@ def main() -> None:
                   notes=(r["claim"],) + (("Containment ratio per switching instant: " + ", ".join(
                       f"{t:.3f} s {v:.3g}" for t, v in zip(r["switch_t"], ratios)) + ".",) if ratios else ()))
     tables = [proof]
+    if r["verdict"] == "certified" and len(result.ds) > 1:
+        tables.append(merged(result, model, gains))
     if r["verdict"] == "certified" and args.count:
         tables.append(simulated(result, model, gains, artifacts, args.count))
     run.write(tables)
+
+
+def merged(result, model, gains) -> Table:
+    """Whether the DS funnels of the switching instants hold one another at their common end: the
+    rigorous ratio of each one's set there (on the state and its held sample, the sampled law's
+    metric at the last node) inside the set of the one from the chain walk's own switching instant
+    (:func:`hybridwalk.tube.reset.image_inside` with the identity map and the nominals' offsets at
+    the end and at the last sample before it). At most 1 for all: one DS funnel carries on for all."""
+    ds = result.ds
+    starts = [float(d.nominal.t[0]) for d in ds]
+    walk_t = result.record.get("switch_walk")
+    m = starts.index(walk_t) if walk_t in starts else len(ds) // 2
+    target = ds[m]
+    _, Ti = fu.deflection_scaling(model.mode(DS_MODE), gains.mode(DS_MODE), constants=1)
+    t_end = float(target.nominal.t[-1])
+    t_s = float(target.reference.t[np.searchsorted(target.reference.t, t_end - 1e-9) - 1])   # the last sample before it
+    rows = []
+    for d in ds:
+        c = []
+        for t in (t_end, t_s):
+            k, km = int(np.flatnonzero(d.nominal.t == t)[0]), int(np.flatnonzero(target.nominal.t == t)[0])
+            c.append(matmul(Ti, (Interval.of(d.nominal.x[k]) - Interval.of(target.nominal.x[km]))[:, None])[:, 0])
+        offset = Interval(np.concatenate([v.lo for v in c]), np.concatenate([v.hi for v in c]))
+        ratio = image_inside(d.funnel.metric[-1], float(d.funnel.rho[-1]), offset, Interval.of(np.eye(len(offset.lo))),
+                             target.funnel.metric[-1], float(target.funnel.rho[-1]))
+        rows.append((f"{starts[ds.index(d)]:.3f}", f"{ratio:.3g}"))
+    return Table(f"The DS funnels at their common end ({t_end:.3f} s) inside the one from {starts[m]:.3f} s "
+                 "(rigorous ratio; at most 1: inside)", ("DS funnel from (s)", "ratio"), rows)
 
 
 def simulated(result, model, gains, artifacts, count: int) -> Table:
