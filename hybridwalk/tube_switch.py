@@ -212,7 +212,7 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
             else "; the feet's contact is not proved over every DS funnel")
     rec |= {"verdict": "certified", "message": f"through the switch (largest containment ratio {worst:.3g})",
             "claim": (f"For the chain plant's mode models of {model.name} ({o.mode.upper()}: support foot held; DS: both "
-                      f"feet welded, {1e3 * lo:.4g}-{1e3 * hi:.4g} mm apart, the legs moving as their average) with the "
+                      f"feet welded, x_L - x_R from {1e3 * lo:.4g} to {1e3 * hi:.4g} mm, the legs moving as their average) with the "
                       "walk's sampled PDD law and FSM, along the planned reference: every solution in the "
                       f"{o.mode.upper()} funnel from {run.record['t0']:.3f} s that meets the switching window's premises "
                       f"switches to DS at a control instant between {t_a:.3f} and {t_b:.3f} s and is then, after the "
