@@ -15,7 +15,7 @@ from hybridwalk.tubes import FunnelOptions
 def through(coman, coman_artifacts):
     options = SwitchOptions(stretch=FunnelOptions(at=0.888, duration=0.232, radius=1e-4, per_ms=5), ds_duration=0.015,
                             ds_radius=6e-3)                     # 0.2 ms windows and 15 ms DS funnels: a cheaper run
-    return funnel_through_switch(coman, load_gains(None, coman), coman_artifacts, options, workers=2)
+    return funnel_through_switch(coman, load_gains(None, coman), coman_artifacts, options, workers=1)
 
 
 @pytest.mark.slow
