@@ -48,7 +48,7 @@ from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop
 from hybridwalk.tube.guards import switch_proved
-from hybridwalk.tube.nominal import HermiteNominal
+from hybridwalk.tube.nominal import HermiteNominal, reference_spline
 from hybridwalk.tube.reset import deflection_reset, image_inside
 from hybridwalk.tube.sampled import held_nominal, start_metric
 from hybridwalk.tubes import FunnelOptions, funnel_on_stretch, walk_stretch
@@ -159,8 +159,7 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
     for group in groups:
         j0 = at[group[0]]
         i0 = int(np.searchsorted(walk.t, nom_a.t[j0] - 1e-9))
-        tr, qr = walk.t[i0 - 2:i_end + 3], walk.reference(DS_MODE)[i0 - 2:i_end + 3]
-        reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
+        reference = reference_spline(walk, DS_MODE, i0, i_end)
         loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward, (lo, hi), span_in_state=True)
         nodes = fu.refined_nodes(reference, 2, 2 + i_end - i0, o.per_ms)
         samples = np.isin(nodes, reference.t)

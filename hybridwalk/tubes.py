@@ -52,7 +52,7 @@ from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.claims import contact_words, contact_words_ds, dwell_words
 from hybridwalk.tube.closed_loop import ModeLoop, to_deflections
 from hybridwalk.tube.guards import fsm_inputs, fsm_record, fsm_words, switch_proved
-from hybridwalk.tube.nominal import HermiteNominal, rk4_step
+from hybridwalk.tube.nominal import HermiteNominal, reference_spline, rk4_step
 from hybridwalk.tube.sampled import (JUMP_WEIGHTS, SampledLaw, held_nominal, held_voltages, law_matrix, reference_at,
                                      start_metric)
 from hybridwalk.walk.gait import default_walk
@@ -187,8 +187,7 @@ def walk_stretch(model: Model, gains: Gains, artifacts, options: FunnelOptions =
         raise OptionError(f"tube: the stretch {a + o.at:.3f}-{a + o.at + o.duration:.3f} s leaves the {o.mode} phase "
                           f"{a:.3f}-{b:.3f} s by more than {1e3 * SWITCH_REACH:g} ms")
     mode, mg = model.mode(o.mode), gains.mode(o.mode)
-    tr, qr = walk.t[i0 - 2:i0 + steps + 3], walk.reference(o.mode)[i0 - 2:i0 + steps + 3]
-    reference = HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))
+    reference = reference_spline(walk, o.mode, i0, i0 + steps)
     k_sim = int(np.searchsorted(sim.t, walk.t[i0] - 1e-9))
     span = feet_span(sim, k_sim) if mode.n_drives != len(mode.links) else None
     loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward, span)

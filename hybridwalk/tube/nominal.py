@@ -22,7 +22,7 @@ import numpy as np
 
 from hybridwalk.bounds.interval import Interval
 
-__all__ = ["IntervalSystem", "stack", "sin", "cos", "matvec", "rk4_step", "HermiteNominal"]
+__all__ = ["IntervalSystem", "stack", "sin", "cos", "matvec", "rk4_step", "HermiteNominal", "reference_spline"]
 
 
 class IntervalSystem(Protocol):
@@ -140,3 +140,10 @@ class HermiteNominal:
         a2 = (3 * slope - 2 * m0 - m1) / h
         a3 = (m0 + m1 - 2 * slope) / h ** 2
         return x0 + m0 * u + a2 * u ** 2 + a3 * u ** 3
+
+
+def reference_spline(walk, mode: str, first: int, last: int) -> HermiteNominal:
+    """q_d in ``mode``'s coordinates as the cubic Hermite spline through the walk's samples first..last
+    (two more before, three after: the pieces a stretch's windows may reach), slopes by central differences."""
+    tr, qr = walk.t[first - 2:last + 3], walk.reference(mode)[first - 2:last + 3]
+    return HermiteNominal(tr, qr, np.gradient(qr, tr, axis=0))

@@ -190,14 +190,17 @@ class GroundReactions:
         """The swing ankle's x relative to the support ankle over boxes X (dim, N) (m, outward
         rounded; the lever rule's x_s - x_a, :meth:`lever_share`): (N,). ValueError without a swing
         foot (no foot table, or double support)."""
+        self._require_swing()
+        return self._boxes["swing"](X)[0][0, 0]
+
+    def _require_swing(self) -> None:
         if self.foot is None or self.double_support:
             raise ValueError("swing_ankle: the mode has no swing foot (or the model no foot table)")
-        return self._boxes["swing"](X)[0][0, 0]
 
     def swing_ankle_jacobian(self, X: Interval) -> Interval:
         """d(swing ankle x)/dy over boxes X (dim, N): (N, dim), for the mean-value form of a map
         through it (the DS span a switch welds, :mod:`hybridwalk.tube_switch`)."""
-        self.swing_ankle(X[:, :1])                                         # the same refusal
+        self._require_swing()
         J = self._boxes["swing_dx"](X)[0]                                  # (1, dim, N)
         return Interval(J.lo[0].T, J.hi[0].T)
 
