@@ -94,7 +94,7 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
     (:func:`switches`): when they switch, against the window."""
     name = rec["mode"]
     start = time.perf_counter()
-    switched = [(t, target) for t, target, _ in switches(rec, model, gains, artifacts, count)]
+    switched = [(t, target) for t, target, _, _ in switches(rec, model, gains, artifacts, count)]
     took = time.perf_counter() - start
     times = np.array([t for t, _ in switched])
     done = np.isfinite(times)
@@ -105,12 +105,12 @@ def simulated(rec: dict, model, gains, artifacts, count: int, sw: dict) -> tuple
             f"{int(inside.sum())} of {count}", f"{took:.0f}")
 
 
-def switches(rec: dict, model, gains, artifacts, count: int) -> list[tuple[float, str, np.ndarray | None]]:
-    """(switch instant, target mode, state y at it) of ``count`` solutions from a certified record's
+def switches(rec: dict, model, gains, artifacts, count: int) -> list[tuple[float, str, np.ndarray | None, FsmState]]:
+    """(switch instant, target mode, state y at it, the FSM's state after it) of ``count`` solutions from a certified record's
     start set (:func:`hybridwalk.tubes.funnel_solutions`, RK4 with 4 steps per window) run through
     the chain plant's force model and the FSM at the control instants up to the window's clear
     instants, from filter states drawn uniformly in [F_low, F0_max] (support) and [0, F0_max]
-    (swing), the dwell taken as satisfied; (nan, "", None) for one that does not switch."""
+    (swing), the dwell taken as satisfied; (nan, "", None, its FSM state at the start) for one that does not switch."""
     fsm, sw, name = rec["fsm"], rec["fsm"]["switch"], rec["mode"]
     mode = model.mode(name)
     S, E = np.asarray(mode.S, float), embedding(model, name)
@@ -122,7 +122,7 @@ def switches(rec: dict, model, gains, artifacts, count: int) -> list[tuple[float
               for a, b in zip(swing0, support0)]
     nodes, ref = np.asarray(rec["check"]["t"]), np.asarray(rec["check"]["reference"]["t"])
     plant = Plant(artifacts)
-    out: list[tuple[float, str, np.ndarray | None]] = [(np.nan, "", None)] * count
+    out: list[tuple[float, str, np.ndarray | None, FsmState]] = [(np.nan, "", None, st) for st in states]
     for k, y in funnel_solutions(rec, model, gains.mode(name), artifacts, count=count, substeps=4, seed=5):
         t = nodes[k + 1]
         if t not in ref or t > sw["clear_until"]:
@@ -133,7 +133,7 @@ def switches(rec: dict, model, gains, artifacts, count: int) -> list[tuple[float
             f = np.asarray(plant.sense[name](col, np.zeros(2))[1]).ravel()
             states[i] = fsm_step(states[i], float(f[0]), float(f[1]), float(t), sim_fsm)
             if states[i].mode != name:
-                out[i] = (float(t), states[i].mode, y[:, i].copy())
+                out[i] = (float(t), states[i].mode, y[:, i].copy(), states[i])
     return out
 
 

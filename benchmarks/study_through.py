@@ -1,7 +1,7 @@
 """COMAN's right support through its switch to DS: the certified funnel across the reset (issue 14).
 
-    python benchmarks/study_through.py [--at 0.888] [--ms 232] [--radius 1e-4] [--ds-radius 6e-3]
-                                       [--ds-ms 100] [--ds-starts each] [--count 50]
+    python benchmarks/study_through.py [--at 0.888] [--ms 232] [--radius 2.5e-5] [--ds-radius 6e-4]
+                                       [--ds-ms 200] [--ds-starts each] [--count 50]
 
 :func:`hybridwalk.tube_switch.funnel_through_switch`: the right-support funnel of
 :func:`hybridwalk.tubes.walk_stretch` (``--at`` s into the middle RSS phase, ``--ms`` ms, the walk's
@@ -9,14 +9,17 @@ sampled controller, fitted box ``--radius``) with its certified switching window
 funnels (box ``--ds-radius``, to ``--ds-ms`` ms after the window opens; ``--ds-starts each``: one
 from every switching instant, ``window``: one from the window's first instant) from the reset image
 of the RSS nominal (the legs averaged, the swing foot welded where it is: the span in the state);
-and at every switching instant the rigorous ratio of the reset image of the RSS ellipsoid to the DS
-ellipsoid (at most 1: inside). 2 processes.
+at every switching instant the rigorous ratio of the reset image of the RSS ellipsoid to the DS
+ellipsoid (at most 1: inside); and the window in which the FSM leaves DS, from the filtered forces
+each switching instant leaves (:func:`hybridwalk.tube.guards.ds_exit_window`). 2 processes.
 
 Beside the proof, ``--count`` solutions from random points of the RSS start set are run (RK4, the
 law recomputed at every control instant) through the chain plant's force model and the FSM (filter
 states drawn in the certified range, as ``study_switch.py``), reset into DS at their own switch (the
 span their swing ankle has there), run on in DS with the DS law, and compared with the DS funnel of
-their switching instant at its nodes: the worst |q - q_nom| / proved half-width (below 1: inside).
+their switching instant at its nodes: the worst |q - q_nom| / proved half-width (below 1: inside),
+and the FSM run on on the chain plant's lever rule (with its dwell, from each one's filter state at
+its switch) until it leaves DS: its exit instant against the proved window of its switching instant.
 A simulation can refute the certificate, it does not make one.
 """
 
@@ -47,15 +50,17 @@ from hybridwalk.tube_switch import DS_MODE, SwitchOptions, funnel_through_switch
 from hybridwalk.tubes import FunnelOptions  # noqa: E402
 from hybridwalk.walk.artifacts import open_artifacts  # noqa: E402
 from study_switch import switches  # noqa: E402
+from hybridwalk.walk.fsm import FsmOptions, fsm_step  # noqa: E402
+from hybridwalk.walk.plant import foot_forces  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--at", type=float, default=0.888)
     ap.add_argument("--ms", type=int, default=232)
-    ap.add_argument("--radius", type=float, default=1e-4)
-    ap.add_argument("--ds-radius", type=float, default=6e-3)
-    ap.add_argument("--ds-ms", type=int, default=100)
+    ap.add_argument("--radius", type=float, default=2.5e-5)
+    ap.add_argument("--ds-radius", type=float, default=6e-4)
+    ap.add_argument("--ds-ms", type=int, default=200)
     ap.add_argument("--ds-starts", choices=("each", "window"), default="each")
     ap.add_argument("--count", type=int, default=50)
     args = ap.parse_args()
@@ -70,19 +75,21 @@ def main() -> None:
     took = time.perf_counter() - start
     r, single = result.record, result.single.record
     ratios = [v for v in r.get("containment_ratio", []) if v is not None]
-    parts = r.get("ds_funnels", [])
+    parts, ex = r.get("ds_funnels", []), r.get("exit") or {}
     fmt = lambda v, f=".3g": "-" if v is None else format(v, f)  # noqa: E731
     proof = Table(f"The right support through its switch to DS (shipped gains, sampled law; RSS box {args.radius:g}, "
                   f"DS box {args.ds_radius:g}, DS funnels from {'each switching instant' if args.ds_starts == 'each' else 'the window'}"
                   "; 2 processes)",
                   ("RSS stretch (s)", "RSS verdict", "RSS largest half-width (rad)", "switching window (s)", "span (mm)",
-                   "DS funnels", "DS certified", "DS largest half-width (rad)", "largest containment ratio",
+                   "DS funnels", "DS certified", "DS largest half-width (rad)", "largest containment ratio", "exit (s)",
                    "smallest DS normal force (N)", "smallest ZMP margin (mm)", "verdict", "time (s)"),
                   [(f"{single['t0']:.3f}-{single['t1']:.3f}", single["verdict"], fmt(max(single.get("half_width_max", [np.nan]))),
                     f"{r['t_a']:.3f}-{r['t_b']:.3f}" if "t_a" in r else "-",
                     f"{1e3 * r['span'][0]:.4g}-{1e3 * r['span'][1]:.4g}" if "span" in r else "-",
                     str(len(parts)), str(sum(p["verdict"] == "certified" for p in parts)),
                     fmt(max((max(p["half_width_max"]) for p in parts), default=None)), fmt(max(ratios, default=None)),
+                    (f"{ex['earliest']:.3f}-{ex['latest']:.3f} to {ex['to'].upper()}" if ex.get("to") else
+                     "not proved"),
                     fmt(min((p["normal_force_min"] for p in parts), default=None), ".4g"),
                     fmt(1e3 * min((min(p["zmp_margin_min"]) for p in parts), default=np.nan)), r["verdict"],
                     f"{took:.0f}")],
@@ -132,35 +139,65 @@ def simulated(result, model, gains, artifacts, count: int) -> Table:
     rss = ModeLoop(artifacts, model.mode(name), gains.mode(name))
     R, sign = deflection_reset(model, name, DS_MODE), (1.0 if SUPPORT[name] == "right" else -1.0)
     start = time.perf_counter()
-    entering = {i: (t, np.append(R @ y, sign * float(rss.swing_ankle(Interval.of(y[:, None])).mid_rad()[0][0])))
-                for i, (t, target, y) in enumerate(switches(rec, model, gains, artifacts, count)) if target == DS_MODE}
+    entering = {i: (t, np.append(R @ y, sign * float(rss.swing_ankle(Interval.of(y[:, None])).mid_rad()[0][0])), fsm)
+                for i, (t, target, y, fsm) in enumerate(switches(rec, model, gains, artifacts, count)) if target == DS_MODE}
     worst, outside, starts = 0.0, 0, [float(d.nominal.t[0]) for d in result.ds]
     loop = ModeLoop(artifacts, model.mode(DS_MODE), gains.mode(DS_MODE), None, "none", tuple(result.record["span"]),
                     span_in_state=True)
-    for t in sorted({t for t, _ in entering.values()}):               # the solutions switching at t, together
-        y = np.stack([v for s, v in entering.values() if s == t], axis=1)
-        d = result.ds[starts.index(t) if t in starts else 0]       # a "window" run: its one DS funnel
+    exits, fsm_ds = result.record["exits"], None
+    left_after: list[tuple[float, str, tuple | None]] = []        # (exit instant, target, its DS funnel's window)
+    for t in sorted({t for t, _, _ in entering.values()}):            # the solutions switching at t, together
+        y = np.stack([v for s, v, _ in entering.values() if s == t], axis=1)
+        states = [st for s, _, st in entering.values() if s == t]
+        i_ds = starts.index(t) if t in starts else 0                 # a "window" run: its one DS funnel
+        d, e = result.ds[i_ds], exits[result.record["switch_t"].index(t)]
+        if fsm_ds is None and e is not None:
+            fsm_ds = FsmOptions(F_high=rec["fsm"]["switch"]["F_high"], F_low=rec["fsm"]["F_low"], dwell=e["dwell"],
+                                filter_tau=rec["fsm"]["filter_tau"])
         nominal, F = d.nominal, d.funnel
         control = np.isin(nominal.t, d.reference.t)
+        out_at: list[tuple[float, str] | None] = [None] * len(states)
         for kk in range(int(np.flatnonzero(nominal.t == t)[0]), len(nominal.t) - 1):
             if control[kk]:                                         # a 1 ms control instant: sample the law
                 qd = reference_at(d.reference, nominal.t[kk])
                 u = loop.voltage(y, np.repeat(qd[:, None], y.shape[1], axis=1))
+                if nominal.t[kk] > t and fsm_ds is not None:         # the FSM on the chain plant's lever rule
+                    r, p = loop.support_reaction(y)
+                    for j, st in enumerate(states):
+                        if st.mode != DS_MODE:
+                            continue
+                        span = float(y[loop.core, j])
+                        F_L, F_R = foot_forces(float(r[1, j]), float(p[j]), 0.5 * span, -0.5 * span)
+                        states[j] = fsm_step(st, F_L, F_R, float(nominal.t[kk]), fsm_ds)
+                        if states[j].mode != DS_MODE:
+                            out_at[j] = (float(nominal.t[kk]), states[j].mode)
             y = rk4_step(lambda _t, v: loop.rhs_held(v, u), 0.0, y, nominal.t[kk + 1] - nominal.t[kk])
             ratio = (np.abs(y[:3] - nominal.x[kk + 1][:3, None]) / F.half_widths[kk][:3, None]).max(axis=0)
-            worst = max(worst, float(ratio.max()))
-            outside += int(np.sum(ratio > 1.0))
+            live = np.array([o is None for o in out_at])             # in DS still: the funnel is about those
+            worst = max(worst, float(ratio[live].max(initial=0.0)))
+            outside += int(np.sum(ratio[live] > 1.0))
+        window = None if e is None or e["to"] is None else (e["earliest"], e["latest"], e["to"])
+        left_after += [(np.nan, DS_MODE, window) if o is None else (*o, window) for o in out_at]
     took = time.perf_counter() - start
+    proved = [x for x in left_after if x[2] is not None]
+    inside = sum(x[2][0] <= x[0] <= x[2][1] and x[1] == x[2][2] for x in proved)
+    left = [x[0] for x in left_after if x[1] != DS_MODE]
     return Table("Solutions from the RSS start set through the FSM, the reset and the DS funnel of their switching "
                  "instant (simulated)",
                  ("solutions", "switched to DS", "switching instants (s)", "worst |q - q_nom| / half-width in DS",
-                  "solution-nodes outside", "time (s)"),
+                  "solution-nodes outside", "left DS", "exit instants (s)", "inside their proved exit window", "time (s)"),
                  [(str(count), str(len(entering)),
-                   f"{min(t for t, _ in entering.values()):.3f}-{max(t for t, _ in entering.values()):.3f}" if entering else "-",
-                   f"{worst:.3g}", str(outside), f"{took:.0f}")],
+                   f"{min(t for t, _, _ in entering.values()):.3f}-{max(t for t, _, _ in entering.values()):.3f}"
+                   if entering else "-",
+                   f"{worst:.3g}", str(outside), str(len(left)),
+                   f"{min(left):.3f}-{max(left):.3f}" if left else "-",
+                   f"{inside}/{len(proved)}" if proved else "- (no exit proved)", f"{took:.0f}")],
                  notes=("Filter states drawn uniformly in the certified range; RK4 with 4 steps per window in RSS and "
                         "one (0.1 ms) in DS, the law recomputed from each solution's own state at every control instant; "
-                        "the span each one welds is its swing ankle's x at its switch.",))
+                        "the span each one welds is its swing ankle's x at its switch. In DS the FSM (with its dwell, "
+                        "from the filter state each solution switched with) runs on the chain plant's lever rule "
+                        "(hybridwalk.walk.plant.foot_forces) at the DS model's zero-moment point and span; a solution "
+                        "is compared with its DS funnel until it leaves DS.",))
 
 
 if __name__ == "__main__":

@@ -19,14 +19,25 @@ continued through that switch:
    DS funnel's ellipsoid at t_j (:func:`hybridwalk.tube.reset.image_inside`, rigorous). A
    solution entering DS at t_j is then below the DS funnel's bound at t_j and stays below it
    (the bound holds from any node on: the comparison argument of :mod:`hybridwalk.tube.funnel`).
+4. **The exit.** A solution switching at t_j enters DS with its filtered foot forces in the
+   bounds the switching window's recursion gives at t_j (:func:`hybridwalk.tube.guards.switch_filters`:
+   the support's below F_low, the guard having fired). Over the DS funnel from t_j the lever
+   rule's forces are bounded at every control instant (:func:`hybridwalk.tube.guards.ds_guard_forces`),
+   the filter is run on the bounds and the FSM's rows out of DS are evaluated on the boxes with
+   its dwell (:func:`hybridwalk.tube.guards.ds_exit_window`): no row can fire before t_c, the row
+   to the other single support must fire at t_d, and no other row can fire up to t_d. Then the
+   solution leaves DS for that single support at a control instant in [t_c, t_d], inside the DS
+   funnel until then.
 
 **What a certified result proves**: for the chain plant's mode models (the support foot held in
 single support; both feet welded in DS, the legs as their average), the walk's sampled law and
 FSM, along the planned reference: every solution in the single-support funnel that meets the
 switching window's premises (:func:`hybridwalk.tube.guards.switch_window`) switches to DS in
-[t_a, t_b] and is then in the DS funnel until its end. The FSM's dwell holds DS for its 0.1 s
-after each switch, so the mode is proved up to t_a + dwell; the DS funnel beyond that, and the
-switch out of DS, are not covered.
+[t_a, t_b] and is then in the DS funnel of its switching instant; when every exit is proved
+(``exit["to"]``), until it leaves DS for the other single support in the hull of the [t_c, t_d],
+else until the funnel's end (the FSM's dwell holds DS for its 0.1 s after each switch). The single
+support after the exit is not covered: the rear foot is still on the floor then, and the chain
+plant's swing contact acts on it, which the mode model does not have.
 """
 
 from __future__ import annotations
@@ -43,16 +54,17 @@ from hybridwalk.bounds.spectral import matmul
 from hybridwalk.errors import OptionError
 from hybridwalk.model.chain import Model
 from hybridwalk.model.gains import Gains
-from hybridwalk.model.modes import SUPPORT
+from hybridwalk.model.modes import OTHER_SIDE, SUPPORT
 from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop
-from hybridwalk.tube.guards import switch_proved
+from hybridwalk.tube.guards import ds_exit_window, ds_guard_forces, switch_filters, switch_proved
 from hybridwalk.tube.nominal import HermiteNominal, reference_spline
 from hybridwalk.tube.reset import deflection_reset, image_inside
 from hybridwalk.tube.sampled import held_nominal, start_metric
 from hybridwalk.tubes import FunnelOptions, funnel_on_stretch, walk_stretch
 from hybridwalk.walk.gait import default_walk
+from hybridwalk.walk.kinematics import SS_MODE
 
 __all__ = ["SwitchOptions", "SwitchRun", "DsFunnel", "funnel_through_switch", "switch_bytes", "DS_MODE", "SWITCH_FILE"]
 
@@ -76,9 +88,9 @@ class SwitchOptions:
     funnel from every switching instant t_j (its nominal from the reset image of the
     single-support nominal there), or "window", one from t_a for all of them."""
 
-    stretch: FunnelOptions = FunnelOptions(at=0.888, duration=0.232, radius=2.5e-4)
-    ds_duration: float = 0.1
-    ds_radius: float = 2e-3
+    stretch: FunnelOptions = FunnelOptions(at=0.888, duration=0.232, radius=2.5e-5)
+    ds_duration: float = 0.2
+    ds_radius: float = 6e-4
     ds_decay: float = 2.0
     ds_starts: str = "each"
 
@@ -154,6 +166,9 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
     R = deflection_reset(model, o.mode, DS_MODE)
     Jspan = st.loop.swing_ankle_jacobian(X) * sign                   # (switches, dim_a)
     point = st.loop.swing_ankle(Interval.of(nom_a.x[at].T)) * sign
+    target, left_support, dwell = SS_MODE[OTHER_SIDE[SUPPORT[o.mode]]], SUPPORT[o.mode] == "left", float(st.sim.fsm.dwell)
+    _, entry_t, support_f, swing_f = switch_filters(fsm, run.funnel.bounds, nom_a, st.reference)
+    exits: list[dict[str, Any] | None] = [None] * len(at)
     groups = [list(range(len(at)))] if options.ds_starts == "window" else [[i] for i in range(len(at))]
     funnels, ratios, parts = [], np.full(len(at), np.inf), []
     for group in groups:
@@ -180,6 +195,16 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
                       "zmp_margin_min": as_lists(b.cop_margin.min(axis=0)), "voltage_max": float(b.voltage.max())})
         if F.verdict != "certified":
             continue
+        t_ctrl, left, right = _ds_forces(loop, F, nominal, reference, T, Ti)
+        for i in group:                                                  # the exit from DS, entered at t_j
+            t_j = float(nom_a.t[at[i]])
+            e, after = int(np.flatnonzero(entry_t == t_j)[0]), t_ctrl > t_j + 1e-12
+            F_in = {"support": (float(support_f.lo[e]), float(support_f.hi[e])),
+                    "swing": (float(swing_f.lo[e]), float(swing_f.hi[e]))}
+            exits[i] = ds_exit_window(t_ctrl[after], left[after], right[after], since=t_j, dwell=dwell,
+                                      F_high=sw["F_high"], F_low=fsm["F_low"], filter_tau=fsm["filter_tau"],
+                                      left0=F_in["support" if left_support else "swing"],
+                                      right0=F_in["swing" if left_support else "support"], target=target)
         # the switch: the image of the single-support ellipsoid under the reset g(y) = (R y, span(y)),
         # in its mean-value form over the box at t_j, inside the DS ellipsoid at t_j
         for i in group:
@@ -191,7 +216,9 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
             ratios[i] = image_inside(start_metric(run.funnel.metric[j]), float(run.funnel.rho[j]), c,
                                      matmul(Ti, matmul(Jg, st.T)), start_metric(F.metric[k]), float(F.rho[k]))
     rec |= {"switch_t": as_lists(nom_a.t[at]), "containment_ratio": [float(v) if np.isfinite(v) else None for v in ratios],
-            "ds_funnels": parts, "ds_joints": [link.joint for link in mode.links]}
+            "ds_funnels": parts, "exits": exits, "ds_joints": [link.joint for link in mode.links],
+            "exit": _exit_summary(exits, target, next((float(s.t) for s in st.sim.switches
+                                                      if s.source == DS_MODE and s.t > t_a), None))}
     failed = [p["t0"] for p in parts if p["verdict"] != "certified"]
     if failed:
         return SwitchRun(run, funnels, rec | _refused(f"the DS funnel from {failed[0]:.3f} s is not certified"))
@@ -201,7 +228,14 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
             f"the reset image of the {o.mode.upper()} funnel is not proved inside the DS funnel at every switching "
             f"instant (the largest ratio is {worst:.3g} > 1)"))
     half = max(max(p["half_width_max"]) for p in parts)
-    held_until = min(t_a + float(st.sim.fsm.dwell), t_end)
+    held_until = min(t_a + dwell, t_end)
+    staying = (f"until it leaves DS for {target.upper()} at a control instant between {rec['exit']['earliest']:.3f} and "
+               f"{rec['exit']['latest']:.3f} s (the FSM's guards with its dwell over the DS funnels, from the filtered "
+               f"foot forces the switching window's premises allow at its switching instant)" if rec["exit"]["to"] else
+               f"until {t_end:.3f} s; DS is held by the FSM's dwell until {held_until:.3f} s at least")
+    uncovered = ("Not covered: the " + target.upper() + " phase after it (the rear foot, loaded, then pushes on the "
+                 "floor through the chain plant's swing contact, which the mode model does not have), the rest of the gait"
+                 if rec["exit"]["to"] else f"Not covered: the switch out of DS ({rec['exit']['why']}), the rest of the gait")
     fz, fr = min(p["normal_force_min"] for p in parts), max(p["friction_needed_max"] for p in parts)
     heel, toe = (min(p["zmp_margin_min"][i] for p in parts) for i in (0, 1))
     u = max(p["voltage_max"] for p in parts)
@@ -217,10 +251,38 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
                       f"switches to DS at a control instant between {t_a:.3f} and {t_b:.3f} s and is then, after the "
                       f"reset (the legs averaged, their difference's rates lost), in "
                       + ("the DS funnel" if len(parts) == 1 else "the DS funnel of its switching instant")
-                      + f" (link-angle half-widths up to {half:.3g} rad) until {t_end:.3f} s; DS is held by the FSM's "
-                      f"dwell until {held_until:.3f} s at least{over}. Not covered: the switch out of DS, the rest of the "
-                      "gait, the physical plants' contacts.")}
+                      + f" (link-angle half-widths up to {half:.3g} rad) {staying}{over}. {uncovered}, the physical "
+                      "plants' contacts.")}
     return SwitchRun(run, funnels, rec)
+
+
+def _ds_forces(loop: ModeLoop, F: fu.Funnel, nominal: HermiteNominal, reference: HermiteNominal, T: np.ndarray,
+               Ti: np.ndarray) -> tuple[np.ndarray, Interval, Interval]:
+    """(the control instants, F_L, F_R there) over a DS funnel: the lever rule's forces
+    (:func:`hybridwalk.tube.guards.ds_guard_forces`) over the boxes of the funnel's proved
+    half-widths in the windows starting at the control instants (:func:`hybridwalk.tube.funnel.window_boxes`),
+    not over the box it was checked in: the zero-moment point is sensitive to the accelerations,
+    and the funnel is much thinner than its box early on."""
+    at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
+    X = fu.window_boxes(nominal, T, Ti, F.half_widths[at].T, at)[0]
+    reaction, cop = loop.support_reaction(X)
+    return (nominal.t[at], *ds_guard_forces(reaction[1], loop.lever_share(X, reaction, cop)))
+
+
+def _exit_summary(exits: list[dict[str, Any] | None], target: str, exit_walk: float | None) -> dict[str, Any]:
+    """The exit from DS over all switching instants (:func:`hybridwalk.tube.guards.ds_exit_window`
+    of each): its hull [earliest, latest] and target when every one is proved, else why not."""
+    out: dict[str, Any] = {"target": target, "earliest": None, "latest": None, "to": None, "why": None,
+                           "walk": exit_walk}
+    for e in exits:
+        if e is None:
+            return out | {"why": "a DS funnel is not certified"}
+        if e["latest"] is None:
+            return out | {"why": f"the guard to {target.upper()} is not proved before the DS funnel from "
+                                 f"{e['since']:.3f} s ends at {e['last']:.3f} s"}
+        if e["to"] != target:
+            return out | {"why": f"another row out of DS may fire at {e['other_at']:.3f} s (entered at {e['since']:.3f} s)"}
+    return out | {"earliest": min(e["earliest"] for e in exits), "latest": max(e["latest"] for e in exits), "to": target}
 
 
 def _stacked_rows(a: Interval, b: Interval) -> Interval:

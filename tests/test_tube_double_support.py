@@ -93,6 +93,9 @@ def test_the_ds_reaction_is_the_chain_plants_force_model(ds, coman_artifacts):
     heel, toe = loop.cop_limits()
     assert heel == pytest.approx(loop.foot.heel + 0.5 * abs(loop.span)) and toe > loop.foot.toe
     assert loop.swing_height(X).lo[0] == -np.inf                    # no swing foot in DS
+    share = loop.lever_share(X, box, pb)                              # the left foot's, the FSM's F_L / F_z
+    assert share.lo[0] <= sim.F_L[k] / sim.F_z[k] <= share.hi[0] and share.hi[0] - share.lo[0] < 1e-3
+    assert 0.0 < share.lo[0] and share.hi[0] < 1.0
 
 
 def test_a_ds_loop_needs_the_feet_span(coman, coman_artifacts):
@@ -156,6 +159,9 @@ def test_the_span_as_a_state_is_the_span_as_a_parameter(ds, coman, coman_artifac
     X = Interval(ys[:, None] - 1e-6, ys[:, None] + 1e-6)
     Jb = stated.jacobian(X)
     assert np.all(Jb.lo[0] <= J) and np.all(J <= Jb.hi[0])
+    # the lever rule's share reads the span from the state: the same share as with the span given
+    s1, s0 = stated.lever_share(X, *stated.support_reaction(X)), loop.lever_share(X[:-1], *loop.support_reaction(X[:-1]))
+    assert s1.lo[0] <= s0.hi[0] and s0.lo[0] <= s1.hi[0] and abs(s1.hi[0] - s0.hi[0]) < 1e-4
 
 
 def test_the_swing_ankle_and_its_jacobian_over_boxes(coman, coman_artifacts, rng):

@@ -13,7 +13,8 @@ import pytest
 from hybridwalk.model.gains import load_gains
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import from_deflections
-from hybridwalk.tube.guards import fsm_words, guard_forces, no_switch, switch_window
+from hybridwalk.bounds.interval import Interval
+from hybridwalk.tube.guards import ds_exit_window, ds_guard_forces, fsm_words, guard_forces, no_switch, switch_window
 from hybridwalk.model.modes import embedding
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, funnel_solutions, recheck_funnel, tube_bytes
 from hybridwalk.walk.plant import Plant
@@ -104,6 +105,60 @@ def test_the_switching_window_holds_the_fsms_switch_for_every_force_in_the_bound
     assert f"leaves RSS for DS at a control instant between {w['earliest']:.3f} s and {w['latest']:.3f} s" in words
     assert "the chain walk's at 2.260 s" in words and "after the switch the swing foot may touch" in words
     assert "leaves RSS" not in fsm_words(entry | {"switch": never}, "rss")       # no window: not claimed
+
+
+DWELL = FsmOptions(F_high=150.0, F_low=100.0, dwell=0.1, filter_tau=0.05)
+
+
+def _run_ds(left0: float, right0: float, left: np.ndarray, right: np.ndarray, times: np.ndarray) -> tuple[float, str]:
+    """fsm_step in DS, entered at t = 2.0 with the filter states (left0, right0), over raw forces at
+    ``times``: (the instant it leaves DS, the mode it leaves for), (nan, "ds") if it stays."""
+    state = FsmState("ds", 2.0, left0, right0, 2.0)
+    for t, fl, fr in zip(times, left, right):
+        state = fsm_step(state, float(fl), float(fr), float(t), DWELL)
+        if state.mode != "ds":
+            return float(t), state.mode
+    return float("nan"), "ds"
+
+
+def test_the_exit_from_ds_holds_the_fsms_switch_for_every_force_and_entry_state_in_the_bounds():
+    """The load moving to the left foot (F_L rising through F_high, F_z = 200 N): the FSM
+    (fsm_step, with its dwell), from entry filter states and raw forces anywhere in the bounds,
+    leaves DS for LSS at an instant in [earliest, latest]; at the bounds' ends it does so at the
+    window's ends; where the right foot may reach F_high first the target is not proved."""
+    times = 2.0 + 0.001 * np.arange(1, 301)
+    ramp = np.concatenate([np.linspace(60.0, 190.0, 200), np.full(100, 190.0)])
+    left, right = Interval(ramp - 6.0, ramp + 6.0), Interval(200.0 - ramp - 6.0, 200.0 - ramp + 6.0)
+    kw = dict(since=2.0, dwell=DWELL.dwell, F_high=DWELL.F_high, F_low=DWELL.F_low, filter_tau=DWELL.filter_tau,
+              left0=(0.0, 140.0), right0=(60.0, 100.0), target="lss")
+    w = ds_exit_window(times, left, right, **kw)
+    assert w["to"] == "lss" and 2.1 < w["earliest"] < w["latest"] < times[-1] and w["other_at"] is None
+    assert _run_ds(140.0, 60.0, left.hi, right.lo, times) == (w["earliest"], "lss")
+    assert _run_ds(0.0, 100.0, left.lo, right.hi, times) == (w["latest"], "lss")
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        t, to = _run_ds(rng.uniform(0, 140), rng.uniform(60, 100), rng.uniform(left.lo, left.hi),
+                        rng.uniform(right.lo, right.hi), times)
+        assert to == "lss" and w["earliest"] <= t <= w["latest"]
+    # forces over F_high from the start: the dwell decides, the instant 0.1 s after the entry in
+    # floats either way (t - since is 0.1 + 1e-16 here) and proved at the next
+    over = ds_exit_window(times, Interval.of(np.full(300, 180.0)), Interval.of(np.full(300, 20.0)), **kw)
+    assert over["earliest"] == times[99] and over["latest"] == times[100] and over["to"] == "lss"
+    assert _run_ds(140.0, 60.0, np.full(300, 180.0), np.full(300, 20.0), times)[0] in (times[99], times[100])
+    # the right foot may carry more than F_high and more than the left: another row may fire
+    both = ds_exit_window(times, left, Interval(right.lo + 90.0, right.hi + 90.0), **kw)
+    assert both["to"] is None and both["other_at"] is not None
+    short = ds_exit_window(times[:150], left[:150], right[:150], **kw)     # the guard is not proved within them
+    assert short["latest"] is None and short["to"] is None
+
+
+def test_ds_guard_forces_are_the_lever_rule_at_the_corners():
+    """F_L in [F_z,lo s_lo, F_z,hi s_hi], F_R in [F_z,lo (1 - s_hi), F_z,hi (1 - s_lo)], rounded outward."""
+    left, right = ds_guard_forces(Interval.of(np.full(3, 140.0), np.full(3, 150.0)),
+                                  Interval.of(np.full(3, 0.6), np.full(3, 0.7)))
+    assert left.lo == pytest.approx(140.0 * 0.6) and left.hi == pytest.approx(150.0 * 0.7)
+    assert right.lo == pytest.approx(140.0 * 0.3) and right.hi == pytest.approx(150.0 * 0.4)
+    assert np.all(left.lo <= 140.0 * 0.6) and np.all(right.hi >= 150.0 * (1 - 0.6))
 
 
 def test_the_swing_foot_near_the_floor_lowers_the_support_and_touching_proves_nothing():

@@ -31,6 +31,10 @@ def test_the_right_support_is_certified_through_its_switch_to_ds(through):
     for d, t in zip(through.ds, r["switch_t"]):
         assert d.funnel.verdict == "certified" and d.nominal.t[0] == t
     assert "switches to DS at a control instant between" in r["claim"] and "Not covered: the switch out of DS" in r["claim"]
+    # 15 ms DS funnels end before the FSM's dwell: no exit is proved, and the claim says why
+    assert len(r["exits"]) == len(r["switch_t"]) and all(e["earliest"] is None and e["to"] is None for e in r["exits"])
+    assert r["exit"]["to"] is None and "the guard to LSS is not proved before the DS funnel from" in r["claim"]
+    assert r["exit"]["walk"] == pytest.approx(6.562, abs=2e-3)       # the chain walk's own exit, for the record
     assert all(p["normal_force_min"] > 0 and min(p["zmp_margin_min"]) > 0 for p in r["ds_funnels"])
 
 

@@ -86,7 +86,7 @@ def _exp_up(x: np.ndarray) -> np.ndarray:
 
 #: The per-window fields of :class:`WindowBounds`.
 PER_WINDOW = ("t", "rate", "defect", "half_width", "voltage", "normal_force", "friction", "cop_margin",
-              "swing_clearance", "normal_force_max", "swing_height_max", "swing_share")
+              "swing_clearance", "normal_force_max", "swing_height_max", "lever_share")
 
 
 @dataclass(frozen=True)
@@ -101,8 +101,8 @@ class WindowBounds:
     :meth:`~hybridwalk.tube.closed_loop.ModeLoop.support_reaction`), the swing foot's smallest
     heel or toe height above the floor over the box (K,) (m; -inf: no foot table;
     :meth:`~hybridwalk.tube.closed_loop.ModeLoop.swing_height`), for the FSM's guards
-    (:mod:`hybridwalk.tube.guards`) the largest F_z and swing sole height (K,) and the swing foot's
-    lever-rule share [lo, hi] (K, 2) (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.lever_share`)
+    (:mod:`hybridwalk.tube.guards`) the largest F_z and swing sole height (K,) and the lever rule's
+    share [lo, hi] (K, 2), the swing foot's in single support and the left foot's in double support (:meth:`~hybridwalk.tube.closed_loop.ModeLoop.lever_share`)
     over the box, the box half-widths r (n_x,)
     they were computed for, and with a sampled law the reset factor gamma at the end of each
     window (K,) (:func:`hybridwalk.tube.sampled.reset_factors`; None: no resets)."""
@@ -118,7 +118,7 @@ class WindowBounds:
     swing_clearance: np.ndarray
     normal_force_max: np.ndarray
     swing_height_max: np.ndarray
-    swing_share: np.ndarray
+    lever_share: np.ndarray
     radius: np.ndarray
     reset: np.ndarray | None = None
 
@@ -165,6 +165,22 @@ def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
     return matmul(matmul(W, X), np.swapaxes(W, -1, -2))
 
 
+def window_boxes(nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, radius: np.ndarray,
+                 windows: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
+    """(X, centres, rho) of the windows ``windows``: X (n, N) = the centre y_c of each window (its
+    nominal at mid-window, (N, n)) + T [-rho, rho], rho = ``radius`` (n, 1) or (n, N) in the scaled
+    coordinates + the nominal's excursion from y_c over the window (enclosed, rounded up): every
+    y = nominal(t) + T z with |z| <= radius and t in the window is in X."""
+    k = np.asarray(windows)
+    h = nominal.t[k + 1] - nominal.t[k]
+    xc = nominal(nominal.t[k] + h / 2)                                  # (N, n) float centres
+    pieces = [nominal.over(k, 0.0, 0.5 * h[:, None]), nominal.over(k, 0.5 * h[:, None], up(h)[:, None])]
+    box = hull([p for _, p, _, _ in pieces])                            # (N, n)
+    exc = matmul(Ti, trail(box - xc)).mag()                             # (n, N)
+    rho = up(np.asarray(radius, float) + exc)
+    return Interval.of(xc.T) + matmul(T, Interval(-rho, rho)), xc, rho
+
+
 def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNominal, T: np.ndarray,
                   Ti: np.ndarray, P: np.ndarray, radius: np.ndarray, windows: np.ndarray,
                   defect_pieces: int = 1, law: SampledLaw | None = None) -> WindowBounds:
@@ -179,14 +195,7 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
     if np.count_nonzero(T - np.diag(np.diag(T))) or not np.array_equal(T @ Ti, np.eye(n)):
         raise ValueError("window_bounds: the scaling T must be diagonal, with T^-1 its exact inverse")
     radius = np.asarray(radius, float)
-    h = nominal.t[k + 1] - nominal.t[k]
-    tm = nominal.t[k] + h / 2
-    xc = nominal(tm)                                                    # (N, n) float centres
-    pieces = [nominal.over(k, 0.0, 0.5 * h[:, None]), nominal.over(k, 0.5 * h[:, None], up(h)[:, None])]
-    box = hull([p for _, p, _, _ in pieces])                     # (N, n)
-    exc = matmul(Ti, trail(box - xc)).mag()                            # (n, N)
-    rho_box = up(radius[:, None] + exc)
-    X = Interval.of(xc.T) + matmul(T, Interval(-rho_box, rho_box))      # (n, N)
+    X, xc, rho_box = window_boxes(nominal, T, Ti, radius[:, None], k)
     na = n if law is None else 2 * n                                    # the metric's dimension
     at_centre = Interval.of(xc.T)
     Jz = matmul(matmul(Ti, loop.jacobian(at_centre) if law is None else loop.held_jacobian(at_centre)), T)
@@ -257,7 +266,7 @@ def window_bounds(loop: ModeLoop, reference: HermiteNominal, nominal: HermiteNom
         at = np.flatnonzero(law.samples[k + 1] & (k + 1 < len(nominal.t) - 1))
         if len(at):
             reset[at] = reset_factors(P, law.P_end, k[at] + 1)
-    height, share = loop.swing_height(X), loop.lever_share(X, reaction)
+    height, share = loop.swing_height(X), loop.lever_share(X, reaction, cop)
     return WindowBounds(nominal.t[k], rate, defect, half_width, voltage, F.lo[1], friction, cop_margin, height.lo,
                         F.hi[1], height.hi, np.stack([share.lo, share.hi], axis=1), radius, reset)
 

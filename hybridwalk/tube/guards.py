@@ -37,7 +37,16 @@ occurs before the first clear instant t_a where L_j < F_low; at the first clear 
 U_j < F_low the guard holds, so the FSM has left SS by t_b; and when the swing foot's filtered
 force stays at most F_high from t_a to t_b (U^swing_j <= F_high) the row to the other SS cannot fire:
 the switch is to DS, at a control instant in [t_a, t_b]. Until it the solution follows the
-funnel's model, so it is in the funnel until it switches. What follows the switch is not covered.
+funnel's model, so it is in the funnel until it switches. What follows the switch is not covered
+here (:mod:`hybridwalk.tube_switch` continues it).
+
+**Out of DS** (:func:`ds_exit_window`). In DS the chain plant splits the feet's normal force by
+the lever rule (F_L = s F_z, s the left foot's share at the zero-moment point:
+:func:`ds_guard_forces`); from the filtered forces a solution enters DS with
+(:func:`switch_filters`), the filter run on the bounds gives boxes for the filtered (F_L, F_R) at
+every control instant, and the rows of :data:`~hybridwalk.model.modes.TRANSITIONS` out of DS, with
+the FSM's dwell, are evaluated on them atom by atom: where a row may fire, where the target's
+must, and whether another one may before it.
 """
 
 from __future__ import annotations
@@ -47,11 +56,12 @@ from typing import Any
 import numpy as np
 
 from hybridwalk.bounds.interval import Interval, down, up
-from hybridwalk.model.modes import SUPPORT
+from hybridwalk.model.modes import SUPPORT, TRANSITIONS, Atom
 from hybridwalk.tube.funnel import WindowBounds
 from hybridwalk.tube.nominal import HermiteNominal
 
-__all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "switch_proved", "fsm_words"]
+__all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "switch_proved", "fsm_words",
+           "switch_filters", "ds_guard_forces", "ds_exit_window"]
 
 
 def _filtered(F0: float, a: Interval, raw: np.ndarray, end: str) -> np.ndarray:
@@ -79,7 +89,7 @@ def guard_forces(b: WindowBounds, at: np.ndarray, band: float) -> tuple[np.ndarr
     the chain plant's contact band (m; 0: no lever rule, w = 0). The swing foot's contact force is
     taken as zero: they hold in the clear windows only."""
     Fz_lo, Fz_hi = np.maximum(b.normal_force[at], 0.0), np.maximum(b.normal_force_max[at], 0.0)
-    s_lo, s_hi = b.swing_share[at, 0], b.swing_share[at, 1]
+    s_lo, s_hi = b.lever_share[at, 0], b.lever_share[at, 1]
     if band > 0:
         w_hi = np.clip(up(1.0 - down(b.swing_clearance[at] / band)), 0.0, 1.0)
         w_lo = np.clip(down(1.0 - up(b.swing_height_max[at] / band)), 0.0, 1.0)
@@ -176,16 +186,101 @@ def fsm_record(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNomin
     instants (the nodes that are the reference's 1 ms samples, the last excepted) with the force
     bounds of the window starting at each (:func:`guard_forces`); no switch needs every window
     clear, the window the clear instants: those before the first window whose box may touch the floor."""
-    at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
-    touch = np.flatnonzero(~(b.swing_clearance > 0))
-    clear = at < (touch[0] if len(touch) else len(b.t))
+    at, clear, touch = _instants(b, nominal, reference)
     lo, hi, swing = guard_forces(b, at, inputs["band"])
-    out = no_switch(nominal.t[at], lo, not len(touch), float(b.swing_clearance.min()), band=inputs["band"],
+    out = no_switch(nominal.t[at], lo, not touch, float(b.swing_clearance.min()), band=inputs["band"],
                     F_low=inputs["F_low"], filter_tau=inputs["filter_tau"], t_before=inputs["t_before"],
                     F0_walk=inputs["F0_walk"])
     out["switch"] = switch_window(nominal.t[at][clear], lo[clear], hi[clear], swing[clear], F_low=inputs["F_low"],
                                   F_high=inputs["F_high"], filter_tau=inputs["filter_tau"],
                                   t_before=inputs["t_before"], F0_max=inputs["F0_max"])
+    return out
+
+
+def _instants(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNominal) -> tuple[np.ndarray, np.ndarray, bool]:
+    """(the windows starting at the control instants, which of them are clear, whether any window may touch)."""
+    at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
+    touch = np.flatnonzero(~(b.swing_clearance > 0))
+    return at, at < (touch[0] if len(touch) else len(b.t)), bool(len(touch))
+
+
+def switch_filters(fsm: dict[str, Any], b: WindowBounds, nominal: HermiteNominal,
+                   reference: HermiteNominal) -> tuple[np.ndarray, np.ndarray, Interval, Interval]:
+    """(windows, t_j, support, swing) at the clear control instants of a single-support stretch
+    whose record's ``fsm`` (:func:`fsm_record`) proves a switch: the filtered forces (N) at t_j of a
+    solution that switches to DS there, under :func:`switch_window`'s premises (filter states
+    entering in [F_low, F_0,max] and [0, F_0,max]): the support's in [L_j, min(U_j, F_low)] (the
+    guard F_support < F_low fired), the swing foot's in [0, U^swing_j] (its raw force is >= 0)."""
+    at, clear, _ = _instants(b, nominal, reference)
+    lo, hi, swing = guard_forces(b, at, fsm["contact_band"])
+    t, F_low, F0_max = nominal.t[at][clear], fsm["F_low"], fsm["switch"]["F0_max"]
+    a = _gains(fsm["t_before"], t, fsm["filter_tau"])
+    L = np.minimum(_filtered(F_low, a, lo[clear], "lo"), F_low)
+    U = np.minimum(_filtered(F0_max, a, hi[clear], "hi"), F_low)
+    return at[clear], t, Interval(L, U), Interval(np.zeros(len(t)), _filtered(F0_max, a, swing[clear], "hi"))
+
+
+def ds_guard_forces(normal: Interval, share: Interval) -> tuple[Interval, Interval]:
+    """(F_L, F_R) raw (N) of the chain plant's lever rule in DS, F_L = s F_z and F_R = (1 - s) F_z,
+    from enclosures of F_z (``normal``, clipped at 0 as the plant's max(F_z, 0)) and of the left
+    foot's share s (``share``, :meth:`~hybridwalk.tube.closed_loop.ModeLoop.lever_share`), rounded outward."""
+    Fz_lo, Fz_hi = np.maximum(normal.lo, 0.0), np.maximum(normal.hi, 0.0)
+    return (Interval(down(Fz_lo * share.lo), up(Fz_hi * share.hi)),
+            Interval(down(Fz_lo * down(1.0 - share.hi)), up(Fz_hi * up(1.0 - share.lo))))
+
+
+def _may(atom: Atom, v: dict[str, Interval]) -> np.ndarray:
+    """Whether ``atom`` can hold for some values in the boxes ``v``."""
+    a, c = v[atom.force], v[atom.bound]
+    return a.lo < c.hi if atom.op == "<" else (a.hi > c.lo if atom.op == ">" else a.hi >= c.lo)
+
+
+def _must(atom: Atom, v: dict[str, Interval]) -> np.ndarray:
+    """Whether ``atom`` holds for all values in the boxes ``v``."""
+    a, c = v[atom.force], v[atom.bound]
+    return a.hi < c.lo if atom.op == "<" else (a.lo > c.hi if atom.op == ">" else a.lo >= c.hi)
+
+
+def ds_exit_window(sample_t: np.ndarray, left: Interval, right: Interval, *, since: float, dwell: float,
+                   F_high: float, F_low: float, filter_tau: float, left0: tuple[float, float],
+                   right0: tuple[float, float], target: str) -> dict[str, Any]:
+    """When the FSM leaves DS, entered at ``since`` (s), over its control instants ``sample_t``
+    after it with the raw forces ``left``, ``right`` there (:func:`ds_guard_forces`), from filtered
+    forces ``left0``, ``right0`` ((lo, hi), N) at ``since`` (:func:`switch_filters`).
+
+    The filter runs on the bounds (monotone, as in :func:`switch_window`), giving boxes for the
+    filtered (F_L, F_R) at each instant; the rows of :data:`~hybridwalk.model.modes.TRANSITIONS`
+    out of DS are evaluated on them: a row *may* fire where every atom can hold and the dwell may
+    have passed (t - since >= dwell - 1e-9: the FSM's own float subtraction is not modelled), it
+    *must* where every atom holds for all values and the dwell has passed (>= dwell + 1e-9).
+    ``earliest``: the first instant where a row may fire (before it the FSM is in DS); ``latest``:
+    the first where the row to ``target`` must (None: not within the instants); ``to``:
+    ``target`` when no other row may fire up to ``latest`` (the FSM then leaves DS for ``target``
+    at a control instant in [earliest, latest]), else None, with ``other_at`` the first instant
+    where another row may fire."""
+    t = np.asarray(sample_t, float)
+    out: dict[str, Any] = {"since": float(since), "dwell": float(dwell), "target": target, "samples": len(t),
+                           "last": float(t[-1]) if len(t) else None, "earliest": None, "latest": None,
+                           "to": None, "other_at": None}
+    if not len(t):
+        return out
+    a = _gains(since, t, filter_tau)
+    box = lambda F0, raw: Interval(_filtered(F0[0], a, raw.lo, "lo"), _filtered(F0[1], a, raw.hi, "hi"))  # noqa: E731
+    v = {"F_L": box(left0, left), "F_R": box(right0, right), "F_high": Interval.of(np.full(len(t), float(F_high))),
+         "F_low": Interval.of(np.full(len(t), float(F_low)))}
+    possibly, surely = t - since >= dwell - 1e-9, t - since >= dwell + 1e-9
+    rows = [r for r in TRANSITIONS if r.source == "ds"]
+    may = {r.target: possibly & np.all([_may(x, v) for x in r.guard], axis=0) for r in rows}
+    must = surely & np.all([_must(x, v) for x in next(r for r in rows if r.target == target).guard], axis=0)
+    first = lambda m: int(np.flatnonzero(m)[0]) if np.any(m) else None  # noqa: E731
+    i, j = first(np.any(list(may.values()), axis=0)), first(must)
+    other = first(np.any([m for k, m in may.items() if k != target], axis=0))
+    out |= {"earliest": None if i is None else float(t[i]), "latest": None if j is None else float(t[j]),
+            "other_at": None if other is None else float(t[other]),
+            "left_filtered_at_latest": None if j is None else [float(v["F_L"].lo[j]), float(v["F_L"].hi[j])],
+            "right_filtered_at_latest": None if j is None else [float(v["F_R"].lo[j]), float(v["F_R"].hi[j])]}
+    if j is not None and (other is None or other > j):
+        out["to"] = target
     return out
 
 

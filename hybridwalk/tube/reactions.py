@@ -204,21 +204,37 @@ class GroundReactions:
         J = self._boxes["swing_dx"](X)[0]                                  # (1, dim, N)
         return Interval(J.lo[0].T, J.hi[0].T)
 
-    def lever_share(self, X: Interval, reaction: Interval) -> Interval:
-        """The chain plant's lever-rule share of the swing foot (:mod:`hybridwalk.walk.plant`),
-        clip((x_zmp - x_a) / (x_s - x_a), 0, 1) with x_a the support ankle, x_s the swing ankle and
-        x_zmp - x_a = G_x - (h + G_z) F_x / F_z (G the robot's centre of mass relative to the support
-        ankle, h the sole height, (F_x, F_z) of :meth:`support_reaction`, ``reaction``), over boxes X
-        (dim, N): (N,), [0, 1] where F_z > 1e-6 m g or |x_s - x_a| > 1e-6 m is not proved (the
-        plant's ZMP is then G_x, or it shares half), without a foot table or in double support."""
+    def lever_share(self, X: Interval, reaction: Interval, cop: Interval | None = None) -> Interval:
+        """The chain plant's lever-rule share (:mod:`hybridwalk.walk.plant`) over boxes X (dim, N):
+        (N,), [0, 1] where F_z > 1e-6 m g or |span| > 1e-6 m is not proved (the plant's ZMP is then
+        G_x, or it shares half), and without a foot table.
+
+        Single support: the swing foot's, clip((x_zmp - x_a) / (x_s - x_a), 0, 1) with x_a the
+        support ankle, x_s the swing ankle and x_zmp - x_a = G_x - (h + G_z) F_x / F_z (G the
+        robot's centre of mass relative to the support ankle, h the sole height, (F_x, F_z) of
+        :meth:`support_reaction`, ``reaction``). Double support: the left foot's, F_L / F_z =
+        1 - clip((x_zmp - x_L) / (x_R - x_L), 0, 1) = clip(1/2 + p / span, 0, 1) with p the
+        zero-moment point relative to the ankles' middle (``cop``, :meth:`support_reaction`'s; the
+        direct form of ``reaction`` without it) and span = x_L - x_R (:attr:`span_box`, or the
+        state's constant coordinate with ``span_in_state``)."""
         N = X.shape[1]
-        if self.foot is None or self.double_support:
+        if self.foot is None:
             return Interval(np.zeros(N), np.ones(N))
-        g = self._boxes["swing"](X)[0][:, 0]                                     # (3, N): x_s, G_x, G_z
-        span, Fx, Fz = g[0], reaction[0], reaction[1]
-        ok = (Fz.lo > 1e-6 * self.mass) & ((span.lo > 1e-6) | (span.hi < -1e-6))
+        Fz = reaction[1]
+        if self.double_support:
+            span = (Interval(X.lo[self.core], X.hi[self.core]) if self.n_const else
+                    Interval(np.full(N, self.span_box.lo[0]), np.full(N, self.span_box.hi[0])))
+            p = centre_of_pressure(reaction) if cop is None else cop
+            ok = np.isfinite(p.lo) & np.isfinite(p.hi)
+        else:
+            g = self._boxes["swing"](X)[0][:, 0]                                 # (3, N): x_s, G_x, G_z
+            span, ok = g[0], np.ones(N, bool)
+        ok &= (Fz.lo > 1e-6 * self.mass) & ((span.lo > 1e-6) | (span.hi < -1e-6))
         safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
-        r = (g[1] - (g[2] + self.foot.sole_height) * Fx / safe(Fz)) / safe(span)
+        if self.double_support:
+            r = safe(p) / safe(span) + 0.5
+        else:
+            r = (g[1] - (g[2] + self.foot.sole_height) * reaction[0] / safe(Fz)) / safe(span)
         return Interval(np.where(ok, np.clip(r.lo, 0.0, 1.0), 0.0), np.where(ok, np.clip(r.hi, 0.0, 1.0), 1.0))
 
 
