@@ -75,7 +75,7 @@ from hybridwalk.verdicts import Verdict
 
 __all__ = ["WindowBounds", "Funnel", "lyapunov_metric", "window_bounds", "propagate", "largest_start", "check_funnel",
            "deflection_scaling", "nominal_along", "refined_nodes", "metric_along", "stretch_bounds", "funnel", "defect_bound", "reference_piece",
-           "sampled_rate", "longest_prefix", "box_radius", "BOX_SHAPES"]
+           "sampled_rate", "longest_prefix", "box_radius", "BOX_SHAPES", "window_boxes"]
 
 _ULP = 2.0 ** -50
 
@@ -160,17 +160,15 @@ class Funnel:
                 "half_width_max": as_lists(self.half_widths.max(axis=0))}
 
 
-
 def _sym_congruence(W: np.ndarray, X: Interval) -> Interval:
     return matmul(matmul(W, X), np.swapaxes(W, -1, -2))
 
 
 def window_boxes(nominal: HermiteNominal, T: np.ndarray, Ti: np.ndarray, radius: np.ndarray,
                  windows: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
-    """(X, centres, rho) of the windows ``windows``: X (n, N) = the centre y_c of each window (its
-    nominal at mid-window, (N, n)) + T [-rho, rho], rho = ``radius`` (n, 1) or (n, N) in the scaled
-    coordinates + the nominal's excursion from y_c over the window (enclosed, rounded up): every
-    y = nominal(t) + T z with |z| <= radius and t in the window is in X."""
+    """(X, centres, rho) of the windows ``windows``: X (n, N) = y_c + T [-rho, rho], y_c the nominal
+    at mid-window ((N, n) centres), rho = ``radius`` ((n, 1) or (n, N), scaled coordinates) + the
+    nominal's excursion from y_c over the window, rounded up: X holds nominal(t) + T z, |z| <= radius."""
     k = np.asarray(windows)
     h = nominal.t[k + 1] - nominal.t[k]
     xc = nominal(nominal.t[k] + h / 2)                                  # (N, n) float centres
