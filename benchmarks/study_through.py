@@ -1,24 +1,28 @@
 """COMAN's right support through its switch to DS: the certified funnel across the reset (issue 14).
 
-    python benchmarks/study_through.py [--at 0.888] [--ms 232] [--radius 2.5e-5] [--ds-radius 6e-4]
-                                       [--ds-ms 200] [--ds-starts each] [--count 50]
+    python benchmarks/study_through.py [--at 0.888] [--ms 232] [--radius 2.5e-5] [--ds-radius 7e-4]
+                                       [--ds-ms 200] [--ds-per-ms 4] [--ds-starts each]
+                                       [--baseline 10 6e-4] [--count 50]
 
 :func:`hybridwalk.tube_switch.funnel_through_switch`: the right-support funnel of
 :func:`hybridwalk.tubes.walk_stretch` (``--at`` s into the middle RSS phase, ``--ms`` ms, the walk's
 sampled controller, fitted box ``--radius``) with its certified switching window to DS; the DS
-funnels (box ``--ds-radius``, to ``--ds-ms`` ms after the window opens; ``--ds-starts each``: one
-from every switching instant, ``window``: one from the window's first instant) from the reset image
+funnels (box ``--ds-radius``, ``--ds-per-ms`` windows per ms, to ``--ds-ms`` ms after the window
+opens; ``--ds-starts each``: one from every switching instant, ``window``: one from the window's
+first instant) from the reset image
 of the RSS nominal (the legs averaged, the swing foot welded where it is: the span in the state);
 at every switching instant the rigorous ratio of the reset image of the RSS ellipsoid to the DS
 ellipsoid (at most 1: inside); and the window in which the FSM leaves DS, from the filtered forces
-each switching instant leaves (:func:`hybridwalk.tube.guards.ds_exit_window`). 2 processes.
+each switching instant leaves (:func:`hybridwalk.tube.guards.ds_exit_window`). 2 processes. The
+proof is run a second time with the DS funnels of ``--baseline`` (their windows per ms and box;
+the finer windows of the first certified configuration), its time beside the first's.
 
 Beside the proof, ``--count`` solutions from random points of the RSS start set are run (RK4, the
 law recomputed at every control instant) through the chain plant's force model and the FSM (filter
 states drawn in the certified range, as ``study_switch.py``), reset into DS at their own switch (the
 span their swing ankle has there), run on in DS with the DS law, and compared with the DS funnel of
 their switching instant at its nodes: the worst |q - q_nom| / proved half-width (below 1: inside),
-and the FSM run on on the chain plant's lever rule (with its dwell, from each one's filter state at
+and the FSM run on the chain plant's lever rule (with its dwell, from each one's filter state at
 its switch) until it leaves DS: its exit instant against the proved window of its switching instant.
 A simulation can refute the certificate, it does not make one.
 """
@@ -59,48 +63,62 @@ def main() -> None:
     ap.add_argument("--at", type=float, default=0.888)
     ap.add_argument("--ms", type=int, default=232)
     ap.add_argument("--radius", type=float, default=2.5e-5)
-    ap.add_argument("--ds-radius", type=float, default=6e-4)
+    ap.add_argument("--ds-radius", type=float, default=7e-4)
     ap.add_argument("--ds-ms", type=int, default=200)
+    ap.add_argument("--ds-per-ms", type=int, default=4)
     ap.add_argument("--ds-starts", choices=("each", "window"), default="each")
+    ap.add_argument("--baseline", type=float, nargs=2, default=(10, 6e-4), metavar=("PER_MS", "RADIUS"),
+                    help="a second proof with the DS funnels' windows per ms and box (the timing's baseline; 0 0: none)")
     ap.add_argument("--count", type=int, default=50)
     args = ap.parse_args()
     run = Run("study_through", ("numpy", "casadi", "scipy"))
     model = load_model("coman")
     artifacts = open_artifacts(model, ROOT / "derivations" / "coman")
     gains = load_gains(None, model)
-    options = SwitchOptions(stretch=FunnelOptions(at=args.at, duration=args.ms / 1000, radius=args.radius),
-                            ds_duration=args.ds_ms / 1000, ds_radius=args.ds_radius, ds_starts=args.ds_starts)
-    start = time.perf_counter()
-    result = funnel_through_switch(model, gains, artifacts, options, workers=2)
-    took = time.perf_counter() - start
-    r, single = result.record, result.single.record
+    configs = [(args.ds_per_ms, args.ds_radius)] + ([(int(args.baseline[0]), args.baseline[1])] if args.baseline[0] else [])
+    rows, runs = [], []
+    for per_ms, radius in configs:
+        options = SwitchOptions(stretch=FunnelOptions(at=args.at, duration=args.ms / 1000, radius=args.radius),
+                                ds_duration=args.ds_ms / 1000, ds_radius=radius, ds_starts=args.ds_starts, ds_per_ms=per_ms)
+        start = time.perf_counter()
+        runs.append(funnel_through_switch(model, gains, artifacts, options, workers=2))
+        rows.append(_proof_row(runs[-1], per_ms, radius, time.perf_counter() - start))
+    result = runs[0]
+    r = result.record
     ratios = [v for v in r.get("containment_ratio", []) if v is not None]
-    parts, ex = r.get("ds_funnels", []), r.get("exit") or {}
-    fmt = lambda v, f=".3g": "-" if v is None else format(v, f)  # noqa: E731
+    base = float(rows[0][-1]) / float(rows[-1][-1])
     proof = Table(f"The right support through its switch to DS (shipped gains, sampled law; RSS box {args.radius:g}, "
-                  f"DS box {args.ds_radius:g}, DS funnels from {'each switching instant' if args.ds_starts == 'each' else 'the window'}"
-                  "; 2 processes)",
-                  ("RSS stretch (s)", "RSS verdict", "RSS largest half-width (rad)", "switching window (s)", "span (mm)",
-                   "DS funnels", "DS certified", "DS largest half-width (rad)", "largest containment ratio", "exit (s)",
-                   "smallest DS normal force (N)", "smallest ZMP margin (mm)", "verdict", "time (s)"),
-                  [(f"{single['t0']:.3f}-{single['t1']:.3f}", single["verdict"], fmt(max(single.get("half_width_max", [np.nan]))),
-                    f"{r['t_a']:.3f}-{r['t_b']:.3f}" if "t_a" in r else "-",
-                    f"{1e3 * r['span'][0]:.4g}-{1e3 * r['span'][1]:.4g}" if "span" in r else "-",
-                    str(len(parts)), str(sum(p["verdict"] == "certified" for p in parts)),
-                    fmt(max((max(p["half_width_max"]) for p in parts), default=None)), fmt(max(ratios, default=None)),
-                    (f"{ex['earliest']:.3f}-{ex['latest']:.3f} to {ex['to'].upper()}" if ex.get("to") else
-                     "not proved"),
-                    fmt(min((p["normal_force_min"] for p in parts), default=None), ".4g"),
-                    fmt(1e3 * min((min(p["zmp_margin_min"]) for p in parts), default=np.nan)), r["verdict"],
-                    f"{took:.0f}")],
+                  f"DS funnels from {'each switching instant' if args.ds_starts == 'each' else 'the window'} to "
+                  f"{args.ds_ms} ms after the window opens; 2 processes; the last row the baseline)",
+                  ("DS windows per ms", "DS box", "RSS stretch (s)", "RSS verdict", "RSS largest half-width (rad)",
+                   "switching window (s)", "span (mm)", "DS funnels", "DS certified", "DS largest half-width (rad)",
+                   "largest containment ratio", "exit (s)", "smallest DS normal force (N)", "smallest ZMP margin (mm)",
+                   "verdict", "time (s)"), rows,
                   notes=(r["claim"],) + (("Containment ratio per switching instant: " + ", ".join(
-                      f"{t:.3f} s {v:.3g}" for t, v in zip(r["switch_t"], ratios)) + ".",) if ratios else ()))
+                      f"{t:.3f} s {v:.3g}" for t, v in zip(r["switch_t"], ratios)) + ".",) if ratios else ())
+                  + ((f"Time against the baseline's, same run: {base:.2f}.",) if len(rows) > 1 else ()))
     tables = [proof]
     if r["verdict"] == "certified" and len(result.ds) > 1:
         tables.append(merged(result, model, gains))
     if r["verdict"] == "certified" and args.count:
         tables.append(simulated(result, model, gains, artifacts, args.count))
     run.write(tables)
+
+
+def _proof_row(result, per_ms: int, radius: float, took: float) -> tuple[str, ...]:
+    """The proof table's row of one run of :func:`funnel_through_switch`."""
+    r, single = result.record, result.single.record
+    ratios = [v for v in r.get("containment_ratio", []) if v is not None]
+    parts, ex = r.get("ds_funnels", []), r.get("exit") or {}
+    fmt = lambda v, f=".3g": "-" if v is None else format(v, f)  # noqa: E731
+    return (str(per_ms), f"{radius:g}", f"{single['t0']:.3f}-{single['t1']:.3f}", single["verdict"],
+            fmt(max(single.get("half_width_max", [np.nan]))), f"{r['t_a']:.3f}-{r['t_b']:.3f}" if "t_a" in r else "-",
+            f"{1e3 * r['span'][0]:.4g}-{1e3 * r['span'][1]:.4g}" if "span" in r else "-",
+            str(len(parts)), str(sum(p["verdict"] == "certified" for p in parts)),
+            fmt(max((max(p["half_width_max"]) for p in parts), default=None)), fmt(max(ratios, default=None)),
+            f"{ex['earliest']:.3f}-{ex['latest']:.3f} to {ex['to'].upper()}" if ex.get("to") else "not proved",
+            fmt(min((p["normal_force_min"] for p in parts), default=None), ".4g"),
+            fmt(1e3 * min((min(p["zmp_margin_min"]) for p in parts), default=np.nan)), r["verdict"], f"{took:.0f}")
 
 
 def merged(result, model, gains) -> Table:
@@ -193,7 +211,7 @@ def simulated(result, model, gains, artifacts, count: int) -> Table:
                    f"{min(left):.3f}-{max(left):.3f}" if left else "-",
                    f"{inside}/{len(proved)}" if proved else "- (no exit proved)", f"{took:.0f}")],
                  notes=("Filter states drawn uniformly in the certified range; RK4 with 4 steps per window in RSS and "
-                        "one (0.1 ms) in DS, the law recomputed from each solution's own state at every control instant; "
+                        "one per DS window in DS, the law recomputed from each solution's own state at every control instant; "
                         "the span each one welds is its swing ankle's x at its switch. In DS the FSM (with its dwell, "
                         "from the filter state each solution switched with) runs on the chain plant's lever rule "
                         "(hybridwalk.walk.plant.foot_forces) at the DS model's zero-moment point and span; a solution "

@@ -243,10 +243,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "the DS funnels from the switching instants and the reset image of the funnel inside them; "
                         "writes OUT/<model>/tube-switch.json, not tube.json; exit 1 when not certified")
     p.add_argument("--ds-radius", type=_number(0, 0.1), default=None, metavar="R",
-                   help="with --through-switch: the DS funnels' box, largest half-width (default: 6e-4)")
+                   help="with --through-switch: the DS funnels' box, largest half-width (default: 7e-4)")
     p.add_argument("--ds-duration", type=_number(0, 0.5, "s"), default=None, metavar="S",
                    help="with --through-switch: the DS funnels' end, S after the switching window opens (default: 0.2; "
                         "the exit from DS is proved only when they reach past it)")
+    p.add_argument("--ds-per-ms", type=_integer(1, 100), default=None, metavar="N",
+                   help="with --through-switch: the DS funnels' windows per millisecond (default: 4)")
     p.add_argument("--ds-starts", choices=("each", "window"), default=None,
                    help="with --through-switch: one DS funnel from each switching instant or one from the window's "
                         "first (default: each)")

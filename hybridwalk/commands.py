@@ -322,9 +322,9 @@ def cmd_tube(args: argparse.Namespace) -> int:
     if args.compare_gains and args.feedforward != "none":
         raise OptionError("tube: --compare-gains compares the paper's law and, for the shipped and synthesised gains, "
                           "the rate feedforward; --feedforward does not go with it")
-    ds = (args.ds_radius, args.ds_duration, args.ds_starts)
-    if not args.through_switch and ds != (None, None, None):
-        raise OptionError("--ds-radius, --ds-duration and --ds-starts belong to `tube --through-switch`")
+    ds = (args.ds_radius, args.ds_duration, args.ds_starts, args.ds_per_ms)
+    if not args.through_switch and ds != (None, None, None, None):
+        raise OptionError("--ds-radius, --ds-duration, --ds-starts and --ds-per-ms belong to `tube --through-switch`")
     if args.through_switch and (args.synthesise or args.compare_gains):
         raise OptionError("tube: --through-switch is a run of its own; not with --synthesise or --compare-gains")
     if args.synthesise:
@@ -351,7 +351,8 @@ def _tube_through_switch(args: argparse.Namespace, model, artifacts, options, st
 
     defaults = SwitchOptions()
     so = SwitchOptions(stretch=options, ds_radius=args.ds_radius or defaults.ds_radius,
-                       ds_duration=args.ds_duration or defaults.ds_duration, ds_starts=args.ds_starts or defaults.ds_starts)
+                       ds_duration=args.ds_duration or defaults.ds_duration, ds_starts=args.ds_starts or defaults.ds_starts,
+                       ds_per_ms=args.ds_per_ms or defaults.ds_per_ms)
     path = output_path(args.out, model.name, SWITCH_FILE)
     r = funnel_through_switch(model, load_gains(args.gains, model), artifacts, so, workers=args.workers).record
     write_file(path, switch_bytes(r))

@@ -62,7 +62,7 @@ from hybridwalk.tube.guards import ds_exit_window, ds_guard_forces, switch_filte
 from hybridwalk.tube.nominal import HermiteNominal, reference_spline
 from hybridwalk.tube.reset import deflection_reset, image_inside
 from hybridwalk.tube.sampled import held_nominal, start_metric
-from hybridwalk.tubes import FunnelOptions, funnel_on_stretch, walk_stretch
+from hybridwalk.tubes import MAX_WINDOWS, FunnelOptions, funnel_on_stretch, walk_stretch
 from hybridwalk.walk.gait import default_walk
 from hybridwalk.walk.kinematics import SS_MODE
 
@@ -84,21 +84,28 @@ def switch_bytes(record: dict[str, Any]) -> bytes:
 class SwitchOptions:
     """The single-support ``stretch`` (it must reach past its phase's end: the switching window
     needs it), and the DS funnels' end ``ds_duration`` (s after t_a), box ``ds_radius`` (largest
-    half-width, the stretch's box shape) and ``ds_decay`` (1/s); ``ds_starts``: "each", one DS
-    funnel from every switching instant t_j (its nominal from the reset image of the
+    half-width, the stretch's box shape), ``ds_decay`` (1/s) and ``ds_per_ms`` (windows per
+    millisecond; at most :data:`hybridwalk.tubes.MAX_WINDOWS` windows per DS funnel); ``ds_starts``:
+    "each", one DS funnel from every switching instant t_j (its nominal from the reset image of the
     single-support nominal there), or "window", one from t_a for all of them."""
 
     stretch: FunnelOptions = FunnelOptions(at=0.888, duration=0.232, radius=2.5e-5)
     ds_duration: float = 0.2
-    ds_radius: float = 6e-4
+    ds_radius: float = 7e-4
     ds_decay: float = 2.0
     ds_starts: str = "each"
+    ds_per_ms: int = 4
 
     def __post_init__(self) -> None:
         for name, v, lo, hi in (("ds_duration", self.ds_duration, 1e-3, 0.5), ("ds_radius", self.ds_radius, 1e-9, 0.1),
                                 ("ds_decay", self.ds_decay, 0.0, 100.0)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or not lo <= v <= hi:
                 raise OptionError(f"tube: {name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        if isinstance(self.ds_per_ms, bool) or not isinstance(self.ds_per_ms, int) or not 1 <= self.ds_per_ms <= 100:
+            raise OptionError(f"tube: ds_per_ms must be an integer in [1, 100], got {self.ds_per_ms!r}")
+        if round(self.ds_duration * 1000) * self.ds_per_ms > MAX_WINDOWS:
+            raise OptionError(f"tube: {round(self.ds_duration * 1000) * self.ds_per_ms} windows per DS funnel "
+                              f"(ds_duration x ds_per_ms) exceed the limit of {MAX_WINDOWS}")
         if self.ds_starts not in ("each", "window"):
             raise OptionError(f"tube: ds_starts must be 'each' or 'window', got {self.ds_starts!r}")
         if self.stretch.law != "sampled":
@@ -176,7 +183,7 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
         i0 = int(np.searchsorted(walk.t, nom_a.t[j0] - 1e-9))
         reference = reference_spline(walk, DS_MODE, i0, i_end)
         loop = ModeLoop(artifacts, mode, mg, reference, o.feedforward, (lo, hi), span_in_state=True)
-        nodes = fu.refined_nodes(reference, 2, 2 + i_end - i0, o.per_ms)
+        nodes = fu.refined_nodes(reference, 2, 2 + i_end - i0, options.ds_per_ms)
         samples = np.isin(nodes, reference.t)
         start = np.append(R @ nom_a.x[j0], float(point.mid_rad()[0][group[0]]))
         nominal = held_nominal(loop, reference, start, nodes, samples)

@@ -14,7 +14,7 @@ from hybridwalk.tubes import FunnelOptions
 @pytest.fixture(scope="module")
 def through(coman, coman_artifacts):
     options = SwitchOptions(stretch=FunnelOptions(at=0.888, duration=0.232, radius=1e-4, per_ms=5), ds_duration=0.015,
-                            ds_radius=6e-3)                     # 0.2 ms windows and 15 ms DS funnels: a cheaper run
+                            ds_radius=6e-3, ds_per_ms=5)        # 0.2 ms windows and 15 ms DS funnels: a cheaper run
     return funnel_through_switch(coman, load_gains(None, coman), coman_artifacts, options, workers=1)
 
 
@@ -49,6 +49,8 @@ def test_a_stretch_without_a_proved_switch_is_refused(coman, coman_artifacts):
     ({"ds_starts": "all"}, "ds_starts must be"),
     ({"ds_duration": 0.0}, "ds_duration must be"),
     ({"ds_radius": float("nan")}, "ds_radius must be"),
+    ({"ds_per_ms": 2.5}, "ds_per_ms must be"),
+    ({"ds_duration": 0.5, "ds_per_ms": 100}, "windows per DS funnel"),
     ({"stretch": FunnelOptions(law="continuous")}, "sampled law"),
 ])
 def test_hostile_switch_options_are_refused(kwargs, message):
@@ -58,6 +60,7 @@ def test_hostile_switch_options_are_refused(kwargs, message):
 
 @pytest.mark.parametrize("argv, message", [
     (["--ds-radius", "1e-3"], "belong to `tube --through-switch`"),
+    (["--ds-per-ms", "4"], "belong to `tube --through-switch`"),
     (["--through-switch", "--compare-gains"], "a run of its own"),
 ])
 def test_hostile_through_switch_options_get_one_line_and_exit_2(argv, message, tmp_path, capsys):
