@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,7 +15,8 @@ from hybridwalk.model.gains import load_gains
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import from_deflections
 from hybridwalk.bounds.interval import Interval
-from hybridwalk.tube.guards import ds_exit_window, ds_guard_forces, fsm_words, guard_forces, no_switch, switch_window
+from hybridwalk.tube.guards import (ds_exit_window, ds_guard_forces, fsm_words, guard_forces, no_switch, switch_filters,
+                                    switch_window)
 from hybridwalk.model.modes import embedding
 from hybridwalk.tubes import FunnelOptions, funnel_along_walk, funnel_solutions, recheck_funnel, tube_bytes
 from hybridwalk.walk.plant import Plant
@@ -150,6 +152,32 @@ def test_the_exit_from_ds_holds_the_fsms_switch_for_every_force_and_entry_state_
     assert both["to"] is None and both["other_at"] is not None
     short = ds_exit_window(times[:150], left[:150], right[:150], **kw)     # the guard is not proved within them
     assert short["latest"] is None and short["to"] is None
+
+
+def test_the_filters_entering_ds_hold_the_fsms_filtered_forces_at_its_switch():
+    """switch_filters: for raw forces anywhere in the bounds (support falling through F_low, the
+    swing foot's lever share) and filter states in the premises' ranges, the FSM's filtered forces
+    at the instant it leaves RSS lie in the intervals given for that instant."""
+    from types import SimpleNamespace
+    K, times = 300, 2.0 + 0.001 * np.arange(1, 301)
+    ramp = np.concatenate([np.full(200, 160.0), np.linspace(160.0, 40.0, 50), np.full(50, 40.0)])
+    b = replace(_bounds((0.0, 0.0), (0.002, 0.003), (0.3, 0.4), K), normal_force=ramp - 8.0, normal_force_max=ramp + 8.0)
+    nodes = SimpleNamespace(t=np.append(times, times[-1] + 0.001))
+    fsm = {"contact_band": 0.005, "F_low": FSM.F_low, "filter_tau": FSM.filter_tau, "t_before": 2.0,
+           "switch": {"F0_max": 300.0}}
+    at, t, support, swing = switch_filters(fsm, b, nodes, nodes)
+    assert len(at) == len(t) == K and np.all(support.hi <= FSM.F_low) and np.all(swing.lo == 0.0)
+    lo, hi, up = guard_forces(b, np.arange(K), 0.005)                # the swing sole 2-3 mm up: it shares the load
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        state = FsmState("rss", 0.0, float(rng.uniform(0.0, 300.0)), float(rng.uniform(FSM.F_low, 300.0)), 2.0)
+        for i, (tt, f, g) in enumerate(zip(times, rng.uniform(lo, hi), rng.uniform(0.0, up))):
+            state = fsm_step(state, float(g), float(f), float(tt), FSM)
+            if state.mode != "rss":
+                assert support.lo[i] <= state.F_R <= support.hi[i] and swing.lo[i] <= state.F_L <= swing.hi[i]
+                break
+        else:
+            raise AssertionError("the FSM did not leave RSS")
 
 
 def test_ds_guard_forces_are_the_lever_rule_at_the_corners():
