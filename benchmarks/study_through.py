@@ -162,16 +162,16 @@ def simulated(result, model, gains, artifacts, count: int) -> Table:
     worst, outside, starts = 0.0, 0, [float(d.nominal.t[0]) for d in result.ds]
     loop = ModeLoop(artifacts, model.mode(DS_MODE), gains.mode(DS_MODE), None, "none", tuple(result.record["span"]),
                     span_in_state=True)
-    exits, fsm_ds = result.record["exits"], None
+    exits = result.record["exits"]
+    dwell = next((e["dwell"] for e in exits if e is not None), None)
+    fsm_ds = None if dwell is None else FsmOptions(F_high=rec["fsm"]["switch"]["F_high"], F_low=rec["fsm"]["F_low"],
+                                                   dwell=dwell, filter_tau=rec["fsm"]["filter_tau"])
     left_after: list[tuple[float, str, tuple | None]] = []        # (exit instant, target, its DS funnel's window)
     for t in sorted({t for t, _, _ in entering.values()}):            # the solutions switching at t, together
         y = np.stack([v for s, v, _ in entering.values() if s == t], axis=1)
         states = [st for s, _, st in entering.values() if s == t]
         i_ds = starts.index(t) if t in starts else 0                 # a "window" run: its one DS funnel
         d, e = result.ds[i_ds], exits[result.record["switch_t"].index(t)]
-        if fsm_ds is None and e is not None:
-            fsm_ds = FsmOptions(F_high=rec["fsm"]["switch"]["F_high"], F_low=rec["fsm"]["F_low"], dwell=e["dwell"],
-                                filter_tau=rec["fsm"]["filter_tau"])
         nominal, F = d.nominal, d.funnel
         control = np.isin(nominal.t, d.reference.t)
         out_at: list[tuple[float, str] | None] = [None] * len(states)

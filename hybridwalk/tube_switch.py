@@ -58,7 +58,7 @@ from hybridwalk.model.modes import OTHER_SIDE, SUPPORT
 from hybridwalk.records import as_lists
 from hybridwalk.tube import funnel as fu
 from hybridwalk.tube.closed_loop import ModeLoop
-from hybridwalk.tube.guards import ds_exit_window, ds_guard_forces, switch_filters, switch_proved
+from hybridwalk.tube.guards import control_windows, ds_exit_window, ds_guard_forces, switch_filters, switch_proved
 from hybridwalk.tube.nominal import HermiteNominal, reference_spline
 from hybridwalk.tube.reset import deflection_reset, image_inside
 from hybridwalk.tube.sampled import held_nominal, start_metric
@@ -175,6 +175,7 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
     point = st.loop.swing_ankle(Interval.of(nom_a.x[at].T)) * sign
     target, left_support, dwell = SS_MODE[OTHER_SIDE[SUPPORT[o.mode]]], SUPPORT[o.mode] == "left", float(st.sim.fsm.dwell)
     _, entry_t, support_f, swing_f = switch_filters(fsm, run.funnel.bounds, nom_a, st.reference)
+    left_f, right_f = (support_f, swing_f) if left_support else (swing_f, support_f)    # filtered, entering DS
     exits: list[dict[str, Any] | None] = [None] * len(at)
     groups = [list(range(len(at)))] if options.ds_starts == "window" else [[i] for i in range(len(at))]
     funnels, ratios, parts = [], np.full(len(at), np.inf), []
@@ -206,12 +207,10 @@ def funnel_through_switch(model: Model, gains: Gains, artifacts, options: Switch
         for i in group:                                                  # the exit from DS, entered at t_j
             t_j = float(nom_a.t[at[i]])
             e, after = int(np.flatnonzero(entry_t == t_j)[0]), t_ctrl > t_j + 1e-12
-            F_in = {"support": (float(support_f.lo[e]), float(support_f.hi[e])),
-                    "swing": (float(swing_f.lo[e]), float(swing_f.hi[e]))}
             exits[i] = ds_exit_window(t_ctrl[after], left[after], right[after], since=t_j, dwell=dwell,
                                       F_high=sw["F_high"], F_low=fsm["F_low"], filter_tau=fsm["filter_tau"],
-                                      left0=F_in["support" if left_support else "swing"],
-                                      right0=F_in["swing" if left_support else "support"], target=target)
+                                      left0=(float(left_f.lo[e]), float(left_f.hi[e])),
+                                      right0=(float(right_f.lo[e]), float(right_f.hi[e])), target=target)
         # the switch: the image of the single-support ellipsoid under the reset g(y) = (R y, span(y)),
         # in its mean-value form over the box at t_j, inside the DS ellipsoid at t_j
         for i in group:
@@ -270,7 +269,7 @@ def _ds_forces(loop: ModeLoop, F: fu.Funnel, nominal: HermiteNominal, reference:
     half-widths in the windows starting at the control instants (:func:`hybridwalk.tube.funnel.window_boxes`),
     not over the box it was checked in: the zero-moment point is sensitive to the accelerations,
     and the funnel is much thinner than its box early on."""
-    at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
+    at = control_windows(nominal, reference)
     X = fu.window_boxes(nominal, T, Ti, F.half_widths[at].T, at)[0]
     reaction, cop = loop.support_reaction(X)
     return (nominal.t[at], *ds_guard_forces(reaction[1], loop.lever_share(X, reaction, cop)))

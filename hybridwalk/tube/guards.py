@@ -61,7 +61,7 @@ from hybridwalk.tube.funnel import WindowBounds
 from hybridwalk.tube.nominal import HermiteNominal
 
 __all__ = ["guard_forces", "no_switch", "switch_window", "fsm_inputs", "fsm_record", "switch_proved", "fsm_words",
-           "switch_filters", "ds_guard_forces", "ds_exit_window"]
+           "switch_filters", "ds_guard_forces", "ds_exit_window", "control_windows"]
 
 
 def _filtered(F0: float, a: Interval, raw: np.ndarray, end: str) -> np.ndarray:
@@ -197,9 +197,15 @@ def fsm_record(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNomin
     return out
 
 
+def control_windows(nominal: HermiteNominal, reference: HermiteNominal) -> np.ndarray:
+    """The windows of ``nominal`` that start at a control instant (a 1 ms sample of ``reference``),
+    the last node excepted: where the FSM samples the forces."""
+    return np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
+
+
 def _instants(b: WindowBounds, nominal: HermiteNominal, reference: HermiteNominal) -> tuple[np.ndarray, np.ndarray, bool]:
     """(the windows starting at the control instants, which of them are clear, whether any window may touch)."""
-    at = np.flatnonzero(np.isin(nominal.t[:-1], reference.t))
+    at = control_windows(nominal, reference)
     touch = np.flatnonzero(~(b.swing_clearance > 0))
     return at, at < (touch[0] if len(touch) else len(b.t)), bool(len(touch))
 

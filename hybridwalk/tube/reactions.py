@@ -221,20 +221,20 @@ class GroundReactions:
         if self.foot is None:
             return Interval(np.zeros(N), np.ones(N))
         Fz = reaction[1]
-        if self.double_support:
+        ok = Fz.lo > 1e-6 * self.mass
+        safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
+        if self.double_support:                                                  # ahead: p, of the ankles' middle
             span = (Interval(X.lo[self.core], X.hi[self.core]) if self.n_const else
                     Interval(np.full(N, self.span_box.lo[0]), np.full(N, self.span_box.hi[0])))
-            p = centre_of_pressure(reaction) if cop is None else cop
-            ok = np.isfinite(p.lo) & np.isfinite(p.hi)
-        else:
+            ahead = centre_of_pressure(reaction) if cop is None else cop
+            ok &= np.isfinite(ahead.lo) & np.isfinite(ahead.hi)
+        else:                                                                    # ahead: x_zmp - x_a
             g = self._boxes["swing"](X)[0][:, 0]                                 # (3, N): x_s, G_x, G_z
-            span, ok = g[0], np.ones(N, bool)
-        ok &= (Fz.lo > 1e-6 * self.mass) & ((span.lo > 1e-6) | (span.hi < -1e-6))
-        safe = lambda v: Interval(np.where(ok, v.lo, 1.0), np.where(ok, v.hi, 1.0))  # noqa: E731
+            span, ahead = g[0], g[1] - (g[2] + self.foot.sole_height) * reaction[0] / safe(Fz)
+        ok &= (span.lo > 1e-6) | (span.hi < -1e-6)
+        r = safe(ahead) / safe(span)
         if self.double_support:
-            r = safe(p) / safe(span) + 0.5
-        else:
-            r = (g[1] - (g[2] + self.foot.sole_height) * reaction[0] / safe(Fz)) / safe(span)
+            r = r + 0.5
         return Interval(np.where(ok, np.clip(r.lo, 0.0, 1.0), 0.0), np.where(ok, np.clip(r.hi, 0.0, 1.0), 1.0))
 
 
